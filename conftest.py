@@ -14,6 +14,7 @@ import warp or taichi; the directory lives for the session, so every test shares
 
 from __future__ import annotations
 
+import importlib
 import os
 import shutil
 import tempfile
@@ -24,6 +25,27 @@ import pytest
 BACKEND_CHOICES = ("numpy", "warp", "taichi")
 DEVICE_CHOICES = ("cpu", "cuda")
 _CACHE_VARS = ("SKYCACHE_KERNEL_CACHE", "WARP_CACHE_PATH", "TI_OFFLINE_CACHE_FILE_PATH")
+_BENCH = Path(__file__).parent / "bench"
+
+
+class _InstalledModule(pytest.Module):
+    """A benchmark suite imported under its installed name, ``skycache.bench.<file>``, and no other."""
+
+    def _getobj(self):
+        return importlib.import_module(f"skycache.bench.{self.path.stem}")
+
+
+def pytest_collect_directory(path: Path, parent: pytest.Collector) -> pytest.Collector | None:
+    """``bench/`` is collected as a plain folder: pytest's Package would import its ``__init__`` as ``bench``."""
+    if path == _BENCH:
+        return pytest.Dir.from_parent(parent, path=path)
+    return None
+
+
+def pytest_pycollect_makemodule(module_path: Path, parent: pytest.Collector) -> pytest.Module | None:
+    if module_path.parent == _BENCH:
+        return _InstalledModule.from_parent(parent, path=module_path)
+    return None
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -59,7 +81,7 @@ def pytest_unconfigure(config: pytest.Config) -> None:
 def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
     if "backend_name" not in metafunc.fixturenames:
         return
-    from kernels.registry import available_backends
+    from skycache.kernels.registry import available_backends
 
     chosen = metafunc.config.getoption("--backend")
     marker = metafunc.definition.get_closest_marker("backends")
@@ -82,7 +104,7 @@ def device(pytestconfig: pytest.Config) -> str:
     """The ``--device`` under test; skips every test using it when cuda is asked for without a GPU."""
     name = pytestconfig.getoption("--device")
     if name == "cuda":
-        from kernels.registry import cuda_present
+        from skycache.kernels.registry import cuda_present
 
         if not cuda_present():
             pytest.skip("--device cuda: no CUDA driver or GPU on this machine")

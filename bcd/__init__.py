@@ -1,22 +1,22 @@
 """Block coordinate descent of the paper (Algorithm 1, Section III), with cvxpy subproblems built once per run.
 
 >>> from skycache import Scenario
->>> from bcd import run_bcd, BCDConfig
+>>> from skycache.bcd import run_bcd, BCDConfig
 >>> result = run_bcd(Scenario.preset("reference"), BCDConfig())   # doctest: +SKIP
 
 ``dts_closed_form`` (Theorem 1) is the numpy reference's; the solver names are imported on first
-use, so ``from bcd import dts_closed_form`` does not import cvxpy.
+use, so ``from skycache.bcd import dts_closed_form`` does not import cvxpy.
 """
 
 import importlib
 
-from kernels.numpy_backend import dts_closed_form
+from skycache.kernels.numpy_backend import dts_closed_form
 
-_LAZY = {"BCDConfig": "bcd.config", "run_bcd": "bcd.solver", "solve_scheme": "bcd.solver"}
+_LAZY = {"BCDConfig": "skycache.bcd.config", "run_bcd": "skycache.bcd.solver", "solve_scheme": "skycache.bcd.solver"}
 __all__ = ["BCDConfig", "dts_closed_form", "run_bcd", "solve_scheme"]
 
 
 def __getattr__(name: str):
     if name in _LAZY:
         return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'bcd' has no attribute {name!r}")
+    raise AttributeError(f"module 'skycache.bcd' has no attribute {name!r}")

@@ -6,7 +6,7 @@ import argparse
 import dataclasses
 from types import SimpleNamespace
 
-from bcd.config import DTS_METHODS, POWER_SURROGATES, BCDConfig
+from skycache.bcd.config import DTS_METHODS, POWER_SURROGATES, BCDConfig
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
 from skycache.schemes import Scheme
@@ -48,6 +48,6 @@ def config_from_args(args: argparse.Namespace) -> BCDConfig:
 def solve(args: argparse.Namespace, scheme: Scheme, backend: str, device: str,
           progress: ProgressCallback) -> SolveResult:
     """Run Algorithm 1 on ``scheme`` from the authors' initial point."""
-    from bcd.solver import solve_scheme
+    from skycache.bcd.solver import solve_scheme
 
     return solve_scheme(scheme, config_from_args(args), backend, device, None, progress)

@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from kernels.numpy_backend import (
+from skycache.kernels.numpy_backend import (
     distances,
     flight_energy,
     harvested_energy,

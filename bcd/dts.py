@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from bcd.coefficients import lp_values
-from bcd.subproblems import Subproblem, build_tau_lp
-from kernels.numpy_backend import dts_closed_form, evaluate
+from skycache.bcd.coefficients import lp_values
+from skycache.bcd.subproblems import Subproblem, build_tau_lp
+from skycache.kernels.numpy_backend import dts_closed_form, evaluate
 from skycache.errors import SolverFailedError
 from skycache.scenario import Scenario
 from skycache.solution import Solution

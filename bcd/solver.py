@@ -10,9 +10,9 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from bcd.config import BCDConfig
-from bcd.subproblems import ProblemSet
-from bcd.uav import UAVOutcome, solve_uav
+from skycache.bcd.config import BCDConfig
+from skycache.bcd.subproblems import ProblemSet
+from skycache.bcd.uav import UAVOutcome, solve_uav
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
 from skycache.scenario import Scenario

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import cvxpy as cp
 import numpy as np
 
-from bcd.coefficients import MW
+from skycache.bcd.coefficients import MW
 from skycache.errors import SolverFailedError
 from skycache.scenario import Scenario
 

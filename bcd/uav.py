@@ -27,13 +27,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bcd.coefficients import MW, power_values, trajectory_values
-from bcd.config import BCDConfig
-from bcd.dts import dts_closed_form, solve_tau_lp
-from bcd.subproblems import BUILDS, RATE_MARGIN, ProblemSet
-from kernels import get_backend
-from kernels.evaluation import GA_HARD
-from kernels.numpy_backend import evaluate as reference_evaluate
+from skycache.bcd.coefficients import MW, power_values, trajectory_values
+from skycache.bcd.config import BCDConfig
+from skycache.bcd.dts import dts_closed_form, solve_tau_lp
+from skycache.bcd.subproblems import BUILDS, RATE_MARGIN, ProblemSet
+from skycache.kernels import get_backend
+from skycache.kernels.evaluation import GA_HARD
+from skycache.kernels.numpy_backend import evaluate as reference_evaluate
 from skycache.errors import SolverFailedError
 from skycache.scenario import Scenario
 

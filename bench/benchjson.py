@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from bench.tables import MISSING, Table, fmt_s
+from skycache.bench.tables import MISSING, Table, fmt_s
 from skycache.errors import SkycacheError
 
 SHOWN_EXTRA = (

@@ -90,7 +90,7 @@ def device_name(backend: str, device: str) -> str:
     try:
         import warp as wp
 
-        from kernels.warp_backend import available_devices
+        from skycache.kernels.warp_backend import available_devices
 
         available_devices()  # initialises Warp as the backend does (kernel cache, log level)
         return str(wp.get_device("cuda:0").name)

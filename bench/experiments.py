@@ -27,7 +27,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from bench.published import published, series
+from skycache.bench.published import published, series
 from skycache.errors import SkycacheError
 from skycache.scenario import Scenario
 from skycache.schemes import DEFAULT_ALTITUDE

@@ -23,10 +23,10 @@ import numpy as np
 
 import ga.algorithm
 import ga.numpy_engine
-import kernels.numpy_backend as nb
-from ga.algorithm import run_ga_batch
-from ga.config import GAConfig
-from kernels.evaluation import Evaluation
+import skycache.kernels.numpy_backend as nb
+from skycache.ga.algorithm import run_ga_batch
+from skycache.ga.config import GAConfig
+from skycache.kernels.evaluation import Evaluation
 from skycache.scenario import Scenario
 
 VARIANTS = {

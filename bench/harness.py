@@ -26,10 +26,10 @@ from typing import Any
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from bench.common import device_name, machine_info, package_versions
-from bench.experiments import Case, Options, build_cases
-from bench.solvers import solve_case, source_fingerprint
-from bench.store import OK, ResultStore
+from skycache.bench.common import device_name, machine_info, package_versions
+from skycache.bench.experiments import Case, Options, build_cases
+from skycache.bench.solvers import solve_case, source_fingerprint
+from skycache.bench.store import OK, ResultStore
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
 

@@ -9,7 +9,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from bench.tables import CURVE_LABELS
+from skycache.bench.tables import CURVE_LABELS
 
 COLORS = {
     "bcd": "tab:blue",

@@ -17,12 +17,12 @@ from typing import Any
 
 import numpy as np
 
-from bench.benchjson import benchmark_tables, load_benchmarks
-from bench.experiments import EXPERIMENTS, FIGURES, SCHEME_LABELS
-from bench.plots import plot_series
-from bench.solvers import source_fingerprint
-from bench.store import ResultStore, Row
-from bench.tables import (
+from skycache.bench.benchjson import benchmark_tables, load_benchmarks
+from skycache.bench.experiments import EXPERIMENTS, FIGURES, SCHEME_LABELS
+from skycache.bench.plots import plot_series
+from skycache.bench.solvers import source_fingerprint
+from skycache.bench.store import ResultStore, Row
+from skycache.bench.tables import (
     Table,
     algorithms_tables,
     figure_series,
@@ -31,7 +31,7 @@ from bench.tables import (
     series_table,
     uav_table,
 )
-from kernels.numpy_backend import evaluate
+from skycache.kernels.numpy_backend import evaluate
 from skycache.errors import SkycacheError
 from skycache.plotting import plot_trajectories
 from skycache.scenario import Scenario

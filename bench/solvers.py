@@ -15,15 +15,15 @@ import importlib.util
 from pathlib import Path
 from typing import Any
 
-from bench.experiments import Case
+from skycache.bench.experiments import Case
 from skycache.errors import BackendUnavailableError, SkycacheError
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
 
 SOLVERS: dict[str, tuple[str, str, str, str]] = {
-    "bcd": ("bcd.solver", "run_bcd", "bcd.config", "BCDConfig"),
-    "ga": ("ga.algorithm", "run_ga", "ga.config", "GAConfig"),
-    "drl": ("drl.agent", "run_drl", "drl.config", "DRLConfig"),
+    "bcd": ("skycache.bcd.solver", "run_bcd", "skycache.bcd.config", "BCDConfig"),
+    "ga": ("skycache.ga.algorithm", "run_ga", "skycache.ga.config", "GAConfig"),
+    "drl": ("skycache.drl.agent", "run_drl", "skycache.drl.config", "DRLConfig"),
 }
 """Algorithm -> (module of the entry point, its name, module of the config class, its name)."""
 
@@ -151,7 +151,7 @@ def available_targets(
     CUDA pairs are tried only when a CUDA device is visible, so a CPU machine never starts a GPU
     runtime (Taichi would otherwise fall back to the CPU silently).
     """
-    from kernels.registry import BACKENDS, cuda_present, get_backend
+    from skycache.kernels.registry import BACKENDS, cuda_present, get_backend
 
     pairs = []
     for device in devices:

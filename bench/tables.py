@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from bench.experiments import ABLATION, FIGURES, SCHEME_LABELS
-from bench.published import lookup, published
-from bench.store import Row
+from skycache.bench.experiments import ABLATION, FIGURES, SCHEME_LABELS
+from skycache.bench.published import lookup, published
+from skycache.bench.store import Row
 
 NOT_RUN = "not run"
 MISSING = "—"

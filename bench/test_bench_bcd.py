@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import pytest
 
-from bcd import BCDConfig, run_bcd
-from bench.common import extra_info
+from skycache.bcd import BCDConfig, run_bcd
+from skycache.bench.common import extra_info
 from skycache import Scenario
 
 pytestmark = pytest.mark.benchmark(group="bcd")

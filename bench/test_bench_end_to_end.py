@@ -13,8 +13,8 @@ import importlib
 
 import pytest
 
-from bench.common import extra_info
-from bench.solvers import SOLVERS, available_algorithms, make_config
+from skycache.bench.common import extra_info
+from skycache.bench.solvers import SOLVERS, available_algorithms, make_config
 from skycache import Scenario
 
 pytestmark = [pytest.mark.benchmark(group="end-to-end"), pytest.mark.backends("numpy", "warp", "taichi")]

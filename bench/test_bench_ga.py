@@ -21,15 +21,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.common import extra_info
-from bench.published import published
-from ga.algorithm import make_engine, run_ga
-from ga.batch import build_batch
-from ga.config import GAConfig
-from ga.encoding import decode
-from ga.numpy_engine import one_uav_view
-from kernels.evaluation import GA_HARD
-from kernels.numpy_backend import evaluate
+from skycache.bench.common import extra_info
+from skycache.bench.published import published
+from skycache.ga.algorithm import make_engine, run_ga
+from skycache.ga.batch import build_batch
+from skycache.ga.config import GAConfig
+from skycache.ga.encoding import decode
+from skycache.ga.numpy_engine import one_uav_view
+from skycache.kernels.evaluation import GA_HARD
+from skycache.kernels.numpy_backend import evaluate
 from skycache import Scenario
 
 pytestmark = [pytest.mark.benchmark(group="ga"), pytest.mark.backends("numpy", "warp", "taichi")]

@@ -22,12 +22,12 @@ import functools
 import numpy as np
 import pytest
 
-import kernels.numpy_backend as nb
-from bench.bandwidth import device_copy_bandwidth, roofline_fraction
-from bench.common import extra_info
-from kernels import get_backend
-from kernels.layout import population_rows
-from kernels.samples import random_population
+import skycache.kernels.numpy_backend as nb
+from skycache.bench.bandwidth import device_copy_bandwidth, roofline_fraction
+from skycache.bench.common import extra_info
+from skycache.kernels import get_backend
+from skycache.kernels.layout import population_rows
+from skycache.kernels.samples import random_population
 from skycache.scenario import Scenario
 
 pytestmark = [pytest.mark.benchmark(group="kernels"), pytest.mark.backends("numpy", "warp", "taichi")]

@@ -2,10 +2,10 @@
 
 A solver package beside ``ga/`` and ``bcd/`` (docs/drl.md says why). It needs the optional
 ``drl`` extra (torch, stable-baselines3, gymnasium): ``pip install 'skycache[drl]'``.
-``import drl`` and :mod:`drl.config` work without it; ``drl.run_drl`` and ``drl.UavCacheEnv`` are
+``import skycache.drl`` and :mod:`drl.config` work without it; ``drl.run_drl`` and ``drl.UavCacheEnv`` are
 imported on first use and raise :class:`drl.config.DrlUnavailableError` when the extra is missing.
 
->>> from drl import run_drl, DRLConfig                       # doctest: +SKIP
+>>> from skycache.drl import run_drl, DRLConfig                       # doctest: +SKIP
 >>> result = run_drl(Scenario.preset("reference"), DRLConfig(episodes=2000))  # doctest: +SKIP
 """
 
@@ -14,9 +14,9 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from drl.config import DRLConfig, DrlConfigError, DrlUnavailableError, RewardWeights, require_drl
+from skycache.drl.config import DRLConfig, DrlConfigError, DrlUnavailableError, RewardWeights, require_drl
 
-_LAZY = {"run_drl": "drl.agent", "train_drl": "drl.agent", "UavCacheEnv": "drl.env"}
+_LAZY = {"run_drl": "skycache.drl.agent", "train_drl": "skycache.drl.agent", "UavCacheEnv": "skycache.drl.env"}
 
 __all__ = ["DRLConfig", "DrlConfigError", "DrlUnavailableError", "RewardWeights", "UavCacheEnv", "require_drl",
            "run_drl", "train_drl"]
@@ -25,6 +25,6 @@ __all__ = ["DRLConfig", "DrlConfigError", "DrlUnavailableError", "RewardWeights"
 def __getattr__(name: str) -> Any:
     """Import the torch/SB3-dependent parts on first use (PEP 562)."""
     if name not in _LAZY:
-        raise AttributeError(f"module 'drl' has no attribute {name!r}")
+        raise AttributeError(f"module 'skycache.drl' has no attribute {name!r}")
     require_drl()
     return getattr(importlib.import_module(_LAZY[name]), name)

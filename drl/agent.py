@@ -23,8 +23,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.utils import update_learning_rate
 
-from drl.config import DRLConfig, DrlUnavailableError
-from drl.env import UavCacheEnv
+from skycache.drl.config import DRLConfig, DrlUnavailableError
+from skycache.drl.env import UavCacheEnv
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
 from skycache.scenario import Scenario

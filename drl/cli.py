@@ -10,7 +10,7 @@ import argparse
 import time
 from pathlib import Path
 
-from drl.config import DRLConfig, DrlConfigError, RewardWeights, require_drl
+from skycache.drl.config import DRLConfig, DrlConfigError, RewardWeights, require_drl
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
 from skycache.schemes import Scheme
@@ -78,6 +78,6 @@ def solve(args: argparse.Namespace, scheme: Scheme, backend: str, device: str,
     out = Path(args.out)
     config = config_from_args(args, out / MODEL_FILE)
     out.mkdir(parents=True, exist_ok=True)
-    from drl.agent import train_drl
+    from skycache.drl.agent import train_drl
 
     return train_drl(scheme, config, backend, device, progress)

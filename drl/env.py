@@ -44,9 +44,9 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
-from drl.config import RewardWeights
-from kernels import get_backend
-from kernels.numpy_backend import (
+from skycache.drl.config import RewardWeights
+from skycache.kernels import get_backend
+from skycache.kernels.numpy_backend import (
     distances,
     flight_energy,
     harvested_energy,

@@ -15,11 +15,11 @@ import time
 
 import numpy as np
 
-from ga.batch import GABatch, Run, build_batch
-from ga.config import GAConfig
-from ga.encoding import decode
-from kernels.evaluation import GA_HARD
-from kernels.numpy_backend import evaluate
+from skycache.ga.batch import GABatch, Run, build_batch
+from skycache.ga.config import GAConfig
+from skycache.ga.encoding import decode
+from skycache.kernels.evaluation import GA_HARD
+from skycache.kernels.numpy_backend import evaluate
 from skycache.errors import BackendUnavailableError
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
@@ -28,9 +28,9 @@ from skycache.schemes import DEFAULT_ALTITUDE
 from skycache.solution import Solution
 
 ENGINES: dict[str, tuple[str, str]] = {
-    "numpy": ("ga.numpy_engine", "NumpyEngine"),
-    "warp": ("ga.warp_engine", "WarpEngine"),
-    "taichi": ("ga.taichi_engine", "TaichiEngine"),
+    "numpy": ("skycache.ga.numpy_engine", "NumpyEngine"),
+    "warp": ("skycache.ga.warp_engine", "WarpEngine"),
+    "taichi": ("skycache.ga.taichi_engine", "TaichiEngine"),
 }
 """Backend name -> (module, engine class); modules are imported only when asked for."""
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ga.encoding import Bounds, GeneLayout, bounds_for
+from skycache.ga.encoding import Bounds, GeneLayout, bounds_for
 from skycache.errors import ScenarioError, ShapeError
 from skycache.scenario import Scenario
 from skycache.schemes import Scheme, make_scheme

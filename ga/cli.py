@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from ga.algorithm import run_ga
-from ga.config import GAConfig
+from skycache.ga.algorithm import run_ga
+from skycache.ga.config import GAConfig
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
 from skycache.schemes import Scheme

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ga.batch import GABatch
-from kernels.numpy_backend import DIST_FLOOR, harvested_energy, uplink_rate
-from kernels.params import COL, pack_params
+from skycache.ga.batch import GABatch
+from skycache.kernels.numpy_backend import DIST_FLOOR, harvested_energy, uplink_rate
+from skycache.kernels.params import COL, pack_params
 from skycache.scenario import Scenario
 
 GA_TOL32 = 1e-6

@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ga import operators as op
-from ga.batch import GABatch
-from ga.config import GAConfig
-from ga.encoding import decode, encode_waypoints
-from kernels.evaluation import GA_HARD
-from kernels.numpy_backend import evaluate
+from skycache.ga import operators as op
+from skycache.ga.batch import GABatch
+from skycache.ga.config import GAConfig
+from skycache.ga.encoding import decode, encode_waypoints
+from skycache.kernels.evaluation import GA_HARD
+from skycache.kernels.numpy_backend import evaluate
 from skycache.errors import InfeasibleError
 from skycache.scenario import Scenario
 

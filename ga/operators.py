@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ga.config import rank_slices
-from ga.encoding import Bounds
+from skycache.ga.config import rank_slices
+from skycache.ga.encoding import Bounds
 
 STEP_SAFETY = 1.0 - 1e-5
 """Initial steps are at most ``STEP_SAFETY * Vmax dt``, inside the float32 engines' guard band on (29f)

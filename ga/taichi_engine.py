@@ -26,9 +26,9 @@ the host by the numpy engine and copied in once.
 import numpy as np
 import taichi as ti
 
-from ga.batch import GABatch
-from ga.config import GAConfig
-from ga.device_data import (
+from skycache.ga.batch import GABatch
+from skycache.ga.config import GAConfig
+from skycache.ga.device_data import (
     T_FIXED,
     T_LO,
     T_PMAX,
@@ -43,11 +43,11 @@ from ga.device_data import (
     device_params,
     population_seeds,
 )
-from ga.encoding import BLOCKS
-from ga.numpy_engine import NumpyEngine
-from ga.operators import survivor_ranks
-from kernels.layout import OUTPUT_FIELDS
-from kernels.taichi_backend import TaichiBackend, fitness_kernel
+from skycache.ga.encoding import BLOCKS
+from skycache.ga.numpy_engine import NumpyEngine
+from skycache.ga.operators import survivor_ranks
+from skycache.kernels.layout import OUTPUT_FIELDS
+from skycache.kernels.taichi_backend import TaichiBackend, fitness_kernel
 
 FITNESS_INPUTS = ("params", "row_param", "x", "y", "z", "tau", "Pu", "Ps")
 """Input fields of ``kernels.taichi_backend.fitness_kernel``, in its argument order (then ``OUTPUT_FIELDS``)."""

@@ -31,9 +31,9 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from ga.batch import GABatch
-from ga.config import GAConfig
-from ga.device_data import (
+from skycache.ga.batch import GABatch
+from skycache.ga.config import GAConfig
+from skycache.ga.device_data import (
     T_FIXED,
     T_LO,
     T_PMAX,
@@ -48,10 +48,10 @@ from ga.device_data import (
     device_params,
     population_seeds,
 )
-from ga.encoding import BLOCKS
-from ga.numpy_engine import NumpyEngine
-from ga.operators import survivor_ranks
-from kernels.warp_backend import WarpBackend
+from skycache.ga.encoding import BLOCKS
+from skycache.ga.numpy_engine import NumpyEngine
+from skycache.ga.operators import survivor_ranks
+from skycache.kernels.warp_backend import WarpBackend
 
 wp.set_module_options({"enable_backward": False})
 

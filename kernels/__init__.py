@@ -1,10 +1,10 @@
 """The system model evaluated by interchangeable backends: numpy (float64 reference), Warp, Taichi.
 
->>> from kernels import get_backend
+>>> from skycache.kernels import get_backend
 >>> be = get_backend("numpy")
 """
 
-from kernels.evaluation import CONSTRAINTS, Evaluation
-from kernels.registry import get_backend
+from skycache.kernels.evaluation import CONSTRAINTS, Evaluation
+from skycache.kernels.registry import get_backend
 
 __all__ = ["CONSTRAINTS", "Evaluation", "get_backend"]

@@ -39,8 +39,8 @@ from typing import Any
 
 import numpy as np
 
-from kernels.evaluation import CONSTRAINTS, Evaluation
-from kernels.params import K, pack_params, scenario_rows
+from skycache.kernels.evaluation import CONSTRAINTS, Evaluation
+from skycache.kernels.params import K, pack_params, scenario_rows
 from skycache.errors import ShapeError
 from skycache.scenario import Scenario
 

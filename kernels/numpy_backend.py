@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from kernels.evaluation import CONSTRAINTS, GA_HARD, TOL, Evaluation, check_inputs, relaxed
+from skycache.kernels.evaluation import CONSTRAINTS, GA_HARD, TOL, Evaluation, check_inputs, relaxed
 from skycache.errors import BackendUnavailableError
 from skycache.scenario import Scenario
 

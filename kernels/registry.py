@@ -10,9 +10,9 @@ from typing import Any
 from skycache.errors import BackendUnavailableError
 
 BACKENDS: dict[str, tuple[str, str]] = {
-    "numpy": ("kernels.numpy_backend", "NumpyBackend"),
-    "warp": ("kernels.warp_backend", "WarpBackend"),
-    "taichi": ("kernels.taichi_backend", "TaichiBackend"),
+    "numpy": ("skycache.kernels.numpy_backend", "NumpyBackend"),
+    "warp": ("skycache.kernels.warp_backend", "WarpBackend"),
+    "taichi": ("skycache.kernels.taichi_backend", "TaichiBackend"),
 }
 """Backend name -> (module, class). Modules are imported only when asked for."""
 PACKAGES: dict[str, tuple[str, str]] = {"warp": ("warp", "warp-lang"), "taichi": ("taichi", "taichi")}

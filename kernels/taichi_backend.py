@@ -48,9 +48,9 @@ import numpy as np
 with contextlib.redirect_stdout(sys.stderr):  # Taichi prints its banner on stdout; keep stdout for results
     import taichi as ti
 
-from kernels.evaluation import TOL, Evaluation, check_inputs
-from kernels.jit_cache import kernel_cache_dir, timed
-from kernels.layout import (
+from skycache.kernels.evaluation import TOL, Evaluation, check_inputs
+from skycache.kernels.jit_cache import kernel_cache_dir, timed
+from skycache.kernels.layout import (
     OUTPUT_FIELDS,
     SLOT_FIELDS,
     Batch,
@@ -60,9 +60,9 @@ from kernels.layout import (
     population_rows,
     slot_major,
 )
-from kernels.numpy_backend import DIST_FLOOR
-from kernels.params import COL, K
-from kernels.registry import cuda_present
+from skycache.kernels.numpy_backend import DIST_FLOOR
+from skycache.kernels.params import COL, K
+from skycache.kernels.registry import cuda_present
 from skycache.errors import BackendUnavailableError, ShapeError
 from skycache.scenario import Scenario
 

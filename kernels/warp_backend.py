@@ -40,9 +40,9 @@ import functools
 import numpy as np
 import warp as wp
 
-from kernels.evaluation import TOL, Evaluation, check_inputs
-from kernels.jit_cache import kernel_cache_dir, timed
-from kernels.layout import (
+from skycache.kernels.evaluation import TOL, Evaluation, check_inputs
+from skycache.kernels.jit_cache import kernel_cache_dir, timed
+from skycache.kernels.layout import (
     OUTPUT_FIELDS,
     SLOT_FIELDS,
     Batch,
@@ -52,8 +52,8 @@ from kernels.layout import (
     population_rows,
     slot_major,
 )
-from kernels.numpy_backend import DIST_FLOOR
-from kernels.params import COL
+from skycache.kernels.numpy_backend import DIST_FLOOR
+from skycache.kernels.params import COL
 from skycache.errors import BackendUnavailableError, ShapeError
 from skycache.scenario import Scenario
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kernels.numpy_backend import evaluate
+from skycache.kernels.numpy_backend import evaluate
 from skycache.scenario import Scenario
 from skycache.solution import Solution
 

@@ -12,9 +12,9 @@ import functools
 import numpy as np
 import pytest
 
-from kernels import CONSTRAINTS, get_backend
-from kernels.params import pack_params
-from kernels.samples import random_population
+from skycache.kernels import CONSTRAINTS, get_backend
+from skycache.kernels.params import pack_params
+from skycache.kernels.samples import random_population
 from skycache.errors import ShapeError
 from skycache.scenario import Scenario
 

@@ -12,10 +12,10 @@ import functools
 import numpy as np
 import pytest
 
-import kernels.numpy_backend as nb
-from kernels import CONSTRAINTS, get_backend
-from kernels.evaluation import GA_HARD, TOL
-from kernels.samples import random_population
+import skycache.kernels.numpy_backend as nb
+from skycache.kernels import CONSTRAINTS, get_backend
+from skycache.kernels.evaluation import GA_HARD, TOL
+from skycache.kernels.samples import random_population
 from skycache.scenario import Scenario
 from skycache.solution import Solution
 

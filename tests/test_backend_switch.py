@@ -11,8 +11,8 @@ import sys
 import numpy as np
 import pytest
 
-from kernels import get_backend, registry
-from kernels.registry import cuda_present
+from skycache.kernels import get_backend, registry
+from skycache.kernels.registry import cuda_present
 from skycache.cli import main
 from skycache.errors import BackendUnavailableError
 
@@ -77,7 +77,7 @@ def test_missing_package_names_the_install_and_what_is_available(monkeypatch):
 
 
 def test_taichi_refuses_a_second_arch_in_one_process():
-    import kernels.taichi_backend as tb
+    import skycache.kernels.taichi_backend as tb
 
     get_backend("taichi", "cpu")
     assert tb._ARCH == "cpu"

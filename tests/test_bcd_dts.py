@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import bcd
-from bcd.dts import compare_dts, dts_lp
-from kernels.numpy_backend import dts_closed_form as reference_formula
-from kernels.numpy_backend import evaluate
+from skycache import bcd
+from skycache.bcd.dts import compare_dts, dts_lp
+from skycache.kernels.numpy_backend import dts_closed_form as reference_formula
+from skycache.kernels.numpy_backend import evaluate
 from skycache import Scenario, Solution
 from skycache.errors import SolverFailedError
 

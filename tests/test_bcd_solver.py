@@ -6,9 +6,9 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from bcd import BCDConfig, run_bcd
-from kernels import get_backend
-from kernels.numpy_backend import evaluate
+from skycache.bcd import BCDConfig, run_bcd
+from skycache.kernels import get_backend
+from skycache.kernels.numpy_backend import evaluate
 from skycache import Scenario, Solution
 from skycache.errors import ScenarioError
 
@@ -130,14 +130,14 @@ def test_bad_options_are_clear_errors():
 
 
 def test_workers_are_spawned_under_cuda_and_forked_on_the_cpu():
-    from bcd.solver import start_method
+    from skycache.bcd.solver import start_method
 
     assert start_method("cpu") == "fork"
     assert start_method("cuda") == "spawn"
 
 
 def test_float32_backend_accepts_only_points_the_float64_reference_admits():
-    from bcd.uav import _State
+    from skycache.bcd.uav import _State
 
     sc = Scenario.preset("reference", T=5.0, M=1, qI=[[0.0, 5.0, 5.0]], qF=[[0.0, 5.0, 5.0]], P_WPT=10.0)
     N = sc.N

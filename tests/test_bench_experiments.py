@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from bench.experiments import ABLATION, FIGURES, QUICK_T, ExperimentError, Options, build_cases
-from bench.published import published, series
+from skycache.bench.experiments import ABLATION, FIGURES, QUICK_T, ExperimentError, Options, build_cases
+from skycache.bench.published import published, series
 from skycache.scenario import extended_endpoints
 
 TARGETS = (("numpy", "cpu"), ("warp", "cpu"))

@@ -9,10 +9,10 @@ import sqlite3
 import numpy as np
 import pytest
 
-from bench.experiments import EXPERIMENTS, FIGURES, Options, build_cases
-from bench.harness import run_experiment
-from bench.solvers import available_algorithms, source_fingerprint
-from bench.store import ResultsFileError, ResultStore, decode_solution, encode_solution
+from skycache.bench.experiments import EXPERIMENTS, FIGURES, Options, build_cases
+from skycache.bench.harness import run_experiment
+from skycache.bench.solvers import available_algorithms, source_fingerprint
+from skycache.bench.store import ResultsFileError, ResultStore, decode_solution, encode_solution
 from skycache import Scenario, Solution
 from skycache.cli import main
 
@@ -85,7 +85,7 @@ def test_stored_throughput_is_the_numpy_reference_of_the_stored_solution(quick_r
     for r in store.rows("gpu-table", with_solution=True):
         sc = Scenario.from_dict(r["scenario"])
         s = r["solution"]
-        from kernels.numpy_backend import evaluate
+        from skycache.kernels.numpy_backend import evaluate
 
         ev = evaluate(sc, s.q, s.tau, s.Pu, s.Ps)
         assert r["throughput_mbit"] == pytest.approx(ev.throughput.sum() / 1e6, rel=1e-12)

@@ -2,9 +2,9 @@
 
 import pytest
 
-from bench.published import lookup, published
-from bench.store import Row
-from bench.tables import ablation_verdict, aggregate, algorithms_tables, gap_pct, uav_table
+from skycache.bench.published import lookup, published
+from skycache.bench.store import Row
+from skycache.bench.tables import ablation_verdict, aggregate, algorithms_tables, gap_pct, uav_table
 
 
 def row(algorithm, x, thr, time, variant="default", seed=0, status="ok", backend="numpy", M=2):

@@ -9,10 +9,10 @@ import pytest
 
 pytest.importorskip("stable_baselines3", reason="the drl extra is not installed: pip install 'skycache[drl]'")
 
-from drl.agent import TwoRateDDPG, greedy_episode, run_drl
-from drl.config import DRLConfig, DrlConfigError
-from drl.env import UavCacheEnv
-from kernels.numpy_backend import evaluate
+from skycache.drl.agent import TwoRateDDPG, greedy_episode, run_drl
+from skycache.drl.config import DRLConfig, DrlConfigError
+from skycache.drl.env import UavCacheEnv
+from skycache.kernels.numpy_backend import evaluate
 from skycache import Scenario
 
 # T = 5 s (N = 10) with a small demand, so (29b)/(29c) are within reach, and a tiny network with a

@@ -10,15 +10,15 @@ import sys
 import numpy as np
 import pytest
 
-import drl.config
+from skycache.drl import config as drl_config
 from skycache.cli import main
 from skycache.solution import Solution
 
-HAVE_DRL = all(importlib.util.find_spec(m) is not None for m in drl.config.REQUIRED_MODULES)
+HAVE_DRL = all(importlib.util.find_spec(m) is not None for m in drl_config.REQUIRED_MODULES)
 
 
 def test_add_options_imports_no_torch():
-    code = ("import argparse, sys; from drl import cli; p = argparse.ArgumentParser(); cli.add_options(p); "
+    code = ("import argparse, sys; from skycache.drl import cli; p = argparse.ArgumentParser(); cli.add_options(p); "
             "a = p.parse_args(['--episodes', '7']); "
             "print(a.episodes, a.drl_actor_lr, a.drl_critic_lr, a.drl_batch, "
             "'torch' in sys.modules, 'stable_baselines3' in sys.modules, 'gymnasium' in sys.modules)")
@@ -27,7 +27,7 @@ def test_add_options_imports_no_torch():
 
 
 def test_missing_extra_prints_the_install_command(monkeypatch, tmp_path, capsys):
-    monkeypatch.setattr(drl.config, "REQUIRED_MODULES", {"skycache_no_such_module": "stable-baselines3"})
+    monkeypatch.setattr(drl_config, "REQUIRED_MODULES", {"skycache_no_such_module": "stable-baselines3"})
     rc = main(["solve", "--algo", "drl", "--quiet", "--set", "T=2", "--out", str(tmp_path / "run")])
     err = capsys.readouterr().err.strip()
     assert rc == 2

@@ -11,9 +11,9 @@ pytest.importorskip("gymnasium", reason="the drl extra is not installed: pip ins
 
 from gymnasium.utils.env_checker import check_env
 
-from drl.config import DrlConfigError, RewardWeights
-from drl.env import UavCacheEnv, project_waypoint
-from kernels.numpy_backend import evaluate
+from skycache.drl.config import DrlConfigError, RewardWeights
+from skycache.drl.env import UavCacheEnv, project_waypoint
+from skycache.kernels.numpy_backend import evaluate
 from skycache import Scenario
 from skycache.schemes import make_scheme
 

@@ -7,9 +7,9 @@ Warp/Taichi kernel caches at a temporary directory.
 import numpy as np
 import pytest
 
-from ga.algorithm import make_engine, run_ga, run_ga_batch
-from ga.batch import build_batch
-from ga.config import GAConfig
+from skycache.ga.algorithm import make_engine, run_ga, run_ga_batch
+from skycache.ga.batch import build_batch
+from skycache.ga.config import GAConfig
 from skycache import Scenario
 
 SMALL = Scenario.preset("reference", T=5.0, S=10e6)
@@ -99,7 +99,7 @@ def test_backends_reach_similar_best_fitness(device):
 def hazard(kind: str):
     """A one-UAV point that violates (29d) or (29f) by 5e-6 relative: infeasible for the float64
     reference (tol 1e-9) but inside a float32 kernel's own tolerance (1e-5)."""
-    from kernels.numpy_backend import evaluate
+    from skycache.kernels.numpy_backend import evaluate
     from skycache import Solution
 
     base = Scenario.preset("reference", T=5.0, M=1, qI=[[0.0, 10.0, 10.0]], qF=[[20.0, 10.0, 10.0]])
@@ -122,9 +122,9 @@ def hazard(kind: str):
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
 def test_guard_bands_reject_points_inside_the_float32_tolerance(backend, device, kind):
     """The GA's guarded parameter table (ga.device_data) rejects what a plain float32 table accepts."""
-    from ga.device_data import device_params
-    from kernels import get_backend
-    from kernels.params import pack_params, scenario_rows
+    from skycache.ga.device_data import device_params
+    from skycache.kernels import get_backend
+    from skycache.kernels.params import pack_params, scenario_rows
 
     sc, s = hazard(kind)
     be = get_backend(backend, device)

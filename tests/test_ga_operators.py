@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from ga import operators as op
-from ga.batch import build_batch
-from ga.config import GAConfig, rank_slices
-from ga.encoding import BLOCKS, GeneLayout, decode
-from ga.numpy_engine import NumpyEngine
-from kernels.evaluation import GA_HARD
-from kernels.numpy_backend import evaluate
+from skycache.ga import operators as op
+from skycache.ga.batch import build_batch
+from skycache.ga.config import GAConfig, rank_slices
+from skycache.ga.encoding import BLOCKS, GeneLayout, decode
+from skycache.ga.numpy_engine import NumpyEngine
+from skycache.kernels.evaluation import GA_HARD
+from skycache.kernels.numpy_backend import evaluate
 from skycache import Scenario
 from skycache.errors import ScenarioError
 

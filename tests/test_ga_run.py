@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from ga.algorithm import run_ga, run_ga_batch
-from ga.config import GAConfig
+from skycache.ga.algorithm import run_ga, run_ga_batch
+from skycache.ga.config import GAConfig
 from skycache import Scenario
 from skycache.cli import main
 from skycache.errors import InfeasibleError

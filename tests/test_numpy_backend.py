@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from kernels import get_backend
-from kernels.numpy_backend import evaluate
+from skycache.kernels import get_backend
+from skycache.kernels.numpy_backend import evaluate
 from skycache import Scenario, Solution
 from skycache.errors import BackendUnavailableError, ShapeError
 

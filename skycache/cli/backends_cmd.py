@@ -14,8 +14,8 @@ import time
 
 import numpy as np
 
-from kernels.jit_cache import CACHE_ENV, kernel_cache_root
-from kernels.registry import BACKENDS, PACKAGES, available_backends, get_backend
+from skycache.kernels.jit_cache import CACHE_ENV, kernel_cache_root
+from skycache.kernels.registry import BACKENDS, PACKAGES, available_backends, get_backend
 from skycache.errors import BackendUnavailableError
 from skycache.scenario import Scenario
 from skycache.solution import Solution
@@ -34,9 +34,9 @@ def backend_devices(name: str) -> list[str]:
     if name == "numpy":
         return ["cpu"]
     if name == "warp":
-        from kernels.warp_backend import available_devices
+        from skycache.kernels.warp_backend import available_devices
         return sorted({"cuda" if d.startswith("cuda") else d for d in available_devices()})
-    from kernels.taichi_backend import available_devices
+    from skycache.kernels.taichi_backend import available_devices
     return available_devices()
 
 

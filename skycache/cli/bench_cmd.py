@@ -15,7 +15,7 @@ DEFAULT_RESULTS = "runs/bench-results.sqlite"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from bench.experiments import EXPERIMENTS, FIGURES
+    from skycache.bench.experiments import EXPERIMENTS, FIGURES
 
     p = sub.add_parser("bench", help="run the paper's tables and figures (harness) into a results file")
     p.add_argument(
@@ -97,9 +97,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench.experiments import EXPERIMENTS
-    from bench.harness import run_experiment
-    from bench.store import ResultStore
+    from skycache.bench.experiments import EXPERIMENTS
+    from skycache.bench.harness import run_experiment
+    from skycache.bench.store import ResultStore
 
     names = EXPERIMENTS if args.experiment == ALL else (args.experiment,)
     store = ResultStore(args.results)
@@ -126,8 +126,8 @@ def run(args: argparse.Namespace) -> int:
 
 def _options(args: argparse.Namespace, experiment: str):
     """The harness :class:`~bench.experiments.Options` for one experiment of this command."""
-    from bench.experiments import Options
-    from bench.solvers import available_algorithms
+    from skycache.bench.experiments import Options
+    from skycache.bench.solvers import available_algorithms
 
     wanted = tuple(args.algorithms or ("bcd", "ga", "drl"))
     if experiment != "algorithms":
@@ -162,8 +162,8 @@ def _options(args: argparse.Namespace, experiment: str):
 
 def _targets(args: argparse.Namespace, experiment: str) -> list[tuple[str, str]]:
     """(backend, device) pairs: the ones asked for (checked), else the experiment's default."""
-    from bench.solvers import available_targets
-    from kernels.registry import get_backend
+    from skycache.bench.solvers import available_targets
+    from skycache.kernels.registry import get_backend
 
     backends = _split(args.backend)
     devices = _split(args.device)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from kernels import CONSTRAINTS, get_backend
+from skycache.kernels import CONSTRAINTS, get_backend
 from skycache.cli.common import add_backend_options, add_scenario_options, scenario_from_args
 from skycache.errors import SolutionFileError
 from skycache.solution import Solution

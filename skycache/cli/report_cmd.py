@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench.report import write_report
+    from skycache.bench.report import write_report
 
     results = args.results or (None if args.benchmarks else DEFAULT_RESULTS)
     out = args.out or f"reports/report-{_dt.date.today().isoformat()}"

@@ -17,7 +17,7 @@ from skycache.cli.common import add_backend_options, add_scenario_options, scena
 from skycache.progress import progress_bar
 from skycache.schemes import DEFAULT_ALTITUDE, SCHEMES, make_scheme
 
-ALGORITHMS: dict[str, str] = {"ga": "ga.cli", "drl": "drl.cli", "bcd": "bcd.cli"}
+ALGORITHMS: dict[str, str] = {"ga": "skycache.ga.cli", "drl": "skycache.drl.cli", "bcd": "skycache.bcd.cli"}
 """Algorithm name -> module providing ``add_options`` and ``solve``."""
 
 
