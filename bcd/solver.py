@@ -17,6 +17,7 @@ from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
 from skycache.scenario import Scenario
 from skycache.schemes import DEFAULT_ALTITUDE, Scheme, make_scheme
+from skycache.kernels.numpy_backend import evaluate_solution
 from skycache.solution import Solution
 
 _QUEUE = None  # progress queue of a worker process (set by _init_worker)
@@ -170,6 +171,7 @@ def _assemble(scheme: Scheme, outcomes: list[UAVOutcome], config: BCDConfig, bac
         "trace": [o.trace for o in outcomes], "fixed_altitude": scheme.altitude,
     }
     return SolveResult(algorithm="bcd", scheme=scheme.name, scenario=scheme.scenario, solution=sol,
+                       evaluation=evaluate_solution(scheme.scenario, sol),
                        history=history, iterations=max(o.outer for o in outcomes),
                        evaluations=sum(o.evaluations for o in outcomes), timings=timings, status=status,
                        backend=backend, device=device, seed=None, info=info)

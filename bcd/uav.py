@@ -32,7 +32,7 @@ from skycache.bcd.config import BCDConfig
 from skycache.bcd.dts import dts_closed_form, solve_tau_lp
 from skycache.bcd.subproblems import BUILDS, RATE_MARGIN, ProblemSet
 from skycache.kernels import get_backend
-from skycache.kernels.evaluation import GA_HARD
+from skycache.evaluation import GA_HARD
 from skycache.kernels.numpy_backend import evaluate as reference_evaluate
 from skycache.errors import SolverFailedError
 from skycache.scenario import Scenario

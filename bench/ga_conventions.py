@@ -26,7 +26,7 @@ import ga.numpy_engine
 import skycache.kernels.numpy_backend as nb
 from skycache.ga.algorithm import run_ga_batch
 from skycache.ga.config import GAConfig
-from skycache.kernels.evaluation import Evaluation
+from skycache.evaluation import Evaluation
 from skycache.scenario import Scenario
 
 VARIANTS = {
@@ -98,7 +98,7 @@ def main(argv: list[str] | None = None) -> None:
             results = run_ga_batch([sc], cfg, seeds)
         own = [float(fn(sc, r.solution.q, r.solution.tau, r.solution.Pu, r.solution.Ps).fitness.sum()) / 1e6
                for r in results]
-        ref = [r.reference_evaluation() for r in results]
+        ref = [r.evaluation for r in results]
         print(f"| {name} | {np.mean(own):.2f} | {np.mean([e.fitness.sum() / 1e6 for e in ref]):.2f} | "
               f"{sum(bool(e.feasible.all()) for e in ref)}/{len(ref)} |", flush=True)
 

@@ -20,7 +20,7 @@ pytestmark = pytest.mark.benchmark(group="bcd")
 
 def _measure(benchmark, scenario: Scenario, config: BCDConfig, rounds: int) -> None:
     result = benchmark.pedantic(run_bcd, args=(scenario, config), rounds=rounds, iterations=1)
-    ev = result.reference_evaluation()
+    ev = result.evaluation
     assert ev.feasible.all(), "BCD returned an infeasible point"
     benchmark.extra_info.update(extra_info(
         "numpy", "cpu", scenario, workers=result.info["workers"], status=result.status,

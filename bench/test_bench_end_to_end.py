@@ -46,7 +46,7 @@ def test_bench_solve(benchmark, algorithm: str, T: float, backend_name: str, dev
         return run(scenario, config=config, backend=backend_name, device=device)
 
     first = solve()
-    check = first.reference_evaluation()
+    check = first.evaluation
     if algorithm != "drl":  # a briefly trained DRL policy may break (29b)-(29d): recorded, not asserted
         assert check.feasible.all(), (
             f"{algorithm} on {backend_name}/{device}: infeasible solution, "

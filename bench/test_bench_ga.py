@@ -28,7 +28,7 @@ from skycache.ga.batch import build_batch
 from skycache.ga.config import GAConfig
 from skycache.ga.encoding import decode
 from skycache.ga.numpy_engine import one_uav_view
-from skycache.kernels.evaluation import GA_HARD
+from skycache.evaluation import GA_HARD
 from skycache.kernels.numpy_backend import evaluate
 from skycache import Scenario
 
@@ -83,7 +83,7 @@ def test_bench_ga_full_run(benchmark, backend_name: str, device: str) -> None:
     sc = Scenario.preset("reference")
     result = benchmark.pedantic(run_ga, args=(sc, PAPER), kwargs={"backend": backend_name, "device": device},
                                 rounds=1, iterations=1)
-    ev = result.reference_evaluation()
+    ev = result.evaluation
     assert ev.feasible.all(), "the GA returned an infeasible best solution"
     pub = published()["table_algorithms"]
     benchmark.extra_info.update(extra_info(

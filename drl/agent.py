@@ -25,6 +25,7 @@ from stable_baselines3.common.utils import update_learning_rate
 
 from skycache.drl.config import DRLConfig, DrlUnavailableError
 from skycache.drl.env import UavCacheEnv
+from skycache.kernels.numpy_backend import evaluate_solution
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
 from skycache.scenario import Scenario
@@ -146,6 +147,7 @@ def train_drl(sch: Scheme, config: DRLConfig | None = None, backend: str = "nump
     n_feasible = int(np.sum(callback.feasible))
     return SolveResult(
         algorithm="drl", scheme=sch.name, scenario=sch.scenario, solution=info["solution"],
+        evaluation=evaluate_solution(sch.scenario, info["solution"]),
         history=np.asarray(callback.best_history, dtype=float), iterations=len(callback.throughput),
         evaluations=len(callback.throughput) + 1,
         timings={"train": train_s, "inference": inference_s, "total": time.perf_counter() - t0},

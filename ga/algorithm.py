@@ -18,8 +18,8 @@ import numpy as np
 from skycache.ga.batch import GABatch, Run, build_batch
 from skycache.ga.config import GAConfig
 from skycache.ga.encoding import decode
-from skycache.kernels.evaluation import GA_HARD
-from skycache.kernels.numpy_backend import evaluate
+from skycache.evaluation import GA_HARD
+from skycache.kernels.numpy_backend import evaluate, evaluate_solution
 from skycache.errors import BackendUnavailableError
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
@@ -124,7 +124,7 @@ def assemble(batch: GABatch, run: Run, genes: np.ndarray, fitness: np.ndarray, h
     ok = np.logical_and.reduce([ref.constraints[k][pick, m] for k in GA_HARD])
     n_samples = len(history)
     return SolveResult(
-        algorithm="ga", scheme=run.scheme.name, scenario=sc, solution=solution, history=history,
+        algorithm="ga", scheme=run.scheme.name, scenario=sc, solution=solution, evaluation=evaluate_solution(sc, solution), history=history,
         iterations=generations, evaluations=int(engine.init_draws[pops].sum() + config.population * generations * sc.M),
         timings=dict(timings), status=status, backend=engine.name, device=engine.device, seed=run.seed,
         info={

@@ -15,7 +15,7 @@ from skycache.ga import operators as op
 from skycache.ga.batch import GABatch
 from skycache.ga.config import GAConfig
 from skycache.ga.encoding import decode, encode_waypoints
-from skycache.kernels.evaluation import GA_HARD
+from skycache.evaluation import GA_HARD
 from skycache.kernels.numpy_backend import evaluate
 from skycache.errors import InfeasibleError
 from skycache.scenario import Scenario

@@ -4,7 +4,7 @@
 >>> be = get_backend("numpy")
 """
 
-from skycache.kernels.evaluation import CONSTRAINTS, Evaluation
+from skycache.evaluation import CONSTRAINTS, Evaluation
 from skycache.kernels.registry import get_backend
 
 __all__ = ["CONSTRAINTS", "Evaluation", "get_backend"]

@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from skycache.kernels.evaluation import CONSTRAINTS, Evaluation
+from skycache.evaluation import CONSTRAINTS, Evaluation
 from skycache.kernels.params import K, pack_params, scenario_rows
 from skycache.errors import ShapeError
 from skycache.scenario import Scenario

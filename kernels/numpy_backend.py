@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from skycache.kernels.evaluation import CONSTRAINTS, GA_HARD, TOL, Evaluation, check_inputs, relaxed
+from skycache.evaluation import CONSTRAINTS, GA_HARD, TOL, Evaluation, check_inputs, relaxed
 from skycache.errors import BackendUnavailableError
 from skycache.scenario import Scenario
+from skycache.solution import Solution
 
 DIST_FLOOR = 1e-3
 """Distances below this [m] are raised to it, so a waypoint on top of Ws or Wd gives a large
@@ -122,6 +123,11 @@ def evaluate(sc: Scenario, q, tau, Pu, Ps) -> Evaluation:
 
 
 # ---------------------------------------------------------------------- section 7
+def evaluate_solution(sc: Scenario, sol: Solution) -> Evaluation:
+    """The reference evaluation of one solution (shape ``(M,)``): what every solver stores in its result."""
+    return evaluate(sc, sol.q, sol.tau, sol.Pu, sol.Ps)
+
+
 def dts_closed_form(sc: Scenario, q, Pu, Ps, bounds: tuple[float, float] = (0.1, 0.9)) -> np.ndarray:
     """Per-slot DTS ratio by Theorem 1 with the authors' safeguard (MODEL.md section 7).
 

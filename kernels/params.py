@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from skycache.kernels.evaluation import TOL
+from skycache.evaluation import TOL
 from skycache.errors import ShapeError
 from skycache.scenario import Scenario
 

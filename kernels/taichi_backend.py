@@ -48,7 +48,7 @@ import numpy as np
 with contextlib.redirect_stdout(sys.stderr):  # Taichi prints its banner on stdout; keep stdout for results
     import taichi as ti
 
-from skycache.kernels.evaluation import TOL, Evaluation, check_inputs
+from skycache.evaluation import TOL, Evaluation, check_inputs
 from skycache.kernels.jit_cache import kernel_cache_dir, timed
 from skycache.kernels.layout import (
     OUTPUT_FIELDS,

@@ -40,7 +40,7 @@ import functools
 import numpy as np
 import warp as wp
 
-from skycache.kernels.evaluation import TOL, Evaluation, check_inputs
+from skycache.evaluation import TOL, Evaluation, check_inputs
 from skycache.kernels.jit_cache import kernel_cache_dir, timed
 from skycache.kernels.layout import (
     OUTPUT_FIELDS,

@@ -8,20 +8,22 @@ from pathlib import Path
 
 import numpy as np
 
-from skycache.kernels.numpy_backend import evaluate
+from skycache.evaluation import Evaluation
 from skycache.scenario import Scenario
 from skycache.solution import Solution
 
 
 @dataclass
 class SolveResult:
-    """One solver run.
+    """One solver run: plain data, including the float64 reference evaluation its solver computed.
 
     Attributes
     ----------
     algorithm, scheme : str           e.g. "ga", "com"
     scenario : Scenario               the scenario actually solved (after the scheme)
     solution : Solution               the best solution found, (M, ...) arrays
+    evaluation : Evaluation           ``solution`` evaluated by the float64 numpy reference (shape (M,)):
+                                      the numbers to trust, computed once by the solver
     history : ndarray (K,)            best total objective [bit] after each iteration/generation
                                       (GA: possibly sampled every few generations; see ``info``)
     iterations : int                  BCD iterations / GA generations done
@@ -37,6 +39,7 @@ class SolveResult:
     scheme: str
     scenario: Scenario
     solution: Solution
+    evaluation: Evaluation
     history: np.ndarray
     iterations: int
     evaluations: int
@@ -47,15 +50,10 @@ class SolveResult:
     seed: int | None = None
     info: dict = field(default_factory=dict)
 
-    def reference_evaluation(self):
-        """The solution re-evaluated by the float64 numpy reference (the numbers to trust)."""
-        s = self.solution
-        return evaluate(self.scenario, s.q, s.tau, s.Pu, s.Ps)
-
     @property
     def throughput(self) -> np.ndarray:
         """Per-UAV throughput F [bit] by the numpy reference, shape (M,)."""
-        return self.reference_evaluation().throughput
+        return self.evaluation.throughput
 
     @property
     def total_throughput(self) -> float:
@@ -64,7 +62,7 @@ class SolveResult:
 
     def summary(self) -> dict:
         """JSON-ready summary: reference throughput and feasibility, time split, iterations."""
-        ev = self.reference_evaluation()
+        ev = self.evaluation
         return {
             "algorithm": self.algorithm, "scheme": self.scheme, "backend": self.backend, "device": self.device,
             "seed": self.seed, "status": self.status, "iterations": self.iterations,

@@ -14,7 +14,7 @@ import pytest
 
 import skycache.kernels.numpy_backend as nb
 from skycache.kernels import CONSTRAINTS, get_backend
-from skycache.kernels.evaluation import GA_HARD, TOL
+from skycache.evaluation import GA_HARD, TOL
 from skycache.kernels.samples import random_population
 from skycache.scenario import Scenario
 from skycache.solution import Solution

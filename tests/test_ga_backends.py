@@ -56,7 +56,7 @@ def test_merge_and_rank_sorts_agree(backend, device):
 def test_device_run_is_feasible_reproducible_and_elitist(backend, device):
     cfg = GAConfig(population=20, max_generations=30, history_every=3, seed=2)
     r = run_ga(SMALL, cfg, backend=backend, device=device)
-    ev = r.reference_evaluation()
+    ev = r.evaluation
     assert ev.feasible.all()
     np.testing.assert_allclose(ev.fitness / 1e6, r.info["engine_best_fitness_mbit"], rtol=1e-4)
     assert np.all(np.diff(r.history) >= 0)
@@ -144,4 +144,4 @@ def test_device_stall_freezes_and_stops(backend, device):
     r = run_ga(SMALL, GAConfig(population=20, max_generations=3000, history_every=5, stall_generations=10),
                backend=backend, device=device)
     assert r.status == "stall" and r.iterations < 3000 and r.history[-1] == r.history[-3]
-    assert r.reference_evaluation().feasible.all()
+    assert r.evaluation.feasible.all()

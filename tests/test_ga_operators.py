@@ -8,7 +8,7 @@ from skycache.ga.batch import build_batch
 from skycache.ga.config import GAConfig, rank_slices
 from skycache.ga.encoding import BLOCKS, GeneLayout, decode
 from skycache.ga.numpy_engine import NumpyEngine
-from skycache.kernels.evaluation import GA_HARD
+from skycache.evaluation import GA_HARD
 from skycache.kernels.numpy_backend import evaluate
 from skycache import Scenario
 from skycache.errors import ScenarioError

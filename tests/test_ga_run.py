@@ -28,7 +28,7 @@ def test_best_fitness_never_decreases(result):
 
 
 def test_best_solution_is_feasible_and_fitness_is_reproduced(result):
-    ev = result.reference_evaluation()
+    ev = result.evaluation
     assert ev.feasible.all()
     np.testing.assert_allclose(ev.fitness / 1e6, result.info["best_fitness_mbit"], rtol=1e-4)
     np.testing.assert_allclose(ev.fitness / 1e6, result.info["engine_best_fitness_mbit"], rtol=1e-4)
