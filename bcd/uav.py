@@ -127,7 +127,7 @@ def solve_uav(sc: Scenario, m: int, q0: np.ndarray, tau0: np.ndarray, Pu0: np.nd
     subproblems already built in this process for this run (a new set if None). Never raises for
     a solver failure: it is recorded in ``failures`` and ends the loop.
     """
-    sc1 = sc.replace(M=1, qI=[sc.qI[m]], qF=[sc.qF[m]])
+    sc1 = sc.uav(m)
     problems = problems or ProblemSet(sc, altitude, config.power_surrogate)
     builds0, timing0 = dict(BUILDS), problems.timing()
     st = _State(sc1, get_backend(backend, device), q0, tau0, Pu0, Ps0)

@@ -172,4 +172,4 @@ class NumpyEngine:
 
 def one_uav_view(sc: Scenario, m: int) -> Scenario:
     """UAV ``m`` of ``sc`` as a one-UAV scenario (UAVs are independent, MODEL.md section 1)."""
-    return sc if sc.M == 1 else sc.replace(M=1, qI=[sc.qI[m]], qF=[sc.qF[m]])
+    return sc.uav(m)

@@ -17,6 +17,10 @@ class ScenarioError(SkycacheError, ValueError):
     """A scenario parameter is unknown, out of range or inconsistent with the others."""
 
 
+class ConfigError(SkycacheError, ValueError):
+    """A solver option (GAConfig, BCDConfig, DRLConfig, ...) has a wrong type or an out-of-range value."""
+
+
 class ParameterTypeError(SkycacheError, TypeError):
     """A scenario parameter or option has a non-numeric (or otherwise wrong-kind) value."""
 

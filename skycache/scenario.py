@@ -164,7 +164,14 @@ class Scenario:
         values.update(changes)
         return Scenario.from_dict(values)
 
+    def uav(self, m: int) -> Scenario:
+        """UAV ``m`` alone as a one-UAV scenario (UAVs are independent given their own qI, qF; MODEL.md section 1)."""
+        if not 0 <= m < self.M:
+            raise ScenarioError(f"UAV index m = {m} is out of range; allowed 0 <= m < M = {self.M}")
+        return self if self.M == 1 else self.replace(M=1, qI=[self.qI[m]], qF=[self.qF[m]])
+
     # ------------------------------------------------------------------ derived (section 3)
+
     @property
     def N(self) -> int:
         """Number of slots, ``round(T/dt)``."""
