@@ -14,12 +14,13 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 FOLDERS = {"skycache": "skycache", "kernels": "skycache.kernels", "ga": "skycache.ga", "bcd": "skycache.bcd",
-           "drl": "skycache.drl", "bench": "skycache.bench"}
+           "drl": "skycache.drl", "nlp": "skycache.nlp",
+           "bench": "skycache.bench"}
 """Source folder -> installed package (pyproject.toml ``package-dir``)."""
 LAYERS = (
     ("ground", ("skycache",)),
     ("kernels", ("skycache.kernels",)),
-    ("solvers", ("skycache.ga", "skycache.bcd", "skycache.drl")),
+    ("solvers", ("skycache.ga", "skycache.bcd", "skycache.drl", "skycache.nlp")),
     ("registry", ("skycache.solvers",)),
     ("bench", ("skycache.bench",)),
     ("cli", ("skycache.cli", "skycache.__main__")),
