@@ -1,4 +1,4 @@
-"""``skycache solve --algo bcd``: the BCD's own options (prefixed ``--bcd-``) and the solve entry point."""
+"""``skycache solve --algo bcd``: the BCD's own options (prefixed ``--bcd-``) and the :class:`BCDConfig` they describe."""
 
 from __future__ import annotations
 
@@ -6,15 +6,12 @@ import argparse
 import dataclasses
 from types import SimpleNamespace
 
-from skycache.bcd.config import DTS_METHODS, POWER_SURROGATES, BCDConfig
-from skycache.progress import ProgressCallback
-from skycache.result import SolveResult
-from skycache.schemes import Scheme
+from skycache.bcd.config import ACCEPTANCE_MODES, DTS_METHODS, POWER_SURROGATES, START_SETS, BCDConfig
 
 _DEFAULT = SimpleNamespace(**{f.name: f.default for f in dataclasses.fields(BCDConfig)
                               if f.default is not dataclasses.MISSING})
 """The BCDConfig defaults, read without building (and validating) a config, so the parser stays
-free of the cvxpy import; ``solve`` imports the solver."""
+free of the cvxpy import (building the config imports it, to check the solver names)."""
 
 
 def add_options(group: argparse._ArgumentGroup) -> None:
@@ -28,7 +25,13 @@ def add_options(group: argparse._ArgumentGroup) -> None:
     group.add_argument("--bcd-solver", default=_DEFAULT.solver, help="cvxpy solver of the SCA subproblems (default CLARABEL)")
     group.add_argument("--bcd-lp-solver", default=_DEFAULT.lp_solver, help="cvxpy solver of the DTS LP (default CLARABEL; HIGHS gives vertex solutions)")
     group.add_argument("--bcd-dts", choices=DTS_METHODS, default=_DEFAULT.dts,
-                       help="DTS block: Theorem 1 closed form (LP repair when it breaks 29b/29d) or the exact LP")
+                       help="DTS block: Theorem 1 (monotone: or the exact LP where better; paper: LP repair "
+                            "when it breaks 29b/29d) or the exact LP alone")
+    group.add_argument("--bcd-acceptance", choices=ACCEPTANCE_MODES, default=_DEFAULT.acceptance,
+                       help="monotone (never lower F, stop on the best point; default) or paper (Algorithm 1 as printed)")
+    group.add_argument("--bcd-starts", type=_starts, default=_DEFAULT.starts, metavar="{initial,structured,K}",
+                       help="start points per UAV: the authors' initial point, every structured start, or the "
+                            "first K (default: 2 under monotone acceptance, initial under paper)")
     group.add_argument("--bcd-power-surrogate", choices=POWER_SURROGATES, default=_DEFAULT.power_surrogate,
                        help="power step: exact concave log or the SCA minoriser (default exact)")
     group.add_argument("--bcd-workers", type=int, default=None,
@@ -37,17 +40,20 @@ def add_options(group: argparse._ArgumentGroup) -> None:
                        help="1: one line per iteration, 2: also the solver log")
 
 
+def _starts(text: str) -> str | int:
+    """``--bcd-starts`` value: a start set name or an integer (its range is checked by BCDConfig)."""
+    if text in START_SETS:
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be one of {', '.join(START_SETS)} or an integer, got {text!r}") from None
+
+
 def config_from_args(args: argparse.Namespace) -> BCDConfig:
     """The :class:`BCDConfig` the ``--bcd-*`` options describe (validated)."""
     return BCDConfig(tau_bounds=tuple(args.bcd_tau_bounds), epsilon=args.bcd_epsilon, max_inner=args.bcd_max_inner,
                      max_outer=args.bcd_max_outer, solver=args.bcd_solver, lp_solver=args.bcd_lp_solver,
-                     dts=args.bcd_dts, power_surrogate=args.bcd_power_surrogate, workers=args.bcd_workers,
-                     verbose=args.bcd_verbose)
+                     dts=args.bcd_dts, acceptance=args.bcd_acceptance, starts=args.bcd_starts,
+                     power_surrogate=args.bcd_power_surrogate, workers=args.bcd_workers, verbose=args.bcd_verbose)
 
-
-def solve(args: argparse.Namespace, scheme: Scheme, backend: str, device: str,
-          progress: ProgressCallback) -> SolveResult:
-    """Run Algorithm 1 on ``scheme`` from the authors' initial point."""
-    from skycache.bcd.solver import solve_scheme
-
-    return solve_scheme(scheme, config_from_args(args), backend, device, None, progress)

@@ -1,40 +1,80 @@
-"""Options of the block coordinate descent (Algorithm 1): :class:`BCDConfig`."""
+"""Options of the block coordinate descent (Algorithm 1): :class:`BCDConfig`, validated on construction."""
 
 from __future__ import annotations
 
+import math
 import os
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from skycache.errors import ScenarioError
+import numpy as np
+
+from skycache.errors import ConfigError
 
 DTS_METHODS = ("closed-form", "lp")
+ACCEPTANCE_MODES = ("monotone", "paper")
+"""How a block update is accepted (docs/bcd.md): never lowering F and stopping on the best point, or as printed."""
+START_SETS = ("initial", "structured")
+"""Named start sets: the authors' initial point alone, or every one of :data:`STRUCTURED_STARTS`."""
+STRUCTURED_STARTS = ("initial", "mid", "bs-sink", "sink", "bs")
+"""The start points of :mod:`bcd.starts`, in the order an integer ``starts = k`` takes them."""
+DEFAULT_STARTS = 2
+"""Starts per UAV under monotone acceptance when ``starts`` is None: the initial point and ``mid``,
+the fewest that reach within 1 % of the best known T = 20 result (docs/bcd.md)."""
 POWER_SURROGATES = ("exact", "paper")
+CANON_BACKENDS = ("CPP", "SCIPY", "COO", "RUST")
+"""cvxpy's canonicalisation backends (``cvxpy.settings.*_CANON_BACKEND``)."""
+SCA_CONES = ("SOC", "ExpCone")
+"""Cones of the SCA subproblems: the trajectory's path-loss powers need SOC, the power step's logs ExpCone."""
+RESERVED_SOLVE_ARGUMENTS = ("solver", "verbose", "canon_backend")
+"""``problem.solve`` arguments the BCD sets itself; ``solver_options`` may not repeat them."""
 SEQUENTIAL_MAX_CORES = 2
 """Up to this many cores the default is one process: measured faster on the 2-core dev machine (docs/bcd.md)."""
 
 
 @dataclass(frozen=True)
 class BCDConfig:
-    """Settings of :func:`bcd.run_bcd`; invalid values raise :class:`~skycache.errors.ScenarioError`.
+    """Settings of :func:`bcd.solve`; a wrong type or value raises a one-line :class:`~skycache.errors.ConfigError`.
+
+    Numbers may be Python or numpy scalars (stored as ``int``/``float``); bools, strings, None
+    (where not listed), NaN and inf are rejected. The cvxpy solver names are checked against the
+    installed solvers and the cones the subproblems need, before any work is done.
 
     Attributes
     ----------
-    tau_bounds : (low, high)   safeguard replacements of Theorem 1 (MODEL.md section 7); the
-                               authors' (0.1, 0.9); (0.0, 1.0) turns the safeguard into a clip.
-    epsilon : float            relative improvement of the true objective below which the inner
-                               (DTS + trajectory) and the outer (power) loops stop.
-    max_inner, max_outer : int iteration caps of the two loops.
-    solver : str               cvxpy solver of the trajectory and power subproblems.
-    lp_solver : str            cvxpy solver of the DTS linear program P1^tau.
-    solver_options : dict      keyword arguments of the solver, passed to ``problem.solve`` of the
+    tau_bounds : (low, high)   safeguard replacements of Theorem 1 (MODEL.md section 7),
+                               ``0 <= low <= high <= 1``; the authors' (0.1, 0.9); (0.0, 1.0) turns
+                               the safeguard into a clip.
+    epsilon : float            in (0, 1): relative improvement of the true objective below which the
+                               inner (DTS + trajectory) and the outer (power) loops stop.
+    max_inner, max_outer : int >= 1: iteration caps of the two loops (per run: one UAV from one start).
+    solver : str               installed cvxpy solver with second-order and exponential cones, for the
                                trajectory and power subproblems.
-    canon_backend : str | None cvxpy canonicalisation backend ("COO" compiles these problems about
-                               twice as fast as cvxpy's default here; None = cvxpy's choice).
-    dts : "closed-form" | "lp" Theorem 1 (with an LP repair when it breaks (29b)/(29d)) or the exact LP.
+    lp_solver : str            installed cvxpy solver of the DTS linear program P1^tau.
+    solver_options : dict      keyword arguments (str keys) passed to ``problem.solve`` of the
+                               trajectory and power subproblems.
+    canon_backend : str | None cvxpy canonicalisation backend, one of :data:`CANON_BACKENDS` ("COO"
+                               compiles these problems about twice as fast as cvxpy's default here;
+                               None = cvxpy's choice).
+    dts : "closed-form" | "lp" DTS block. "closed-form": Theorem 1; under monotone acceptance the
+                               exact LP P1^tau is offered too and the better admissible tau is kept,
+                               under paper acceptance the LP only repairs a tau that breaks (29b)/(29d).
+                               "lp": the exact LP alone.
+    acceptance : "monotone" | "paper"   "monotone": an update is accepted only if it is admissible
+                               (every constraint but (29c)) and does not lower F, and the loops stop
+                               when the best point so far stops improving. "paper": any admissible
+                               update is accepted and the loops stop when the current point stops
+                               improving (Algorithm 1 as printed; the incumbent is still returned).
+    starts : "initial" | "structured" | int | None   start points per UAV (:mod:`bcd.starts`):
+                               the authors' initial point only; it and every structured start; or the
+                               first k of :data:`STRUCTURED_STARTS`. None = "initial" under paper
+                               acceptance, else the first :data:`DEFAULT_STARTS`.
+                               ``solve(..., starts=[...])`` adds user starts.
     power_surrogate : "exact" | "paper"   exact concave log in the power objective and (29c), or the
                                SCA minoriser of ln(1+z) (see docs/bcd.md).
-    workers : int | None       worker processes over UAVs; None = 1 on <= 2 cores, else min(M, cores).
+    workers : int | None       >= 1 worker processes over the runs (UAV and start pairs); None = 1 on <= 2
+                               cores, else min(runs, cores).
     verbose : int              0 silent, 1 one line per block update, 2 also the solver's log.
     """
 
@@ -47,43 +87,131 @@ class BCDConfig:
     solver_options: dict[str, Any] = field(default_factory=dict)
     canon_backend: str | None = "COO"
     dts: str = "closed-form"
+    acceptance: str = "monotone"
+    starts: str | int | None = None
     power_surrogate: str = "exact"
     workers: int | None = None
     verbose: int = 0
 
     def __post_init__(self) -> None:
-        lo, hi = self.tau_bounds
-        if not 0.0 <= lo <= hi <= 1.0:
-            raise ScenarioError(f"BCD option tau_bounds must satisfy 0 <= low <= high <= 1, got {self.tau_bounds}")
-        if not 0.0 < self.epsilon < 1.0:
-            raise ScenarioError(f"BCD option epsilon must lie in (0, 1), got {self.epsilon}")
-        for name in ("max_inner", "max_outer"):
-            if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 1:
-                raise ScenarioError(f"BCD option {name} must be an integer >= 1, got {getattr(self, name)}")
-        if self.dts not in DTS_METHODS:
-            raise ScenarioError(f"BCD option dts must be one of {', '.join(DTS_METHODS)}, got {self.dts!r}")
-        if self.power_surrogate not in POWER_SURROGATES:
-            raise ScenarioError(
-                f"BCD option power_surrogate must be one of {', '.join(POWER_SURROGATES)}, got {self.power_surrogate!r}"
-            )
-        import cvxpy as cp  # here, not at import: the CLI reads these defaults without cvxpy
+        values = {
+            "tau_bounds": _tau_bounds(self.tau_bounds),
+            "epsilon": _real("epsilon", self.epsilon, "a number in (0, 1)", lambda x: 0.0 < x < 1.0),
+            "max_inner": _integer("max_inner", self.max_inner, 1),
+            "max_outer": _integer("max_outer", self.max_outer, 1),
+            "solver_options": _solver_options(self.solver_options),
+            "canon_backend": None if self.canon_backend is None else _choice(
+                "canon_backend", self.canon_backend, CANON_BACKENDS, or_none=True),
+            "dts": _choice("dts", self.dts, DTS_METHODS),
+            "acceptance": _choice("acceptance", self.acceptance, ACCEPTANCE_MODES),
+            "starts": _starts(self.starts),
+            "power_surrogate": _choice("power_surrogate", self.power_surrogate, POWER_SURROGATES),
+            "workers": None if self.workers is None else _integer("workers", self.workers, 1, or_none=True),
+            "verbose": _integer("verbose", self.verbose, 0, high=2),
+        }
+        for name, value in values.items():
+            object.__setattr__(self, name, value)  # frozen: store the coerced value
+        _check_cvxpy_solvers(self.solver, self.lp_solver)
 
-        installed = cp.installed_solvers()
-        for name in ("solver", "lp_solver"):
-            if getattr(self, name) not in installed:
-                raise ScenarioError(f"BCD option {name} = {getattr(self, name)!r} is not an installed cvxpy solver; "
-                                    f"installed: {', '.join(installed)}")
-        if self.workers is not None and (int(self.workers) != self.workers or self.workers < 1):
-            raise ScenarioError(f"BCD option workers must be an integer >= 1 (or None), got {self.workers}")
+    def start_names(self) -> tuple[str, ...]:
+        """The structured starts of a run, the authors' initial point first (``starts`` resolved)."""
+        starts = self.starts
+        if starts is None:
+            starts = "initial" if self.acceptance == "paper" else DEFAULT_STARTS
+        if starts == "structured":
+            return STRUCTURED_STARTS
+        return STRUCTURED_STARTS[:1 if starts == "initial" else starts]
 
-    def n_workers(self, M: int) -> int:
-        """Worker processes for M UAVs: ``workers`` if given, never above M.
+    def n_workers(self, runs: int) -> int:
+        """Worker processes for ``runs`` runs (UAV and start pairs): ``workers`` if given, never above ``runs``.
 
-        Default: 1 (sequential, one built problem set for all UAVs) on machines with at most
+        Default: 1 (sequential, one built problem set for all runs) on machines with at most
         ``SEQUENTIAL_MAX_CORES`` cores, where worker processes were measured to be slower
-        (docs/bcd.md); ``min(M, os.cpu_count())`` on larger machines.
+        (docs/bcd.md); ``min(runs, os.cpu_count())`` on larger machines.
         """
         if self.workers is not None:
-            return max(1, min(M, self.workers))
+            return max(1, min(runs, self.workers))
         cores = os.cpu_count() or 1
-        return 1 if cores <= SEQUENTIAL_MAX_CORES else max(1, min(M, cores))
+        return 1 if cores <= SEQUENTIAL_MAX_CORES else max(1, min(runs, cores))
+
+
+def _starts(value: Any) -> str | int | None:
+    if value is None or (isinstance(value, str) and value in START_SETS):
+        return value
+    if isinstance(value, str):
+        raise _bad("starts", f"one of {', '.join(START_SETS)}, an integer in [1, {len(STRUCTURED_STARTS)}] or None",
+                   value)
+    return _integer("starts", value, 1, len(STRUCTURED_STARTS), or_none=True, also=START_SETS)
+
+
+def _bad(name: str, rule: str, value: Any) -> ConfigError:
+    return ConfigError(f"BCD option {name} must be {rule}, got {value!r}")
+
+
+def _integer(name: str, value: Any, low: int, high: int | None = None, or_none: bool = False,
+             also: tuple[str, ...] = ()) -> int:
+    """``value`` as an ``int`` in [low, high] (Python or numpy integer, not bool); ``also`` names allowed strings."""
+    rule = (f"one of {', '.join(also)}, " if also else "") + (
+        f"an integer >= {low}" if high is None else f"an integer in [{low}, {high}]") + (" or None" * or_none)
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise _bad(name, rule, value)
+    if value < low or (high is not None and value > high):
+        raise _bad(name, rule, value)
+    return int(value)
+
+
+def _real(name: str, value: Any, rule: str, ok: Callable[[float], bool]) -> float:
+    """``value`` as a finite ``float`` for which ``ok`` holds (Python or numpy real, not bool)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise _bad(name, rule, value)
+    if not math.isfinite(value) or not ok(float(value)):
+        raise _bad(name, rule, value)
+    return float(value)
+
+
+def _choice(name: str, value: Any, choices: tuple[str, ...], or_none: bool = False) -> str:
+    if not isinstance(value, str) or value not in choices:
+        raise _bad(name, f"one of {', '.join(choices)}" + (" or None" * or_none), value)
+    return value
+
+
+def _tau_bounds(value: Any) -> tuple[float, float]:
+    rule = "two numbers (low, high) with 0 <= low <= high <= 1"
+    if isinstance(value, (str, bytes, Mapping)) or not hasattr(value, "__len__") or len(value) != 2:
+        raise _bad("tau_bounds", rule, value)
+    lo, hi = (_real("tau_bounds", x, rule, lambda x: 0.0 <= x <= 1.0) for x in value)
+    if lo > hi:
+        raise _bad("tau_bounds", rule, value)
+    return lo, hi
+
+
+def _solver_options(value: Any) -> dict[str, Any]:
+    if not isinstance(value, Mapping) or not all(isinstance(k, str) for k in value):
+        raise _bad("solver_options", "a dict of keyword arguments (str keys) for problem.solve", value)
+    clash = sorted(set(value) & set(RESERVED_SOLVE_ARGUMENTS))
+    if clash:
+        raise ConfigError(f"BCD option solver_options must not set {', '.join(clash)} (set by the BCD itself; "
+                          f"use the options solver / lp_solver, verbose, canon_backend), got {dict(value)!r}")
+    return dict(value)
+
+
+def _check_cvxpy_solvers(solver: Any, lp_solver: Any) -> None:
+    """``solver`` and ``lp_solver`` are installed cvxpy solvers; ``solver`` handles :data:`SCA_CONES`."""
+    import cvxpy as cp  # here, not at import: the CLI reads the defaults without cvxpy
+    from cvxpy.reductions.solvers.defines import SOLVER_MAP_CONIC, SOLVER_MAP_QP
+
+    installed = cp.installed_solvers()
+    for name, value in (("solver", solver), ("lp_solver", lp_solver)):
+        if not isinstance(value, str) or value not in installed:
+            raise ConfigError(f"BCD option {name} = {value!r} is not an installed cvxpy solver; "
+                              f"installed: {', '.join(installed)}")
+    conic = [s for s in installed if s in SOLVER_MAP_CONIC
+             and set(SCA_CONES) <= {c.__name__ for c in SOLVER_MAP_CONIC[s].SUPPORTED_CONSTRAINTS}]
+    if solver not in conic:
+        raise ConfigError(f"BCD option solver = {solver!r} cannot solve the trajectory and power subproblems "
+                          f"(second-order and exponential cones); installed cvxpy solvers that can: "
+                          f"{', '.join(conic) or 'none'}")
+    linear = [s for s in installed if s in SOLVER_MAP_CONIC or s in SOLVER_MAP_QP]
+    if lp_solver not in linear:
+        raise ConfigError(f"BCD option lp_solver = {lp_solver!r} cannot solve the DTS linear program; "
+                          f"installed cvxpy solvers that can: {', '.join(linear)}")

@@ -11,8 +11,8 @@ import numpy as np
 
 from skycache.bcd.coefficients import lp_values
 from skycache.bcd.subproblems import Subproblem, build_tau_lp
-from skycache.kernels.numpy_backend import dts_closed_form, evaluate
 from skycache.errors import SolverFailedError
+from skycache.kernels.numpy_backend import dts_closed_form, evaluate
 from skycache.scenario import Scenario
 from skycache.solution import Solution
 

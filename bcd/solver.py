@@ -1,23 +1,24 @@
-"""``run_bcd``: Algorithm 1 on a scenario and scheme, one independent run per UAV, optionally in parallel."""
+"""``solve``: Algorithm 1 on an applied scheme, one independent run per UAV and start point, optionally in worker processes."""
 
 from __future__ import annotations
 
 import multiprocessing as mp
 import queue
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
 from skycache.bcd.config import BCDConfig
+from skycache.bcd.starts import start_points
 from skycache.bcd.subproblems import ProblemSet
-from skycache.bcd.uav import UAVOutcome, solve_uav
+from skycache.bcd.uav import UAVOutcome, UAVTask, solve_uav
+from skycache.kernels.numpy_backend import evaluate_solution
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
 from skycache.scenario import Scenario
 from skycache.schemes import DEFAULT_ALTITUDE, Scheme, make_scheme
-from skycache.kernels.numpy_backend import evaluate_solution
 from skycache.solution import Solution
 
 _QUEUE = None  # progress queue of a worker process (set by _init_worker)
@@ -25,73 +26,66 @@ _PROBLEMS: dict[tuple, ProblemSet] = {}  # subproblems of a worker process (its 
 
 
 def run_bcd(scenario: Scenario, config: BCDConfig | None = None, backend: str = "numpy", device: str = "cpu",
-            scheme: str = "com", H: float = DEFAULT_ALTITUDE, initial: Solution | None = None,
-            progress: ProgressCallback | None = None) -> SolveResult:
-    """Maximise P1 by block coordinate descent (Algorithm 1) under ``scheme`` (MODEL.md section 8).
+            scheme: str = "com", H: float = DEFAULT_ALTITUDE, progress: ProgressCallback | None = None,
+            *, initial: Solution | None = None, starts: Sequence[Solution] = ()) -> SolveResult:
+    """:func:`solve` on ``make_scheme(scenario, scheme, H)``: ``scenario`` is the one before the scheme.
+
+    ``scheme`` is "com", "3d-op" or "2d-2uav" (MODEL.md section 8); ``H`` the altitude [m] of 2d-2uav.
+    """
+    return solve(make_scheme(scenario, scheme, H), config, backend, device, progress, initial=initial, starts=starts)
+
+
+def solve(scheme: Scheme, config: BCDConfig | None = None, backend: str = "numpy", device: str = "cpu",
+          progress: ProgressCallback | None = None, *, initial: Solution | None = None,
+          starts: Sequence[Solution] = ()) -> SolveResult:
+    """Maximise P1 by block coordinate descent (Algorithm 1) on the applied ``scheme``, from one or more starts.
 
     Parameters
     ----------
-    scenario : Scenario            the scenario before the scheme is applied
-    config : BCDConfig             options (default ``BCDConfig()``)
+    scheme : Scheme                ``make_scheme(scenario, name, H)``: the scenario to solve and what it fixes
+    config : BCDConfig             options (default ``BCDConfig()``); ``config.starts`` picks the structured starts
     backend, device : str          model backend of the true-objective evaluations (``kernels.get_backend``)
-    scheme : "com" | "3d-op" | "2d-2uav";  H : float  altitude [m] of ``2d-2uav``
-    initial : Solution             starting point for the scheme's scenario (default: the authors' initial point)
     progress : callable            ``progress(done, total, best_bits)`` after every block update
+    initial : Solution             replaces the authors' initial point (a solution of the scheme's scenario)
+    starts : sequence of Solution  further start points (e.g. another solver's result), repaired or discarded
+                                   by :func:`bcd.starts.repair`
 
     Returns
     -------
-    SolveResult with the best admissible iterate per UAV, the total incumbent objective after
-    each block update (``history`` [bit], non-decreasing), and timings split into build, compile
-    (first solve), solve and evaluate [s] (summed over UAVs) plus wall ``loop`` and ``total``.
+    SolveResult with, per UAV, the best admissible point over all its starts, the total incumbent
+    objective after each block update (``history`` [bit], non-decreasing), and timings split into
+    build, compile (first solve), solve and evaluate [s] (summed over runs) plus wall ``loop`` and ``total``.
     """
-    return solve_scheme(make_scheme(scenario, scheme, H), config, backend, device, initial, progress)
-
-
-def solve_scheme(scheme: Scheme, config: BCDConfig | None = None, backend: str = "numpy", device: str = "cpu",
-                 initial: Solution | None = None, progress: ProgressCallback | None = None) -> SolveResult:
-    """:func:`run_bcd` for an already applied :class:`~skycache.schemes.Scheme`."""
     t_start = time.perf_counter()
     config = config or BCDConfig()
     sc = scheme.scenario
-    x0 = _initial_point(scheme, initial)
-    workers = config.n_workers(sc.M)
-    per_uav = config.max_outer * (2 * config.max_inner + 1)    # most block updates of one UAV
-    total = sc.M * per_uav
+    points, discarded = start_points(scheme, config, initial, starts)
+    tasks = [UAVTask(scheme, m, *point, config, backend, device, start=name)
+             for m in range(sc.M) for name, point in points[m]]
+    workers = config.n_workers(len(tasks))
+    per_run = config.max_outer * (2 * config.max_inner + 1)    # most block updates of one run
+    total = len(tasks) * per_run
     best = np.zeros(sc.M)
     done = [0]
 
     def on_update(m: int, best_F: float) -> None:
         done[0] += 1
-        best[m] = best_F
+        best[m] = max(best[m], best_F)
         if progress is not None:
             progress(min(done[0], total - 1), total, float(best.sum()))
 
-    args = [(sc, m, x0.q[m], x0.tau[m], x0.Pu[m], x0.Ps[m], config, backend, device, scheme.altitude,
-             scheme.fixed_powers) for m in range(sc.M)]
     t_loop = time.perf_counter()
     if workers == 1:
-        problems = ProblemSet(sc, scheme.altitude, config.power_surrogate)
-        outcomes = [solve_uav(*a, on_update=on_update, problems=problems) for a in args]
+        problems = tasks[0].problem_set()
+        outcomes = [solve_uav(task, on_update, problems) for task in tasks]
     else:
-        outcomes = _parallel(args, workers, on_update)
+        outcomes = _parallel(tasks, workers, on_update)
     loop_s = time.perf_counter() - t_loop
-    outcomes.sort(key=lambda o: o.m)
-    result = _assemble(scheme, outcomes, config, backend, device, workers)
+    result = _assemble(scheme, outcomes, config, backend, device, workers, discarded)
     result.timings.update(loop=loop_s, total=time.perf_counter() - t_start)
     if progress is not None:
-        progress(total, total, float(sum(o.F for o in outcomes)))
+        progress(total, total, result.total_throughput)
     return result
-
-
-def _initial_point(scheme: Scheme, initial: Solution | None) -> Solution:
-    """The start: ``initial`` or the authors' point; 2d-2uav moves it to z = H and fixes the powers."""
-    sc = scheme.scenario
-    x0 = (initial or Solution.initial(sc)).check_matches(sc, "initial solution")
-    if scheme.altitude is None:
-        return x0
-    q = x0.q.copy()
-    q[:, :, 2] = scheme.altitude
-    return Solution(q=q, tau=x0.tau, Pu=np.full_like(x0.Pu, scheme.Pu), Ps=np.full_like(x0.Ps, scheme.Ps))
 
 
 def _init_worker(q: mp.Queue) -> None:
@@ -100,11 +94,11 @@ def _init_worker(q: mp.Queue) -> None:
     _PROBLEMS.clear()
 
 
-def _worker(args: tuple) -> UAVOutcome:
-    sc, config, altitude = args[0], args[6], args[9]
-    key = (sc, config.power_surrogate, altitude)
-    problems = _PROBLEMS.setdefault(key, ProblemSet(sc, altitude, config.power_surrogate))
-    return solve_uav(*args, on_update=lambda m, F: _QUEUE.put((m, F)), problems=problems)
+def _worker(task: UAVTask) -> UAVOutcome:
+    key = task.problem_key()
+    if key not in _PROBLEMS:
+        _PROBLEMS[key] = task.problem_set()
+    return solve_uav(task, lambda m, F: _QUEUE.put((m, F)), _PROBLEMS[key])
 
 
 def start_method(device: str) -> str:
@@ -113,12 +107,12 @@ def start_method(device: str) -> str:
     return "fork" if device == "cpu" else "spawn"
 
 
-def _parallel(args: list[tuple], workers: int, on_update: Callable[[int, float], None]) -> list[UAVOutcome]:
+def _parallel(tasks: list[UAVTask], workers: int, on_update: Callable[[int, float], None]) -> list[UAVOutcome]:
     """Run :func:`solve_uav` per UAV in ``workers`` processes, relaying progress through a queue."""
-    ctx = mp.get_context(start_method(args[0][8]))
+    ctx = mp.get_context(start_method(tasks[0].device))
     q: mp.Queue = ctx.Queue()
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(q,)) as pool:
-        futures = [pool.submit(_worker, a) for a in args]
+        futures = [pool.submit(_worker, task) for task in tasks]
         while not all(f.done() for f in futures):
             try:
                 on_update(*q.get(timeout=0.05))
@@ -133,16 +127,28 @@ def _parallel(args: list[tuple], workers: int, on_update: Callable[[int, float],
     return outcomes
 
 
+def best_run(runs: list[UAVOutcome]) -> UAVOutcome:
+    """The run of one UAV to keep: feasible before infeasible, then the largest F, then the earlier start."""
+    return max(runs, key=lambda o: (o.feasible, o.F))
+
+
+def uav_history(runs: list[UAVOutcome]) -> np.ndarray:
+    """Incumbent F [bit] of one UAV over its runs, in run order, after every block update (non-decreasing)."""
+    h = np.concatenate([np.asarray(o.history or [o.F], dtype=float) for o in runs])
+    return np.maximum.accumulate(h)
+
+
 def _assemble(scheme: Scheme, outcomes: list[UAVOutcome], config: BCDConfig, backend: str, device: str,
-              workers: int) -> SolveResult:
-    """Stack the per-UAV incumbents into one :class:`SolveResult`."""
-    sol = Solution(q=np.stack([o.q for o in outcomes]), tau=np.stack([o.tau for o in outcomes]),
-                   Pu=np.stack([o.Pu for o in outcomes]), Ps=np.stack([o.Ps for o in outcomes]))
-    K = max(len(o.history) for o in outcomes)
-    history = np.zeros(K)
-    for o in outcomes:
-        h = np.asarray(o.history or [o.F])
-        history += np.concatenate([h, np.full(K - len(h), h[-1])]) if len(h) else 0.0
+              workers: int, discarded: list[dict]) -> SolveResult:
+    """Keep the best run per UAV and stack the UAVs' incumbents into one :class:`SolveResult`."""
+    M = scheme.scenario.M
+    runs = [[o for o in outcomes if o.m == m] for m in range(M)]
+    chosen = [best_run(r) for r in runs]
+    sol = Solution(q=np.stack([o.q for o in chosen]), tau=np.stack([o.tau for o in chosen]),
+                   Pu=np.stack([o.Pu for o in chosen]), Ps=np.stack([o.Ps for o in chosen]))
+    histories = [uav_history(r) for r in runs]
+    K = max(len(h) for h in histories)
+    history = np.sum([np.concatenate([h, np.full(K - len(h), h[-1])]) for h in histories], axis=0)
     timings: dict[str, float] = {"build": 0.0, "compile": 0.0, "solve": 0.0, "evaluate": 0.0}
     subproblems: dict[str, dict[str, float]] = {}
     for o in outcomes:
@@ -156,7 +162,7 @@ def _assemble(scheme: Scheme, outcomes: list[UAVOutcome], config: BCDConfig, bac
                 timings["build"] += t["build_s"]
                 timings["compile"] += t["compile_s"]
                 timings["solve"] += t["solve_s"]
-    statuses = [o.status for o in outcomes]
+    statuses = [o.status for o in chosen]
     status = next((s for s in ("solver_failed", "infeasible", "max_iterations") if s in statuses), "converged")
     builds: dict[str, int] = {}
     for o in outcomes:
@@ -164,14 +170,31 @@ def _assemble(scheme: Scheme, outcomes: list[UAVOutcome], config: BCDConfig, bac
             builds[k] = builds.get(k, 0) + v
     info = {
         "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(config).items()},
-        "workers": workers, "uav_status": statuses, "outer_iterations": [o.outer for o in outcomes],
-        "inner_iterations": [o.inner for o in outcomes], "dts_repairs": [o.dts_repairs for o in outcomes],
+        "workers": workers, "uav_status": statuses, "uav_start": [o.start for o in chosen],
+        "outer_iterations": [sum(o.outer for o in r) for r in runs],
+        "inner_iterations": [sum(o.inner for o in r) for r in runs],
+        "dts_repairs": [sum(o.dts_repairs for o in r) for r in runs],
+        "updates": [_add_updates(r) for r in runs],
+        "starts": [[{"start": o.start, "F_mbit": o.F / 1e6, "feasible": o.feasible, "status": o.status,
+                     "outer": o.outer, "inner": o.inner, "updates": o.updates} for o in r] for r in runs],
+        "starts_discarded": discarded,
         "failures": [f for o in outcomes for f in o.failures], "builds": builds, "subproblems": subproblems,
-        "uav_history_mbit": [(np.asarray(o.history) / 1e6).tolist() for o in outcomes],
-        "trace": [o.trace for o in outcomes], "fixed_altitude": scheme.altitude,
+        "uav_history_mbit": [(h / 1e6).tolist() for h in histories],
+        "trace": [[{"start": o.start, **t} for o in r for t in o.trace] for r in runs],
+        "fixed_altitude": scheme.altitude,
     }
     return SolveResult(algorithm="bcd", scheme=scheme.name, scenario=scheme.scenario, solution=sol,
-                       evaluation=evaluate_solution(scheme.scenario, sol),
-                       history=history, iterations=max(o.outer for o in outcomes),
-                       evaluations=sum(o.evaluations for o in outcomes), timings=timings, status=status,
-                       backend=backend, device=device, seed=None, info=info)
+                       evaluation=evaluate_solution(scheme.scenario, sol), history=history,
+                       iterations=max(info["outer_iterations"]), evaluations=sum(o.evaluations for o in outcomes),
+                       timings=timings, status=status, backend=backend, device=device, seed=None, info=info)
+
+
+def _add_updates(runs: list[UAVOutcome]) -> dict[str, dict[str, int]]:
+    """Accepted and rejected candidates per block, summed over one UAV's runs."""
+    total: dict[str, dict[str, int]] = {}
+    for o in runs:
+        for block, counts in o.updates.items():
+            agg = total.setdefault(block, {"accepted": 0, "rejected": 0})
+            for k, v in counts.items():
+                agg[k] += v
+    return total

@@ -9,7 +9,7 @@ from __future__ import annotations
 import time
 
 BYTES_PER_SLOT_EVAL = 24
-"""Bytes one slot evaluation reads: x, y, z, tau, Pu, Ps in float32 (issue 3/8 roofline model)."""
+"""Bytes one slot evaluation reads: x, y, z, tau, Pu, Ps in float32 (the kernels' roofline model)."""
 
 
 def device_copy_bandwidth(device: str = "cuda", nbytes: int = 1 << 30, repeats: int = 20) -> float:

@@ -6,7 +6,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from skycache.bench.tables import MISSING, Table, fmt_s
+from skycache.bench.table import MISSING, Table, fmt_s
+
 from skycache.errors import SkycacheError
 
 SHOWN_EXTRA = (

@@ -12,12 +12,10 @@ from __future__ import annotations
 
 import functools
 import importlib.metadata
-import os
 import platform
-import subprocess
-from pathlib import Path
 from typing import Any
 
+from skycache.provenance import cpu_model, git_commit, machine_info
 from skycache.scenario import Scenario
 
 PACKAGES = (
@@ -52,41 +50,10 @@ def package_versions() -> dict[str, str]:
 
 
 @functools.cache
-def git_commit() -> str | None:
-    """Short commit of the skycache checkout (``+dirty`` with local changes), None outside git."""
-    root = Path(__file__).resolve().parents[1]
-    def git(*args: str) -> str:
-        return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=5,
-                              check=True).stdout.strip()
-
-    try:
-        sha = git("rev-parse", "--short", "HEAD")
-        dirty = git("status", "--porcelain", "--untracked-files=no")
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return f"{sha}+dirty" if dirty else sha
-
-
-@functools.cache
-def machine_info() -> dict[str, Any]:
-    """CPU model, usable cores, memory [GiB], OS and architecture of this machine."""
-    info: dict[str, Any] = {
-        "cpu": _cpu_model(),
-        "cores": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
-        "os": f"{platform.system()} {platform.release()}",
-        "arch": platform.machine(),
-    }
-    mem = _meminfo_gib()
-    if mem is not None:
-        info["memory_gib"] = mem
-    return info
-
-
-@functools.cache
 def device_name(backend: str, device: str) -> str:
     """Human name of the compute device: the CPU model for ``cpu``, the GPU's name for ``cuda``."""
     if device == "cpu":
-        return _cpu_model()
+        return cpu_model()
     try:
         import warp as wp
 
@@ -133,23 +100,3 @@ def extra_info(backend: str, device: str, scenario: Scenario | None = None, **si
         info["scenario"] = scenario_info(scenario)
     info.update(sizes)
     return info
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def _meminfo_gib() -> float | None:
-    try:
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemTotal"):
-                return round(int(line.split()[1]) / 2**20, 1)
-    except (OSError, ValueError, IndexError):
-        pass
-    return None

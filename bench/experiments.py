@@ -1,4 +1,6 @@
-"""The harness's named experiments, each a list of :class:`Case` s (one solver run each).
+"""The harness's experiments: a sweep (:mod:`skycache.bench.sweep_file`) expanded into :class:`Case` s.
+
+The paper's experiments are sweep files shipped with skycache (``skycache/bench/sweeps/``):
 
 ==============  ==========================================================================
 ``gpu-table``   BCD and GA total time at T = 20, 30, 40 (M = 2) on every backend/device given
@@ -12,151 +14,111 @@
                 schemes Com / 3D+OP / 2D+2UAV (solved by BCD) and for BCD vs GA
 ==============  ==========================================================================
 
-Sweep values come from ``published.toml``; the fixed settings of each figure are the ones its
-header states there (transcribed in :data:`FIGURES`). ``--quick`` keeps the structure but
-shrinks every case: T is replaced by :data:`QUICK_T` (S scaled by the same factor, so the demand
-per second is unchanged), sweeps keep their first :data:`QUICK_POINTS` values, M goes up to 3,
-and the solvers run a few iterations/generations (:data:`QUICK_CONFIG`).
+A user's sweep file expands by the same rules (:func:`build_cases`). ``--quick`` keeps the
+structure but shrinks every case: T is replaced by :data:`QUICK_T` (S scaled by the same factor,
+so the demand per second is unchanged), each axis keeps its ``quick`` values or its first
+:data:`QUICK_POINTS`, and the solvers run a few iterations/generations (:data:`QUICK_CONFIG`).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import hashlib
+import itertools
 import json
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from skycache.bench.published import published, series
+from skycache.bench.sweep_file import UNIT_AXES, Axis, Panel, Sweep, SweepError, shipped_sweep
 from skycache.errors import SkycacheError
 from skycache.scenario import Scenario
 from skycache.schemes import DEFAULT_ALTITUDE
-from skycache.units import db_to_linear
+from skycache.solvers import get_solver
 
 EXPERIMENTS = ("gpu-table", "uav-table", "algorithms", "figures")
+"""The paper's experiments, in the order ``skycache bench all`` runs them (each a shipped sweep file)."""
 QUICK_T = (5.0, 6.0)
 """Horizons [s] that replace the published ones in ``--quick`` (position by position)."""
 QUICK_POINTS = 2
-QUICK_UAVS = (2, 3)
 QUICK_CONFIG: dict[str, dict[str, Any]] = {
     "ga": {"population": 16, "max_generations": 12},
     "bcd": {"max_outer": 1, "max_inner": 2, "workers": 1},
     "drl": {"episodes": 2, "net_arch": [16, 16]},
 }
 """Solver settings of ``--quick`` (everything else: the solver's defaults, i.e. the paper's)."""
-ABLATION = {"bcd": ("tau-0-1", {"tau_bounds": (0.0, 1.0)}), "ga": ("tau-max-0.9", {"tau_max": 0.9})}
-"""The tau-cap ablation of the ``algorithms`` experiment: variant name and configuration."""
 SCHEME_LABELS = {"com": "Com", "3d-op": "3D+OP", "2d-2uav": "2D+2UAV"}
 
 
 class ExperimentError(SkycacheError, ValueError):
-    """Unknown experiment or figure panel, or options that select no case."""
+    """Unknown experiment or panel, or options that select no case."""
 
 
 @dataclass(frozen=True)
 class Figure:
-    """One figure of the paper: the swept parameter, the fixed settings and the curves.
-
-    ``x_key`` is the column of ``published.toml`` holding the sweep; ``to_scenario`` turns one
-    sweep value into scenario overrides. ``curves`` maps a published column to (algorithm, scheme).
-    """
+    """One figure of the paper as the report needs it: the swept column of ``published.toml``,
+    the fixed settings and the curves (published column -> (algorithm, scheme))."""
 
     name: str
     x_key: str
     x_label: str
-    fixed: dict[str, float]
-    to_scenario: Callable[[float], dict[str, float]]
+    fixed: dict[str, Any]
     curves: dict[str, tuple[str, str]]
     H: float = DEFAULT_ALTITUDE
 
 
-_ALGOS = {"bcd": ("bcd", "com"), "ga": ("ga", "com")}
-_SCHEMES = {"com": ("bcd", "com"), "op3d": ("bcd", "3d-op"), "uav2d": ("bcd", "2d-2uav")}
-FIGURES: dict[str, Figure] = {
-    f.name: f
-    for f in (
-        Figure("fig_algorithms_vs_T", "T", "T [s]", {"S": 70e6, "P_WPT": 1e4}, lambda x: {"T": x}, _ALGOS),
-        Figure(
-            "fig_algorithms_vs_PWPT",
-            "P_WPT_dB",
-            "P_WPT [dB]",
-            {"T": 30.0, "S": 20e6},
-            lambda x: {"P_WPT": db_to_linear(x)},
-            _ALGOS,
-        ),
-        Figure(
-            "fig_schemes_vs_S",
-            "S_Mbit",
-            "S [Mbit]",
-            {"T": 30.0, "P_WPT": 1e4},
-            lambda x: {"S": x * 1e6},
-            _SCHEMES,
-            H=5.0,
-        ),
-        Figure(
-            "fig_schemes_vs_PWPT",
-            "P_WPT_dB",
-            "P_WPT [dB]",
-            {"T": 30.0, "S": 20e6},
-            lambda x: {"P_WPT": db_to_linear(x)},
-            _SCHEMES,
-            H=5.0,
-        ),
-        Figure(
-            "fig_schemes_vs_T",
-            "T",
-            "T [s]",
-            {"S": 70e6, "P_WPT": 1e4, "P_max": 60e-3},
-            lambda x: {"T": x},
-            _SCHEMES,
-            H=10.0,
-        ),
-        Figure(
-            "fig_cache",
-            "c_r",
-            "cache ratio c_r",
-            {"T": 20.0, "S": 70e6, "P_WPT": 1e4},
-            lambda x: {"c_r": x},
-            _ALGOS,
-        ),
-    )
+def _figures() -> dict[str, Figure]:
+    return {
+        p.name: Figure(p.name, p.grid[0].name, p.x_label, p.fixed, p.curves, p.H)
+        for p in shipped_sweep("figures").panels
+    }
+
+
+FIGURES: dict[str, Figure] = _figures()
+"""The paper's figures, from the panels of ``sweeps/figures.toml``."""
+ABLATION: dict[str, tuple[str, dict[str, Any]]] = {
+    v.algorithm: (v.name, v.config) for v in shipped_sweep("algorithms").panel("table_algorithms").variants
 }
-"""The paper's figures; settings from the headers of ``published.toml`` (Com is solved by BCD:
-the published Com series equals the published BCD series point for point)."""
+"""The tau-cap ablation of the ``algorithms`` experiment: algorithm -> (variant name, its settings)."""
 
 
 @dataclass(frozen=True)
 class Options:
-    """What a harness run covers.
+    """What a harness run covers, on top of its sweep.
 
-    ``targets`` are (backend, device) pairs: every pair for ``gpu-table``/``uav-table``, the first
-    one for ``algorithms``/``figures``. ``ga_*``, ``bcd_config``, ``drl_config`` override solver settings
-    of every case (recorded in each case, so the report shows them); ``panels`` restricts
-    ``figures`` to some of :data:`FIGURES` and ``max_points`` thins each sweep to that many evenly
-    spaced points (ends kept); ``seeds`` is the number of GA/DRL seeds (0, 1, ...).
+    ``targets`` are (backend, device) pairs: every pair, or the first one, as the sweep says.
+    ``preset`` (None: the sweep's, else ``reference``), or the scenario file's values ``base``
+    (``preset`` then only labels them), is the scenario every case starts from;
+    ``scenario_overrides`` (``--set``) change it for every case. ``config`` holds solver settings
+    per algorithm for every case (recorded in each case, so the report shows them). ``panels``
+    restricts sweeps to some of their panels, ``max_points`` thins each axis to that many evenly
+    spaced values (ends kept), ``algorithms`` restricts the solvers (None: the sweep's), ``seeds``
+    (None: the sweep's, else 1) is the number of seeds 0.. of solvers that take one, and
+    ``T_values`` replace the horizons of panels with ``replace_T``.
     """
 
     quick: bool = False
     targets: tuple[tuple[str, str], ...] = (("numpy", "cpu"),)
-    preset: str = "reference"
-    seeds: int = 1
-    ga_generations: int | None = None
-    ga_population: int | None = None
-    bcd_config: dict[str, Any] = field(default_factory=dict)
-    drl_config: dict[str, Any] = field(default_factory=dict)
+    preset: str | None = None
+    base: dict[str, Any] | None = None
+    scenario_overrides: dict[str, Any] = field(default_factory=dict)
+    seeds: int | None = None
+    config: dict[str, dict[str, Any]] = field(default_factory=dict)
     panels: tuple[str, ...] = ()
     max_points: int | None = None
-    algorithms: tuple[str, ...] = ("bcd", "ga", "drl")
+    algorithms: tuple[str, ...] | None = None
     T_values: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
 class Case:
-    """One solver run of an experiment.
+    """One solver run of an experiment (plain values: it pickles, so workers can receive it).
 
-    ``panel`` names the table or figure it belongs to, ``x_name``/``x`` its position there;
-    ``overrides`` are the scenario parameters set on top of ``preset``; ``config`` the solver
-    settings set on top of the solver's defaults.
+    ``panel`` names the table or figure it belongs to, ``x_name``/``x`` its position there (the
+    first axis of its grid); ``overrides`` are the scenario parameters set on top of ``preset``
+    (or of the scenario-file values ``base``); ``config`` the solver settings on top of the
+    solver's defaults. ``point`` (every axis value, for the label) and ``timed`` (its time is a
+    measurement: never solved in a batch) do not enter the case's identity.
     """
 
     experiment: str
@@ -174,14 +136,23 @@ class Case:
     backend: str
     device: str
     seed: int
+    base: dict[str, Any] | None = None
+    point: tuple[tuple[str, float], ...] = ()
+    timed: bool = False
 
     def scenario(self) -> Scenario:
-        """The scenario before the scheme is applied."""
+        """The scenario before the scheme is applied (built once per case object)."""
+        return self._scenario
+
+    @functools.cached_property
+    def _scenario(self) -> Scenario:
+        if self.base is not None:
+            return Scenario.from_dict(self.base).replace(**self.overrides)
         return Scenario.preset(self.preset, **self.overrides)
 
     def params(self) -> dict[str, Any]:
         """The case's parameters as stored (JSON-ready)."""
-        return {
+        params = {
             "panel": self.panel,
             "x_name": self.x_name,
             "x": self.x,
@@ -192,6 +163,9 @@ class Case:
             "overrides": self.overrides,
             "config": self.config,
         }
+        if self.base is not None:
+            params["base"] = self.base
+        return params
 
     def solve_identity(self) -> dict[str, Any]:
         """Everything that determines the solve's outcome (used to reuse a solve across experiments)."""
@@ -206,11 +180,11 @@ class Case:
             "seed": self.seed,
         }
 
-    @property
+    @functools.cached_property
     def solve_key(self) -> str:
         return _digest(self.solve_identity())
 
-    @property
+    @functools.cached_property
     def key(self) -> str:
         """The case's identity inside its experiment."""
         return _digest(
@@ -227,250 +201,264 @@ class Case:
 
     @property
     def label(self) -> str:
-        """Short human description, e.g. ``gpu-table T=20 ga numpy/cpu seed 0``."""
+        """Short human description, e.g. ``gpu-table table_gpu T=20 ga numpy/cpu seed 0``."""
         variant = "" if self.variant == "default" else f" [{self.variant}]"
         scheme = "" if self.scheme == "com" else f" {SCHEME_LABELS[self.scheme]}"
+        point = self.point if len(self.point) > 1 else ((self.x_name, self.x),) if self.x_name else ()
+        where = "".join(f" {name}={value:g}" for name, value in point)
         return (
-            f"{self.experiment} {self.panel} {self.x_name}={self.x:g} {self.algorithm}{variant}{scheme} "
+            f"{self.experiment} {self.panel}{where} {self.algorithm}{variant}{scheme} "
             f"{self.backend}/{self.device} seed {self.seed}"
         )
 
 
-def build_cases(experiment: str, options: Options) -> list[Case]:
-    """Every case of ``experiment`` under ``options``, in run order."""
-    builders = {
-        "gpu-table": _gpu_table,
-        "uav-table": _uav_table,
-        "algorithms": _algorithms,
-        "figures": _figures,
-    }
-    if experiment not in builders:
+def paper_sweep(experiment: str) -> Sweep:
+    """The shipped sweep of one of the paper's :data:`EXPERIMENTS`."""
+    if experiment not in EXPERIMENTS:
         raise ExperimentError(f"unknown experiment {experiment!r}; available: {', '.join(EXPERIMENTS)}")
+    return shipped_sweep(experiment)
+
+
+def build_cases(experiment: str | Sweep, options: Options) -> list[Case]:
+    """Every case of a sweep (or of one of the paper's :data:`EXPERIMENTS`) under ``options``, in run
+    order: targets, panels, grid points (first axis outermost), runs (algorithms x schemes, then
+    the variants), seeds.
+
+    Every point's scenario and every solver setting is built once here, so a bad value is a
+    one-line error naming the sweep file, its table and key before anything runs.
+    """
+    sweep = paper_sweep(experiment) if isinstance(experiment, str) else experiment
     if not options.targets:
         raise ExperimentError("no backend/device to run on; give --backend and --device")
-    cases = builders[experiment](options)
+    targets = options.targets if sweep.targets == "all" else options.targets[:1]
+    panels = selected_panels(sweep, options.panels)
+    cases = [
+        case
+        for backend, device in targets
+        for panel in panels
+        for case in _panel_cases(sweep, panel, options, backend, device)
+    ]
     if not cases:
-        raise ExperimentError(f"experiment {experiment!r}: the options select no case")
+        raise ExperimentError(f"experiment {sweep.name!r}: the options select no case")
     return cases
 
 
-# ---------------------------------------------------------------------- the experiments
-def _gpu_table(opt: Options) -> list[Case]:
-    Ts = _horizons(opt, series("table_gpu", "T"))
-    return [
-        _case(
-            "gpu-table",
-            opt,
-            "table_gpu",
-            "T",
-            T_shown,
-            algo,
-            "default",
-            "com",
-            DEFAULT_ALTITUDE,
-            overrides,
-            {},
-            backend,
-            device,
-            seed,
-        )
-        for backend, device in opt.targets
-        for T_shown, overrides in Ts
-        for algo in _selected(opt, ("bcd", "ga"))
-        for seed in _seeds(opt, algo)
-    ]
-
-
-def _uav_table(opt: Options) -> list[Case]:
-    uavs = QUICK_UAVS if opt.quick else tuple(int(m) for m in series("table_uavs", "uavs"))
-    base = _horizons(opt, [20.0])[0][1]
-    return [
-        _case(
-            "uav-table",
-            opt,
-            "table_uavs",
-            "M",
-            float(M),
-            algo,
-            "default",
-            "com",
-            DEFAULT_ALTITUDE,
-            {**base, "M": M},
-            {},
-            backend,
-            device,
-            seed,
-        )
-        for backend, device in opt.targets
-        for M in uavs
-        for algo in _selected(opt, ("bcd", "ga"))
-        for seed in _seeds(opt, algo)
-    ]
-
-
-def _algorithms(opt: Options) -> list[Case]:
-    backend, device = opt.targets[0]
-    runs = [(algo, "default", {}) for algo in _selected(opt, ("bcd", "ga", "drl"))]
-    runs += [(algo, *ABLATION[algo]) for algo in _selected(opt, ("bcd", "ga"))]
-    return [
-        _case(
-            "algorithms",
-            opt,
-            "table_algorithms",
-            "T",
-            T_shown,
-            algo,
-            variant,
-            "com",
-            DEFAULT_ALTITUDE,
-            overrides,
-            config,
-            backend,
-            device,
-            seed,
-        )
-        for T_shown, overrides in _horizons(opt, series("table_algorithms", "T"))
-        for algo, variant, config in runs
-        for seed in _seeds(opt, algo)
-    ]
-
-
-def _figures(opt: Options) -> list[Case]:
-    unknown = sorted(set(opt.panels) - set(FIGURES))
+def selected_panels(sweep: Sweep, names: tuple[str, ...]) -> tuple[Panel, ...]:
+    """The panels of ``sweep`` named in ``names`` (all of them when ``names`` is empty)."""
+    known = [p.name for p in sweep.panels]
+    unknown = [n for n in names if n not in known]
     if unknown:
-        raise ExperimentError(f"unknown figure {unknown[0]!r}; available: {', '.join(FIGURES)}")
-    backend, device = opt.targets[0]
+        raise ExperimentError(f"unknown panel {unknown[0]!r} of sweep {sweep.name!r}; panels: {', '.join(known)}")
+    return tuple(p for p in sweep.panels if not names or p.name in names)
+
+
+def panels_of(sweeps: list[Sweep], names: tuple[str, ...]) -> dict[str, tuple[str, ...]]:
+    """``names`` split by sweep (a sweep none of whose panels is named runs whole); every name must be
+    a panel of one of ``sweeps``."""
+    known = [p.name for s in sweeps for p in s.panels]
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise ExperimentError(f"unknown panel {unknown[0]!r}; available: {', '.join(known)}")
+    return {s.name: tuple(n for n in names if n in {p.name for p in s.panels}) for s in sweeps}
+
+
+# ---------------------------------------------------------------------- one panel
+def _panel_cases(sweep: Sweep, panel: Panel, opt: Options, backend: str, device: str) -> list[Case]:
+    base = _base(sweep, panel, opt)
     cases = []
-    for fig in FIGURES.values():
-        if opt.panels and fig.name not in opt.panels:
-            continue
-        xs = [float(x) for x in published()[fig.name][fig.x_key]]
-        if opt.quick:
-            xs = xs[:QUICK_POINTS]
-        elif opt.max_points is not None:
-            xs = _thin(xs, opt.max_points)
-        for i, x in enumerate(xs):
-            overrides = {**fig.fixed, **fig.to_scenario(x)}
-            shown = x
-            if opt.quick:
-                overrides = _shrink(
-                    overrides, QUICK_T[min(i, len(QUICK_T) - 1)] if fig.x_key == "T" else QUICK_T[0]
+    runs = _runs(sweep, panel, opt)
+    for x_name, x, point, overrides in _points(sweep, panel, opt, base):
+        for algo, variant, scheme, config in runs:
+            cases += [
+                Case(
+                    experiment=sweep.name,
+                    mode="quick" if opt.quick else "full",
+                    panel=panel.name,
+                    x_name=x_name,
+                    x=x,
+                    algorithm=algo,
+                    variant=variant,
+                    scheme=scheme,
+                    H=panel.H,
+                    preset=_preset_name(sweep, opt),
+                    overrides=overrides,
+                    config=config,
+                    backend=backend,
+                    device=device,
+                    seed=seed,
+                    base=opt.base,
+                    point=point,
+                    timed=panel.timed,
                 )
-                shown = overrides["T"] if fig.x_key == "T" else x
-            for algo, scheme in dict.fromkeys(fig.curves.values()):
-                if algo not in _selected(opt, (algo,)):
-                    continue
-                cases += [
-                    _case(
-                        "figures",
-                        opt,
-                        fig.name,
-                        fig.x_key,
-                        shown,
-                        algo,
-                        "default",
-                        scheme,
-                        fig.H,
-                        overrides,
-                        {},
-                        backend,
-                        device,
-                        seed,
-                    )
-                    for seed in _seeds(opt, algo)
-                ]
+                for seed in _seeds(panel, opt, algo)
+            ]
     return cases
 
 
-# ---------------------------------------------------------------------- helpers
-def _case(
-    experiment: str,
-    opt: Options,
-    panel: str,
-    x_name: str,
-    x: float,
-    algo: str,
-    variant: str,
-    scheme: str,
-    H: float,
-    overrides: dict[str, Any],
-    config: dict[str, Any],
-    backend: str,
-    device: str,
-    seed: int,
-) -> Case:
-    return Case(
-        experiment=experiment,
-        mode="quick" if opt.quick else "full",
-        panel=panel,
-        x_name=x_name,
-        x=float(x),
-        algorithm=algo,
-        variant=variant,
-        scheme=scheme,
-        H=float(H),
-        preset=opt.preset,
-        overrides=dict(overrides),
-        config=_config(opt, algo, config),
-        backend=backend,
-        device=device,
-        seed=seed,
-    )
+def _preset_name(sweep: Sweep, opt: Options) -> str:
+    """The command's preset (or scenario-file label), else the sweep's, else ``reference``."""
+    return opt.preset or sweep.preset or "reference"
 
 
-def _config(opt: Options, algo: str, variant_config: dict[str, Any]) -> dict[str, Any]:
-    """Solver settings of a case: quick sizes, then the command-line overrides, then the variant's."""
-    config: dict[str, Any] = dict(QUICK_CONFIG[algo]) if opt.quick else {}
-    if algo == "ga":
-        if opt.ga_generations is not None:
-            config["max_generations"] = opt.ga_generations
-        if opt.ga_population is not None:
-            config["population"] = opt.ga_population
-    config.update({"bcd": opt.bcd_config, "drl": opt.drl_config}.get(algo, {}))
-    config.update(variant_config)
-    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in sorted(config.items())}
+def _base(sweep: Sweep, panel: Panel, opt: Options) -> Scenario:
+    """The scenario every point of ``panel`` starts from: preset or scenario file, ``--set``, ``fixed``."""
+    clash = sorted(set(opt.scenario_overrides) & ({a.field for a in panel.grid} | set(panel.fixed)))
+    if clash:
+        raise ExperimentError(
+            f"--set {clash[0]} conflicts with sweep {sweep.name!r}, panel {panel.name!r}, which sets {clash[0]} itself"
+        )
+    try:
+        start = (Scenario.from_dict(opt.base) if opt.base is not None
+                 else Scenario.preset(_preset_name(sweep, opt)))
+        start = start.replace(**opt.scenario_overrides) if opt.scenario_overrides else start
+    except SkycacheError as exc:
+        raise ExperimentError(f"the base scenario of sweep {sweep.name!r}: {exc}") from None
+    for T in opt.T_values if panel.replace_T else ():
+        try:
+            start.replace(T=T)
+        except SkycacheError as exc:
+            raise ExperimentError(f"--T {T:g}: {exc}") from None
+    try:
+        return start.replace(**panel.fixed) if panel.fixed else start
+    except SkycacheError as exc:
+        raise SweepError(f"sweep file {sweep.path!r}, panel {panel.name!r}, table [fixed]: {exc}") from None
 
 
-def _horizons(opt: Options, published_T: list[float]) -> list[tuple[float, dict[str, Any]]]:
-    """(T shown in the table, scenario overrides) per row; ``--quick`` or ``T_values`` replace T."""
-    if opt.T_values:
-        return [(T, {"T": T}) for T in opt.T_values]
-    if not opt.quick:
-        return [(T, {"T": T}) for T in published_T]
-    S = Scenario.preset(opt.preset).S
-    rows = []
-    for i, T_full in enumerate(published_T[:QUICK_POINTS]):
-        overrides = _shrink({"T": T_full, "S": S}, QUICK_T[min(i, len(QUICK_T) - 1)])
-        rows.append((overrides["T"], overrides))
-    return rows
+def _axes(sweep: Sweep, panel: Panel, opt: Options, base: Scenario) -> list[tuple[Axis, tuple[Any, ...]]]:
+    """Each axis with the values this run uses (quick, thinned or replaced by ``--T``), each checked."""
+    out = []
+    for axis in panel.grid:
+        if axis.name == "T" and opt.T_values and panel.replace_T:
+            values: tuple[Any, ...] = tuple(float(T) for T in opt.T_values)
+        elif opt.quick:
+            values = axis.quick if axis.quick is not None else axis.values[:QUICK_POINTS]
+        elif opt.max_points is not None and panel.thin:
+            values = _thin(axis.values, opt.max_points)
+        else:
+            values = axis.values
+        for v in values:
+            try:
+                base.replace(**_setting(axis, v))
+            except SkycacheError as exc:
+                raise SweepError(
+                    f"sweep file {sweep.path!r}, panel {panel.name!r}, table [grid], key {axis.name!r}: "
+                    f"value {v!r}: {exc}"
+                ) from None
+        out.append((axis, values))
+    return out
 
 
-def _thin(xs: list[float], n: int) -> list[float]:
+def _points(
+    sweep: Sweep, panel: Panel, opt: Options, base: Scenario
+) -> list[tuple[str, float, tuple[tuple[str, float], ...], dict[str, Any]]]:
+    """(x_name, x, every axis value, scenario overrides) of every grid point, first axis outermost.
+
+    ``--T`` (where the panel has ``replace_T``) sets T, without any other change: the T axis's
+    values, or T itself where T is not swept. ``--quick`` (without ``--T``) replaces the i-th T of
+    a T axis by ``QUICK_T[i]`` (else T by ``QUICK_T[0]``) and scales S by the same factor.
+    """
+    axes = _axes(sweep, panel, opt, base)
+    replace_T = bool(opt.T_values) and panel.replace_T
+    fixed = dict(panel.fixed)
+    if replace_T and not any(a.name == "T" for a, _ in axes):
+        fixed["T"] = float(opt.T_values[0])
+    points = []
+    for combo in itertools.product(*[list(enumerate(values)) for _, values in axes]):
+        overrides = {**opt.scenario_overrides, **fixed}
+        shown = []
+        for (axis, _), (_, value) in zip(axes, combo, strict=True):
+            overrides.update(_setting(axis, value))
+            shown.append([axis.name, float(value)])
+        if opt.quick and not replace_T:
+            t_index = next((i for (axis, _), (i, _) in zip(axes, combo, strict=True) if axis.name == "T"), None)
+            overrides = _shrink(overrides, base, QUICK_T[min(t_index or 0, len(QUICK_T) - 1)])
+            shown = [[n, overrides["T"] if n == "T" else v] for n, v in shown]
+        x_name, x = (shown[0][0], shown[0][1]) if shown else ("", 0.0)
+        points.append((x_name, x, tuple((n, v) for n, v in shown), overrides))
+    return points
+
+
+def _setting(axis: Axis, value: Any) -> dict[str, Any]:
+    """The scenario override one axis value makes (unit axes converted to SI)."""
+    if axis.name in UNIT_AXES:
+        target, convert = UNIT_AXES[axis.name]
+        return {target: convert(float(value))}
+    return {axis.name: value}
+
+
+def _shrink(overrides: dict[str, Any], base: Scenario, T_quick: float) -> dict[str, Any]:
+    """Replace T by ``T_quick`` and scale S by the same factor (same demand per second)."""
+    T_full = float(overrides.get("T", base.T))
+    out = dict(overrides)
+    out["T"] = T_quick
+    out["S"] = float(overrides.get("S", base.S)) * T_quick / T_full
+    return out
+
+
+def _thin(xs: tuple[Any, ...], n: int) -> tuple[Any, ...]:
     """``n`` evenly spaced entries of ``xs`` (first and last kept); all of them when ``n >= len(xs)``."""
     if n < 2:
         raise ExperimentError(f"--max-points must be >= 2 (a sweep needs both ends), got {n}")
     if n >= len(xs):
         return xs
-    return [xs[round(i * (len(xs) - 1) / (n - 1))] for i in range(n)]
+    return tuple(xs[round(i * (len(xs) - 1) / (n - 1))] for i in range(n))
 
 
-def _shrink(overrides: dict[str, Any], T_quick: float) -> dict[str, Any]:
-    """Replace T by ``T_quick`` and scale S by the same factor (same demand per second)."""
-    T_full = float(overrides["T"])
-    out = dict(overrides)
-    out["T"] = T_quick
-    if "S" in out:
-        out["S"] = float(out["S"]) * T_quick / T_full
+def _runs(sweep: Sweep, panel: Panel, opt: Options) -> list[tuple[str, str, str, dict[str, Any]]]:
+    """(algorithm, variant, scheme, solver settings): the defaults of each selected algorithm under
+    each scheme, then the variants of selected algorithms. Every setting is built once here: the
+    sweep file's alone first (an error names its table), then with the command's."""
+    chosen = [a for a in panel.algorithms if opt.algorithms is None or a in opt.algorithms]
+    where = f"sweep file {sweep.path!r}, panel {panel.name!r}, table"
+    for algo in chosen:
+        _check(f"{where} [config], key {algo!r}", algo, panel.config.get(algo, {}))
+    for v in panel.variants:
+        if v.algorithm in chosen:
+            _check(f"{where} [[variants]] {v.name!r}, key 'config'", v.algorithm,
+                   {**panel.config.get(v.algorithm, {}), **v.config})
+    runs = [(a, "default", s, {}) for a in chosen for s in panel.schemes]
+    runs += [(v.algorithm, v.name, s, v.config) for v in panel.variants if v.algorithm in chosen
+             for s in panel.schemes]
+    out = []
+    checked: set[str] = set()
+    for algo, variant, scheme, extra in runs:
+        config = _config(opt, panel, algo, extra)
+        text = json.dumps([algo, config], sort_keys=True)
+        if text not in checked:  # a setting that the solver rejects fails here, before any solve
+            checked.add(text)
+            get_solver(algo).make_config(config)
+        out.append((algo, variant, scheme, config))
     return out
 
 
-def _selected(opt: Options, algos: tuple[str, ...]) -> tuple[str, ...]:
-    return tuple(a for a in algos if a in opt.algorithms)
+def _check(where: str, algo: str, settings: dict[str, Any]) -> None:
+    try:
+        get_solver(algo).make_config(settings)
+    except SkycacheError as exc:
+        raise SweepError(f"{where}: {exc}") from None
 
 
-def _seeds(opt: Options, algo: str) -> range:
-    """BCD is deterministic: one run; the GA and DRL run ``opt.seeds`` seeds."""
-    return range(1) if algo == "bcd" else range(opt.seeds)
+def _config(opt: Options, panel: Panel, algo: str, variant_config: dict[str, Any]) -> dict[str, Any]:
+    """Solver settings of a case: quick sizes, the sweep's settings, the command line's, the variant's."""
+    config: dict[str, Any] = dict(QUICK_CONFIG.get(algo, {})) if opt.quick else {}
+    config.update(panel.config.get(algo, {}))
+    config.update(opt.config.get(algo, {}))
+    config.update(variant_config)
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in sorted(config.items())}
+
+
+def _seeds(panel: Panel, opt: Options, algo: str) -> tuple[int, ...]:
+    """A solver without a seed option (BCD: deterministic) runs once (seed 0); the others run
+    seeds 0..``opt.seeds``-1, else the panel's seeds, else seed 0."""
+    if not _takes_seed(algo):
+        return (0,)
+    if opt.seeds is not None:
+        return tuple(range(opt.seeds))
+    return panel.seeds if panel.seeds is not None else (0,)
+
+
+def _takes_seed(algo: str) -> bool:
+    return any(f.name == "seed" for f in dataclasses.fields(get_solver(algo).config_type()))
 
 
 def _digest(payload: dict[str, Any]) -> str:

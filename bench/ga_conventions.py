@@ -7,26 +7,23 @@ end point q[n]. This diagnostic runs the numpy GA with the fitness of MODEL.md s
 under those conventions, composed from the reference functions of :mod:`kernels.numpy_backend`
 (nothing new is modelled), and prints the best total throughput of each variant::
 
-    python -m bench.ga_conventions --generations 10000 --seeds 0
+    python -m skycache.bench.ga_conventions --generations 10000 --seeds 0
 
-Each variant's solution is also re-evaluated by the unmodified reference, so the table shows how
-far a point that is optimal under the authors' conventions is from feasible under MODEL.md.
+The variant is passed to the GA as its ``evaluate`` (initial population, fitness of the numpy
+engine, choice of the returned individuals); each result's ``evaluation`` is still the unmodified
+reference's, so the table shows how far a point that is optimal under the authors' conventions is
+from feasible under MODEL.md.
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
-from collections.abc import Iterator
 
 import numpy as np
 
-import ga.algorithm
-import ga.numpy_engine
 import skycache.kernels.numpy_backend as nb
-from skycache.ga.algorithm import run_ga_batch
-from skycache.ga.config import GAConfig
 from skycache.evaluation import Evaluation
+from skycache.ga import GAConfig, run_ga_batch
 from skycache.scenario import Scenario
 
 VARIANTS = {
@@ -69,17 +66,6 @@ def variant_evaluate(cumulative: bool, channel: str):
     return evaluate
 
 
-@contextlib.contextmanager
-def engine_fitness(evaluate) -> Iterator[None]:
-    """Let the numpy GA engine (fitness) and the driver (final pick) use ``evaluate`` while the block runs."""
-    saved = ga.numpy_engine.evaluate, ga.algorithm.evaluate
-    ga.numpy_engine.evaluate = ga.algorithm.evaluate = evaluate
-    try:
-        yield
-    finally:
-        ga.numpy_engine.evaluate, ga.algorithm.evaluate = saved
-
-
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--generations", type=int, default=10_000)
@@ -94,8 +80,7 @@ def main(argv: list[str] | None = None) -> None:
     print("|---|---|---|---|")
     for name, (cumulative, channel) in VARIANTS.items():
         fn = variant_evaluate(cumulative, channel)
-        with engine_fitness(fn):
-            results = run_ga_batch([sc], cfg, seeds)
+        results = run_ga_batch([sc], cfg, seeds, evaluate=fn)
         own = [float(fn(sc, r.solution.q, r.solution.tau, r.solution.Pu, r.solution.Ps).fitness.sum()) / 1e6
                for r in results]
         ref = [r.evaluation for r in results]

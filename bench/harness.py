@@ -6,19 +6,31 @@
   the original row) instead of solved again.
 - A case that raises is stored with status ``failed`` and its error, and the run goes on; the
   warnings a solver raises are kept with its case (``info["warnings"]``).
-- Only an interrupt (Ctrl-C, a kill) stops a run, and then every case finished so far is on disk.
-  A run that completes is logged (options, duration, counts) in the file's ``runs`` table.
+- Each case is claimed in the results file before it is solved (:meth:`~bench.store.ResultStore.claim`):
+  a case that another live process holds is left to it, one that another process stored meanwhile
+  is skipped, so several processes sharing one file never solve a case twice.
+- Cases run here one after another, or on an executor (:mod:`bench.executors`: a process pool or a
+  Dask cluster) through a bounded window of tasks in flight. Either way this process (the driver)
+  alone claims, reuses and writes: one SQLite writer, whatever the number of workers.
+- A task whose worker died (``BrokenProcessPool``, Dask's ``KilledWorker``, a cancelled task) is run
+  again alone, with nothing else in flight, so the case that kills its worker is told apart from
+  those that shared the loss; a task lost while alone more than ``retries`` times is stored as failed.
+  A task function that raises on its worker (one that cannot import skycache, say) stores its cases
+  as failed with that error.
+- Only an interrupt (Ctrl-C, a kill) stops a run, and then every case finished so far is on disk
+  (and this run's claims are released). A run that completes is logged (options, command line,
+  executor, duration, counts) in the file's ``runs`` table.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
-import os
+import sys
 import time
-import traceback
-import warnings
+from collections import deque
 from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
@@ -26,32 +38,39 @@ from typing import Any
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from skycache.bench.common import device_name, machine_info, package_versions
+from skycache.bench.executors import describe, lost_worker, slots, takes_gpu_flag
 from skycache.bench.experiments import Case, Options, build_cases
-from skycache.bench.solvers import solve_case, source_fingerprint
-from skycache.bench.store import OK, ResultStore
-from skycache.progress import ProgressCallback
-from skycache.result import SolveResult
+from skycache.bench.solvers import source_fingerprint
+from skycache.bench.store import BUSY, OK, STORED, ResultStore
+from skycache.bench.sweep_file import Sweep
+from skycache.bench.tasks import CaseOutcome, Task, TaskRunner, failed, identity_values, plan_tasks, run_task
+from skycache.errors import ConfigError
 
 CaseHook = Callable[[Case, dict[str, Any]], None]
 """``hook(case, stored_values)``: called after each case is stored (tests use it to interrupt a run)."""
+DEFAULT_RETRIES = 2
+"""How often a task whose worker died while it ran alone is run again before its cases are stored
+as failed (so at most 1 + 2 solo attempts)."""
+WINDOW_PER_SLOT = 2
+"""Tasks in flight per worker slot of the executor: each worker has its next task at hand."""
 
 
 @dataclass
 class RunLog:
-    """What one :func:`run_experiment` call did, by case key."""
+    """What one :func:`run_experiment` call did, by case key (``claimed``: left to another live process)."""
 
     experiment: str
     total: int
     solved: list[str] = field(default_factory=list)
     reused: list[str] = field(default_factory=list)
     skipped: list[str] = field(default_factory=list)
+    claimed: list[str] = field(default_factory=list)
     failed: list[str] = field(default_factory=list)
     seconds: float = 0.0
 
 
 def run_experiment(
-    experiment: str,
+    experiment: str | Sweep,
     options: Options,
     store: ResultStore,
     *,
@@ -60,95 +79,180 @@ def run_experiment(
     reuse: bool = True,
     show_progress: bool = True,
     after_case: CaseHook | None = None,
+    executor: Executor | None = None,
+    ga_batch: bool | None = None,
+    retries: int = DEFAULT_RETRIES,
+    runner: TaskRunner = run_task,
 ) -> RunLog:
-    """Run every case of ``experiment`` not yet in ``store``; returns what ran, was reused or skipped.
+    """Run every case of ``experiment`` (a paper experiment's name or a :class:`Sweep`) not yet in
+    ``store``; returns what ran, was reused, skipped or left to another process.
 
     ``retry_failed`` runs stored failures again; ``rerun_stale`` re-solves cases stored by solver
-    code other than the current one (:func:`~bench.solvers.source_fingerprint`).
+    code other than the current one (:func:`~bench.solvers.source_fingerprint`). ``executor``
+    (None: this process, one case after another) runs the tasks; ``ga_batch`` groups GA cases into
+    :func:`skycache.ga.run_ga_batch` tasks (None: on CUDA only; :func:`bench.tasks.plan_tasks`);
+    ``retries`` bounds the runs of a task whose worker died; ``runner`` is the top-level function
+    the workers call with each task.
     """
+    if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
+        raise ConfigError(f"retries must be an integer >= 0, got {retries!r}")
     cases = build_cases(experiment, options)
+    name = cases[0].experiment
     sources = {(c.algorithm, c.backend): source_fingerprint(c.algorithm, c.backend) for c in cases}
-    done = store.finished_keys(experiment, not retry_failed, sources if rerun_stale else None)
-    log = RunLog(experiment, len(cases))
+    since = store.last_id()
+    done = store.finished_keys(name, not retry_failed, sources if rerun_stale else None)
+    log = RunLog(name, len(cases))
     started, start = _now(), time.perf_counter()
-    with _progress(experiment, len(cases), show_progress) as (advance, solver_progress):
-        for case in cases:
-            if case.key in done:
-                log.skipped.append(case.key)
-                advance(case, "skipped")
-                continue
-            values, solution = _reused(case, store) if reuse else (None, None)
-            state = "reused"
-            if values is not None:
-                log.reused.append(case.key)
-            else:
-                advance(case, "running")
-                values, solution = _solve(case, solver_progress)
-                (log.solved if values["status"] == OK else log.failed).append(case.key)
-                state = values["status"]
-            store.record(values, solution)
-            done.add(case.key)
-            advance(case, state)
-            if after_case is not None:
-                after_case(case, values)
+    try:
+        with _progress(name, len(cases), show_progress, executor is None) as bar:
+            for case in cases:
+                if case.key in done:
+                    log.skipped.append(case.key)
+                    bar.finish(case, "skipped", ran=False)
+            tasks = plan_tasks([c for c in cases if c.key not in done], ga_batch, slots(executor))
+            _Driver(store, executor, runner, retries, bar, log, reuse, after_case, since).run(tasks)
+    finally:
+        store.release_claims()
     log.seconds = time.perf_counter() - start
     store.record_run(
-        experiment,
-        dataclasses.asdict(options),
+        name,
+        {**dataclasses.asdict(options), "command": list(sys.argv), "executor": describe(executor),
+         "ga_batch": ga_batch},
         started,
         _now(),
         log.seconds,
-        {k: len(getattr(log, k)) for k in ("solved", "reused", "skipped", "failed")},
+        {k: len(getattr(log, k)) for k in ("solved", "reused", "skipped", "claimed", "failed")},
     )
     return log
 
 
-def _solve(case: Case, progress: ProgressCallback) -> tuple[dict[str, Any], Any]:
-    """Run one case; any exception becomes a stored failure (an interrupt is re-raised)."""
-    started = _now()
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+class _Driver:
+    """Claims, submits and records the tasks of one run (see the module docstring).
+
+    A case whose exact solve (``solve_key``) is in flight waits for it and is then copied from it
+    (``reuse``), as in the serial loop, instead of being solved twice at once.
+    """
+
+    def __init__(self, store: ResultStore, executor: Executor | None, runner: TaskRunner, retries: int,
+                 bar: _Bar, log: RunLog, reuse: bool, after_case: CaseHook | None, since: int) -> None:
+        self.store, self.executor, self.runner, self.retries = store, executor, runner, retries
+        self.bar, self.log, self.reuse, self.after_case, self.since = bar, log, reuse, after_case, since
+        self.window = WINDOW_PER_SLOT * slots(executor) if executor is not None else 1
+        self.pending: deque[Task] = deque()
+        self.suspects: deque[Task] = deque()  # lost with others in flight: run again alone
+        self.losses: dict[tuple[str, ...], int] = {}  # by the task's case keys
+        self.inflight: dict[Future, tuple[Task, bool]] = {}  # future -> (task, submitted alone)
+        self.waiting: dict[str, list[Case]] = {}  # solve key in flight -> cases with the same solve
+
+    def run(self, tasks: list[Task]) -> None:
+        self.pending.extend(tasks)
         try:
-            result = solve_case(case, progress)
-        except Exception as exc:  # noqa: BLE001 - a failing case is recorded and the run continues
-            values = _base_values(case, started)
-            values.update(
-                status="failed",
-                error=f"{type(exc).__name__}: {exc}",
-                info={"traceback": traceback.format_exc(limit=8), "warnings": _distinct(caught)},
-            )
-            return values, None
-    values = _base_values(case, started)
-    values.update(_result_values(result))
-    if caught:
-        values["info"] = {**values["info"], "warnings": _distinct(caught)}
-    return values, result.solution
+            while self.pending or self.suspects or self.inflight:
+                self._fill()
+                if not self.inflight:
+                    continue
+                finished, _ = wait(list(self.inflight), return_when=FIRST_COMPLETED)
+                for future in [f for f in self.inflight if f in finished]:
+                    self._collect(future)
+        finally:
+            for future in self.inflight:
+                future.cancel()
+
+    def _collect(self, future: Future) -> None:
+        task, alone = self.inflight.pop(future)
+        try:
+            outcomes = future.result()
+        except Exception as exc:
+            if not lost_worker(exc):  # the task function itself raised on the worker (e.g. an import)
+                outcomes = [failed(c, _now(), f"{type(exc).__name__}: {exc}", {"warnings": []}) for c in task]
+            else:
+                keys = tuple(c.key for c in task)
+                self.losses[keys] = self.losses.get(keys, 0) + 1
+                if not alone or self.losses[keys] <= self.retries:
+                    self.bar.lost(task)
+                    self.suspects.append(task)
+                    return
+                outcomes = [_lost(c, self.losses[keys], exc) for c in task]
+        self._record(task, outcomes)
+        for case in task:  # the cases that waited for this solve: copy it now, or solve them
+            self.pending.extendleft((c,) for c in reversed(self.waiting.pop(case.solve_key, [])))
+
+    def _fill(self) -> None:
+        """Submit tasks up to the window; while a task is being retried alone, nothing else."""
+        while True:
+            isolating = bool(self.suspects) or any(alone for _, alone in self.inflight.values())
+            if isolating:
+                if self.inflight or not self.suspects:
+                    return
+                task = self.suspects.popleft()
+            elif self.pending and len(self.inflight) < self.window:
+                task = self._take(self.pending.popleft())
+                if not task:
+                    continue
+            else:
+                return
+            alone = not self.inflight
+            self.inflight[self._submit(task)] = (task, alone)
+            if self.executor is None:
+                return
+
+    def _take(self, task: Task) -> Task:
+        """Claim the cases of ``task``; record those another experiment already solved; hold back those
+        whose solve is in flight; return the rest."""
+        todo = []
+        solving = {c.solve_key for t, _ in self.inflight.values() for c in t}
+        for case in task:
+            if self.reuse and case.solve_key in solving | {c.solve_key for c in todo}:
+                self.waiting.setdefault(case.solve_key, []).append(case)
+                continue
+            claim = self.store.claim(case.experiment, case.key, self.since)
+            if claim in (STORED, BUSY):
+                (self.log.skipped if claim == STORED else self.log.claimed).append(case.key)
+                self.bar.finish(case, "skipped" if claim == STORED else "claimed", ran=False)
+                continue
+            values, solution = _reused(case, self.store) if self.reuse else (None, None)
+            if values is None:
+                todo.append(case)
+                continue
+            self.store.record(values, solution)
+            self.log.reused.append(case.key)
+            self.bar.finish(case, "reused", ran=False)
+            if self.after_case is not None:
+                self.after_case(case, values)
+        return tuple(todo)
+
+    def _submit(self, task: Task) -> Future:
+        self.bar.running(task)
+        if self.executor is None:
+            future: Future = Future()
+            future.set_result(self.runner(task, self.bar.solver_progress))
+            return future
+        try:
+            if takes_gpu_flag(self.executor):
+                return self.executor.submit(self.runner, task, gpu=any(c.device == "cuda" for c in task))
+            return self.executor.submit(self.runner, task)
+        except Exception as exc:
+            if not lost_worker(exc):
+                raise
+            future = Future()
+            future.set_exception(exc)
+            return future
+
+    def _record(self, task: Task, outcomes: list[CaseOutcome]) -> None:
+        by_key = {o.key: o for o in outcomes}
+        for case in task:
+            outcome = by_key[case.key]
+            self.store.record(outcome.values, outcome.solution)
+            state = outcome.values["status"]
+            (self.log.solved if state == OK else self.log.failed).append(case.key)
+            self.bar.finish(case, state, ran=True)
+            if self.after_case is not None:
+                self.after_case(case, outcome.values)
 
 
-def _distinct(caught: list[warnings.WarningMessage], limit: int = 10) -> list[str]:
-    """The distinct warning messages a solve raised (kept with the case instead of flooding the bar)."""
-    return list(dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught))[:limit]
-
-
-def _result_values(result: SolveResult) -> dict[str, Any]:
-    """The stored numbers of a finished solve; throughput is the numpy float64 reference's."""
-    summary = result.summary()
-    return {
-        "status": OK,
-        "solver_status": result.status,
-        "throughput_mbit": summary["total_throughput_mbit"],
-        "throughput_per_uav_mbit": summary["throughput_mbit"],
-        "feasible": int(all(summary["feasible"])),
-        "iterations": int(result.iterations),
-        "evaluations": int(result.evaluations),
-        "time_total_s": float(result.timings.get("total", float("nan"))),
-        "timings": {k: float(v) for k, v in result.timings.items()},
-        "history_mbit": [round(h, 4) for h in summary["history_mbit"]],  # 0.1 kbit: plenty for a curve
-        "info": result.info,
-        "scenario": result.scenario.to_dict(),
-        "backend": result.backend,
-        "device": result.device,
-    }
+def _lost(case: Case, times: int, exc: BaseException) -> CaseOutcome:
+    return failed(case, _now(), f"WorkerLost: the worker running this case died {times} times, the last "
+                  f"time alone ({type(exc).__name__}: {exc}); not retried further", {"warnings": []})
 
 
 def _reused(case: Case, store: ResultStore) -> tuple[dict[str, Any] | None, Any]:
@@ -157,82 +261,63 @@ def _reused(case: Case, store: ResultStore) -> tuple[dict[str, Any] | None, Any]
     if source is None:
         return None, None
     values = {k: v for k, v in source.values.items() if k != "solution"}
-    values.update(_identity_values(case), reused_from=source.id)
+    values.update(identity_values(case), reused_from=source.id)
     return values, store.solution(source.id)
-
-
-def _identity_values(case: Case) -> dict[str, Any]:
-    return {
-        "experiment": case.experiment,
-        "case_key": case.key,
-        "solve_key": case.solve_key,
-        "mode": case.mode,
-        "label": case.label,
-        "params": case.params(),
-        "algorithm": case.algorithm,
-        "variant": case.variant,
-        "scheme": case.scheme,
-        "seed": case.seed,
-    }
-
-
-def _base_values(case: Case, started: str) -> dict[str, Any]:
-    return {
-        **_identity_values(case),
-        "backend": case.backend,
-        "device": case.device,
-        "device_name": device_name(case.backend, case.device),
-        "scenario": case.scenario().to_dict(),
-        "config": case.config,
-        "versions": package_versions(),
-        "machine": {**machine_info(), "load_avg_1min": _load()},
-        "started_at": started,
-        "finished_at": _now(),
-        "source": source_fingerprint(case.algorithm, case.backend),
-        "reused_from": None,
-    }
-
-
-def _load() -> float | None:
-    """The 1-minute load average when the case finished (the machine may be shared), None if unknown."""
-    try:
-        return round(os.getloadavg()[0], 2)
-    except OSError:
-        return None
 
 
 def _now() -> str:
     return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
+class _Bar:
+    """A rich bar of cases done / total and running (on stderr), and in the serial loop a second bar
+    for the current case's solver."""
+
+    def __init__(self, progress: Progress | None, experiment: str, total: int, serial: bool) -> None:
+        self.progress = progress
+        self.done = 0
+        self.active = 0
+        if progress is None:
+            return
+        self.cases = progress.add_task(experiment, total=total, note="", running="running 0")
+        self.solver = progress.add_task("  solver", total=None, note="", running="", visible=False) if serial else None
+
+    def running(self, task: Task) -> None:
+        self.active += len(task)
+        if self.progress is None:
+            return
+        label = task[0].label + (f" (+{len(task) - 1} in its GA batch)" if len(task) > 1 else "")
+        self.progress.update(self.cases, running=f"running {self.active}", note=label)
+        if self.solver is not None:
+            self.progress.reset(self.solver, total=None, visible=True, note="", running="")
+
+    def lost(self, task: Task) -> None:
+        """``task`` left the workers without a result (it will run again)."""
+        self.active -= len(task)
+
+    def finish(self, case: Case, state: str, ran: bool) -> None:
+        self.done += 1
+        self.active -= int(ran)
+        if self.progress is None:
+            return
+        self.progress.update(self.cases, completed=self.done, running=f"running {self.active}",
+                             note=f"{case.label}: {state}")
+        if self.solver is not None:
+            self.progress.update(self.solver, visible=False)
+        if state not in (OK, "skipped", "reused", "claimed"):
+            self.progress.console.print(f"[red]case failed[/red] {case.label}")
+
+    def solver_progress(self, done: int, steps: int, best: float) -> None:
+        if self.progress is not None and self.solver is not None:
+            self.progress.update(self.solver, completed=done, total=steps, note=f"best {best / 1e6:.3f} Mbit")
+
+
 @contextmanager
-def _progress(
-    experiment: str, total: int, enabled: bool
-) -> Iterator[tuple[Callable[[Case, str], None], ProgressCallback]]:
-    """A rich bar of cases done / total with the current case, and a second bar for its solver."""
+def _progress(experiment: str, total: int, enabled: bool, serial: bool) -> Iterator[_Bar]:
     if not enabled:
-        yield (lambda case, state: None), (lambda done, total, best: None)
+        yield _Bar(None, experiment, total, serial)
         return
-    console = Console(stderr=True)
-    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
-    with Progress(*columns, TextColumn("{task.fields[note]}"), console=console) as bar:
-        cases = bar.add_task(f"{experiment}", total=total, note="")
-        solver = bar.add_task("  solver", total=None, note="", visible=False)
-        finished = 0
-
-        def advance(case: Case, state: str) -> None:
-            nonlocal finished
-            if state == "running":
-                bar.update(cases, note=case.label)
-                bar.reset(solver, total=None, visible=True, note="")
-                return
-            finished += 1
-            bar.update(cases, completed=finished, note=f"{case.label}: {state}")
-            bar.update(solver, visible=False)
-            if state not in (OK, "skipped", "reused"):
-                console.print(f"[red]case failed[/red] {case.label}")
-
-        def solver_update(done: int, steps: int, best: float) -> None:
-            bar.update(solver, completed=done, total=steps, note=f"best {best / 1e6:.3f} Mbit")
-
-        yield advance, solver_update
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TextColumn("{task.fields[running]}"), TimeElapsedColumn())
+    with Progress(*columns, TextColumn("{task.fields[note]}"), console=Console(stderr=True)) as bar:
+        yield _Bar(bar, experiment, total, serial)

@@ -2,7 +2,10 @@
 
 Every measured number in the report is read from the results file; the only other numbers are
 the paper's, from ``published.toml``. Per experiment the report uses the ``full`` cases when
-there are any and the ``quick`` ones otherwise (``mode`` forces one).
+there are any and the ``quick`` ones otherwise (``mode`` forces one); quick tables and figures
+are marked and carry no paper numbers. The tables come from :mod:`~skycache.bench.runtime_tables`,
+:mod:`~skycache.bench.algorithm_tables` and :mod:`~skycache.bench.figure_series`, the consistency
+checks (where the feasible set grows, the best result must not drop) from :mod:`~skycache.bench.consistency`.
 """
 
 from __future__ import annotations
@@ -17,22 +20,24 @@ from typing import Any
 
 import numpy as np
 
+from skycache.bench.algorithm_tables import algorithms_tables
 from skycache.bench.benchjson import benchmark_tables, load_benchmarks
+from skycache.bench.consistency import (
+    REL_TOL,
+    RELAXATIONS,
+    Consistency,
+    check_consistency,
+    consistency_tables,
+)
 from skycache.bench.experiments import EXPERIMENTS, FIGURES, SCHEME_LABELS
+from skycache.bench.figure_series import figure_series, runtime_series, series_table
 from skycache.bench.plots import plot_series
+from skycache.bench.runtime_tables import gpu_table, uav_table
 from skycache.bench.solvers import source_fingerprint
 from skycache.bench.store import ResultStore, Row
-from skycache.bench.tables import (
-    Table,
-    algorithms_tables,
-    figure_series,
-    gpu_table,
-    runtime_series,
-    series_table,
-    uav_table,
-)
-from skycache.kernels.numpy_backend import evaluate
+from skycache.bench.table import Table
 from skycache.errors import SkycacheError
+from skycache.kernels.numpy_backend import evaluate
 from skycache.plotting import plot_trajectories
 from skycache.scenario import Scenario
 
@@ -58,6 +63,7 @@ class Report:
     out: Path
     files: list[Path] = field(default_factory=list)
     tables: dict[str, list[Table]] = field(default_factory=dict)
+    consistency: list[Consistency] = field(default_factory=list)
 
 
 def select_rows(rows: list[Row], mode: str) -> tuple[list[Row], str]:
@@ -127,6 +133,8 @@ def write_report(
         md.append(_trajectory_section(report, name, rows))
     if "figures" in by_exp:
         md.append(_figures_section(report, *by_exp["figures"]))
+    if by_exp:
+        md.append(_consistency_section(report, by_exp))
     md.append(_infeasible_section([r for rows, _ in by_exp.values() for r in rows]))
     failures = [r for rows, _ in by_exp.values() for r in rows if not r.ok]
     if failures:
@@ -218,6 +226,49 @@ def _infeasible_section(rows: list[Row]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _consistency_section(report: Report, by_exp: dict[str, tuple[list[Row], str]]) -> str:
+    """Where one point's feasible set contains another's, the best stored throughput must not drop."""
+    report.consistency = [check_consistency(name, rows) for name, (rows, _) in by_exp.items()]
+    tables = consistency_tables(report.consistency)
+    report.tables["consistency"] = tables
+    moves: dict[str, list[str]] = {}
+    for name, r in RELAXATIONS.items():
+        moves.setdefault(r.reason, []).append(f"{'larger' if r.larger else 'smaller'} {name}")
+    md = [
+        "## Consistency checks\n",
+        (
+            "A point is one problem: the scenario after its scheme, what the scheme fixes (altitude, "
+            "powers), the mode and backend/device. Its best is the largest throughput of a feasible case "
+            "over every solver, setting and seed. Point B contains point A when B fixes nothing A leaves "
+            "free and their scenarios differ only by these moves (T and dt never: N changes; a smaller S "
+            "is no relaxation):\n"
+        ),
+        *[f"- {', '.join(names)}: {reason}" for reason, names in moves.items()],
+        "",
+        (
+            "Each point is checked against the point it contains with the largest best, in total and per "
+            "UAV across schemes (2D+2UAV in Com only for UAVs whose end points lie at z = H; Com's UAV 1 "
+            f"in 3D+OP where c_r <= 0.9). A violation is a best more than {REL_TOL:g} (relative) below the "
+            "contained point's; the last column evaluates the contained point's best solution at the "
+            "containing point (numpy float64 reference). Checks that ran:\n"
+        ),
+    ]
+    for c in report.consistency:
+        _, used = by_exp[c.experiment]
+        if not c.checks:
+            md.append(f"- `{c.experiment}` ({used} mode): no point contains another (T is never compared)")
+            continue
+        md.append(
+            f"- `{c.experiment}` ({used} mode): {sum(c.checks.values())} pairs of points compared; "
+            f"violations: {len(c.violations)}; per-solver dips (informational): {len(c.per_solver)}"
+        )
+        md += [f"  - {k}: {n}" for k, n in sorted(c.checks.items())]
+    if not any(c.violations for c in report.consistency):
+        md.append("\nNo check failed: no best result drops where the feasible set grows.")
+    md.append("")
+    md += [t.markdown() for t in tables]
+    return "\n".join(md)
+
 def _runs_section(runs: list[dict[str, Any]]) -> str:
     """The harness invocations logged in the results file, with their duration."""
     if not runs:
@@ -254,9 +305,11 @@ def _settings(rows: list[Row]) -> str:
 
 
 def _figures_section(report: Report, rows: list[Row], used: str) -> str:
+    quick = used == "quick"
+    lines = "Ours only (quick mode: no paper series)." if quick else "Ours solid, the paper's dashed."
     md = [
         (
-            f"## Figures (`figures`, {used} mode)\n\n{_settings(rows)}\nOurs solid, the paper's dashed. "
+            f"## Figures (`figures`, {used} mode)\n\n{_settings(rows)}\n{lines} "
             "Com / 3D+OP / 2D+2UAV are solved by BCD (the paper's Com series equals its BCD series).\n"
         )
     ]
@@ -276,14 +329,14 @@ def _figures_section(report: Report, rows: list[Row], used: str) -> str:
             png = plot_series(
                 rt,
                 report.out / "fig_runtime_vs_T.png",
-                "Running time vs T (paper: CPU)",
+                "Running time vs T" + ("" if quick else " (paper: CPU)"),
                 x_label,
                 "running time [s]",
                 log_y=True,
             )
             report.files.append(png)
             table = series_table(
-                "Running time vs T (paper: MATLAB/CVX and Python on a Ryzen 7 4800H)",
+                "Running time vs T" + ("" if quick else " (paper: MATLAB/CVX and Python on a Ryzen 7 4800H)"),
                 x_label,
                 rt,
                 seconds=True,
@@ -349,6 +402,7 @@ def _write_json(path: Path, results: Any, by_exp: dict[str, tuple[list[Row], str
     }
     for name, (rows, used) in by_exp.items():
         payload["experiments"][name] = {"mode": used, "cases": [_row_json(r) for r in rows]}
+    payload["consistency"] = {c.experiment: c.to_json() for c in report.consistency}
     for name, tables in report.tables.items():
         payload["tables"][name] = [
             {"title": t.title, "headers": t.headers, "cells": t.cells, "data": t.data, "notes": t.notes}

@@ -1,7 +1,9 @@
 """How the harness calls each solver: one :class:`~skycache.result.SolveResult` per :class:`Case`.
 
-The solvers are imported only when a case needs them, so an experiment whose solver is missing
-(DRL without its optional extra) simply has no cases for it and the report shows "not run".
+Every solver is reached through the registry (:mod:`skycache.solvers`), the same table
+``skycache solve`` uses. The solvers are imported only when a case needs them, so an experiment
+whose solver is missing (DRL without its optional extra) simply has no cases for it and the report
+shows "not run". :func:`source_fingerprint` tells which stored cases were solved by other code.
 """
 
 from __future__ import annotations
@@ -10,45 +12,24 @@ import ast
 import dataclasses
 import functools
 import hashlib
-import importlib
 import importlib.util
 from pathlib import Path
 from typing import Any
 
 from skycache.bench.experiments import Case
+
 from skycache.errors import BackendUnavailableError, SkycacheError
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
+from skycache.schemes import make_scheme
+from skycache.solvers import available_solvers, get_solver, solve
 
-SOLVERS: dict[str, tuple[str, str, str, str]] = {
-    "bcd": ("skycache.bcd.solver", "run_bcd", "skycache.bcd.config", "BCDConfig"),
-    "ga": ("skycache.ga.algorithm", "run_ga", "skycache.ga.config", "GAConfig"),
-    "drl": ("skycache.drl.agent", "run_drl", "skycache.drl.config", "DRLConfig"),
-}
-"""Algorithm -> (module of the entry point, its name, module of the config class, its name)."""
+available_algorithms = available_solvers
+"""The registry's :func:`~skycache.solvers.available_solvers`, under the harness's name."""
 
-
-def available_algorithms(candidates: tuple[str, ...] = tuple(SOLVERS)) -> tuple[str, ...]:
-    """Those of ``candidates`` whose solver module imports and provides its entry point.
-
-    Importing is the only honest check (DRL needs torch, which a package may lack); it is done
-    only for the candidates asked about.
-    """
-    found = []
-    for name in candidates:
-        module, entry, _, _ = SOLVERS[name]
-        try:
-            if importlib.util.find_spec(module) is not None and hasattr(
-                importlib.import_module(module), entry
-            ):
-                found.append(name)
-        except ImportError:
-            continue
-    return tuple(found)
-
-
-SOURCE_PACKAGES = ("kernels", "skycache")
-"""Packages whose code, besides the solver's own, decides a solve's outcome (model, schemes, backends)."""
+SOURCE_PACKAGES = ("skycache.kernels", "skycache")
+"""Packages whose code, besides the solver's own, decides a solve's outcome (model kernels; ground:
+scenario, schemes, solution, evaluation, presets)."""
 DEVICE_BACKENDS = ("warp", "taichi")
 NO_OUTCOME = frozenset(
     {"cli.py", "plotting.py", "progress.py", "errors.py", "__main__.py", "samples.py", "jit_cache.py"}
@@ -56,33 +37,54 @@ NO_OUTCOME = frozenset(
 """Modules that cannot change a solve's numbers (CLI, plots, progress bars, messages, test samples, caches)."""
 
 
-@functools.cache
-def source_fingerprint(algorithm: str, backend: str) -> str:
-    """A short hash of the code a solve of ``algorithm`` on ``backend`` runs.
+def source_roots(algorithm: str) -> dict[str, Path]:
+    """Installed package -> source folder, for the solver's own package and :data:`SOURCE_PACKAGES`."""
+    roots = {}
+    for package in (get_solver(algorithm).package, *SOURCE_PACKAGES):
+        spec = importlib.util.find_spec(package)
+        if spec is None or not spec.submodule_search_locations:
+            raise SkycacheError(f"source of package {package!r} not found (is skycache installed?)")
+        roots[package] = Path(next(iter(spec.submodule_search_locations)))
+    return roots
 
-    Covers the Python and TOML files of the solver's package, ``kernels`` and ``skycache``, except
-    :data:`NO_OUTCOME`, the ``cli`` folders and the other device backends' files
-    (``<name>_backend.py``, ``<name>_engine.py``). Python files enter as their syntax tree without
-    bare string statements, so comments, docstrings and formatting do not count as a change. Stored with
-    every case: ``skycache bench --rerun-stale`` re-solves the cases whose code changed since.
+
+def source_files(algorithm: str, backend: str) -> list[tuple[str, Path]]:
+    """(name, path) of every file :func:`source_fingerprint` covers, sorted by name.
+
+    The Python and TOML files of :func:`source_roots`, except :data:`NO_OUTCOME`, ``cli`` folders
+    and the other device backends' files (``<name>_backend.py``, ``<name>_engine.py``). The name is
+    the installed package and the path inside it (``skycache.kernels/numpy_backend.py``), so it
+    does not depend on where the folders lie.
     """
     skip = NO_OUTCOME | {
         f"{o}_{kind}.py" for o in DEVICE_BACKENDS if o != backend for kind in ("backend", "engine")
     }
+    files = []
+    for package, root in source_roots(algorithm).items():
+        for path in root.rglob("*"):
+            rel = path.relative_to(root)
+            if path.suffix in (".py", ".toml") and "cli" not in rel.parts[:-1] and path.name not in skip:
+                files.append((f"{package}/{rel.as_posix()}", path))
+    return sorted(files)
+
+
+@functools.cache
+def source_fingerprint(algorithm: str, backend: str) -> str:
+    """A short hash of the code a solve of ``algorithm`` on ``backend`` runs (:func:`source_files`).
+
+    Python files enter as their syntax tree without bare string statements, so comments,
+    docstrings and formatting do not count as a change. Stored with every case: ``skycache bench
+    --rerun-stale`` re-solves the cases whose code changed since.
+    """
+    return digest_files(source_files(algorithm, backend))
+
+
+def digest_files(files: list[tuple[str, Path]]) -> str:
+    """12 hex digits of SHA-1 over each file's name and :func:`_code_of` content, in the given order."""
     digest = hashlib.sha1()
-    for package in (SOLVERS[algorithm][0].split(".")[0], *SOURCE_PACKAGES):
-        spec = importlib.util.find_spec(package)
-        if spec is None or not spec.submodule_search_locations:
-            continue
-        root = Path(next(iter(spec.submodule_search_locations)))
-        files = sorted(
-            p
-            for p in root.rglob("*")
-            if p.suffix in (".py", ".toml") and "cli" not in p.parts and p.name not in skip
-        )
-        for path in files:
-            digest.update(str(path.relative_to(root.parent)).encode())
-            digest.update(_code_of(path))
+    for name, path in files:
+        digest.update(name.encode())
+        digest.update(_code_of(path))
     return digest.hexdigest()[:12]
 
 
@@ -115,32 +117,16 @@ def _is_bare_string(stmt: ast.stmt) -> bool:
 
 def make_config(algorithm: str, settings: dict[str, Any], seed: int) -> Any:
     """The solver's config object: its defaults with ``settings`` (and the seed, where it has one)."""
-    _, _, module, cls_name = SOLVERS[algorithm]
-    cls = getattr(importlib.import_module(module), cls_name)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(settings) - names)
-    if unknown:
-        raise SkycacheError(f"{cls_name} has no option {unknown[0]!r}; options: {', '.join(sorted(names))}")
-    values = {k: (tuple(v) if isinstance(v, list) else v) for k, v in settings.items()}
-    if "seed" in names:
-        values["seed"] = seed
-    return cls(**values)
+    entry = get_solver(algorithm)
+    has_seed = any(f.name == "seed" for f in dataclasses.fields(entry.config_type()))
+    return entry.make_config({**settings, "seed": seed} if has_seed else settings)
 
 
 def solve_case(case: Case, progress: ProgressCallback | None = None) -> SolveResult:
-    """Run the solver of ``case`` on its scenario, scheme, backend and device."""
-    module, entry, _, _ = SOLVERS[case.algorithm]
-    run = getattr(importlib.import_module(module), entry)
+    """Run the solver of ``case`` on its scenario, scheme, backend and device (through the registry)."""
     config = make_config(case.algorithm, case.config, case.seed)
-    return run(
-        case.scenario(),
-        config=config,
-        backend=case.backend,
-        device=case.device,
-        scheme=case.scheme,
-        H=case.H,
-        progress=progress,
-    )
+    scheme = make_scheme(case.scenario(), case.scheme, case.H)
+    return solve(case.algorithm, scheme, config, case.backend, case.device, progress)
 
 
 def available_targets(

@@ -9,13 +9,14 @@ versions, scenario sizes, the solver settings and the reference throughput.
 from __future__ import annotations
 
 import dataclasses
-import importlib
 
 import pytest
 
-from skycache.bench.common import extra_info
-from skycache.bench.solvers import SOLVERS, available_algorithms, make_config
 from skycache import Scenario
+from skycache.bench.common import extra_info
+from skycache.bench.solvers import make_config
+from skycache.schemes import make_scheme
+from skycache.solvers import available_solvers, solve
 
 pytestmark = [pytest.mark.benchmark(group="end-to-end"), pytest.mark.backends("numpy", "warp", "taichi")]
 
@@ -35,17 +36,16 @@ episodes of a 64x64 network instead of 2000 of 400x300)."""
 @pytest.mark.parametrize("T", HORIZONS)
 @pytest.mark.parametrize("algorithm", ["bcd", "ga", "drl"])
 def test_bench_solve(benchmark, algorithm: str, T: float, backend_name: str, device: str) -> None:
-    if algorithm not in available_algorithms((algorithm,)):
+    if algorithm not in available_solvers((algorithm,)):
         pytest.skip(f"solver {algorithm!r} is not installed")
-    module, entry, _, _ = SOLVERS[algorithm]
-    run = getattr(importlib.import_module(module), entry)
     scenario = Scenario.preset("reference", T=T, S=DEMAND_PER_S * T)
+    scheme = make_scheme(scenario, "com")
     config = make_config(algorithm, SETTINGS[algorithm], seed=0)
 
-    def solve():
-        return run(scenario, config=config, backend=backend_name, device=device)
+    def run_once():
+        return solve(algorithm, scheme, config, backend_name, device)
 
-    first = solve()
+    first = run_once()
     check = first.evaluation
     if algorithm != "drl":  # a briefly trained DRL policy may break (29b)-(29d): recorded, not asserted
         assert check.feasible.all(), (
@@ -65,7 +65,7 @@ def test_bench_solve(benchmark, algorithm: str, T: float, backend_name: str, dev
             timings_first_s=first.timings,
         )
     )
-    benchmark.pedantic(solve, rounds=2, iterations=1)
+    benchmark.pedantic(run_once, rounds=2, iterations=1)
 
 
 def _plain(config) -> dict:

@@ -2,11 +2,13 @@
 
 A solver package beside ``ga/`` and ``bcd/`` (docs/drl.md says why). It needs the optional
 ``drl`` extra (torch, stable-baselines3, gymnasium): ``pip install 'skycache[drl]'``.
-``import skycache.drl`` and :mod:`drl.config` work without it; ``drl.run_drl`` and ``drl.UavCacheEnv`` are
-imported on first use and raise :class:`drl.config.DrlUnavailableError` when the extra is missing.
+``import skycache.drl`` and :mod:`drl.config` work without it; ``drl.solve``, ``drl.run_drl`` and
+``drl.UavCacheEnv`` are imported on first use and raise :class:`drl.config.DrlUnavailableError` when
+the extra is missing.
 
->>> from skycache.drl import run_drl, DRLConfig                       # doctest: +SKIP
->>> result = run_drl(Scenario.preset("reference"), DRLConfig(episodes=2000))  # doctest: +SKIP
+>>> from skycache.drl import DRLConfig, run_drl, solve                            # doctest: +SKIP
+>>> result = solve(make_scheme(Scenario.preset("reference"), "com"), DRLConfig(episodes=2000))  # doctest: +SKIP
+>>> result = run_drl(Scenario.preset("reference"), DRLConfig(episodes=200), scheme="3d-op")     # doctest: +SKIP
 """
 
 from __future__ import annotations
@@ -16,10 +18,10 @@ from typing import Any
 
 from skycache.drl.config import DRLConfig, DrlConfigError, DrlUnavailableError, RewardWeights, require_drl
 
-_LAZY = {"run_drl": "skycache.drl.agent", "train_drl": "skycache.drl.agent", "UavCacheEnv": "skycache.drl.env"}
+_LAZY = {"run_drl": "skycache.drl.agent", "solve": "skycache.drl.agent", "UavCacheEnv": "skycache.drl.env"}
 
 __all__ = ["DRLConfig", "DrlConfigError", "DrlUnavailableError", "RewardWeights", "UavCacheEnv", "require_drl",
-           "run_drl", "train_drl"]
+           "run_drl", "solve"]
 
 
 def __getattr__(name: str) -> Any:

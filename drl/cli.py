@@ -1,22 +1,18 @@
-"""``skycache solve --algo drl``: the DDPG baseline's options and entry point.
+"""``skycache solve --algo drl``: the DDPG baseline's options and the :class:`DRLConfig` they describe.
 
-``add_options`` imports neither torch nor Stable-Baselines3; only ``solve`` does, after
-:func:`drl.config.require_drl` has checked that the ``drl`` extra is installed.
+Neither ``add_options`` nor ``config_from_args`` imports torch or Stable-Baselines3; the solve does,
+after :func:`drl.config.require_drl` has checked that the ``drl`` extra is installed.
 """
 
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
-from skycache.drl.config import DRLConfig, DrlConfigError, RewardWeights, require_drl
-from skycache.progress import ProgressCallback
-from skycache.result import SolveResult
-from skycache.schemes import Scheme
+from skycache.drl.config import AGENTS, DRLConfig, DrlConfigError, RewardWeights
 
-MODEL_FILE = "drl_model.zip"
-"""Name of the saved SB3 model inside the output folder."""
+MODEL_FILES = {"lean": "drl_model.pt", "sb3": "drl_model.zip"}
+"""Name of the saved model inside the output folder, per agent (torch file of drl.ddpg; SB3 zip)."""
 
 _DEFAULTS = DRLConfig()
 _WEIGHTS = RewardWeights()
@@ -41,7 +37,11 @@ def add_options(group: argparse._ArgumentGroup) -> None:
     group.add_argument("--drl-learning-starts", type=int, default=_DEFAULTS.learning_starts,
                        help=f"random steps before the first update (default {_DEFAULTS.learning_starts})")
     group.add_argument("--drl-torch-device", default=_DEFAULTS.torch_device, choices=("cpu", "cuda"),
-                       help="device of the networks (default cpu; --device selects the kernels' device)")
+                       help="device of the networks (default cpu; cuda needs --drl-agent sb3; --device selects the "
+                            "kernels' device)")
+    group.add_argument("--drl-agent", default=_DEFAULTS.agent, choices=AGENTS,
+                       help="DDPG implementation: lean (drl.ddpg, CPU) or sb3 (Stable-Baselines3) "
+                            "(default %(default)s)")
     group.add_argument("--drl-threads", type=int, default=_DEFAULTS.torch_threads,
                        help=f"CPU threads for torch (default {_DEFAULTS.torch_threads})")
     for name in ("w_29d", "w_29b", "w_29c"):
@@ -50,8 +50,9 @@ def add_options(group: argparse._ArgumentGroup) -> None:
                            f"{getattr(_WEIGHTS, name):g}; docs/drl.md)")
 
 
-def config_from_args(args: argparse.Namespace, model_path: Path | None) -> DRLConfig:
-    """The :class:`DRLConfig` the options describe."""
+def config_from_args(args: argparse.Namespace) -> DRLConfig:
+    """The :class:`DRLConfig` the options describe; the model is saved as ``<args.out>/drl_model.pt``
+    (``.zip`` for agent sb3; not saved when ``args.out`` is None)."""
     try:
         net = tuple(int(w) for w in args.drl_net.split(","))
     except ValueError:
@@ -61,23 +62,5 @@ def config_from_args(args: argparse.Namespace, model_path: Path | None) -> DRLCo
     return DRLConfig(episodes=args.episodes, actor_lr=args.drl_actor_lr, critic_lr=args.drl_critic_lr,
                      batch_size=args.drl_batch, gamma=args.drl_gamma, net_arch=net, noise_sigma=args.drl_noise,
                      learning_starts=args.drl_learning_starts, seed=args.seed, torch_threads=args.drl_threads,
-                     torch_device=args.drl_torch_device, reward=reward,
-                     model_path=str(model_path) if model_path is not None else None)
-
-
-def solve(args: argparse.Namespace, scheme: Scheme, backend: str, device: str,
-          progress: ProgressCallback) -> SolveResult:
-    """Train on ``scheme`` and return the greedy episode; the model is saved as ``<out>/drl_model.zip``.
-
-    When ``--out`` is not given, the default folder is chosen here (and written back to ``args.out``)
-    so that the model lands next to the solution files ``skycache solve`` writes.
-    """
-    require_drl()
-    if args.out is None:
-        args.out = f"runs/drl-{args.scheme}-{time.strftime('%Y%m%d-%H%M%S')}"
-    out = Path(args.out)
-    config = config_from_args(args, out / MODEL_FILE)
-    out.mkdir(parents=True, exist_ok=True)
-    from skycache.drl.agent import train_drl
-
-    return train_drl(scheme, config, backend, device, progress)
+                     torch_device=args.drl_torch_device, agent=args.drl_agent, reward=reward,
+                     model_path=str(Path(args.out) / MODEL_FILES[args.drl_agent]) if args.out is not None else None)

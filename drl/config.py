@@ -8,11 +8,21 @@ from __future__ import annotations
 
 import importlib.util
 import math
-from dataclasses import asdict, dataclass, field
+import os
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
 
-from skycache.errors import BackendUnavailableError, SkycacheError
+import numpy as np
+
+from skycache.errors import BackendUnavailableError, ConfigError
 
 INSTALL_HINT = "pip install 'skycache[drl]'"
+TORCH_DEVICES = ("cpu", "cuda")
+AGENTS = ("lean", "sb3")
+"""DDPG implementations: the lean one of drl.ddpg (CPU) and Stable-Baselines3's."""
+MAX_SEED = 2**32 - 1
+"""Largest seed numpy's and torch's generators both accept."""
 REQUIRED_MODULES = {"torch": "torch", "stable_baselines3": "stable-baselines3", "gymnasium": "gymnasium"}
 """Import name -> PyPI name of what the ``drl`` extra installs."""
 
@@ -21,8 +31,8 @@ class DrlUnavailableError(BackendUnavailableError):
     """The DRL baseline needs the optional ``drl`` extra (torch, stable-baselines3, gymnasium)."""
 
 
-class DrlConfigError(SkycacheError, ValueError):
-    """A DRL setting (episodes, learning rate, network size, ...) is out of range."""
+class DrlConfigError(ConfigError):
+    """A DRL setting (episodes, learning rate, network size, reward weight, ...) has a wrong type or value."""
 
 
 def require_drl() -> None:
@@ -40,7 +50,8 @@ class RewardWeights:
     w_29b : Mbit per Mbit by which the delivered data exceeds uplink plus cache, at the end (29b)
     w_29c : Mbit per Mbit of demand ``S`` not delivered, at the end (29c)
 
-    A weight above 1 makes a violation cost more than the throughput it buys.
+    A weight above 1 makes a violation cost more than the throughput it buys. Each must be a
+    finite number >= 0 (:class:`DrlConfigError` otherwise).
     """
 
     w_29d: float = 10.0
@@ -48,30 +59,36 @@ class RewardWeights:
     w_29c: float = 2.0
 
     def __post_init__(self) -> None:
-        for name in ("w_29d", "w_29b", "w_29c"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-                raise DrlConfigError(f"reward weight {name} must be a finite number >= 0, got {value}")
+        for f in fields(self):
+            object.__setattr__(self, f.name, _real(f"reward weight {f.name}", getattr(self, f.name),
+                                                   "a finite number >= 0", lambda x: x >= 0.0))
 
 
 @dataclass(frozen=True)
 class DRLConfig:
     """DDPG settings. Defaults are the paper's where it gives them (episodes, learning rates, batch).
 
-    episodes : int            training episodes (one episode = one horizon of N slots); paper 2000
-    actor_lr, critic_lr       Adam learning rates of actor and critic; paper 1e-4 / 1e-3
-    batch_size : int          replay minibatch; paper 64
-    gamma : float             discount factor (SB3 default 0.99)
-    polyak : float            soft target update coefficient (SB3's ``tau``, renamed: tau is the DTS ratio)
-    net_arch : tuple[int]     hidden layers of actor and critic (SB3's DDPG default 400, 300)
-    noise_sigma : float       std of the Gaussian exploration noise, in action units ([-1, 1])
-    learning_starts : int     environment steps collected before the first gradient step
-    buffer_size : int         replay capacity [transitions]
-    seed : int                seeds torch, numpy, the action space and the noise
-    torch_threads : int       CPU threads torch may use (1 keeps runs reproducible and polite)
-    torch_device : str        where the networks live ("cpu" or "cuda"); kernels have their own device
+    A wrong type or value raises a one-line :class:`DrlConfigError` (a
+    :class:`~skycache.errors.ConfigError`) naming the setting and its allowed range. Numbers may be
+    Python or numpy scalars (stored as ``int``/``float``); bools, strings, None (where not listed),
+    NaN and inf are rejected.
+
+    episodes : int >= 1       training episodes (one episode = one horizon of N slots); paper 2000
+    actor_lr, critic_lr       in (0, 1]: Adam learning rates of actor and critic; paper 1e-4 / 1e-3
+    batch_size : int >= 1     replay minibatch; paper 64
+    gamma : float in (0, 1]   discount factor (SB3 default 0.99)
+    polyak : float in (0, 1]  soft target update coefficient (SB3's ``tau``, renamed: tau is the DTS ratio)
+    net_arch : tuple[int]     hidden layers of actor and critic, widths >= 1 (SB3's DDPG default 400, 300)
+    noise_sigma : float >= 0  std of the Gaussian exploration noise, in action units ([-1, 1])
+    learning_starts : int >= 0  environment steps collected before the first gradient step
+    buffer_size : int >= 1    replay capacity [transitions]
+    seed : int in [0, 2^32-1] seeds torch, numpy, the action space and the noise
+    torch_threads : int >= 1  CPU threads torch may use (1 keeps runs reproducible and polite)
+    torch_device : str        where the networks live ("cpu" or "cuda"; cuda needs agent "sb3");
+                              kernels have their own device
+    agent : str               DDPG implementation: "lean" (drl.ddpg, default) or "sb3" (Stable-Baselines3)
     model_path : str | None   where to save the trained model (.zip); None: not saved
-    reward : RewardWeights     penalty weights of the shaped reward
+    reward : RewardWeights    penalty weights of the shaped reward (a mapping of them is converted)
     """
 
     episodes: int = 2000
@@ -87,37 +104,107 @@ class DRLConfig:
     seed: int = 0
     torch_threads: int = 1
     torch_device: str = "cpu"
+    agent: str = "lean"
     model_path: str | None = None
     reward: RewardWeights = field(default_factory=RewardWeights)
 
     def __post_init__(self) -> None:
-        if isinstance(self.reward, dict):            # from a JSON/TOML experiment file
-            object.__setattr__(self, "reward", RewardWeights(**self.reward))
-        if isinstance(self.net_arch, list):
-            object.__setattr__(self, "net_arch", tuple(self.net_arch))
-        positive_int = ("episodes", "batch_size", "buffer_size", "torch_threads")
-        for name in positive_int:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise DrlConfigError(f"DRL setting {name} must be an integer >= 1, got {value!r}")
-        if isinstance(self.learning_starts, bool) or not isinstance(self.learning_starts, int) \
-                or self.learning_starts < 0:
-            raise DrlConfigError(f"DRL setting learning_starts must be an integer >= 0, got {self.learning_starts!r}")
-        for name, lo, hi in (("actor_lr", 0.0, 1.0), ("critic_lr", 0.0, 1.0), ("gamma", 0.0, 1.0),
-                             ("polyak", 0.0, 1.0)):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or not lo < value <= hi:
-                raise DrlConfigError(f"DRL setting {name} must lie in ({lo:g}, {hi:g}], got {value!r}")
-        if not isinstance(self.noise_sigma, (int, float)) or not math.isfinite(self.noise_sigma) \
-                or self.noise_sigma < 0:
-            raise DrlConfigError(f"DRL setting noise_sigma must be a number >= 0, got {self.noise_sigma!r}")
-        if not self.net_arch or any(isinstance(w, bool) or not isinstance(w, int) or w < 1 for w in self.net_arch):
-            raise DrlConfigError(f"DRL setting net_arch must be hidden-layer widths >= 1, got {self.net_arch!r}")
-        if self.torch_device not in ("cpu", "cuda"):
-            raise DrlConfigError(f"DRL setting torch_device must be 'cpu' or 'cuda', got {self.torch_device!r}")
+        unit = "a number in (0, 1]"
+        values = {
+            "episodes": _integer("episodes", self.episodes, 1),
+            "actor_lr": _real("DRL setting actor_lr", self.actor_lr, unit, _unit_interval),
+            "critic_lr": _real("DRL setting critic_lr", self.critic_lr, unit, _unit_interval),
+            "batch_size": _integer("batch_size", self.batch_size, 1),
+            "gamma": _real("DRL setting gamma", self.gamma, unit, _unit_interval),
+            "polyak": _real("DRL setting polyak", self.polyak, unit, _unit_interval),
+            "net_arch": _widths(self.net_arch),
+            "noise_sigma": _real("DRL setting noise_sigma", self.noise_sigma, "a finite number >= 0",
+                                 lambda x: x >= 0.0),
+            "learning_starts": _integer("learning_starts", self.learning_starts, 0),
+            "buffer_size": _integer("buffer_size", self.buffer_size, 1),
+            "seed": _integer("seed", self.seed, 0, MAX_SEED),
+            "torch_threads": _integer("torch_threads", self.torch_threads, 1),
+            "torch_device": _torch_device(self.torch_device),
+            "agent": _agent(self.agent, self.torch_device),
+            "model_path": _model_path(self.model_path),
+            "reward": _reward(self.reward),
+        }
+        for name, value in values.items():
+            object.__setattr__(self, name, value)  # frozen: store the coerced value
 
     def to_dict(self) -> dict:
         """JSON-ready settings."""
         d = asdict(self)
         d["net_arch"] = list(self.net_arch)
         return d
+
+
+def _bad(name: str, rule: str, value: Any) -> DrlConfigError:
+    return DrlConfigError(f"{name} must be {rule}, got {value!r}")
+
+
+def _unit_interval(x: float) -> bool:
+    return 0.0 < x <= 1.0
+
+
+def _integer(name: str, value: Any, low: int, high: int | None = None) -> int:
+    """DRL setting ``name`` as an ``int`` in [low, high] (Python or numpy integer, not bool)."""
+    rule = f"an integer >= {low}" if high is None else f"an integer in [{low}, {high}]"
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise _bad(f"DRL setting {name}", rule, value)
+    if value < low or (high is not None and value > high):
+        raise _bad(f"DRL setting {name}", rule, value)
+    return int(value)
+
+
+def _real(label: str, value: Any, rule: str, ok: Callable[[float], bool]) -> float:
+    """``value`` as a finite ``float`` for which ``ok`` holds (Python or numpy real, not bool)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise _bad(label, rule, value)
+    if not math.isfinite(value) or not ok(float(value)):
+        raise _bad(label, rule, value)
+    return float(value)
+
+
+def _widths(value: Any) -> tuple[int, ...]:
+    rule = "a non-empty sequence of hidden-layer widths, integers >= 1"
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (tuple, list)) or not value:
+        raise _bad("DRL setting net_arch", rule, value)
+    if any(isinstance(w, bool) or not isinstance(w, (int, np.integer)) or w < 1 for w in value):
+        raise _bad("DRL setting net_arch", rule, value)
+    return tuple(int(w) for w in value)
+
+
+def _torch_device(value: Any) -> str:
+    if not isinstance(value, str) or value not in TORCH_DEVICES:
+        raise _bad("DRL setting torch_device", f"one of {', '.join(TORCH_DEVICES)}", value)
+    return value
+
+
+def _agent(value: Any, torch_device: Any) -> str:
+    if not isinstance(value, str) or value not in AGENTS:
+        raise _bad("DRL setting agent", f"one of {', '.join(AGENTS)}", value)
+    if value == "lean" and torch_device == "cuda":
+        raise DrlConfigError("DRL setting agent 'lean' runs on the CPU; torch_device 'cuda' needs agent 'sb3'")
+    return value
+
+
+def _model_path(value: Any) -> str | None:
+    if value is None:
+        return None
+    if not isinstance(value, (str, os.PathLike)) or not os.fspath(value):
+        raise _bad("DRL setting model_path", "a file path (str or Path) or None", value)
+    return os.fspath(value)
+
+
+def _reward(value: Any) -> RewardWeights:
+    """``value`` as :class:`RewardWeights`; a mapping (from a JSON/TOML experiment file) is converted."""
+    if isinstance(value, RewardWeights):
+        return value
+    names = [f.name for f in fields(RewardWeights)]
+    if not isinstance(value, Mapping):
+        raise _bad("DRL setting reward", f"RewardWeights or a mapping of {', '.join(names)}", value)
+    unknown = sorted(set(value) - set(names))
+    if unknown:
+        raise DrlConfigError(f"DRL setting reward has no weight {unknown[0]!r}; weights: {', '.join(names)}")
+    return RewardWeights(**value)

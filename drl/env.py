@@ -1,8 +1,9 @@
 """A Gymnasium environment of problem P1: one episode is one horizon of N slots for the M UAVs.
 
-Every physical quantity comes from the model functions of :mod:`kernels.numpy_backend`
-(eqs. (7), (9), (21), (22)); this module only decides *which* point and powers a UAV uses in a
-slot (the action decoding) and how constraint violations are turned into a shaped reward.
+A step adds up the slot's rates and energies of eqs. (7), (9), (21), (22) per UAV in Python floats
+(:class:`drl.slot.SlotPhysics`, the formulas of :mod:`kernels.numpy_backend` for one slot); this
+module decides *which* point and powers a UAV uses in a slot (the action decoding) and how
+constraint violations are turned into a shaped reward.
 At the end of an episode the visited trajectory and radio variables form a
 :class:`~skycache.solution.Solution`, which is re-evaluated by a kernels backend: that
 evaluation, never the sum of shaped rewards, is the throughput the environment reports.
@@ -39,21 +40,15 @@ Reward of slot n [Mbit]
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 
 from skycache.drl.config import RewardWeights
+from skycache.drl.slot import Point, SlotPhysics
 from skycache.kernels import get_backend
-from skycache.kernels.numpy_backend import (
-    distances,
-    flight_energy,
-    harvested_energy,
-    radio_energy,
-    sink_rate,
-    uplink_rate,
-)
 from skycache.scenario import Scenario
 from skycache.schemes import Scheme, make_scheme
 from skycache.solution import Solution
@@ -68,42 +63,42 @@ E_UNIT_FLOOR = 1e-6
 """Floor [J] of ``E_unit`` so a scenario with ``Pb = Pu_max = 0`` still normalises."""
 
 
-def project_waypoint(q_prev: np.ndarray, target: np.ndarray, qF: np.ndarray, step_max: float,
-                     remaining: int) -> np.ndarray:
+def project_waypoint(q_prev: Point, target: Point, qF: Point, step_max: float, remaining: int) -> Point:
     """The waypoint closest to ``target`` along the segment from the safe step that keeps ``qF`` reachable.
 
     Parameters
     ----------
-    q_prev : (3,) [m]   current waypoint, inside the box, with ``||q_prev - qF|| <= (remaining+1) step_max``
-    target : (3,) [m]   proposed next waypoint, inside the box, ``||target - q_prev|| <= step_max``
-    qF : (3,) [m]       end point (inside the box)
-    step_max : float    ``Vmax dt`` [m], (29f)
-    remaining : int     slots left after this one
+    q_prev : 3 floats [m]   current waypoint, inside the box, with ``||q_prev - qF|| <= (remaining+1) step_max``
+    target : 3 floats [m]   proposed next waypoint, inside the box, ``||target - q_prev|| <= step_max``
+    qF : 3 floats [m]       end point (inside the box)
+    step_max : float        ``Vmax dt`` [m], (29f)
+    remaining : int         slots left after this one
 
     Returns
     -------
-    (3,) [m]: ``target`` if ``||target - qF|| <= remaining step_max``, else the point of the segment
+    (x, y, z) [m]: ``target`` if ``||target - qF|| <= remaining step_max``, else the point of the segment
     ``f -> target`` at that distance from ``qF``, where ``f`` is the step of length
     ``min(step_max, ||qF - q_prev||)`` straight towards ``qF``. ``f`` and ``target`` lie in the box and
     in the ``step_max`` ball around ``q_prev`` (both convex), so the result does too; for
     ``remaining = 0`` it is ``qF`` itself.
     """
     if remaining == 0:
-        return qF.copy()
+        return tuple(qF)
     radius = remaining * step_max
-    w_t = target - qF
-    if w_t @ w_t <= radius * radius:
-        return target
-    to_end = qF - q_prev
-    dist = float(np.sqrt(to_end @ to_end))
-    f = q_prev + to_end * (min(1.0, step_max / dist) if dist > 0 else 0.0)
-    u = target - f
-    w = f - qF
-    a, b, c = u @ u, u @ w, w @ w - radius * radius
+    if math.dist(target, qF) <= radius:
+        return tuple(target)
+    dist = math.dist(qF, q_prev)
+    k = min(1.0, step_max / dist) if dist > 0 else 0.0
+    f = [p + (e - p) * k for p, e in zip(q_prev, qF)]
+    u = [t - g for t, g in zip(target, f)]
+    w = [g - e for g, e in zip(f, qF)]
+    a = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
+    b = u[0] * w[0] + u[1] * w[1] + u[2] * w[2]
+    c = w[0] * w[0] + w[1] * w[1] + w[2] * w[2] - radius * radius
     if a <= 0.0:
-        return f
-    t = (-b + np.sqrt(max(b * b - a * c, 0.0))) / a
-    return f + min(max(t, 0.0), 1.0) * u
+        return tuple(f)
+    t = min(max((-b + math.sqrt(max(b * b - a * c, 0.0))) / a, 0.0), 1.0)
+    return tuple(g + t * d for g, d in zip(f, u))
 
 
 class UavCacheEnv(gym.Env):
@@ -131,32 +126,39 @@ class UavCacheEnv(gym.Env):
         self.sc = sc = self.scheme.scenario
         self.weights = weights or RewardWeights()
         self.backend = get_backend(backend, device)
+        self.physics = SlotPhysics.of(sc)
         self.M, self.N = sc.M, sc.N
         self.lo, self.hi = np.asarray(sc.box_lo, dtype=float), np.asarray(sc.box_hi, dtype=float)
         self.E_unit = max(sc.dt * (sc.Pb + sc.Pu_max), E_UNIT_FLOOR)
+        self._box = [(float(lo), float(hi)) for lo, hi in zip(sc.box_lo, sc.box_hi)]
+        self._step_max = float(sc.step_max)
+        self._qF = [tuple(map(float, p)) for p in sc.qF]
+        self._powers = (self.scheme.Pu, self.scheme.Ps) if self.scheme.fixed_powers else None
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_PER_UAV * self.M,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(-OBS_CLIP, OBS_CLIP, (6 * self.M + 1,), dtype=np.float32)
         self._reset_state()
 
     # ------------------------------------------------------------------ decoding
-    def decode(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Action ``(6 M,)`` -> next waypoints ``(M, 3)`` [m] and ``tau, Pu, Ps`` ``(M,)`` (module docstring)."""
-        sc, scheme = self.sc, self.scheme
-        a = np.clip(np.asarray(action, dtype=float).reshape(self.M, ACTION_PER_UAV), -1.0, 1.0)
-        v = a[:, :3].copy()
-        if scheme.altitude is not None:
-            v[:, 2] = 0.0
-        v /= np.maximum(1.0, np.linalg.norm(v, axis=1))[:, None]
-        target = np.clip(self.q[:, self.n] + sc.step_max * v, self.lo, self.hi)
-        remaining = self.N - self.n - 1
-        q_next = np.stack([project_waypoint(self.q[m, self.n], target[m], sc.qF_array[m], sc.step_max, remaining)
-                           for m in range(self.M)])
-        tau = 0.5 * (a[:, 3] + 1.0)
-        if scheme.fixed_powers:
-            Pu, Ps = np.full(self.M, scheme.Pu), np.full(self.M, scheme.Ps)
+    def decode(self, m: int, a: list[float]) -> tuple[Point, float, float, float]:
+        """UAV ``m``'s six action values -> next waypoint [m], ``tau``, ``Pu``, ``Ps`` [W].
+
+        The values are clipped to [-1, 1] first (module docstring for the rest).
+        """
+        sc, step_max = self.sc, self._step_max
+        vx, vy, vz, a_tau, a_pu, a_ps = (min(max(x, -1.0), 1.0) for x in a)
+        if self.scheme.altitude is not None:
+            vz = 0.0
+        norm = max(1.0, math.sqrt(vx * vx + vy * vy + vz * vz))
+        q_prev = self._pos[m]
+        target = tuple(min(max(p + step_max * (v / norm), lo), hi)
+                       for p, v, (lo, hi) in zip(q_prev, (vx, vy, vz), self._box))
+        q_next = project_waypoint(q_prev, target, self._qF[m], step_max, self.N - self.n - 1)
+        tau = 0.5 * (a_tau + 1.0)
+        if self._powers is not None:
+            Pu, Ps = self._powers
         else:
-            Pu = 0.5 * (a[:, 4] + 1.0) * sc.Pu_max
-            Ps = 0.5 * (a[:, 5] + 1.0) * np.maximum(0.0, np.minimum(sc.Ps_max, sc.P_max - Pu))
+            Pu = 0.5 * (a_pu + 1.0) * sc.Pu_max
+            Ps = 0.5 * (a_ps + 1.0) * max(0.0, min(sc.Ps_max, sc.P_max - Pu))
         return q_next, tau, Pu, Ps
 
     # ------------------------------------------------------------------ gymnasium API
@@ -170,31 +172,34 @@ class UavCacheEnv(gym.Env):
         """Fly one slot for every UAV; see the module docstring for the reward."""
         if self.n >= self.N:
             raise RuntimeError("episode is over; call reset() first")
-        sc, n = self.sc, self.n
-        q_next, tau, Pu, Ps = self.decode(action)
-        dsu, ddu = distances(sc, q_next)
-        D = np.linalg.norm(q_next - self.q[:, n], axis=1)
-        delivered = tau * sc.dt * sink_rate(sc, Ps, Pu, dsu, ddu)                     # eq. (22) [bit]
-        self.delivered += delivered
-        self.uplink += tau * sc.dt * uplink_rate(sc, Ps, dsu)                          # eq. (21) [bit]
-        self.energy += (harvested_energy(sc, tau, dsu)                                 # eq. (7) [J]
-                        - sc.flight_energy_scale * flight_energy(sc, D) - radio_energy(sc, tau, Pu))
-        self.energy_min = np.minimum(self.energy_min, self.energy)
-        deficit = np.maximum(0.0, -self.energy)
-        self.first_violation_29d = np.where((self.first_violation_29d < 0) & (deficit > 0), n + 1,
-                                            self.first_violation_29d)
-        deepened = np.maximum(0.0, deficit - self.deficit)
-        self.deficit = deficit
-        self.q[:, n + 1], self.tau[:, n], self.Pu[:, n], self.Ps[:, n] = q_next, tau, Pu, Ps
+        n, physics = self.n, self.physics
+        a = np.asarray(action, dtype=float).ravel().tolist()
+        gained = deepened = 0.0
+        for m in range(self.M):
+            q_next, tau, Pu, Ps = self.decode(m, a[ACTION_PER_UAV * m: ACTION_PER_UAV * (m + 1)])
+            delivered, uplink, d_energy = physics.slot(self._pos[m], q_next, tau, Pu, Ps)
+            self._pos[m] = q_next
+            self.q[m, n + 1], self.tau[m, n], self.Pu[m, n], self.Ps[m, n] = q_next, tau, Pu, Ps
+            self._delivered[m] += delivered
+            self._uplink[m] += uplink
+            energy = self._energy[m] = self._energy[m] + d_energy
+            self._energy_min[m] = min(self._energy_min[m], energy)
+            deficit = max(0.0, -energy)
+            if deficit > 0.0 and self._first_29d[m] < 0:
+                self._first_29d[m] = n + 1
+            deepened += max(0.0, deficit - self._deficit[m])
+            self._deficit[m] = deficit
+            gained += delivered
         self.n += 1
         w = self.weights
-        reward = delivered.sum() / 1e6 - w.w_29d * deepened.sum() / self.E_unit
+        reward = gained / 1e6 - w.w_29d * deepened / self.E_unit
         terminated = self.n == self.N
         info: dict[str, Any] = {}
         if terminated:
-            excess_29b = np.maximum(0.0, self.delivered - self.uplink - sc.c_r * sc.S)
-            short_29c = np.maximum(0.0, sc.S - self.delivered)
-            reward -= (w.w_29b * excess_29b.sum() + w.w_29c * short_29c.sum()) / 1e6
+            sc = self.sc
+            excess_29b = sum(max(0.0, d - u - sc.c_r * sc.S) for d, u in zip(self._delivered, self._uplink))
+            short_29c = sum(max(0.0, sc.S - d) for d in self._delivered)
+            reward -= (w.w_29b * excess_29b + w.w_29c * short_29c) / 1e6
             info = self._final_info()
         return self._observation(), float(reward), terminated, False, info
 
@@ -209,26 +214,30 @@ class UavCacheEnv(gym.Env):
         sol = self.solution()
         ev = self.backend.evaluate(self.sc, sol.q, sol.tau, sol.Pu, sol.Ps)
         return {"solution": sol, "evaluation": ev, "throughput": float(np.sum(ev.throughput)),
-                "feasible": bool(np.all(ev.feasible)), "delivered": self.delivered.copy(),
-                "uplink": self.uplink.copy(), "energy_margin_min": self.energy_min.copy(),
-                "first_violation_29d": self.first_violation_29d.copy()}
+                "feasible": bool(np.all(ev.feasible)), "delivered": np.array(self._delivered),
+                "uplink": np.array(self._uplink), "energy_margin_min": np.array(self._energy_min),
+                "first_violation_29d": np.array(self._first_29d)}
 
     def _reset_state(self) -> None:
-        sc = self.sc
+        sc, M = self.sc, self.M
         self.n = 0
-        self.q = np.zeros((self.M, self.N + 1, 3))
+        self.q = np.zeros((M, self.N + 1, 3))
         self.q[:, 0] = sc.qI_array
-        self.tau, self.Pu, self.Ps = (np.zeros((self.M, self.N)) for _ in range(3))
-        self.delivered, self.uplink = np.zeros(self.M), np.zeros(self.M)
-        self.energy = np.full(self.M, sc.E0)
-        self.energy_min = self.energy.copy()
-        self.deficit = np.maximum(0.0, -self.energy)
-        self.first_violation_29d = np.full(self.M, -1)
+        self.tau, self.Pu, self.Ps = (np.zeros((M, self.N)) for _ in range(3))
+        self._pos = [tuple(map(float, p)) for p in sc.qI]
+        self._delivered, self._uplink = [0.0] * M, [0.0] * M
+        self._energy = [float(sc.E0)] * M
+        self._energy_min = list(self._energy)
+        self._deficit = [max(0.0, -e) for e in self._energy]
+        self._first_29d = [-1] * M
 
     def _observation(self) -> np.ndarray:
         sc = self.sc
         S = max(sc.S, 1.0)
-        q_norm = 2.0 * (self.q[:, self.n] - self.lo) / (self.hi - self.lo) - 1.0
-        parts = [q_norm.ravel(), [self.n / self.N], self.energy / (ENERGY_OBS_SLOTS * self.E_unit),
-                 self.delivered / S, (self.uplink + sc.c_r * sc.S - self.delivered) / S]
-        return np.clip(np.concatenate(parts), -OBS_CLIP, OBS_CLIP).astype(np.float32)
+        e_scale = 1.0 / (ENERGY_OBS_SLOTS * self.E_unit)
+        obs = [2.0 * (p - lo) / (hi - lo) - 1.0 for q in self._pos for p, (lo, hi) in zip(q, self._box)]
+        obs.append(self.n / self.N)
+        obs += [e * e_scale for e in self._energy]
+        obs += [d / S for d in self._delivered]
+        obs += [(u + sc.c_r * sc.S - d) / S for u, d in zip(self._uplink, self._delivered)]
+        return np.array([min(max(x, -OBS_CLIP), OBS_CLIP) for x in obs], dtype=np.float32)

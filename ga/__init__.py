@@ -1,10 +1,10 @@
 """The paper's genetic algorithm (Section IV) on numpy, Warp and Taichi engines; see docs/ga.md.
 
->>> from skycache.ga import GAConfig, run_ga                      # doctest: +SKIP
->>> run_ga(Scenario.preset("reference"), GAConfig(max_generations=500), backend="warp").total_throughput
+>>> from skycache.ga import GAConfig, solve                       # doctest: +SKIP
+>>> solve(make_scheme(Scenario.preset("reference"), "com"), GAConfig(max_generations=500), backend="warp")
 """
 
-from skycache.ga.algorithm import run_ga, run_ga_batch
+from skycache.ga.algorithm import run_ga, run_ga_batch, solve
 from skycache.ga.config import GAConfig
 
-__all__ = ["GAConfig", "run_ga", "run_ga_batch"]
+__all__ = ["GAConfig", "run_ga", "run_ga_batch", "solve"]

@@ -1,11 +1,10 @@
-"""``run_ga`` / ``run_ga_batch``: the paper's GA (Section IV) on a numpy, Warp or Taichi engine.
+"""``solve``: the paper's GA (Section IV) on a numpy, Warp or Taichi engine; ``run_ga`` / ``run_ga_batch``.
 
-The driver owns the stopping rules and the bookkeeping; an engine (``ga.numpy_engine``,
-``ga.warp_engine``, ``ga.taichi_engine``) owns the populations. Between two history samples
-(every ``history_every`` generations) the driver only asks the engine to run; at a sample it
-copies the B best fitness values, checks stall and time budget, and reports progress. At the end
-the final populations are copied once and every population's best individual is re-evaluated
-by the float64 numpy reference, which decides the returned solution and its reported fitness.
+The driver owns the stopping rules and the bookkeeping, an engine (:class:`ga.engine.Engine`) the
+populations: between two history samples (every ``history_every`` generations) the driver only asks
+it to run; at a sample it copies the B best fitness values, checks stall and time budget and reports
+progress. The final populations are copied once; each UAV's returned individual is the one ``evaluate``
+(float64, the numpy reference by default) rates best, and ``SolveResult.evaluation`` is the reference's.
 """
 
 from __future__ import annotations
@@ -15,16 +14,20 @@ import time
 
 import numpy as np
 
-from skycache.ga.batch import GABatch, Run, build_batch
+from skycache.errors import BackendUnavailableError, ConfigError, ParameterTypeError
+from skycache.evaluation import GA_HARD
+from skycache.ga.batch import GABatch, Run, scheme_batch
 from skycache.ga.config import GAConfig
 from skycache.ga.encoding import decode
-from skycache.evaluation import GA_HARD
-from skycache.kernels.numpy_backend import evaluate, evaluate_solution
-from skycache.errors import BackendUnavailableError
+from skycache.ga.engine import Engine
+from skycache.ga.initialisation import Evaluator
+from skycache.kernels.numpy_backend import evaluate as reference_evaluate
+from skycache.kernels.numpy_backend import evaluate_solution
+from skycache.kernels.registry import DEVICES
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
 from skycache.scenario import Scenario
-from skycache.schemes import DEFAULT_ALTITUDE
+from skycache.schemes import DEFAULT_ALTITUDE, Scheme, make_scheme
 from skycache.solution import Solution
 
 ENGINES: dict[str, tuple[str, str]] = {
@@ -32,47 +35,61 @@ ENGINES: dict[str, tuple[str, str]] = {
     "warp": ("skycache.ga.warp_engine", "WarpEngine"),
     "taichi": ("skycache.ga.taichi_engine", "TaichiEngine"),
 }
-"""Backend name -> (module, engine class); modules are imported only when asked for."""
+"""Backend name -> (module, engine class) of ``GAConfig(engine="classic")``; modules are imported only when asked for."""
+FUSED_ENGINES: dict[str, tuple[str, str]] = {
+    "warp": ("skycache.ga.fused_warp", "FusedWarpEngine"),
+    "taichi": ("skycache.ga.fused_taichi", "FusedTaichiEngine"),
+}
+"""The same for ``GAConfig(engine="fused")``; numpy has one engine and runs it for either setting."""
 
 
-def make_engine(backend: str, batch: GABatch, config: GAConfig, device: str):
-    """The GA engine of ``backend`` on ``device`` (allocates and compiles; no population yet)."""
-    if backend not in ENGINES:
-        raise BackendUnavailableError(f"unknown GA backend {backend!r}; available: {', '.join(ENGINES)}")
-    if device not in ("cpu", "cuda"):
-        raise BackendUnavailableError(f"unknown device {device!r}; allowed devices: cpu, cuda")
-    module, cls = ENGINES[backend]
-    return getattr(importlib.import_module(module), cls)(batch, config, device)
+def solve(scheme: Scheme, config: GAConfig, backend: str = "numpy", device: str = "cpu",
+          progress: ProgressCallback | None = None) -> SolveResult:
+    """Maximise P1 (MODEL.md section 5) for ``scheme.scenario`` under ``scheme`` with the paper's GA: every
+    UAV evolves its own population (UAVs are independent, MODEL.md section 1), the result holds the best of each.
+
+    Parameters
+    ----------
+    scheme : Scheme          ``skycache.schemes.make_scheme(scenario, name, H)``: what to solve
+    config : GAConfig        GA settings, stopping rules and seed
+    backend, device : str    engine ("numpy", "warp", "taichi") and "cpu" / "cuda"
+    progress : callable      ``progress(generation, max_generations, best_total_fitness)`` at history samples
+
+    Raises :class:`~skycache.errors.InfeasibleError` when no feasible initial population can be drawn
+    (e.g. the ``paper`` preset).
+    """
+    return solve_batch([scheme], config, None, backend, device, progress)[0]
 
 
 def run_ga(scenario: Scenario, config: GAConfig | None = None, backend: str = "numpy", device: str = "cpu",
            scheme: str = "com", H: float = DEFAULT_ALTITUDE, progress: ProgressCallback | None = None) -> SolveResult:
-    """Maximise P1 (MODEL.md section 5) for ``scenario`` under ``scheme`` with the paper's GA.
-
-    Every UAV evolves its own population of ``config.population`` single-UAV genomes (UAVs are
-    independent, MODEL.md section 1); the result assembles the best genome of each.
-
-    Raises
-    ------
-    InfeasibleError   no feasible initial population could be drawn (e.g. the ``paper`` preset)
-    """
-    config = config or GAConfig()
-    return run_ga_batch([scenario], config, [config.seed], backend, device, scheme, H, progress)[0]
+    """:func:`solve` of ``make_scheme(scenario, scheme, H)``; ``config`` defaults to the paper's ``GAConfig()``."""
+    return solve(make_scheme(scenario, scheme, H), GAConfig() if config is None else config, backend, device, progress)
 
 
 def run_ga_batch(scenarios: list[Scenario], config: GAConfig | None = None, seeds: list[int] | None = None,
                  backend: str = "numpy", device: str = "cpu", scheme: str = "com", H: float = DEFAULT_ALTITUDE,
-                 progress: ProgressCallback | None = None) -> list[SolveResult]:
-    """Run the GA for every (scenario, seed) at once: B = sum of M over scenarios x seeds populations.
+                 progress: ProgressCallback | None = None, evaluate: Evaluator = reference_evaluate) -> list[SolveResult]:
+    """:func:`solve_batch` of every scenario under ``make_scheme(scenario, scheme, H)``."""
+    return solve_batch([make_scheme(sc, scheme, H) for sc in scenarios], GAConfig() if config is None else config,
+                       seeds, backend, device, progress, evaluate)
 
-    All scenarios must share N. Results come scenario-major, then seed. Each run stops on its
-    own (stall) and is then frozen; the generation limit and the time budget apply to all.
-    """
-    config = config or GAConfig()
-    seeds = [config.seed] if seeds is None else list(seeds)
+
+def solve_batch(schemes: list[Scheme], config: GAConfig, seeds: list[int] | None = None, backend: str = "numpy",
+                device: str = "cpu", progress: ProgressCallback | None = None,
+                evaluate: Evaluator = reference_evaluate) -> list[SolveResult]:
+    """The GA for every (scheme, seed) at once (``seeds`` default ``[config.seed]``), B = sum of M over
+    schemes x seeds populations of scenarios sharing N; results scheme-major, then seed. A run that stalls
+    is frozen; the generation limit and the time budget apply to all. ``evaluate`` (default: the float64
+    reference) draws the initial population, picks the returned individuals and is the numpy engine's
+    fitness (Warp and Taichi evolve with their float32 kernel)."""
+    if not isinstance(config, GAConfig):
+        raise ConfigError(f"GA config = {config!r}: must be a skycache.ga.GAConfig")
+    if not all(isinstance(s, Scheme) for s in schemes):
+        raise ParameterTypeError("the GA solves a Scheme: skycache.schemes.make_scheme(scenario, name, H)")
     t0 = time.perf_counter()
-    batch = build_batch(list(scenarios), seeds, scheme, H, config.tau_max)
-    engine = make_engine(backend, batch, config, device)
+    batch = scheme_batch(list(schemes), [config.seed] if seeds is None else list(seeds), config.tau_max)
+    engine = make_engine(backend, batch, config, device, evaluate)
     t1 = time.perf_counter()
     engine.initialise()
     t2 = time.perf_counter()
@@ -107,12 +124,24 @@ def run_ga_batch(scenarios: list[Scenario], config: GAConfig | None = None, seed
     genes, fitness = engine.population()
     timings = {"setup": t1 - t0, "init": t2 - t1, "loop": t3 - t2, "total": t3 - t0}
     return [assemble(batch, r, genes, fitness, np.asarray(history[i]), sampled, *stopped.get(i, ("max_generations", gen)),
-                     timings, engine, config) for i, r in enumerate(runs)]
+                     timings, engine, config, evaluate) for i, r in enumerate(runs)]
+
+
+def make_engine(backend: str, batch: GABatch, config: GAConfig, device: str,
+                evaluate: Evaluator = reference_evaluate) -> Engine:
+    """The GA engine of ``backend`` on ``device`` and ``config.engine`` (allocates and compiles; no population yet)."""
+    if backend not in ENGINES:
+        raise BackendUnavailableError(f"unknown GA backend {backend!r}; available: {', '.join(ENGINES)}")
+    if device not in DEVICES:
+        raise BackendUnavailableError(f"unknown device {device!r}; allowed devices: {', '.join(DEVICES)}")
+    module, cls = (FUSED_ENGINES if config.engine == "fused" else ENGINES).get(backend, ENGINES[backend])
+    return getattr(importlib.import_module(module), cls)(batch, config, device, evaluate=evaluate)
 
 
 def assemble(batch: GABatch, run: Run, genes: np.ndarray, fitness: np.ndarray, history: np.ndarray,
-             sampled: list[int], status: str, generations: int, timings: dict, engine, config: GAConfig) -> SolveResult:
-    """The :class:`SolveResult` of one run: per UAV, the final individual that the float64 reference
+             sampled: list[int], status: str, generations: int, timings: dict, engine: Engine, config: GAConfig,
+             evaluate: Evaluator = reference_evaluate) -> SolveResult:
+    """The :class:`SolveResult` of one run: per UAV, the final individual that ``evaluate`` (float64)
     rates best (the engine's own ranking decides only on float32 backends' ties and tolerances)."""
     pops = np.asarray(run.pops)
     q, tau, Pu, Ps = decode(genes[pops], batch.bounds.take(pops), batch.layout)
@@ -122,7 +151,6 @@ def assemble(batch: GABatch, run: Run, genes: np.ndarray, fitness: np.ndarray, h
     m = np.arange(sc.M)
     solution = Solution(q=q[m, pick], tau=tau[m, pick], Pu=Pu[m, pick], Ps=Ps[m, pick])
     ok = np.logical_and.reduce([ref.constraints[k][pick, m] for k in GA_HARD])
-    n_samples = len(history)
     return SolveResult(
         algorithm="ga", scheme=run.scheme.name, scenario=sc, solution=solution, evaluation=evaluate_solution(sc, solution), history=history,
         iterations=generations, evaluations=int(engine.init_draws[pops].sum() + config.population * generations * sc.M),
@@ -130,7 +158,7 @@ def assemble(batch: GABatch, run: Run, genes: np.ndarray, fitness: np.ndarray, h
         info={
             "population": config.population, "mutation_rate": config.mutation_rate,
             "selection": list(config.selection), "tau_max": config.tau_max, "batch_populations": batch.B,
-            "history_generations": sampled[:n_samples],
+            "history_generations": sampled[:len(history)],
             "best_fitness_mbit": (ref.fitness[pick, m] / 1e6).tolist(),
             "engine_best_fitness_mbit": (fitness[pops, 0] / 1e6).tolist(),
             "hard_constraints_ok": ok.tolist(),

@@ -1,9 +1,8 @@
 """The populations of one GA run: B = (scenarios x seeds x UAVs), scenario-major, then seed, then UAV.
 
-UAVs never interact (MODEL.md section 1), so every UAV of every (scenario, seed) is its own
-population of I single-UAV genomes; a batch evolves them all in the same array operations /
-kernel launches. Population ``b`` draws its random numbers from a stream keyed by
-``(seed, uav)`` only, so a batch reproduces the separate runs exactly (numpy engine).
+UAVs never interact (MODEL.md section 1), so every UAV of every (scenario, seed) is its own population
+of I single-UAV genomes, all evolved in the same array operations / kernel launches. Population ``b``
+draws from a stream keyed by ``(seed, uav)`` only, so a batch reproduces the separate runs.
 """
 
 from __future__ import annotations
@@ -12,8 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skycache.ga.encoding import Bounds, GeneLayout, bounds_for
-from skycache.errors import ScenarioError, ShapeError
+from skycache.errors import ConfigError, ScenarioError, ShapeError
+from skycache.ga.config import SEED_MAX, integer
+from skycache.ga.encoding import BLOCKS, Bounds, GeneLayout, bounds_for
 from skycache.scenario import Scenario
 from skycache.schemes import Scheme, make_scheme
 
@@ -49,29 +49,42 @@ class GABatch:
         """Slots per trajectory (shared by every scenario of the batch)."""
         return self.layout.N
 
+    def evolved_starts_lengths(self) -> tuple[np.ndarray, np.ndarray]:
+        """Start index and length of every block the operators evolve: not z when every population pins
+        its altitude (span 0), not Pu, Ps when every population has them fixed (``2d-2uav``)."""
+        skip = ({"z"} if np.all(self.bounds.span[:, 2] == 0.0) else set()) | (
+            {"Pu", "Ps"} if np.all(np.isfinite(self.bounds.Pu_fixed)) else set())
+        starts, lengths = self.layout.starts_lengths()
+        keep = [i for i, name in enumerate(BLOCKS) if name not in skip]
+        return starts[keep], lengths[keep]
+
 
 def build_batch(scenarios: list[Scenario], seeds: list[int], scheme: str, H: float, tau_max: float) -> GABatch:
     """Apply ``scheme`` to every scenario and lay out ``len(scenarios) * len(seeds) * M`` populations."""
-    if not scenarios or not seeds:
-        raise ScenarioError("run_ga_batch needs at least one scenario and one seed")
-    for s in seeds:
-        if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0:
-            raise ScenarioError(f"GA seed {s!r}: every seed must be an integer >= 0")
-    schemes = [make_scheme(sc, scheme, H) for sc in scenarios]
+    return scheme_batch([make_scheme(sc, scheme, H) for sc in scenarios], seeds, tau_max)
+
+
+def scheme_batch(schemes: list[Scheme], seeds: list[int], tau_max: float) -> GABatch:
+    """Lay out ``len(schemes) * len(seeds) * M`` populations of scheme-applied scenarios that share N."""
+    if not schemes:
+        raise ScenarioError("a GA batch needs at least one scenario")
+    if len(seeds) == 0:
+        raise ConfigError("GA option seeds = []: a GA batch needs at least one seed")
+    seeds = [integer(f"seeds[{i}]", s, 0, SEED_MAX) for i, s in enumerate(seeds)]
     N = schemes[0].scenario.N
     if any(s.scenario.N != N for s in schemes):
         raise ShapeError(f"every scenario of one GA batch must have the same N; got {[s.scenario.N for s in schemes]}")
     runs, entries, seed_col, uav_col, row_col, params = [], [], [], [], [], []
-    for k, sch in enumerate(schemes):
+    for sch in schemes:
         M = sch.scenario.M
         base_row = len(params)
         params.extend((sch.scenario, m) for m in range(M))
         for s in seeds:
             start = len(seed_col)
-            runs.append(Run(sch, int(s), range(start, start + M)))
+            runs.append(Run(sch, s, range(start, start + M)))
             for m in range(M):
                 entries.append((sch, m))
-                seed_col.append(int(s))
+                seed_col.append(s)
                 uav_col.append(m)
                 row_col.append(base_row + m)
     return GABatch(runs=tuple(runs), layout=GeneLayout(N), bounds=bounds_for(entries, tau_max),

@@ -2,26 +2,41 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-from skycache.errors import ScenarioError
+import numpy as np
 
-STATUSES = ("max_generations", "stall", "time_budget")
-"""Why a GA run stopped: generation limit, no improvement for ``stall_generations``, wall-time budget."""
+from skycache.errors import ConfigError
+
+SEED_MAX = 2**63 - 1          # largest seed: seeds are stored as int64 (ga.batch)
+POPULATION_SEARCH = 2**16     # largest population searched for the smallest that a selection split admits
+OPERATOR_SETS = ("paper", "sep-cma", "sbx", "de")
+"""Operator sets (docs/ga.md): the paper's GA, sep-CMA-ES, SBX + polynomial mutation, differential evolution."""
+GENERATION_ENGINES = ("classic", "fused")
+"""How the Warp and Taichi engines run a generation (docs/ga.md): a sequence of launches, or one launch of
+many generations with a thread block per population (paper operators only; numpy has one engine)."""
 
 
 @dataclass(frozen=True)
 class GAConfig:
     """Settings of one GA run; the defaults are the paper's (I = 100, 10,000 generations, 10 % mutation).
 
+    Every field is checked on construction: a wrong type or an out-of-range value raises
+    :class:`~skycache.errors.ConfigError` naming the option and its allowed range. numpy scalars are
+    accepted and stored as Python ``int``/``float``.
+
     Attributes
     ----------
-    population : int                 I, individuals per population (even: parents are paired)
-    max_generations : int            generation limit
+    population : int                 I, individuals per population: even (parents are paired) and
+                                     large enough that each selection slice keeps a rank (I >= 6
+                                     for 40/40/20)
+    max_generations : int            generation limit, >= 0
     mutation_rate : float            fraction of the I offspring that are mutated (one gene per block each)
     selection : (float, float, float) survivor split of the 2I sorted parents+offspring: best share,
-                                     share taken from rank 2I/3 on, worst share (sums to 1)
-    seed : int                       random seed (each population draws from its own stream)
+                                     share taken from rank 2I/3 on, worst share (sums to 1; each
+                                     slice holds at least one rank, :func:`rank_slices`)
+    seed : int                       random seed in [0, 2**63 - 1] (each population draws from its own stream)
     stall_generations : int | None   K: stop when the best total fitness has not improved for K
                                      generations (checked at history samples); None = off
     time_budget_s : float | None     stop after this wall time of the loop [s] (checked at history
@@ -31,6 +46,11 @@ class GAConfig:
     tau_max : float                  upper bound of the decoded DTS ratio, tau in [0, tau_max] (29h)
     init_max_draws : int             initial candidates a population may draw before the scenario is
                                      declared infeasible for the GA (InfeasibleError)
+    operators : str                  operator set, one of :data:`OPERATOR_SETS`: "paper" (Section IV,
+                                     uses mutation_rate and selection), "sep-cma", "sbx", "de"
+    engine : str                     one of :data:`GENERATION_ENGINES`: "classic" (a generation is a few
+                                     launches) or "fused" (one launch per history sample, a block per
+                                     population; Warp and Taichi, paper operators)
     """
 
     population: int = 100
@@ -43,33 +63,29 @@ class GAConfig:
     history_every: int = 10
     tau_max: float = 1.0
     init_max_draws: int = 10_000
+    operators: str = "paper"
+    engine: str = "classic"
 
     def __post_init__(self) -> None:
-        def bad(name: str, rule: str) -> ScenarioError:
-            return ScenarioError(f"GA option {name} = {getattr(self, name)!r}: {rule}")
-
-        if not isinstance(self.population, int) or self.population < 4 or self.population % 2:
-            raise bad("population", "must be an even integer >= 4 (parents are drawn in pairs)")
-        if not isinstance(self.max_generations, int) or self.max_generations < 0:
-            raise bad("max_generations", "must be an integer >= 0")
-        if not 0.0 <= self.mutation_rate <= 1.0:
-            raise bad("mutation_rate", "must lie in [0, 1]")
-        if len(self.selection) != 3 or min(self.selection) < 0 or abs(sum(self.selection) - 1.0) > 1e-9:
-            raise bad("selection", "must be three non-negative shares summing to 1")
-        if not isinstance(self.seed, int) or self.seed < 0:
-            raise bad("seed", "must be an integer >= 0")
-        if self.stall_generations is not None and (not isinstance(self.stall_generations, int)
-                                                   or self.stall_generations < 1):
-            raise bad("stall_generations", "must be an integer >= 1 or None (off)")
-        if self.time_budget_s is not None and not self.time_budget_s > 0:
-            raise bad("time_budget_s", "must be > 0 or None (off)")
-        if not isinstance(self.history_every, int) or self.history_every < 1:
-            raise bad("history_every", "must be an integer >= 1")
-        if not 0.0 < self.tau_max <= 1.0:
-            raise bad("tau_max", "must lie in (0, 1]")
-        if not isinstance(self.init_max_draws, int) or self.init_max_draws < self.population:
-            raise bad("init_max_draws", f"must be an integer >= population ({self.population})")
-        rank_slices(self.population, self.selection)  # raises when the three slices overlap
+        put = object.__setattr__
+        put(self, "selection", shares(self.selection))
+        put(self, "population", population(self.population, self.selection))
+        put(self, "max_generations", integer("max_generations", self.max_generations, 0))
+        put(self, "mutation_rate", number("mutation_rate", self.mutation_rate, 0.0, 1.0))
+        put(self, "seed", integer("seed", self.seed, 0, SEED_MAX))
+        if self.stall_generations is not None:
+            put(self, "stall_generations", integer("stall_generations", self.stall_generations, 1, hint=" or None (off)"))
+        if self.time_budget_s is not None:
+            put(self, "time_budget_s", number("time_budget_s", self.time_budget_s, 0.0, hint=" [s] or None (off)",
+                                              open_low=True))
+        put(self, "history_every", integer("history_every", self.history_every, 1))
+        put(self, "tau_max", number("tau_max", self.tau_max, 0.0, 1.0, open_low=True))
+        put(self, "init_max_draws", integer("init_max_draws", self.init_max_draws, self.population,
+                                               hint=" (the population)"))
+        if not isinstance(self.operators, str) or self.operators not in OPERATOR_SETS:
+            raise refuse("operators", self.operators, f"must be one of {', '.join(map(repr, OPERATOR_SETS))}")
+        if not isinstance(self.engine, str) or self.engine not in GENERATION_ENGINES:
+            raise refuse("engine", self.engine, f"must be one of {', '.join(map(repr, GENERATION_ENGINES))}")
 
     @property
     def mutants(self) -> int:
@@ -77,15 +93,72 @@ class GAConfig:
         return round(self.mutation_rate * self.population)
 
 
+# ---------------------------------------------------------------------- option checks
+def refuse(name: str, value, rule: str) -> ConfigError:
+    """The one-line error of option ``name``: its value and the rule it breaks."""
+    return ConfigError(f"GA option {name} = {value!r}: {rule}")
+
+
+def integer(name: str, value, low: int, high: int | None = None, hint: str = "") -> int:
+    """``value`` as an ``int`` if it is an integer (Python or numpy, not bool) in ``[low, high]``."""
+    if (isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low
+            or (high is not None and value > high)):
+        raise refuse(name, value, f"must be an integer {f'>= {low}' if high is None else f'in [{low}, {high}]'}{hint}")
+    return int(value)
+
+
+def number(name: str, value, low: float, high: float = math.inf, hint: str = "", open_low: bool = False) -> float:
+    """``value`` as a ``float`` if it is a finite real (Python or numpy, not bool) from ``low``
+    (excluded when ``open_low``) to ``high``."""
+    real = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    x = float(value) if real else math.nan
+    if not (math.isfinite(x) and (x > low if open_low else x >= low) and x <= high):
+        span = (f"{'>' if open_low else '>='} {low:g}" if high == math.inf
+                else f"in {'(' if open_low else '['}{low:g}, {high:g}]")
+        raise refuse(name, value, f"must be a finite number {span}{hint}")
+    return x
+
+
+def shares(value) -> tuple[float, float, float]:
+    """The selection split: three finite reals >= 0 summing to 1."""
+    rule = "must be three finite shares >= 0 summing to 1, e.g. (0.4, 0.4, 0.2)"
+    if isinstance(value, (str, bytes)) or not isinstance(value, (tuple, list, np.ndarray)) or len(value) != 3:
+        raise refuse("selection", value, rule)
+    try:
+        split = tuple(number("selection", s, 0.0) for s in value)
+    except ConfigError:
+        raise refuse("selection", value, rule) from None
+    if abs(sum(split) - 1.0) > 1e-9:
+        raise refuse("selection", value, rule)
+    return split
+
+
+def population(value, split: tuple[float, float, float]) -> int:
+    """The population size I: an even integer for which the rank slices of ``split`` fit (:func:`slices_fit`)."""
+    smallest = next((i for i in range(2, POPULATION_SEARCH + 1, 2) if slices_fit(i, split)), None)
+    if smallest is None:
+        raise refuse("selection", split, "its three rank slices (best, from rank 2I/3, worst) must each keep a rank "
+                                         f"without overlapping for some even population <= {POPULATION_SEARCH}")
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < smallest or value % 2:
+        raise refuse("population", value, f"must be an even integer >= {smallest} (parents are paired; the "
+                                          f"smallest that selection {split} admits)")
+    if not slices_fit(int(value), split):                   # a rounding corner above the smallest
+        raise refuse("selection", split, f"a rank slice is empty or two overlap for population {value}")
+    return int(value)
+
+
+# ---------------------------------------------------------------------- survivor ranks
 def rank_slices(I: int, split: tuple[float, float, float]) -> tuple[range, range, range]:
     """The survivor ranks of the 2I sorted parents+offspring (descending fitness), paper Section IV.
 
-    Best ``round(split[0] I)`` ranks from 0, ``round(split[1] I)`` ranks from ``floor(2I/3)``, and the
-    worst ``I - n1 - n2`` ranks (ending at 2I-1). For I = 100: 0..39, 66..105, 180..199.
+    Best ``n1 = round(split[0] I)`` ranks from 0, ``n2 = round(split[1] I)`` ranks from ``floor(2I/3)``,
+    and the worst ``I - n1 - n2`` ranks (ending at 2I-1). For I = 100: 0..39, 66..105, 180..199.
     """
-    n1, n2 = round(split[0] * I), round(split[1] * I)
-    n3 = I - n1 - n2
-    start2 = (2 * I) // 3
-    if n3 < 0 or start2 < n1 or start2 + n2 > 2 * I - n3:
-        raise ScenarioError(f"GA option selection = {split!r}: its rank slices overlap for population {I}")
-    return range(n1), range(start2, start2 + n2), range(2 * I - n3, 2 * I)
+    n1, n2, start2 = round(split[0] * I), round(split[1] * I), (2 * I) // 3
+    return range(n1), range(start2, start2 + n2), range(I + n1 + n2, 2 * I)
+
+
+def slices_fit(I: int, split: tuple[float, float, float]) -> bool:
+    """True when each slice of :func:`rank_slices` holds a rank and no two overlap."""
+    best, middle, worst = rank_slices(I, split)
+    return min(len(best), len(middle), len(worst)) >= 1 and best.stop <= middle.start and middle.stop <= worst.start

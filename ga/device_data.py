@@ -1,12 +1,11 @@
-"""Host-side tables the Warp and Taichi engines upload once: decoding constants, stream seeds, and
-the parameter table they evaluate with (float32 tolerance plus guard bands).
+"""Host-side tables the Warp and Taichi engines upload once: decoding constants, stream seeds, and the
+parameter table they evaluate with (float32 tolerance plus guard bands).
 
-The GA pushes points against (29f), (29d), (29b) and (29c). A float32 kernel accepts a margin down
-to ``-tol max(1, |h|)`` (MODEL.md section 5), so without care the Warp/Taichi GA converges to points
-that the float64 reference rejects by a hair. The GA therefore evaluates with ``tol = GA_TOL32`` and
-moves those constraints inward by guard bands larger than that tolerance plus float32 rounding
-(:func:`guard_bands`). Every point the float32 engines call feasible is then feasible for the
-reference; the guards cost about ``GUARD`` (relative) of the objective.
+The GA pushes points against (29f), (29d), (29b) and (29c). A float32 kernel accepts a margin down to
+``-tol max(1, |h|)`` (MODEL.md section 5), which the float64 reference may reject, so the engines evaluate
+with ``tol = GA_TOL32`` and those constraints moved inward by guard bands larger than that tolerance plus
+float32 rounding (:func:`guard_bands`): every point they call feasible is feasible for the reference, at a
+cost of about ``GUARD`` (relative) of the objective.
 """
 
 from __future__ import annotations
@@ -63,11 +62,10 @@ def device_params(batch: GABatch) -> np.ndarray:
 # columns of the per-population decoding table (see decode_table)
 T_LO, T_SPAN, T_QI, T_QF = 0, 3, 6, 9
 T_PUMAX, T_PSMAX, T_PMAX, T_PUFIX, T_PSFIX, T_FIXED = 12, 13, 14, 15, 16, 17
-TABLE_COLS = 18
 
 
 def decode_table(batch: GABatch) -> np.ndarray:
-    """``(B, TABLE_COLS)`` float32: box lo, span, qI, qF, Pu_max, Ps_max, P_max, fixed Pu, Ps, flag."""
+    """``(B, 18)`` float32: box lo, span, qI, qF, Pu_max, Ps_max, P_max, fixed Pu, Ps, flag."""
     b = batch.bounds
     fixed = np.isfinite(b.Pu_fixed)
     return np.column_stack([b.lo, b.span, b.qI, b.qF, b.Pu_max, b.Ps_max, b.P_max,

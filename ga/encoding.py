@@ -13,7 +13,7 @@ altitude or powers (``2d-2uav``) decode those blocks to the fixed values and nev
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -35,17 +35,14 @@ class GeneLayout:
 
     def block(self, name: str) -> slice:
         """The gene slice of block ``name`` (one of :data:`BLOCKS`)."""
+        starts, lengths = self.starts_lengths()
         k = BLOCKS.index(name)
-        w = self.N - 1
-        if k < 3:
-            return slice(k * w, (k + 1) * w)
-        start = 3 * w + (k - 3) * self.N
-        return slice(start, start + self.N)
+        return slice(int(starts[k]), int(starts[k] + lengths[k]))
 
     def starts_lengths(self) -> tuple[np.ndarray, np.ndarray]:
         """(6,) start index and (6,) length of every block, in :data:`BLOCKS` order."""
-        sl = [self.block(b) for b in BLOCKS]
-        return np.array([s.start for s in sl]), np.array([s.stop - s.start for s in sl])
+        lengths = np.array([self.N - 1] * 3 + [self.N] * 3)
+        return np.cumsum(lengths) - lengths, lengths
 
 
 @dataclass(frozen=True)
@@ -69,27 +66,9 @@ class Bounds:
     step_max: np.ndarray
     tau_max: float
 
-    @property
-    def fixed_altitude(self) -> bool:
-        """True when every population has z pinned (span 0)."""
-        return bool(np.all(self.span[:, 2] == 0.0))
-
-    @property
-    def fixed_powers(self) -> bool:
-        """True when every population has Pu and Ps fixed by its scheme."""
-        return bool(np.all(np.isfinite(self.Pu_fixed)))
-
     def take(self, idx: np.ndarray) -> Bounds:
         """The bounds of populations ``idx`` only."""
-        return Bounds(*(getattr(self, f)[idx] for f in _ARRAY_FIELDS), tau_max=self.tau_max)
-
-    def evolved_blocks(self) -> tuple[str, ...]:
-        """Blocks the operators touch (a ``2d-2uav`` run drops z, Pu, Ps)."""
-        skip = ({"z"} if self.fixed_altitude else set()) | ({"Pu", "Ps"} if self.fixed_powers else set())
-        return tuple(b for b in BLOCKS if b not in skip)
-
-
-_ARRAY_FIELDS = ("lo", "span", "qI", "qF", "Pu_max", "Ps_max", "P_max", "Pu_fixed", "Ps_fixed", "step_max")
+        return Bounds(*(getattr(self, f.name)[idx] for f in fields(self) if f.name != "tau_max"), tau_max=self.tau_max)
 
 
 def bounds_for(entries: list[tuple[Scheme, int]], tau_max: float) -> Bounds:

@@ -122,6 +122,14 @@ def mutate(offspring: np.ndarray, which: np.ndarray, u_pos: np.ndarray, u_val: n
     return out
 
 
+def evolved_mask(G: int, starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """``(G,)`` bool: the genes of the evolved blocks ``starts, lengths`` (:meth:`ga.batch.GABatch.evolved_starts_lengths`)."""
+    mask = np.zeros(G, dtype=bool)
+    for s, n in zip(starts, lengths):
+        mask[s:s + n] = True
+    return mask
+
+
 # ---------------------------------------------------------------------- selection
 def survivor_ranks(I: int, split: tuple[float, float, float]) -> np.ndarray:
     """The ranks kept from the 2I sorted parents+offspring (see :func:`ga.config.rank_slices`)."""

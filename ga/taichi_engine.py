@@ -1,56 +1,29 @@
-"""The Taichi GA engine: every generation is three kernel calls on one device, no host copy.
+"""The Taichi GA engine: every generation is a few kernel calls on one device, no host copy.
 
-It mirrors :mod:`ga.warp_engine` kernel for kernel (same random streams, same arithmetic, float32):
-
-1. :func:`variation_kernel`: a loop over populations builds the mutation plan (partial
-   Fisher-Yates: ``mutation_rate * I`` distinct offspring, one gene per evolved block each), then a
-   loop over parent pairs does the arithmetic crossover, applies the plan and decodes both
-   children straight into the slot-major fitness batch of :mod:`kernels.taichi_backend`;
-2. the backend's fitness kernel (``kernels.taichi_backend.fitness_kernel``, what ``run_fitness`` launches);
-3. :func:`selection_kernel`: the stable descending sort of each population's 2I parents+offspring
-   (per-population insertion sorts and a merge on the CPU, per-candidate rank counting on a GPU),
-   then the kept ranks become the next parents' pool rows and the culled ones the next children's.
-
-Taichi runs the top-level loops of a kernel one after the other, each in parallel, so a kernel
-holds the phases that need a barrier between them. The three calls are recorded once as a Taichi
-compute graph (``ti.graph``), so a generation costs one call from Python. Random numbers are the PCG hash that
-``wp.rand_init(seed, offset)`` / ``wp.randf`` use (Jarzynski and Olano 2020), keyed by a
-per-population seed and the generation: ``ti.random`` draws from per-thread states whose use
-depends on the CPU thread schedule, and its seed belongs to ``ti.init`` (owned by the backend),
-so it could not give a reproducible, batch-independent run. The initial population is drawn on
-the host by the numpy engine and copied in once.
+It mirrors :mod:`ga.warp_engine` kernel for kernel (same random streams and arithmetic, float32). The
+paper's operators take three calls: :func:`variation_kernel` (mutation plan, crossover, mutation,
+decoding), the backend's ``fitness_kernel`` and the selection kernel (stable sort, survivor/cull update).
+sep-CMA-ES (:mod:`ga.operators_cma`) takes five: :func:`cma_sample_kernel`, the fitness kernel,
+:func:`cma_rank_kernel` (ranking keys and the samples' order), the selection kernel (elitist: the I best
+of parents and samples) and :func:`cma_update_kernel`. Taichi runs a kernel's top-level loops one after
+the other, each in parallel, so one kernel holds the phases that need a barrier between them; the calls
+of a generation are recorded once as a ``ti.graph``. Random numbers are the PCG hash of ``wp.rand_init`` /
+``wp.randf`` (Jarzynski and Olano 2020) keyed by a per-population seed and the generation: ``ti.random``'s
+per-thread states depend on the CPU thread schedule and its seed on ``ti.init`` (owned by the backend).
 """
 
 # no `from __future__ import annotations`: Taichi reads the annotations of ti.func/ti.kernel as objects
 
-import numpy as np
+import math
+
 import taichi as ti
 
-from skycache.ga.batch import GABatch
-from skycache.ga.config import GAConfig
-from skycache.ga.device_data import (
-    T_FIXED,
-    T_LO,
-    T_PMAX,
-    T_PSFIX,
-    T_PSMAX,
-    T_PUFIX,
-    T_PUMAX,
-    T_QF,
-    T_QI,
-    T_SPAN,
-    decode_table,
-    device_params,
-    population_seeds,
-)
-from skycache.ga.encoding import BLOCKS
-from skycache.ga.numpy_engine import NumpyEngine
-from skycache.ga.operators import survivor_ranks
-from skycache.kernels.layout import OUTPUT_FIELDS
+from skycache.evaluation import GA_HARD
+from skycache.ga import device_data as dd
+from skycache.ga import operators_cma as cma
+from skycache.ga.device_engine import DeviceEngine
+from skycache.kernels.layout import FITNESS_INPUTS, OUTPUT_FIELDS
 from skycache.kernels.taichi_backend import TaichiBackend, fitness_kernel
-
-FITNESS_INPUTS = ("params", "row_param", "x", "y", "z", "tau", "Pu", "Ps")
-"""Input fields of ``kernels.taichi_backend.fitness_kernel``, in its argument order (then ``OUTPUT_FIELDS``)."""
 
 f32_1d = ti.types.ndarray(dtype=ti.f32, ndim=1)
 f32_2d = ti.types.ndarray(dtype=ti.f32, ndim=2)
@@ -93,45 +66,26 @@ def decode_row(genes: ti.template(), g: ti.i32, r: ti.i32, b: ti.i32, table: ti.
     """Genes of row g (population b) into column r of the slot-major batch (:func:`ga.encoding.decode`)."""
     N = tau.shape[0]
     w = N - 1
-    x[0, r] = table[b, T_QI]
-    y[0, r] = table[b, T_QI + 1]
-    z[0, r] = table[b, T_QI + 2]
-    x[N, r] = table[b, T_QF]
-    y[N, r] = table[b, T_QF + 1]
-    z[N, r] = table[b, T_QF + 2]
+    x[0, r] = table[b, dd.T_QI]
+    y[0, r] = table[b, dd.T_QI + 1]
+    z[0, r] = table[b, dd.T_QI + 2]
+    x[N, r] = table[b, dd.T_QF]
+    y[N, r] = table[b, dd.T_QF + 1]
+    z[N, r] = table[b, dd.T_QF + 2]
     for n in range(w):
-        x[n + 1, r] = table[b, T_LO] + genes[g, n] * table[b, T_SPAN]
-        y[n + 1, r] = table[b, T_LO + 1] + genes[g, w + n] * table[b, T_SPAN + 1]
-        z[n + 1, r] = table[b, T_LO + 2] + genes[g, 2 * w + n] * table[b, T_SPAN + 2]
-    fixed = table[b, T_FIXED] > 0.5
+        x[n + 1, r] = table[b, dd.T_LO] + genes[g, n] * table[b, dd.T_SPAN]
+        y[n + 1, r] = table[b, dd.T_LO + 1] + genes[g, w + n] * table[b, dd.T_SPAN + 1]
+        z[n + 1, r] = table[b, dd.T_LO + 2] + genes[g, 2 * w + n] * table[b, dd.T_SPAN + 2]
+    fixed = table[b, dd.T_FIXED] > 0.5
     for n in range(N):
         tau[n, r] = genes[g, 3 * w + n] * tau_max
         if fixed:
-            Pu[n, r] = table[b, T_PUFIX]
-            Ps[n, r] = table[b, T_PSFIX]
+            Pu[n, r] = table[b, dd.T_PUFIX]
+            Ps[n, r] = table[b, dd.T_PSFIX]
         else:
-            pu = genes[g, 3 * w + N + n] * table[b, T_PUMAX]
+            pu = genes[g, 3 * w + N + n] * table[b, dd.T_PUMAX]
             Pu[n, r] = pu
-            Ps[n, r] = genes[g, 3 * w + 2 * N + n] * ti.min(table[b, T_PSMAX], table[b, T_PMAX] - pu)
-
-
-@ti.kernel
-def initial_fitness_kernel(pool: f32_2d, alive: i32_2d, table: f32_2d, tau_max: ti.f32,
-                           x: f32_2d, y: f32_2d, z: f32_2d, tau: f32_2d, Pu: f32_2d, Ps: f32_2d):
-    """Decode the parents (used once, for the initial population): parent i of b into column b*I + i."""
-    I = alive.shape[1]
-    for r in range(alive.shape[0] * I):
-        b = r // I
-        decode_row(pool, b * 2 * I + alive[b, r - b * I], r, b, table, tau_max, x, y, z, tau, Pu, Ps)
-
-
-@ti.kernel
-def parent_fitness_kernel(fitness: f32_1d, alive: i32_2d, pool_fit: f32_1d):
-    """The first evaluation's fitness (batch column b*I + i) into parent i's pool row."""
-    I = alive.shape[1]
-    for r in range(fitness.shape[0]):
-        b = r // I
-        pool_fit[b * 2 * I + alive[b, r - b * I]] = fitness[r]
+            Ps[n, r] = genes[g, 3 * w + 2 * N + n] * ti.min(table[b, dd.T_PSMAX], table[b, dd.T_PMAX] - pu)
 
 
 @ti.kernel
@@ -288,78 +242,130 @@ def make_selection_kernel(merge: bool):
 SELECTION_KERNELS = {True: make_selection_kernel(True), False: make_selection_kernel(False)}
 
 
+# ---------------------------------------------------------------------- sep-CMA-ES (ga.operators_cma)
+@ti.func
+def standard_normal(s: ti.u32, g: ti.i32) -> ti.f32:
+    """The N(0, 1) number of gene g of a sample's stream ``s`` (:func:`ga.warp_engine.standard_normal`)."""
+    t = rand_pcg(rand_init(ti.cast(s, ti.i32), g))
+    u1 = unit(t)
+    t = rand_pcg(t)
+    u2 = unit(t)
+    return ti.sqrt(-2.0 * ti.log(1.0 - u1)) * ti.cos(2.0 * math.pi * u2)
+
+
+@ti.kernel
+def cma_sample_kernel(seeds: i32_1d, gen: ti.i32, free: i32_2d, mask: i32_1d, mean: f32_2d, C: f32_2d,
+                      sigma: f32_1d, table: f32_2d, tau_max: ti.f32,
+                      pool: f32_2d, x: f32_2d, y: f32_2d, z: f32_2d, tau: f32_2d, Pu: f32_2d, Ps: f32_2d):
+    """The I samples of every population into their free pool rows, decoded (:func:`ga.warp_engine.cma_sample_kernel`)."""
+    I = free.shape[1]
+    for tid in range(seeds.shape[0] * I):
+        b = tid // I
+        i = tid - b * I
+        s = rand_init(seeds[b], gen * I + i)
+        row = b * 2 * I + free[b, i]
+        for g in range(pool.shape[1]):
+            v = mean[b, g]
+            if mask[g] != 0:
+                v = ti.min(ti.max(v + sigma[b] * ti.sqrt(C[b, g]) * standard_normal(s, g), 0.0), 1.0)
+            pool[row, g] = v
+        decode_row(pool, row, tid, b, table, tau_max, x, y, z, tau, Pu, Ps)
+
+
+@ti.kernel
+def cma_rank_kernel(fitness: f32_1d, margins: f32_2d, n_hard: ti.i32, kid_key: f32_1d, kid_order: i32_2d):
+    """Deb's ranking key of every sample, then each sample's rank among its population's I
+    (:func:`ga.warp_engine.key_kernel`, :func:`ga.warp_engine.kid_rank_kernel`)."""
+    I = kid_order.shape[1]
+    for r in range(fitness.shape[0]):
+        f = fitness[r]
+        v = 0.0
+        for k in range(n_hard):
+            v += ti.max(0.0, -margins[k, r])
+        kid_key[r] = f if f > 0.0 else -v
+    for tid in range(fitness.shape[0]):
+        b = tid // I
+        e = tid - b * I
+        key = kid_key[tid]
+        rank = 0
+        for c in range(I):
+            other = kid_key[b * I + c]
+            if other > key or (other == key and c < e):
+                rank += 1
+        kid_order[b, rank] = e
+
+
+@ti.kernel
+def cma_update_kernel(active: i32_1d, gen: ti.i32, pool: f32_2d, free: i32_2d, kid_order: i32_2d, weights: f32_1d,
+                      par: f32_1d, mean: f32_2d, C: f32_2d, sigma: f32_1d, ps: f32_2d, pc: f32_2d, yw: f32_2d,
+                      wy2: f32_2d, hs: f32_1d):
+    """The sep-CMA-ES update of every active population: mean and p_sigma per gene, then sigma and h_sigma,
+    then p_c and C per gene (:func:`ga.warp_engine.cma_mean_kernel`, ``cma_sigma_kernel``, ``cma_cov_kernel``)."""
+    B = mean.shape[0]
+    G = mean.shape[1]
+    I = free.shape[1]
+    cs = par[cma.K_CS]
+    cc = par[cma.K_CC]
+    c1 = par[cma.K_C1]
+    cmu = par[cma.K_CMU]
+    mueff = par[cma.K_MUEFF]
+    chin = par[cma.K_CHIN]
+    for tid in range(B * G):
+        b = tid // G
+        g = tid - b * G
+        if active[b] != 0:
+            m = mean[b, g]
+            sg = sigma[b]
+            acc = 0.0
+            acc2 = 0.0
+            for j in range(weights.shape[0]):
+                yj = (pool[b * 2 * I + free[b, kid_order[b, j]], g] - m) / sg
+                acc += weights[j] * yj
+                acc2 += weights[j] * yj * yj
+            yw[b, g] = acc
+            wy2[b, g] = acc2
+            ps[b, g] = (1.0 - cs) * ps[b, g] + ti.sqrt(cs * (2.0 - cs) * mueff) * acc / ti.sqrt(C[b, g])
+            mean[b, g] = m + sg * acc
+    for b in range(B):
+        if active[b] != 0:
+            n2 = 0.0
+            for g in range(G):
+                n2 += ps[b, g] * ps[b, g]
+            norm = ti.sqrt(n2)
+            h = 0.0
+            if norm / ti.sqrt(1.0 - ti.pow(1.0 - cs, 2.0 * ti.cast(gen + 1, ti.f32))) < par[cma.K_HS_LIMIT] * chin:
+                h = 1.0
+            hs[b] = h
+            sigma[b] = ti.max(sigma[b] * ti.exp(cs / par[cma.K_DS] * (norm / chin - 1.0)), cma.STATE_MIN)
+    for tid in range(B * G):
+        b = tid // G
+        g = tid - b * G
+        if active[b] != 0:
+            h = hs[b]
+            p = (1.0 - cc) * pc[b, g] + h * ti.sqrt(cc * (2.0 - cc) * mueff) * yw[b, g]
+            pc[b, g] = p
+            c = C[b, g]
+            C[b, g] = ti.max((1.0 - c1 - cmu) * c + c1 * (p * p + (1.0 - h) * cc * (2.0 - cc) * c) + cmu * wy2[b, g],
+                             cma.STATE_MIN)
+
+
 # ---------------------------------------------------------------------- host side
-class TaichiEngine:
-    """Device-resident GA state; :meth:`run` only calls kernels (the generation number is a scalar argument)."""
+class TaichiEngine(DeviceEngine):
+    """:class:`ga.device_engine.DeviceEngine` on Taichi: the generation number is a scalar argument."""
 
     name = "taichi"
+    backend_class = TaichiBackend
+    operator_sets = ("paper", "sep-cma")
 
-    def __init__(self, batch: GABatch, config: GAConfig, device: str = "cpu", sort: str | None = None) -> None:
-        """Allocate and compile; ``sort`` is "merge" or "rank" (default: merge on CPU, rank on GPU)."""
-        self.be = TaichiBackend(device)
-        self.device, self.batch, self.config = device, batch, config
-        self.I, self.G, B = config.population, batch.layout.size, batch.B
-        self.host = NumpyEngine(batch, config)
-        self.fit_batch = self.be.new_batch(device_params(batch),
-                                           np.repeat(batch.param_row, self.I), batch.N)
-        blocks = batch.bounds.evolved_blocks()
-        starts, lengths = batch.layout.starts_lengths()
-        keep = [i for i, name in enumerate(BLOCKS) if name in blocks]
-        n_mut, nb = max(config.mutants, 1), len(keep)
-
-        def array(values: np.ndarray, dtype) -> ti.Ndarray:
-            out = ti.ndarray(dtype, values.shape)
-            out.from_numpy(values)
-            return out
-
-        self.starts = array(starts[keep].astype(np.int32), ti.i32)
-        self.lengths = array(lengths[keep].astype(np.int32), ti.i32)
-        self.table = array(decode_table(batch), ti.f32)
-        self.seeds = array(population_seeds(batch), ti.i32)
-        kept = survivor_ranks(self.I, config.selection).astype(np.int32)
-        self.keep = array(kept, ti.i32)
-        self.cull = array(np.setdiff1d(np.arange(2 * self.I), kept).astype(np.int32), ti.i32)
-        self.active = array(np.ones(B, dtype=np.int32), ti.i32)
-        first = np.tile(np.arange(self.I, dtype=np.int32), (B, 1))
-        self.alive = [array(first, ti.i32), ti.ndarray(ti.i32, (B, self.I))]
-        self.free = [array(first + self.I, ti.i32), ti.ndarray(ti.i32, (B, self.I))]
-        self.pool = ti.ndarray(ti.f32, (B * 2 * self.I, self.G))
-        self.pool_fit = ti.ndarray(ti.f32, B * 2 * self.I)
-        self.perm = ti.ndarray(ti.i32, (B, self.I))
-        self.mut_of = ti.ndarray(ti.i32, B * self.I)
-        self.mut_pos = ti.ndarray(ti.i32, (B * n_mut, nb))
-        self.mut_val = ti.ndarray(ti.f32, (B * n_mut, nb))
-        self.order = ti.ndarray(ti.i32, (B, 2 * self.I))
-        self.order_fit = ti.ndarray(ti.f32, (B, 2 * self.I))
-        self.scratch = [ti.ndarray(t, (B, self.I)) for t in (ti.f32, ti.i32, ti.f32, ti.i32)]
-        self.merge = (sort or ("merge" if device == "cpu" else "rank")) == "merge"
-        self.cur, self.gen = 0, 0
-        self.init_draws = self.host.init_draws
-        self.graph = None
-        self.launch_generation(0)                     # compiles every kernel (setup time), on zero genes
+    def compile(self) -> None:
+        """Compile every kernel (on the zero genes), then build and compile the compute graph."""
+        self.gen, self.graph = 0, None
+        self.generation(0)
         self.build_graph()
         if self.graph is not None:
-            self.launch_generation(0)                 # and the graph
+            self.generation(0)
         self.be.synchronize()
         self.gen = 0
-
-    # ------------------------------------------------------------------ phases
-    def initialise(self) -> None:
-        """Draw the feasible initial population on the host (numpy engine), copy it in, evaluate it here."""
-        self.host.initialise()
-        B, I, G = self.batch.B, self.I, self.G
-        pool = np.zeros((B, 2 * I, G), dtype=np.float32)
-        pool[:, :I] = self.host.genes
-        self.pool.from_numpy(pool.reshape(-1, G))
-        first = np.tile(np.arange(I, dtype=np.int32), (B, 1))
-        self.alive[0].from_numpy(first)
-        self.free[0].from_numpy(first + I)
-        self.cur = 0
-        f = self.fit_batch.fields
-        initial_fitness_kernel(self.pool, self.alive[0], self.table, float(self.config.tau_max),
-                               f["x"], f["y"], f["z"], f["tau"], f["Pu"], f["Ps"])
-        self.be.run_fitness(self.fit_batch)
-        parent_fitness_kernel(self.fit_batch.fitness, self.alive[0], self.pool_fit)
 
     def generation_args(self, src: int) -> dict:
         """Every argument of one generation's kernels by name, index buffers ``src`` -> ``1 - src``."""
@@ -372,9 +378,13 @@ class TaichiEngine:
                     new_alive=self.alive[1 - src], new_free=self.free[1 - src], gen=self.gen)
         args.update(zip(("pk", "pi", "kk", "ki"), self.scratch))
         args.update(n_mut=self.config.mutants, tau_max=float(self.config.tau_max))
+        if self.config.operators == "sep-cma":
+            args.update({name: getattr(self, name) for name in ("mask", "mean", "C", "sigma", "ps", "pc", "yw", "wy2",
+                                                                 "hs", "weights", "kid_key", "kid_order")})
+            args.update(par=self.cma_table, n_hard=len(GA_HARD))
         return args
 
-    def launch_generation(self, src: int) -> None:
+    def generation(self, src: int) -> None:
         """The three kernel calls of one generation (one compute-graph run when the graph was built)."""
         args = self.generation_args(src)
         if self.graph is not None:
@@ -385,26 +395,33 @@ class TaichiEngine:
         self.gen += 1
 
     def sequence(self) -> list:
-        """(kernel, argument names) of one generation, in launch order."""
-        return [
-            (variation_kernel, ("seeds", "gen", "n_mut", "alive", "free", "starts", "lengths", "table", "tau_max",
-                                "perm", "mut_of", "mut_pos", "mut_val", "pool", "x", "y", "z", "tau", "Pu", "Ps")),
-            (fitness_kernel, (*FITNESS_INPUTS, *OUTPUT_FIELDS)),
-            (SELECTION_KERNELS[self.merge], ("pool_fit", "alive", "free", "fitness", "keep", "cull", "active", "pk",
-                                             "pi", "kk", "ki", "order", "order_fit", "new_alive", "new_free")),
-        ]
+        """(kernel, argument names) of one generation, in launch order: the operator set's variation, the
+        backend's fitness, (sep-CMA-ES: the samples' keys and ranks), selection, (sep-CMA-ES: the update)."""
+        rows = ("pool", "x", "y", "z", "tau", "Pu", "Ps")
+        fitness = (fitness_kernel, (*FITNESS_INPUTS, *OUTPUT_FIELDS))
+
+        def selection(kid_fit: str) -> tuple:
+            return (SELECTION_KERNELS[self.merge], ("pool_fit", "alive", "free", kid_fit, "keep", "cull", "active",
+                                                    "pk", "pi", "kk", "ki", "order", "order_fit", "new_alive",
+                                                    "new_free"))
+        if self.config.operators == "paper":
+            return [(variation_kernel, ("seeds", "gen", "n_mut", "alive", "free", "starts", "lengths", "table",
+                                        "tau_max", "perm", "mut_of", "mut_pos", "mut_val", *rows)),
+                    fitness, selection("fitness")]
+        return [(cma_sample_kernel, ("seeds", "gen", "free", "mask", "mean", "C", "sigma", "table", "tau_max", *rows)),
+                fitness,
+                (cma_rank_kernel, ("fitness", "margins", "n_hard", "kid_key", "kid_order")),
+                selection("kid_key"),
+                (cma_update_kernel, ("active", "gen", "pool", "free", "kid_order", "weights", "par", "mean", "C",
+                                     "sigma", "ps", "pc", "yw", "wy2", "hs"))]
 
     def build_graph(self) -> None:
         """Record the generation as a Taichi compute graph (one call from Python per generation);
         stays ``None`` (plain kernel calls) where this Taichi cannot build one."""
-        args = self.generation_args(0)
-        scalars = {"gen": ti.i32, "n_mut": ti.i32, "tau_max": ti.f32}
-        symbols = {}
-        for name, value in args.items():
-            if name in scalars:
-                symbols[name] = ti.graph.Arg(ti.graph.ArgKind.SCALAR, name, scalars[name])
-            else:
-                symbols[name] = ti.graph.Arg(ti.graph.ArgKind.NDARRAY, name, dtype=value.dtype, ndim=len(value.shape))
+        scalars = {"gen": ti.i32, "n_mut": ti.i32, "n_hard": ti.i32, "tau_max": ti.f32}
+        symbols = {name: ti.graph.Arg(ti.graph.ArgKind.SCALAR, name, scalars[name]) if name in scalars
+                   else ti.graph.Arg(ti.graph.ArgKind.NDARRAY, name, dtype=value.dtype, ndim=len(value.shape))
+                   for name, value in self.generation_args(0).items()}
         try:
             builder = ti.graph.GraphBuilder()
             for kernel, names in self.sequence():
@@ -412,39 +429,3 @@ class TaichiEngine:
             self.graph = builder.compile()
         except (RuntimeError, TypeError, ValueError, ti.TaichiCompilationError):
             self.graph = None
-
-    def step(self) -> None:
-        """One generation."""
-        self.launch_generation(self.cur)
-        self.cur = 1 - self.cur
-
-    def run(self, generations: int) -> None:
-        """``generations`` generations, kernel calls only (no host copy, no synchronisation)."""
-        for _ in range(generations):
-            self.step()
-
-    # ------------------------------------------------------------------ host views
-    def synchronize(self) -> None:
-        """Wait for every launch (for timing)."""
-        self.be.synchronize()
-
-    def best_fitness(self) -> np.ndarray:
-        """Best fitness [bit] of every population, ``(B,)`` (copies the pool's fitness; history samples only)."""
-        return self.population_fitness().max(axis=1)
-
-    def population_fitness(self) -> np.ndarray:
-        """float32 fitness ``(B, I)`` of the current parents, best first, as float64."""
-        rows = self.alive[self.cur].to_numpy() + (2 * self.I * np.arange(self.batch.B))[:, None]
-        return self.pool_fit.to_numpy()[rows].astype(np.float64)
-
-    def freeze(self, pops: range | np.ndarray) -> None:
-        """Stop evolving populations ``pops``: their parents stay as they are."""
-        flags = self.active.to_numpy()
-        flags[np.asarray(pops)] = 0
-        self.active.from_numpy(flags)
-
-    def population(self) -> tuple[np.ndarray, np.ndarray]:
-        """The final populations on the host: genes ``(B, I, G)`` float64 and float32 fitness ``(B, I)``."""
-        rows = self.alive[self.cur].to_numpy() + (2 * self.I * np.arange(self.batch.B))[:, None]
-        genes = self.pool.to_numpy()[rows].astype(np.float64)
-        return np.clip(genes, 0.0, 1.0), self.population_fitness()

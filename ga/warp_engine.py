@@ -1,56 +1,37 @@
 """The Warp GA engine: every generation is a fixed sequence of kernel launches on one device.
 
-It mirrors :mod:`ga.numpy_engine` (same methods, same operators, float32 on the device):
+The kernels of :mod:`ga.device_engine`'s generation, float32, one launch each:
 
-1. :func:`plan_kernel` (one thread per population): a partial Fisher-Yates shuffle picks the
-   ``mutation_rate * I`` distinct offspring to mutate and, for each, one gene per evolved block
-   and its new value;
-2. :func:`variation_kernel` (one thread per parent pair): draws the pair and ``u``, writes the two
-   arithmetic-crossover children, applies the plan's mutations, and decodes both children
-   straight into the slot-major fitness batch of :mod:`kernels.warp_backend`; then ``run_fitness``;
-3. the sort of each population's 2I parents+offspring by fitness (stable, descending):
-   :func:`merge_order_kernel` on the CPU (one thread per population: insertion sorts and a merge),
-   :func:`rank_order_kernel` on a GPU (one thread per candidate counts the better ones);
-4. :func:`survivor_kernel` turns the kept ranks into the next parents and the culled ones into
-   the rows the next children overwrite, and :func:`tick_kernel` advances the generation counter.
+1. :func:`plan_kernel` (a thread per population): the mutation plan, a partial Fisher-Yates shuffle
+   picking ``mutation_rate * I`` distinct offspring and, for each, one gene per evolved block;
+2. :func:`variation_kernel` (a thread per parent pair): pair, crossover, the plan's mutations, and both
+   children decoded into the slot-major fitness batch of :mod:`kernels.warp_backend`; then ``run_fitness``;
+3. the stable descending sort of each population's 2I candidates: :func:`merge_order_kernel` on the CPU
+   (insertion sorts and a merge), :func:`rank_order_kernel` on a GPU (a thread per candidate);
+4. :func:`survivor_kernel` (kept ranks -> next parents, culled ranks -> next children's rows) and
+   :func:`tick_kernel` (generation counter).
 
-Genes never move: each population owns a pool of 2I genome rows, ``alive`` lists the rows of its I
-parents (best first) and ``free`` the I rows its children are written to; selection rewrites only
-these two index lists (double-buffered).
+sep-CMA-ES (``GAConfig.operators = "sep-cma"``, :mod:`ga.operators_cma`) replaces 1-2 by
+:func:`cma_sample_kernel` (a thread per sample: draw, clip, decode), adds :func:`key_kernel` (Deb's
+ranking key from the fitness kernel's margins) and :func:`kid_rank_kernel` (the samples' order) before
+the sort, keeps the I best of parents and samples (elitist), and updates the strategy after the survivors:
+:func:`cma_mean_kernel` (a thread per gene), :func:`cma_sigma_kernel` (a thread per population),
+:func:`cma_cov_kernel` (a thread per gene).
 
-No launch copies between host and device. Random numbers come from ``wp.rand_init(seed_b, offset)``
-with a per-population seed (a hash of ``(seed, uav)``) and an offset from the generation counter
-and the thread's index in its population, so a run is reproducible and independent of the batch.
-On CUDA, and on CPU (Warp's APIC capture), two generations (A -> B, B -> A) are captured once as
-graphs and replayed. The initial population is drawn on the host by the numpy engine (float64,
-feasible by the reference) and copied to the device once.
+Random numbers: ``wp.rand_init(seed_b, offset)``, ``seed_b`` a hash of ``(seed, uav)``, the offset from
+the generation counter and the thread's index in its population (reproducible, batch-independent); the
+normal numbers of sep-CMA-ES are :func:`ga.operators_random.sample_normals`, which the numpy engine draws too.
+Two generations (A -> B, B -> A) are captured once as graphs (CUDA graphs; APIC on the CPU) and replayed.
 """
 
 from __future__ import annotations
 
-import numpy as np
 import warp as wp
 
-from skycache.ga.batch import GABatch
-from skycache.ga.config import GAConfig
-from skycache.ga.device_data import (
-    T_FIXED,
-    T_LO,
-    T_PMAX,
-    T_PSFIX,
-    T_PSMAX,
-    T_PUFIX,
-    T_PUMAX,
-    T_QF,
-    T_QI,
-    T_SPAN,
-    decode_table,
-    device_params,
-    population_seeds,
-)
-from skycache.ga.encoding import BLOCKS
-from skycache.ga.numpy_engine import NumpyEngine
-from skycache.ga.operators import survivor_ranks
+from skycache.evaluation import GA_HARD
+from skycache.ga import device_data as dd
+from skycache.ga import operators_cma as cma
+from skycache.ga.device_engine import DeviceEngine
 from skycache.kernels.warp_backend import WarpBackend
 
 wp.set_module_options({"enable_backward": False})
@@ -65,38 +46,26 @@ def decode_row(genes: wp.array2d(dtype=float), g: int, r: int, b: int, table: wp
     (or the scheme's fixed powers) -- :func:`ga.encoding.decode` in float32."""
     N = tau.shape[0]
     w = N - 1
-    x[0, r] = table[b, T_QI]
-    y[0, r] = table[b, T_QI + 1]
-    z[0, r] = table[b, T_QI + 2]
-    x[N, r] = table[b, T_QF]
-    y[N, r] = table[b, T_QF + 1]
-    z[N, r] = table[b, T_QF + 2]
+    x[0, r] = table[b, dd.T_QI]
+    y[0, r] = table[b, dd.T_QI + 1]
+    z[0, r] = table[b, dd.T_QI + 2]
+    x[N, r] = table[b, dd.T_QF]
+    y[N, r] = table[b, dd.T_QF + 1]
+    z[N, r] = table[b, dd.T_QF + 2]
     for n in range(w):
-        x[n + 1, r] = table[b, T_LO] + genes[g, n] * table[b, T_SPAN]
-        y[n + 1, r] = table[b, T_LO + 1] + genes[g, w + n] * table[b, T_SPAN + 1]
-        z[n + 1, r] = table[b, T_LO + 2] + genes[g, 2 * w + n] * table[b, T_SPAN + 2]
-    fixed = table[b, T_FIXED] > 0.5
+        x[n + 1, r] = table[b, dd.T_LO] + genes[g, n] * table[b, dd.T_SPAN]
+        y[n + 1, r] = table[b, dd.T_LO + 1] + genes[g, w + n] * table[b, dd.T_SPAN + 1]
+        z[n + 1, r] = table[b, dd.T_LO + 2] + genes[g, 2 * w + n] * table[b, dd.T_SPAN + 2]
+    fixed = table[b, dd.T_FIXED] > 0.5
     for n in range(N):
         tau[n, r] = genes[g, 3 * w + n] * tau_max
         if fixed:
-            Pu[n, r] = table[b, T_PUFIX]
-            Ps[n, r] = table[b, T_PSFIX]
+            Pu[n, r] = table[b, dd.T_PUFIX]
+            Ps[n, r] = table[b, dd.T_PSFIX]
         else:
-            pu = genes[g, 3 * w + N + n] * table[b, T_PUMAX]
+            pu = genes[g, 3 * w + N + n] * table[b, dd.T_PUMAX]
             Pu[n, r] = pu
-            Ps[n, r] = genes[g, 3 * w + 2 * N + n] * wp.min(table[b, T_PSMAX], table[b, T_PMAX] - pu)
-
-
-@wp.kernel
-def decode_kernel(pool: wp.array2d(dtype=float), alive: wp.array2d(dtype=wp.int32), table: wp.array2d(dtype=float),
-                  I: int, tau_max: float,
-                  # outputs
-                  x: wp.array2d(dtype=float), y: wp.array2d(dtype=float), z: wp.array2d(dtype=float),
-                  tau: wp.array2d(dtype=float), Pu: wp.array2d(dtype=float), Ps: wp.array2d(dtype=float)):
-    """Decode the parents (used once, for the initial population): parent i of b into column b*I + i."""
-    r = wp.tid()
-    b = r // I
-    decode_row(pool, b * 2 * I + alive[b, r - b * I], r, b, table, tau_max, x, y, z, tau, Pu, Ps)
+            Ps[n, r] = genes[g, 3 * w + 2 * N + n] * wp.min(table[b, dd.T_PSMAX], table[b, dd.T_PMAX] - pu)
 
 
 @wp.kernel
@@ -273,163 +242,229 @@ def survivor_kernel(alive: wp.array2d(dtype=wp.int32), free: wp.array2d(dtype=wp
 
 
 @wp.kernel
-def parent_fitness_kernel(fitness: wp.array(dtype=float), alive: wp.array2d(dtype=wp.int32), I: int,
-                          # outputs
-                          pool_fit: wp.array(dtype=float)):
-    """The first evaluation's fitness (batch column b*I + i) into parent i's pool row."""
-    r = wp.tid()
-    b = r // I
-    pool_fit[b * 2 * I + alive[b, r - b * I]] = fitness[r]
-
-
-@wp.kernel
 def tick_kernel(gen: wp.array(dtype=wp.int32)):
     """Advance the device generation counter (fresh random offsets for the next generation)."""
     gen[0] = gen[0] + 1
 
 
+# ---------------------------------------------------------------------- sep-CMA-ES (ga.operators_cma)
+@wp.func
+def standard_normal(s: wp.uint32, g: int) -> float:
+    """The N(0, 1) number of gene g of a sample's stream ``s``: ``t = rand_init(s, g)``, two ``randf`` in
+    order, ``sqrt(-2 ln(1 - u1)) cos(2 pi u2)`` (:func:`ga.operators_random.sample_normals`)."""
+    t = wp.rand_init(wp.int32(s), g)
+    u1 = wp.randf(t)
+    u2 = wp.randf(t)
+    return wp.sqrt(-2.0 * wp.log(1.0 - u1)) * wp.cos(2.0 * wp.pi * u2)
+
+
+@wp.kernel
+def cma_sample_kernel(seeds: wp.array(dtype=wp.int32), gen: wp.array(dtype=wp.int32), I: int,
+                      free: wp.array2d(dtype=wp.int32), mask: wp.array(dtype=wp.int32),
+                      mean: wp.array2d(dtype=float), C: wp.array2d(dtype=float), sigma: wp.array(dtype=float),
+                      table: wp.array2d(dtype=float), tau_max: float,
+                      # outputs
+                      pool: wp.array2d(dtype=float), x: wp.array2d(dtype=float), y: wp.array2d(dtype=float),
+                      z: wp.array2d(dtype=float), tau: wp.array2d(dtype=float), Pu: wp.array2d(dtype=float),
+                      Ps: wp.array2d(dtype=float)):
+    """Sample i of population b: ``clip(m + sigma sqrt(C) z, 0, 1)`` on the evolved genes (the others
+    keep m) into the free pool row i, decoded into batch column b*I + i (:func:`ga.operators_cma.sample`)."""
+    tid = wp.tid()
+    b = tid // I
+    i = tid - b * I
+    s = wp.rand_init(seeds[b], gen[0] * I + i)
+    row = b * 2 * I + free[b, i]
+    for g in range(pool.shape[1]):
+        v = mean[b, g]
+        if mask[g] != 0:
+            v = wp.clamp(v + sigma[b] * wp.sqrt(C[b, g]) * standard_normal(s, g), 0.0, 1.0)
+        pool[row, g] = v
+    decode_row(pool, row, tid, b, table, tau_max, x, y, z, tau, Pu, Ps)
+
+
+@wp.kernel
+def key_kernel(fitness: wp.array(dtype=float), margins: wp.array2d(dtype=float), n_hard: int,
+               # outputs
+               kid_key: wp.array(dtype=float)):
+    """Deb's ranking key of row r (:func:`ga.operators_feasibility.ranking_key`): the fitness where positive,
+    else minus the summed violation of the first ``n_hard`` margins (the hard constraints)."""
+    r = wp.tid()
+    f = fitness[r]
+    if f > 0.0:
+        kid_key[r] = f
+        return
+    v = float(0.0)  # noqa: UP018 (Warp: declared with its type, it changes in a loop)
+    for k in range(n_hard):
+        v += wp.max(0.0, -margins[k, r])
+    kid_key[r] = -v
+
+
+@wp.kernel
+def kid_rank_kernel(kid_key: wp.array(dtype=float), I: int,
+                    # outputs
+                    kid_order: wp.array2d(dtype=wp.int32)):
+    """Sample e of population b finds its rank among the I samples (larger key first, ties by index)."""
+    tid = wp.tid()
+    b = tid // I
+    e = tid - b * I
+    key = kid_key[tid]
+    rank = int(0)  # noqa: UP018, RUF046 (Warp: declared with its type, it changes in a loop)
+    for c in range(I):
+        other = kid_key[b * I + c]
+        if other > key or (other == key and c < e):
+            rank += 1
+    kid_order[b, rank] = e
+
+
+@wp.kernel
+def cma_mean_kernel(active: wp.array(dtype=wp.int32), pool: wp.array2d(dtype=float),
+                    free: wp.array2d(dtype=wp.int32), kid_order: wp.array2d(dtype=wp.int32),
+                    weights: wp.array(dtype=float), par: wp.array(dtype=float), C: wp.array2d(dtype=float),
+                    sigma: wp.array(dtype=float), I: int,
+                    # outputs
+                    mean: wp.array2d(dtype=float), ps: wp.array2d(dtype=float), yw: wp.array2d(dtype=float),
+                    wy2: wp.array2d(dtype=float)):
+    """Gene g of population b: ``y_w = sum w_j y_j`` and ``sum w_j y_j^2`` over the mu best samples,
+    ``m' = m + sigma y_w`` and ``p_sigma'`` (:func:`ga.operators_cma.update`)."""
+    tid = wp.tid()
+    G = mean.shape[1]
+    b = tid // G
+    g = tid - b * G
+    if active[b] == 0:
+        return
+    m = mean[b, g]
+    sg = sigma[b]
+    acc = float(0.0)  # noqa: UP018
+    acc2 = float(0.0)  # noqa: UP018
+    for j in range(weights.shape[0]):
+        yj = (pool[b * 2 * I + free[b, kid_order[b, j]], g] - m) / sg
+        acc += weights[j] * yj
+        acc2 += weights[j] * yj * yj
+    cs = par[cma.K_CS]
+    yw[b, g] = acc
+    wy2[b, g] = acc2
+    ps[b, g] = (1.0 - cs) * ps[b, g] + wp.sqrt(cs * (2.0 - cs) * par[cma.K_MUEFF]) * acc / wp.sqrt(C[b, g])
+    mean[b, g] = m + sg * acc
+
+
+@wp.kernel
+def cma_sigma_kernel(active: wp.array(dtype=wp.int32), gen: wp.array(dtype=wp.int32), par: wp.array(dtype=float),
+                     ps: wp.array2d(dtype=float),
+                     # outputs
+                     hs: wp.array(dtype=float), sigma: wp.array(dtype=float)):
+    """Population b: ``||p_sigma'||``, ``h_sigma`` and the step-size update ``sigma'`` (:func:`ga.operators_cma.update`)."""
+    b = wp.tid()
+    if active[b] == 0:
+        return
+    n2 = float(0.0)  # noqa: UP018
+    for g in range(ps.shape[1]):
+        n2 += ps[b, g] * ps[b, g]
+    norm = wp.sqrt(n2)
+    cs = par[cma.K_CS]
+    chin = par[cma.K_CHIN]
+    h = float(0.0)  # noqa: UP018
+    if norm / wp.sqrt(1.0 - wp.pow(1.0 - cs, 2.0 * float(gen[0] + 1))) < par[cma.K_HS_LIMIT] * chin:
+        h = 1.0
+    hs[b] = h
+    sigma[b] = wp.max(sigma[b] * wp.exp(cs / par[cma.K_DS] * (norm / chin - 1.0)), cma.STATE_MIN)
+
+
+@wp.kernel
+def cma_cov_kernel(active: wp.array(dtype=wp.int32), par: wp.array(dtype=float), hs: wp.array(dtype=float),
+                   yw: wp.array2d(dtype=float), wy2: wp.array2d(dtype=float),
+                   # outputs
+                   pc: wp.array2d(dtype=float), C: wp.array2d(dtype=float)):
+    """Gene g of population b: ``p_c'`` and the rank-one + rank-mu update of the diagonal C (:func:`ga.operators_cma.update`)."""
+    tid = wp.tid()
+    G = C.shape[1]
+    b = tid // G
+    g = tid - b * G
+    if active[b] == 0:
+        return
+    cc = par[cma.K_CC]
+    c1 = par[cma.K_C1]
+    cmu = par[cma.K_CMU]
+    h = hs[b]
+    p = (1.0 - cc) * pc[b, g] + h * wp.sqrt(cc * (2.0 - cc) * par[cma.K_MUEFF]) * yw[b, g]
+    pc[b, g] = p
+    c = C[b, g]
+    C[b, g] = wp.max((1.0 - c1 - cmu) * c + c1 * (p * p + (1.0 - h) * cc * (2.0 - cc) * c) + cmu * wy2[b, g],
+                     cma.STATE_MIN)
+
+
 # ---------------------------------------------------------------------- host side
-class WarpEngine:
-    """Device-resident GA state; :meth:`run` only launches (or replays captured graphs)."""
+class WarpEngine(DeviceEngine):
+    """:class:`ga.device_engine.DeviceEngine` on Warp: a generation replays a captured graph."""
 
     name = "warp"
+    backend_class = WarpBackend
+    operator_sets = ("paper", "sep-cma")
 
-    def __init__(self, batch: GABatch, config: GAConfig, device: str = "cpu", sort: str | None = None) -> None:
-        """Allocate, compile and capture; ``sort`` is "merge" or "rank" (default: merge on CPU, rank on GPU)."""
-        self.be = WarpBackend(device)
-        self.device, self.batch, self.config = device, batch, config
-        self.I, self.G, B = config.population, batch.layout.size, batch.B
-        self.host = NumpyEngine(batch, config)            # draws the feasible initial population
-        dev = self.be.device
-        self.fit_batch = self.be.new_batch(device_params(batch),
-                                           np.repeat(batch.param_row, self.I), batch.N)
-        blocks = batch.bounds.evolved_blocks()
-        starts, lengths = batch.layout.starts_lengths()
-        keep = [i for i, name in enumerate(BLOCKS) if name in blocks]
-        self.starts = wp.array(starts[keep].astype(np.int32), dtype=wp.int32, device=dev)
-        self.lengths = wp.array(lengths[keep].astype(np.int32), dtype=wp.int32, device=dev)
-        self.table = wp.array(decode_table(batch), dtype=float, device=dev)
-        self.seeds = wp.array(population_seeds(batch), dtype=wp.int32, device=dev)
-        self.active = wp.ones(B, dtype=wp.int32, device=dev)
-        self.gen = wp.zeros(1, dtype=wp.int32, device=dev)
-        I = self.I
-        self.pool = wp.zeros((B * 2 * I, self.G), dtype=float, device=dev)
-        self.pool_fit = wp.zeros(B * 2 * I, dtype=float, device=dev)
-        first = np.tile(np.arange(I, dtype=np.int32), (B, 1))
-        self.alive = [wp.array(first, dtype=wp.int32, device=dev), wp.zeros((B, I), dtype=wp.int32, device=dev)]
-        self.free = [wp.array(first + I, dtype=wp.int32, device=dev), wp.zeros((B, I), dtype=wp.int32, device=dev)]
-        kept = survivor_ranks(I, config.selection).astype(np.int32)
-        self.keep = wp.array(kept, dtype=wp.int32, device=dev)
-        self.cull = wp.array(np.setdiff1d(np.arange(2 * I), kept).astype(np.int32), dtype=wp.int32, device=dev)
-        n_mut, nb = max(config.mutants, 1), len(keep)
-        self.perm = wp.zeros((B, self.I), dtype=wp.int32, device=dev)
-        self.mut_of = wp.zeros(B * self.I, dtype=wp.int32, device=dev)
-        self.mut_pos = wp.zeros((B * n_mut, nb), dtype=wp.int32, device=dev)
-        self.mut_val = wp.zeros((B * n_mut, nb), dtype=float, device=dev)
-        self.order = wp.zeros((B, 2 * self.I), dtype=wp.int32, device=dev)
-        self.order_fit = wp.zeros((B, 2 * self.I), dtype=float, device=dev)
-        self.merge = (sort or ("merge" if self.be.device == "cpu" else "rank")) == "merge"
-        self.scratch = [wp.zeros((B, self.I), dtype=t, device=dev) for t in (float, wp.int32, float, wp.int32)]
-        self.cur = 0
-        self.graphs: list | None = None
-        self.init_draws = self.host.init_draws
-        self.launch_generation(0)                     # compiles every kernel (setup time), on zero genes
+    def compile(self) -> None:
+        """Compile every kernel (on the zero genes), capture generations A -> B and B -> A (if Warp can)."""
+        self.gen = wp.zeros(1, dtype=wp.int32, device=self.be.device)
+        self.launch_generation(0)
         self.gen.zero_()
-        self.capture()
-
-    # ------------------------------------------------------------------ phases
-    def initialise(self) -> None:
-        """Draw the feasible initial population on the host (numpy engine), copy it in, evaluate it here."""
-        self.host.initialise()
-        B, I, G, dev = self.batch.B, self.I, self.G, self.be.device
-        pool = np.zeros((B, 2 * I, G), dtype=np.float32)
-        pool[:, :I] = self.host.genes
-        self.pool.assign(pool.reshape(-1, G))
-        first = np.tile(np.arange(I, dtype=np.int32), (B, 1))
-        self.alive[0].assign(first)
-        self.free[0].assign(first + I)
-        self.cur = 0
-        f = self.fit_batch.fields
-        wp.launch(decode_kernel, dim=B * I, inputs=[self.pool, self.alive[0], self.table, I,
-                                                    float(self.config.tau_max)],
-                  outputs=[f["x"], f["y"], f["z"], f["tau"], f["Pu"], f["Ps"]], device=dev)
-        self.be.run_fitness(self.fit_batch)
-        wp.launch(parent_fitness_kernel, dim=B * I, inputs=[self.fit_batch.fitness, self.alive[0], I],
-                  outputs=[self.pool_fit], device=dev)
-
-    def launch_generation(self, src: int) -> None:
-        """The kernel sequence of one generation, index buffers ``src`` -> ``1 - src``."""
-        B, I, dev, cfg = self.batch.B, self.I, self.be.device, self.config
-        f = self.fit_batch.fields
-        alive, free = self.alive[src], self.free[src]
-        wp.launch(plan_kernel, dim=B, inputs=[self.seeds, self.gen, I, cfg.mutants, self.starts, self.lengths],
-                  outputs=[self.perm, self.mut_of, self.mut_pos, self.mut_val], device=dev)
-        wp.launch(variation_kernel, dim=B * I // 2,
-                  inputs=[self.seeds, self.gen, I, alive, free, self.mut_of, self.mut_pos, self.mut_val,
-                          self.table, float(cfg.tau_max)],
-                  outputs=[self.pool, f["x"], f["y"], f["z"], f["tau"], f["Pu"], f["Ps"]], device=dev)
-        self.be.run_fitness(self.fit_batch)
-        if self.merge:
-            wp.launch(merge_order_kernel, dim=B, inputs=[self.pool_fit, alive, self.fit_batch.fitness, I,
-                                                         *self.scratch], outputs=[self.order, self.order_fit],
-                      device=dev)
-        else:
-            wp.launch(rank_order_kernel, dim=B * 2 * I, inputs=[self.pool_fit, alive, self.fit_batch.fitness, I],
-                      outputs=[self.order, self.order_fit], device=dev)
-        wp.launch(survivor_kernel, dim=B * I,
-                  inputs=[alive, free, self.order, self.order_fit, self.keep, self.cull, self.active, I],
-                  outputs=[self.alive[1 - src], self.free[1 - src], self.pool_fit], device=dev)
-        wp.launch(tick_kernel, dim=1, inputs=[self.gen], device=dev)
-
-    def capture(self) -> None:
-        """Capture the two generation graphs (A -> B, B -> A); stays uncaptured if Warp refuses."""
         try:
             graphs = []
             for src in (0, 1):
                 with wp.ScopedCapture(device=self.be.device) as cap:
                     self.launch_generation(src)
                 graphs.append(cap.graph)
-            self.graphs = graphs
+            self.graphs: list | None = graphs
         except RuntimeError:
             self.graphs = None
 
-    def step(self) -> None:
-        """One generation (a graph replay when captured)."""
-        if self.graphs is not None:
-            wp.capture_launch(self.graphs[self.cur])
+    def launch_generation(self, src: int) -> None:
+        """The kernel sequence of one generation, index buffers ``src`` -> ``1 - src``: the operator set's
+        variation, the backend's fitness, the sort and survivor update, the generation counter."""
+        B, I, dev, cfg, f = self.batch.B, self.I, self.be.device, self.config, self.fit_batch.fields
+        alive, free = self.alive[src], self.free[src]
+        rows = [self.pool, f["x"], f["y"], f["z"], f["tau"], f["Pu"], f["Ps"]]
+        if cfg.operators == "paper":
+            wp.launch(plan_kernel, dim=B, inputs=[self.seeds, self.gen, I, cfg.mutants, self.starts, self.lengths],
+                      outputs=[self.perm, self.mut_of, self.mut_pos, self.mut_val], device=dev)
+            wp.launch(variation_kernel, dim=B * I // 2,
+                      inputs=[self.seeds, self.gen, I, alive, free, self.mut_of, self.mut_pos, self.mut_val,
+                              self.table, float(cfg.tau_max)], outputs=rows, device=dev)
+            self.be.run_fitness(self.fit_batch)
+            kid_key = self.fit_batch.fitness
         else:
-            self.launch_generation(self.cur)
-        self.cur = 1 - self.cur
+            wp.launch(cma_sample_kernel, dim=B * I,
+                      inputs=[self.seeds, self.gen, I, free, self.mask, self.mean, self.C, self.sigma, self.table,
+                              float(cfg.tau_max)], outputs=rows, device=dev)
+            self.be.run_fitness(self.fit_batch)
+            kid_key = self.kid_key
+            wp.launch(key_kernel, dim=B * I, inputs=[self.fit_batch.fitness, self.fit_batch.margins, len(GA_HARD)],
+                      outputs=[kid_key], device=dev)
+            wp.launch(kid_rank_kernel, dim=B * I, inputs=[kid_key, I], outputs=[self.kid_order], device=dev)
+        if self.merge:
+            wp.launch(merge_order_kernel, dim=B, inputs=[self.pool_fit, alive, kid_key, I, *self.scratch],
+                      outputs=[self.order, self.order_fit], device=dev)
+        else:
+            wp.launch(rank_order_kernel, dim=B * 2 * I, inputs=[self.pool_fit, alive, kid_key, I],
+                      outputs=[self.order, self.order_fit], device=dev)
+        wp.launch(survivor_kernel, dim=B * I,
+                  inputs=[alive, free, self.order, self.order_fit, self.keep, self.cull, self.active, I],
+                  outputs=[self.alive[1 - src], self.free[1 - src], self.pool_fit], device=dev)
+        if cfg.operators == "sep-cma":
+            self.launch_cma_update(free)
+        wp.launch(tick_kernel, dim=1, inputs=[self.gen], device=dev)
 
-    def run(self, generations: int) -> None:
-        """``generations`` generations, launches only (no host copy, no synchronisation)."""
-        for _ in range(generations):
-            self.step()
+    def launch_cma_update(self, free: wp.array) -> None:
+        """The sep-CMA-ES update from this generation's samples (rows ``free``, order ``kid_order``)."""
+        B, G, dev, active, par = self.batch.B, self.G, self.be.device, self.active, self.cma_table
+        wp.launch(cma_mean_kernel, dim=B * G,
+                  inputs=[active, self.pool, free, self.kid_order, self.weights, par, self.C, self.sigma, self.I],
+                  outputs=[self.mean, self.ps, self.yw, self.wy2], device=dev)
+        wp.launch(cma_sigma_kernel, dim=B, inputs=[active, self.gen, par, self.ps], outputs=[self.hs, self.sigma],
+                  device=dev)
+        wp.launch(cma_cov_kernel, dim=B * G, inputs=[active, par, self.hs, self.yw, self.wy2],
+                  outputs=[self.pc, self.C], device=dev)
 
-    # ------------------------------------------------------------------ host views
-    def synchronize(self) -> None:
-        """Wait for every launch (for timing)."""
-        self.be.synchronize()
-
-    def best_fitness(self) -> np.ndarray:
-        """Best fitness [bit] of every population, ``(B,)`` (copies the pool's fitness; history samples only)."""
-        return self.population_fitness().max(axis=1)
-
-    def population_fitness(self) -> np.ndarray:
-        """float32 fitness ``(B, I)`` of the current parents, best first, as float64."""
-        B, I = self.batch.B, self.I
-        rows = self.alive[self.cur].numpy() + (2 * I * np.arange(B))[:, None]
-        return self.pool_fit.numpy()[rows].astype(np.float64)
-
-    def freeze(self, pops: range | np.ndarray) -> None:
-        """Stop evolving populations ``pops``: their parents stay as they are."""
-        flags = self.active.numpy()
-        flags[np.asarray(pops)] = 0
-        self.active.assign(flags)
-
-    def population(self) -> tuple[np.ndarray, np.ndarray]:
-        """The final populations on the host: genes ``(B, I, G)`` float64 and float32 fitness ``(B, I)``."""
-        B, I = self.batch.B, self.I
-        rows = self.alive[self.cur].numpy() + (2 * I * np.arange(B))[:, None]
-        genes = self.pool.numpy()[rows].astype(np.float64)
-        return np.clip(genes, 0.0, 1.0), self.population_fitness()
+    def generation(self, src: int) -> None:
+        """One generation: a graph replay when captured, else the launches."""
+        if self.graphs is not None:
+            wp.capture_launch(self.graphs[src])
+        else:
+            self.launch_generation(src)

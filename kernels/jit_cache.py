@@ -1,21 +1,30 @@
-"""Where the Warp and Taichi JIT compilers keep their compiled kernels, and first-call timing.
+"""How the Warp and Taichi runtimes start: their kernel cache and a quiet start-up.
 
-The directory is ``$SKYCACHE_KERNEL_CACHE`` when set, else ``<user cache>/skycache/kernels``
-(``$XDG_CACHE_HOME`` or ``~/.cache``); each backend uses its own sub-directory (``warp/``,
-``taichi/``). The test and benchmark suites point it at a temporary directory (root ``conftest.py``).
-A warm cache turns the seconds of the first compile into milliseconds of loading; the time the
-first launches take is kept apart from steady-state timing in ``backend.jit_seconds``.
+The cache is ``$SKYCACHE_KERNEL_CACHE`` when set, else ``<user cache>/skycache/kernels`` (``$XDG_CACHE_HOME``
+or ``~/.cache``), one sub-directory per backend, created on first use; the test and benchmark suites
+point it at a temporary directory (root ``conftest.py``). A warm cache turns seconds of compiling into
+milliseconds of loading (``backend.jit_seconds`` times the first launches). Warp and Taichi start
+without printing anything but real warnings (:func:`native_stderr_without`, :data:`TAICHI_ENV`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
-import time
-from collections.abc import Callable
+import sys
+import tempfile
+from collections.abc import Iterator
 from pathlib import Path
+
+from skycache.errors import BackendUnavailableError
 
 CACHE_ENV = "SKYCACHE_KERNEL_CACHE"
 """Environment variable that overrides the kernel cache directory."""
+NO_DRIVER = "Warp CUDA warning: Could not find or load the NVIDIA CUDA driver"
+"""Start of the line native ``wp.init()`` prints without a CUDA driver (no Warp setting covers it)."""
+TAICHI_ENV = {"ENABLE_TAICHI_HEADER_PRINT": "0", "TI_ENABLE_PYBUF": "0", "TI_SKIP_VERSION_CHECK": "ON"}
+"""Defaults ``import skycache.kernels`` sets for Taichi (a user's value wins): no banner, no print-buffer
+flush around each kernel call where stdout is not a console, no request to metadata.taichi.graphics."""
 
 
 def kernel_cache_root() -> Path:
@@ -27,14 +36,49 @@ def kernel_cache_root() -> Path:
 
 
 def kernel_cache_dir(backend: str) -> Path:
-    """The (created) cache directory of ``backend`` ("warp" or "taichi")."""
+    """The (created) cache directory of ``backend`` ("warp" or "taichi").
+
+    Raises
+    ------
+    BackendUnavailableError
+        it or a folder above it is a file, it cannot be created, or it is not writable.
+    """
     path = kernel_cache_root() / backend
-    path.mkdir(parents=True, exist_ok=True)
+    hint = f"; set {CACHE_ENV} to a writable directory"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        file = next((p for p in (path, *path.parents) if p.exists() and not p.is_dir()), path)
+        raise BackendUnavailableError(f"kernel cache {path} is not usable: {file} is a file, not a directory"
+                                      f"{hint}") from None
+    except OSError as exc:
+        raise BackendUnavailableError(f"kernel cache {path} cannot be created: {exc.strerror}{hint}") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise BackendUnavailableError(f"kernel cache {path} is not writable{hint}")
     return path
 
 
-def timed(fn: Callable[[], object]) -> float:
-    """Wall-clock seconds one call of ``fn`` takes (used for the first, compiling launch)."""
-    start = time.perf_counter()
-    fn()
-    return time.perf_counter() - start
+def quiet_taichi_environment() -> None:
+    """Set :data:`TAICHI_ENV` in ``os.environ`` where the user has not set these variables."""
+    for key, value in TAICHI_ENV.items():
+        os.environ.setdefault(key, value)
+
+
+@contextlib.contextmanager
+def native_stderr_without(prefix: str) -> Iterator[None]:
+    """Capture file descriptor 2 for the block (native code writes there directly), then write back every
+    captured line that does not start with ``prefix``."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as captured:
+        os.dup2(captured.fileno(), 2)
+        try:
+            yield
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            captured.seek(0)
+            lines = captured.read().decode(errors="replace").splitlines(keepends=True)
+            sys.stderr.write("".join(line for line in lines if not line.startswith(prefix)))
+            sys.stderr.flush()

@@ -30,7 +30,7 @@ slot-evaluation: x, y, z, tau, Pu, Ps). A row-major ``(R, N)`` layout would make
 warp touch a different cache line.
 
 ``evaluate`` also fills the per-slot fields ``D, Ru, Rd, E_fly, E_tx, E_h`` (N, R) float32 that
-:class:`kernels.evaluation.Evaluation` carries; a GA batch does not allocate them.
+:class:`skycache.evaluation.Evaluation` carries; a GA batch does not allocate them.
 """
 
 from __future__ import annotations
@@ -39,12 +39,14 @@ from typing import Any
 
 import numpy as np
 
+from skycache.errors import ShapeError
 from skycache.evaluation import CONSTRAINTS, Evaluation
 from skycache.kernels.params import K, pack_params, scenario_rows
-from skycache.errors import ShapeError
 from skycache.scenario import Scenario
 
-INPUT_FIELDS = ("x", "y", "z", "tau", "Pu", "Ps")
+FITNESS_INPUTS = ("params", "row_param", "x", "y", "z", "tau", "Pu", "Ps")
+"""Inputs of ``fitness_kernel`` and ``slots_kernel`` in argument order; ``dts_kernel`` reads :data:`DTS_INPUTS`."""
+DTS_INPUTS = ("params", "row_param", "x", "y", "z", "Pu", "Ps")
 OUTPUT_FIELDS = ("fitness", "throughput", "uplink", "margins", "first_violation")
 SLOT_FIELDS = ("D", "Ru", "Rd", "E_fly", "E_tx", "E_h")
 """Per-slot outputs (N, R), allocated only for ``per_slot=True`` batches."""

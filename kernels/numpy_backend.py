@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from skycache.evaluation import CONSTRAINTS, GA_HARD, TOL, Evaluation, check_inputs, relaxed
 from skycache.errors import BackendUnavailableError
+from skycache.evaluation import CONSTRAINTS, GA_HARD, TOL, Evaluation, check_inputs, relaxed
 from skycache.scenario import Scenario
 from skycache.solution import Solution
 
@@ -82,7 +82,7 @@ def evaluate(sc: Scenario, q, tau, Pu, Ps) -> Evaluation:
 
     Returns
     -------
-    Evaluation with leading axes ``(..., M)``; see :class:`kernels.evaluation.Evaluation`.
+    Evaluation with leading axes ``(..., M)``; see :class:`skycache.evaluation.Evaluation`.
     """
     q, tau, Pu, Ps = check_inputs(sc, q, tau, Pu, Ps)
     tol = TOL["float64"]
@@ -164,26 +164,19 @@ def safeguard(tau: np.ndarray, bounds: tuple[float, float]) -> np.ndarray:
 
 
 class NumpyBackend:
-    """The reference backend object returned by ``get_backend("numpy")`` (float64, host memory)."""
+    """The reference backend object returned by ``get_backend("numpy")`` (float64, host memory); it meets
+    :class:`kernels.protocol.Backend` with the module functions :func:`evaluate` and :func:`dts_closed_form`."""
 
     name = "numpy"
     dtype = "float64"
+    evaluate = staticmethod(evaluate)
+    dts_closed_form = staticmethod(dts_closed_form)
 
     def __init__(self, device: str = "cpu") -> None:
         if device != "cpu":
-            raise BackendUnavailableError(
-                f"backend 'numpy' runs on the CPU only (device 'cpu'), got device {device!r}; "
-                "use --backend warp or taichi for cuda"
-            )
+            raise BackendUnavailableError(f"backend 'numpy' runs on the CPU only (device 'cpu'), got device "
+                                          f"{device!r}; use --backend warp or taichi for cuda")
         self.device = device
-
-    def evaluate(self, sc: Scenario, q, tau, Pu, Ps) -> Evaluation:
-        """See :func:`evaluate`."""
-        return evaluate(sc, q, tau, Pu, Ps)
-
-    def dts_closed_form(self, sc: Scenario, q, Pu, Ps, bounds: tuple[float, float] = (0.1, 0.9)) -> np.ndarray:
-        """See :func:`dts_closed_form`."""
-        return dts_closed_form(sc, q, Pu, Ps, bounds)
 
     def __repr__(self) -> str:
         return f"NumpyBackend(device={self.device!r}, dtype={self.dtype!r})"

@@ -14,8 +14,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from skycache.evaluation import TOL
 from skycache.errors import ShapeError
+from skycache.evaluation import TOL
 from skycache.scenario import Scenario
 
 PARAM_NAMES: tuple[str, ...] = (

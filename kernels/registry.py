@@ -8,6 +8,7 @@ import importlib.util
 from typing import Any
 
 from skycache.errors import BackendUnavailableError
+from skycache.kernels.protocol import Backend
 
 BACKENDS: dict[str, tuple[str, str]] = {
     "numpy": ("skycache.kernels.numpy_backend", "NumpyBackend"),
@@ -20,7 +21,7 @@ PACKAGES: dict[str, tuple[str, str]] = {"warp": ("warp", "warp-lang"), "taichi":
 DEVICES = ("cpu", "cuda")
 
 
-def get_backend(name: str = "numpy", device: str = "cpu", **options: Any):
+def get_backend(name: str = "numpy", device: str = "cpu", **options: Any) -> Backend:
     """The backend object ``name`` on ``device`` ("cpu" or "cuda").
 
     Raises

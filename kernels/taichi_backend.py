@@ -1,34 +1,8 @@
 r"""Taichi backend (float32, CPU or CUDA): the model of MODEL.md as Taichi kernels.
 
-It mirrors :mod:`kernels.numpy_backend` function for function (``distances``, ``uplink_rate``,
-``sink_rate``, ``flight_energy``, ``radio_energy``, ``harvested_energy``, ``step_lengths``,
-``evaluate``, ``dts_closed_form``, ``safeguard``) and :mod:`kernels.warp_backend` line for line:
-each formula is a ``@ti.func`` on one slot, composed by three kernels — :func:`fitness_kernel`
-(objective, uplink sum, every constraint margin, first violated slot of (29d), GA fitness),
-:func:`slots_kernel` (per-slot quantities of :class:`~kernels.evaluation.Evaluation`) and
-:func:`dts_kernel` (Theorem 1 with its safeguard, MODEL.md section 7). The outermost loop of a
-kernel (over rows) runs in parallel; each row walks its slots serially, since (29d) is a running sum.
-
-Fast float32 forms: the path gain ``d^-alpha`` is ``exp(-alpha/2 log d^2)`` (no sqrt, pow or
-division), rates use ``log2`` with a division- and branch-free log1p correction for small SNR
-(:func:`log2_1p`), and the flight energy (9) is evaluated from per-row coefficients
-(:func:`flight_coefficients`: the divisions by ``dt`` leave the slot loop) in the cancellation-free
-form of :func:`kernels.numpy_backend.flight_energy`. Per slot that leaves 2 log + 2 exp + 2 log2
-(the CPU cost: they are libm calls), 3 sqrt and 2 divisions.
-
-Memory layout and device-resident API
--------------------------------------
-The batch layout (rows, slot-major structure of arrays, coalescing) is documented in
-:mod:`kernels.layout`; fields are ``ti.ndarray``\ s. A row is one single-UAV individual and
-``row_param[r]`` picks its parameter row of ``params`` (:func:`kernels.params.pack_params`), so one
-launch may mix scenarios and UAVs.
-
->>> be = TaichiBackend("cpu")                             # doctest: +SKIP
->>> batch = be.new_batch(params, row_param, N)           # ti.ndarrays x, y, z, tau, Pu, Ps, fitness, ...
->>> be.load(batch, q, tau, Pu, Ps)                       # host (R, N+1, 3), (R, N) -> device, once
->>> be.run_fitness(batch); be.synchronize()              # launches only: no host copy, no sync
->>> be.to_numpy(batch, "fitness")                        # (R,) float32 [bit]
->>> be.run_dts(batch)                                    # writes batch.tau by Theorem 1
+It mirrors :mod:`kernels.warp_backend` line for line (docs/kernels.md): one ``@ti.func`` per formula,
+composed by ``fitness_kernel``, ``slots_kernel`` and ``dts_kernel``, whose outermost loop (over rows) runs in
+parallel while each row walks its slots serially. The host side is :class:`kernels.device.DeviceBackendBase`.
 
 ``ti.init`` is process-global: the first :class:`TaichiBackend` initialises Taichi for its arch
 (with the offline kernel cache of :func:`kernels.jit_cache.kernel_cache_dir`); asking for a
@@ -40,31 +14,20 @@ its default fast math (about 15 % more slot-evaluations per second on the CPU th
 # no `from __future__ import annotations`: Taichi reads the annotations of ti.func/ti.kernel as objects
 
 import contextlib
+import io
 import os
-import sys
+from typing import ClassVar
 
 import numpy as np
+import taichi as ti  # quietly: skycache.kernels, imported first, set TAICHI_ENV
 
-with contextlib.redirect_stdout(sys.stderr):  # Taichi prints its banner on stdout; keep stdout for results
-    import taichi as ti
-
-from skycache.evaluation import TOL, Evaluation, check_inputs
-from skycache.kernels.jit_cache import kernel_cache_dir, timed
-from skycache.kernels.layout import (
-    OUTPUT_FIELDS,
-    SLOT_FIELDS,
-    Batch,
-    assemble_evaluation,
-    check_batch_spec,
-    field_shapes,
-    population_rows,
-    slot_major,
-)
+from skycache.errors import BackendUnavailableError
+from skycache.kernels.device import DeviceBackendBase
+from skycache.kernels.jit_cache import kernel_cache_dir
+from skycache.kernels.layout import Batch
 from skycache.kernels.numpy_backend import DIST_FLOOR
-from skycache.kernels.params import COL, K
+from skycache.kernels.params import COL
 from skycache.kernels.registry import cuda_present
-from skycache.errors import BackendUnavailableError, ShapeError
-from skycache.scenario import Scenario
 
 # parameter-row columns (kernels.params.COL), compile-time constants in Taichi scope
 C_B, C_THETA, C_ALPHA, C_W0, C_ETA = (COL[k] for k in ("B", "theta", "alpha", "w0", "eta"))
@@ -77,10 +40,8 @@ C_WS, C_WD, C_LO, C_HI, C_QI, C_QF = (COL[f"{k}_x"] for k in ("Ws", "Wd", "lo", 
 D2_FLOOR = DIST_FLOOR * DIST_FLOOR
 BIG = 3.0e38
 INV_LN2 = 1.4426950408889634
-ONE_BITS = 0x3F800000
-"""Bit pattern of float32 1.0."""
-ULP_ONE = 1.1920928955078125e-07
-"""2^-23, the spacing of float32 in [1, 2)."""
+ONE_BITS = 0x3F800000  # bit pattern of float32 1.0
+ULP_ONE = 1.1920928955078125e-07  # 2^-23, the spacing of float32 in [1, 2)
 
 f32_1d = ti.types.ndarray(dtype=ti.f32, ndim=1)
 f32_2d = ti.types.ndarray(dtype=ti.f32, ndim=2)
@@ -112,14 +73,8 @@ def relaxed(g: ti.f32, h: ti.f32) -> ti.f32:
 
 @ti.func
 def log2_1p(x: ti.f32) -> ti.f32:
-    """``log2(1 + x)`` accurate for small ``x >= 0``, with no division or branch.
-
-    ``u = 1 + x`` rounded; for ``u < 2`` its offset ``u - 1`` is exact and read from the bits of ``u``
-    (``(bits(u) - bits(1)) 2^-23``), so ``c = x - (u - 1)`` is the exact rounding error although Taichi
-    compiles with fast math (which folds a float ``(1 + x) - 1`` to ``x``). Then
-    ``log2(1 + x) = log2(u) + c / (u ln 2)`` to first order, with ``1/u`` taken as ``2 - u`` (error
-    ``(u-1)^2/u``); the term is dropped for ``u >= 2``, where it is under one ulp of ``log2(u)``.
-    """
+    """``log2(1 + x)`` accurate for small ``x >= 0``, with no division or branch (derivation: the Warp mirror);
+    ``u - 1`` read from the bits of ``u`` survives Taichi's fast math, which folds a float ``(1 + x) - 1`` to ``x``."""
     u = 1.0 + x
     c = x - ti.cast(ti.bit_cast(u, ti.i32) - ONE_BITS, ti.f32) * ULP_ONE
     return ti.math.log2(u) + c * ti.max(2.0 - u, 0.0) * INV_LN2
@@ -429,7 +384,7 @@ def init_taichi(device: str) -> None:
             f"process-global; use device {_ARCH!r} or start a new process for {device!r}")
     # Taichi reads the cache path from this variable (a ti.init argument would warn when it is set too)
     os.environ["TI_OFFLINE_CACHE_FILE_PATH"] = str(kernel_cache_dir("taichi"))
-    with contextlib.redirect_stdout(sys.stderr):
+    with contextlib.redirect_stdout(io.StringIO()):  # drops "[Taichi] Starting on arch=..."
         ti.init(arch=ti.cuda if device == "cuda" else ti.cpu, default_fp=ti.f32, default_ip=ti.i32,
                 offline_cache=True, log_level=ti.WARN)
     arch = ti.lang.impl.current_cfg().arch
@@ -448,123 +403,31 @@ def available_devices() -> list[str]:
     return devices
 
 
-class TaichiBackend:
+class TaichiBackend(DeviceBackendBase):
     """``get_backend("taichi", device)``: float32 Taichi kernels on ``cpu`` or ``cuda`` (one arch per process)."""
 
     name = "taichi"
-    dtype = "float32"
-    tol = TOL["float32"]
+    kernels: ClassVar[dict] = {"fitness": fitness_kernel, "slots": slots_kernel, "dts": dts_kernel}
+    available_devices = staticmethod(available_devices)
 
     def __init__(self, device: str = "cpu") -> None:
-        if device not in ("cpu", "cuda"):
-            raise BackendUnavailableError(f"backend 'taichi' has no device {device!r}; available devices: "
-                                          f"{', '.join(available_devices())}")
-        if device == "cuda" and _ARCH != "cuda" and not cuda_present():
-            raise BackendUnavailableError(f"backend 'taichi' sees no CUDA device; available devices: "
-                                          f"{', '.join(available_devices())}")
+        self._check_device(device, cuda_seen=_ARCH == "cuda" or cuda_present())
         init_taichi(device)
-        self.device = device
-        self.device_name = ti.lang.impl.current_cfg().arch.name
-        self.version = ti.__version__ if isinstance(ti.__version__, str) else ".".join(map(str, ti.__version__))
-        self.jit_seconds: float | None = None
-        self._eval_batch: Batch | None = None
+        version = ti.__version__ if isinstance(ti.__version__, str) else ".".join(map(str, ti.__version__))
+        super().__init__(device, ti.lang.impl.current_cfg().arch.name, version)
 
-    # ------------------------------------------------------------------ device-resident API
-    def new_batch(self, params: np.ndarray, row_param: np.ndarray, N: int, per_slot: bool = False) -> Batch:
-        """Allocate every field of a batch on the device; ``params``/``row_param`` are copied in now."""
-        params32, row_param32 = check_batch_spec(params, row_param, N)
-        R, N = row_param32.size, int(N)
-        fields = {name: ti.ndarray(ti.i32 if dt == "int32" else ti.f32, shape)
-                  for name, (shape, dt) in field_shapes(R, N, params32.shape[0], per_slot).items()}
-        fields["params"].from_numpy(params32)
-        fields["row_param"].from_numpy(row_param32)
-        if self.jit_seconds is None:
-            self._warm_up()
-        return Batch(R, N, fields)
+    def _alloc(self, shape: tuple[int, ...], dtype: str) -> ti.Ndarray:
+        return ti.ndarray(ti.i32 if dtype == "int32" else ti.f32, shape)
 
-    def load(self, batch: Batch, q, tau, Pu, Ps) -> None:
-        """Copy host ``q (R, N+1, 3)`` [m] and ``tau, Pu, Ps (R, N)`` into the batch (slot-major)."""
-        for name, arr in slot_major(batch.R, batch.N, q, tau, Pu, Ps).items():
-            batch.fields[name].from_numpy(arr)
+    def _upload(self, arr: ti.Ndarray, values: np.ndarray) -> None:
+        arr.from_numpy(values)
 
-    def run_fitness(self, batch: Batch) -> None:
-        """Launch :func:`fitness_kernel` (asynchronous on CUDA; call :meth:`synchronize` before timing)."""
-        f = batch.fields
-        fitness_kernel(f["params"], f["row_param"], f["x"], f["y"], f["z"], f["tau"], f["Pu"], f["Ps"],
-                       *(f[k] for k in OUTPUT_FIELDS))
+    def _download(self, arr: ti.Ndarray) -> np.ndarray:
+        return arr.to_numpy()
 
-    def run_slots(self, batch: Batch) -> None:
-        """Launch :func:`slots_kernel` into the per-slot fields (needs ``new_batch(..., per_slot=True)``)."""
-        f = batch.fields
-        if "Ru" not in f:
-            raise ShapeError("run_slots needs a batch created with new_batch(..., per_slot=True)")
-        slots_kernel(f["params"], f["row_param"], f["x"], f["y"], f["z"], f["tau"], f["Pu"], f["Ps"],
-                     *(f[k] for k in SLOT_FIELDS))
-
-    def run_dts(self, batch: Batch, bounds: tuple[float, float] = (0.1, 0.9)) -> None:
-        """Launch :func:`dts_kernel`: overwrite ``batch.tau`` with the closed-form DTS ratios."""
-        f = batch.fields
-        dts_kernel(f["params"], f["row_param"], f["x"], f["y"], f["z"], f["Pu"], f["Ps"], float(bounds[0]),
-                   float(bounds[1]), f["tau"])
+    def _launch(self, kernel, batch: Batch, inputs: list, outputs: list) -> None:
+        kernel(*inputs, *outputs)
 
     def synchronize(self) -> None:
         """Wait for every launch."""
         ti.sync()
-
-    def to_numpy(self, batch: Batch, field_name: str) -> np.ndarray:
-        """Host copy of one batch field (synchronises)."""
-        if field_name not in batch.fields:
-            raise ShapeError(f"batch has no field {field_name!r}; fields: {', '.join(batch.fields)}")
-        return batch.fields[field_name].to_numpy()
-
-    def _warm_up(self) -> None:
-        """Compile (or load from the offline cache) the three kernels on a 1-row batch; seconds -> ``jit_seconds``.
-
-        Taichi specialises a kernel on ndarray dtype and ndim, not shape, so later batches reuse these.
-        """
-        self.jit_seconds = 0.0  # marks the warm-up as running: new_batch below does not recurse
-        params = np.zeros((1, K), dtype=np.float32)
-        params[0, C_DT] = 1.0
-        tiny = self.new_batch(params, np.zeros(1, dtype=np.int32), 1, per_slot=True)
-
-        def launch_all() -> None:
-            self.run_fitness(tiny)
-            self.run_slots(tiny)
-            self.run_dts(tiny)
-            self.synchronize()
-
-        self.jit_seconds = timed(launch_all)
-
-    # ------------------------------------------------------------------ host-array API
-    def evaluate(self, sc: Scenario, q, tau, Pu, Ps) -> Evaluation:
-        """:func:`kernels.numpy_backend.evaluate` in float32 on the device; same ``Evaluation`` fields."""
-        q, tau, Pu, Ps = check_inputs(sc, q, tau, Pu, Ps)
-        lead, params, row_param, q_rows, tau_r, Pu_r, Ps_r = population_rows(sc, q, tau, Pu, Ps)
-        batch = self._host_batch(params, row_param, sc.N)
-        self.load(batch, q_rows, tau_r, Pu_r, Ps_r)
-        self.run_fitness(batch)
-        self.run_slots(batch)
-        out = {k: self.to_numpy(batch, k) for k in (*OUTPUT_FIELDS, *SLOT_FIELDS)}
-        return assemble_evaluation(sc, lead, out, self.tol, self.name, self.device)
-
-    def dts_closed_form(self, sc: Scenario, q, Pu, Ps, bounds: tuple[float, float] = (0.1, 0.9)) -> np.ndarray:
-        """:func:`kernels.numpy_backend.dts_closed_form` in float32 on the device; ``tau (..., M, N)``."""
-        q, _, Pu, Ps = check_inputs(sc, q, np.zeros(np.shape(Pu)), Pu, Ps)
-        lead, params, row_param, q_rows, tau_r, Pu_r, Ps_r = population_rows(sc, q, np.zeros_like(Pu), Pu, Ps)
-        batch = self._host_batch(params, row_param, sc.N)
-        self.load(batch, q_rows, tau_r, Pu_r, Ps_r)
-        self.run_dts(batch, bounds)
-        return self.to_numpy(batch, "tau").T.reshape(*lead, sc.M, sc.N)
-
-    def _host_batch(self, params: np.ndarray, row_param: np.ndarray, N: int) -> Batch:
-        """A per-slot batch for host-array calls, reused while R, N and the parameter-row count stay the same."""
-        b = self._eval_batch
-        if b is None or b.R != row_param.size or b.N != N or b.params.shape[0] != params.shape[0]:
-            b = self._eval_batch = self.new_batch(params, row_param, N, per_slot=True)
-        else:
-            b.params.from_numpy(params.astype(np.float32))
-            b.row_param.from_numpy(row_param.astype(np.int32))
-        return b
-
-    def __repr__(self) -> str:
-        return f"TaichiBackend(device={self.device!r}, dtype={self.dtype!r})"

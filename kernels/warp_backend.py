@@ -1,33 +1,10 @@
 r"""NVIDIA Warp backend (float32, CPU or CUDA): the model of MODEL.md as device kernels.
 
-It mirrors :mod:`kernels.numpy_backend` function for function (``distances``, ``uplink_rate``,
-``sink_rate``, ``flight_energy``, ``radio_energy``, ``harvested_energy``, ``step_lengths``,
-``evaluate``, ``dts_closed_form``, ``safeguard``): each formula is a ``@wp.func`` on one slot, and
-three kernels compose them — :func:`fitness_kernel` (objective, uplink sum, every constraint
-margin, the first violated slot of (29d), the GA fitness), :func:`slots_kernel` (the per-slot
-quantities :class:`~kernels.evaluation.Evaluation` reports) and :func:`dts_kernel` (Theorem 1
-with its safeguard, MODEL.md section 7). One thread evaluates one row and loops over the slots
-serially, since (29d) is a running sum.
-
-Fast float32 forms: the path gain ``d^-alpha`` is ``exp(-alpha/2 log d^2)`` (no sqrt, pow or
-division), rates use ``log2`` with a division- and branch-free log1p correction for small SNR
-(:func:`log2_1p`), and the flight energy (9) is evaluated from per-row coefficients
-(:func:`flight_coefficients`: the divisions by ``dt`` leave the slot loop) in the cancellation-free
-form of :func:`kernels.numpy_backend.flight_energy`. Per slot that leaves 2 log + 2 exp + 2 log2
-(the CPU cost: they are libm calls), 3 sqrt and 2 divisions.
-
-Memory layout and device-resident API
--------------------------------------
-The batch layout (rows, slot-major structure of arrays, coalescing) is documented in
-:mod:`kernels.layout`. A row is one single-UAV individual; ``row_param[r]`` picks its parameter
-row of ``params`` (:func:`kernels.params.pack_params`), so one launch may mix scenarios and UAVs.
-
->>> be = WarpBackend("cpu")                               # doctest: +SKIP
->>> batch = be.new_batch(params, row_param, N)           # wp.arrays x, y, z, tau, Pu, Ps, fitness, ...
->>> be.load(batch, q, tau, Pu, Ps)                       # host (R, N+1, 3), (R, N) -> device, once
->>> be.run_fitness(batch); be.synchronize()              # launches only: no host copy, no sync
->>> be.to_numpy(batch, "fitness")                        # (R,) float32 [bit]
->>> be.run_dts(batch)                                    # writes batch.tau by Theorem 1
+Each formula of :mod:`kernels.numpy_backend` is a ``@wp.func`` on one slot, composed by
+:func:`fitness_kernel` (objective, uplink sum, every margin, the first violated slot of (29d), GA
+fitness), :func:`slots_kernel` (the per-slot values of an ``Evaluation``) and :func:`dts_kernel`
+(Theorem 1 with its safeguard); docs/kernels.md explains the fast float32 forms. One thread walks
+one row's slots serially ((29d) is a running sum). The host side is :class:`kernels.device.DeviceBackendBase`.
 
 Warp runs a CPU kernel on one thread (its CPU launch is a serial loop over thread ids), so on the
 CPU it competes with numpy's vectorised float64 on a single core.
@@ -36,26 +13,16 @@ CPU it competes with numpy's vectorised float64 on a single core.
 from __future__ import annotations
 
 import functools
+from typing import ClassVar
 
 import numpy as np
 import warp as wp
 
-from skycache.evaluation import TOL, Evaluation, check_inputs
-from skycache.kernels.jit_cache import kernel_cache_dir, timed
-from skycache.kernels.layout import (
-    OUTPUT_FIELDS,
-    SLOT_FIELDS,
-    Batch,
-    assemble_evaluation,
-    check_batch_spec,
-    field_shapes,
-    population_rows,
-    slot_major,
-)
+from skycache.kernels.device import DeviceBackendBase
+from skycache.kernels.jit_cache import NO_DRIVER, kernel_cache_dir, native_stderr_without
+from skycache.kernels.layout import Batch
 from skycache.kernels.numpy_backend import DIST_FLOOR
 from skycache.kernels.params import COL
-from skycache.errors import BackendUnavailableError, ShapeError
-from skycache.scenario import Scenario
 
 wp.set_module_options({"enable_backward": False})
 
@@ -70,8 +37,8 @@ C_WS, C_WD, C_LO, C_HI, C_QI, C_QF = (wp.constant(COL[f"{k}_x"]) for k in ("Ws",
 D2_FLOOR = wp.constant(DIST_FLOOR * DIST_FLOOR)
 BIG = wp.constant(3.0e38)
 INV_LN2 = wp.constant(1.4426950408889634)
-ONE_BITS = wp.constant(0x3F800000)
-ULP_ONE = wp.constant(1.1920928955078125e-07)
+ONE_BITS = wp.constant(0x3F800000)  # bit pattern of float32 1.0
+ULP_ONE = wp.constant(1.1920928955078125e-07)  # 2^-23, the spacing of float32 in [1, 2)
 vec6 = wp.types.vector(length=6, dtype=float)
 
 
@@ -403,10 +370,12 @@ def dts_kernel(params: wp.array2d(dtype=float), row_param: wp.array(dtype=wp.int
 # ---------------------------------------------------------------------- host side
 @functools.cache
 def _init_warp() -> None:
-    """``wp.init()`` once per process, with the kernel cache in :func:`kernel_cache_dir`."""
+    """``wp.init()`` once per process, with the kernel cache of :func:`kernel_cache_dir`, quietly
+    (without the :data:`~kernels.jit_cache.NO_DRIVER` line)."""
     wp.config.kernel_cache_dir = str(kernel_cache_dir("warp"))
     wp.config.log_level = wp.LOG_WARNING
-    wp.init()
+    with native_stderr_without(NO_DRIVER):
+        wp.init()
 
 
 def available_devices() -> list[str]:
@@ -415,119 +384,32 @@ def available_devices() -> list[str]:
     return [d.alias for d in wp.get_devices()]
 
 
-class WarpBackend:
+class WarpBackend(DeviceBackendBase):
     """``get_backend("warp", device)``: float32 Warp kernels on ``cpu`` or ``cuda`` (the first GPU)."""
 
     name = "warp"
-    dtype = "float32"
-    tol = TOL["float32"]
+    kernels: ClassVar[dict[str, wp.Kernel]] = {"fitness": fitness_kernel, "slots": slots_kernel, "dts": dts_kernel}
+    available_devices = staticmethod(available_devices)
 
     def __init__(self, device: str = "cpu") -> None:
         _init_warp()
-        if device == "cuda":
-            if wp.get_cuda_device_count() == 0:
-                raise BackendUnavailableError(
-                    f"backend 'warp' sees no CUDA device; available devices: {', '.join(available_devices())}")
-            device = "cuda:0"
-        elif device != "cpu":
-            raise BackendUnavailableError(f"backend 'warp' has no device {device!r}; available devices: "
-                                          f"{', '.join(available_devices())}")
-        self.device = device
-        self.device_name = wp.get_device(device).name
-        self.version = wp.config.version
-        self.jit_seconds: float | None = None
-        self._eval_batch: Batch | None = None
+        self._check_device(device, cuda_seen=wp.get_cuda_device_count() > 0)
+        device = "cuda:0" if device == "cuda" else device
+        super().__init__(device, wp.get_device(device).name, wp.config.version)
 
-    # ------------------------------------------------------------------ device-resident API
-    def new_batch(self, params: np.ndarray, row_param: np.ndarray, N: int, per_slot: bool = False) -> Batch:
-        """Allocate every field of a batch on the device; ``params``/``row_param`` are copied in now."""
-        params32, row_param32 = check_batch_spec(params, row_param, N)
-        R, N = row_param32.size, int(N)
-        fields = {name: wp.zeros(shape, dtype=wp.int32 if dt == "int32" else wp.float32, device=self.device)
-                  for name, (shape, dt) in field_shapes(R, N, params32.shape[0], per_slot).items()}
-        fields["params"].assign(params32)
-        fields["row_param"].assign(row_param32)
-        batch = Batch(R, N, fields)
-        if self.jit_seconds is None:
-            self._warm_up()
-        return batch
+    def _alloc(self, shape: tuple[int, ...], dtype: str) -> wp.array:
+        return wp.zeros(shape, dtype=wp.int32 if dtype == "int32" else wp.float32, device=self.device)
 
-    def load(self, batch: Batch, q, tau, Pu, Ps) -> None:
-        """Copy host ``q (R, N+1, 3)`` [m] and ``tau, Pu, Ps (R, N)`` into the batch (slot-major)."""
-        for name, arr in slot_major(batch.R, batch.N, q, tau, Pu, Ps).items():
-            batch.fields[name].assign(arr)
+    def _upload(self, arr: wp.array, values: np.ndarray) -> None:
+        arr.assign(values)
 
-    def _launch(self, kernel, batch: Batch, inputs: list, outputs: list) -> None:
+    def _download(self, arr: wp.array) -> np.ndarray:
+        # on the CPU wp.array.numpy() is a zero-copy view, which later launches would overwrite
+        return arr.numpy().copy() if arr.device.is_cpu else arr.numpy()
+
+    def _launch(self, kernel: wp.Kernel, batch: Batch, inputs: list, outputs: list) -> None:
         wp.launch(kernel, dim=batch.R, inputs=inputs, outputs=outputs, device=self.device)
-
-    def run_fitness(self, batch: Batch) -> None:
-        """Launch :func:`fitness_kernel` (asynchronous on CUDA; call :meth:`synchronize` before timing)."""
-        f = batch.fields
-        self._launch(fitness_kernel, batch, [f["params"], f["row_param"], f["x"], f["y"], f["z"], f["tau"], f["Pu"],
-                                             f["Ps"]], [f[k] for k in OUTPUT_FIELDS])
-
-    def run_slots(self, batch: Batch) -> None:
-        """Launch :func:`slots_kernel` into the per-slot fields (needs ``new_batch(..., per_slot=True)``)."""
-        f = batch.fields
-        if "Ru" not in f:
-            raise ShapeError("run_slots needs a batch created with new_batch(..., per_slot=True)")
-        self._launch(slots_kernel, batch, [f["params"], f["row_param"], f["x"], f["y"], f["z"], f["tau"], f["Pu"],
-                                           f["Ps"]], [f[k] for k in SLOT_FIELDS])
-
-    def run_dts(self, batch: Batch, bounds: tuple[float, float] = (0.1, 0.9)) -> None:
-        """Launch :func:`dts_kernel`: overwrite ``batch.tau`` with the closed-form DTS ratios."""
-        f = batch.fields
-        self._launch(dts_kernel, batch, [f["params"], f["row_param"], f["x"], f["y"], f["z"], f["Pu"], f["Ps"],
-                                         float(bounds[0]), float(bounds[1])], [f["tau"]])
 
     def synchronize(self) -> None:
         """Wait for every launch on this backend's device."""
         wp.synchronize_device(self.device)
-
-    def to_numpy(self, batch: Batch, field_name: str) -> np.ndarray:
-        """Host copy of one batch field (synchronises); never a view of device memory.
-
-        On the CPU ``wp.array.numpy()`` is a zero-copy view, which later launches would overwrite.
-        """
-        if field_name not in batch.fields:
-            raise ShapeError(f"batch has no field {field_name!r}; fields: {', '.join(batch.fields)}")
-        arr = batch.fields[field_name]
-        return arr.numpy().copy() if arr.device.is_cpu else arr.numpy()
-
-    def _warm_up(self) -> None:
-        """Compile (or load from the kernel cache) this module once; the seconds go to ``jit_seconds``."""
-        self.jit_seconds = timed(lambda: wp.load_module(device=self.device))
-
-    # ------------------------------------------------------------------ host-array API
-    def evaluate(self, sc: Scenario, q, tau, Pu, Ps) -> Evaluation:
-        """:func:`kernels.numpy_backend.evaluate` in float32 on the device; same ``Evaluation`` fields."""
-        q, tau, Pu, Ps = check_inputs(sc, q, tau, Pu, Ps)
-        lead, params, row_param, q_rows, tau_r, Pu_r, Ps_r = population_rows(sc, q, tau, Pu, Ps)
-        batch = self._host_batch(params, row_param, sc.N)
-        self.load(batch, q_rows, tau_r, Pu_r, Ps_r)
-        self.run_fitness(batch)
-        self.run_slots(batch)
-        out = {k: self.to_numpy(batch, k) for k in (*OUTPUT_FIELDS, *SLOT_FIELDS)}
-        return assemble_evaluation(sc, lead, out, self.tol, self.name, self.device)
-
-    def dts_closed_form(self, sc: Scenario, q, Pu, Ps, bounds: tuple[float, float] = (0.1, 0.9)) -> np.ndarray:
-        """:func:`kernels.numpy_backend.dts_closed_form` in float32 on the device; ``tau (..., M, N)``."""
-        q, _, Pu, Ps = check_inputs(sc, q, np.zeros(np.shape(Pu)), Pu, Ps)
-        lead, params, row_param, q_rows, tau_r, Pu_r, Ps_r = population_rows(sc, q, np.zeros_like(Pu), Pu, Ps)
-        batch = self._host_batch(params, row_param, sc.N)
-        self.load(batch, q_rows, tau_r, Pu_r, Ps_r)
-        self.run_dts(batch, bounds)
-        return self.to_numpy(batch, "tau").T.reshape(*lead, sc.M, sc.N)
-
-    def _host_batch(self, params: np.ndarray, row_param: np.ndarray, N: int) -> Batch:
-        """A per-slot batch for host-array calls, reused while R and N stay the same."""
-        b = self._eval_batch
-        if b is None or b.R != row_param.size or b.N != N or b.fields["params"].shape[0] != params.shape[0]:
-            b = self._eval_batch = self.new_batch(params, row_param, N, per_slot=True)
-        else:
-            b.fields["params"].assign(params.astype(np.float32))
-            b.fields["row_param"].assign(row_param.astype(np.int32))
-        return b
-
-    def __repr__(self) -> str:
-        return f"WarpBackend(device={self.device!r}, dtype={self.dtype!r})"

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from skycache.evaluation import Evaluation
+from skycache.provenance import finite_json, provenance, write_atomic
 from skycache.scenario import Scenario
 from skycache.solution import Solution
 
@@ -33,6 +33,10 @@ class SolveResult:
     backend, device : str             compute backend of the model evaluations
     seed : int | None
     info : dict                       algorithm-specific extras (JSON-serialisable)
+    bound : float | None              upper bound [bit] on the scheme's optimal total throughput (the
+                                      relaxation bound of ``kernels/bound.py``, attached by the registry's
+                                      ``solve``); None when not computed
+    uav_bounds : ndarray (M,) | None  the per-UAV bounds [bit] summing to ``bound``
     """
 
     algorithm: str
@@ -49,6 +53,8 @@ class SolveResult:
     device: str = "cpu"
     seed: int | None = None
     info: dict = field(default_factory=dict)
+    bound: float | None = None
+    uav_bounds: np.ndarray | None = None
 
     @property
     def throughput(self) -> np.ndarray:
@@ -60,8 +66,13 @@ class SolveResult:
         """Total throughput [bit] by the numpy reference."""
         return float(self.throughput.sum())
 
+    @property
+    def gap(self) -> float | None:
+        """Total throughput / :attr:`bound`, in (0, 1] for a feasible result (1: proven optimal); None without a bound."""
+        return None if self.bound is None else self.total_throughput / self.bound
+
     def summary(self) -> dict:
-        """JSON-ready summary: reference throughput and feasibility, time split, iterations."""
+        """JSON-ready summary: reference throughput and feasibility, the bound and gap, time split, iterations."""
         ev = self.evaluation
         return {
             "algorithm": self.algorithm, "scheme": self.scheme, "backend": self.backend, "device": self.device,
@@ -70,17 +81,37 @@ class SolveResult:
             "throughput_mbit": (ev.throughput / 1e6).tolist(),
             "total_throughput_mbit": float(ev.throughput.sum() / 1e6),
             "feasible": ev.feasible.tolist(),
+            "bound_mbit": None if self.bound is None else self.bound / 1e6,
+            "uav_bound_mbit": None if self.uav_bounds is None else (np.asarray(self.uav_bounds) / 1e6).tolist(),
+            "gap": self.gap,
             "constraints": {k: v.tolist() for k, v in ev.constraints.items()},
             "M": self.scenario.M, "N": self.scenario.N, "T": self.scenario.T,
             "history_mbit": (np.asarray(self.history, dtype=float) / 1e6).tolist(),
             "info": self.info,
         }
 
+    def solver_record(self) -> dict:
+        """What solved it (JSON-ready): algorithm, scheme, backend, device, seed, status, iterations and
+        the solver's settings (``info["config"]`` where the solver reports them)."""
+        record = {"algorithm": self.algorithm, "scheme": self.scheme, "backend": self.backend, "device": self.device,
+                  "seed": self.seed, "status": self.status, "iterations": self.iterations}
+        if isinstance(self.info.get("config"), dict):
+            record["config"] = self.info["config"]
+        return record
+
     def save(self, out_dir: str | Path) -> dict[str, Path]:
-        """Write ``solution.npz``, ``solution.json``, ``scenario.toml`` and ``summary.json`` into ``out_dir``."""
+        """Write ``solution.npz``, ``solution.json``, ``scenario.toml`` and ``summary.json`` into ``out_dir``.
+
+        Both solution files embed the scenario solved, :meth:`solver_record` and the provenance;
+        ``summary.json`` is :meth:`summary` with the scenario, the solver record and the provenance
+        (strict JSON: a non-finite number is ``null`` and listed under ``non_finite``). Every file is
+        written atomically (``docs/files.md``).
+        """
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        paths = {"npz": self.solution.save(out / "solution.npz"), "json": self.solution.save(out / "solution.json"),
-                 "scenario": self.scenario.to_toml(out / "scenario.toml"), "summary": out / "summary.json"}
-        paths["summary"].write_text(json.dumps(self.summary(), indent=2))
+        solver = self.solver_record()
+        paths = {name: self.solution.save(out / f"solution.{name}", self.scenario, solver) for name in ("npz", "json")}
+        paths["scenario"] = write_atomic(out / "scenario.toml", self.scenario.to_toml_string())
+        summary = {**self.summary(), "scenario": self.scenario.to_dict(), "solver": solver, "provenance": provenance()}
+        paths["summary"] = write_atomic(out / "summary.json", finite_json(summary))
         return paths

@@ -1,14 +1,22 @@
-"""A candidate solution of P1 — trajectories, DTS ratios and powers — with checks and file I/O."""
+"""A candidate solution of P1 — trajectories, DTS ratios and powers — with checks and file I/O.
+
+Solution files (``.npz``/``.json``) embed the scenario they solve and their provenance; reading one
+checks everything and reports a malformed file in one line (``docs/files.md``).
+"""
 
 from __future__ import annotations
 
+import io
 import json
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from skycache.errors import ShapeError, SolutionFileError
+from skycache.errors import ShapeError, SkycacheError, SolutionFileError
+from skycache.provenance import finite_json, provenance, write_atomic
 from skycache.scenario import Scenario
 from skycache.units import dbm_to_w
 
@@ -93,37 +101,220 @@ class Solution:
         return cls(q=q, tau=tau, Pu=np.full((M, N), Pu), Ps=np.full((M, N), Ps))
 
     # ------------------------------------------------------------------ I/O
-    def save(self, path: str | Path) -> Path:
-        """Write ``.npz`` (binary, exact) or ``.json`` (text, exact via repr of float64), by suffix."""
+    def save(self, path: str | Path, scenario: Scenario | None = None, solver: dict | None = None) -> Path:
+        """Write ``.npz`` (binary) or ``.json`` (text), by suffix; both exact (float64), written atomically.
+
+        The file carries the format tag, the arrays, the scenario they solve (when given: ``evaluate``
+        then needs no scenario options), the solver's description (when given) and the provenance of
+        :func:`skycache.provenance.provenance`. Layout: ``docs/files.md``.
+        """
         path = Path(path)
-        if path.suffix == ".npz":
-            np.savez(path, q=self.q, tau=self.tau, Pu=self.Pu, Ps=self.Ps)
-        elif path.suffix == ".json":
-            payload = {"format": "skycache-solution-1", "M": self.M, "N": self.N,
-                       **{k: getattr(self, k).tolist() for k in ("q", "tau", "Pu", "Ps")}}
-            path.write_text(json.dumps(payload))
-        else:
+        if path.suffix not in SUFFIXES:
             raise SolutionFileError(f"solution file {str(path)!r}: suffix must be .npz or .json")
-        return path
+        if scenario is not None:
+            self.check_matches(scenario, "the solution")
+        meta = {"scenario": scenario.to_dict() if scenario is not None else None, "solver": solver,
+                "provenance": provenance()}
+        meta = {k: v for k, v in meta.items() if v is not None}
+        arrays = {k: getattr(self, k) for k in ARRAYS}
+        if path.suffix == ".npz":
+            buf = io.BytesIO()
+            np.savez(buf, format=np.array(FORMAT), **arrays,
+                     **{k: np.array(finite_json(v, indent=None)) for k, v in meta.items()})
+            return write_atomic(path, buf.getvalue())
+        payload = {"format": FORMAT, "M": self.M, "N": self.N, **{k: v.tolist() for k, v in arrays.items()}, **meta}
+        return write_atomic(path, finite_json(payload, indent=None))
 
     @classmethod
     def load(cls, path: str | Path, scenario: Scenario | None = None) -> Solution:
-        """Read a file written by :meth:`save`; with ``scenario``, also check M and N."""
-        path = Path(path)
-        if not path.is_file():
-            raise SolutionFileError(f"solution file {str(path)!r} does not exist")
+        """Read a solution file or run folder (:meth:`SolutionFile.read`); check M and N against ``scenario``.
+
+        Without ``scenario`` the file's embedded scenario (if any) has been checked already.
+        """
+        file = SolutionFile.read(path)
+        if scenario is None:
+            return file.solution
+        return file.solution.check_matches(scenario, f"solution file {str(file.path)!r}")
+
+
+FORMAT = "skycache-solution-1"
+"""Format tag of every solution file (``format`` key of the JSON, ``format`` entry of the npz)."""
+ARRAYS = ("q", "tau", "Pu", "Ps")
+META = ("scenario", "solver", "provenance")
+"""Optional entries: the embedded scenario (flat parameter mapping), the solver, the provenance."""
+SUFFIXES = (".npz", ".json")
+RUN_FILES = ("solution.npz", "solution.json")
+"""What a run folder of ``skycache solve`` holds, in the order a folder is read."""
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
+_JSON_KINDS = {list: "array", str: "string", int: "number", float: "number", bool: "boolean", type(None): "null"}
+
+
+@dataclass(frozen=True)
+class SolutionFile:
+    """A solution file as read: the solution, its embedded scenario (None in files without one) and metadata."""
+
+    path: Path
+    solution: Solution
+    scenario: Scenario | None
+    solver: dict
+    provenance: dict
+
+    @classmethod
+    def read(cls, path: str | Path) -> SolutionFile:
+        """Read ``path``: a ``.npz``/``.json`` written by :meth:`Solution.save`, or a run folder holding one.
+
+        Every malformed file raises one :class:`SolutionFileError` naming the file and what is wrong
+        (empty, truncated, not a zip/JSON, wrong top-level type, missing or wrong format tag, missing
+        array, wrong shape, NaN, negative power, invalid embedded scenario). Pickled data is never loaded.
+        """
+        path = _resolve(Path(path))
         try:
-            if path.suffix == ".npz":
-                with np.load(path) as data:
-                    arrays = {k: data[k] for k in ("q", "tau", "Pu", "Ps")}
-            elif path.suffix == ".json":
-                data = json.loads(path.read_text())
-                arrays = {k: np.asarray(data[k], dtype=float) for k in ("q", "tau", "Pu", "Ps")}
-            else:
-                raise SolutionFileError(f"solution file {str(path)!r}: suffix must be .npz or .json")
-        except (KeyError, ValueError, OSError) as exc:
-            if isinstance(exc, SolutionFileError):
-                raise
-            raise SolutionFileError(f"solution file {str(path)!r} is not a skycache solution: {exc}") from None
-        sol = cls(**arrays)
-        return sol.check_matches(scenario, f"solution file {str(path)!r}") if scenario is not None else sol
+            size = path.stat().st_size
+            raw = (_read_npz if path.suffix == ".npz" else _read_json)(path, size)
+        except OSError as exc:
+            raise _bad(path, f"cannot be read ({exc.strerror or exc})") from None
+        return _parse(path, raw)
+
+
+def _bad(path: Path, what: str) -> SolutionFileError:
+    return SolutionFileError(f"solution file {str(path)!r} {what}")
+
+
+def _resolve(path: Path) -> Path:
+    """The solution file of ``path``: itself, or the first of :data:`RUN_FILES` in a run folder."""
+    if path.is_dir():
+        for name in RUN_FILES:
+            if (path / name).is_file():
+                return path / name
+        raise SolutionFileError(f"run folder {str(path)!r} holds neither {' nor '.join(RUN_FILES)}")
+    if not path.exists():
+        raise _bad(path, "does not exist")
+    if path.suffix not in SUFFIXES:
+        raise SolutionFileError(f"solution file {str(path)!r}: suffix must be .npz or .json")
+    return path
+
+
+def _read_npz(path: Path, size: int) -> dict[str, Any]:
+    """The entries of an ``.npz`` (arrays as arrays, the string entries as str), never unpickling."""
+    if size == 0:
+        raise _bad(path, "is empty (0 bytes)")
+    with path.open("rb") as fh:
+        head = fh.read(8)
+    if head[:4] not in _ZIP_MAGIC:
+        kind = "a single .npy array" if head.startswith(b"\x93NUMPY") else f"not a zip archive (it starts with {head!r})"
+        raise _bad(path, f"is not an .npz archive: it is {kind}")
+    raw: dict[str, Any] = {}
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            for name in data.files:
+                if name in ("format", *ARRAYS, *META):
+                    raw[name] = _npz_entry(path, data, name)
+    except SolutionFileError:
+        raise
+    except (zipfile.BadZipFile, EOFError, ValueError) as exc:
+        raise _bad(path, f"is truncated or damaged ({_no_pickle_advice(exc)})") from None
+    for name in ("format", *META):
+        if name in raw:
+            value = raw[name]
+            if value.dtype.kind != "U" or value.ndim != 0:
+                raise _bad(path, f"has a {name!r} entry of dtype {value.dtype} and shape {value.shape}; "
+                                 "expected one string")
+            raw[name] = str(value)
+    for name in META:
+        if name in raw:
+            try:
+                raw[name] = json.loads(raw[name])
+            except json.JSONDecodeError as exc:
+                raise _bad(path, f"has a {name!r} entry that is not valid JSON ({exc.msg} at character {exc.pos})") from None
+    return raw
+
+
+def _npz_entry(path: Path, data: Any, name: str) -> np.ndarray:
+    try:
+        return data[name]
+    except (zipfile.BadZipFile, EOFError, ValueError, OSError) as exc:
+        raise _bad(path, f"has an unreadable entry {name!r} ({_no_pickle_advice(exc)})") from None
+
+
+def _no_pickle_advice(exc: Exception) -> str:
+    """The error text, except numpy's advice to allow pickles, which skycache never follows."""
+    text = str(exc)
+    if "pickle" in text.lower() or "object arrays" in text.lower():
+        return "it holds pickled Python objects, which skycache never loads"
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _read_json(path: Path, size: int) -> dict[str, Any]:
+    if size == 0:
+        raise _bad(path, "is empty (0 bytes)")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise _bad(path, "is not UTF-8 text") from None
+    except json.JSONDecodeError as exc:
+        raise _bad(path, f"is not valid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})") from None
+    if not isinstance(data, dict):
+        raise _bad(path, f"holds a JSON {_JSON_KINDS.get(type(data), type(data).__name__)}; expected an object "
+                         f"with the keys format, {', '.join(ARRAYS)}")
+    return data
+
+
+def _parse(path: Path, raw: dict[str, Any]) -> SolutionFile:
+    """Check the entries of a file and build the :class:`SolutionFile`."""
+    fmt = raw.get("format")
+    if fmt is None:
+        raise _bad(path, f"has no format tag; expected format {FORMAT!r} (not a skycache solution file?)")
+    if fmt != FORMAT:
+        raise _bad(path, f"has format {fmt!r}; this skycache reads format {FORMAT!r}")
+    missing = [k for k in ARRAYS if k not in raw]
+    if missing:
+        raise _bad(path, f"lacks the array{'s' if len(missing) > 1 else ''} {', '.join(missing)} "
+                         f"(a solution holds {', '.join(ARRAYS)})")
+    for name in META:
+        if name in raw and not isinstance(raw[name], dict):
+            raise _bad(path, f"has a {name!r} entry of JSON type {_JSON_KINDS.get(type(raw[name]), '?')}; "
+                             "expected an object")
+    scenario = None
+    if "scenario" in raw:
+        try:
+            scenario = Scenario.from_dict(raw["scenario"])
+        except SkycacheError as exc:
+            raise _bad(path, f"embeds an invalid scenario: {exc}") from None
+    arrays = {}
+    for name in ARRAYS:
+        try:
+            arrays[name] = np.asarray(raw[name], dtype=float)
+        except (TypeError, ValueError):
+            raise _bad(path, f"has a non-numeric or ragged array {name!r}") from None
+    M, N, source = _sizes(path, raw, scenario, arrays["q"])
+    for name, shape, what in (("q", (M, N + 1, 3), "(M, N+1, 3)"), ("tau", (M, N), "(M, N)"),
+                              ("Pu", (M, N), "(M, N)"), ("Ps", (M, N), "(M, N)")):
+        arr = arrays[name]
+        if arr.shape != shape:
+            raise _bad(path, f"has array {name!r} of shape {arr.shape}; expected {what} = {shape} "
+                             f"(M = {M}, N = {N} from {source})")
+        if not np.all(np.isfinite(arr)):
+            raise _bad(path, f"has NaN or inf in {name!r} (first at index {np.argwhere(~np.isfinite(arr))[0].tolist()})")
+    for name in ("Pu", "Ps"):
+        if np.any(arrays[name] < 0.0):
+            at = np.argwhere(arrays[name] < 0.0)[0]
+            raise _bad(path, f"has a negative power {name}[{', '.join(map(str, at))}] = {arrays[name][tuple(at)]:g} W; "
+                             "powers must be >= 0 (29e; the rates (21), (22) are undefined below 0)")
+    return SolutionFile(path, Solution(**arrays), scenario, raw.get("solver", {}), raw.get("provenance", {}))
+
+
+def _sizes(path: Path, raw: dict[str, Any], scenario: Scenario | None, q: np.ndarray) -> tuple[int, int, str]:
+    """(M, N, where they come from): the embedded scenario, else the file's M and N, else q's shape."""
+    stated = (raw.get("M"), raw.get("N"))
+    if stated != (None, None) and not all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in stated):
+        raise _bad(path, f"has M = {stated[0]!r}, N = {stated[1]!r}; expected two integers >= 1")
+    if scenario is not None:
+        if stated != (None, None) and stated != (scenario.M, scenario.N):
+            raise _bad(path, f"says M = {stated[0]}, N = {stated[1]}; its embedded scenario has "
+                             f"M = {scenario.M}, N = {scenario.N}")
+        return scenario.M, scenario.N, "its embedded scenario"
+    if stated != (None, None):
+        return stated[0], stated[1], "its M and N"
+    if q.ndim != 3 or q.shape[2] != 3 or q.shape[1] < 2:
+        raise _bad(path, f"has array 'q' of shape {q.shape}; expected (M, N+1, 3) with N >= 1")
+    return q.shape[0], q.shape[1] - 1, "q"

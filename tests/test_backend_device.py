@@ -1,4 +1,4 @@
-"""The device-resident API of the Warp and Taichi backends (issue 3, kernels.layout contract).
+"""The device-resident API of the Warp and Taichi backends (the kernels.layout contract).
 
 A batch uploaded once and evaluated on the device gives the same numbers as ``evaluate`` on host
 arrays, also when one launch mixes scenarios and UAVs; the device DTS launch equals
@@ -12,10 +12,10 @@ import functools
 import numpy as np
 import pytest
 
+from skycache.errors import ShapeError
 from skycache.kernels import CONSTRAINTS, get_backend
 from skycache.kernels.params import pack_params
 from skycache.kernels.samples import random_population
-from skycache.errors import ShapeError
 from skycache.scenario import Scenario
 
 pytestmark = pytest.mark.backends("warp", "taichi")

@@ -1,4 +1,4 @@
-"""Warp and Taichi (float32) against the numpy float64 reference (issue 3).
+"""Warp and Taichi (float32) against the numpy float64 reference.
 
 Throughput and fitness agree to rel 1e-4; a feasibility flag may differ only where the numpy
 margin lies inside the float32 tolerance band; the closed-form DTS agrees to 1e-4.
@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import skycache.kernels.numpy_backend as nb
-from skycache.kernels import CONSTRAINTS, get_backend
 from skycache.evaluation import GA_HARD, TOL
+from skycache.kernels import CONSTRAINTS, get_backend
 from skycache.kernels.samples import random_population
 from skycache.scenario import Scenario
 from skycache.solution import Solution
@@ -40,7 +40,7 @@ def scenario(preset: str, M: int, T: float) -> Scenario:
 
 
 def assert_agree(ev, ref) -> None:
-    """Every parity rule of the issue: values to rel 1e-4, flags except inside the band."""
+    """Every parity rule: values to rel 1e-4, flags except inside the band."""
     np.testing.assert_allclose(ev.throughput, ref.throughput, rtol=RTOL, atol=1.0)
     np.testing.assert_allclose(ev.uplink, ref.uplink, rtol=RTOL, atol=1.0)
     for k in CONSTRAINTS:

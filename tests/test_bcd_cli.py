@@ -19,8 +19,25 @@ def test_solve_bcd_writes_feasible_summary(tmp_path, capsys):
     assert "bcd (numpy/cpu), scheme com" in capsys.readouterr().out
 
 
+def test_solve_bcd_paper_acceptance_and_starts_options(tmp_path):
+    out = tmp_path / "run"
+    rc = main(["solve", "--algo", "bcd", "--set", "T=5", "--set", "S=10e6", "--quiet", "--out", str(out),
+               "--bcd-workers", "1", "--bcd-max-outer", "2", "--bcd-max-inner", "3",
+               "--bcd-acceptance", "paper", "--bcd-starts", "2"])
+    assert rc == 0
+    info = json.loads((out / "summary.json").read_text())["info"]
+    assert (info["config"]["acceptance"], info["config"]["starts"]) == ("paper", 2)
+    assert [[r["start"] for r in runs] for runs in info["starts"]] == [["initial", "mid"]] * 2
+
+
 def test_bad_bcd_option_exits_2(tmp_path, capsys):
     rc = main(["solve", "--algo", "bcd", "--set", "T=5", "--quiet", "--out", str(tmp_path),
                "--bcd-tau-bounds", "0.9", "0.1"])
     assert rc == 2
     assert "tau_bounds" in capsys.readouterr().err
+
+
+def test_bad_bcd_starts_exits_2(tmp_path, capsys):
+    rc = main(["solve", "--algo", "bcd", "--set", "T=5", "--quiet", "--out", str(tmp_path), "--bcd-starts", "9"])
+    assert rc == 2
+    assert "BCD option starts must be one of initial, structured, an integer in [1, 5] or None, got 9" in capsys.readouterr().err

@@ -5,12 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skycache import bcd
+from skycache import Scenario, Solution, bcd
 from skycache.bcd.dts import compare_dts, dts_lp
+from skycache.errors import SolverFailedError
 from skycache.kernels.numpy_backend import dts_closed_form as reference_formula
 from skycache.kernels.numpy_backend import evaluate
-from skycache import Scenario, Solution
-from skycache.errors import SolverFailedError
 
 
 def test_closed_form_is_the_reference_formula():

@@ -1,18 +1,26 @@
-"""Algorithm 1 end to end: monotone incumbent, feasibility by the numpy reference, schemes, failures."""
+"""Algorithm 1 end to end: monotone acceptance, best point returned, paper mode, multi-start, schemes, failures."""
 
 from __future__ import annotations
+
+import dataclasses
+import pickle
 
 import cvxpy as cp
 import numpy as np
 import pytest
 
+from skycache import Scenario, Solution
 from skycache.bcd import BCDConfig, run_bcd
+from skycache.bcd.uav import UAVTask
+from skycache.errors import SolutionFileError
 from skycache.kernels import get_backend
 from skycache.kernels.numpy_backend import evaluate
-from skycache import Scenario, Solution
-from skycache.errors import ScenarioError
+from skycache.schemes import make_scheme
 
 SHORT = BCDConfig(workers=1, max_outer=3, max_inner=4)
+PAPER_T10 = 143526929.34898278
+"""[bit] T = 10 s, S = 20 Mbit, com, ``BCDConfig(workers=1)`` before monotone acceptance existed (paper
+acceptance, authors' start only): 65.9446 + 77.5823 Mbit, outer iterations [2, 2], inner [4, 5], repairs [1, 2]."""
 
 
 def check_feasible_and_reported(res):
@@ -56,14 +64,16 @@ def test_timings_split(short_run):
     assert t["compile"] > 0 and res.info["subproblems"]["trajectory"]["compile_s"] > 0
 
 
-def test_reference_T20_improves_on_initial_point():
+def test_reference_T20_default_is_within_1_percent_of_the_best_known():
+    """Default (monotone, initial + mid start): 169.93 + 172.18 = 342.11 Mbit; best known 342.2 Mbit."""
     sc = Scenario.preset("reference")
     x0 = Solution.initial(sc)
     F0 = evaluate(sc, x0.q, x0.tau, x0.Pu, x0.Ps).throughput.sum()
     res = run_bcd(sc, BCDConfig(workers=1))
     ev = check_feasible_and_reported(res)
-    assert ev.throughput.sum() > F0 * 1.5          # 102.5 Mbit (infeasible: 29c) -> > 150 Mbit, feasible
-    assert np.all(ev.throughput >= sc.S)
+    assert ev.throughput.sum() > F0 * 3.3          # 102.5 Mbit (infeasible: 29c) -> 342 Mbit, feasible
+    assert ev.throughput.sum() >= 0.99 * 342.2e6 and np.all(ev.throughput >= sc.S)
+    assert res.info["uav_start"] == ["mid", "mid"] and res.status == "converged"
 
 
 def test_scheme_2d_fixes_altitude_and_powers():
@@ -83,12 +93,24 @@ def test_scheme_3d_op_single_uav():
 
 def test_parallel_workers_give_the_same_result():
     sc = Scenario.preset("reference", T=5.0, S=10e6)
-    a = run_bcd(sc, SHORT)
-    b = run_bcd(sc, BCDConfig(workers=2, max_outer=3, max_inner=4))
+    one = BCDConfig(workers=1, max_outer=3, max_inner=4, starts="initial")
+    a = run_bcd(sc, one)
+    b = run_bcd(sc, dataclasses.replace(one, workers=2))
     assert b.info["workers"] == 2 and a.info["workers"] == 1
-    # same algorithm per UAV; only solver round-off differs (a reused problem vs a fresh one per worker)
-    np.testing.assert_allclose(a.solution.q, b.solution.q, atol=1e-3)
-    assert a.total_throughput == pytest.approx(b.total_throughput, rel=1e-6)
+    # same algorithm per UAV; only solver round-off differs (a reused problem vs a fresh one per worker),
+    # which the LP's choice among equally good tau carries into the trajectory (seen: 1e-3 m, 1e-5 relative)
+    np.testing.assert_allclose(a.solution.q, b.solution.q, atol=1e-2)
+    assert a.total_throughput == pytest.approx(b.total_throughput, rel=1e-5)
+
+
+def test_starts_share_the_worker_pool():
+    """2 UAVs x 2 starts = 4 runs on 2 worker processes; each worker builds its subproblems once."""
+    res = run_bcd(Scenario.preset("reference", T=5.0, S=10e6), BCDConfig(workers=2, max_outer=3, max_inner=4))
+    assert res.info["workers"] == 2 and res.info["builds"]["trajectory"] <= 2
+    assert [[r["start"] for r in runs] for runs in res.info["starts"]] == [["initial", "mid"]] * 2
+    for m, runs in enumerate(res.info["starts"]):
+        assert res.evaluation.throughput[m] / 1e6 == pytest.approx(max(r["F_mbit"] for r in runs), rel=1e-12)
+    check_feasible_and_reported(res)
 
 
 @pytest.mark.parametrize("mode", ["status", "exception"])
@@ -109,24 +131,19 @@ def test_forced_solver_failure_keeps_last_feasible_point(monkeypatch, mode):
 
     monkeypatch.setattr(cp.Problem, "solve", flaky)
     sc = Scenario.preset("reference", T=5.0, S=10e6).replace(M=1, qI=[[0.0, 10.0, 10.0]], qF=[[20.0, 10.0, 10.0]])
-    res = run_bcd(sc, SHORT)
+    res = run_bcd(sc, BCDConfig(workers=1, max_outer=3, max_inner=4, starts="initial"))
     assert res.status == "solver_failed"
     (failure,) = res.info["failures"]
     assert ("infeasible" if mode == "status" else "solver_error") in failure["status"]
-    assert failure["subproblem"] == "trajectory" and failure["after_block"] in ("dts", "dts_repair")
+    assert failure["subproblem"] == "trajectory" and failure["after_block"] == "dts_lp"
     assert np.all(np.diff(res.history) >= 0.0)
     check_feasible_and_reported(res)        # the incumbent after the first trajectory step
 
 
-def test_bad_options_are_clear_errors():
-    with pytest.raises(ScenarioError, match="tau_bounds"):
-        BCDConfig(tau_bounds=(0.5, 0.2))
-    with pytest.raises(ScenarioError, match="solver"):
-        BCDConfig(solver="NOPE")
-    with pytest.raises(ScenarioError, match="dts"):
-        BCDConfig(dts="magic")
-    with pytest.raises(ScenarioError, match="max_inner"):
-        BCDConfig(max_inner=0)
+def test_initial_point_must_match_the_schemes_scenario():
+    sc = Scenario.preset("reference", T=5.0, S=10e6)
+    with pytest.raises(SolutionFileError, match="initial solution has M=2, N=20; the scenario needs M=2, N=10"):
+        run_bcd(sc, SHORT, initial=Solution.initial(Scenario.preset("reference", T=10.0)))
 
 
 def test_workers_are_spawned_under_cuda_and_forked_on_the_cpu():
@@ -150,5 +167,149 @@ def test_float32_backend_accepts_only_points_the_float64_reference_admits():
     tight = sc.replace(E0=deficit - 1e-6)
     warp_flags = get_backend("warp").evaluate(tight, q[None], tau[None], Pu[None], Ps[None]).constraints["energy"]
     assert warp_flags[0]
-    _, admissible, _ = _State(tight, get_backend("warp"), q, tau, Pu, Ps).check(q, tau, Pu, Ps)
+    _, admissible, _ = _State(tight, get_backend("warp"), True, (q, tau, Pu, Ps)).check(q, tau, Pu, Ps)
     assert not admissible
+
+
+def test_uav_task_has_named_fields_and_pickles_for_the_process_pool():
+    scheme = make_scheme(Scenario.preset("reference", T=5.0), "2d-2uav", H=10.0)
+    x0 = Solution.initial(scheme.scenario)
+    task = UAVTask(scheme, 1, x0.q[1], x0.tau[1], x0.Pu[1], x0.Ps[1], SHORT, "numpy", "cpu")
+    back = pickle.loads(pickle.dumps(task))
+    assert (back.scheme, back.m, back.config, back.backend, back.device) == (scheme, 1, SHORT, "numpy", "cpu")
+    for name in ("q0", "tau0", "Pu0", "Ps0"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(task, name))
+    assert back.altitude == 10.0 and back.problem_key() == task.problem_key()
+
+
+# ---------------------------------------------------------------- acceptance, best point, iteration counts
+def accepted_F(trace: list[dict], start: str) -> np.ndarray:
+    return np.array([t["F"] for t in trace if t["start"] == start and t["accepted"]])
+
+
+@pytest.fixture(scope="module")
+def both_modes():
+    sc = Scenario.preset("reference", T=10.0, S=20e6)
+    return {mode: run_bcd(sc, BCDConfig(workers=1, acceptance=mode, starts="initial")) for mode in ("monotone", "paper")}
+
+
+def test_monotone_accepted_iterates_never_lower_F(both_modes):
+    res = both_modes["monotone"]
+    for trace in res.info["trace"]:
+        F = accepted_F(trace, "initial")
+        assert len(F) > 5 and np.all(np.diff(F) >= 0.0)
+    check_feasible_and_reported(res)
+
+
+def test_paper_acceptance_takes_updates_that_lower_F(both_modes):
+    """Theorem 1 lowers F once the UAV flies where Rd > Ru; paper acceptance takes that step, monotone does not."""
+    drops = [np.diff(accepted_F(trace, "initial")).min() for trace in both_modes["paper"].info["trace"]]
+    assert min(drops) < -1e6                       # more than 1 Mbit lost by one accepted update
+    assert both_modes["monotone"].total_throughput > both_modes["paper"].total_throughput
+
+
+@pytest.mark.parametrize("mode", ["monotone", "paper"])
+def test_returned_point_is_the_best_admissible_point_visited(both_modes, mode):
+    res = both_modes[mode]
+    for m, trace in enumerate(res.info["trace"]):
+        best = max(t["F"] for t in trace if t["admissible"])
+        assert res.evaluation.throughput[m] == pytest.approx(best, rel=1e-12)
+        assert best == max(t["F"] for t in trace if t["feasible"])       # (29c) met: best admissible is feasible
+    check_feasible_and_reported(res)
+
+
+def test_paper_acceptance_reproduces_the_published_algorithm():
+    res = run_bcd(Scenario.preset("reference", T=10.0, S=20e6), BCDConfig(workers=1, acceptance="paper"))
+    assert res.total_throughput == pytest.approx(PAPER_T10, rel=1e-7)
+    np.testing.assert_allclose(res.evaluation.throughput, [65944581.48491321, 77582347.86406957], rtol=1e-7)
+    assert res.info["outer_iterations"] == [2, 2] and res.info["inner_iterations"] == [4, 5]
+    assert res.info["dts_repairs"] == [1, 2] and res.info["uav_start"] == ["initial", "initial"]
+
+
+@pytest.mark.parametrize("mode", ["monotone", "paper"])
+def test_iteration_and_update_counts_match_the_trace(both_modes, mode):
+    res = both_modes[mode]
+    for m, trace in enumerate(res.info["trace"]):
+        blocks = [t["block"] for t in trace[1:]]
+        assert res.info["inner_iterations"][m] == blocks.count("trajectory")
+        assert res.info["outer_iterations"][m] == blocks.count("power")        # no failure: every outer ends with it
+        for block, counts in res.info["updates"][m].items():
+            on_trace = [t["accepted"] for t in trace if t["block"] == block]
+            assert counts == {"accepted": sum(on_trace), "rejected": len(on_trace) - sum(on_trace)}
+        assert len(res.info["uav_history_mbit"][m]) == len(blocks)              # one entry per candidate
+
+
+def test_monotone_dts_block_keeps_the_better_of_theorem1_and_the_lp(both_modes):
+    for trace in both_modes["monotone"].info["trace"]:
+        for k, t in enumerate(trace):
+            if t["block"] == "dts_lp" and trace[k - 1]["block"] == "dts":
+                cf = trace[k - 1]
+                kept = t["F"] if t["accepted"] else (cf["F"] if cf["accepted"] else None)
+                if kept is not None:
+                    assert kept >= max(x["F"] for x in (cf, t) if x["admissible"])
+
+
+# ---------------------------------------------------------------- multi-start
+@pytest.fixture(scope="module")
+def structured_run():
+    return run_bcd(Scenario.preset("reference", T=10.0, S=20e6), BCDConfig(workers=1, starts="structured"))
+
+
+def test_multi_start_keeps_the_best_start_per_uav(structured_run):
+    res = structured_run
+    check_feasible_and_reported(res)
+    for m, runs in enumerate(res.info["starts"]):
+        assert [r["start"] for r in runs] == ["initial", "mid", "bs-sink", "sink", "bs"]
+        F = [r["F_mbit"] for r in runs if r["feasible"]]
+        assert res.evaluation.throughput[m] / 1e6 == pytest.approx(max(F), rel=1e-12)
+        chosen = next(r for r in runs if r["start"] == res.info["uav_start"][m])
+        assert chosen["F_mbit"] == max(F)
+    assert np.all(np.diff(res.history) >= 0.0)
+
+
+def test_multi_start_is_at_least_every_single_start(structured_run, both_modes):
+    """Exactly against its own runs; against separate single-start runs up to round-off: a run's first solve
+    on a fresh cvxpy problem differs from a re-solve in the last digits (1e-6), which BCD carries on (< 1e-4)."""
+    runs = structured_run.info["starts"]
+    assert all(structured_run.evaluation.throughput[m] / 1e6 >= r["F_mbit"] for m in range(2) for r in runs[m])
+    single = both_modes["monotone"]
+    assert np.all(structured_run.evaluation.throughput >= single.evaluation.throughput * (1 - 1e-4))
+    one = run_bcd(single.scenario, BCDConfig(workers=1, starts="initial"),
+                  initial=_structured_solution(single.scenario, "bs"))
+    assert np.all(structured_run.evaluation.throughput >= one.evaluation.throughput * (1 - 1e-4))
+
+
+def _structured_solution(sc: Scenario, name: str) -> Solution:
+    from skycache.bcd.starts import structured_path
+
+    scheme = make_scheme(sc, "com")
+    pts = [structured_path(scheme, sc.uav(m), name) for m in range(sc.M)]
+    return Solution(q=np.stack([p[0] for p in pts]), tau=np.stack([p[1] for p in pts]),
+                    Pu=np.stack([p[2] for p in pts]), Ps=np.stack([p[3] for p in pts]))
+
+
+def test_a_user_start_is_used_and_a_bad_one_discarded(structured_run):
+    sc = Scenario.preset("reference", T=10.0, S=20e6)
+    good = structured_run.solution
+    bad_q = Solution.initial(sc).q.copy()
+    bad_q[:, 1] = [20.0, 0.0, 3.0]                   # 23.4 m / 21.2 m in slot 1 > Vmax dt = 10 m
+    bad = Solution(q=bad_q, tau=good.tau, Pu=good.Pu, Ps=good.Ps)
+    res = run_bcd(sc, BCDConfig(workers=1, starts="initial"), starts=[bad, good])
+    assert [d["start"] for d in res.info["starts_discarded"]] == ["user-0", "user-0"]
+    assert [[r["start"] for r in runs] for runs in res.info["starts"]] == [["initial", "user-1"]] * 2
+    # from the multi-start optimum BCD cannot lose anything (monotone), so the user start wins where it is better
+    assert np.all(res.evaluation.throughput >= structured_run.evaluation.throughput)
+    for m, start in enumerate(structured_run.info["uav_start"]):
+        assert res.info["uav_start"][m] == ("initial" if start == "initial" else "user-1")
+
+
+def test_29c_enters_the_subproblems_only_from_an_admissible_point_under_monotone_acceptance():
+    """Hovering above the sink with tau = 1 gives F = 20 x 0.5 s x Rd >> S = 1 Mbit but harvests nothing: (29d) fails."""
+    from skycache.bcd.uav import _State
+
+    sc = Scenario.preset("reference", T=10.0, S=1e6, M=1, qI=[[15.0, 0.0, 3.0]], qF=[[15.0, 0.0, 3.0]])
+    N = sc.N
+    point = (np.tile([15.0, 0.0, 3.0], (N + 1, 1)), np.ones(N), np.full(N, 5e-3), np.full(N, 0.0398))
+    monotone, paper = (_State(sc, get_backend("numpy"), flag, point) for flag in (True, False))
+    assert monotone.F > 10 * sc.S and not monotone.cur_ok
+    assert monotone.S_req() == 0.0 and paper.S_req() == sc.S

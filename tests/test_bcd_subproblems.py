@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from skycache import Scenario, Solution
 from skycache.bcd import BCDConfig, run_bcd
 from skycache.bcd.coefficients import MW, induced_term, power_values, trajectory_values
 from skycache.bcd.subproblems import BUILDS, build_power, build_tau_lp, build_trajectory
 from skycache.kernels.numpy_backend import distances, dts_closed_form, evaluate, step_lengths
-from skycache import Scenario, Solution
 
 
 @pytest.fixture(scope="module")

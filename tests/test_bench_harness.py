@@ -1,20 +1,39 @@
-"""The harness end to end on the numpy backend: quick experiments, resume, failures, the report.
+"""The harness end to end on the numpy backend: quick experiments, resume, failures, the report, and the
+results file itself (foreign or damaged files, earlier files, claims shared by concurrent processes).
 
 Every solve here is real (GA, BCD and, when installed, DRL at ``--quick`` sizes: T = 5-6 s).
 """
 
+import hashlib
 import json
+import re
+import socket
 import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from skycache import Scenario, Solution
+from skycache.bench import tasks
 from skycache.bench.experiments import EXPERIMENTS, FIGURES, Options, build_cases
 from skycache.bench.harness import run_experiment
 from skycache.bench.solvers import available_algorithms, source_fingerprint
-from skycache.bench.store import ResultsFileError, ResultStore, decode_solution, encode_solution
-from skycache import Scenario, Solution
+from skycache.bench.store import (
+    APPLICATION_ID,
+    BUSY,
+    CLAIMED,
+    SCHEMA_VERSION,
+    ResultsFileError,
+    ResultStore,
+    decode_solution,
+    encode_solution,
+)
 from skycache.cli import main
+from skycache.errors import ConfigError
 
 
 class Interrupt(Exception):
@@ -170,13 +189,14 @@ def test_resume_after_an_interrupt_runs_exactly_the_remaining_cases(tmp_path):
 
 def test_a_failing_case_is_stored_with_its_error_and_the_run_goes_on(tmp_path):
     store = ResultStore(tmp_path / "r.sqlite")
-    bad = Options(
-        quick=True, algorithms=("bcd", "ga"), ga_population=3
-    )  # GAConfig: population must be even >= 4
+    # the paper preset (E0 = 0, flight energy in J) admits no feasible GA initial population: the GA raises
+    bad = Options(quick=True, algorithms=("bcd", "ga"), preset="paper")
+    with pytest.raises(ConfigError, match="population = 3"):  # a setting no case can use: refused before the run
+        run_experiment("gpu-table", Options(quick=True, config={"ga": {"population": 3}}), store, show_progress=False)
     log = run_experiment("gpu-table", bad, store, show_progress=False)
     rows = {r["algorithm"]: r for r in store.rows("gpu-table")}
     assert len(log.failed) == 2 and len(log.solved) == 2
-    assert rows["ga"]["status"] == "failed" and "population" in rows["ga"]["error"]
+    assert rows["ga"]["status"] == "failed" and rows["ga"]["error"].startswith("InfeasibleError: GA initialisation")
     assert rows["ga"]["throughput_mbit"] is None and rows["bcd"].ok
     again = run_experiment("gpu-table", bad, store, show_progress=False)
     assert again.failed == [] and len(again.skipped) == 4
@@ -266,3 +286,197 @@ def test_bad_input_exits_2_with_one_line(argv, message, capsys, tmp_path, monkey
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
+
+
+# ---------------------------------------------------------------------- the file itself: foreign, damaged, legacy
+BENCH_QUICK = ["bench", "gpu-table", "--quick", "--backend", "numpy", "--device", "cpu", "--quiet"]
+
+
+def _sha(path):
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _foreign(path, application_id=0):
+    db = sqlite3.connect(path)
+    with db:
+        db.execute("CREATE TABLE users (name TEXT)")
+        db.execute("INSERT INTO users VALUES ('ada')")
+        db.execute(f"PRAGMA application_id = {application_id}")
+    db.close()
+    return path
+
+
+@pytest.mark.parametrize(("app_id", "found"), [(0, "tables users"), (0x4D504246, "application id 0x4d504246")])
+def test_a_foreign_sqlite_file_is_refused_in_one_line_and_left_untouched(tmp_path, capsys, app_id, found):
+    path = _foreign(tmp_path / "other.sqlite", app_id)
+    before = _sha(path)
+    line = (f"skycache: error: results file {str(path)!r} is not a skycache results file ({found}); "
+            "skycache writes nothing into it\n")
+    for argv in ([*BENCH_QUICK, "--results", str(path)], ["report", "--results", str(path), "--out", str(tmp_path / "r")]):
+        assert main(argv) == 2
+        assert capsys.readouterr().err == line
+    assert _sha(path) == before and sorted(p.name for p in tmp_path.iterdir()) == ["other.sqlite"]
+    db = sqlite3.connect(path)
+    assert [r[0] for r in db.execute("SELECT name FROM sqlite_master")] == ["users"]
+    db.close()
+
+
+def test_a_damaged_results_file_is_one_line(quick_results, tmp_path, capsys):
+    data = quick_results.read_bytes()
+    truncated = tmp_path / "half.sqlite"
+    truncated.write_bytes(data[: len(data) // 2])
+    garbled = bytearray(data)
+    garbled[4 * 4096 : 6 * 4096] = bytes(range(256)) * 32
+    (tmp_path / "garbled.sqlite").write_bytes(bytes(garbled))
+    for path in (truncated, tmp_path / "garbled.sqlite"):
+        assert main(["report", "--results", str(path), "--out", str(tmp_path / "r")]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"skycache: error: results file {str(path)!r} is damaged (") and err.count("\n") == 1
+        assert "Traceback" not in err and "DatabaseError" not in err
+
+
+def test_an_earlier_skycache_file_is_read_unchanged_and_upgraded_on_first_write(tmp_path):
+    path = tmp_path / "v1.sqlite"  # a results file of the first schema: no application id, no claims table
+    path.write_bytes((Path(__file__).parents[1] / "reports" / "cpu-2026-12-14" / "results.sqlite").read_bytes())
+    before = _sha(path)
+    store = ResultStore(path)
+    rows = len(store.rows())
+    assert rows > 0 and store.runs() and store.claims() == []
+    store.close()
+    assert _sha(path) == before  # reading an earlier file changes nothing (a committed report stays as it is)
+    store = ResultStore(path)
+    assert store.claim("gpu-table", "k") == CLAIMED
+    assert store.db.execute("PRAGMA application_id").fetchone()[0] == APPLICATION_ID
+    assert store.db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION
+    assert store.db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    assert [c["case_key"] for c in store.claims()] == ["k"] and len(store.rows()) == rows
+    store.close()
+
+
+def test_a_fresh_file_is_marked_as_skycache_and_in_wal_mode(tmp_path):
+    store = ResultStore(tmp_path / "new" / "r.sqlite")
+    assert store.db.execute("PRAGMA application_id").fetchone()[0] == APPLICATION_ID == 0x534B5943
+    assert store.db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    store.close()
+    with pytest.raises(ResultsFileError, match="does not exist"):
+        ResultStore(tmp_path / "absent.sqlite", create=False)
+    (tmp_path / "zero.sqlite").write_bytes(b"")
+    with pytest.raises(ResultsFileError, match="is empty: it holds no skycache results"):
+        ResultStore(tmp_path / "zero.sqlite", create=False)
+    assert (tmp_path / "zero.sqlite").read_bytes() == b"" and not (tmp_path / "absent.sqlite").exists()
+
+
+# ---------------------------------------------------------------------- claims
+def _insert_claim(store, key, host, pid, started):
+    with store.db:
+        store.db.execute("INSERT OR REPLACE INTO claims VALUES ('e', ?, ?, ?, ?, 'token', 'then')",
+                         (key, host, pid, started))
+
+
+def test_claims_respect_live_owners_and_take_over_those_that_are_gone(tmp_path):
+    path = tmp_path / "r.sqlite"
+    mine, other = ResultStore(path), ResultStore(path)
+    host, me = socket.gethostname(), mine.owner
+    assert mine.claim("e", "a") == CLAIMED and mine.claim("e", "a") == CLAIMED  # ours already
+    assert other.claim("e", "a") == BUSY  # held by a live owner (another store of this very process)
+    _insert_claim(mine, "remote", "some-other-host", 1, None)
+    assert other.claim("e", "remote") == BUSY  # another machine's process cannot be checked: left alone
+    exited = subprocess.Popen([sys.executable, "-c", "pass"])
+    exited.wait()
+    _insert_claim(mine, "dead", host, exited.pid, None)
+    assert other.claim("e", "dead") == CLAIMED
+    zombie = subprocess.Popen([sys.executable, "-c", "pass"])  # exits, and stays a zombie until wait()
+    deadline = time.monotonic() + 60
+    while _state(zombie.pid) != "Z" and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert _state(zombie.pid) == "Z"
+    _insert_claim(mine, "zombie", host, zombie.pid, None)
+    assert other.claim("e", "zombie") == CLAIMED
+    zombie.wait()
+    _insert_claim(mine, "reused", host, me.pid, (me.started or 0) + 1)  # our pid, but another start time
+    assert other.claim("e", "reused") == CLAIMED
+    assert {(c["case_key"], c["pid"]) for c in other.claims()} >= {("dead", me.pid), ("reused", me.pid)}
+    other.release_claims()
+    assert [c["case_key"] for c in other.claims()] == ["a", "remote"]
+    mine.close()
+    other.close()
+
+
+def _state(pid):
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0]
+    except OSError:
+        return None
+
+
+def test_run_leaves_a_case_claimed_elsewhere_and_skips_one_stored_meanwhile(tmp_path):
+    path = tmp_path / "r.sqlite"
+    store, other = ResultStore(path), ResultStore(path)
+    options = Options(quick=True, algorithms=("ga",), T_values=(5.0, 6.0, 7.0))
+    cases = build_cases("gpu-table", options)
+    assert other.claim("gpu-table", cases[0].key) == CLAIMED
+
+    def other_finishes_case_2(case, values):  # another process stores case 2 while we solve case 1
+        if case.key == cases[1].key:
+            other.record({**values, "case_key": cases[2].key})
+
+    log = run_experiment("gpu-table", options, store, show_progress=False, after_case=other_finishes_case_2)
+    assert log.claimed == [cases[0].key] and log.solved == [cases[1].key] and log.skipped == [cases[2].key]
+    assert [c["case_key"] for c in store.claims()] == [cases[0].key]  # our own claims are gone
+    other.release_claims()
+    again = run_experiment("gpu-table", options, store, show_progress=False)
+    assert again.solved == [cases[0].key] and store.claims() == []
+    assert store.runs()[-1]["counts"]["solved"] == 1
+    store.close()
+    other.close()
+
+
+def test_two_bench_processes_on_one_file_solve_every_case_exactly_once(tmp_path):
+    path = tmp_path / "shared.sqlite"
+    argv = [sys.executable, "-m", "skycache", *BENCH_QUICK, "--T", "5", "--T", "6", "--T", "7",
+            "--algorithm", "bcd", "--algorithm", "ga", "--results", str(path)]
+    procs = [subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+             for _ in range(2)]
+    outputs = [p.communicate(timeout=600) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outputs
+    cases = build_cases("gpu-table", Options(quick=True, algorithms=("bcd", "ga"), T_values=(5.0, 6.0, 7.0)))
+    solved = [int(re.search(r"(\d+) solved", out).group(1)) for out, _ in outputs]
+    store = ResultStore(path)
+    rows = store.rows("gpu-table")
+    assert sorted(r["case_key"] for r in rows) == sorted(c.key for c in cases) and all(r.ok for r in rows)
+    assert sum(solved) == len(cases) == 6  # no case solved twice, none left out
+    assert sorted(r["counts"]["solved"] for r in store.runs()) == sorted(solved) and store.claims() == []
+    store.close()
+
+
+# ---------------------------------------------------------------------- exit status and option values
+def test_bench_exits_1_when_a_case_failed(tmp_path, capsys, monkeypatch):
+    def broken(case, progress=None):
+        raise RuntimeError("solver crashed")
+
+    monkeypatch.setattr(tasks, "solve_case", broken)
+    path = tmp_path / "r.sqlite"
+    assert main([*BENCH_QUICK, "--algorithm", "ga", "--results", str(path)]) == 1
+    out, err = capsys.readouterr()
+    assert "2 failed" in out and err.startswith("skycache: 2 cases failed (stored with their errors;")
+    store = ResultStore(path)
+    assert [r["error"] for r in store.rows()] == ["RuntimeError: solver crashed"] * 2
+    store.close()
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--ga-population", "7"], "GA option population = 7: must be an even integer"),
+        (["--seeds", "-1"], "--seeds must be an integer >= 1 (GA/DRL seeds 0..SEEDS-1), got -1"),
+        (["--seeds", "0"], "--seeds must be an integer >= 1"),
+        (["--bcd-max-outer", "0"], "max_outer must be an integer >= 1, got 0"),
+        (["--T", "-5"], "parameter 'T' must be > 0"),
+        (["--algorithm", "drl"], "the options select no case"),
+    ],
+)
+def test_option_values_that_no_case_can_use_are_errors_before_the_file_exists(tmp_path, capsys, extra, message):
+    path = tmp_path / "r.sqlite"
+    assert main([*BENCH_QUICK, "--results", str(path), *extra]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and not path.exists()

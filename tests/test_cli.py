@@ -98,6 +98,22 @@ def test_mismatched_solution_file(capsys, tmp_path):
 
 def test_console_entry_point_runs_as_a_process():
     proc = subprocess.run([sys.executable, "-m", "skycache", "scenario", "show", "--set", "T=-1"],
-                          capture_output=True, text=True, timeout=120)
+                          check=False, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.strip() == "skycache: error: parameter 'T' must be > 0, got -1.0"
+
+
+def test_building_the_parser_imports_no_solver_dependency():
+    code = ("import sys; from skycache.cli import build_parser; build_parser(); "
+            "print(*(m in sys.modules for m in ('cvxpy', 'torch', 'stable_baselines3', 'gymnasium')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.split() == ["False", "False", "False", "False"]
+
+
+def test_solve_lists_the_registered_solvers(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["solve", "--algo", "nope"])
+    assert info.value.code == 2
+    line = capsys.readouterr().err.splitlines()[-1]
+    assert "argument --algo: invalid choice: 'nope'" in line
+    assert line.replace("'", "").endswith("(choose from bcd, drl, ga, nlp)")

@@ -1,4 +1,4 @@
-"""drl.agent: SB3 DDPG on the P1 environment — determinism, learning, timings, saved model."""
+"""drl.agent: DDPG (lean and SB3) on the P1 environment — determinism, learning, timings, saved model."""
 
 from __future__ import annotations
 
@@ -9,16 +9,18 @@ import pytest
 
 pytest.importorskip("stable_baselines3", reason="the drl extra is not installed: pip install 'skycache[drl]'")
 
-from skycache.drl.agent import TwoRateDDPG, greedy_episode, run_drl
-from skycache.drl.config import DRLConfig, DrlConfigError
-from skycache.drl.env import UavCacheEnv
-from skycache.kernels.numpy_backend import evaluate
 from skycache import Scenario
+from skycache.drl.agent import greedy_episode, run_drl
+from skycache.drl.config import DRLConfig, DrlConfigError
+from skycache.drl.ddpg import LeanDDPG
+from skycache.drl.env import UavCacheEnv
+from skycache.drl.sb3_agent import TwoRateDDPG
+from skycache.kernels.numpy_backend import evaluate
 
 # T = 5 s (N = 10) with a small demand, so (29b)/(29c) are within reach, and a tiny network with a
 # larger actor step (1e-3) so that 80 episodes teach what matters most here: a random policy flies
-# fast and the k3 D^3 term of eq. (9) drains (29d). (Checked for seeds 0-5: every greedy return
-# beats the random bound below by a wide margin.)
+# fast and the k3 D^3 term of eq. (9) drains (29d). (Checked for seeds 0-5 of the lean agent: every
+# greedy return beats the random bound below; seed 0 by about 150.)
 EASY = Scenario.preset("reference", T=5.0, S=5e6, c_r=1.0)
 TINY = DRLConfig(episodes=80, net_arch=(32, 32), learning_starts=50, actor_lr=1e-3, seed=0)
 EPISODES = TINY.episodes
@@ -26,7 +28,7 @@ EPISODES = TINY.episodes
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    path = tmp_path_factory.mktemp("drl") / "model.zip"
+    path = tmp_path_factory.mktemp("drl") / "model.pt"
     config = dataclasses.replace(TINY, model_path=str(path))
     calls = []
     result = run_drl(EASY, config, progress=lambda done, total, best: calls.append((done, total, best)))
@@ -58,27 +60,17 @@ def test_result_is_the_reference_evaluation_of_the_greedy_episode(trained):
     assert result.timings["total"] >= result.timings["train"] + result.timings["inference"]
     assert result.info["episodes"] == result.iterations == EPISODES
     assert result.info["steps"] == EPISODES * EASY.N
+    assert result.info["agent"] == "lean"
+    assert result.info["gradient_steps"] == EPISODES * EASY.N - TINY.learning_starts
+    assert result.info["steps_per_s"] == pytest.approx(result.info["steps"] / result.timings["train"])
     assert [c[0] for c in calls] == list(range(1, EPISODES + 1)) and {c[1] for c in calls} == {EPISODES}
     assert len(result.history) == EPISODES and np.all(np.diff(result.history) >= 0)
     assert result.history[-1] == calls[-1][2]
 
 
-def test_learning_rates_are_the_papers(trained):
-    _, _, path = trained
-    model = TwoRateDDPG.load(path)
-    assert [g["lr"] for g in model.actor.optimizer.param_groups] == [TINY.actor_lr]
-    assert [g["lr"] for g in model.critic.optimizer.param_groups] == [TINY.critic_lr]
-    # the defaults are the paper's; SB3 alone would give the critic the actor's rate
-    model = TwoRateDDPG("MlpPolicy", UavCacheEnv(EASY), learning_rate=1e-4, critic_learning_rate=1e-3,
-                        learning_starts=0, batch_size=8, seed=0, device="cpu")
-    model.learn(total_timesteps=12)
-    assert model.actor.optimizer.param_groups[0]["lr"] == DRLConfig().actor_lr == 1e-4
-    assert model.critic.optimizer.param_groups[0]["lr"] == DRLConfig().critic_lr == 1e-3
-
-
 def test_saved_model_replays_the_greedy_episode(trained):
     result, _, path = trained
-    info, _ = greedy_episode(TwoRateDDPG.load(path), UavCacheEnv(EASY))
+    info, _ = greedy_episode(LeanDDPG.load(path), UavCacheEnv(EASY))
     np.testing.assert_array_equal(info["solution"].q, result.solution.q)
     np.testing.assert_array_equal(info["solution"].tau, result.solution.tau)
 
@@ -97,8 +89,31 @@ def test_same_seed_same_result():
 def test_greedy_policy_beats_random_policy(trained):
     result, _, _ = trained
     random = random_returns(EASY, 20, seed=0)
-    # the random policy flies fast and pays (29d); 40 episodes teach the greedy policy not to
+    # the random policy flies fast and pays (29d); 80 episodes teach the greedy policy not to
     assert result.info["greedy_return"] > random.mean() + 3 * random.std() / np.sqrt(random.size)
+
+
+def test_sb3_agent_reports_the_reference_evaluation_and_the_papers_learning_rates(tmp_path):
+    path = tmp_path / "model.zip"
+    config = dataclasses.replace(TINY, episodes=4, learning_starts=15, agent="sb3", model_path=str(path))
+    result = run_drl(EASY, config)
+    sol = result.solution
+    ev = evaluate(result.scenario, sol.q, sol.tau, sol.Pu, sol.Ps)
+    assert result.total_throughput == pytest.approx(float(ev.throughput.sum()), rel=1e-12)
+    assert (result.info["agent"], result.info["episodes"], result.info["steps"]) == ("sb3", 4, 4 * EASY.N)
+    model = TwoRateDDPG.load(path)
+    # after each episode that ends past learning_starts (episodes 2-4), one gradient step per step of it
+    assert model._n_updates == result.info["gradient_steps"] == 3 * EASY.N
+    assert [g["lr"] for g in model.actor.optimizer.param_groups] == [TINY.actor_lr]
+    assert [g["lr"] for g in model.critic.optimizer.param_groups] == [TINY.critic_lr]
+    info, _ = greedy_episode(model, UavCacheEnv(EASY))
+    np.testing.assert_array_equal(info["solution"].q, sol.q)
+    # the defaults are the paper's; SB3 alone would give the critic the actor's rate
+    model = TwoRateDDPG("MlpPolicy", UavCacheEnv(EASY), learning_rate=1e-4, critic_learning_rate=1e-3,
+                        learning_starts=0, batch_size=8, seed=0, device="cpu")
+    model.learn(total_timesteps=12)
+    assert model.actor.optimizer.param_groups[0]["lr"] == DRLConfig().actor_lr == 1e-4
+    assert model.critic.optimizer.param_groups[0]["lr"] == DRLConfig().critic_lr == 1e-3
 
 
 def test_bad_settings_are_one_line_errors():
@@ -108,3 +123,5 @@ def test_bad_settings_are_one_line_errors():
         DRLConfig(critic_lr=0.0)
     with pytest.raises(DrlConfigError, match="net_arch"):
         DRLConfig(net_arch=())
+    with pytest.raises(DrlConfigError, match="torch_device 'cuda' needs agent 'sb3'"):
+        DRLConfig(torch_device="cuda")

@@ -11,10 +11,10 @@ pytest.importorskip("gymnasium", reason="the drl extra is not installed: pip ins
 
 from gymnasium.utils.env_checker import check_env
 
+from skycache import Scenario
 from skycache.drl.config import DrlConfigError, RewardWeights
 from skycache.drl.env import UavCacheEnv, project_waypoint
 from skycache.kernels.numpy_backend import evaluate
-from skycache import Scenario
 from skycache.schemes import make_scheme
 
 SMALL = Scenario.preset("reference", T=5.0)          # N = 10 slots

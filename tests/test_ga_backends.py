@@ -4,25 +4,28 @@ Runs on ``--device`` (root conftest; default cpu, cuda skips without a GPU), whi
 Warp/Taichi kernel caches at a temporary directory.
 """
 
+import importlib
+
 import numpy as np
 import pytest
 
-from skycache.ga.algorithm import make_engine, run_ga, run_ga_batch
+from skycache import Scenario
+from skycache.ga.algorithm import ENGINES, make_engine, run_ga, run_ga_batch
 from skycache.ga.batch import build_batch
 from skycache.ga.config import GAConfig
-from skycache import Scenario
 
 SMALL = Scenario.preset("reference", T=5.0, S=10e6)
 DEVICE_BACKENDS = ("warp", "taichi")
 
 
 def engine(backend, device, seeds=(1,), I=20, sort=None):
+    """A device engine running the paper's operators (sep-CMA-ES on the device: tests/test_ga_strong.py)."""
     batch = build_batch([SMALL], list(seeds), "com", 5.0, 1.0)
-    cfg = GAConfig(population=I)
+    cfg = GAConfig(population=I, operators="paper")
     if sort is None:
         return make_engine(backend, batch, cfg, device)
-    module = __import__(f"ga.{backend}_engine", fromlist=["x"])
-    return getattr(module, f"{backend.capitalize()}Engine")(batch, cfg, device, sort=sort)
+    module, cls = ENGINES[backend]
+    return getattr(importlib.import_module(module), cls)(batch, cfg, device, sort=sort)
 
 
 def test_warp_and_taichi_draw_the_same_generations(device):
@@ -52,9 +55,10 @@ def test_merge_and_rank_sorts_agree(backend, device):
     np.testing.assert_array_equal(a.population()[0], b.population()[0])
 
 
+@pytest.mark.parametrize("ops", ["paper", "sep-cma"])
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
-def test_device_run_is_feasible_reproducible_and_elitist(backend, device):
-    cfg = GAConfig(population=20, max_generations=30, history_every=3, seed=2)
+def test_device_run_is_feasible_reproducible_and_elitist(backend, device, ops):
+    cfg = GAConfig(population=20, max_generations=30, history_every=3, seed=2, operators=ops)
     r = run_ga(SMALL, cfg, backend=backend, device=device)
     ev = r.evaluation
     assert ev.feasible.all()
@@ -68,11 +72,11 @@ def test_device_run_is_feasible_reproducible_and_elitist(backend, device):
 
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
 def test_device_batch_equals_separate_runs(backend, device):
-    cfg = GAConfig(population=20, max_generations=9, history_every=3)
+    cfg = GAConfig(population=20, max_generations=9, history_every=3, operators="paper")
     both = run_ga_batch([SMALL], cfg, [4, 7], backend=backend, device=device)
     for got, s in zip(both, (4, 7)):
-        one = run_ga(SMALL, GAConfig(population=20, max_generations=9, history_every=3, seed=s), backend=backend,
-                     device=device)
+        one = run_ga(SMALL, GAConfig(population=20, max_generations=9, history_every=3, seed=s, operators="paper"),
+                     backend=backend, device=device)
         np.testing.assert_array_equal(got.solution.q, one.solution.q)
 
 
@@ -85,10 +89,11 @@ def test_2d_scheme_on_device_keeps_altitude_and_powers(backend, device):
 
 
 def test_backends_reach_similar_best_fitness(device):
-    """Mean best total throughput over 4 seeds, 80 generations of I = 30: the engines draw different
-    random numbers (numpy Generator vs PCG), and single runs spread by ~4 % around their mean here,
-    so the means (standard error ~2 %) must agree within 6 %."""
-    cfg = GAConfig(population=30, max_generations=80, history_every=20)
+    """The paper's operators: mean best total throughput over 4 seeds, 80 generations of I = 30. The
+    engines draw different random numbers (numpy Generator vs PCG), and single runs spread by ~4 % around
+    their mean here, so the means (standard error ~2 %) must agree within 6 %. (sep-CMA-ES shares its
+    draws across the engines and is compared generation by generation in tests/test_ga_strong.py.)"""
+    cfg = GAConfig(population=30, max_generations=80, history_every=20, operators="paper")
     means = {be: np.mean([r.total_throughput for r in run_ga_batch([SMALL], cfg, [0, 1, 2, 3], backend=be,
                                                                    device="cpu" if be == "numpy" else device)])
              for be in ("numpy", *DEVICE_BACKENDS)}
@@ -99,8 +104,8 @@ def test_backends_reach_similar_best_fitness(device):
 def hazard(kind: str):
     """A one-UAV point that violates (29d) or (29f) by 5e-6 relative: infeasible for the float64
     reference (tol 1e-9) but inside a float32 kernel's own tolerance (1e-5)."""
-    from skycache.kernels.numpy_backend import evaluate
     from skycache import Solution
+    from skycache.kernels.numpy_backend import evaluate
 
     base = Scenario.preset("reference", T=5.0, M=1, qI=[[0.0, 10.0, 10.0]], qF=[[20.0, 10.0, 10.0]])
     s = Solution.initial(base)

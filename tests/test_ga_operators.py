@@ -3,15 +3,15 @@
 import numpy as np
 import pytest
 
+from skycache import Scenario
+from skycache.errors import ConfigError
+from skycache.evaluation import GA_HARD
 from skycache.ga import operators as op
 from skycache.ga.batch import build_batch
 from skycache.ga.config import GAConfig, rank_slices
 from skycache.ga.encoding import BLOCKS, GeneLayout, decode
 from skycache.ga.numpy_engine import NumpyEngine
-from skycache.evaluation import GA_HARD
 from skycache.kernels.numpy_backend import evaluate
-from skycache import Scenario
-from skycache.errors import ScenarioError
 
 RNG = np.random.default_rng(7)
 
@@ -73,9 +73,9 @@ def test_selection_keeps_exactly_the_specified_ranks():
 
 
 def test_bad_config_is_refused_with_the_option_name():
-    with pytest.raises(ScenarioError, match="population"):
+    with pytest.raises(ConfigError, match="population"):
         GAConfig(population=7)
-    with pytest.raises(ScenarioError, match="tau_max"):
+    with pytest.raises(ConfigError, match="tau_max"):
         GAConfig(tau_max=1.5)
 
 

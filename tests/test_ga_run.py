@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from skycache.ga.algorithm import run_ga, run_ga_batch
-from skycache.ga.config import GAConfig
 from skycache import Scenario
 from skycache.cli import main
 from skycache.errors import InfeasibleError
+from skycache.ga.algorithm import run_ga, run_ga_batch
+from skycache.ga.config import GAConfig
 
 SMALL = Scenario.preset("reference", T=5.0, S=10e6)              # N = 10, demand reachable in few generations
 CFG = GAConfig(population=20, max_generations=40, history_every=2, seed=3)
@@ -99,6 +99,11 @@ def test_cli_solve_ga(tmp_path, capsys):
     assert summary["algorithm"] == "ga" and summary["iterations"] == 6 and summary["seed"] == 2
     assert main(["solve", "--population", "7", "--quiet", "--out", str(out)]) == 2
     assert "population" in capsys.readouterr().err
+    for ops in ("paper", "sbx"):
+        assert main(["solve", "--algo", "ga", "--generations", "3", "--population", "12", "--quiet", "--set", "T=5",
+                     "--ga-operators", ops, "--out", str(tmp_path / ops)]) == 0
+    assert main(["solve", "--ga-operators", "cma", "--quiet", "--out", str(out)]) == 2
+    assert "GA option operators = 'cma': must be one of" in capsys.readouterr().err
 
 
 def test_time_budget_stops_at_the_first_sample():

@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from skycache import Scenario, Solution
 from skycache.kernels import get_backend
 from skycache.kernels import numpy_backend as nb
-from skycache import Scenario, Solution
 
 pytestmark = pytest.mark.backends("warp", "taichi")
 

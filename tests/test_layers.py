@@ -21,7 +21,7 @@ LAYERS = (
     ("ground", ("skycache",)),
     ("kernels", ("skycache.kernels",)),
     ("solvers", ("skycache.ga", "skycache.bcd", "skycache.drl", "skycache.nlp")),
-    ("registry", ("skycache.solvers",)),
+    ("registry", ("skycache.solvers", "skycache.portfolio")),
     ("bench", ("skycache.bench",)),
     ("cli", ("skycache.cli", "skycache.__main__")),
 )

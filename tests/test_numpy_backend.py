@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from skycache.kernels import get_backend
-from skycache.kernels.numpy_backend import evaluate
 from skycache import Scenario, Solution
 from skycache.errors import BackendUnavailableError, ShapeError
+from skycache.kernels import get_backend
+from skycache.kernels.numpy_backend import evaluate
 
 
 def one_slot(preset: str) -> tuple[Scenario, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

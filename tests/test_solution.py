@@ -1,10 +1,23 @@
-"""Solution shapes, the authors' initial point (MODEL.md section 8) and file round trips."""
+"""Solution shapes, the authors' initial point (MODEL.md section 8), file round trips with the embedded
+scenario and provenance, atomic writes and strict JSON."""
+
+import importlib.metadata
+import json
+import os
+import platform
+import socket
+import sys
+import types
 
 import numpy as np
 import pytest
 
 from skycache import Scenario, Solution
 from skycache.errors import ShapeError, SolutionFileError
+from skycache.kernels.numpy_backend import evaluate_solution
+from skycache.provenance import finite_json, versions, write_atomic
+from skycache.result import SolveResult
+from skycache.solution import ARRAYS, SolutionFile
 from skycache.units import dbm_to_w
 
 
@@ -59,7 +72,108 @@ def test_bad_solution_files(tmp_path):
     with pytest.raises(SolutionFileError, match=r"has M=2, N=20; the scenario needs M=2, N=40"):
         Solution.load(path, sc)
     (tmp_path / "junk.json").write_text('{"q": 1}')
-    with pytest.raises(SolutionFileError, match="is not a skycache solution"):
+    with pytest.raises(SolutionFileError, match="has no format tag; expected format 'skycache-solution-1'"):
         Solution.load(tmp_path / "junk.json")
     with pytest.raises(SolutionFileError, match="suffix must be .npz or .json"):
         Solution.initial(sc).save(tmp_path / "s.txt")
+    with pytest.raises(SolutionFileError, match=r"the solution has M=2, N=40; the scenario needs M=2, N=20"):
+        Solution.initial(sc).save(tmp_path / "s.npz", sc.replace(T=10.0))
+
+
+def _random_solution(sc: Scenario, seed: int = 2) -> Solution:
+    rng = np.random.default_rng(seed)
+    init = Solution.initial(sc)
+    return Solution(init.q + rng.normal(0, 0.1, init.q.shape), rng.random(init.tau.shape),
+                    rng.random(init.Pu.shape) * 1e-2, rng.random(init.Ps.shape) * 1e-2)
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".json"])
+def test_file_embeds_scenario_solver_and_provenance(tmp_path, suffix, monkeypatch):
+    monkeypatch.setattr(sys, "argv", ["skycache", "solve", "--set", "c_r=0.9"])
+    sc = Scenario.preset("paper", T=6.0, c_r=0.9, S=12.5e6)
+    sol = _random_solution(sc)
+    solver = {"algorithm": "bcd", "scheme": "com", "config": {"max_outer": 2, "tau_bounds": [0.1, 0.9]}}
+    file = SolutionFile.read(sol.save(tmp_path / f"s{suffix}", sc, solver))
+    assert file.scenario == sc and file.solver == solver
+    for k in ARRAYS:
+        np.testing.assert_array_equal(getattr(file.solution, k), getattr(sol, k))
+    prov = file.provenance
+    assert prov["command"] == ["skycache", "solve", "--set", "c_r=0.9"]
+    assert prov["versions"]["numpy"] == np.__version__ and prov["versions"]["python"] == platform.python_version()
+    assert prov["machine"]["cores"] >= 1 and prov["machine"]["host"] == socket.gethostname()
+    assert Solution.load(tmp_path / f"s{suffix}").N == 12  # checked against the embedded scenario
+
+
+def test_run_folder_reads_its_npz_first_then_its_json(tmp_path):
+    sc = Scenario.preset("reference", T=5.0)
+    sol = _random_solution(sc)
+    sol.save(tmp_path / "solution.json", sc)
+    assert SolutionFile.read(tmp_path).path == tmp_path / "solution.json"
+    sol.save(tmp_path / "solution.npz", sc)
+    assert SolutionFile.read(tmp_path).path == tmp_path / "solution.npz"
+    np.testing.assert_array_equal(Solution.load(tmp_path).q, sol.q)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(SolutionFileError, match=r"run folder '.*empty' holds neither solution.npz nor solution.json"):
+        Solution.load(tmp_path / "empty")
+
+
+def test_solve_result_save_writes_four_files_with_provenance(tmp_path):
+    sc = Scenario.preset("reference", T=5.0, c_r=0.9)
+    sol = Solution.initial(sc)
+    result = SolveResult(algorithm="ga", scheme="com", scenario=sc, solution=sol,
+                         evaluation=evaluate_solution(sc, sol), history=np.array([1e6, 2e6]), iterations=2,
+                         evaluations=40, timings={"total": float("nan")}, status="max_generations", seed=3,
+                         info={"config": {"population": 16}})
+    paths = result.save(tmp_path / "run")
+    assert sorted(p.name for p in (tmp_path / "run").iterdir()) == [
+        "scenario.toml", "solution.json", "solution.npz", "summary.json"]  # no temporary file left
+    assert Scenario.from_toml(paths["scenario"]) == sc
+    text = paths["summary"].read_text()
+    summary = json.loads(text, parse_constant=_no_constant)
+    assert summary["timings_s"]["total"] is None and summary["non_finite"] == {"timings_s.total": "nan"}
+    assert summary["scenario"] == sc.to_dict() and summary["solver"]["config"] == {"population": 16}
+    assert summary["solver"]["seed"] == 3 and summary["provenance"]["versions"]["numpy"] == np.__version__
+    assert summary["total_throughput_mbit"] == pytest.approx(evaluate_solution(sc, sol).throughput.sum() / 1e6)
+    for name in ("npz", "json"):
+        file = SolutionFile.read(paths[name])
+        assert file.scenario == sc and file.solver["algorithm"] == "ga" and file.solver["config"] == {"population": 16}
+
+
+def _no_constant(token):
+    raise AssertionError(f"non-standard JSON token {token}")
+
+
+def test_finite_json_reports_every_non_finite_value():
+    text = finite_json({"a": [1.0, float("inf")], "b": {"c": np.float64("nan")}, "d": np.array([-np.inf, 2.0])})
+    data = json.loads(text, parse_constant=_no_constant)
+    assert data == {"a": [1.0, None], "b": {"c": None}, "d": [None, 2.0],
+                    "non_finite": {"a[1]": "inf", "b.c": "nan", "d[0]": "-inf"}}
+    assert "non_finite" not in json.loads(finite_json({"x": 1.5}))
+
+
+def test_an_interrupted_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path, monkeypatch):
+    path = write_atomic(tmp_path / "summary.json", "old")
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~mask  # as open() would create it, not mkstemp's 0600
+
+    def fail(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "replace", fail)
+    with pytest.raises(OSError, match="disk full"):
+        write_atomic(path, "new")
+    assert path.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["summary.json"]
+
+
+def test_versions_name_the_compute_packages_only_once_imported(monkeypatch):
+    monkeypatch.delitem(sys.modules, "taichi", raising=False)
+    assert "taichi" not in versions()
+    fake = types.ModuleType("taichi")
+    fake.__version__ = "9.9"
+    monkeypatch.setitem(sys.modules, "taichi", fake)
+    try:
+        expected = importlib.metadata.version("taichi")  # the installed distribution wins over __version__
+    except importlib.metadata.PackageNotFoundError:
+        expected = "9.9"
+    assert versions()["taichi"] == expected

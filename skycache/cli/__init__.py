@@ -6,10 +6,18 @@ import argparse
 import sys
 
 from skycache import __version__
-from skycache.cli import backends_cmd, bench_cmd, evaluate_cmd, report_cmd, scenario_cmd, solve_cmd
+from skycache.cli import (
+    backends_cmd,
+    bench_cmd,
+    cluster_cmd,
+    evaluate_cmd,
+    report_cmd,
+    scenario_cmd,
+    solve_cmd,
+)
 from skycache.errors import SkycacheError
 
-COMMANDS = [scenario_cmd, evaluate_cmd, solve_cmd, backends_cmd, bench_cmd, report_cmd]
+COMMANDS = [scenario_cmd, evaluate_cmd, solve_cmd, backends_cmd, bench_cmd, report_cmd, cluster_cmd]
 """Subcommand modules, in the order ``skycache --help`` lists them."""
 
 

@@ -1,26 +1,45 @@
-"""``skycache bench EXPERIMENT``: run the paper's runtime tables and figures into a results file.
+"""``skycache bench EXPERIMENT`` / ``skycache bench sweep FILE``: run a sweep into a results file.
 
-Every finished case is written to the SQLite results file at once; running the same command
-again skips what is there, so an interrupted run resumes (docs/harness.md).
+The paper's runtime tables and figures are sweeps shipped with skycache; a user's sweep file
+(TOML, docs/harness.md "Sweep files") runs the same way. Every finished case is written to the
+SQLite results file at once; running the same command again skips what is there, so an
+interrupted run resumes, and several processes may share one file. Cases run in this process,
+on ``--jobs N`` local processes or on a Dask cluster (``--cluster``, ``$SKYCACHE_CLUSTER``).
+Options are checked, and every case's scenario and solver settings built, before the file is
+opened or a worker started; the exit status is 1 when any case failed.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
+from typing import Any
 
-from skycache.errors import BackendUnavailableError
+from skycache.cli.common import add_scenario_options, parse_override
+from skycache.errors import BackendUnavailableError, ConfigError, SkycacheError
 
 ALL = "all"
+SWEEP = "sweep"
 DEFAULT_RESULTS = "runs/bench-results.sqlite"
+FAILED_EXIT = 1
+"""Exit status of a run in which any case failed (bad input is 2, like every subcommand)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from skycache.bench.experiments import EXPERIMENTS, FIGURES
+    from skycache.bench.executors import CLUSTER_ENV
+    from skycache.bench.experiments import EXPERIMENTS
+    from skycache.bench.harness import DEFAULT_RETRIES
 
-    p = sub.add_parser("bench", help="run the paper's tables and figures (harness) into a results file")
+    p = sub.add_parser("bench", help="run the paper's tables and figures, or a sweep file, into a results file")
     p.add_argument(
-        "experiment", choices=(*EXPERIMENTS, ALL), help="experiment to run (all: every one in turn)"
+        "experiment",
+        choices=(*EXPERIMENTS, ALL, SWEEP),
+        help="a paper experiment, all of them in turn, or 'sweep FILE' (a sweep file of your own)",
     )
+    p.add_argument("sweep_file", nargs="?", metavar="FILE", help="with 'sweep': the sweep file (TOML)")
+    add_scenario_options(p)
+    p.set_defaults(preset=None)  # not given: the sweep's preset, else reference
     p.add_argument(
         "--quick", action="store_true", help="tiny sizes (CI): T = 5-6 s, 2 sweep points, few iterations"
     )
@@ -34,8 +53,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--backend",
         action="append",
         metavar="NAME",
-        help="compute backend(s), repeatable or comma-separated (default: every available one for "
-        "gpu-table/uav-table, numpy for algorithms/figures)",
+        help="compute backend(s), repeatable or comma-separated (default: the sweep's, e.g. every "
+        "available one for gpu-table/uav-table, numpy for algorithms/figures)",
     )
     p.add_argument(
         "--device",
@@ -43,8 +62,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="DEV",
         help="device(s): cpu, cuda; repeatable or comma-separated (default: every visible one)",
     )
-    p.add_argument("--preset", default="reference", help="scenario preset (default reference)")
-    p.add_argument("--seeds", type=int, default=1, help="GA/DRL seeds per case: 0..SEEDS-1 (default 1)")
+    p.add_argument("--seeds", type=int, help="seeds per case of solvers that take one: 0..SEEDS-1 "
+                   "(default: the sweep's, else 1)")
     p.add_argument(
         "--T",
         dest="T_values",
@@ -55,32 +74,51 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--figure",
+        "--panel",
         dest="panels",
         action="append",
-        choices=sorted(FIGURES),
         metavar="NAME",
-        help=f"restrict 'figures' to these panels (repeatable): {', '.join(FIGURES)}",
+        help="run only these panels of the sweeps that have them (repeatable), e.g. fig_cache",
     )
     p.add_argument(
         "--max-points",
         type=int,
         metavar="N",
-        help="thin every figure sweep to N evenly spaced points (ends kept)",
+        help="thin every sweep axis to N evenly spaced points (ends kept)",
     )
     p.add_argument(
         "--algorithm",
         dest="algorithms",
         action="append",
-        choices=("bcd", "ga", "drl"),
-        help="restrict to these solvers (repeatable; default every available one)",
+        metavar="NAME",
+        help="restrict to these solvers (repeatable; default every available one of the sweep)",
     )
-    p.add_argument("--ga-generations", type=int, metavar="G", help="GA generation limit for every GA case")
-    p.add_argument("--ga-population", type=int, metavar="I", help="GA population for every GA case")
-    p.add_argument("--drl-episodes", type=int, metavar="E", help="DRL training episodes for every DRL case")
-    p.add_argument("--bcd-max-outer", type=int, metavar="K", help="BCD outer (power) iteration cap")
-    p.add_argument(
-        "--bcd-max-inner", type=int, metavar="K", help="BCD inner (DTS + trajectory) iteration cap"
+    add_solver_options(p)
+    run_group = p.add_argument_group("where cases run")
+    where = run_group.add_mutually_exclusive_group()
+    where.add_argument("--jobs", type=int, metavar="N", help="N local worker processes (spawned)")
+    where.add_argument(
+        "--cluster",
+        metavar="SPEC",
+        help=f"a Dask cluster: local:N (a LocalCluster of N processes) or tcp://HOST:PORT "
+        f"(a running scheduler; default ${CLUSTER_ENV}); needs skycache[cluster]",
     )
+    run_group.add_argument(
+        "--ga-batch",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="solve GA cases sharing N and settings in one batched run (default: on for CUDA cases, off on CPU)",
+    )
+    run_group.add_argument(
+        "--retries",
+        type=int,
+        default=DEFAULT_RETRIES,
+        metavar="N",
+        help=f"runs again, alone, a case whose worker died, N times before storing it as failed "
+        f"(default {DEFAULT_RETRIES})",
+    )
+    p.add_argument("--dry-run", action="store_true",
+                   help="list the cases, which are stored and an estimate from stored timings; run nothing")
     p.add_argument("--retry-failed", action="store_true", help="run stored failed cases again")
     p.add_argument(
         "--rerun-stale",
@@ -96,72 +134,135 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=run)
 
 
+def add_solver_options(p: argparse.ArgumentParser) -> None:
+    """The solver-settings flags; :func:`solver_settings` reads them (the two go together)."""
+    group = p.add_argument_group("solver settings (for every case)")
+    group.add_argument("--ga-generations", type=int, metavar="G", help="GA generation limit for every GA case")
+    group.add_argument("--ga-population", type=int, metavar="I", help="GA population for every GA case")
+    group.add_argument("--drl-episodes", type=int, metavar="E", help="DRL training episodes for every DRL case")
+    group.add_argument("--bcd-max-outer", type=int, metavar="K", help="BCD outer (power) iteration cap")
+    group.add_argument("--bcd-max-inner", type=int, metavar="K", help="BCD inner (DTS + trajectory) iteration cap")
+
+
+def solver_settings(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
+    """Solver settings per algorithm from the flags of :func:`add_solver_options` (only those given)."""
+    flags = {
+        "ga": {"max_generations": args.ga_generations, "population": args.ga_population},
+        "bcd": {"max_outer": args.bcd_max_outer, "max_inner": args.bcd_max_inner},
+        "drl": {"episodes": args.drl_episodes},
+    }
+    settings = {algo: {k: v for k, v in values.items() if v is not None} for algo, values in flags.items()}
+    return {algo: values for algo, values in settings.items() if values}
+
+
 def run(args: argparse.Namespace) -> int:
-    from skycache.bench.experiments import EXPERIMENTS
+    from skycache.bench.executors import make_executor
+    from skycache.bench.experiments import build_cases, panels_of
     from skycache.bench.harness import run_experiment
+    from skycache.bench.solvers import make_config
     from skycache.bench.store import ResultStore
 
-    names = EXPERIMENTS if args.experiment == ALL else (args.experiment,)
-    store = ResultStore(args.results)
-    try:
-        for name in names:
-            log = run_experiment(
-                name,
-                _options(args, name),
-                store,
-                retry_failed=args.retry_failed,
-                rerun_stale=args.rerun_stale,
-                reuse=not args.no_reuse,
-                show_progress=not args.quiet,
-            )
-            print(
-                f"{name}: {log.total} cases: {len(log.solved)} solved, {len(log.reused)} reused, "
-                f"{len(log.skipped)} already stored, {len(log.failed)} failed ({log.seconds:.1f} s) "
-                f"-> {args.results}"
-            )
-    finally:
-        store.close()
+    if args.seeds is not None and args.seeds < 1:  # range(seeds) would silently drop every seeded case
+        raise ConfigError(f"--seeds must be an integer >= 1 (GA/DRL seeds 0..SEEDS-1), got {args.seeds}")
+    if args.retries < 0:
+        raise ConfigError(f"--retries must be an integer >= 0, got {args.retries}")
+    sweeps = _sweeps(args)
+    panels = panels_of(sweeps, tuple(args.panels or ()))
+    plans = [(sweep, _options(args, sweep, panels[sweep.name])) for sweep in sweeps]
+    cases = {}
+    for sweep, options in plans:
+        cases[sweep.name] = build_cases(sweep, options)  # raises when the options select no case
+        for case in cases[sweep.name]:
+            try:  # a bad scenario value or solver setting fails here, before any solve
+                case.scenario()
+                make_config(case.algorithm, case.config, case.seed)
+            except SkycacheError as exc:
+                raise type(exc)(f"case {case.label}: {exc}") from None
+    if args.dry_run:
+        return _dry_run(args, plans, cases)
+    failed = 0
+    with make_executor(args.jobs, args.cluster) as executor:
+        store = ResultStore(args.results)
+        try:
+            for sweep, options in plans:
+                log = run_experiment(
+                    sweep,
+                    options,
+                    store,
+                    retry_failed=args.retry_failed,
+                    rerun_stale=args.rerun_stale,
+                    reuse=not args.no_reuse,
+                    show_progress=not args.quiet,
+                    executor=executor,
+                    ga_batch=args.ga_batch,
+                    retries=args.retries,
+                )
+                failed += len(log.failed)
+                print(
+                    f"{sweep.name}: {log.total} cases: {len(log.solved)} solved, {len(log.reused)} reused, "
+                    f"{len(log.skipped)} already stored, {len(log.claimed)} running in another process, "
+                    f"{len(log.failed)} failed ({log.seconds:.1f} s) -> {args.results}"
+                )
+        finally:
+            store.close()
+    if failed:
+        print(f"skycache: {failed} case{'s' * (failed > 1)} failed (stored with their errors; "
+              "`skycache report` lists them, --retry-failed runs them again)", file=sys.stderr)
+        return FAILED_EXIT
     return 0
 
 
-def _options(args: argparse.Namespace, experiment: str):
-    """The harness :class:`~bench.experiments.Options` for one experiment of this command."""
+def _sweeps(args: argparse.Namespace) -> list:
+    """The sweeps this command runs: the paper's (one or all) or the sweep file's."""
+    from skycache.bench.experiments import EXPERIMENTS, paper_sweep
+    from skycache.bench.sweep_file import load_sweep
+
+    if args.experiment == SWEEP:
+        if not args.sweep_file:
+            raise ConfigError("skycache bench sweep needs a sweep file: skycache bench sweep FILE.toml")
+        return [load_sweep(args.sweep_file)]
+    if args.sweep_file:
+        raise ConfigError(f"a sweep file goes with 'skycache bench sweep FILE', not with {args.experiment!r}")
+    return [paper_sweep(name) for name in (EXPERIMENTS if args.experiment == ALL else (args.experiment,))]
+
+
+def _options(args: argparse.Namespace, sweep, panels: tuple[str, ...]):
+    """The harness :class:`~bench.experiments.Options` for one sweep of this command."""
     from skycache.bench.experiments import Options
     from skycache.bench.solvers import available_algorithms
+    from skycache.scenario import Scenario
+    from skycache.solvers import get_solver
 
-    wanted = tuple(args.algorithms or ("bcd", "ga", "drl"))
-    if experiment != "algorithms":
-        wanted = tuple(a for a in wanted if a != "drl")
+    for name in args.algorithms or ():
+        get_solver(name)  # an unknown name is an error listing the registered solvers
+    listed = tuple(dict.fromkeys(a for p in sweep.panels for a in p.algorithms))
+    wanted = tuple(a for a in listed if not args.algorithms or a in args.algorithms)
     algorithms = available_algorithms(wanted)
-    missing = sorted(set(wanted) - set(algorithms) - {"drl"})
+    missing = [a for a in wanted if a not in algorithms and get_solver(a).extra is None]
     if missing and args.algorithms:
         raise BackendUnavailableError(
             f"solver {missing[0]!r} is not installed; available: {', '.join(algorithms)}"
         )
-    bcd = {
-        k: v
-        for k, v in (("max_outer", args.bcd_max_outer), ("max_inner", args.bcd_max_inner))
-        if v is not None
-    }
-    extra = {"episodes": args.drl_episodes} if args.drl_episodes is not None else {}
+    base, preset = None, args.preset
+    if args.scenario:
+        base, preset = Scenario.from_toml(args.scenario).to_dict(), f"file {Path(args.scenario).name}"
     return Options(
         quick=args.quick,
-        targets=tuple(_targets(args, experiment)),
-        preset=args.preset,
+        targets=tuple(_targets(args, sweep)),
+        preset=preset,
+        base=base,
+        scenario_overrides=dict(parse_override(t) for t in args.overrides),
         seeds=args.seeds,
-        ga_generations=args.ga_generations,
-        ga_population=args.ga_population,
-        bcd_config=bcd,
-        drl_config=extra,
-        panels=tuple(args.panels or ()),
+        config=solver_settings(args),
+        panels=panels,
         max_points=args.max_points,
         algorithms=algorithms,
         T_values=tuple(args.T_values or ()),
     )
 
 
-def _targets(args: argparse.Namespace, experiment: str) -> list[tuple[str, str]]:
-    """(backend, device) pairs: the ones asked for (checked), else the experiment's default."""
+def _targets(args: argparse.Namespace, sweep) -> list[tuple[str, str]]:
+    """(backend, device) pairs: the ones asked for (checked), else the sweep's default."""
     from skycache.bench.solvers import available_targets
     from skycache.kernels.registry import get_backend
 
@@ -181,12 +282,41 @@ def _targets(args: argparse.Namespace, experiment: str) -> list[tuple[str, str]]
                 f"{', '.join(f'{b}/{d}' for b, d in available_targets())}"
             )
         return pairs
-    if experiment in ("algorithms", "figures"):
-        return [("numpy", "cpu")]
+    if sweep.default_targets not in ("available", "available-cuda"):
+        backend, device = sweep.default_targets.split("/")
+        return [(backend, device)]
     pairs = available_targets()
-    if experiment == "uav-table" and any(d == "cuda" for _, d in pairs):
+    if sweep.default_targets == "available-cuda" and any(d == "cuda" for _, d in pairs):
         pairs = [(b, d) for b, d in pairs if d == "cuda"]
     return pairs
+
+
+def _dry_run(args: argparse.Namespace, plans: list, cases: dict) -> int:
+    """Print the cases of every sweep, which are stored, and the estimate; write nothing."""
+    from skycache.bench.dry_run import plan_lines, stored_timings
+    from skycache.bench.solvers import source_fingerprint
+    from skycache.bench.store import ResultStore
+
+    store = ResultStore(args.results, create=False) if Path(args.results).is_file() else None
+    try:
+        timings = stored_timings(store)
+        workers = args.jobs or _local_workers(args.cluster)
+        for sweep, _ in plans:
+            todo = cases[sweep.name]
+            sources = {(c.algorithm, c.backend): source_fingerprint(c.algorithm, c.backend) for c in todo}
+            stored = (store.finished_keys(sweep.name, not args.retry_failed, sources if args.rerun_stale else None)
+                      if store is not None else set())
+            print("\n".join(plan_lines(sweep.name, todo, stored, timings, workers)))
+    finally:
+        if store is not None:
+            store.close()
+    return 0
+
+
+def _local_workers(cluster: str | None) -> int | None:
+    if cluster and cluster.startswith("local:") and cluster[6:].isdigit():
+        return int(cluster[6:])
+    return None
 
 
 def _split(values: list[str] | None) -> list[str]:

@@ -1,14 +1,14 @@
-"""``skycache solve --algo ga|bcd|drl``: run a solver, write the solution, summary and a plot.
+"""``skycache solve --algo bcd|ga|drl``: run a solver, write the solution, summary and a plot.
 
-Each algorithm module (``ALGORITHMS``) provides ``add_options(parser)`` for its own options and
-``solve(args, scheme, backend, device, progress) -> SolveResult``; this module owns the options
-common to all of them.
+The solvers come from the registry (:data:`skycache.solvers.SOLVERS`): each solver's ``cli``
+module adds its own options (``add_options``) and turns them into its config
+(``config_from_args``); this module owns the options common to all of them, builds the scheme
+and calls :func:`skycache.solvers.solve`.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import time
 from pathlib import Path
@@ -16,14 +16,13 @@ from pathlib import Path
 from skycache.cli.common import add_backend_options, add_scenario_options, scenario_from_args
 from skycache.progress import progress_bar
 from skycache.schemes import DEFAULT_ALTITUDE, SCHEMES, make_scheme
-
-ALGORITHMS: dict[str, str] = {"ga": "skycache.ga.cli", "drl": "skycache.drl.cli", "bcd": "skycache.bcd.cli"}
-"""Algorithm name -> module providing ``add_options`` and ``solve``."""
+from skycache.solvers import SOLVERS, get_solver, solve
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("solve", help="optimise trajectories, DTS ratios and powers (GA, BCD, ...)")
-    p.add_argument("--algo", choices=sorted(ALGORITHMS), default="ga", help="solver (default: ga)")
+    p.add_argument("--algo", choices=sorted(SOLVERS), default="ga",
+                   help="solver (default: ga): " + "; ".join(f"{e.name}: {e.description}" for e in SOLVERS.values()))
     p.add_argument("--scheme", choices=SCHEMES, default="com", help="scheme of MODEL.md section 8 (default: com)")
     p.add_argument("--H", type=float, default=DEFAULT_ALTITUDE, help="altitude [m] of the 2d-2uav scheme (default 5)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
@@ -33,17 +32,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="also print the summary as JSON")
     add_scenario_options(p)
     add_backend_options(p)
-    for name, module in ALGORITHMS.items():
-        importlib.import_module(module).add_options(p.add_argument_group(f"{name} options"))
+    for entry in SOLVERS.values():
+        entry.cli().add_options(p.add_argument_group(f"{entry.name} options"))
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    """Options -> config and scheme (every bad value fails here, before any work) -> solve -> files."""
+    args.out = args.out or f"runs/{args.algo}-{args.scheme}-{time.strftime('%Y%m%d-%H%M%S')}"
+    config = get_solver(args.algo).cli().config_from_args(args)
     scheme = make_scheme(scenario_from_args(args), args.scheme, args.H)
-    module = importlib.import_module(ALGORITHMS[args.algo])
     with progress_bar(f"{args.algo} {args.scheme}", enabled=not args.quiet) as progress:
-        result = module.solve(args, scheme, args.backend, args.device, progress)
-    out = Path(args.out or f"runs/{args.algo}-{args.scheme}-{time.strftime('%Y%m%d-%H%M%S')}")
+        result = solve(args.algo, scheme, config, args.backend, args.device, progress)
+    out = Path(args.out)
     paths = result.save(out)
     if args.plot:
         from skycache.plotting import plot_trajectories

@@ -1,0 +1,130 @@
+"""The paper's algorithm table (``algorithms``): DRL, BCD and GA per horizon T, paper / ours.
+
+Throughput, time and iterations/generations per solver in "paper / ours" cells, then ours
+relative to the paper, then the tau-cap ablation (:mod:`skycache.bench.ablation`). Quick-mode
+cases get a table of ours only and no ratios to the paper. Where cases were stored with the
+relaxation bound (``kernels/bound.py``), the main table ends with it and each solver's gap
+(throughput / bound): ours only, the paper has no bound.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from skycache.bench.ablation import ablation_table
+from skycache.bench.cells import (
+    Agg,
+    Cells,
+    bound,
+    by_mode,
+    case_bound,
+    case_x,
+    cell,
+    fmt_gap,
+    fmt_thr,
+    throughput,
+    total_time,
+)
+from skycache.bench.published import lookup, published
+from skycache.bench.store import Row
+from skycache.bench.table import Table, fmt, fmt_pct, fmt_s, fmt_x, gap_pct, pair, paper_columns, ratio
+
+ALGORITHMS = ("drl", "bcd", "ga")
+
+
+def algorithms_tables(rows: list[Row]) -> list[Table]:
+    """The algorithm table, ours relative to the paper, and the ablation; full cases first, then quick."""
+    tables = []
+    for quick, part in by_mode(rows):
+        tables += _algorithm_table(part, quick)
+        tables.append(ablation_table(part, quick))
+    return tables
+
+
+def _algorithm_table(rows: list[Row], quick: bool) -> list[Table]:
+    """The main table and (full mode only) its ratios to the paper."""
+    cells = Cells([r for r in rows if r["params"]["variant"] == "default"], lambda r: r["algorithm"])
+    show = (lambda paper, ours: ours) if quick else pair
+    bounded = any(case_bound(r) is not None for r in rows)
+    records, ratios, data = [], [], []
+    for T in sorted({case_x(r) for r in rows}):
+        p = {k: lookup("table_algorithms", "T", T, k) for k in published()["table_algorithms"] if k != "T"}
+        for combo in cells.combinations(T, ALGORITHMS):
+            drl, bcd, ga = (cells.get(a, T, combo) for a in ALGORITHMS)
+            records.append(
+                {
+                    "T [s]": f"{T:g}",
+                    **cells.settings_column(combo),
+                    "DRL [Mbit]": show(fmt(p["drl_throughput"]), cell(drl, fmt_thr)),
+                    "DRL training [s]": show(fmt_s(p["drl_training_s"]), cell(drl, _phase("train"))),
+                    "DRL inference [s]": show(fmt_s(p["drl_inference_s"]), cell(drl, _phase("inference"))),
+                    "BCD [Mbit]": show(fmt(p["bcd_throughput"]), cell(bcd, fmt_thr)),
+                    "BCD time [s]": show(fmt_s(p["bcd_running_s"]), cell(bcd, _time)),
+                    "BCD iterations": show(fmt(p["bcd_iterations"], 0), cell(bcd, _iterations)),
+                    "GA [Mbit]": show(fmt(p["ga_throughput"]), cell(ga, fmt_thr)),
+                    "GA time [s]": show(fmt_s(p["ga_running_s"]), cell(ga, _time)),
+                    "GA generations": show(fmt(p["ga_generations"], 0), cell(ga, _iterations)),
+                    **(_bound_columns((drl, bcd, ga)) if bounded else {}),
+                }
+            )
+            ratios.append(
+                {
+                    "T [s]": f"{T:g}",
+                    **cells.settings_column(combo),
+                    "BCD throughput ours/paper": fmt_x(ratio(throughput(bcd), p["bcd_throughput"])),
+                    "GA throughput ours/paper": fmt_x(ratio(throughput(ga), p["ga_throughput"])),
+                    "BCD speed-up (paper time / ours)": fmt_x(ratio(p["bcd_running_s"], total_time(bcd))),
+                    "GA speed-up (paper time / ours)": fmt_x(ratio(p["ga_running_s"], total_time(ga))),
+                    "GA over BCD, paper": fmt_pct(gap_pct(p["ga_throughput"], p["bcd_throughput"])),
+                    "GA over BCD, ours": fmt_pct(gap_pct(throughput(ga), throughput(bcd))),
+                }
+            )
+            data.append(
+                {
+                    "T": T,
+                    **cells.settings_data(combo),
+                    **paper_columns(quick, {"paper": p}),
+                    "ours": {a: (g.to_json() if g else None) for a, g in zip(ALGORITHMS, (drl, bcd, ga))},
+                }
+            )
+    note = (
+        "BCD iterations are outer+inner block updates as counted by our solver; GA "
+        "generations are those run (stopping rule in the case's configuration)."
+    )
+    if bounded:
+        note += (
+            " bound: the relaxation upper bound on the optimum (kernels/bound.py); <solver> / bound: the gap, "
+            "throughput / bound, a share of the optimum the solver is proven to reach at least."
+        )
+    title = "Total throughput and computational time: DRL, BCD, GA"
+    main = Table.from_records(
+        title + ("" if quick else " (each cell: paper / ours)"),
+        records,
+        data,
+        [note, *cells.note()],
+        quick,
+    )
+    if quick:
+        return [main]
+    return [main, Table.from_records("Ours relative to the paper", ratios, [])]
+
+
+def _bound_columns(aggs: tuple[Agg | None, ...]) -> dict[str, str]:
+    """The row's bound [Mbit] (its cases share the scenario, so the first one stored with a bound) and
+    each solver's gap, throughput / bound."""
+    row_bound = next((b for b in map(bound, aggs) if b is not None), None)
+    return {"bound [Mbit]": fmt(row_bound),
+            **{f"{a.upper()} / bound": cell(agg, fmt_gap) for a, agg in zip(ALGORITHMS, aggs, strict=True)}}
+
+
+def _time(agg: Agg) -> str:
+    return fmt_s(agg.time_s)
+
+
+def _iterations(agg: Agg) -> str:
+    return fmt(agg.iterations, 0)
+
+
+def _phase(name: str) -> Callable[[Agg], str]:
+    """The mean time [s] of one phase of the solver's time split (DRL: ``train``, ``inference``)."""
+    return lambda agg: fmt_s(agg.timings.get(name))

@@ -1,0 +1,428 @@
+"""One GPU session's measurements of the GA engines: fused against classic, Warp and Taichi (docs/ga.md).
+
+Run from the repository root; skycache need not be installed (the source tree is imported directly)::
+
+    PYTHONUNBUFFERED=1 PYTHONPATH=/tmp/site:$PWD python bench/gpu_measure.py --out $OUT
+    python bench/gpu_measure.py --quick --device cpu --out /tmp/fused-quick       # tiny smoke run, any CPU
+
+Phases, in order of importance, each skipped once the time budget (``--budget``, seconds) is spent:
+
+1. environment: versions, device, device-to-device copy bandwidth (:mod:`bench.bandwidth`);
+2. agreement: fused against classic from the same initial population (identical genes on a CPU);
+3. per generation at paper scale (I = 100, N = 40, M = 2, B = 2): ms per generation with the driver's
+   pattern (``run(history_every)``) and as one long ``run``; then B = 1000 populations and the ratio;
+4. ``run_ga`` for 10,000 generations, end to end, in a fresh process per engine (warm JIT cache);
+5. quality: best total throughput over 20 seeds at T = 20 s, 10,000 generations, fused against classic;
+6. the fitness kernel at 1e7 individuals against the copy bandwidth (Warp IEEE and ``fast_math``, Taichi);
+7. ``tests/test_ga_fused.py`` on the device (when pytest is importable).
+
+Writes ``fused_ga.json`` (every number) and ``fused_ga.md`` (a summary) into ``--out`` (default ``$OUT``).
+"""
+
+import argparse
+import gc
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def use_source_tree() -> None:
+    """Make ``import skycache.<sub>`` work from this checkout without installing it: import the
+    ``skycache`` package from ``ROOT/skycache`` and, where its sub-packages are not mapped (no editable
+    install), add ``ROOT`` to its ``__path__`` (``skycache.ga`` -> ``ROOT/ga``, as pyproject's package-dir)."""
+    if sys.path and Path(sys.path[0] or ".").resolve() == ROOT / "bench":
+        sys.path.pop(0)                                      # the script's folder would shadow module names
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    import skycache
+
+    if Path(skycache.__file__).resolve().parent != ROOT / "skycache":
+        raise SystemExit(f"skycache is imported from {skycache.__file__}, not from this checkout {ROOT}")
+    try:
+        import skycache.ga  # noqa: F401
+    except ModuleNotFoundError:
+        skycache.__path__.append(str(ROOT))
+
+
+use_source_tree()
+
+import numpy as np  # noqa: E402
+
+from skycache import Scenario  # noqa: E402
+from skycache.bench.bandwidth import BYTES_PER_SLOT_EVAL, device_copy_bandwidth  # noqa: E402
+from skycache.bench.common import package_versions  # noqa: E402
+from skycache.ga.algorithm import make_engine, run_ga, run_ga_batch  # noqa: E402
+from skycache.ga.batch import build_batch  # noqa: E402
+from skycache.ga.config import GAConfig  # noqa: E402
+from skycache.provenance import machine_info  # noqa: E402
+
+BACKENDS = ("warp", "taichi")
+ENGINES = ("classic", "fused")
+
+
+class Session:
+    """Sizes of a full (GPU) or ``--quick`` run, the time budget and the collected results."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.device, self.quick, self.out = args.device, args.quick, Path(args.out)
+        self.T = 5.0 if self.quick else 20.0
+        self.I = 20 if self.quick else 100
+        self.generations = 200 if self.quick else 10_000
+        self.big_B_seeds = 4 if self.quick else 500
+        self.quality_seeds = 2 if self.quick else 20
+        self.kernel_P = 10_000 if self.quick else 10_000_000
+        self.start, self.budget = time.perf_counter(), args.budget
+        self.results: dict = {"device": self.device, "quick": self.quick, "phases": {}, "skipped": []}
+
+    def scenario(self) -> Scenario:
+        return Scenario.preset("reference", T=self.T)
+
+    def config(self, engine: str, **changes) -> GAConfig:
+        return GAConfig(population=self.I, max_generations=self.generations, engine=engine, **changes)
+
+    def left(self) -> float:
+        return self.budget - (time.perf_counter() - self.start)
+
+    def phase(self, name: str, func, need_s: float) -> None:
+        """Run ``func()`` into ``results["phases"][name]`` if about ``need_s`` seconds are left."""
+        if self.left() < need_s:
+            self.results["skipped"].append(name)
+            log(f"-- {name}: skipped ({self.left():.0f} s left, needs ~{need_s:.0f} s)")
+            return
+        log(f"-- {name} ({self.left():.0f} s left)")
+        t0 = time.perf_counter()
+        try:
+            self.results["phases"][name] = func()
+        except Exception as exc:  # noqa: BLE001 - a failed phase is recorded, the others still run
+            self.results["phases"][name] = {"error": f"{type(exc).__name__}: {exc}"}
+            log(f"   FAILED: {type(exc).__name__}: {exc}")
+        log(f"   {name}: {time.perf_counter() - t0:.1f} s")
+
+
+def log(text: str) -> None:
+    print(f"[{time.strftime('%H:%M:%S')}] {text}", flush=True)
+
+
+# ---------------------------------------------------------------------- phases
+def environment(s: Session) -> dict:
+    info = {"versions": package_versions(), "machine": machine_info(), "load_average": os.getloadavg()}
+    if s.device == "cuda":
+        import warp as wp
+
+        from skycache.kernels.warp_backend import available_devices
+
+        available_devices()
+        info["gpu"] = str(wp.get_device("cuda:0").name)
+        info["copy_bandwidth_Bps"] = device_copy_bandwidth("cuda")
+        log(f"   {info['gpu']}: copy bandwidth {info['copy_bandwidth_Bps'] / 1e12:.2f} TB/s")
+    return info
+
+
+def engine_for(s: Session, backend: str, engine: str, seeds: list[int]):
+    batch = build_batch([s.scenario()], seeds, "com", 5.0, 1.0)
+    ga = make_engine(backend, batch, s.config(engine), s.device)
+    ga.initialise()
+    return ga
+
+
+def agreement(s: Session) -> dict:
+    """Fused and classic engines, same seed, 20 generations: share of identical genes, best fitness."""
+    out = {}
+    for backend in BACKENDS:
+        f, c = (engine_for(s, backend, engine, [0]) for engine in ("fused", "classic"))
+        f.run(20), c.run(20)
+        gf, ff = f.population()
+        gc_, fc = c.population()
+        out[backend] = {"identical_genes": float(np.mean(gf == gc_)), "best_fused": ff[:, 0].tolist(),
+                        "best_classic": fc[:, 0].tolist(),
+                        "best_rel_diff": float(np.max(np.abs(ff[:, 0] - fc[:, 0]) / np.maximum(fc[:, 0], 1.0)))}
+        log(f"   {backend}: {out[backend]['identical_genes']:.1%} identical genes, best rel diff "
+            f"{out[backend]['best_rel_diff']:.2e}")
+    return out
+
+
+def timed(ga, generations: int, calls: int) -> float:
+    """ms per generation of ``calls`` calls of ``run(generations)`` (after one warm-up call)."""
+    ga.run(generations)
+    ga.synchronize()
+    t0 = time.perf_counter()
+    for _ in range(calls):
+        ga.run(generations)
+    ga.synchronize()
+    return 1e3 * (time.perf_counter() - t0) / (calls * generations)
+
+
+def per_generation(s: Session) -> dict:
+    """ms per generation: the driver's pattern (run(10) calls) and one long run; B = 2 and B = big."""
+    out = {}
+    long_run = 200 if s.quick else 2000
+    for backend in BACKENDS:
+        for engine in ENGINES:
+            ga = engine_for(s, backend, engine, [0])
+            small = {"driver_ms": timed(ga, 10, 20 if s.quick else 100), "long_run_ms": timed(ga, long_run, 1)}
+            del ga
+            gc.collect()
+            big = engine_for(s, backend, engine, list(range(s.big_B_seeds)))
+            B = big.batch.B
+            small[f"B{B}_ms"] = timed(big, 10, 2 if s.quick else 5)
+            small["big_B"] = B
+            small["ratio_big_to_2"] = small[f"B{B}_ms"] / small["driver_ms"]
+            del big
+            gc.collect()
+            out[f"{backend}-{engine}"] = small
+            log(f"   {backend} {engine}: {small['driver_ms']:.4f} ms/gen (run(10)), {small['long_run_ms']:.4f} "
+                f"(run({long_run})), B = {B}: {small[f'B{B}_ms']:.4f} ms/gen = {small['ratio_big_to_2']:.2f}x")
+    return out
+
+
+def end_to_end(s: Session) -> dict:
+    """``run_ga`` (reference preset, the session's T and generations) in a fresh process per engine."""
+    out = {}
+    for backend in BACKENDS:
+        for engine in ENGINES:
+            cmd = [sys.executable, str(Path(__file__).resolve()), "--child-run", backend, engine, "--device", s.device,
+                   *(["--quick"] if s.quick else [])]
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=max(30.0, s.left()), cwd=ROOT)
+            if proc.returncode != 0:
+                out[f"{backend}-{engine}"] = {"error": proc.stderr.strip().splitlines()[-1:] or ["failed"]}
+                continue
+            res = json.loads(proc.stdout.strip().splitlines()[-1])
+            out[f"{backend}-{engine}"] = res
+            log(f"   {backend} {engine}: loop {res['timings']['loop']:.3f} s, total {res['timings']['total']:.3f} s, "
+                f"{res['mbit']:.2f} Mbit, process {res['process_s']:.1f} s")
+    return out
+
+
+def child_run(backend: str, engine: str, s: Session) -> None:
+    """The end-to-end run of one engine (child process); prints its result as the last line (JSON)."""
+    t0 = time.perf_counter()
+    r = run_ga(s.scenario(), s.config(engine), backend=backend, device=s.device)
+    print(json.dumps({"timings": r.timings, "mbit": r.total_throughput / 1e6, "generations": r.iterations,
+                      "ms_per_generation": r.info["ms_per_generation"], "hard_ok": all(r.info["hard_constraints_ok"]),
+                      "process_s": time.perf_counter() - t0}))
+
+
+def quality(s: Session) -> dict:
+    """Best total throughput [Mbit] over the session's seeds, one batch per engine."""
+    out = {}
+    seeds = list(range(s.quality_seeds))
+    for backend in BACKENDS:
+        for engine in ENGINES:
+            t0 = time.perf_counter()
+            rs = run_ga_batch([s.scenario()], s.config(engine), seeds, backend=backend, device=s.device)
+            mbit = np.array([r.total_throughput / 1e6 for r in rs])
+            out[f"{backend}-{engine}"] = {"per_seed_mbit": mbit.tolist(), "mean": float(mbit.mean()),
+                                          "std": float(mbit.std(ddof=1)) if len(mbit) > 1 else 0.0,
+                                          "hard_ok": all(all(r.info["hard_constraints_ok"]) for r in rs),
+                                          "seconds": time.perf_counter() - t0}
+            log(f"   {backend} {engine}: {mbit.mean():.2f} +- {out[f'{backend}-{engine}']['std']:.2f} Mbit "
+                f"({time.perf_counter() - t0:.1f} s)")
+    return out
+
+
+def kernel_roofline(s: Session) -> dict:
+    """``run_fitness`` at ``kernel_P`` individuals (M = 2, N = 40): slot-evaluations per second and the
+    fraction of the copy bandwidth (24 bytes per slot-evaluation); numpy parity on the first rows."""
+    from skycache.kernels import get_backend
+    from skycache.kernels.layout import population_rows
+    from skycache.kernels.numpy_backend import evaluate
+    from skycache.kernels.samples import random_population
+
+    sc = Scenario.preset("reference")
+    pool = random_population(sc, 4096, np.random.default_rng(0))[:4]
+    ref = evaluate(sc, *pool)
+    _, params, row_param0, *rows = population_rows(sc, *pool)
+    R = s.kernel_P * sc.M
+    copy_bw = device_copy_bandwidth(s.device if s.device == "cuda" else "cpu", nbytes=1 << 30 if s.device == "cuda"
+                                    else 1 << 26)
+    out = {"individuals": s.kernel_P, "rows": R, "copy_bandwidth_Bps": copy_bw}
+    variants = [("warp", False), ("warp", True), ("taichi", False)] if s.device == "cuda" else [("warp", False),
+                                                                                               ("taichi", False)]
+    for backend, fast in variants:
+        be = get_backend(backend, s.device)
+        if fast:
+            import warp as wp
+
+            from skycache.kernels import warp_backend
+
+            wp.set_module_options({"fast_math": True}, module=warp_backend)
+        small = be.new_batch(params, row_param0, sc.N)
+        be.load(small, *rows)
+        batch = be.new_batch(params, np.tile(row_param0, R // row_param0.size), sc.N)
+        replicate(backend, small, batch)
+        be.run_fitness(batch)
+        be.synchronize()
+        fit = be.to_numpy(batch, "fitness")[: row_param0.size]
+        agree = float(np.mean(np.isclose(fit, ref.fitness.reshape(-1), rtol=1e-4, atol=1.0)))
+        reps = 5
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            be.run_fitness(batch)
+        be.synchronize()
+        sec = (time.perf_counter() - t0) / reps
+        rate = R * sc.N / sec
+        name = f"{backend}{'-fast_math' if fast else ''}"
+        out[name] = {"seconds": sec, "slot_evals_per_s": rate, "fraction_of_copy": rate * BYTES_PER_SLOT_EVAL / copy_bw,
+                     "fitness_agree_with_numpy": agree}
+        log(f"   {name}: {rate:.3e} slot-evals/s = {out[name]['fraction_of_copy']:.1%} of copy, numpy agree {agree:.3f}")
+        if fast:
+            wp.set_module_options({"fast_math": False}, module=warp_backend)
+        del batch, small
+        gc.collect()
+    return out
+
+
+def replicate(backend: str, small, batch) -> None:
+    """Fill the slot-major input fields of ``batch`` by repeating the rows of ``small`` on the device."""
+    for name in ("x", "y", "z", "tau", "Pu", "Ps"):
+        src, dst = small.fields[name], batch.fields[name]
+        if backend == "warp":
+            import warp as wp
+
+            wp.launch(tile_rows_warp(), dim=dst.shape, inputs=[src, dst], device=dst.device)
+        else:
+            tile_rows_taichi()(src, dst)
+
+
+def tile_rows_warp():
+    import warp as wp
+
+    if not hasattr(tile_rows_warp, "kernel"):
+        @wp.kernel(enable_backward=False)
+        def tile_rows(src: wp.array2d(dtype=float), dst: wp.array2d(dtype=float)):
+            n, r = wp.tid()
+            dst[n, r] = src[n, r % src.shape[1]]
+        tile_rows_warp.kernel = tile_rows
+    return tile_rows_warp.kernel
+
+
+def tile_rows_taichi():
+    import taichi as ti
+
+    if not hasattr(tile_rows_taichi, "kernel"):
+        @ti.kernel
+        def tile_rows(src: ti.types.ndarray(dtype=ti.f32, ndim=2), dst: ti.types.ndarray(dtype=ti.f32, ndim=2)):
+            for n, r in ti.ndrange(dst.shape[0], dst.shape[1]):
+                dst[n, r] = src[n, r % src.shape[1]]
+        tile_rows_taichi.kernel = tile_rows
+    return tile_rows_taichi.kernel
+
+
+def fused_tests(s: Session) -> dict:
+    """``pytest tests/test_ga_fused.py --device <device>`` in a child process (if pytest is importable)."""
+    try:
+        import pytest  # noqa: F401
+    except ImportError:
+        return {"skipped": "pytest is not importable here"}
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--child-pytest", "--device", s.device]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=max(30.0, s.left() - 10), cwd=ROOT)
+    tail = proc.stdout.strip().splitlines()[-15:]
+    log("   " + (tail[-1] if tail else "no output"))
+    return {"returncode": proc.returncode, "tail": tail}
+
+
+# ---------------------------------------------------------------------- report
+def markdown(res: dict) -> str:
+    ph = res["phases"]
+    env = ph.get("environment", {})
+    lines = ["# Fused vs classic GA engines", "",
+             f"Device: {env.get('gpu', res['device'])}; {'quick run (tiny sizes)' if res['quick'] else 'paper scale'}; "
+             f"load average {env.get('load_average', '?')}; versions "
+             + ", ".join(f"{k} {v}" for k, v in env.get("versions", {}).items() if k in ("warp-lang", "taichi", "python",
+                                                                                       "git")), ""]
+    if "copy_bandwidth_Bps" in env:
+        lines += [f"Device-to-device copy bandwidth: {env['copy_bandwidth_Bps'] / 1e12:.2f} TB/s", ""]
+    gen = ph.get("per_generation", {})
+    if gen and "error" not in gen:
+        lines += ["## ms per generation (I, N, M as the run's sizes; B = 2 unless named)", "",
+                  "| backend-engine | run(10) calls | one long run | big B | ms/gen at big B | big B / B = 2 |",
+                  "|---|---|---|---|---|---|"]
+        for k, v in gen.items():
+            B = v["big_B"]
+            lines.append(f"| {k} | {v['driver_ms']:.4f} | {v['long_run_ms']:.4f} | {B} | {v[f'B{B}_ms']:.4f} | "
+                         f"{v['ratio_big_to_2']:.2f} |")
+        lines.append("")
+    e2e = ph.get("end_to_end", {})
+    if e2e and "error" not in e2e:
+        lines += ["## run_ga end to end (fresh process, warm JIT cache)", "",
+                  "| backend-engine | generations | loop [s] | total [s] | setup [s] | init [s] | Mbit |", "|---|---|---|---|---|---|---|"]
+        for k, v in e2e.items():
+            if "error" in v:
+                lines.append(f"| {k} | failed: {v['error']} | | | | | |")
+                continue
+            t = v["timings"]
+            lines.append(f"| {k} | {v['generations']} | {t['loop']:.3f} | {t['total']:.3f} | {t['setup']:.3f} | "
+                         f"{t['init']:.3f} | {v['mbit']:.2f} |")
+        lines.append("")
+    qual = ph.get("quality", {})
+    if qual and "error" not in qual:
+        lines += ["## Quality: best total throughput over seeds [Mbit]", "", "| backend-engine | mean | std | seeds | hard constraints met |",
+                  "|---|---|---|---|---|"]
+        lines += [f"| {k} | {v['mean']:.2f} | {v['std']:.2f} | {len(v['per_seed_mbit'])} | {v['hard_ok']} |"
+                  for k, v in qual.items()]
+        lines.append("")
+    ker = ph.get("kernel_roofline", {})
+    if ker and "error" not in ker:
+        lines += [f"## Fitness kernel at {ker['individuals']:.0e} individuals ({ker['rows']:.0e} rows, N = 40)", "",
+                  "| kernel | ms | slot-evals/s | of copy bandwidth | fitness agrees with numpy |", "|---|---|---|---|---|"]
+        lines += [f"| {k} | {1e3 * v['seconds']:.3f} | {v['slot_evals_per_s']:.3e} | {v['fraction_of_copy']:.1%} | "
+                  f"{v['fitness_agree_with_numpy']:.3f} |" for k, v in ker.items() if isinstance(v, dict)]
+        lines.append("")
+    agr = ph.get("agreement", {})
+    if agr and "error" not in agr:
+        lines += ["## Fused vs classic after 20 generations from the same start", ""]
+        lines += [f"- {k}: {v['identical_genes']:.1%} identical genes, best fitness rel diff {v['best_rel_diff']:.2e}"
+                  for k, v in agr.items()]
+        lines.append("")
+    tests = ph.get("fused_tests", {})
+    if tests:
+        lines += ["## tests/test_ga_fused.py on the device", "", "```", *tests.get("tail", [str(tests)]), "```", ""]
+    failed = [k for k, v in ph.items() if isinstance(v, dict) and "error" in v]
+    lines += [f"Failed phases: {', '.join(failed) or 'none'}; skipped (time budget): {', '.join(res['skipped']) or 'none'}."]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--device", choices=("cuda", "cpu"), default="cuda")
+    ap.add_argument("--quick", action="store_true", help="tiny sizes (T = 5 s, I = 20, 200 generations)")
+    ap.add_argument("--out", default=os.environ.get("OUT", "."), help="output folder (default $OUT)")
+    ap.add_argument("--budget", type=float, default=420.0, help="seconds for all phases (default 420)")
+    ap.add_argument("--child-run", nargs=2, metavar=("BACKEND", "ENGINE"), help=argparse.SUPPRESS)
+    ap.add_argument("--child-pytest", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    os.environ.setdefault("SKYCACHE_KERNEL_CACHE", str(Path("/tmp") / "skycache-gpu-measure-cache"))
+    s = Session(args)
+    if args.child_run:
+        child_run(*args.child_run, s)
+        return 0
+    if args.child_pytest:
+        import pytest
+
+        return pytest.main([str(ROOT / "tests" / "test_ga_fused.py"), "--device", args.device, "-q", "-p",
+                            "no:cacheprovider", "--rootdir", str(ROOT)])
+    s.out.mkdir(parents=True, exist_ok=True)
+    log(f"fused GA measurements on {args.device} ({'quick' if args.quick else 'full'}), budget {args.budget:.0f} s")
+    quick = s.quick
+    s.phase("environment", lambda: environment(s), 5)
+    s.phase("agreement", lambda: agreement(s), 5 if quick else 60)
+    s.phase("per_generation", lambda: per_generation(s), 5 if quick else 90)
+    s.phase("end_to_end", lambda: end_to_end(s), 5 if quick else 60)
+    s.phase("quality", lambda: quality(s), 5 if quick else 45)
+    s.phase("kernel_roofline", lambda: kernel_roofline(s), 5 if quick else 30)
+    if not quick:
+        s.phase("fused_tests", lambda: fused_tests(s), 60)
+    s.results["elapsed_s"] = time.perf_counter() - s.start
+    (s.out / "fused_ga.json").write_text(json.dumps(s.results, indent=1, default=str))
+    (s.out / "fused_ga.md").write_text(markdown(s.results))
+    log(f"wrote {s.out / 'fused_ga.json'} and {s.out / 'fused_ga.md'} ({s.results['elapsed_s']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

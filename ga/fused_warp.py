@@ -1,0 +1,530 @@
+"""The fused Warp GA engine: K generations of every population in one tiled launch, a block per population.
+
+The lanes of population b's block (``block_dim`` threads on a GPU, one on the CPU, where a block is a
+serial loop) split each phase of a generation, with a block barrier between phases (every
+``wp.tile_scatter_masked`` ends with one):
+
+1. lane 0: the mutation plan, a partial Fisher-Yates shuffle (:func:`mutation_plan`, the draws of
+   :func:`ga.warp_engine.plan_kernel`), into the engine's global scratch;
+2. pair by pair, lanes over the genes: the pair's parents and weight (the draws of
+   :func:`ga.warp_engine.variation_kernel`), arithmetic crossover and the plan's mutations, into the
+   free pool rows;
+3. per chunk of offspring rows, lanes over (row, slot): decoding and the slot's physics
+   (:func:`slot_terms`, composed of :mod:`kernels.warp_backend`'s ``@wp.func`` pieces) into a shared tile;
+   then lanes over rows: the row pass (:func:`row_fitness`), the running sums of (29d) and the sums of the
+   objective and (29b), serial over the N slots in slot order;
+4. lanes over the 2I candidates: each counts the better ones (a stable rank sort; CPU: insertion sorts
+   and a merge, :func:`merge_order`);
+5. lanes over the I survivor slots: kept ranks become the parents, culled ranks the next children's rows.
+
+The parents' rows, fitness and the sorted order live in shared tiles for the whole launch; the genes
+stay in the engine's global pool (2I rows of G genes per population, row-major: consecutive lanes read
+consecutive genes, coalesced on a GPU and sequential on the CPU).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import warp as wp
+
+from skycache.errors import ConfigError
+from skycache.ga import device_data as dd
+from skycache.ga.fused_engine import SLOT_TERMS, FusedEngine
+from skycache.kernels import warp_backend as wb
+from skycache.kernels.warp_backend import WarpBackend
+
+wp.set_module_options({"enable_backward": False})
+
+slot_vec = wp.types.vector(length=SLOT_TERMS, dtype=float)
+row_vec = wp.types.vector(length=6, dtype=float)
+
+
+@wp.struct
+class Population:
+    """Per-population constants of decoding (``ga.device_data.decode_table``) and fitness (``kernels.params``)."""
+
+    lo: wp.vec3
+    span: wp.vec3
+    qI: wp.vec3
+    qF: wp.vec3
+    Pu_max: float
+    Ps_max: float
+    P_max: float
+    Pu_fix: float
+    Ps_fix: float
+    fixed: int
+    tau_max: float
+    B: float
+    theta: float
+    alpha: float
+    eta_w0: float
+    gain: float
+    dt: float
+    Pb: float
+    harvest: float
+    fly: wb.vec6
+    Ws: wp.vec3
+    Wd: wp.vec3
+    box_lo: wp.vec3
+    box_hi: wp.vec3
+    inv_lo: wp.vec3
+    inv_hi: wp.vec3
+    qI_param: wp.vec3
+    qF_param: wp.vec3
+    step_max: float
+    inv_step: float
+    Pu_lim: float
+    Ps_lim: float
+    P_lim: float
+    inv_pu: float
+    inv_ps: float
+    inv_p: float
+    tol: float
+    E0: float
+    S: float
+    c_r: float
+    penalty: float
+
+
+@wp.func
+def inv_scale(h: float) -> float:
+    """``1 / max(1, |h|)``: the normalisation of a slack against ``h`` (MODEL.md section 5) as a factor."""
+    return 1.0 / wp.max(1.0, wp.abs(h))
+
+
+@wp.func
+def inv_scale3(h: wp.vec3) -> wp.vec3:
+    """:func:`inv_scale` per axis."""
+    return wp.vec3(inv_scale(h[0]), inv_scale(h[1]), inv_scale(h[2]))
+
+
+@wp.func
+def population(table: wp.array2d(dtype=float), params: wp.array2d(dtype=float), b: int, p: int,
+               tau_max: float) -> Population:
+    """The constants of population b (decoding row b, parameter row p)."""
+    c = Population()
+    c.lo = wp.vec3(table[b, dd.T_LO], table[b, dd.T_LO + 1], table[b, dd.T_LO + 2])
+    c.span = wp.vec3(table[b, dd.T_SPAN], table[b, dd.T_SPAN + 1], table[b, dd.T_SPAN + 2])
+    c.qI = wp.vec3(table[b, dd.T_QI], table[b, dd.T_QI + 1], table[b, dd.T_QI + 2])
+    c.qF = wp.vec3(table[b, dd.T_QF], table[b, dd.T_QF + 1], table[b, dd.T_QF + 2])
+    c.Pu_max = table[b, dd.T_PUMAX]
+    c.Ps_max = table[b, dd.T_PSMAX]
+    c.P_max = table[b, dd.T_PMAX]
+    c.Pu_fix = table[b, dd.T_PUFIX]
+    c.Ps_fix = table[b, dd.T_PSFIX]
+    c.fixed = 0
+    if table[b, dd.T_FIXED] > 0.5:
+        c.fixed = 1
+    c.tau_max = tau_max
+    c.B = params[p, wb.C_B]
+    c.theta = params[p, wb.C_THETA]
+    c.alpha = params[p, wb.C_ALPHA]
+    c.eta_w0 = params[p, wb.C_ETA] * params[p, wb.C_W0]
+    c.gain = params[p, wb.C_GAIN]
+    c.dt = params[p, wb.C_DT]
+    c.Pb = params[p, wb.C_PB]
+    c.harvest = params[p, wb.C_MU] * c.dt * params[p, wb.C_W0] * params[p, wb.C_PWPT]
+    c.fly = wb.flight_coefficients(params[p, wb.C_FES], c.dt, params[p, wb.C_P0], params[p, wb.C_P1],
+                                   params[p, wb.C_K1], params[p, wb.C_K2], params[p, wb.C_K3])
+    c.Ws = wb.point(params, p, wb.C_WS)
+    c.Wd = wb.point(params, p, wb.C_WD)
+    c.box_lo = wb.point(params, p, wb.C_LO)
+    c.box_hi = wb.point(params, p, wb.C_HI)
+    c.inv_lo = inv_scale3(c.box_lo)
+    c.inv_hi = inv_scale3(c.box_hi)
+    c.qI_param = wb.point(params, p, wb.C_QI)
+    c.qF_param = wb.point(params, p, wb.C_QF)
+    c.step_max = params[p, wb.C_STEP]
+    c.inv_step = inv_scale(c.step_max)
+    c.Pu_lim = params[p, wb.C_PUMAX]
+    c.Ps_lim = params[p, wb.C_PSMAX]
+    c.P_lim = params[p, wb.C_PMAX]
+    c.inv_pu = inv_scale(c.Pu_lim)
+    c.inv_ps = inv_scale(c.Ps_lim)
+    c.inv_p = inv_scale(c.P_lim)
+    c.tol = params[p, wb.C_TOL]
+    c.E0 = params[p, wb.C_E0]
+    c.S = params[p, wb.C_S]
+    c.c_r = params[p, wb.C_CR]
+    c.penalty = params[p, wb.C_PEN]
+    return c
+
+
+@wp.func
+def box_slack(q: wp.vec3, c: Population) -> float:
+    """Worst normalised slack of ``lo <= q <= hi`` (the flight box) at one waypoint."""
+    m = float(wb.BIG)
+    for i in range(3):
+        m = wp.min(m, wp.min((c.box_hi[i] - q[i]) * c.inv_hi[i], (q[i] - c.box_lo[i]) * c.inv_lo[i]))
+    return m
+
+
+@wp.func
+def decoded_point(pool: wp.array2d(dtype=float), row: int, i: int, W: int, c: Population) -> wp.vec3:
+    """Waypoint ``i + 1`` (``0 <= i < N - 1``) of pool row ``row``: ``lo + g span`` per axis."""
+    return wp.vec3(c.lo[0] + pool[row, i] * c.span[0], c.lo[1] + pool[row, W + i] * c.span[1],
+                   c.lo[2] + pool[row, 2 * W + i] * c.span[2])
+
+
+@wp.func
+def decoded_radio(pool: wp.array2d(dtype=float), row: int, n: int, N: int, c: Population) -> wp.vec3:
+    """``(tau, Pu, Ps)`` of slot ``n + 1``: ``g tau_max``, ``g Pu_max``, ``g min(Ps_max, P_max - Pu)`` (or fixed)."""
+    W = N - 1
+    t = pool[row, 3 * W + n] * c.tau_max
+    if c.fixed == 0:
+        pu = pool[row, 3 * W + N + n] * c.Pu_max
+        return wp.vec3(t, pu, pool[row, 3 * W + 2 * N + n] * wp.min(c.Ps_max, c.P_max - pu))
+    return wp.vec3(t, c.Pu_fix, c.Ps_fix)
+
+
+@wp.func
+def slot_terms(q_prev: wp.vec3, q: wp.vec3, radio: wp.vec3, c: Population) -> slot_vec:
+    """One slot from waypoint ``q_prev`` to ``q`` with ``radio = (tau, Pu, Ps)``: its flight + radio energy (9),
+    harvested energy (7), ``tau Rd``, ``tau Ru`` (21)-(22) and the worst normalised slack of its step (29f),
+    end waypoint (box) and bounds (29e), (29h)."""
+    t = radio[0]
+    pu = radio[1]
+    ps = radio[2]
+    d2 = wb.distances(q, c.Ws, c.Wd)
+    g_su = wb.path_gain(d2[0], c.alpha)
+    g_du = wb.path_gain(d2[1], c.alpha)
+    D = wb.step_lengths(q_prev, q)
+    spent = wb.flight_energy(D, c.fly) + wb.radio_energy(t, c.dt, c.Pb, pu)
+    harvest = wb.harvested_energy(t, g_su, c.harvest)
+    tRd = t * wb.sink_rate(c.B, c.theta, c.eta_w0, c.gain, ps, pu, g_su, g_du)
+    tRu = t * wb.uplink_rate(c.B, c.theta, ps, g_su)
+    slack = wp.min((c.step_max - D) * c.inv_step, box_slack(q, c))
+    slack = wp.min(slack, wp.min(1.0 - t, t))
+    slack = wp.min(slack, wp.min((c.Pu_lim - pu) * c.inv_pu, pu))
+    slack = wp.min(slack, wp.min((c.Ps_lim - ps) * c.inv_ps, ps))
+    slack = wp.min(slack, (c.P_lim - (pu + ps)) * c.inv_p)
+    return slot_vec(spent, harvest, tRd, tRu, slack)
+
+
+@wp.func
+def decoded_slot(pool: wp.array2d(dtype=float), row: int, n: int, N: int, c: Population) -> slot_vec:
+    """:func:`slot_terms` of slot ``n + 1`` of pool row ``row``, decoded as :func:`ga.encoding.decode` (float32)."""
+    W = N - 1
+    q_prev = c.qI
+    if n > 0:
+        q_prev = decoded_point(pool, row, n - 1, W, c)
+    q = c.qF
+    if n < W:
+        q = decoded_point(pool, row, n, W, c)
+    return slot_terms(q_prev, q, decoded_radio(pool, row, n, N, c), c)
+
+
+@wp.func
+def row_start(c: Population) -> row_vec:
+    """Running sums of a row before its first slot: spent, gained (E0), sum tau Rd, sum tau Ru, worst slack, (29d) ok."""
+    return row_vec(0.0, c.E0, 0.0, 0.0, wb.BIG, 1.0)
+
+
+@wp.func
+def add_slot(acc: row_vec, v: slot_vec, c: Population) -> row_vec:
+    """The running sums after one more slot, in slot order; (29d) is checked on the energy spent and gained so far."""
+    spent = acc[0] + v[0]
+    gained = acc[1] + v[1]
+    ok = acc[5]
+    if gained - spent < -c.tol * wp.max(1.0, wp.abs(gained)):
+        ok = 0.0
+    return row_vec(spent, gained, acc[2] + v[2], acc[3] + v[3], wp.min(acc[4], v[4]), ok)
+
+
+@wp.func
+def row_fitness(acc: row_vec, c: Population) -> float:
+    """GA fitness (MODEL.md section 6) from a row's running sums: 0 unless every hard constraint holds
+    ((29d) at every slot, the worst slack of speed, box, bounds, the end points and (29b)), ``penalty F``
+    when only (29c) fails, else the objective ``F = dt sum tau Rd``."""
+    F = c.dt * acc[2]
+    U = c.dt * acc[3]
+    m_end = -wp.max(wp.length(c.qI - c.qI_param), wp.length(c.qF - c.qF_param))
+    worst = wp.min(wp.min(acc[4], m_end), wp.min(box_slack(c.qI, c), wb.relaxed(F, U + c.c_r * c.S)))
+    fit = float(0.0)
+    if worst >= -c.tol and acc[5] > 0.5:
+        fit = F
+        if wb.relaxed(c.S, F) < -c.tol:
+            fit = c.penalty * F
+    return fit
+
+
+@wp.func
+def serial_fitness(pool: wp.array2d(dtype=float), row: int, N: int, c: Population) -> float:
+    """Fitness of pool row ``row`` by one lane walking its slots (the CPU path)."""
+    W = N - 1
+    acc = row_start(c)
+    q_prev = c.qI
+    for n in range(N):
+        q = c.qF
+        if n < W:
+            q = decoded_point(pool, row, n, W, c)
+        acc = add_slot(acc, slot_terms(q_prev, q, decoded_radio(pool, row, n, N, c), c), c)
+        q_prev = q
+    return row_fitness(acc, c)
+
+
+@wp.func
+def tile_fitness(slots: Any, off: int, N: int, c: Population) -> float:
+    """Fitness of the row whose slot terms start at ``slots[off]`` (the row pass of the GPU path)."""
+    acc = row_start(c)
+    for n in range(N):
+        acc = add_slot(acc, slots[off + n], c)
+    return row_fitness(acc, c)
+
+
+@wp.func
+def mutation_plan(seed: int, offset: int, b: int, I: int, n_mut: int, starts: wp.array(dtype=wp.int32),
+                  lengths: wp.array(dtype=wp.int32), perm: wp.array2d(dtype=wp.int32),
+                  mut_of: wp.array(dtype=wp.int32), mut_pos: wp.array2d(dtype=wp.int32),
+                  mut_val: wp.array2d(dtype=float)):
+    """Population b's mutation plan: ``n_mut`` distinct offspring by a partial Fisher-Yates shuffle and,
+    for each, one gene position per evolved block with its new U(0,1) value (one thread)."""
+    state = wp.rand_init(seed, offset)
+    for j in range(I):
+        perm[b, j] = j
+        mut_of[b * I + j] = -1
+    for j in range(n_mut):
+        k = j + wp.min(int(wp.randf(state) * float(I - j)), I - j - 1)
+        o = perm[b, k]
+        perm[b, k] = perm[b, j]
+        perm[b, j] = o
+        mut_of[b * I + o] = b * n_mut + j
+        for blk in range(starts.shape[0]):
+            L = lengths[blk]
+            mut_pos[b * n_mut + j, blk] = starts[blk] + wp.min(int(wp.randf(state) * float(L)), L - 1)
+            mut_val[b * n_mut + j, blk] = wp.randf(state)
+
+
+@wp.func
+def mutated(value: float, j: int, blk: int, g: int, mut_pos: wp.array2d(dtype=wp.int32),
+            mut_val: wp.array2d(dtype=float)) -> float:
+    """Gene g (of evolved block blk) of an offspring with plan entry j (-1: not a mutant) after mutation."""
+    if j >= 0:
+        if mut_pos[j, blk] == g:
+            return mut_val[j, blk]
+    return value
+
+
+@wp.func
+def candidate_row(alive: Any, free: Any, c: int, I: int) -> int:
+    """Pool row (within the population) of candidate c: parent c's row, or the row child c - I went to."""
+    if c < I:
+        return alive[c]
+    return free[c - I]
+
+
+@wp.func
+def insertion_sort(keys: Any, idx: Any, n: int):
+    """Stable in-place sort of the tiles ``keys[:n]`` (with ``idx``) by descending key (one lane)."""
+    for i in range(1, n):
+        key = keys[i]
+        ix = idx[i]
+        j = i - 1
+        while j >= 0 and keys[j] < key:
+            wp.tile_scatter_masked(keys, j + 1, keys[j], True)
+            wp.tile_scatter_masked(idx, j + 1, idx[j], True)
+            j -= 1
+        wp.tile_scatter_masked(keys, j + 1, key, True)
+        wp.tile_scatter_masked(idx, j + 1, ix, True)
+
+
+@wp.func
+def merge_order(fit: Any, order: Any, order_fit: Any, pk: Any, pi: Any, kk: Any, ki: Any, I: int):
+    """Stable descending order of the 2I candidates by one lane: insertion-sort parents (already sorted
+    after a generation) and offspring, then merge them, parents first on ties (the rank sort's order)."""
+    for i in range(I):
+        wp.tile_scatter_masked(pk, i, fit[i], True)
+        wp.tile_scatter_masked(pi, i, i, True)
+        wp.tile_scatter_masked(kk, i, fit[I + i], True)
+        wp.tile_scatter_masked(ki, i, I + i, True)
+    insertion_sort(pk, pi, I)
+    insertion_sort(kk, ki, I)
+    a = int(0)
+    c = int(0)
+    for pos in range(2 * I):
+        if c >= I or (a < I and pk[a] >= kk[c]):
+            wp.tile_scatter_masked(order, pos, pi[a], True)
+            wp.tile_scatter_masked(order_fit, pos, pk[a], True)
+            a += 1
+        else:
+            wp.tile_scatter_masked(order, pos, ki[c], True)
+            wp.tile_scatter_masked(order_fit, pos, kk[c], True)
+            c += 1
+
+
+@functools.cache
+def fused_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool) -> wp.Kernel:
+    """The fused generation kernel for I individuals, N slots and G genes; ``serial``: one lane per
+    population walks each offspring's slots (the CPU), else lanes over (row, slot) fill ``chunk`` rows of
+    slot terms at a time; ``merge`` (one lane) or rank sort. Tile shapes are compile-time constants."""
+    h = I // 2
+    I2 = 2 * I
+    items = chunk * N
+    chunks = -(-I // chunk)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def fused_generations(pool: wp.array2d(dtype=float), pool_fit: wp.array(dtype=float),
+                          alive: wp.array2d(dtype=wp.int32), free: wp.array2d(dtype=wp.int32),
+                          active: wp.array(dtype=wp.int32), seeds: wp.array(dtype=wp.int32), gen0: int, K: int,
+                          n_mut: int, starts: wp.array(dtype=wp.int32), lengths: wp.array(dtype=wp.int32),
+                          gene_block: wp.array(dtype=wp.int32), keep: wp.array(dtype=wp.int32),
+                          cull: wp.array(dtype=wp.int32), table: wp.array2d(dtype=float), tau_max: float,
+                          params: wp.array2d(dtype=float), pop_param: wp.array(dtype=wp.int32),
+                          perm: wp.array2d(dtype=wp.int32), mut_of: wp.array(dtype=wp.int32),
+                          mut_pos: wp.array2d(dtype=wp.int32), mut_val: wp.array2d(dtype=float),
+                          # outputs
+                          new_alive: wp.array2d(dtype=wp.int32), new_free: wp.array2d(dtype=wp.int32),
+                          best: wp.array(dtype=float)):
+        """K generations of population b (generation counter from gen0), index lists alive/free -> new_*."""
+        b, lane = wp.tid()
+        bd = wp.block_dim()
+        if active[b] == 0:
+            for s in range(lane, I, bd):
+                new_alive[b, s] = alive[b, s]
+                new_free[b, s] = free[b, s]
+            return
+        c = population(table, params, b, pop_param[b], tau_max)
+        base = b * 2 * I
+        s_alive = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        s_free = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        s_fit = wp.tile_zeros(shape=(I2,), dtype=float, storage="shared")
+        n_alive = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        n_free = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        n_fit = wp.tile_zeros(shape=(I,), dtype=float, storage="shared")
+        order = wp.tile_zeros(shape=(I2,), dtype=wp.int32, storage="shared")
+        order_fit = wp.tile_zeros(shape=(I2,), dtype=float, storage="shared")
+        if wp.static(not serial):
+            slots = wp.tile_zeros(shape=(items,), dtype=slot_vec, storage="shared")
+        if wp.static(merge):
+            pk = wp.tile_zeros(shape=(I,), dtype=float, storage="shared")
+            pi = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+            kk = wp.tile_zeros(shape=(I,), dtype=float, storage="shared")
+            ki = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        rounds_I = (I + bd - 1) // bd
+        rounds_2I = (2 * I + bd - 1) // bd
+        rounds_items = (items + bd - 1) // bd
+        rounds_rows = (chunk + bd - 1) // bd
+        for r in range(rounds_I):
+            s = r * bd + lane
+            sc = wp.min(s, I - 1)
+            row = alive[b, sc]
+            wp.tile_scatter_masked(s_alive, sc, row, s < I)
+            wp.tile_scatter_masked(s_free, sc, free[b, sc], s < I)
+            wp.tile_scatter_masked(s_fit, sc, pool_fit[base + row], s < I)
+        for k in range(K):
+            gen = gen0 + k
+            # 1. mutation plan (one lane), then a barrier
+            if lane == 0:
+                mutation_plan(seeds[b], gen * (h + 1) + h, b, I, n_mut, starts, lengths, perm, mut_of, mut_pos,
+                              mut_val)
+            wp.tile_scatter_masked(n_fit, 0, 0.0, False)
+            # 2. pairing, crossover and mutation: pair by pair, lanes over the genes
+            for kp in range(h):
+                state = wp.rand_init(seeds[b], gen * (h + 1) + kp)
+                f = wp.min(int(wp.randf(state) * float(I)), I - 1)
+                m = (f + 1 + wp.min(int(wp.randf(state) * float(I - 1)), I - 2)) % I
+                u = wp.randf(state)
+                rf = base + s_alive[f]
+                rm = base + s_alive[m]
+                r1 = base + s_free[2 * kp]
+                r2 = base + s_free[2 * kp + 1]
+                j1 = mut_of[b * I + 2 * kp]
+                j2 = mut_of[b * I + 2 * kp + 1]
+                for g in range(lane, G, bd):
+                    pf = pool[rf, g]
+                    pm = pool[rm, g]
+                    v1 = u * pf + (1.0 - u) * pm
+                    v2 = (1.0 - u) * pf + u * pm
+                    blk = gene_block[g]
+                    if blk >= 0:
+                        v1 = mutated(v1, j1, blk, g, mut_pos, mut_val)
+                        v2 = mutated(v2, j2, blk, g, mut_pos, mut_val)
+                    pool[r1, g] = v1
+                    pool[r2, g] = v2
+            wp.tile_scatter_masked(n_fit, 0, 0.0, False)
+            # 3. offspring fitness: one lane row by row, or per chunk lanes over (row, slot), then over rows
+            if wp.static(serial):
+                for i in range(I):
+                    wp.tile_scatter_masked(s_fit, I + i, serial_fitness(pool, base + s_free[i], N, c), True)
+            else:
+                for ch in range(chunks):
+                    c0 = ch * chunk
+                    for r in range(rounds_items):
+                        e = r * bd + lane
+                        i_loc = e // N
+                        child = c0 + i_loc
+                        ok = e < items and child < I
+                        value = slot_vec()
+                        if ok:
+                            value = decoded_slot(pool, base + s_free[child], e - i_loc * N, N, c)
+                        wp.tile_scatter_masked(slots, wp.min(e, items - 1), value, ok)
+                    for r in range(rounds_rows):
+                        t = r * bd + lane
+                        child = c0 + t
+                        ok = t < chunk and child < I
+                        fit = float(0.0)
+                        if ok:
+                            fit = tile_fitness(slots, t * N, N, c)
+                        wp.tile_scatter_masked(s_fit, I + wp.min(child, I - 1), fit, ok)
+            # 4. stable descending order of the 2I candidates
+            if wp.static(merge):
+                merge_order(s_fit, order, order_fit, pk, pi, kk, ki, I)
+            else:
+                for r in range(rounds_2I):
+                    e = r * bd + lane
+                    ec = wp.min(e, 2 * I - 1)
+                    key = s_fit[ec]
+                    rank = int(0)
+                    for cc in range(2 * I):
+                        other = s_fit[cc]
+                        if other > key or (other == key and cc < ec):
+                            rank += 1
+                    wp.tile_scatter_masked(order, rank, ec, e < 2 * I)
+                    wp.tile_scatter_masked(order_fit, rank, key, e < 2 * I)
+            # 5. survivors: kept ranks -> parents (best first), culled ranks -> rows of the next children
+            for r in range(rounds_I):
+                s = r * bd + lane
+                sc = wp.min(s, I - 1)
+                kept = keep[sc]
+                wp.tile_scatter_masked(n_alive, sc, candidate_row(s_alive, s_free, order[kept], I), s < I)
+                wp.tile_scatter_masked(n_free, sc, candidate_row(s_alive, s_free, order[cull[sc]], I), s < I)
+                wp.tile_scatter_masked(n_fit, sc, order_fit[kept], s < I)
+            for r in range(rounds_I):
+                s = r * bd + lane
+                sc = wp.min(s, I - 1)
+                wp.tile_scatter_masked(s_alive, sc, n_alive[sc], s < I)
+                wp.tile_scatter_masked(s_free, sc, n_free[sc], s < I)
+                wp.tile_scatter_masked(s_fit, sc, n_fit[sc], s < I)
+        for s in range(lane, I, bd):
+            new_alive[b, s] = s_alive[s]
+            new_free[b, s] = s_free[s]
+            pool_fit[base + s_alive[s]] = s_fit[s]
+            if K > 0:
+                pool_fit[base + s_free[s]] = order_fit[cull[s]]
+        if lane == 0:
+            best[b] = s_fit[0]
+
+    return fused_generations
+
+
+# ---------------------------------------------------------------------- host side
+class FusedWarpEngine(FusedEngine):
+    """:class:`ga.fused_engine.FusedEngine` on Warp: one ``wp.launch_tiled`` per :meth:`run`."""
+
+    name = "warp"
+    backend_class = WarpBackend
+
+    def launch(self, generations: int, src: int) -> None:
+        """One tiled launch of ``generations`` generations over the B populations (a block each)."""
+        cfg, f = self.config, self.fit_batch.fields
+        lanes = 1 if self.be.device == "cpu" and not wp.config.enable_cpu_blocks else self.block_dim
+        if self.merge and lanes > 1:
+            raise ConfigError(f"fused GA engine sort = 'merge' with {lanes} lanes per population: use sort='rank'")
+        kernel = fused_kernel(self.I, self.batch.N, self.G, self.chunk, lanes == 1, self.merge)
+        wp.launch_tiled(kernel, dim=[self.batch.B], block_dim=self.block_dim, device=self.be.device, inputs=[
+            self.pool, self.pool_fit, self.alive[src], self.free[src], self.active, self.seeds, int(self.gen),
+            int(generations), cfg.mutants, self.starts, self.lengths, self.gene_block, self.keep, self.cull,
+            self.table, float(cfg.tau_max), f["params"], self.pop_param, self.perm, self.mut_of, self.mut_pos,
+            self.mut_val], outputs=[self.alive[1 - src], self.free[1 - src], self.best])

@@ -1,0 +1,196 @@
+"""P1 of one UAV as a CasADi NLP with exact derivatives, built once per slot count N.
+
+Every scenario value enters as a CasADi parameter (:data:`PARAMS`) or as a bound, so the same
+built solver is re-solved from many starts and for every scenario and scheme with the same N.
+Units inside the NLP are scaled to O(1): powers in mW, energies in mJ, data in Mbit.
+
+Decision vector ``x = [q (N+1, 3) row by row, tau (N), Pu (N) [mW], Ps (N) [mW]]``; the end
+points (29g), the flight box, (29e) and (29h) are variable bounds, and a scheme that fixes the
+altitude or the powers sets lower = upper bound (IPOPT removes fixed variables).
+Constraint vector ``g`` (:data:`G_BLOCKS`), in this order:
+
+- ``speed`` (N): ``D[n]^2 <= (Vmax dt)^2``, (29f);
+- ``energy`` (N): ``sum_{i<=n} (s E_fly + E_tx - E_h) <= E0`` for every n, (29d) [mJ];
+- ``29b`` (1): ``sum tau dt (Rd - Ru) <= c_r S`` [Mbit];
+- ``29c`` (1): ``sum tau dt Rd >= S`` [Mbit];
+- ``power`` (N): ``Pu + Ps <= P_max``, (29e) [mW].
+
+The formulas are those of :mod:`skycache.kernels.numpy_backend` (MODEL.md section 4): the same
+distance floor, the cancellation-free induced-power term of eq. (9). The one change is the
+parasitic term ``k3 D^3/dt^2``, computed as ``k3 D^2 sqrt(D^2 + eps^2)/dt^2`` with
+``eps =`` :data:`HOVER_EPS`: ``D^3`` written through ``sqrt(D^2)`` has no second derivative at a
+hover (D = 0); the smooth form is never below ``D^3`` (so a point feasible here is feasible for
+(29d) of the reference) and exceeds it by at most ``k3 D eps^2 / (2 dt^2)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from skycache.kernels.numpy_backend import DIST_FLOOR
+from skycache.scenario import Scenario
+
+HOVER_EPS = 1e-4
+"""Smoothing length [m] of the parasitic flight term at a hover (module docstring)."""
+MW, MJ, MBIT = 1e3, 1e3, 1e-6
+"""Scale factors into the NLP's units: W -> mW, J -> mJ, bit -> Mbit."""
+PARAMS = ("dt", "B", "theta", "alpha", "eta_w0", "cache_gain", "harvest", "Pb", "fly_scale",
+          "P0", "P1", "k1", "k2", "k3", "Ws_x", "Ws_y", "Ws_z", "Wd_x", "Wd_y", "Wd_z")
+"""Names of the NLP parameter vector, in order (``harvest = mu w0 P_WPT`` [W m^alpha])."""
+G_BLOCKS = ("speed", "energy", "29b", "29c", "power")
+"""Constraint blocks of ``g``, in order (module docstring)."""
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Index slices of the decision vector and of the constraint vector for N slots."""
+
+    N: int
+
+    @property
+    def n_x(self) -> int:
+        """Length of the decision vector."""
+        return 3 * (self.N + 1) + 3 * self.N
+
+    @property
+    def q(self) -> slice:
+        return slice(0, 3 * (self.N + 1))
+
+    @property
+    def tau(self) -> slice:
+        start = 3 * (self.N + 1)
+        return slice(start, start + self.N)
+
+    @property
+    def Pu(self) -> slice:
+        start = 3 * (self.N + 1) + self.N
+        return slice(start, start + self.N)
+
+    @property
+    def Ps(self) -> slice:
+        start = 3 * (self.N + 1) + 2 * self.N
+        return slice(start, start + self.N)
+
+    def g_slices(self) -> dict[str, slice]:
+        """Slices of ``g`` by block name (:data:`G_BLOCKS`)."""
+        sizes = {"speed": self.N, "energy": self.N, "29b": 1, "29c": 1, "power": self.N}
+        out, start = {}, 0
+        for name in G_BLOCKS:
+            out[name] = slice(start, start + sizes[name])
+            start += sizes[name]
+        return out
+
+    @property
+    def n_g(self) -> int:
+        """Length of the constraint vector."""
+        return 3 * self.N + 2
+
+    def pack(self, q: np.ndarray, tau: np.ndarray, Pu: np.ndarray, Ps: np.ndarray) -> np.ndarray:
+        """One UAV's ``q (N+1, 3)`` [m], ``tau, Pu, Ps (N,)`` ([W]) -> decision vector."""
+        return np.concatenate([np.ravel(q), tau, np.asarray(Pu) * MW, np.asarray(Ps) * MW])
+
+    def unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Decision vector -> ``q (N+1, 3)`` [m], ``tau, Pu, Ps (N,)`` ([W])."""
+        x = np.asarray(x, dtype=float).ravel()
+        return (x[self.q].reshape(self.N + 1, 3).copy(), x[self.tau].copy(), x[self.Pu] / MW, x[self.Ps] / MW)
+
+
+def parameter_values(sc: Scenario) -> np.ndarray:
+    """The NLP parameter vector (:data:`PARAMS`) of a scenario."""
+    values = {"dt": sc.dt, "B": sc.B, "theta": sc.theta, "alpha": sc.alpha, "eta_w0": sc.eta * sc.w0,
+              "cache_gain": sc.cache_gain, "harvest": sc.mu * sc.w0 * sc.P_WPT, "Pb": sc.Pb,
+              "fly_scale": sc.flight_energy_scale, "P0": sc.P0, "P1": sc.P1, "k1": sc.k1, "k2": sc.k2,
+              "k3": sc.k3}
+    values.update({f"Ws_{a}": v for a, v in zip("xyz", sc.Ws)})
+    values.update({f"Wd_{a}": v for a, v in zip("xyz", sc.Wd)})
+    return np.array([values[k] for k in PARAMS], dtype=float)
+
+
+def _p1_expressions(N: int) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """Symbolic ``x, p, f, g`` of P1 for one UAV and N slots (module docstring)."""
+    lay = Layout(N)
+    x = ca.SX.sym("x", lay.n_x)
+    p = ca.SX.sym("p", len(PARAMS))
+    P = {name: p[i] for i, name in enumerate(PARAMS)}
+    dt = P["dt"]
+    q = ca.reshape(x[lay.q], 3, N + 1).T                     # (N+1, 3)
+    tau, Pu, Ps = x[lay.tau], x[lay.Pu] / MW, x[lay.Ps] / MW  # [-], [W], [W]
+    Ws = ca.horzcat(P["Ws_x"], P["Ws_y"], P["Ws_z"])
+    Wd = ca.horzcat(P["Wd_x"], P["Wd_y"], P["Wd_z"])
+    end = q[1:, :]
+    ones = ca.DM.ones(N, 1)
+    dsu2 = ca.fmax(ca.sum2((end - ca.repmat(Ws, N, 1)) ** 2), DIST_FLOOR**2)
+    ddu2 = ca.fmax(ca.sum2((end - ca.repmat(Wd, N, 1)) ** 2), DIST_FLOOR**2)
+    dsu_a, ddu_a = dsu2 ** (P["alpha"] / 2), ddu2 ** (P["alpha"] / 2)
+    Ru = P["B"] * ca.log1p(P["theta"] * Ps / dsu_a) / np.log(2.0)                                   # (21)
+    Rd = P["B"] * ca.log1p(P["theta"] * (P["eta_w0"] * Ps / (dsu_a * ddu_a) + P["cache_gain"] * Pu / ddu_a)) \
+        / np.log(2.0)                                                                                # (22)
+    D2 = ca.sum2((q[1:, :] - q[:-1, :]) ** 2)
+    induced = dt * dt / ca.sqrt(ca.sqrt(dt**4 * ones + (P["k2"] * D2) ** 2) + P["k2"] * D2)
+    E_fly = P["P0"] * (dt + P["k1"] * D2 / dt) + P["P1"] * induced \
+        + P["k3"] * D2 * ca.sqrt(D2 + HOVER_EPS**2) / (dt * dt)                                     # (9)
+    E_tx = tau * dt * (P["Pb"] + Pu)
+    E_h = (1 - tau) * dt * P["harvest"] / dsu_a                                                     # (7)
+    F = ca.sum1(tau * dt * Rd) * MBIT
+    U = ca.sum1(tau * dt * Ru) * MBIT
+    balance = ca.cumsum(P["fly_scale"] * E_fly + E_tx - E_h) * MJ
+    g = ca.vertcat(D2, balance, F - U, F, (Pu + Ps) * MW)
+    return x, p, -F, g
+
+
+@lru_cache(maxsize=16)
+def p1_function(N: int) -> ca.Function:
+    """``(x, p) -> (f, g)`` of P1 for N slots as a plain CasADi function (to check the formulation)."""
+    x, p, f, g = _p1_expressions(N)
+    return ca.Function("p1_fg", [x, p], [f, g], ["x", "p"], ["f", "g"])
+
+
+@lru_cache(maxsize=16)
+def build_solver(N: int, max_iter: int, tol: float, print_level: int) -> ca.Function:
+    """IPOPT solver of P1 for N slots (cached: built once per N and option set in a process).
+
+    Exact first and second derivatives by CasADi's algorithmic differentiation; the returned
+    :class:`casadi.Function` takes ``x0, p, lbx, ubx, lbg, ubg`` (see :func:`bounds`). IPOPT keeps
+    the variable bounds exact (``bound_relax_factor = 0``), so its answer needs no projection beyond
+    rounding; the monotone barrier update was measured about twice as fast here as the adaptive one.
+    """
+    x, p, f, g = _p1_expressions(N)
+    opts = {"print_time": False, "error_on_fail": False,
+            "ipopt": {"max_iter": int(max_iter), "tol": float(tol), "constr_viol_tol": float(tol),
+                      "acceptable_tol": 1e3 * float(tol), "print_level": int(print_level), "sb": "yes",
+                      "bound_relax_factor": 0.0}}
+    return ca.nlpsol("p1_uav", "ipopt", {"x": x, "p": p, "f": f, "g": g}, opts)
+
+
+def bounds(sc: Scenario, altitude: float | None, Pu_fixed: float | None, Ps_fixed: float | None,
+           margin: float) -> dict[str, np.ndarray]:
+    """``lbx, ubx, lbg, ubg`` of one-UAV scenario ``sc`` under a scheme's fixed altitude/powers.
+
+    ``margin`` (relative, >= 0) tightens (29b), (29c), (29d) and (29f) so that IPOPT's small
+    constraint violations stay inside the reference's feasibility tolerance (MODEL.md section 5).
+    """
+    N = sc.N
+    lay = Layout(N)
+    lo_q = np.tile(np.asarray(sc.box_lo, dtype=float), (N + 1, 1))
+    hi_q = np.tile(np.asarray(sc.box_hi, dtype=float), (N + 1, 1))
+    if altitude is not None:
+        lo_q[:, 2] = hi_q[:, 2] = altitude
+    lo_q[0] = hi_q[0] = sc.qI_array[0]
+    lo_q[-1] = hi_q[-1] = sc.qF_array[0]
+    lbx, ubx = np.empty(lay.n_x), np.empty(lay.n_x)
+    lbx[lay.q], ubx[lay.q] = lo_q.ravel(), hi_q.ravel()
+    lbx[lay.tau], ubx[lay.tau] = 0.0, 1.0
+    for sl, fixed, top in ((lay.Pu, Pu_fixed, sc.Pu_max), (lay.Ps, Ps_fixed, sc.Ps_max)):
+        lbx[sl], ubx[sl] = (0.0, top * MW) if fixed is None else (fixed * MW, fixed * MW)
+    G = lay.g_slices()
+    lbg, ubg = np.full(lay.n_g, -np.inf), np.full(lay.n_g, np.inf)
+    ubg[G["speed"]] = (sc.step_max * (1.0 - margin)) ** 2
+    ubg[G["energy"]] = sc.E0 * MJ - margin * max(1.0, sc.E0) * MJ
+    ubg[G["29b"]] = sc.c_r * sc.S * MBIT * (1.0 - margin) - margin
+    lbg[G["29c"]] = sc.S * MBIT * (1.0 + margin) + margin
+    ubg[G["power"]] = sc.P_max * MW * (1.0 - margin)
+    return {"lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}

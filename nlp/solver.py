@@ -1,0 +1,181 @@
+"""``solve`` / ``run_nlp`` / ``polish``: P1 solved directly by multi-start IPOPT, one UAV at a time.
+
+UAVs are independent given their end points (MODEL.md section 1), so each UAV's P1 is solved
+alone (:mod:`skycache.nlp.uav`) and the per-UAV incumbents are stacked. The NLP runs in CasADi on
+the CPU; ``backend``/``device`` only name the evaluation backend recorded in the result; every
+number in the result is the float64 reference's.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from skycache.errors import BackendUnavailableError
+from skycache.kernels.numpy_backend import evaluate_solution
+from skycache.kernels.registry import BACKENDS, DEVICES
+from skycache.nlp.config import NLPConfig
+from skycache.nlp.starts import generated_paths, start_powers
+from skycache.nlp.uav import Point, UAVOutcome, UAVProblem, solve_uav
+from skycache.progress import ProgressCallback
+from skycache.result import SolveResult
+from skycache.scenario import Scenario
+from skycache.schemes import DEFAULT_ALTITUDE, Scheme, make_scheme
+from skycache.solution import Solution
+
+
+def run_nlp(scenario: Scenario, config: NLPConfig | None = None, backend: str = "numpy", device: str = "cpu",
+            scheme: str = "com", H: float = DEFAULT_ALTITUDE, progress: ProgressCallback | None = None, *,
+            starts: Sequence[Solution] = ()) -> SolveResult:
+    """:func:`solve` on ``make_scheme(scenario, scheme, H)`` (MODEL.md section 8)."""
+    return solve(make_scheme(scenario, scheme, H), config, backend, device, progress, starts=starts)
+
+
+def solve(scheme: Scheme, config: NLPConfig | None = None, backend: str = "numpy", device: str = "cpu",
+          progress: ProgressCallback | None = None, *, starts: Sequence[Solution] = ()) -> SolveResult:
+    """Maximise P1 for ``scheme.scenario`` by IPOPT from many starts, then the exact LP for tau.
+
+    Parameters
+    ----------
+    scheme : Scheme                 scenario and what the scheme fixes (altitude, powers)
+    config : NLPConfig              options (default ``NLPConfig()``)
+    backend, device : str           evaluation backend recorded in the result (the NLP itself is CasADi on the CPU)
+    progress : callable             ``progress(done, total, best_bits)`` after every start of every UAV
+    starts : sequence of Solution   extra starts for the scheme's scenario (e.g. another solver's best),
+                                    solved after the generated ones; a scheme with fixed altitude or
+                                    powers moves them onto those values
+
+    Returns
+    -------
+    SolveResult (algorithm ``"nlp"``): the best point the reference admits among every start, IPOPT
+    answer and LP polish; ``history`` [bit] the total incumbent after each start (and after the final
+    LP), non-decreasing; ``info["uav"]`` per-UAV records of every start (kind, IPOPT status, iterations,
+    objective, reference F and feasibility) and of the LP.
+    """
+    t0 = time.perf_counter()
+    config = config or NLPConfig()
+    check_backend(backend, device)
+    sc = scheme.scenario
+    user = [s.check_matches(sc, f"start {i}") for i, s in enumerate(starts)]
+    problems = [UAVProblem(scheme, m, config) for m in range(sc.M)]
+    setup_s = time.perf_counter() - t0
+    plan = [start_points(scheme, m, config, problems[m], user) for m in range(sc.M)]
+    init_s = time.perf_counter() - t0 - setup_s
+    outcomes = run_starts(problems, plan, config, progress)
+    return assemble(scheme, outcomes, config, backend, device,
+                    {"setup": setup_s, "init": init_s, "loop": time.perf_counter() - t0 - setup_s - init_s})
+
+
+def polish(scheme: Scheme, solution: Solution, config: NLPConfig | None = None, backend: str = "numpy",
+           device: str = "cpu", progress: ProgressCallback | None = None) -> SolveResult:
+    """Refine ``solution`` of ``scheme.scenario``: the exact LP for tau, then IPOPT from that point.
+
+    Per UAV IPOPT starts from the better of the given point and its tau-LP point; that start, IPOPT's
+    answer (repaired as in :func:`solve`) and the final tau LP are the candidates, and the best one
+    the reference admits is kept, so a feasible ``solution`` is never made worse.
+    """
+    t0 = time.perf_counter()
+    config = config or NLPConfig()
+    check_backend(backend, device)
+    sc = scheme.scenario
+    given = fixed_by_scheme(scheme, solution.check_matches(sc, "solution to polish"))
+    problems = [UAVProblem(scheme, m, config) for m in range(sc.M)]
+    plan = []
+    for m, problem in enumerate(problems):
+        point = Point(given.q[m], given.tau[m], given.Pu[m], given.Ps[m]).judged(problem.sc)
+        lp = problem.lp_tau(point, problem.sc.S if point.feasible else 0.0)
+        plan.append([("given", lp if lp is not None and lp.better_than(point) else point)])
+    setup_s = time.perf_counter() - t0
+    outcomes = run_starts(problems, plan, config, progress)
+    result = assemble(scheme, outcomes, config, backend, device,
+                      {"setup": setup_s, "init": 0.0, "loop": time.perf_counter() - t0 - setup_s})
+    result.info["polish"] = True
+    result.info["given_mbit"] = (evaluate_solution(sc, given).throughput * 1e-6).tolist()
+    return result
+
+
+# ---------------------------------------------------------------------- pieces
+def check_backend(backend: str, device: str) -> None:
+    """Refuse an unknown backend or device name (the backend only labels the result here)."""
+    if backend not in BACKENDS:
+        raise BackendUnavailableError(f"unknown backend {backend!r}; available backends: {', '.join(BACKENDS)}")
+    if device not in DEVICES:
+        raise BackendUnavailableError(f"unknown device {device!r}; allowed devices: {', '.join(DEVICES)}")
+
+
+def fixed_by_scheme(scheme: Scheme, sol: Solution) -> Solution:
+    """``sol`` moved onto the scheme's fixed altitude and powers (unchanged for a free scheme)."""
+    q = sol.q.copy()
+    if scheme.altitude is not None:
+        q[:, :, 2] = scheme.altitude
+    if not scheme.fixed_powers:
+        return Solution(q=q, tau=sol.tau, Pu=sol.Pu, Ps=sol.Ps)
+    return Solution(q=q, tau=sol.tau, Pu=np.full_like(sol.Pu, scheme.Pu), Ps=np.full_like(sol.Ps, scheme.Ps))
+
+
+def start_points(scheme: Scheme, m: int, config: NLPConfig, problem: UAVProblem,
+                 user: list[Solution]) -> list[tuple[str, Point]]:
+    """UAV ``m``'s starts: the generated paths (tau from the LP) followed by the user's."""
+    Pu, Ps = start_powers(scheme, scheme.scenario.N)
+    out = [(kind, Point(q, problem.start_tau(q, Pu, Ps), Pu.copy(), Ps.copy()))
+           for kind, q in generated_paths(scheme, m, config)]
+    for sol in user:
+        s = fixed_by_scheme(scheme, sol)
+        out.append(("user", Point(s.q[m], np.clip(s.tau[m], 0.0, 1.0), s.Pu[m], s.Ps[m])))
+    return out
+
+
+def run_starts(problems: list[UAVProblem], plan: list[list[tuple[str, Point]]], config: NLPConfig,
+               progress: ProgressCallback | None) -> list[UAVOutcome]:
+    """:func:`solve_uav` for every UAV in turn, each with an even share of the remaining time budget."""
+    t0 = time.perf_counter()
+    M = len(problems)
+    total = sum(len(p) for p in plan)
+    best = np.zeros(M)
+    done = [0]
+
+    def on_start(m: int, k: int, best_F: float) -> None:
+        done[0] += 1
+        best[m] = best_F
+        if progress is not None:
+            progress(min(done[0], total), total, float(best.sum()))
+
+    outcomes = []
+    for m, problem in enumerate(problems):
+        deadline = None
+        if config.time_budget_s is not None:
+            left = config.time_budget_s - (time.perf_counter() - t0)
+            deadline = time.perf_counter() + left / (M - m)
+        outcomes.append(solve_uav(problem, m, plan[m], deadline, on_start))
+        done[0] = sum(len(p) for p in plan[: m + 1])
+    return outcomes
+
+
+def assemble(scheme: Scheme, outcomes: list[UAVOutcome], config: NLPConfig, backend: str, device: str,
+             timings: dict[str, float]) -> SolveResult:
+    """Stack the per-UAV incumbents into one :class:`SolveResult` evaluated by the reference."""
+    sc = scheme.scenario
+    sol = Solution(q=np.stack([o.best.q for o in outcomes]), tau=np.stack([o.best.tau for o in outcomes]),
+                   Pu=np.stack([o.best.Pu for o in outcomes]), Ps=np.stack([o.best.Ps for o in outcomes]))
+    K = max(len(o.history) for o in outcomes)
+    history = np.zeros(K)
+    for o in outcomes:
+        h = np.asarray(o.history, dtype=float)
+        history += np.concatenate([h, np.full(K - len(h), h[-1])])
+    t_eval = time.perf_counter()
+    evaluation = evaluate_solution(sc, sol)
+    timings = dict(timings, nlp=sum(o.nlp_s for o in outcomes), evaluate=time.perf_counter() - t_eval)
+    timings["total"] = timings["setup"] + timings["init"] + timings["loop"] + timings["evaluate"]
+    stops = [o.stopped for o in outcomes]
+    status = ("infeasible" if not bool(np.all(evaluation.feasible))
+              else next((s for s in ("time_budget", "max_starts") if s in stops), "completed"))
+    info = {"config": config.to_dict(), "fixed_altitude": scheme.altitude, "fixed_powers": scheme.fixed_powers,
+            "uav": [{"starts": o.starts, "lp": o.lp, "stopped": o.stopped, "best_mbit": o.best.F * 1e-6,
+                     "feasible": o.best.feasible} for o in outcomes],
+            "starts_solved": [len(o.starts) for o in outcomes]}
+    return SolveResult(algorithm="nlp", scheme=scheme.name, scenario=sc, solution=sol, evaluation=evaluation,
+                       history=history, iterations=sum(o.iterations for o in outcomes),
+                       evaluations=sum(len(o.starts) for o in outcomes), timings=timings, status=status,
+                       backend=backend, device=device, seed=config.seed, info=info)

@@ -1,0 +1,224 @@
+"""The one table of solvers, used by ``skycache solve`` and by the benchmark harness.
+
+Every solver package (``skycache.ga``, ``skycache.bcd``, ``skycache.nlp``, ``skycache.drl``) exposes the same face,
+``solve(scheme, config, backend, device, progress) -> SolveResult``, a config dataclass, and a
+``cli`` module with ``add_options(group)`` and ``config_from_args(args)``; the portfolio ``best``
+(:mod:`skycache.portfolio`) has the same face and combines them. :data:`SOLVERS` names them;
+nothing here imports a solver until it is asked for, so listing the table, building the
+``skycache solve`` parser or reading a config's defaults needs neither cvxpy nor torch.
+
+:func:`solve` is the one place where every solver's result gets its certificate (the relaxation
+upper bound of ``kernels/bound.py`` and the gap, throughput / bound) and, on request, the NLP
+polish (:func:`polish_result`).
+
+>>> from skycache.solvers import get_solver, solve                     # doctest: +SKIP
+>>> solve("bcd", make_scheme(Scenario.preset("reference"), "com"), polish=True)    # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import importlib
+import time
+from dataclasses import dataclass
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from skycache.errors import BackendUnavailableError, ConfigError
+from skycache.kernels.bound import scheme_bound
+from skycache.progress import ProgressCallback
+from skycache.result import SolveResult
+from skycache.schemes import Scheme
+
+
+@dataclass(frozen=True)
+class SolverEntry:
+    """One registered solver.
+
+    Attributes
+    ----------
+    name : str            what ``skycache solve --algo`` and the harness call it ("ga")
+    package : str         the module with the solve face ("skycache.ga")
+    config_class : str    its config dataclass, an attribute of ``package`` ("GAConfig")
+    description : str     one line for ``--help`` and reports
+    extra : str | None    the pip extra its dependencies come with ("drl"), None when always installed
+    cli_module : str | None   the module with ``add_options``/``config_from_args``; None = ``<package>.cli``
+    polished : bool       its result is already an NLP local optimum, so ``solve(polish=True)`` leaves it as is
+    """
+
+    name: str
+    package: str
+    config_class: str
+    description: str
+    extra: str | None = None
+    cli_module: str | None = None
+    polished: bool = False
+
+    def module(self) -> ModuleType:
+        """The solver package (importing it imports no heavy dependency)."""
+        return importlib.import_module(self.package)
+
+    def config_type(self) -> type:
+        """The config dataclass."""
+        return getattr(self.module(), self.config_class)
+
+    def cli(self) -> ModuleType:
+        """``<package>.cli`` (or :attr:`cli_module`): ``add_options(group)`` and ``config_from_args(args)``."""
+        return importlib.import_module(self.cli_module or f"{self.package}.cli")
+
+    def solve_function(self) -> Any:
+        """The package's ``solve``; imports the solver and its dependencies (cvxpy, torch, ...).
+
+        Raises
+        ------
+        BackendUnavailableError
+            a dependency is missing (the message names the pip extra that installs it).
+        """
+        try:
+            return self.module().solve
+        except ImportError as exc:
+            hint = f": pip install 'skycache[{self.extra}]'" if self.extra else ""
+            raise BackendUnavailableError(f"solver {self.name!r} cannot be imported ({exc}){hint}") from None
+
+    def make_config(self, settings: dict[str, Any] | None = None) -> Any:
+        """The config with its defaults and ``settings`` (lists become tuples, as in JSON/TOML files).
+
+        Raises
+        ------
+        ConfigError
+            ``settings`` names an option the config does not have, or a value is out of range.
+        """
+        cls = self.config_type()
+        names = [f.name for f in dataclasses.fields(cls)]
+        unknown = sorted(set(settings or {}) - set(names))
+        if unknown:
+            raise ConfigError(f"{self.config_class} has no option {unknown[0]!r}; options: {', '.join(names)}")
+        return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in (settings or {}).items()})
+
+
+SOLVERS: dict[str, SolverEntry] = {
+    entry.name: entry
+    for entry in (
+        SolverEntry("bcd", "skycache.bcd", "BCDConfig", "block coordinate descent (Algorithm 1) with cvxpy subproblems"),
+        SolverEntry("ga", "skycache.ga", "GAConfig", "genetic algorithm of Section IV on numpy, Warp or Taichi engines"),
+        SolverEntry("nlp", "skycache.nlp", "NLPConfig",
+                    "direct NLP of P1: multi-start IPOPT (CasADi) and the exact LP for tau", polished=True),
+        SolverEntry("drl", "skycache.drl", "DRLConfig", "DDPG baseline (Stable-Baselines3) on a Gymnasium model of P1",
+                    extra="drl"),
+        SolverEntry("best", "skycache.portfolio", "PortfolioConfig",
+                    "portfolio: a short GA run seeds the multi-start NLP (best known results, docs/solvers.md)",
+                    cli_module="skycache.portfolio", polished=True),
+    )
+}
+"""Registered solvers by name."""
+
+
+def get_solver(name: str) -> SolverEntry:
+    """The entry of solver ``name``; an unknown name raises :class:`ConfigError` listing the registered ones."""
+    if name not in SOLVERS:
+        raise ConfigError(f"unknown solver {name!r}; available solvers: {', '.join(SOLVERS)}")
+    return SOLVERS[name]
+
+
+def available_solvers(candidates: tuple[str, ...] | None = None) -> tuple[str, ...]:
+    """Those of ``candidates`` (default: every registered solver) whose ``solve`` imports here.
+
+    Importing is the only honest check (DRL needs torch, which an installation may lack); it is
+    done only for the candidates asked about.
+    """
+    found = []
+    for name in candidates if candidates is not None else tuple(SOLVERS):
+        try:
+            get_solver(name).solve_function()
+        except BackendUnavailableError:
+            continue
+        found.append(name)
+    return tuple(found)
+
+
+def solve(algorithm: str, scheme: Scheme, config: Any = None, backend: str = "numpy", device: str = "cpu",
+          progress: ProgressCallback | None = None, *, certify: bool = True, reach: bool = False,
+          polish: bool = False) -> SolveResult:
+    """Run solver ``algorithm`` on the applied ``scheme``: ``<package>.solve(scheme, config, backend, device, progress)``.
+
+    ``config`` None means the solver's defaults; any other value must be its config class.
+    ``polish`` refines the result by the NLP (:func:`polish_result`; solvers whose result is already
+    an NLP local optimum, ``nlp`` and ``best``, are left as they are). ``certify`` attaches the
+    relaxation bound and the gap (:func:`attach_bound`, with ``reach``).
+
+    Raises
+    ------
+    ConfigError
+        unknown ``algorithm``, or ``config`` of another class.
+    BackendUnavailableError
+        the solver's dependencies are not installed.
+    """
+    entry = get_solver(algorithm)
+    cls = entry.config_type()
+    if config is None:
+        config = cls()
+    elif not isinstance(config, cls):
+        raise ConfigError(f"solver {algorithm!r} takes a {entry.config_class}, got {type(config).__name__}")
+    result = entry.solve_function()(scheme, config, backend, device, progress)
+    if polish and not entry.polished:
+        result = polish_result(result, scheme)
+    return attach_bound(result, scheme, reach) if certify else result
+
+
+def attach_bound(result: SolveResult, scheme: Scheme, reach: bool = False) -> SolveResult:
+    """``result`` with its certificate: ``bound``, ``uav_bounds`` and ``info["certificate"]``.
+
+    The bound is :func:`skycache.kernels.bound.scheme_bound` of ``scheme`` (the scheme ``result``
+    solved), computed once per scheme and ``reach`` in this process (0.1-0.4 s of CPU for the
+    reference preset, 0.4-1.7 s with ``reach``; docs/solvers.md). ``info["certificate"]`` =
+    ``{"bound_mbit": per-UAV list, "reach", "seconds"}`` keeps it with the result's JSON record
+    (the harness stores ``info``).
+    """
+    t0 = time.perf_counter()
+    uav = np.array(_scheme_bound(scheme, reach))
+    certificate = {"bound_mbit": (uav / 1e6).tolist(), "reach": reach, "seconds": time.perf_counter() - t0}
+    return dataclasses.replace(result, bound=float(uav.sum()), uav_bounds=uav,
+                               info={**result.info, "certificate": certificate})
+
+
+@functools.lru_cache(maxsize=64)
+def _scheme_bound(scheme: Scheme, reach: bool) -> tuple[float, ...]:
+    """:func:`scheme_bound` [bit] per UAV, cached (a scheme is a frozen, hashable value)."""
+    return tuple(float(b) for b in scheme_bound(scheme, reach=reach))
+
+
+def polish_result(result: SolveResult, scheme: Scheme) -> SolveResult:
+    """``result`` refined by :func:`skycache.nlp.polish` (tau LP, then IPOPT from there), never worse.
+
+    The polished point replaces the solver's only when the float64 reference finds it feasible and
+    it is better (more throughput, or the solver's point is infeasible). The result keeps the
+    solver's algorithm, settings, status and iterations; ``history`` gains the polished total,
+    ``timings`` a ``polish`` entry (included in ``total``), and ``info`` records both:
+    ``info["raw"]`` = the solver's own ``{"total_throughput_mbit", "throughput_mbit", "feasible",
+    "time_s"}``, ``info["polish"]`` = ``{"accepted", "gain_mbit", "seconds", "status", "iterations"}``.
+    """
+    from skycache.nlp import NLPConfig, polish
+
+    t0 = time.perf_counter()
+    polished = polish(scheme, result.solution, NLPConfig(), result.backend, result.device)
+    seconds = time.perf_counter() - t0
+    raw_feasible = bool(np.all(result.evaluation.feasible))
+    gain = polished.total_throughput - result.total_throughput
+    accepted = bool(np.all(polished.evaluation.feasible)) and (gain > 0.0 or not raw_feasible)
+    info = {**result.info,
+            "raw": {"total_throughput_mbit": result.total_throughput / 1e6,
+                    "throughput_mbit": (result.throughput / 1e6).tolist(), "feasible": raw_feasible,
+                    "time_s": result.timings.get("total")},
+            "polish": {"accepted": accepted, "gain_mbit": gain / 1e6 if accepted else 0.0, "seconds": seconds,
+                       "status": polished.status, "iterations": polished.iterations}}
+    timings = {**result.timings, "polish": seconds}
+    if "total" in timings:
+        timings["total"] += seconds
+    if not accepted:
+        return dataclasses.replace(result, timings=timings, info=info)
+    return dataclasses.replace(result, solution=polished.solution, evaluation=polished.evaluation,
+                               history=np.append(np.asarray(result.history, dtype=float), polished.total_throughput),
+                               evaluations=result.evaluations + polished.evaluations, timings=timings, info=info)

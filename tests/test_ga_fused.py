@@ -1,0 +1,246 @@
+"""The fused GA engines (``GAConfig(engine="fused")``: ga.fused_warp, ga.fused_taichi) against the numpy
+operators on the device's own random draws, the float64 reference, and the classic engines.
+
+The draws are rebuilt on the host: the PCG hash of ``wp.rand_init`` / ``wp.randf`` keyed by the
+population's seed and ``gen * (I/2 + 1) + k`` (pair k; the mutation plan at k = I/2), as
+ga.warp_engine documents. Runs on ``--device`` (root conftest; cuda cases skip without a GPU).
+"""
+
+import importlib
+
+import numpy as np
+import pytest
+
+from skycache import Scenario
+from skycache.errors import ConfigError
+from skycache.ga import operators as op
+from skycache.ga.algorithm import FUSED_ENGINES, make_engine, run_ga, run_ga_batch
+from skycache.ga.batch import build_batch
+from skycache.ga.config import GAConfig
+from skycache.ga.device_engine import DeviceEngine
+from skycache.ga.encoding import decode
+from skycache.ga.engine import Engine
+from skycache.kernels.numpy_backend import evaluate
+
+SMALL = Scenario.preset("reference", T=5.0, S=10e6)
+I = 20
+FUSED = GAConfig(population=I, engine="fused")
+CLASSIC = GAConfig(population=I)
+CLEAR = 1e-3
+"""Rows whose margins of (29f), (29d), (29b), (29c) lie farther than this from 0 are unaffected by float32
+rounding and by the device engines' guard bands (ga.device_data: ~4e-6 of a bound of each right-hand side);
+box, bounds and end points hold by construction of the decoding."""
+PUSHED = ("speed", "energy", "29b", "29c")
+DEVICE_BACKENDS = ("warp", "taichi")
+U32 = 0xFFFFFFFF
+
+
+# ---------------------------------------------------------------------- the device's random draws
+def pcg(state: int) -> int:
+    """The PCG hash of ``wp.rand_pcg`` (Jarzynski and Olano 2020) on a 32-bit state."""
+    b = (state * 747796405 + 2891336453) & U32
+    c = (((b >> ((b >> 28) + 4)) ^ b) * 277803737) & U32
+    return (c >> 22) ^ c
+
+
+class Stream:
+    """``wp.rand_init(seed, offset)`` and successive ``wp.randf`` draws (float32 values, as float)."""
+
+    def __init__(self, seed: int, offset: int) -> None:
+        self.state = pcg((seed + pcg(offset)) & U32)
+
+    def randf(self) -> float:
+        self.state = pcg(self.state)
+        return float(np.float32((self.state >> 8) * np.float32(1.0 / 16777216.0)))
+
+
+def device_draws(seed: int, gen: int, n_mut: int, lengths: np.ndarray):
+    """One generation's draws of one population: pair draws ``(h, 3)`` (father, mother, weight) and the
+    plan: mutants by partial Fisher-Yates, and per mutant and evolved block a position and a value draw."""
+    h = I // 2
+    pairs = np.array([[s.randf(), s.randf(), s.randf()] for s in (Stream(seed, gen * (h + 1) + k) for k in range(h))])
+    plan = Stream(seed, gen * (h + 1) + h)
+    perm, which = list(range(I)), []
+    u_pos, u_val = np.zeros((n_mut, len(lengths))), np.zeros((n_mut, len(lengths)))
+    for j in range(n_mut):
+        k = j + min(int(np.float32(plan.randf()) * np.float32(I - j)), I - j - 1)
+        perm[j], perm[k] = perm[k], perm[j]
+        which.append(perm[j])
+        for blk in range(len(lengths)):
+            u_pos[j, blk], u_val[j, blk] = plan.randf(), plan.randf()
+    return pairs, np.array(which), u_pos, u_val
+
+
+def fused(backend, device, seeds=(1, 2), **options):
+    """A fused engine of ``backend`` for SMALL (scheme com, I = 20) and its batch; ``options`` go to the class."""
+    batch = build_batch([SMALL], list(seeds), "com", 5.0, 1.0)
+    module, cls = FUSED_ENGINES[backend]
+    return batch, getattr(importlib.import_module(module), cls)(batch, FUSED, device, **options)
+
+
+# ---------------------------------------------------------------------- operators on fixed draws
+@pytest.mark.parametrize("backend", DEVICE_BACKENDS)
+def test_fused_generation_is_the_numpy_operators_on_the_device_draws(backend, device):
+    """Two generations: the offspring are op.crossover + op.mutate of the parents on the rebuilt draws, their
+    fitness is the float64 reference's to rel 1e-4 away from constraint boundaries, and the new parents are
+    op.select of parents + offspring (stable rank sort, 40/40/20 ranks)."""
+    batch, eng = fused(backend, device)
+    eng.initialise()
+    starts, lengths = batch.evolved_starts_lengths()
+    ranks = op.survivor_ranks(I, FUSED.selection)
+    clear_rows = 0
+    for gen in range(2):
+        genes, fit = eng.population()
+        free = eng.be._download(eng.free[eng.cur])
+        draws = [device_draws(int(s), gen, FUSED.mutants, lengths) for s in eng.be._download(eng.seeds)]
+        pairs = np.stack([d[0] for d in draws])
+        father, mother = op.draw_pairs(pairs[..., 0], pairs[..., 1], I)
+        kids = op.crossover(genes, father, mother, pairs[..., 2])
+        kids = op.mutate(kids, np.stack([d[1] for d in draws]), np.stack([d[2] for d in draws]),
+                         np.stack([d[3] for d in draws]), starts, lengths)
+        eng.run(1)
+        pool = eng.be._download(eng.pool).reshape(batch.B, 2 * I, -1)
+        pool_fit = eng.be._download(eng.pool_fit).reshape(batch.B, 2 * I)
+        rows = np.arange(batch.B)[:, None]
+        dev_kids, kid_fit = pool[rows, free].astype(np.float64), pool_fit[rows, free].astype(np.float64)
+        np.testing.assert_allclose(dev_kids, kids, rtol=0, atol=2e-7)
+        # fitness of the offspring (decoding included) against the float64 reference
+        q, tau, Pu, Ps = decode(dev_kids, batch.bounds, batch.layout)
+        for b in range(batch.B):
+            ref = evaluate(SMALL.uav(int(batch.uav[b])), q[b][:, None], tau[b][:, None], Pu[b][:, None], Ps[b][:, None])
+            clear = np.logical_and.reduce([np.abs(ref.margins[k][:, 0]) > CLEAR for k in PUSHED])
+            np.testing.assert_allclose(kid_fit[b][clear], ref.fitness[clear, 0], rtol=1e-4, atol=1.0)
+            clear_rows += clear.sum()
+        # rank sort and survivor selection
+        sel_genes, sel_fit = op.select(np.concatenate([genes, dev_kids], axis=1),
+                                       np.concatenate([fit, kid_fit], axis=1), ranks)
+        new_genes, new_fit = eng.population()
+        np.testing.assert_array_equal(new_fit, sel_fit)
+        np.testing.assert_array_equal(new_genes, np.clip(sel_genes, 0.0, 1.0))
+        np.testing.assert_allclose(eng.best_fitness(), new_fit[:, 0], rtol=0)
+    assert clear_rows >= 0.5 * 2 * batch.B * I, "too few offspring away from every constraint boundary"
+
+
+@pytest.mark.parametrize("scheme", ["com", "2d-2uav"])
+@pytest.mark.parametrize("backend", DEVICE_BACKENDS)
+def test_fused_equals_the_classic_engine_bit_for_bit_on_the_cpu(backend, device, scheme):
+    """Same draws, same float32 arithmetic per slot and the same summation order: on the CPU the fused and
+    the classic engines keep identical genes and fitness (on a GPU compilers may contract differently)."""
+    if device != "cpu":
+        pytest.skip("bit-identical fused/classic generations are a CPU property")
+    batch = build_batch([SMALL], [1, 2], scheme, 5.0, 1.0)
+    f, c = make_engine(backend, batch, FUSED, device), make_engine(backend, batch, CLASSIC, device)
+    f.initialise(), c.initialise()
+    for steps in (1, 1, 5):
+        f.run(steps), c.run(steps)
+        np.testing.assert_array_equal(f.population()[0], c.population()[0])
+        np.testing.assert_array_equal(f.population()[1], c.population()[1])
+    np.testing.assert_array_equal(f.best_fitness(), c.best_fitness())
+
+
+def test_warp_lanes_over_slots_match_one_lane_per_population(device):
+    """The GPU code path (32 lanes: lanes over genes and over (row, slot) in chunks of 7 rows, the rank
+    sort, block barriers) run on CPU fibers gives the genes and fitness of the one-lane CPU path."""
+    import warp as wp
+
+    if device != "cpu":
+        pytest.skip("CPU fibers emulate the GPU block on the CPU")
+    _, serial = fused("warp", device)
+    serial.initialise()
+    serial.run(4)
+    wp.config.enable_cpu_blocks = True
+    try:
+        _, lanes = fused("warp", device, sort="rank", block_dim=32, chunk=7)
+        lanes.initialise()
+        lanes.run(4)
+    finally:
+        wp.config.enable_cpu_blocks = False
+    np.testing.assert_array_equal(lanes.population()[0], serial.population()[0])
+    np.testing.assert_array_equal(lanes.population()[1], serial.population()[1])
+
+
+# ---------------------------------------------------------------------- runs
+@pytest.mark.parametrize("backend", DEVICE_BACKENDS)
+def test_fused_quality_matches_classic_over_20_seeds(backend, device):
+    """Mean best total throughput over 20 seeds (40 generations of I = 20): the fused engine's mean lies
+    within two standard errors of the classic engine's."""
+    cfg = dict(population=I, max_generations=40, history_every=20)
+    totals = {eng: np.array([r.total_throughput for r in run_ga_batch(
+        [SMALL], GAConfig(engine=eng, **cfg), list(range(20)), backend=backend, device=device)])
+        for eng in ("classic", "fused")}
+    spread = totals["classic"].std(ddof=1) / np.sqrt(20)
+    assert abs(totals["fused"].mean() - totals["classic"].mean()) <= 2 * spread + 1e-9 * totals["classic"].mean()
+    assert totals["fused"].std() > 0
+
+
+@pytest.mark.parametrize("backend", DEVICE_BACKENDS)
+def test_fused_batch_of_hundreds_in_one_launch(backend, device):
+    """B = 300 populations (150 seeds x 2 UAVs) evolve in one launch per history sample: each run equals
+    its separate run, every returned point meets every hard constraint, and the history never decreases."""
+    cfg = GAConfig(population=I, max_generations=6, history_every=3, engine="fused")
+    seeds = list(range(150))
+    results = run_ga_batch([SMALL], cfg, seeds, backend=backend, device=device)
+    assert results[0].info["batch_populations"] == 300
+    for s in (0, 149):
+        one = run_ga(SMALL, GAConfig(population=I, max_generations=6, history_every=3, engine="fused", seed=s),
+                     backend=backend, device=device)
+        np.testing.assert_array_equal(results[s].solution.q, one.solution.q)
+        np.testing.assert_array_equal(results[s].history, one.history)
+    assert all(all(r.info["hard_constraints_ok"]) and np.all(np.diff(r.history) >= 0) for r in results)
+
+
+@pytest.mark.parametrize("backend", DEVICE_BACKENDS)
+def test_fused_stall_freezes_and_2d_scheme_keeps_its_fixed_genes(backend, device):
+    r = run_ga(SMALL, GAConfig(population=I, max_generations=3000, history_every=5, stall_generations=10,
+                               engine="fused"), backend=backend, device=device)
+    assert r.status == "stall" and r.iterations < 3000 and r.history[-1] == r.history[-3]
+    assert r.evaluation.feasible.all()
+    r2 = run_ga(SMALL, GAConfig(population=I, max_generations=10, engine="fused"), backend=backend, device=device,
+                scheme="2d-2uav", H=5.0)
+    assert np.all(r2.solution.q[..., 2] == 5.0) and np.all(r2.solution.Pu == 5e-3)
+
+
+def test_frozen_population_keeps_its_state(device):
+    batch, eng = fused("taichi", device)
+    eng.initialise()
+    eng.run(2)
+    before = eng.population()
+    eng.freeze([1])
+    eng.run(3)
+    after = eng.population()
+    np.testing.assert_array_equal(after[0][1], before[0][1])
+    np.testing.assert_array_equal(after[1][1], before[1][1])
+    assert not np.array_equal(after[0][0], before[0][0])
+    np.testing.assert_array_equal(eng.best_fitness(), after[1].max(axis=1))
+
+
+# ---------------------------------------------------------------------- selection and options
+def test_engine_option_selects_the_fused_engines(device):
+    from skycache.ga.fused_taichi import FusedTaichiEngine
+    from skycache.ga.fused_warp import FusedWarpEngine
+
+    batch = build_batch([SMALL], [0], "com", 5.0, 1.0)
+    for backend, cls in (("warp", FusedWarpEngine), ("taichi", FusedTaichiEngine)):
+        eng = make_engine(backend, batch, FUSED, device)
+        assert type(eng) is cls and isinstance(eng, Engine) and isinstance(eng, DeviceEngine)
+        assert eng.name == backend
+    assert make_engine("numpy", batch, FUSED, "cpu").name == "numpy"      # numpy has one engine
+    assert GAConfig().engine == "classic"
+
+
+@pytest.mark.parametrize("bad", [{"block_dim": 100}, {"block_dim": True}, {"chunk": 0}, {"chunk": I + 1}])
+def test_fused_engine_options_are_checked(bad, device):
+    with pytest.raises(ConfigError, match=f"fused GA engine {next(iter(bad))} = "):
+        fused("warp", device, **bad)
+
+
+def test_fused_engine_refuses_other_operator_sets_and_a_gpu_merge():
+    from skycache.ga.fused_warp import FusedWarpEngine
+
+    batch = build_batch([SMALL], [0], "com", 5.0, 1.0)
+    with pytest.raises(ConfigError, match="engine = 'fused' runs the paper's operators; operators = 'sbx'"):
+        FusedWarpEngine(batch, GAConfig(population=I, engine="fused", operators="sbx"), "cpu")
+    with pytest.raises(ConfigError, match="sort = 'merge' on device 'cuda'"):
+        FusedWarpEngine(batch, FUSED, "cuda", sort="merge")
+    with pytest.raises(ConfigError, match=r"GA option engine = 'fast': must be one of 'classic', 'fused'"):
+        GAConfig(engine="fast")

@@ -1,0 +1,226 @@
+"""The direct NLP solver (skycache.nlp): formulation against the reference, feasibility per scheme,
+incumbent rules (never below a start, the tau LP never lowers F), polish, options."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from skycache.errors import BackendUnavailableError, ConfigError, SolutionFileError
+from skycache.kernels.numpy_backend import evaluate, evaluate_solution
+from skycache.nlp import NLPConfig, polish, run_nlp, solve
+from skycache.nlp.model import HOVER_EPS, MBIT, MJ, Layout, build_solver, p1_function, parameter_values
+from skycache.nlp.starts import generated_paths, stop_path
+from skycache.nlp.tau_lp import tau_lp
+from skycache.scenario import Scenario
+from skycache.schemes import SCHEMES, make_scheme
+from skycache.solution import Solution
+
+T_SMALL = 5.0                          # N = 10 slots: every solve well under a second
+FAST = NLPConfig(hover_points=2, two_phase=1)
+
+
+@pytest.fixture(scope="module")
+def scenario() -> Scenario:
+    return Scenario.preset("reference", T=T_SMALL, S=20e6)
+
+
+@pytest.fixture(scope="module")
+def com(scenario):
+    return solve(make_scheme(scenario, "com"), FAST)
+
+
+# ---------------------------------------------------------------------- formulation
+def test_nlp_functions_equal_the_reference(scenario):
+    """f and g of the CasADi model at a random interior point equal the numpy reference's F, (29b) and (29d)."""
+    rng = np.random.default_rng(3)
+    sc = scenario.uav(0)
+    N = sc.N
+    q = rng.uniform(sc.box_lo, sc.box_hi, size=(N + 1, 3))
+    tau, Pu, Ps = rng.uniform(0, 1, N), rng.uniform(0, sc.Pu_max, N), rng.uniform(0, sc.Ps_max, N)
+    lay = Layout(N)
+    f, g = (np.asarray(v).ravel() for v in p1_function(N)(lay.pack(q, tau, Pu, Ps), parameter_values(sc)))
+    ev = evaluate(sc, q[None], tau[None], Pu[None], Ps[None])
+    G = lay.g_slices()
+    assert -f[0] == pytest.approx(ev.throughput[0] * MBIT, rel=1e-12)
+    assert g[G["29b"]][0] == pytest.approx((ev.throughput[0] - ev.uplink[0]) * MBIT, rel=1e-10)
+    assert g[G["29c"]][0] == pytest.approx(ev.throughput[0] * MBIT, rel=1e-12)
+    np.testing.assert_allclose(g[G["speed"]], ev.D[0] ** 2, rtol=1e-12)
+    spent = np.cumsum(sc.flight_energy_scale * ev.E_fly[0] + ev.E_tx[0] - ev.E_h[0]) * MJ
+    # the smoothed parasitic term exceeds k3 D^3/dt^2 by at most k3 D eps^2/(2 dt^2) per slot
+    slack = np.cumsum(sc.flight_energy_scale * sc.k3 * ev.D[0] * HOVER_EPS**2 / (2 * sc.dt**2)) * MJ
+    assert np.all(g[G["energy"]] >= spent - 1e-12) and np.all(g[G["energy"]] <= spent + slack + 1e-12)
+    np.testing.assert_allclose(g[G["power"]], (Pu + Ps) * 1e3, rtol=1e-12)
+
+
+def test_solver_is_built_once_per_N(scenario):
+    """Other starts, UAVs and scenarios with the same N (and IPOPT options) reuse one built solver."""
+    one_start = NLPConfig(kinds=("line",))
+    solve(make_scheme(scenario, "com"), one_start)
+    before = build_solver.cache_info()
+    solve(make_scheme(scenario.replace(S=15e6, P_WPT=3e3), "3d-op"), one_start)
+    after = build_solver.cache_info()
+    assert after.misses == before.misses and after.hits > before.hits
+
+
+# ---------------------------------------------------------------------- starts
+def test_generated_starts_obey_speed_box_and_end_points(scenario):
+    scheme = make_scheme(scenario, "com")
+    cfg = NLPConfig(kinds=("initial", "line", "hover", "two-phase", "random"), random_starts=3)
+    paths = generated_paths(scheme, 1, cfg)
+    assert {k for k, _ in paths} == {"initial", "line", "hover", "two-phase", "random"}
+    for _, q in paths:
+        D = np.linalg.norm(np.diff(q, axis=0), axis=1)
+        assert D.max() <= scenario.step_max
+        np.testing.assert_allclose(q[0], scenario.qI[1])
+        np.testing.assert_allclose(q[-1], scenario.qF[1])
+        assert np.all(q >= np.asarray(scenario.box_lo)) and np.all(q <= np.asarray(scenario.box_hi))
+
+
+def test_stop_path_dwells_and_refuses_unreachable_stops(scenario):
+    one = scenario.uav(0)
+    stop = np.array([10.0, 0.0, 3.0])
+    q = stop_path(one, [stop], [])
+    assert len(q) == one.N + 1
+    # qI -> stop and stop -> qF are 15.78 m each (2 slots at 10 m): the stop is held for N - 4 + 1 waypoints
+    assert int(np.sum(np.all(np.isclose(q, stop), axis=1))) == one.N - 4 + 1
+    assert stop_path(one, [stop, stop + [0, 0, 1]], [one.N]) is None
+
+
+# ---------------------------------------------------------------------- solve
+@pytest.mark.parametrize("name", SCHEMES)
+def test_every_scheme_feasible_by_the_reference(scenario, name):
+    scheme = make_scheme(scenario, name, 5.0)
+    result = solve(scheme, FAST)
+    ev = evaluate_solution(scheme.scenario, result.solution)
+    assert result.algorithm == "nlp" and result.scheme == name
+    assert bool(ev.feasible.all()) and bool(result.evaluation.feasible.all())
+    np.testing.assert_array_equal(ev.throughput, result.evaluation.throughput)
+    assert np.all(ev.throughput >= scheme.scenario.S)
+    assert np.all(np.diff(result.history) >= 0) and result.history[-1] == pytest.approx(result.total_throughput)
+    if scheme.altitude is not None:
+        np.testing.assert_array_equal(result.solution.q[:, :, 2], scheme.altitude)
+        np.testing.assert_array_equal(result.solution.Pu, scheme.Pu)
+        np.testing.assert_array_equal(result.solution.Ps, scheme.Ps)
+
+
+def test_never_below_the_best_start_or_answer(com):
+    for m, uav in enumerate(com.info["uav"]):
+        seen = [s["start_mbit"] for s in uav["starts"] if s["start_feasible"]]
+        seen += [s["F_mbit"] for s in uav["starts"] if s["feasible"]]
+        assert com.throughput[m] * 1e-6 >= max(seen) - 1e-12
+
+
+def test_a_user_start_is_kept_when_ipopt_cannot_improve_on_it(scenario, com):
+    """With one IPOPT iteration per start, the result still equals the (better) user start."""
+    weak = NLPConfig(kinds=("line",), max_iter=1, lp_tau=False)
+    result = run_nlp(scenario, weak, starts=[com.solution])
+    assert bool(result.evaluation.feasible.all())
+    assert np.all(result.throughput >= com.throughput)
+    assert [s["kind"] for s in result.info["uav"][0]["starts"]] == ["line", "user"]
+
+
+def test_tau_lp_never_lowers_F(scenario):
+    sc = scenario.uav(0).replace(S=5e6)           # the authors' initial point meets (29c) only for a small S
+    x0 = Solution.initial(sc)
+    before = evaluate_solution(sc, x0)
+    tau = tau_lp(sc, x0.q[0], x0.Pu[0], x0.Ps[0], sc.S)
+    after = evaluate(sc, x0.q, tau[None], x0.Pu, x0.Ps)
+    assert bool(before.feasible[0]) and bool(after.feasible[0])
+    assert after.throughput[0] >= before.throughput[0]
+
+
+def test_final_lp_is_accepted_only_when_it_raises_F(com):
+    for m, uav in enumerate(com.info["uav"]):
+        lp = uav["lp"]
+        assert lp["accepted"] == (lp["F_lp_mbit"] is not None and lp["F_lp_mbit"] > lp["F_before_mbit"])
+        assert com.throughput[m] * 1e-6 >= lp["F_before_mbit"]
+
+
+def test_polish_never_lowers_a_feasible_solution(scenario):
+    sc = scenario.replace(S=5e6)                  # the authors' initial point meets (29c) only for a small S
+    x0 = Solution.initial(sc)
+    result = polish(make_scheme(sc, "com"), x0, NLPConfig())
+    before = evaluate_solution(sc, x0)
+    assert bool(before.feasible.all()) and bool(result.evaluation.feasible.all())
+    assert np.all(result.throughput >= before.throughput)
+    assert result.info["polish"] and result.info["given_mbit"] == pytest.approx((before.throughput / 1e6).tolist())
+
+
+def test_time_budget_stops_after_one_start_per_uav(scenario):
+    result = solve(make_scheme(scenario, "com"), NLPConfig(time_budget_s=1e-6))
+    assert result.info["starts_solved"] == [1, 1] and result.status == "time_budget"
+    assert bool(result.evaluation.feasible.all())
+
+
+def test_progress_reports_every_start(scenario):
+    calls = []
+    result = solve(make_scheme(scenario, "3d-op"), FAST, progress=lambda d, t, b: calls.append((d, t, b)))
+    assert [c[0] for c in calls] == list(range(1, result.info["starts_solved"][0] + 1))
+    assert calls[-1][2] <= result.total_throughput
+
+
+# ---------------------------------------------------------------------- errors
+@pytest.mark.parametrize("kwargs, match", [
+    ({"max_iter": 0}, "max_iter"), ({"max_iter": True}, "max_iter"), ({"max_iter": 2.5}, "max_iter"),
+    ({"tol": "1e-8"}, "tol"), ({"tol": 0.0}, "tol"), ({"tol": float("nan")}, "tol"),
+    ({"kinds": "hover"}, "kinds"), ({"kinds": ("hover", "spiral")}, "kinds"), ({"kinds": ()}, "kinds"),
+    ({"kinds": ("line", "line")}, "kinds"), ({"hover_points": 0}, "hover_points"),
+    ({"print_level": 13}, "print_level"), ({"margin": -1e-9}, "margin"), ({"lp_tau": 1}, "lp_tau"),
+    ({"seed": -1}, "seed"), ({"time_budget_s": 0}, "time_budget_s"), ({"max_starts": 0}, "max_starts"),
+])
+def test_config_errors_name_the_option(kwargs, match):
+    with pytest.raises(ConfigError, match=f"NLP option {match} ") as info:
+        NLPConfig(**kwargs)
+    assert "\n" not in str(info.value)
+
+
+def test_config_accepts_numpy_scalars():
+    cfg = NLPConfig(max_iter=np.int64(50), tol=np.float32(1e-6), seed=np.uint8(3), lp_tau=np.bool_(False),
+                    time_budget_s=np.int32(5))
+    assert type(cfg.max_iter) is int and type(cfg.tol) is float and type(cfg.seed) is int
+    assert cfg.lp_tau is False and cfg.time_budget_s == 5.0
+
+
+def test_bad_backend_and_mismatched_start_are_refused(scenario):
+    scheme = make_scheme(scenario, "com")
+    with pytest.raises(BackendUnavailableError, match="unknown backend"):
+        solve(scheme, FAST, backend="fortran")
+    other = Solution.initial(scenario.replace(T=2 * T_SMALL))
+    with pytest.raises(SolutionFileError, match="start 0"):
+        solve(scheme, FAST, starts=[other])
+
+
+def test_out_of_reach_demand_reports_infeasible_with_the_best_penalised_point(scenario):
+    """S = 70 Mbit in 5 s exceeds the relaxation bound: no point meets (29c); the best GA-fitness point is kept."""
+    result = solve(make_scheme(scenario.replace(S=70e6), "3d-op"), FAST)
+    ev = result.evaluation
+    assert result.status == "infeasible" and not bool(ev.feasible.any())
+    assert not bool(ev.constraints["29c"].any())
+    assert all(bool(ev.constraints[k].all()) for k in ("speed", "endpoints", "box", "bounds", "energy", "29b"))
+    assert ev.fitness[0] == pytest.approx(scenario.penalty * ev.throughput[0])
+
+
+def test_cli_options_build_the_config():
+    import argparse
+
+    from skycache.nlp.cli import add_options, config_from_args
+
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--seed", type=int, default=0)
+    add_options(parser.add_argument_group("nlp"))
+    cfg = config_from_args(parser.parse_args(["--nlp-kinds", "hover,random", "--nlp-random-starts", "4",
+                                              "--nlp-max-iter", "200", "--nlp-no-lp-tau", "--seed", "7"]))
+    assert cfg == NLPConfig(kinds=("hover", "random"), random_starts=4, max_iter=200, lp_tau=False, seed=7)
+    assert config_from_args(parser.parse_args([])) == NLPConfig()
+    with pytest.raises(ConfigError, match="kinds"):
+        config_from_args(parser.parse_args(["--nlp-kinds", "hover,spiral"]))
+
+
+def test_result_saves_as_strict_json(com, tmp_path):
+    import json
+
+    paths = com.save(tmp_path)
+    summary = json.loads(paths["summary"].read_text())
+    assert summary["algorithm"] == "nlp" and summary["solver"]["config"]["kinds"] == list(FAST.kinds)
+    assert summary["total_throughput_mbit"] == pytest.approx(com.total_throughput / 1e6)
