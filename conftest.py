@@ -50,14 +50,21 @@ def pytest_pycollect_makemodule(module_path: Path, parent: pytest.Collector) -> 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
     group = parser.getgroup("skycache", "skycache compute backend")
-    group.addoption("--backend", choices=BACKEND_CHOICES, default=None,
-                    help="backend under test (default: every installed one for multi-backend tests, else numpy)")
-    group.addoption("--device", choices=DEVICE_CHOICES, default="cpu", help="device under test (default: cpu)")
+    group.addoption(
+        "--backend",
+        choices=BACKEND_CHOICES,
+        default=None,
+        help="backend under test (default: every installed one for multi-backend tests, else numpy)",
+    )
+    group.addoption(
+        "--device", choices=DEVICE_CHOICES, default="cpu", help="device under test (default: cpu)"
+    )
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    config.addinivalue_line("markers", "backends(*names): run once per listed backend that is installed "
-                                       "(narrowed by --backend)")
+    config.addinivalue_line(
+        "markers", "backends(*names): run once per listed backend that is installed (narrowed by --backend)"
+    )
     root = Path(tempfile.mkdtemp(prefix="skycache-kernel-cache-"))
     config._skycache_saved_env = {k: os.environ.get(k) for k in _CACHE_VARS}
     config._skycache_cache = root
@@ -91,11 +98,22 @@ def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
         names = [n for n in marker.args if chosen in (None, n)]
     params = []
     for name in names:
-        marks = [] if name in available_backends() else [pytest.mark.skip(reason=f"backend {name!r} is not installed")]
+        marks = (
+            []
+            if name in available_backends()
+            else [pytest.mark.skip(reason=f"backend {name!r} is not installed")]
+        )
         params.append(pytest.param(name, id=name, marks=marks))
     if not params:
-        params = [pytest.param(chosen, id=chosen, marks=pytest.mark.skip(
-            reason=f"--backend {chosen} is not among this test's backends {marker.args}"))]
+        params = [
+            pytest.param(
+                chosen,
+                id=chosen,
+                marks=pytest.mark.skip(
+                    reason=f"--backend {chosen} is not among this test's backends {marker.args}"
+                ),
+            )
+        ]
     metafunc.parametrize("backend_name", params)
 
 

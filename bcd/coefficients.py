@@ -62,8 +62,9 @@ def path_loss_tangent(sc: Scenario, q_end: np.ndarray, W: np.ndarray) -> tuple[n
     return d**sc.alpha - np.sum(grad * q_end, axis=1), grad
 
 
-def trajectory_values(sc: Scenario, q: np.ndarray, tau: np.ndarray, Pu: np.ndarray, Ps: np.ndarray,
-                      S_req: float) -> dict[str, np.ndarray | float]:
+def trajectory_values(
+    sc: Scenario, q: np.ndarray, tau: np.ndarray, Pu: np.ndarray, Ps: np.ndarray, S_req: float
+) -> dict[str, np.ndarray | float]:
     """Parameter values of the trajectory subproblem P1.2^q at the current point (Lemmas 2, 3).
 
     ``S_req`` [bit] is the right side used for (29c) (see :mod:`bcd.solver`).
@@ -92,16 +93,29 @@ def trajectory_values(sc: Scenario, q: np.ndarray, tau: np.ndarray, Pu: np.ndarr
     h = sc.mu * (1.0 - tau) * sc.dt * sc.w0 * sc.P_WPT
     return {
         "obj_const": float(np.sum(w * (g0 - ga * a0 - gb * b0))),
-        "obj_a": w * ga * a0, "obj_b": w * gb * b0, "a0": a0, "b0": b0,
-        "ru_const": float(np.sum(w * (r0 - ra * a0))), "ru_a": w * ra * a0,
+        "obj_a": w * ga * a0,
+        "obj_b": w * gb * b0,
+        "a0": a0,
+        "b0": b0,
+        "ru_const": float(np.sum(w * (r0 - ra * a0))),
+        "ru_a": w * ra * a0,
         "rd_const": float(np.sum(w * (np.log1p(x0) - x0 / (1.0 + x0)))),
-        "rd_u": w * c1 / ((1.0 + x0) * a0 * b0), "rd_v": w * c2 / ((1.0 + x0) * b0),
-        "ta_const": ta_const / a0, "ta_grad": ta_grad / a0[:, None],
-        "tb_const": tb_const / b0, "tb_grad": tb_grad / b0[:, None],
-        "y0": y0, "dq0": dq0, "y_const": -(y0**2) - 2.0 * sc.k2 * np.sum(dq0**2, axis=1),
+        "rd_u": w * c1 / ((1.0 + x0) * a0 * b0),
+        "rd_v": w * c2 / ((1.0 + x0) * b0),
+        "ta_const": ta_const / a0,
+        "ta_grad": ta_grad / a0[:, None],
+        "tb_const": tb_const / b0,
+        "tb_grad": tb_grad / b0[:, None],
+        "y0": y0,
+        "dq0": dq0,
+        "y_const": -(y0**2) - 2.0 * sc.k2 * np.sum(dq0**2, axis=1),
         "e_tx": tau * sc.dt * (sc.Pb + Pu),
-        "h1": 2.0 * h / a0, "h2": h / a0,
-        "S_req": S_req * MBIT, "cS": sc.c_r * sc.S * MBIT, "qI": q[0], "qF": q[-1],
+        "h1": 2.0 * h / a0,
+        "h2": h / a0,
+        "S_req": S_req * MBIT,
+        "cS": sc.c_r * sc.S * MBIT,
+        "qI": q[0],
+        "qF": q[-1],
     }
 
 
@@ -114,8 +128,9 @@ def power_gains(sc: Scenario, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
     return kP, kU, kS
 
 
-def power_values(sc: Scenario, q: np.ndarray, tau: np.ndarray, Pu: np.ndarray, Ps: np.ndarray,
-                 S_req: float) -> dict[str, np.ndarray | float]:
+def power_values(
+    sc: Scenario, q: np.ndarray, tau: np.ndarray, Pu: np.ndarray, Ps: np.ndarray, S_req: float
+) -> dict[str, np.ndarray | float]:
     """Parameter values of the power subproblem P1.1^P at the current powers (Lemma 4)."""
     kP, kU, kS = power_gains(sc, q)
     w = rate_weight(sc, tau)
@@ -123,30 +138,41 @@ def power_values(sc: Scenario, q: np.ndarray, tau: np.ndarray, Pu: np.ndarray, P
     dsu, _ = distances(sc, q[1:])
     E_h = harvested_energy(sc, tau, dsu)
     E_fly = sc.flight_energy_scale * flight_energy(sc, step_lengths(q))
-    tx = tau * sc.dt / MW                                  # J per mW of Pu
-    gain = E_h - E_fly - tau * sc.dt * sc.Pb               # per-slot energy left for Pu [J]
+    tx = tau * sc.dt / MW  # J per mW of Pu
+    gain = E_h - E_fly - tau * sc.dt * sc.Pb  # per-slot energy left for Pu [J]
     return {
-        "w": w, "kP": kP, "kU": kU, "kS": kS,
+        "w": w,
+        "kP": kP,
+        "kU": kU,
+        "kS": kS,
         # tangent of ln(1+z) at z0 (upper bound, (29b))
         "tan_const": float(np.sum(w * (np.log1p(z0) - z0 / (1.0 + z0)))),
-        "tan_P": w * kP / (1.0 + z0), "tan_U": w * kU / (1.0 + z0),
+        "tan_P": w * kP / (1.0 + z0),
+        "tan_U": w * kU / (1.0 + z0),
         # minoriser ln(1+z) >= ln(1+z0) + z0/(1+z0) - z0^2/((1+z0) z)  (paper surrogate)
         "min_const": float(np.sum(w * (np.log1p(z0) + z0 / (1.0 + z0)))),
         "min_w": w * z0**2 / (1.0 + z0),
-        "tx": tx, "gain": gain,
-        "S_req": S_req * MBIT, "cS": sc.c_r * sc.S * MBIT,
+        "tx": tx,
+        "gain": gain,
+        "S_req": S_req * MBIT,
+        "cS": sc.c_r * sc.S * MBIT,
     }
 
 
-def lp_values(sc: Scenario, q: np.ndarray, Pu: np.ndarray, Ps: np.ndarray, S_req: float) -> dict[str, np.ndarray | float]:
+def lp_values(
+    sc: Scenario, q: np.ndarray, Pu: np.ndarray, Ps: np.ndarray, S_req: float
+) -> dict[str, np.ndarray | float]:
     """Parameter values of the DTS linear program P1^tau for fixed q and powers."""
     dsu, ddu = distances(sc, q[1:])
     Rd = sink_rate(sc, Ps, Pu, dsu, ddu)
     Ru = uplink_rate(sc, Ps, dsu)
     h = sc.mu * sc.dt * sc.w0 * sc.P_WPT / dsu**sc.alpha
     return {
-        "Rd_dt": sc.dt * Rd * MBIT, "Ru_dt": sc.dt * Ru * MBIT,
-        "tx_cost": sc.dt * (sc.Pb + Pu), "h_gain": h,
+        "Rd_dt": sc.dt * Rd * MBIT,
+        "Ru_dt": sc.dt * Ru * MBIT,
+        "tx_cost": sc.dt * (sc.Pb + Pu),
+        "h_gain": h,
         "E_fly": sc.flight_energy_scale * flight_energy(sc, step_lengths(q)),
-        "S_req": S_req * MBIT, "cS": sc.c_r * sc.S * MBIT,
+        "S_req": S_req * MBIT,
+        "cS": sc.c_r * sc.S * MBIT,
     }

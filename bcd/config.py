@@ -100,8 +100,9 @@ class BCDConfig:
             "max_inner": _integer("max_inner", self.max_inner, 1),
             "max_outer": _integer("max_outer", self.max_outer, 1),
             "solver_options": _solver_options(self.solver_options),
-            "canon_backend": None if self.canon_backend is None else _choice(
-                "canon_backend", self.canon_backend, CANON_BACKENDS, or_none=True),
+            "canon_backend": None
+            if self.canon_backend is None
+            else _choice("canon_backend", self.canon_backend, CANON_BACKENDS, or_none=True),
             "dts": _choice("dts", self.dts, DTS_METHODS),
             "acceptance": _choice("acceptance", self.acceptance, ACCEPTANCE_MODES),
             "starts": _starts(self.starts),
@@ -120,7 +121,7 @@ class BCDConfig:
             starts = "initial" if self.acceptance == "paper" else DEFAULT_STARTS
         if starts == "structured":
             return STRUCTURED_STARTS
-        return STRUCTURED_STARTS[:1 if starts == "initial" else starts]
+        return STRUCTURED_STARTS[: 1 if starts == "initial" else starts]
 
     def n_workers(self, runs: int) -> int:
         """Worker processes for ``runs`` runs (UAV and start pairs): ``workers`` if given, never above ``runs``.
@@ -139,8 +140,11 @@ def _starts(value: Any) -> str | int | None:
     if value is None or (isinstance(value, str) and value in START_SETS):
         return value
     if isinstance(value, str):
-        raise _bad("starts", f"one of {', '.join(START_SETS)}, an integer in [1, {len(STRUCTURED_STARTS)}] or None",
-                   value)
+        raise _bad(
+            "starts",
+            f"one of {', '.join(START_SETS)}, an integer in [1, {len(STRUCTURED_STARTS)}] or None",
+            value,
+        )
     return _integer("starts", value, 1, len(STRUCTURED_STARTS), or_none=True, also=START_SETS)
 
 
@@ -148,11 +152,20 @@ def _bad(name: str, rule: str, value: Any) -> ConfigError:
     return ConfigError(f"BCD option {name} must be {rule}, got {value!r}")
 
 
-def _integer(name: str, value: Any, low: int, high: int | None = None, or_none: bool = False,
-             also: tuple[str, ...] = ()) -> int:
+def _integer(
+    name: str,
+    value: Any,
+    low: int,
+    high: int | None = None,
+    or_none: bool = False,
+    also: tuple[str, ...] = (),
+) -> int:
     """``value`` as an ``int`` in [low, high] (Python or numpy integer, not bool); ``also`` names allowed strings."""
-    rule = (f"one of {', '.join(also)}, " if also else "") + (
-        f"an integer >= {low}" if high is None else f"an integer in [{low}, {high}]") + (" or None" * or_none)
+    rule = (
+        (f"one of {', '.join(also)}, " if also else "")
+        + (f"an integer >= {low}" if high is None else f"an integer in [{low}, {high}]")
+        + (" or None" * or_none)
+    )
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise _bad(name, rule, value)
     if value < low or (high is not None and value > high):
@@ -190,8 +203,10 @@ def _solver_options(value: Any) -> dict[str, Any]:
         raise _bad("solver_options", "a dict of keyword arguments (str keys) for problem.solve", value)
     clash = sorted(set(value) & set(RESERVED_SOLVE_ARGUMENTS))
     if clash:
-        raise ConfigError(f"BCD option solver_options must not set {', '.join(clash)} (set by the BCD itself; "
-                          f"use the options solver / lp_solver, verbose, canon_backend), got {dict(value)!r}")
+        raise ConfigError(
+            f"BCD option solver_options must not set {', '.join(clash)} (set by the BCD itself; "
+            f"use the options solver / lp_solver, verbose, canon_backend), got {dict(value)!r}"
+        )
     return dict(value)
 
 
@@ -203,15 +218,25 @@ def _check_cvxpy_solvers(solver: Any, lp_solver: Any) -> None:
     installed = cp.installed_solvers()
     for name, value in (("solver", solver), ("lp_solver", lp_solver)):
         if not isinstance(value, str) or value not in installed:
-            raise ConfigError(f"BCD option {name} = {value!r} is not an installed cvxpy solver; "
-                              f"installed: {', '.join(installed)}")
-    conic = [s for s in installed if s in SOLVER_MAP_CONIC
-             and set(SCA_CONES) <= {c.__name__ for c in SOLVER_MAP_CONIC[s].SUPPORTED_CONSTRAINTS}]
+            raise ConfigError(
+                f"BCD option {name} = {value!r} is not an installed cvxpy solver; "
+                f"installed: {', '.join(installed)}"
+            )
+    conic = [
+        s
+        for s in installed
+        if s in SOLVER_MAP_CONIC
+        and set(SCA_CONES) <= {c.__name__ for c in SOLVER_MAP_CONIC[s].SUPPORTED_CONSTRAINTS}
+    ]
     if solver not in conic:
-        raise ConfigError(f"BCD option solver = {solver!r} cannot solve the trajectory and power subproblems "
-                          f"(second-order and exponential cones); installed cvxpy solvers that can: "
-                          f"{', '.join(conic) or 'none'}")
+        raise ConfigError(
+            f"BCD option solver = {solver!r} cannot solve the trajectory and power subproblems "
+            f"(second-order and exponential cones); installed cvxpy solvers that can: "
+            f"{', '.join(conic) or 'none'}"
+        )
     linear = [s for s in installed if s in SOLVER_MAP_CONIC or s in SOLVER_MAP_QP]
     if lp_solver not in linear:
-        raise ConfigError(f"BCD option lp_solver = {lp_solver!r} cannot solve the DTS linear program; "
-                          f"installed cvxpy solvers that can: {', '.join(linear)}")
+        raise ConfigError(
+            f"BCD option lp_solver = {lp_solver!r} cannot solve the DTS linear program; "
+            f"installed cvxpy solvers that can: {', '.join(linear)}"
+        )

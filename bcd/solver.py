@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import queue
+import signal
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 
 import numpy as np
 
@@ -14,6 +15,8 @@ from skycache.bcd.config import BCDConfig
 from skycache.bcd.starts import start_points
 from skycache.bcd.subproblems import ProblemSet
 from skycache.bcd.uav import UAVOutcome, UAVTask, solve_uav
+from skycache.errors import SolveInterrupted
+from skycache.interrupt import INTERRUPTED, deferred_interrupt
 from skycache.kernels.numpy_backend import evaluate_solution
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
@@ -25,19 +28,37 @@ _QUEUE = None  # progress queue of a worker process (set by _init_worker)
 _PROBLEMS: dict[tuple, ProblemSet] = {}  # subproblems of a worker process (its pool lives for one run)
 
 
-def run_bcd(scenario: Scenario, config: BCDConfig | None = None, backend: str = "numpy", device: str = "cpu",
-            scheme: str = "com", H: float = DEFAULT_ALTITUDE, progress: ProgressCallback | None = None,
-            *, initial: Solution | None = None, starts: Sequence[Solution] = ()) -> SolveResult:
+def run_bcd(
+    scenario: Scenario,
+    config: BCDConfig | None = None,
+    backend: str = "numpy",
+    device: str = "cpu",
+    scheme: str = "com",
+    H: float = DEFAULT_ALTITUDE,
+    progress: ProgressCallback | None = None,
+    *,
+    initial: Solution | None = None,
+    starts: Sequence[Solution] = (),
+) -> SolveResult:
     """:func:`solve` on ``make_scheme(scenario, scheme, H)``: ``scenario`` is the one before the scheme.
 
     ``scheme`` is "com", "3d-op" or "2d-2uav" (MODEL.md section 8); ``H`` the altitude [m] of 2d-2uav.
     """
-    return solve(make_scheme(scenario, scheme, H), config, backend, device, progress, initial=initial, starts=starts)
+    return solve(
+        make_scheme(scenario, scheme, H), config, backend, device, progress, initial=initial, starts=starts
+    )
 
 
-def solve(scheme: Scheme, config: BCDConfig | None = None, backend: str = "numpy", device: str = "cpu",
-          progress: ProgressCallback | None = None, *, initial: Solution | None = None,
-          starts: Sequence[Solution] = ()) -> SolveResult:
+def solve(
+    scheme: Scheme,
+    config: BCDConfig | None = None,
+    backend: str = "numpy",
+    device: str = "cpu",
+    progress: ProgressCallback | None = None,
+    *,
+    initial: Solution | None = None,
+    starts: Sequence[Solution] = (),
+) -> SolveResult:
     """Maximise P1 by block coordinate descent (Algorithm 1) on the applied ``scheme``, from one or more starts.
 
     Parameters
@@ -55,15 +76,25 @@ def solve(scheme: Scheme, config: BCDConfig | None = None, backend: str = "numpy
     SolveResult with, per UAV, the best admissible point over all its starts, the total incumbent
     objective after each block update (``history`` [bit], non-decreasing), and timings split into
     build, compile (first solve), solve and evaluate [s] (summed over runs) plus wall ``loop`` and ``total``.
+
+    Raises
+    ------
+    SolveInterrupted
+        Ctrl-C: the runs stop before their next outer iteration (worker processes are terminated,
+        their unfinished runs keep the start point); carries the result of the incumbents so far
+        (status "interrupted").
     """
     t_start = time.perf_counter()
     config = config or BCDConfig()
     sc = scheme.scenario
     points, discarded = start_points(scheme, config, initial, starts)
-    tasks = [UAVTask(scheme, m, *point, config, backend, device, start=name)
-             for m in range(sc.M) for name, point in points[m]]
+    tasks = [
+        UAVTask(scheme, m, *point, config, backend, device, start=name)
+        for m in range(sc.M)
+        for name, point in points[m]
+    ]
     workers = config.n_workers(len(tasks))
-    per_run = config.max_outer * (2 * config.max_inner + 1)    # most block updates of one run
+    per_run = config.max_outer * (2 * config.max_inner + 1)  # most block updates of one run
     total = len(tasks) * per_run
     best = np.zeros(sc.M)
     done = [0]
@@ -75,14 +106,17 @@ def solve(scheme: Scheme, config: BCDConfig | None = None, backend: str = "numpy
             progress(min(done[0], total - 1), total, float(best.sum()))
 
     t_loop = time.perf_counter()
-    if workers == 1:
-        problems = tasks[0].problem_set()
-        outcomes = [solve_uav(task, on_update, problems) for task in tasks]
-    else:
-        outcomes = _parallel(tasks, workers, on_update)
+    with deferred_interrupt() as interrupted:
+        if workers == 1:
+            problems = tasks[0].problem_set()
+            outcomes = [solve_uav(task, on_update, problems, interrupted) for task in tasks]
+        else:
+            outcomes = _parallel(tasks, workers, on_update, interrupted)
     loop_s = time.perf_counter() - t_loop
     result = _assemble(scheme, outcomes, config, backend, device, workers, discarded)
     result.timings.update(loop=loop_s, total=time.perf_counter() - t_start)
+    if result.status == INTERRUPTED:
+        raise SolveInterrupted(f"BCD interrupted after {result.iterations} outer iterations", [result])
     if progress is not None:
         progress(total, total, result.total_throughput)
     return result
@@ -90,6 +124,7 @@ def solve(scheme: Scheme, config: BCDConfig | None = None, backend: str = "numpy
 
 def _init_worker(q: mp.Queue) -> None:
     global _QUEUE
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's: it ends the workers
     _QUEUE = q
     _PROBLEMS.clear()
 
@@ -107,17 +142,30 @@ def start_method(device: str) -> str:
     return "fork" if device == "cpu" else "spawn"
 
 
-def _parallel(tasks: list[UAVTask], workers: int, on_update: Callable[[int, float], None]) -> list[UAVOutcome]:
-    """Run :func:`solve_uav` per UAV in ``workers`` processes, relaying progress through a queue."""
+def _parallel(
+    tasks: list[UAVTask],
+    workers: int,
+    on_update: Callable[[int, float], None],
+    interrupted: Callable[[], bool],
+) -> list[UAVOutcome]:
+    """Run :func:`solve_uav` per UAV in ``workers`` processes, relaying progress through a queue.
+
+    After Ctrl-C (``interrupted()``) the workers are terminated; the finished tasks keep their
+    outcomes, the others their start point (:func:`solve_uav` stopped before its first iteration).
+    """
     ctx = mp.get_context(start_method(tasks[0].device))
     q: mp.Queue = ctx.Queue()
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(q,)) as pool:
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(q,)
+    ) as pool:
         futures = [pool.submit(_worker, task) for task in tasks]
-        while not all(f.done() for f in futures):
+        while not all(f.done() for f in futures) and not interrupted():
             try:
                 on_update(*q.get(timeout=0.05))
             except queue.Empty:
                 pass
+        if interrupted():
+            return _cut(pool, tasks, futures)
         outcomes = [f.result() for f in futures]
     while True:
         try:
@@ -125,6 +173,20 @@ def _parallel(tasks: list[UAVTask], workers: int, on_update: Callable[[int, floa
         except queue.Empty:
             break
     return outcomes
+
+
+def _cut(pool: ProcessPoolExecutor, tasks: list[UAVTask], futures: list[Future]) -> list[UAVOutcome]:
+    """The outcomes after Ctrl-C: the finished futures' and, for the others, the start point; the
+    workers are terminated (what ``ProcessPoolExecutor.terminate_workers`` of Python 3.14 does; the
+    pool then marks the other futures broken: cancelling them first races with that on Python 3.11)."""
+    outcomes = [f.result() if f.done() else None for f in futures]
+    for process in list(pool._processes.values()):
+        process.terminate()
+    problems = tasks[0].problem_set()
+    return [
+        o if o is not None else solve_uav(task, None, problems, lambda: True)
+        for o, task in zip(outcomes, tasks)
+    ]
 
 
 def best_run(runs: list[UAVOutcome]) -> UAVOutcome:
@@ -138,14 +200,25 @@ def uav_history(runs: list[UAVOutcome]) -> np.ndarray:
     return np.maximum.accumulate(h)
 
 
-def _assemble(scheme: Scheme, outcomes: list[UAVOutcome], config: BCDConfig, backend: str, device: str,
-              workers: int, discarded: list[dict]) -> SolveResult:
+def _assemble(
+    scheme: Scheme,
+    outcomes: list[UAVOutcome],
+    config: BCDConfig,
+    backend: str,
+    device: str,
+    workers: int,
+    discarded: list[dict],
+) -> SolveResult:
     """Keep the best run per UAV and stack the UAVs' incumbents into one :class:`SolveResult`."""
     M = scheme.scenario.M
     runs = [[o for o in outcomes if o.m == m] for m in range(M)]
     chosen = [best_run(r) for r in runs]
-    sol = Solution(q=np.stack([o.q for o in chosen]), tau=np.stack([o.tau for o in chosen]),
-                   Pu=np.stack([o.Pu for o in chosen]), Ps=np.stack([o.Ps for o in chosen]))
+    sol = Solution(
+        q=np.stack([o.q for o in chosen]),
+        tau=np.stack([o.tau for o in chosen]),
+        Pu=np.stack([o.Pu for o in chosen]),
+        Ps=np.stack([o.Ps for o in chosen]),
+    )
     histories = [uav_history(r) for r in runs]
     K = max(len(h) for h in histories)
     history = np.sum([np.concatenate([h, np.full(K - len(h), h[-1])]) for h in histories], axis=0)
@@ -153,7 +226,9 @@ def _assemble(scheme: Scheme, outcomes: list[UAVOutcome], config: BCDConfig, bac
     subproblems: dict[str, dict[str, float]] = {}
     for o in outcomes:
         for kind, t in o.timings.items():
-            agg = subproblems.setdefault(kind, {"build_s": 0.0, "compile_s": 0.0, "solve_s": 0.0, "solves": 0})
+            agg = subproblems.setdefault(
+                kind, {"build_s": 0.0, "compile_s": 0.0, "solve_s": 0.0, "solves": 0}
+            )
             for k, v in t.items():
                 agg[k] += v
             if kind == "evaluate":
@@ -163,30 +238,65 @@ def _assemble(scheme: Scheme, outcomes: list[UAVOutcome], config: BCDConfig, bac
                 timings["compile"] += t["compile_s"]
                 timings["solve"] += t["solve_s"]
     statuses = [o.status for o in chosen]
-    status = next((s for s in ("solver_failed", "infeasible", "max_iterations") if s in statuses), "converged")
+    status = (
+        INTERRUPTED
+        if any(o.status == INTERRUPTED for o in outcomes)
+        else next(
+            (s for s in ("solver_failed", "infeasible", "max_iterations") if s in statuses), "converged"
+        )
+    )
     builds: dict[str, int] = {}
     for o in outcomes:
         for k, v in o.builds.items():
             builds[k] = builds.get(k, 0) + v
     info = {
         "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(config).items()},
-        "workers": workers, "uav_status": statuses, "uav_start": [o.start for o in chosen],
+        "workers": workers,
+        "uav_status": statuses,
+        "uav_start": [o.start for o in chosen],
         "outer_iterations": [sum(o.outer for o in r) for r in runs],
         "inner_iterations": [sum(o.inner for o in r) for r in runs],
         "dts_repairs": [sum(o.dts_repairs for o in r) for r in runs],
         "updates": [_add_updates(r) for r in runs],
-        "starts": [[{"start": o.start, "F_mbit": o.F / 1e6, "feasible": o.feasible, "status": o.status,
-                     "outer": o.outer, "inner": o.inner, "updates": o.updates} for o in r] for r in runs],
+        "starts": [
+            [
+                {
+                    "start": o.start,
+                    "F_mbit": o.F / 1e6,
+                    "feasible": o.feasible,
+                    "status": o.status,
+                    "outer": o.outer,
+                    "inner": o.inner,
+                    "updates": o.updates,
+                }
+                for o in r
+            ]
+            for r in runs
+        ],
         "starts_discarded": discarded,
-        "failures": [f for o in outcomes for f in o.failures], "builds": builds, "subproblems": subproblems,
+        "failures": [f for o in outcomes for f in o.failures],
+        "builds": builds,
+        "subproblems": subproblems,
         "uav_history_mbit": [(h / 1e6).tolist() for h in histories],
         "trace": [[{"start": o.start, **t} for o in r for t in o.trace] for r in runs],
         "fixed_altitude": scheme.altitude,
     }
-    return SolveResult(algorithm="bcd", scheme=scheme.name, scenario=scheme.scenario, solution=sol,
-                       evaluation=evaluate_solution(scheme.scenario, sol), history=history,
-                       iterations=max(info["outer_iterations"]), evaluations=sum(o.evaluations for o in outcomes),
-                       timings=timings, status=status, backend=backend, device=device, seed=None, info=info)
+    return SolveResult(
+        algorithm="bcd",
+        scheme=scheme.name,
+        scenario=scheme.scenario,
+        solution=sol,
+        evaluation=evaluate_solution(scheme.scenario, sol),
+        history=history,
+        iterations=max(info["outer_iterations"]),
+        evaluations=sum(o.evaluations for o in outcomes),
+        timings=timings,
+        status=status,
+        backend=backend,
+        device=device,
+        seed=None,
+        info=info,
+    )
 
 
 def _add_updates(runs: list[UAVOutcome]) -> dict[str, dict[str, int]]:

@@ -43,8 +43,12 @@ BS_SHARE = 0.25
 """Share of the spare slots a ``bs-sink`` start hovers above the base station."""
 
 
-def start_points(scheme: Scheme, config: BCDConfig, initial: Solution | None = None,
-                 user: list[Solution] | tuple[Solution, ...] = ()) -> tuple[list[list[tuple[str, Point]]], list[dict]]:
+def start_points(
+    scheme: Scheme,
+    config: BCDConfig,
+    initial: Solution | None = None,
+    user: list[Solution] | tuple[Solution, ...] = (),
+) -> tuple[list[list[tuple[str, Point]]], list[dict]]:
     """Per UAV the named start points of a run, and the starts discarded (``{uav, start, reason}``).
 
     ``initial`` replaces the authors' initial point; ``user`` starts (named ``user-0``, ``user-1``,
@@ -77,10 +81,14 @@ def structured_path(scheme: Scheme, sc1: Scenario, name: str) -> Point | None:
     None when there is none (horizon too short to reach the hover points, or (29d) fails even at tau = 0).
     """
     z = sc1.box_lo[2] if scheme.altitude is None else scheme.altitude
-    over = lambda W: np.clip([W[0], W[1], z], sc1.box_lo, sc1.box_hi)   # the hover point above W
+    over = lambda W: np.clip([W[0], W[1], z], sc1.box_lo, sc1.box_hi)  # the hover point above W
     Ws, Wd = np.asarray(sc1.Ws, dtype=float), np.asarray(sc1.Wd, dtype=float)
-    hover = {"bs-sink": ([over(Ws), over(Wd)], [BS_SHARE, 1.0 - BS_SHARE]), "sink": ([over(Wd)], [1.0]),
-             "mid": ([over(0.5 * (Ws + Wd))], [1.0]), "bs": ([over(Ws)], [1.0])}
+    hover = {
+        "bs-sink": ([over(Ws), over(Wd)], [BS_SHARE, 1.0 - BS_SHARE]),
+        "sink": ([over(Wd)], [1.0]),
+        "mid": ([over(0.5 * (Ws + Wd))], [1.0]),
+        "bs": ([over(Ws)], [1.0]),
+    }
     points, shares = hover[name]
     x0 = Solution.initial(sc1)
     for speed in SPEEDS:
@@ -96,7 +104,9 @@ def harvest_pays_flight(sc1: Scenario, q: np.ndarray) -> bool:
     return bool(evaluate(sc1, q[None], zero, zero, zero).constraints["energy"][0])
 
 
-def hover_path(sc1: Scenario, points: list[np.ndarray], shares: list[float], speed: float = 1.0) -> np.ndarray | None:
+def hover_path(
+    sc1: Scenario, points: list[np.ndarray], shares: list[float], speed: float = 1.0
+) -> np.ndarray | None:
     """Waypoints ``(N+1, 3)``: qI -> points[0] -> ... -> qF in straight legs at just under ``speed Vmax``,
     hovering ``shares[k]`` of the spare slots at ``points[k]`` (the rounding remainder at the last).
 

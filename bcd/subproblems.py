@@ -65,8 +65,9 @@ class Subproblem:
         for name, param in self.params.items():
             param.value = values[name]
 
-    def solve(self, solver: str, options: dict, verbose: bool = False,
-              canon_backend: str | None = None) -> dict[str, np.ndarray]:
+    def solve(
+        self, solver: str, options: dict, verbose: bool = False, canon_backend: str | None = None
+    ) -> dict[str, np.ndarray]:
         """Solve with the current Parameter values; returns the variables' values.
 
         Raises
@@ -97,10 +98,17 @@ class Subproblem:
 
     def timing(self) -> dict[str, float]:
         """``build_s``, ``compile_s`` (first solve), ``solve_s`` (others), ``solves``."""
-        return {"build_s": self.build_s, "compile_s": self.compile_s, "solve_s": self.solve_s, "solves": self.solves}
+        return {
+            "build_s": self.build_s,
+            "compile_s": self.compile_s,
+            "solve_s": self.solve_s,
+            "solves": self.solves,
+        }
 
 
-def running_balance(spend: cp.Expression, gain: cp.Expression, E0: float, N: int, name: str) -> list[cp.Constraint]:
+def running_balance(
+    spend: cp.Expression, gain: cp.Expression, E0: float, N: int, name: str
+) -> list[cp.Constraint]:
     """(29d) ``sum_{i<=n} spend_i <= E0 + sum_{i<=n} gain_i`` for every n, in O(N) form.
 
     A state ``c[n] <= c[n-1] + gain_n - spend_n`` (``c[-1] = E0``) with ``c >= ENERGY_MARGIN`` holds
@@ -143,7 +151,7 @@ def build_trajectory(sc: Scenario, altitude: float | None = None) -> Subproblem:
     t0 = time.perf_counter()
     N = sc.N
     P = lambda name, shape=(), **kw: cp.Parameter(shape, name=name, **kw)
-    q = cp.Variable((N + 1, 3), name="q")       # end points pinned by (29g) constraints to Parameters
+    q = cp.Variable((N + 1, 3), name="q")  # end points pinned by (29g) constraints to Parameters
     a_hat, b_hat = cp.Variable(N, name="a_hat"), cp.Variable(N, name="b_hat")
     y = cp.Variable(N, name="y")
     u_hat, v_hat, z = cp.Variable(N, name="u_hat"), cp.Variable(N, name="v_hat"), cp.Variable(N, name="z")
@@ -152,32 +160,46 @@ def build_trajectory(sc: Scenario, altitude: float | None = None) -> Subproblem:
     D = cp.norm(dq, 2, axis=1)
 
     obj = P("obj_const") + P("obj_a", N) @ a_hat + P("obj_b", N) @ b_hat
-    ta = P("ta_const", N) + cp.sum(cp.multiply(P("ta_grad", (N, 3)), q_end), axis=1)   # / a0
-    tb = P("tb_const", N) + cp.sum(cp.multiply(P("tb_grad", (N, 3)), q_end), axis=1)   # / b0
+    ta = P("ta_const", N) + cp.sum(cp.multiply(P("ta_grad", (N, 3)), q_end), axis=1)  # / a0
+    tb = P("tb_const", N) + cp.sum(cp.multiply(P("tb_grad", (N, 3)), q_end), axis=1)  # / b0
     Ru_low = P("ru_const") + P("ru_a", N) @ a_hat
     Rd_up = P("rd_const") + P("rd_u", N, nonneg=True) @ u_hat + P("rd_v", N, nonneg=True) @ v_hat
-    E_fly_up = (sc.P0 * sc.dt + sc.P0 * sc.k1 / sc.dt * cp.sum(cp.square(dq), axis=1) + sc.P1 * y
-                + sc.k3 / sc.dt**2 * cp.power(D, 3))
+    E_fly_up = (
+        sc.P0 * sc.dt
+        + sc.P0 * sc.k1 / sc.dt * cp.sum(cp.square(dq), axis=1)
+        + sc.P1 * y
+        + sc.k3 / sc.dt**2 * cp.power(D, 3)
+    )
     y0 = P("y0", N, nonneg=True)
     E_h_low = P("h1", N, nonneg=True) - cp.multiply(P("h2", N, nonneg=True), a_hat)
     cons = [
-        cp.power(cp.norm(q_end - np.asarray(sc.Ws), 2, axis=1), sc.alpha) <= cp.multiply(P("a0", N, pos=True), a_hat),
-        cp.power(cp.norm(q_end - np.asarray(sc.Wd), 2, axis=1), sc.alpha) <= cp.multiply(P("b0", N, pos=True), b_hat),
-        cp.SOC(ta + tb, cp.vstack([2 * z, ta - tb]), axis=0),                 # z^2 <= ta tb
-        u_hat >= cp.power(z, -2), v_hat >= cp.inv_pos(tb),
-        Ru_low + P("cS", nonneg=True) - RATE_MARGIN >= Rd_up,                                        # (29b)
-        obj >= P("S_req", nonneg=True) + RATE_MARGIN,                                                # (29c)
-        sc.dt**4 * cp.power(y, -2) <= P("y_const", N) + 2 * cp.multiply(y0, y)
-        + 4 * sc.k2 * cp.sum(cp.multiply(P("dq0", (N, 3)), dq), axis=1),                             # (9) bound
-        *running_balance(sc.flight_energy_scale * E_fly_up + P("e_tx", N, nonneg=True), E_h_low, sc.E0, N,
-                         "balance"),                                                                  # (29d)
-        D <= sc.step_max - LENGTH_MARGIN,                                                             # (29f)
+        cp.power(cp.norm(q_end - np.asarray(sc.Ws), 2, axis=1), sc.alpha)
+        <= cp.multiply(P("a0", N, pos=True), a_hat),
+        cp.power(cp.norm(q_end - np.asarray(sc.Wd), 2, axis=1), sc.alpha)
+        <= cp.multiply(P("b0", N, pos=True), b_hat),
+        cp.SOC(ta + tb, cp.vstack([2 * z, ta - tb]), axis=0),  # z^2 <= ta tb
+        u_hat >= cp.power(z, -2),
+        v_hat >= cp.inv_pos(tb),
+        Ru_low + P("cS", nonneg=True) - RATE_MARGIN >= Rd_up,  # (29b)
+        obj >= P("S_req", nonneg=True) + RATE_MARGIN,  # (29c)
+        sc.dt**4 * cp.power(y, -2)
+        <= P("y_const", N)
+        + 2 * cp.multiply(y0, y)
+        + 4 * sc.k2 * cp.sum(cp.multiply(P("dq0", (N, 3)), dq), axis=1),  # (9) bound
+        *running_balance(
+            sc.flight_energy_scale * E_fly_up + P("e_tx", N, nonneg=True), E_h_low, sc.E0, N, "balance"
+        ),  # (29d)
+        D <= sc.step_max - LENGTH_MARGIN,  # (29f)
     ]
-    free = 3 if altitude is None else 2       # a fixed altitude (in the box, possibly on its face) replaces z's box
-    cons += [q[0] == P("qI", 3), q[N] == P("qF", 3)]                                                # (29g)
+    free = (
+        3 if altitude is None else 2
+    )  # a fixed altitude (in the box, possibly on its face) replaces z's box
+    cons += [q[0] == P("qI", 3), q[N] == P("qF", 3)]  # (29g)
     if N > 1:
-        cons += [q[1:N, :free] >= np.asarray(sc.box_lo[:free]) + LENGTH_MARGIN,
-                 q[1:N, :free] <= np.asarray(sc.box_hi[:free]) - LENGTH_MARGIN]
+        cons += [
+            q[1:N, :free] >= np.asarray(sc.box_lo[:free]) + LENGTH_MARGIN,
+            q[1:N, :free] <= np.asarray(sc.box_hi[:free]) - LENGTH_MARGIN,
+        ]
         if altitude is not None:
             cons.append(q[1:N, 2] == altitude)
     variables = {"a_hat": a_hat, "b_hat": b_hat, "y": y, "q": q}
@@ -201,8 +223,8 @@ def build_power(sc: Scenario, surrogate: str = "exact") -> Subproblem:
     w = P("w", N, nonneg=True)
     z = cp.multiply(P("kP", N, nonneg=True), Ps) + cp.multiply(P("kU", N, nonneg=True), Pu)
     # hypograph/epigraph variables keep each Parameter product with a Variable only (DPP)
-    t = cp.Variable(N, name="t")    # per-slot ln(1+z) (or its minoriser's 1/z) [-]
-    u = cp.Variable(N, name="u")    # per-slot ln(1 + kS Ps) [-]
+    t = cp.Variable(N, name="t")  # per-slot ln(1+z) (or its minoriser's 1/z) [-]
+    u = cp.Variable(N, name="u")  # per-slot ln(1 + kS Ps) [-]
     if surrogate == "exact":
         F = w @ t
         epi = [t <= cp.log(1 + z)]
@@ -213,11 +235,15 @@ def build_power(sc: Scenario, surrogate: str = "exact") -> Subproblem:
     Ru = w @ u
     Rd_up = P("tan_const") + P("tan_P", N, nonneg=True) @ Ps + P("tan_U", N, nonneg=True) @ Pu
     cons = epi + [
-        Ru + P("cS", nonneg=True) - RATE_MARGIN >= Rd_up,                                          # (29b)
-        F >= P("S_req", nonneg=True) + RATE_MARGIN,                                                # (29c)
-        *running_balance(cp.multiply(P("tx", N, nonneg=True), Pu), P("gain", N), sc.E0, N, "balance"),  # (29d)
-        Pu >= 0, Ps >= 0,                                                                          # (29e)
-        Pu <= sc.Pu_max * MW - POWER_MARGIN, Ps <= sc.Ps_max * MW - POWER_MARGIN,
+        Ru + P("cS", nonneg=True) - RATE_MARGIN >= Rd_up,  # (29b)
+        F >= P("S_req", nonneg=True) + RATE_MARGIN,  # (29c)
+        *running_balance(
+            cp.multiply(P("tx", N, nonneg=True), Pu), P("gain", N), sc.E0, N, "balance"
+        ),  # (29d)
+        Pu >= 0,
+        Ps >= 0,  # (29e)
+        Pu <= sc.Pu_max * MW - POWER_MARGIN,
+        Ps <= sc.Ps_max * MW - POWER_MARGIN,
         Pu + Ps <= sc.P_max * MW - POWER_MARGIN,
     ]
     return _finish("power", t0, cp.Problem(cp.Maximize(F), cons), {"Pu": Pu, "Ps": Ps})
@@ -229,14 +255,23 @@ def build_tau_lp(sc: Scenario) -> Subproblem:
     N = sc.N
     P = lambda name, shape=(), **kw: cp.Parameter(shape, name=name, **kw)
     tau = cp.Variable(N, name="tau")
-    Rd_dt, Ru_dt = P("Rd_dt", N, nonneg=True), P("Ru_dt", N, nonneg=True)        # dt Rd, dt Ru [Mbit]
-    tx_cost, h_gain = P("tx_cost", N, nonneg=True), P("h_gain", N, nonneg=True)  # dt (Pb+Pu), E_h at tau=0 [J]
+    Rd_dt, Ru_dt = P("Rd_dt", N, nonneg=True), P("Ru_dt", N, nonneg=True)  # dt Rd, dt Ru [Mbit]
+    tx_cost, h_gain = (
+        P("tx_cost", N, nonneg=True),
+        P("h_gain", N, nonneg=True),
+    )  # dt (Pb+Pu), E_h at tau=0 [J]
     cons = [
-        Ru_dt @ tau + P("cS", nonneg=True) - RATE_MARGIN >= Rd_dt @ tau,                            # (29b)
-        Rd_dt @ tau >= P("S_req", nonneg=True) + RATE_MARGIN,                                       # (29c)
-        *running_balance(P("E_fly", N, nonneg=True) + cp.multiply(tx_cost, tau),
-                         cp.multiply(h_gain, 1 - tau), sc.E0, N, "balance"),                        # (29d)
-        tau >= 0, tau <= 1,                                                                         # (29h)
+        Ru_dt @ tau + P("cS", nonneg=True) - RATE_MARGIN >= Rd_dt @ tau,  # (29b)
+        Rd_dt @ tau >= P("S_req", nonneg=True) + RATE_MARGIN,  # (29c)
+        *running_balance(
+            P("E_fly", N, nonneg=True) + cp.multiply(tx_cost, tau),
+            cp.multiply(h_gain, 1 - tau),
+            sc.E0,
+            N,
+            "balance",
+        ),  # (29d)
+        tau >= 0,
+        tau <= 1,  # (29h)
     ]
     return _finish("tau_lp", t0, cp.Problem(cp.Maximize(Rd_dt @ tau), cons), {"tau": tau})
 

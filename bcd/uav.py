@@ -23,7 +23,7 @@ Rules (docs/bcd.md):
 - the loops stop when their reference stopped improving by more than ``epsilon`` (relative) over
   one iteration: the incumbent under monotone acceptance, the current point under paper acceptance;
 - a solver failure (exception or status other than optimal/optimal_inaccurate) is logged with its
-  status and ends this run; the incumbent is kept.
+  status and ends this run; the incumbent is kept; so does Ctrl-C, between outer iterations.
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ from skycache.bcd.dts import dts_closed_form, solve_tau_lp
 from skycache.bcd.subproblems import BUILDS, RATE_MARGIN, ProblemSet
 from skycache.errors import SolverFailedError
 from skycache.evaluation import GA_HARD
+from skycache.interrupt import INTERRUPTED
 from skycache.kernels import get_backend
 from skycache.kernels.numpy_backend import evaluate as reference_evaluate
 from skycache.scenario import Scenario
@@ -95,8 +96,17 @@ class _State:
         self.updates: dict[str, dict[str, int]] = {}
         self.cur = start
         self.F, self.cur_ok, feasible = self.check(*start)
-        self.trace = [{"block": "start", "outer": 0, "inner": 0, "F": self.F, "admissible": self.cur_ok,
-                       "feasible": feasible, "accepted": self.cur_ok}]
+        self.trace = [
+            {
+                "block": "start",
+                "outer": 0,
+                "inner": 0,
+                "F": self.F,
+                "admissible": self.cur_ok,
+                "feasible": feasible,
+                "accepted": self.cur_ok,
+            }
+        ]
         if self.cur_ok:
             self.best, self.best_F = self.cur, self.F
 
@@ -128,8 +138,17 @@ class _State:
         counts = self.updates.setdefault(block, {"accepted": 0, "rejected": 0})
         counts["accepted" if accept else "rejected"] += 1
         self.history.append(self.best_F if self.best is not None else 0.0)
-        self.trace.append({"block": block, "outer": outer, "inner": inner, "F": F, "admissible": ok,
-                           "feasible": feasible, "accepted": accept})
+        self.trace.append(
+            {
+                "block": block,
+                "outer": outer,
+                "inner": inner,
+                "F": F,
+                "admissible": ok,
+                "feasible": feasible,
+                "accepted": accept,
+            }
+        )
         return accept
 
     def level(self) -> float:
@@ -191,13 +210,19 @@ class UAVTask:
         return ProblemSet(self.scheme.scenario, self.altitude, self.config.power_surrogate)
 
 
-def solve_uav(task: UAVTask, on_update: UpdateCallback | None = None,
-              problems: ProblemSet | None = None) -> UAVOutcome:
+def solve_uav(
+    task: UAVTask,
+    on_update: UpdateCallback | None = None,
+    problems: ProblemSet | None = None,
+    interrupted: Callable[[], bool] = lambda: False,
+) -> UAVOutcome:
     """Algorithm 1 for UAV ``task.m`` of ``task.scheme`` from the task's start point.
 
     The scheme's altitude fixes z (2d-2uav) and its fixed powers skip the power step; ``problems``
-    are the subproblems already built in this process for this run (a new set if None). Never
-    raises for a solver failure: it is recorded in ``failures`` and ends the loop.
+    are the subproblems already built in this process for this run (a new set if None), each built
+    on first use. Never raises for a solver failure: it is recorded in ``failures`` and ends the loop.
+    When ``interrupted()`` (Ctrl-C) is true before an outer iteration, the loop ends there with
+    status "interrupted" and the incumbent (before the first one: the start point, judged as always).
     """
     m, config, altitude = task.m, task.config, task.altitude
     start = (task.q0, task.tau0, task.Pu0, task.Ps0)
@@ -206,15 +231,13 @@ def solve_uav(task: UAVTask, on_update: UpdateCallback | None = None,
     problems = problems or task.problem_set()
     builds0, timing0 = dict(BUILDS), problems.timing()
     st = _State(sc1, get_backend(task.backend, task.device), monotone, start)
-    traj = problems.get("trajectory")
-    power = None if task.scheme.fixed_powers else problems.get("power")
     say = (lambda msg: print(f"bcd uav {m} ({task.start}): {msg}")) if config.verbose else (lambda msg: None)
     opts, solver_log = config.solver_options, config.verbose >= 2
     failures: list[dict] = []
     repairs = 0
     status = "max_iterations"
     outer = inner = outer_done = inner_done = 0
-    stage = ["start"]                 # the subproblem being solved, for the failure record
+    stage = ["start"]  # the subproblem being solved, for the failure record
 
     def notify() -> None:
         if on_update is not None:
@@ -222,8 +245,18 @@ def solve_uav(task: UAVTask, on_update: UpdateCallback | None = None,
 
     def tau_lp(q, Pu, Ps, S_req: float) -> np.ndarray:
         stage[0] = "tau_lp"
-        return solve_tau_lp(sc1, problems.get("tau_lp"), q, Pu, Ps, S_req, config.lp_solver, {}, solver_log,
-                            config.canon_backend)
+        return solve_tau_lp(
+            sc1,
+            problems.get("tau_lp"),
+            q,
+            Pu,
+            Ps,
+            S_req,
+            config.lp_solver,
+            {},
+            solver_log,
+            config.canon_backend,
+        )
 
     def dts_block() -> None:
         nonlocal repairs
@@ -234,7 +267,7 @@ def solve_uav(task: UAVTask, on_update: UpdateCallback | None = None,
             return
         tau_cf = dts_closed_form(sc1, q[None], Pu[None], Ps[None], config.tau_bounds)[0]
         accepted = st.update("dts", outer, inner, q, tau_cf, Pu, Ps)
-        if monotone:        # offered after Theorem 1 and accepted only if not worse: the better of the two
+        if monotone:  # offered after Theorem 1 and accepted only if not worse: the better of the two
             st.update("dts_lp", outer, inner, q, tau_lp(q, Pu, Ps, S_req), Pu, Ps)
         elif not accepted:  # paper acceptance: the LP repairs a Theorem 1 tau that breaks (29b)/(29d)
             repairs += 1
@@ -242,6 +275,9 @@ def solve_uav(task: UAVTask, on_update: UpdateCallback | None = None,
 
     try:
         for outer in range(1, config.max_outer + 1):
+            if interrupted():
+                status = INTERRUPTED
+                break
             ref_outer = st.level()
             for inner in range(1, config.max_inner + 1):
                 ref_inner = st.level()
@@ -250,15 +286,19 @@ def solve_uav(task: UAVTask, on_update: UpdateCallback | None = None,
                 # --- trajectory block: SCA P1.2^q around the current point
                 q, tau, Pu, Ps = st.cur
                 stage[0] = "trajectory"
+                traj = problems.get("trajectory")
                 traj.set_values(trajectory_values(sc1, q, tau, Pu, Ps, st.S_req()))
                 sol = traj.solve(config.solver, opts, solver_log, config.canon_backend)
                 st.update("trajectory", outer, inner, assemble_q(sc1, sol["q"], altitude), tau, Pu, Ps)
                 notify()
                 inner_done += 1
-                say(f"outer {outer} inner {inner}: F = {st.F / 1e6:.4f} Mbit, best {st.best_F / 1e6:.4f} Mbit")
+                say(
+                    f"outer {outer} inner {inner}: F = {st.F / 1e6:.4f} Mbit, best {st.best_F / 1e6:.4f} Mbit"
+                )
                 if stalled(st.level(), ref_inner, config.epsilon):
                     break
-            if power is not None:
+            if not task.scheme.fixed_powers:
+                power = problems.get("power")
                 q, tau, Pu, Ps = st.cur
                 stage[0] = "power"
                 power.set_values(power_values(sc1, q, tau, Pu, Ps, st.S_req()))
@@ -272,24 +312,51 @@ def solve_uav(task: UAVTask, on_update: UpdateCallback | None = None,
                 status = "converged"
                 break
     except SolverFailedError as exc:
-        failures.append({"uav": m, "start": task.start, "outer": outer, "inner": inner, "subproblem": stage[0],
-                         "after_block": st.trace[-1]["block"], "status": str(exc)})
+        failures.append(
+            {
+                "uav": m,
+                "start": task.start,
+                "outer": outer,
+                "inner": inner,
+                "subproblem": stage[0],
+                "after_block": st.trace[-1]["block"],
+                "status": str(exc),
+            }
+        )
         say(f"solver failure, loop ended: {exc}")
         status = "solver_failed"
     best = st.best if st.best is not None else start
     F_best, feasible = st.best_F, False
     if st.best is not None:
         F_best, _, feasible = st.check(*best)
-    if not feasible:
-        status = "infeasible"      # no admissible point, or (29c) never met; a failure stays in `failures`
-    timings = {kind: {k: v - timing0.get(kind, {}).get(k, 0) for k, v in t.items()}
-               for kind, t in problems.timing().items()}        # this run's share only
+    if not feasible and status != INTERRUPTED:
+        status = "infeasible"  # no admissible point, or (29c) never met; a failure stays in `failures`
+    timings = {
+        kind: {k: v - timing0.get(kind, {}).get(k, 0) for k, v in t.items()}
+        for kind, t in problems.timing().items()
+    }  # this run's share only
     timings["evaluate"] = {"solve_s": st.eval_s, "solves": st.evaluations}
-    return UAVOutcome(m=m, start=task.start, q=best[0], tau=best[1], Pu=best[2], Ps=best[3], F=F_best,
-                      feasible=feasible, status=status, outer=outer_done, inner=inner_done,
-                      evaluations=st.evaluations, dts_repairs=repairs, updates=st.updates, history=st.history,
-                      trace=st.trace, failures=failures, timings=timings,
-                      builds={k: BUILDS[k] - builds0.get(k, 0) for k in BUILDS})
+    return UAVOutcome(
+        m=m,
+        start=task.start,
+        q=best[0],
+        tau=best[1],
+        Pu=best[2],
+        Ps=best[3],
+        F=F_best,
+        feasible=feasible,
+        status=status,
+        outer=outer_done,
+        inner=inner_done,
+        evaluations=st.evaluations,
+        dts_repairs=repairs,
+        updates=st.updates,
+        history=st.history,
+        trace=st.trace,
+        failures=failures,
+        timings=timings,
+        builds={k: BUILDS[k] - builds0.get(k, 0) for k in BUILDS},
+    )
 
 
 def assemble_q(sc1: Scenario, q: np.ndarray, altitude: float | None) -> np.ndarray:

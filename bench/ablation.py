@@ -13,6 +13,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+
 from skycache.bench.cells import Agg, Cells, Label, cell, describe, fmt_thr, throughput
 from skycache.bench.experiments import ABLATION
 from skycache.bench.published import lookup

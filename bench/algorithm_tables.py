@@ -113,8 +113,10 @@ def _bound_columns(aggs: tuple[Agg | None, ...]) -> dict[str, str]:
     """The row's bound [Mbit] (its cases share the scenario, so the first one stored with a bound) and
     each solver's gap, throughput / bound."""
     row_bound = next((b for b in map(bound, aggs) if b is not None), None)
-    return {"bound [Mbit]": fmt(row_bound),
-            **{f"{a.upper()} / bound": cell(agg, fmt_gap) for a, agg in zip(ALGORITHMS, aggs, strict=True)}}
+    return {
+        "bound [Mbit]": fmt(row_bound),
+        **{f"{a.upper()} / bound": cell(agg, fmt_gap) for a, agg in zip(ALGORITHMS, aggs, strict=True)},
+    }
 
 
 def _time(agg: Agg) -> str:

@@ -7,7 +7,6 @@ from pathlib import Path
 from typing import Any
 
 from skycache.bench.table import MISSING, Table, fmt_s
-
 from skycache.errors import SkycacheError
 
 SHOWN_EXTRA = (

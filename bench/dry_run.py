@@ -35,8 +35,9 @@ def case_key(case: Case) -> TimingKey:
     return (case.algorithm, case.scenario().N, case.backend, case.device)
 
 
-def plan_lines(experiment: str, cases: list[Case], stored: set[str], timings: dict[TimingKey, float],
-               workers: int | None) -> list[str]:
+def plan_lines(
+    experiment: str, cases: list[Case], stored: set[str], timings: dict[TimingKey, float], workers: int | None
+) -> list[str]:
     """One line per case (stored or to run, with its estimate), then a summary line."""
     lines = [f"{experiment}: {len(cases)} cases"]
     todo_s: list[float] = []
@@ -55,8 +56,10 @@ def plan_lines(experiment: str, cases: list[Case], stored: set[str], timings: di
     summary = f"{experiment}: {len(cases) - n_todo} already stored, {n_todo} to run"
     if todo_s:
         total = sum(todo_s)
-        summary += (f"; estimated {_duration(total)} for {len(todo_s)} of them from stored timings "
-                    "(mean per algorithm, N, backend and device)")
+        summary += (
+            f"; estimated {_duration(total)} for {len(todo_s)} of them from stored timings "
+            "(mean per algorithm, N, backend and device)"
+        )
         if workers and workers > 1:
             summary += f", about {_duration(total / workers)} on {workers} workers"
     if unknown:

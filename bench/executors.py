@@ -175,7 +175,9 @@ def _dask_executor(stack: ExitStack, spec: str) -> DaskExecutor:
         ) from None
     if spec.startswith("local"):
         n = _local_workers(spec)
-        stack.enter_context(dask.config.set(LOCAL_CONFIG))  # for the cluster's whole life: nannies restart workers
+        stack.enter_context(
+            dask.config.set(LOCAL_CONFIG)
+        )  # for the cluster's whole life: nannies restart workers
         cluster = stack.enter_context(
             LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
         )
@@ -186,7 +188,9 @@ def _dask_executor(stack: ExitStack, spec: str) -> DaskExecutor:
     try:
         client = Client(spec, timeout=CONNECT_TIMEOUT_S)
     except (OSError, TimeoutError) as exc:
-        raise ExecutorError(f"cannot reach the Dask scheduler at {spec} within {CONNECT_TIMEOUT_S} s ({exc})") from None
+        raise ExecutorError(
+            f"cannot reach the Dask scheduler at {spec} within {CONNECT_TIMEOUT_S} s ({exc})"
+        ) from None
     stack.callback(client.close)
     return DaskExecutor(client, f"Dask scheduler {spec}")
 

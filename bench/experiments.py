@@ -248,7 +248,9 @@ def selected_panels(sweep: Sweep, names: tuple[str, ...]) -> tuple[Panel, ...]:
     known = [p.name for p in sweep.panels]
     unknown = [n for n in names if n not in known]
     if unknown:
-        raise ExperimentError(f"unknown panel {unknown[0]!r} of sweep {sweep.name!r}; panels: {', '.join(known)}")
+        raise ExperimentError(
+            f"unknown panel {unknown[0]!r} of sweep {sweep.name!r}; panels: {', '.join(known)}"
+        )
     return tuple(p for p in sweep.panels if not names or p.name in names)
 
 
@@ -308,8 +310,11 @@ def _base(sweep: Sweep, panel: Panel, opt: Options) -> Scenario:
             f"--set {clash[0]} conflicts with sweep {sweep.name!r}, panel {panel.name!r}, which sets {clash[0]} itself"
         )
     try:
-        start = (Scenario.from_dict(opt.base) if opt.base is not None
-                 else Scenario.preset(_preset_name(sweep, opt)))
+        start = (
+            Scenario.from_dict(opt.base)
+            if opt.base is not None
+            else Scenario.preset(_preset_name(sweep, opt))
+        )
         start = start.replace(**opt.scenario_overrides) if opt.scenario_overrides else start
     except SkycacheError as exc:
         raise ExperimentError(f"the base scenario of sweep {sweep.name!r}: {exc}") from None
@@ -370,7 +375,9 @@ def _points(
             overrides.update(_setting(axis, value))
             shown.append([axis.name, float(value)])
         if opt.quick and not replace_T:
-            t_index = next((i for (axis, _), (i, _) in zip(axes, combo, strict=True) if axis.name == "T"), None)
+            t_index = next(
+                (i for (axis, _), (i, _) in zip(axes, combo, strict=True) if axis.name == "T"), None
+            )
             overrides = _shrink(overrides, base, QUICK_T[min(t_index or 0, len(QUICK_T) - 1)])
             shown = [[n, overrides["T"] if n == "T" else v] for n, v in shown]
         x_name, x = (shown[0][0], shown[0][1]) if shown else ("", 0.0)
@@ -414,11 +421,18 @@ def _runs(sweep: Sweep, panel: Panel, opt: Options) -> list[tuple[str, str, str,
         _check(f"{where} [config], key {algo!r}", algo, panel.config.get(algo, {}))
     for v in panel.variants:
         if v.algorithm in chosen:
-            _check(f"{where} [[variants]] {v.name!r}, key 'config'", v.algorithm,
-                   {**panel.config.get(v.algorithm, {}), **v.config})
+            _check(
+                f"{where} [[variants]] {v.name!r}, key 'config'",
+                v.algorithm,
+                {**panel.config.get(v.algorithm, {}), **v.config},
+            )
     runs = [(a, "default", s, {}) for a in chosen for s in panel.schemes]
-    runs += [(v.algorithm, v.name, s, v.config) for v in panel.variants if v.algorithm in chosen
-             for s in panel.schemes]
+    runs += [
+        (v.algorithm, v.name, s, v.config)
+        for v in panel.variants
+        if v.algorithm in chosen
+        for s in panel.schemes
+    ]
     out = []
     checked: set[str] = set()
     for algo, variant, scheme, extra in runs:

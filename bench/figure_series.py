@@ -112,7 +112,9 @@ def series_table(
     """
     xs = sorted({x for s in series.values() for x in (*s["x"], *s["x_paper"])})
     show = fmt_s if seconds else (lambda v: fmt(v, digits))
-    gapped = {key for key, s in series.items() if not seconds and any(g is not None for g in s.get("gap", ()))}
+    gapped = {
+        key for key, s in series.items() if not seconds and any(g is not None for g in s.get("gap", ()))
+    }
     body, data = [], []
     for x in xs:
         row = [f"{x:g}"]
@@ -142,8 +144,10 @@ def series_table(
     quick = any(s["quick"] for s in series.values())
     notes = [QUICK_NOTE] if quick else []
     if gapped:
-        notes.append("<curve> / bound: ours / the relaxation upper bound on the optimum (kernels/bound.py), "
-                     "a share of the optimum the solution is proven to reach at least.")
+        notes.append(
+            "<curve> / bound: ours / the relaxation upper bound on the optimum (kernels/bound.py), "
+            "a share of the optimum the solution is proven to reach at least."
+        )
     return Table(series_title(title, series), headers, body, data, notes)
 
 

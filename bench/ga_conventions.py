@@ -56,12 +56,26 @@ def variant_evaluate(cumulative: bool, channel: str):
         ok["energy"] = slack >= -tol
         ok["29b"] = nb.relaxed(F, uplink + sc.c_r * sc.S) >= -tol
         ok["29c"] = nb.relaxed(sc.S, F) >= -tol
-        hard = np.logical_and.reduce([ok[k] for k in ("speed", "endpoints", "box", "bounds", "energy", "29b")])
+        hard = np.logical_and.reduce(
+            [ok[k] for k in ("speed", "endpoints", "box", "bounds", "energy", "29b")]
+        )
         fitness = np.where(hard, np.where(ok["29c"], F, sc.penalty * F), 0.0)
-        return Evaluation(Ru=ref.Ru, Rd=Rd, E_fly=ref.E_fly, E_tx=ref.E_tx, E_h=gained, D=ref.D, throughput=F,
-                          uplink=uplink, fitness=fitness, feasible=hard & ok["29c"], constraints=ok,
-                          margins={**ref.margins, "energy": slack}, first_violation_29d=ref.first_violation_29d,
-                          tol=tol)
+        return Evaluation(
+            Ru=ref.Ru,
+            Rd=Rd,
+            E_fly=ref.E_fly,
+            E_tx=ref.E_tx,
+            E_h=gained,
+            D=ref.D,
+            throughput=F,
+            uplink=uplink,
+            fitness=fitness,
+            feasible=hard & ok["29c"],
+            constraints=ok,
+            margins={**ref.margins, "energy": slack},
+            first_violation_29d=ref.first_violation_29d,
+            tol=tol,
+        )
 
     return evaluate
 
@@ -74,18 +88,25 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     sc = Scenario.preset("reference", T=args.T)
     seeds = [int(s) for s in args.seeds.split(",")]
-    cfg = GAConfig(max_generations=args.generations, history_every=100)
+    cfg = GAConfig(operators="paper", max_generations=args.generations, history_every=100)
     print(f"GA numpy, reference preset, T = {args.T:g} s, {args.generations} generations, seeds {seeds}")
-    print("| variant | its own best total [Mbit] | re-evaluated by MODEL.md [Mbit] | feasible under MODEL.md |")
+    print(
+        "| variant | its own best total [Mbit] | re-evaluated by MODEL.md [Mbit] | feasible under MODEL.md |"
+    )
     print("|---|---|---|---|")
     for name, (cumulative, channel) in VARIANTS.items():
         fn = variant_evaluate(cumulative, channel)
         results = run_ga_batch([sc], cfg, seeds, evaluate=fn)
-        own = [float(fn(sc, r.solution.q, r.solution.tau, r.solution.Pu, r.solution.Ps).fitness.sum()) / 1e6
-               for r in results]
+        own = [
+            float(fn(sc, r.solution.q, r.solution.tau, r.solution.Pu, r.solution.Ps).fitness.sum()) / 1e6
+            for r in results
+        ]
         ref = [r.evaluation for r in results]
-        print(f"| {name} | {np.mean(own):.2f} | {np.mean([e.fitness.sum() / 1e6 for e in ref]):.2f} | "
-              f"{sum(bool(e.feasible.all()) for e in ref)}/{len(ref)} |", flush=True)
+        print(
+            f"| {name} | {np.mean(own):.2f} | {np.mean([e.fitness.sum() / 1e6 for e in ref]):.2f} | "
+            f"{sum(bool(e.feasible.all()) for e in ref)}/{len(ref)} |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

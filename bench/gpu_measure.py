@@ -13,8 +13,8 @@ Phases, in order of importance, each skipped once the time budget (``--budget``,
    pattern (``run(history_every)``) and as one long ``run``; then B = 1000 populations and the ratio;
 4. ``run_ga`` for 10,000 generations, end to end, in a fresh process per engine (warm JIT cache);
 5. quality: best total throughput over 20 seeds at T = 20 s, 10,000 generations, fused against classic;
-6. the fitness kernel at 1e7 individuals against the copy bandwidth (Warp IEEE and ``fast_math``, Taichi);
-7. ``tests/test_ga_fused.py`` on the device (when pytest is importable).
+6. ``tests/test_ga_fused.py`` on the device (when pytest is importable), stopped in time for 7.;
+7. the fitness kernel at 1e7 individuals against the copy bandwidth (Warp IEEE and ``fast_math``, Taichi).
 
 Writes ``fused_ga.json`` (every number) and ``fused_ga.md`` (a summary) into ``--out`` (default ``$OUT``).
 """
@@ -36,7 +36,7 @@ def use_source_tree() -> None:
     ``skycache`` package from ``ROOT/skycache`` and, where its sub-packages are not mapped (no editable
     install), add ``ROOT`` to its ``__path__`` (``skycache.ga`` -> ``ROOT/ga``, as pyproject's package-dir)."""
     if sys.path and Path(sys.path[0] or ".").resolve() == ROOT / "bench":
-        sys.path.pop(0)                                      # the script's folder would shadow module names
+        sys.path.pop(0)  # the script's folder would shadow module names
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
     import skycache
@@ -44,25 +44,27 @@ def use_source_tree() -> None:
     if Path(skycache.__file__).resolve().parent != ROOT / "skycache":
         raise SystemExit(f"skycache is imported from {skycache.__file__}, not from this checkout {ROOT}")
     try:
-        import skycache.ga  # noqa: F401
+        import skycache.ga
     except ModuleNotFoundError:
         skycache.__path__.append(str(ROOT))
 
 
 use_source_tree()
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from skycache import Scenario  # noqa: E402
-from skycache.bench.bandwidth import BYTES_PER_SLOT_EVAL, device_copy_bandwidth  # noqa: E402
-from skycache.bench.common import package_versions  # noqa: E402
-from skycache.ga.algorithm import make_engine, run_ga, run_ga_batch  # noqa: E402
-from skycache.ga.batch import build_batch  # noqa: E402
-from skycache.ga.config import GAConfig  # noqa: E402
-from skycache.provenance import machine_info  # noqa: E402
+from skycache import Scenario
+from skycache.bench.bandwidth import BYTES_PER_SLOT_EVAL, device_copy_bandwidth
+from skycache.bench.common import package_versions
+from skycache.ga.algorithm import make_engine, run_ga, run_ga_batch
+from skycache.ga.batch import build_batch
+from skycache.ga.config import GAConfig
+from skycache.provenance import machine_info
 
 BACKENDS = ("warp", "taichi")
 ENGINES = ("classic", "fused")
+ROOFLINE_S = 40.0
+"""Seconds kept for the kernel measurement after the device tests."""
 
 
 class Session:
@@ -83,7 +85,9 @@ class Session:
         return Scenario.preset("reference", T=self.T)
 
     def config(self, engine: str, **changes) -> GAConfig:
-        return GAConfig(population=self.I, max_generations=self.generations, engine=engine, **changes)
+        return GAConfig(
+            population=self.I, max_generations=self.generations, engine=engine, operators="paper", **changes
+        )
 
     def left(self) -> float:
         return self.budget - (time.perf_counter() - self.start)
@@ -123,6 +127,33 @@ def environment(s: Session) -> dict:
     return info
 
 
+def share_initial_populations() -> None:
+    """Draw each batch's feasible initial population (host, float64) once for all the engines that start
+    from it: the device engines call ``ga.device_engine.initial_population``, which depends only on the
+    batch and the settings (B = 1000 populations take seconds to draw)."""
+    import skycache.ga.device_engine as de
+
+    draw, drawn = de.initial_population, {}
+
+    def shared(batch, config, rngs=None, evaluate=de.reference_evaluate):
+        key = (
+            batch.param_entries,
+            batch.seed.tobytes(),
+            batch.uav.tobytes(),
+            config.population,
+            config.init_max_draws,
+            config.tau_max,
+            evaluate,
+        )
+        if rngs is not None:
+            return draw(batch, config, rngs, evaluate)
+        if key not in drawn:
+            drawn[key] = draw(batch, config, rngs, evaluate)
+        return tuple(a.copy() for a in drawn[key])
+
+    de.initial_population = shared
+
+
 def engine_for(s: Session, backend: str, engine: str, seeds: list[int]):
     batch = build_batch([s.scenario()], seeds, "com", 5.0, 1.0)
     ga = make_engine(backend, batch, s.config(engine), s.device)
@@ -130,20 +161,38 @@ def engine_for(s: Session, backend: str, engine: str, seeds: list[int]):
     return ga
 
 
+def each(names: list[str], measure) -> dict:
+    """``measure(name)`` for every case name; a failing case is recorded as ``{"error": ...}``, the others run."""
+    out = {}
+    for name in names:
+        try:
+            out[name] = measure(name)
+        except Exception as exc:  # noqa: BLE001 - one backend's failure must not hide the other's numbers
+            out[name] = {"error": f"{type(exc).__name__}: {exc}"}
+            log(f"   {name} FAILED: {out[name]['error']}")
+    return out
+
+
 def agreement(s: Session) -> dict:
     """Fused and classic engines, same seed, 20 generations: share of identical genes, best fitness."""
-    out = {}
-    for backend in BACKENDS:
+
+    def measure(backend: str) -> dict:
         f, c = (engine_for(s, backend, engine, [0]) for engine in ("fused", "classic"))
         f.run(20), c.run(20)
         gf, ff = f.population()
         gc_, fc = c.population()
-        out[backend] = {"identical_genes": float(np.mean(gf == gc_)), "best_fused": ff[:, 0].tolist(),
-                        "best_classic": fc[:, 0].tolist(),
-                        "best_rel_diff": float(np.max(np.abs(ff[:, 0] - fc[:, 0]) / np.maximum(fc[:, 0], 1.0)))}
-        log(f"   {backend}: {out[backend]['identical_genes']:.1%} identical genes, best rel diff "
-            f"{out[backend]['best_rel_diff']:.2e}")
-    return out
+        res = {
+            "identical_genes": float(np.mean(gf == gc_)),
+            "best_fused": ff[:, 0].tolist(),
+            "best_classic": fc[:, 0].tolist(),
+            "best_rel_diff": float(np.max(np.abs(ff[:, 0] - fc[:, 0]) / np.maximum(fc[:, 0], 1.0))),
+        }
+        log(
+            f"   {backend}: {res['identical_genes']:.1%} identical genes, best rel diff {res['best_rel_diff']:.2e}"
+        )
+        return res
+
+    return each(list(BACKENDS), measure)
 
 
 def timed(ga, generations: int, calls: int) -> float:
@@ -159,25 +208,27 @@ def timed(ga, generations: int, calls: int) -> float:
 
 def per_generation(s: Session) -> dict:
     """ms per generation: the driver's pattern (run(10) calls) and one long run; B = 2 and B = big."""
-    out = {}
     long_run = 200 if s.quick else 2000
-    for backend in BACKENDS:
-        for engine in ENGINES:
-            ga = engine_for(s, backend, engine, [0])
-            small = {"driver_ms": timed(ga, 10, 20 if s.quick else 100), "long_run_ms": timed(ga, long_run, 1)}
-            del ga
-            gc.collect()
-            big = engine_for(s, backend, engine, list(range(s.big_B_seeds)))
-            B = big.batch.B
-            small[f"B{B}_ms"] = timed(big, 10, 2 if s.quick else 5)
-            small["big_B"] = B
-            small["ratio_big_to_2"] = small[f"B{B}_ms"] / small["driver_ms"]
-            del big
-            gc.collect()
-            out[f"{backend}-{engine}"] = small
-            log(f"   {backend} {engine}: {small['driver_ms']:.4f} ms/gen (run(10)), {small['long_run_ms']:.4f} "
-                f"(run({long_run})), B = {B}: {small[f'B{B}_ms']:.4f} ms/gen = {small['ratio_big_to_2']:.2f}x")
-    return out
+
+    def measure(name: str) -> dict:
+        backend, engine = name.split("-")
+        ga = engine_for(s, backend, engine, [0])
+        res = {"driver_ms": timed(ga, 10, 20 if s.quick else 100), "long_run_ms": timed(ga, long_run, 1)}
+        del ga
+        gc.collect()
+        big = engine_for(s, backend, engine, list(range(s.big_B_seeds)))
+        res["big_B"] = B = big.batch.B
+        res["big_B_ms"] = timed(big, 10, 2 if s.quick else 5)
+        res["ratio_big_to_2"] = res["big_B_ms"] / res["driver_ms"]
+        del big
+        gc.collect()
+        log(
+            f"   {backend} {engine}: {res['driver_ms']:.4f} ms/gen (run(10)), {res['long_run_ms']:.4f} "
+            f"(run({long_run})), B = {B}: {res['big_B_ms']:.4f} ms/gen = {res['ratio_big_to_2']:.2f}x"
+        )
+        return res
+
+    return each([f"{b}-{e}" for b in BACKENDS for e in ENGINES], measure)
 
 
 def end_to_end(s: Session) -> dict:
@@ -185,16 +236,28 @@ def end_to_end(s: Session) -> dict:
     out = {}
     for backend in BACKENDS:
         for engine in ENGINES:
-            cmd = [sys.executable, str(Path(__file__).resolve()), "--child-run", backend, engine, "--device", s.device,
-                   *(["--quick"] if s.quick else [])]
-            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=max(30.0, s.left()), cwd=ROOT)
+            cmd = [
+                sys.executable,
+                str(Path(__file__).resolve()),
+                "--child-run",
+                backend,
+                engine,
+                "--device",
+                s.device,
+                *(["--quick"] if s.quick else []),
+            ]
+            proc = subprocess.run(
+                cmd, check=False, capture_output=True, text=True, timeout=max(30.0, s.left()), cwd=ROOT
+            )
             if proc.returncode != 0:
                 out[f"{backend}-{engine}"] = {"error": proc.stderr.strip().splitlines()[-1:] or ["failed"]}
                 continue
             res = json.loads(proc.stdout.strip().splitlines()[-1])
             out[f"{backend}-{engine}"] = res
-            log(f"   {backend} {engine}: loop {res['timings']['loop']:.3f} s, total {res['timings']['total']:.3f} s, "
-                f"{res['mbit']:.2f} Mbit, process {res['process_s']:.1f} s")
+            log(
+                f"   {backend} {engine}: loop {res['timings']['loop']:.3f} s, total {res['timings']['total']:.3f} s, "
+                f"{res['mbit']:.2f} Mbit, process {res['process_s']:.1f} s"
+            )
     return out
 
 
@@ -202,27 +265,40 @@ def child_run(backend: str, engine: str, s: Session) -> None:
     """The end-to-end run of one engine (child process); prints its result as the last line (JSON)."""
     t0 = time.perf_counter()
     r = run_ga(s.scenario(), s.config(engine), backend=backend, device=s.device)
-    print(json.dumps({"timings": r.timings, "mbit": r.total_throughput / 1e6, "generations": r.iterations,
-                      "ms_per_generation": r.info["ms_per_generation"], "hard_ok": all(r.info["hard_constraints_ok"]),
-                      "process_s": time.perf_counter() - t0}))
+    print(
+        json.dumps(
+            {
+                "timings": r.timings,
+                "mbit": r.total_throughput / 1e6,
+                "generations": r.iterations,
+                "ms_per_generation": r.info["ms_per_generation"],
+                "hard_ok": all(r.info["hard_constraints_ok"]),
+                "process_s": time.perf_counter() - t0,
+            }
+        )
+    )
 
 
 def quality(s: Session) -> dict:
     """Best total throughput [Mbit] over the session's seeds, one batch per engine."""
-    out = {}
     seeds = list(range(s.quality_seeds))
-    for backend in BACKENDS:
-        for engine in ENGINES:
-            t0 = time.perf_counter()
-            rs = run_ga_batch([s.scenario()], s.config(engine), seeds, backend=backend, device=s.device)
-            mbit = np.array([r.total_throughput / 1e6 for r in rs])
-            out[f"{backend}-{engine}"] = {"per_seed_mbit": mbit.tolist(), "mean": float(mbit.mean()),
-                                          "std": float(mbit.std(ddof=1)) if len(mbit) > 1 else 0.0,
-                                          "hard_ok": all(all(r.info["hard_constraints_ok"]) for r in rs),
-                                          "seconds": time.perf_counter() - t0}
-            log(f"   {backend} {engine}: {mbit.mean():.2f} +- {out[f'{backend}-{engine}']['std']:.2f} Mbit "
-                f"({time.perf_counter() - t0:.1f} s)")
-    return out
+
+    def measure(name: str) -> dict:
+        backend, engine = name.split("-")
+        t0 = time.perf_counter()
+        rs = run_ga_batch([s.scenario()], s.config(engine), seeds, backend=backend, device=s.device)
+        mbit = np.array([r.total_throughput / 1e6 for r in rs])
+        res = {
+            "per_seed_mbit": mbit.tolist(),
+            "mean": float(mbit.mean()),
+            "std": float(mbit.std(ddof=1)) if len(mbit) > 1 else 0.0,
+            "hard_ok": all(all(r.info["hard_constraints_ok"]) for r in rs),
+            "seconds": time.perf_counter() - t0,
+        }
+        log(f"   {backend} {engine}: {res['mean']:.2f} +- {res['std']:.2f} Mbit ({res['seconds']:.1f} s)")
+        return res
+
+    return each([f"{b}-{e}" for b in BACKENDS for e in ENGINES], measure)
 
 
 def kernel_roofline(s: Session) -> dict:
@@ -238,12 +314,13 @@ def kernel_roofline(s: Session) -> dict:
     ref = evaluate(sc, *pool)
     _, params, row_param0, *rows = population_rows(sc, *pool)
     R = s.kernel_P * sc.M
-    copy_bw = device_copy_bandwidth(s.device if s.device == "cuda" else "cpu", nbytes=1 << 30 if s.device == "cuda"
-                                    else 1 << 26)
+    copy_bw = device_copy_bandwidth(
+        s.device if s.device == "cuda" else "cpu", nbytes=1 << 30 if s.device == "cuda" else 1 << 26
+    )
     out = {"individuals": s.kernel_P, "rows": R, "copy_bandwidth_Bps": copy_bw}
-    variants = [("warp", False), ("warp", True), ("taichi", False)] if s.device == "cuda" else [("warp", False),
-                                                                                               ("taichi", False)]
-    for backend, fast in variants:
+
+    def measure(name: str) -> dict:
+        backend, fast = name.split("-")[0], name.endswith("fast_math")
         be = get_backend(backend, s.device)
         if fast:
             import warp as wp
@@ -251,29 +328,41 @@ def kernel_roofline(s: Session) -> dict:
             from skycache.kernels import warp_backend
 
             wp.set_module_options({"fast_math": True}, module=warp_backend)
-        small = be.new_batch(params, row_param0, sc.N)
-        be.load(small, *rows)
-        batch = be.new_batch(params, np.tile(row_param0, R // row_param0.size), sc.N)
-        replicate(backend, small, batch)
-        be.run_fitness(batch)
-        be.synchronize()
-        fit = be.to_numpy(batch, "fitness")[: row_param0.size]
-        agree = float(np.mean(np.isclose(fit, ref.fitness.reshape(-1), rtol=1e-4, atol=1.0)))
-        reps = 5
-        t0 = time.perf_counter()
-        for _ in range(reps):
+        try:
+            small = be.new_batch(params, row_param0, sc.N)
+            be.load(small, *rows)
+            batch = be.new_batch(params, np.tile(row_param0, R // row_param0.size), sc.N)
+            replicate(backend, small, batch)
             be.run_fitness(batch)
-        be.synchronize()
-        sec = (time.perf_counter() - t0) / reps
+            be.synchronize()
+            fit = be.to_numpy(batch, "fitness")[: row_param0.size]
+            agree = float(np.mean(np.isclose(fit, ref.fitness.reshape(-1), rtol=1e-4, atol=1.0)))
+            reps = 5
+            t0 = time.perf_counter()
+            for _ in range(reps):
+                be.run_fitness(batch)
+            be.synchronize()
+            sec = (time.perf_counter() - t0) / reps
+        finally:
+            if fast:
+                wp.set_module_options({"fast_math": False}, module=warp_backend)
         rate = R * sc.N / sec
-        name = f"{backend}{'-fast_math' if fast else ''}"
-        out[name] = {"seconds": sec, "slot_evals_per_s": rate, "fraction_of_copy": rate * BYTES_PER_SLOT_EVAL / copy_bw,
-                     "fitness_agree_with_numpy": agree}
-        log(f"   {name}: {rate:.3e} slot-evals/s = {out[name]['fraction_of_copy']:.1%} of copy, numpy agree {agree:.3f}")
-        if fast:
-            wp.set_module_options({"fast_math": False}, module=warp_backend)
+        res = {
+            "seconds": sec,
+            "slot_evals_per_s": rate,
+            "fraction_of_copy": rate * BYTES_PER_SLOT_EVAL / copy_bw,
+            "fitness_agree_with_numpy": agree,
+        }
+        log(
+            f"   {name}: {rate:.3e} slot-evals/s = {res['fraction_of_copy']:.1%} of copy, numpy agree {agree:.3f}"
+        )
         del batch, small
         gc.collect()
+        return res
+
+    out.update(
+        each(["warp", "warp-fast_math", "taichi"] if s.device == "cuda" else ["warp", "taichi"], measure)
+    )
     return out
 
 
@@ -293,10 +382,12 @@ def tile_rows_warp():
     import warp as wp
 
     if not hasattr(tile_rows_warp, "kernel"):
+
         @wp.kernel(enable_backward=False)
         def tile_rows(src: wp.array2d(dtype=float), dst: wp.array2d(dtype=float)):
             n, r = wp.tid()
             dst[n, r] = src[n, r % src.shape[1]]
+
         tile_rows_warp.kernel = tile_rows
     return tile_rows_warp.kernel
 
@@ -305,10 +396,14 @@ def tile_rows_taichi():
     import taichi as ti
 
     if not hasattr(tile_rows_taichi, "kernel"):
+
         @ti.kernel
-        def tile_rows(src: ti.types.ndarray(dtype=ti.f32, ndim=2), dst: ti.types.ndarray(dtype=ti.f32, ndim=2)):
+        def tile_rows(
+            src: ti.types.ndarray(dtype=ti.f32, ndim=2), dst: ti.types.ndarray(dtype=ti.f32, ndim=2)
+        ):
             for n, r in ti.ndrange(dst.shape[0], dst.shape[1]):
                 dst[n, r] = src[n, r % src.shape[1]]
+
         tile_rows_taichi.kernel = tile_rows
     return tile_rows_taichi.kernel
 
@@ -320,7 +415,16 @@ def fused_tests(s: Session) -> dict:
     except ImportError:
         return {"skipped": "pytest is not importable here"}
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child-pytest", "--device", s.device]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=max(30.0, s.left() - 10), cwd=ROOT)
+    try:
+        proc = subprocess.run(
+            cmd, check=False, capture_output=True, text=True, timeout=s.left() - ROOFLINE_S, cwd=ROOT
+        )
+    except subprocess.TimeoutExpired as exc:
+        text = exc.stdout.decode(errors="replace") if isinstance(exc.stdout, bytes) else exc.stdout or ""
+        return {
+            "returncode": None,
+            "tail": [*text.strip().splitlines()[-15:], f"stopped after {exc.timeout:.0f} s (time budget)"],
+        }
     tail = proc.stdout.strip().splitlines()[-15:]
     log("   " + (tail[-1] if tail else "no output"))
     return {"returncode": proc.returncode, "tail": tail}
@@ -330,60 +434,113 @@ def fused_tests(s: Session) -> dict:
 def markdown(res: dict) -> str:
     ph = res["phases"]
     env = ph.get("environment", {})
-    lines = ["# Fused vs classic GA engines", "",
-             f"Device: {env.get('gpu', res['device'])}; {'quick run (tiny sizes)' if res['quick'] else 'paper scale'}; "
-             f"load average {env.get('load_average', '?')}; versions "
-             + ", ".join(f"{k} {v}" for k, v in env.get("versions", {}).items() if k in ("warp-lang", "taichi", "python",
-                                                                                       "git")), ""]
+    lines = [
+        "# Fused vs classic GA engines",
+        "",
+        f"Device: {env.get('gpu', res['device'])}; {'quick run (tiny sizes)' if res['quick'] else 'paper scale'}; "
+        f"load average {env.get('load_average', '?')}; versions "
+        + ", ".join(
+            f"{k} {v}"
+            for k, v in env.get("versions", {}).items()
+            if k in ("warp-lang", "taichi", "python", "git")
+        ),
+        "",
+    ]
     if "copy_bandwidth_Bps" in env:
         lines += [f"Device-to-device copy bandwidth: {env['copy_bandwidth_Bps'] / 1e12:.2f} TB/s", ""]
     gen = ph.get("per_generation", {})
     if gen and "error" not in gen:
-        lines += ["## ms per generation (I, N, M as the run's sizes; B = 2 unless named)", "",
-                  "| backend-engine | run(10) calls | one long run | big B | ms/gen at big B | big B / B = 2 |",
-                  "|---|---|---|---|---|---|"]
+        lines += [
+            "## ms per generation (I, N, M as the run's sizes; B = 2 unless named)",
+            "",
+            "| backend-engine | run(10) calls | one long run | big B | ms/gen at big B | big B / B = 2 |",
+            "|---|---|---|---|---|---|",
+        ]
         for k, v in gen.items():
-            B = v["big_B"]
-            lines.append(f"| {k} | {v['driver_ms']:.4f} | {v['long_run_ms']:.4f} | {B} | {v[f'B{B}_ms']:.4f} | "
-                         f"{v['ratio_big_to_2']:.2f} |")
+            lines.append(
+                f"| {k} | failed: {v['error']} | | | | |"
+                if "error" in v
+                else f"| {k} | {v['driver_ms']:.4f} | {v['long_run_ms']:.4f} | {v['big_B']} | {v['big_B_ms']:.4f} | "
+                f"{v['ratio_big_to_2']:.2f} |"
+            )
         lines.append("")
     e2e = ph.get("end_to_end", {})
     if e2e and "error" not in e2e:
-        lines += ["## run_ga end to end (fresh process, warm JIT cache)", "",
-                  "| backend-engine | generations | loop [s] | total [s] | setup [s] | init [s] | Mbit |", "|---|---|---|---|---|---|---|"]
+        lines += [
+            "## run_ga end to end (fresh process, warm JIT cache)",
+            "",
+            "| backend-engine | generations | loop [s] | total [s] | setup [s] | init [s] | Mbit |",
+            "|---|---|---|---|---|---|---|",
+        ]
         for k, v in e2e.items():
             if "error" in v:
                 lines.append(f"| {k} | failed: {v['error']} | | | | | |")
                 continue
             t = v["timings"]
-            lines.append(f"| {k} | {v['generations']} | {t['loop']:.3f} | {t['total']:.3f} | {t['setup']:.3f} | "
-                         f"{t['init']:.3f} | {v['mbit']:.2f} |")
+            lines.append(
+                f"| {k} | {v['generations']} | {t['loop']:.3f} | {t['total']:.3f} | {t['setup']:.3f} | "
+                f"{t['init']:.3f} | {v['mbit']:.2f} |"
+            )
         lines.append("")
     qual = ph.get("quality", {})
     if qual and "error" not in qual:
-        lines += ["## Quality: best total throughput over seeds [Mbit]", "", "| backend-engine | mean | std | seeds | hard constraints met |",
-                  "|---|---|---|---|---|"]
-        lines += [f"| {k} | {v['mean']:.2f} | {v['std']:.2f} | {len(v['per_seed_mbit'])} | {v['hard_ok']} |"
-                  for k, v in qual.items()]
+        lines += [
+            "## Quality: best total throughput over seeds [Mbit]",
+            "",
+            "| backend-engine | mean | std | seeds | hard constraints met |",
+            "|---|---|---|---|---|",
+        ]
+        lines += [
+            f"| {k} | failed: {v['error']} | | | |"
+            if "error" in v
+            else f"| {k} | {v['mean']:.2f} | {v['std']:.2f} | {len(v['per_seed_mbit'])} | {v['hard_ok']} |"
+            for k, v in qual.items()
+        ]
         lines.append("")
     ker = ph.get("kernel_roofline", {})
     if ker and "error" not in ker:
-        lines += [f"## Fitness kernel at {ker['individuals']:.0e} individuals ({ker['rows']:.0e} rows, N = 40)", "",
-                  "| kernel | ms | slot-evals/s | of copy bandwidth | fitness agrees with numpy |", "|---|---|---|---|---|"]
-        lines += [f"| {k} | {1e3 * v['seconds']:.3f} | {v['slot_evals_per_s']:.3e} | {v['fraction_of_copy']:.1%} | "
-                  f"{v['fitness_agree_with_numpy']:.3f} |" for k, v in ker.items() if isinstance(v, dict)]
+        lines += [
+            f"## Fitness kernel at {ker['individuals']:.0e} individuals ({ker['rows']:.0e} rows, N = 40)",
+            "",
+            "| kernel | ms | slot-evals/s | of copy bandwidth | fitness agrees with numpy |",
+            "|---|---|---|---|---|",
+        ]
+        lines += [
+            f"| {k} | failed: {v['error']} | | | |"
+            if "error" in v
+            else f"| {k} | {1e3 * v['seconds']:.3f} | {v['slot_evals_per_s']:.3e} | {v['fraction_of_copy']:.1%} | "
+            f"{v['fitness_agree_with_numpy']:.3f} |"
+            for k, v in ker.items()
+            if isinstance(v, dict)
+        ]
         lines.append("")
     agr = ph.get("agreement", {})
     if agr and "error" not in agr:
         lines += ["## Fused vs classic after 20 generations from the same start", ""]
-        lines += [f"- {k}: {v['identical_genes']:.1%} identical genes, best fitness rel diff {v['best_rel_diff']:.2e}"
-                  for k, v in agr.items()]
+        lines += [
+            f"- {k}: failed: {v['error']}"
+            if "error" in v
+            else f"- {k}: {v['identical_genes']:.1%} identical genes, best fitness rel diff {v['best_rel_diff']:.2e}"
+            for k, v in agr.items()
+        ]
         lines.append("")
     tests = ph.get("fused_tests", {})
     if tests:
-        lines += ["## tests/test_ga_fused.py on the device", "", "```", *tests.get("tail", [str(tests)]), "```", ""]
-    failed = [k for k, v in ph.items() if isinstance(v, dict) and "error" in v]
-    lines += [f"Failed phases: {', '.join(failed) or 'none'}; skipped (time budget): {', '.join(res['skipped']) or 'none'}."]
+        lines += [
+            "## tests/test_ga_fused.py on the device",
+            "",
+            "```",
+            *tests.get("tail", [str(tests)]),
+            "```",
+            "",
+        ]
+    failed = [k for k, v in ph.items() if "error" in v]
+    failed += [
+        f"{k}/{case}" for k, v in ph.items() for case, r in v.items() if isinstance(r, dict) and "error" in r
+    ]
+    lines += [
+        f"Failed phases: {', '.join(failed) or 'none'}; skipped (time budget): {', '.join(res['skipped']) or 'none'}."
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -404,19 +561,32 @@ def main(argv: list[str] | None = None) -> int:
     if args.child_pytest:
         import pytest
 
-        return pytest.main([str(ROOT / "tests" / "test_ga_fused.py"), "--device", args.device, "-q", "-p",
-                            "no:cacheprovider", "--rootdir", str(ROOT)])
+        return pytest.main(
+            [
+                str(ROOT / "tests" / "test_ga_fused.py"),
+                "--device",
+                args.device,
+                "-q",
+                "-p",
+                "no:cacheprovider",
+                "--rootdir",
+                str(ROOT),
+            ]
+        )
     s.out.mkdir(parents=True, exist_ok=True)
-    log(f"fused GA measurements on {args.device} ({'quick' if args.quick else 'full'}), budget {args.budget:.0f} s")
+    share_initial_populations()
+    log(
+        f"fused GA measurements on {args.device} ({'quick' if args.quick else 'full'}), budget {args.budget:.0f} s"
+    )
     quick = s.quick
     s.phase("environment", lambda: environment(s), 5)
     s.phase("agreement", lambda: agreement(s), 5 if quick else 60)
     s.phase("per_generation", lambda: per_generation(s), 5 if quick else 90)
     s.phase("end_to_end", lambda: end_to_end(s), 5 if quick else 60)
     s.phase("quality", lambda: quality(s), 5 if quick else 45)
-    s.phase("kernel_roofline", lambda: kernel_roofline(s), 5 if quick else 30)
     if not quick:
-        s.phase("fused_tests", lambda: fused_tests(s), 60)
+        s.phase("fused_tests", lambda: fused_tests(s), 60 + ROOFLINE_S)
+    s.phase("kernel_roofline", lambda: kernel_roofline(s), 5 if quick else ROOFLINE_S)
     s.results["elapsed_s"] = time.perf_counter() - s.start
     (s.out / "fused_ga.json").write_text(json.dumps(s.results, indent=1, default=str))
     (s.out / "fused_ga.md").write_text(markdown(s.results))

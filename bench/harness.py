@@ -116,8 +116,12 @@ def run_experiment(
     log.seconds = time.perf_counter() - start
     store.record_run(
         name,
-        {**dataclasses.asdict(options), "command": list(sys.argv), "executor": describe(executor),
-         "ga_batch": ga_batch},
+        {
+            **dataclasses.asdict(options),
+            "command": list(sys.argv),
+            "executor": describe(executor),
+            "ga_batch": ga_batch,
+        },
         started,
         _now(),
         log.seconds,
@@ -133,8 +137,18 @@ class _Driver:
     (``reuse``), as in the serial loop, instead of being solved twice at once.
     """
 
-    def __init__(self, store: ResultStore, executor: Executor | None, runner: TaskRunner, retries: int,
-                 bar: _Bar, log: RunLog, reuse: bool, after_case: CaseHook | None, since: int) -> None:
+    def __init__(
+        self,
+        store: ResultStore,
+        executor: Executor | None,
+        runner: TaskRunner,
+        retries: int,
+        bar: _Bar,
+        log: RunLog,
+        reuse: bool,
+        after_case: CaseHook | None,
+        since: int,
+    ) -> None:
         self.store, self.executor, self.runner, self.retries = store, executor, runner, retries
         self.bar, self.log, self.reuse, self.after_case, self.since = bar, log, reuse, after_case, since
         self.window = WINDOW_PER_SLOT * slots(executor) if executor is not None else 1
@@ -162,7 +176,7 @@ class _Driver:
         task, alone = self.inflight.pop(future)
         try:
             outcomes = future.result()
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - a worker's error becomes its cases' stored failure
             if not lost_worker(exc):  # the task function itself raised on the worker (e.g. an import)
                 outcomes = [failed(c, _now(), f"{type(exc).__name__}: {exc}", {"warnings": []}) for c in task]
             else:
@@ -251,8 +265,13 @@ class _Driver:
 
 
 def _lost(case: Case, times: int, exc: BaseException) -> CaseOutcome:
-    return failed(case, _now(), f"WorkerLost: the worker running this case died {times} times, the last "
-                  f"time alone ({type(exc).__name__}: {exc}); not retried further", {"warnings": []})
+    return failed(
+        case,
+        _now(),
+        f"WorkerLost: the worker running this case died {times} times, the last "
+        f"time alone ({type(exc).__name__}: {exc}); not retried further",
+        {"warnings": []},
+    )
 
 
 def _reused(case: Case, store: ResultStore) -> tuple[dict[str, Any] | None, Any]:
@@ -280,7 +299,9 @@ class _Bar:
         if progress is None:
             return
         self.cases = progress.add_task(experiment, total=total, note="", running="running 0")
-        self.solver = progress.add_task("  solver", total=None, note="", running="", visible=False) if serial else None
+        self.solver = (
+            progress.add_task("  solver", total=None, note="", running="", visible=False) if serial else None
+        )
 
     def running(self, task: Task) -> None:
         self.active += len(task)
@@ -300,8 +321,9 @@ class _Bar:
         self.active -= int(ran)
         if self.progress is None:
             return
-        self.progress.update(self.cases, completed=self.done, running=f"running {self.active}",
-                             note=f"{case.label}: {state}")
+        self.progress.update(
+            self.cases, completed=self.done, running=f"running {self.active}", note=f"{case.label}: {state}"
+        )
         if self.solver is not None:
             self.progress.update(self.solver, visible=False)
         if state not in (OK, "skipped", "reused", "claimed"):
@@ -317,7 +339,12 @@ def _progress(experiment: str, total: int, enabled: bool, serial: bool) -> Itera
     if not enabled:
         yield _Bar(None, experiment, total, serial)
         return
-    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-               TextColumn("{task.fields[running]}"), TimeElapsedColumn())
+    columns = (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[running]}"),
+        TimeElapsedColumn(),
+    )
     with Progress(*columns, TextColumn("{task.fields[note]}"), console=Console(stderr=True)) as bar:
         yield _Bar(bar, experiment, total, serial)

@@ -8,6 +8,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+
 from skycache.bench.figure_series import CURVE_LABELS, Series, series_title
 
 COLORS = {

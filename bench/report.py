@@ -269,6 +269,7 @@ def _consistency_section(report: Report, by_exp: dict[str, tuple[list[Row], str]
     md += [t.markdown() for t in tables]
     return "\n".join(md)
 
+
 def _runs_section(runs: list[dict[str, Any]]) -> str:
     """The harness invocations logged in the results file, with their duration."""
     if not runs:

@@ -17,7 +17,6 @@ from pathlib import Path
 from typing import Any
 
 from skycache.bench.experiments import Case
-
 from skycache.errors import BackendUnavailableError, SkycacheError
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
@@ -40,7 +39,7 @@ NO_OUTCOME = frozenset(
 def source_roots(algorithm: str) -> dict[str, Path]:
     """Installed package -> source folder, for the solver's own package and :data:`SOURCE_PACKAGES`."""
     roots = {}
-    for package in (get_solver(algorithm).package, *SOURCE_PACKAGES):
+    for package in (*get_solver(algorithm).sources(), *SOURCE_PACKAGES):
         spec = importlib.util.find_spec(package)
         if spec is None or not spec.submodule_search_locations:
             raise SkycacheError(f"source of package {package!r} not found (is skycache installed?)")
@@ -123,7 +122,9 @@ def make_config(algorithm: str, settings: dict[str, Any], seed: int) -> Any:
 
 
 def solve_case(case: Case, progress: ProgressCallback | None = None) -> SolveResult:
-    """Run the solver of ``case`` on its scenario, scheme, backend and device (through the registry)."""
+    """Run the solver of ``case`` on its scenario, scheme, backend and device through the registry's
+    :func:`~skycache.solvers.solve`, which attaches the relaxation bound: the stored case keeps it in
+    ``info["certificate"]`` (read by :func:`skycache.bench.cells.case_bound`)."""
     config = make_config(case.algorithm, case.config, case.seed)
     scheme = make_scheme(case.scenario(), case.scheme, case.H)
     return solve(case.algorithm, scheme, config, case.backend, case.device, progress)

@@ -234,7 +234,9 @@ class ResultStore:
         with file.open("rb") as fh:
             head = fh.read(len(SQLITE_MAGIC))
         if head and head != SQLITE_MAGIC:
-            raise ResultsFileError(f"results file {self.path!r} is not a SQLite database (it starts with {head[:8]!r})")
+            raise ResultsFileError(
+                f"results file {self.path!r} is not a SQLite database (it starts with {head[:8]!r})"
+            )
 
     def file_error(self, exc: sqlite3.DatabaseError) -> ResultsFileError:
         """The one-line error for an SQLite failure on this file."""
@@ -273,7 +275,9 @@ class ResultStore:
         check = self.db.execute("PRAGMA quick_check(1)").fetchone()[0]
         if check != "ok":
             first = next((line for line in check.splitlines() if not line.startswith("***")), check)
-            raise ResultsFileError(f"results file {self.path!r} is damaged (integrity check: {first.strip()})")
+            raise ResultsFileError(
+                f"results file {self.path!r} is damaged (integrity check: {first.strip()})"
+            )
         return "legacy" if legacy else "current"
 
     def _meta_version(self) -> str | None:
@@ -317,7 +321,9 @@ class ResultStore:
                 "host TEXT NOT NULL, pid INTEGER NOT NULL, started INTEGER, token TEXT NOT NULL, "
                 "claimed_at TEXT NOT NULL, PRIMARY KEY (experiment, case_key))"
             )
-            self.db.execute("INSERT OR REPLACE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
+            self.db.execute(
+                "INSERT OR REPLACE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),)
+            )
             self.db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
             self.db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
         except BaseException:
@@ -341,7 +347,8 @@ class ResultStore:
         """
         with self._write():
             if self.db.execute(
-                "SELECT 1 FROM cases WHERE experiment = ? AND case_key = ? AND id > ?", (experiment, case_key, since)
+                "SELECT 1 FROM cases WHERE experiment = ? AND case_key = ? AND id > ?",
+                (experiment, case_key, since),
             ).fetchone():
                 return STORED
             held = self.db.execute(
@@ -370,8 +377,13 @@ class ResultStore:
         """Every claim held now: experiment, case key, owner (host, pid, start time) and when it was taken."""
         if not self._current:
             return []
-        cur = self.db.execute("SELECT experiment, case_key, host, pid, started, claimed_at FROM claims ORDER BY rowid")
-        return [dict(zip(("experiment", "case_key", "host", "pid", "started", "claimed_at"), r, strict=True)) for r in cur]
+        cur = self.db.execute(
+            "SELECT experiment, case_key, host, pid, started, claimed_at FROM claims ORDER BY rowid"
+        )
+        return [
+            dict(zip(("experiment", "case_key", "host", "pid", "started", "claimed_at"), r, strict=True))
+            for r in cur
+        ]
 
     @_guarded
     def last_id(self) -> int:

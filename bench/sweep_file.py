@@ -51,8 +51,22 @@ TARGET_USES = ("all", "first")
 DEFAULT_TARGETS = ("available", "available-cuda")
 """Besides ``"BACKEND/DEVICE"``: every available pair; the CUDA ones when a GPU is visible, else every one."""
 SWEEP_KEYS = ("name", "description", "targets", "default_targets", "preset", "panels")
-PANEL_KEYS = ("name", "grid", "fixed", "algorithms", "schemes", "H", "seeds", "config", "variants",
-              "timed", "thin", "replace_T", "curves", "x_label")
+PANEL_KEYS = (
+    "name",
+    "grid",
+    "fixed",
+    "algorithms",
+    "schemes",
+    "H",
+    "seeds",
+    "config",
+    "variants",
+    "timed",
+    "thin",
+    "replace_T",
+    "curves",
+    "x_label",
+)
 """Keys of a panel; every one but ``name`` may also stand at the top level as the panels' default."""
 VARIANT_KEYS = ("algorithm", "name", "config")
 AXIS_KEYS = ("values", "published", "quick")
@@ -120,7 +134,9 @@ class Sweep:
         for p in self.panels:
             if p.name == name:
                 return p
-        raise SweepError(f"sweep {self.name!r} has no panel {name!r}; panels: {', '.join(p.name for p in self.panels)}")
+        raise SweepError(
+            f"sweep {self.name!r} has no panel {name!r}; panels: {', '.join(p.name for p in self.panels)}"
+        )
 
 
 def shipped_names() -> tuple[str, ...]:
@@ -157,7 +173,9 @@ def parse_sweep(text: str, path: str, default_name: str) -> Sweep:
     name = _string(top, data, "name", default_name)
     panels_raw = data.get("panels", [{}])
     if not isinstance(panels_raw, list) or not panels_raw or not all(isinstance(p, dict) for p in panels_raw):
-        raise SweepError(f"{top.top('panels')}: must be an array of tables ([[panels]]) with at least one panel")
+        raise SweepError(
+            f"{top.top('panels')}: must be an array of tables ([[panels]]) with at least one panel"
+        )
     defaults = {k: data[k] for k in PANEL_KEYS[1:] if k in data}
     panels = []
     for i, raw in enumerate(panels_raw):
@@ -209,7 +227,9 @@ def _panel(where: _Where, raw: dict[str, Any], name: str) -> Panel:
     fixed = _fixed(where, raw.get("fixed", {}))
     for axis in grid:
         if axis.field in fixed:
-            raise SweepError(f"{where.at('grid', axis.name)}: parameter {axis.field!r} is also in [fixed]; give it once")
+            raise SweepError(
+                f"{where.at('grid', axis.name)}: parameter {axis.field!r} is also in [fixed]; give it once"
+            )
     return Panel(
         name=name,
         grid=grid,
@@ -234,7 +254,9 @@ def _grid(where: _Where, raw: Any) -> tuple[Axis, ...]:
     axes = []
     for name, spec in raw.items():
         if name not in SCALAR_FIELDS and name not in UNIT_AXES:
-            what = "is not a number parameter (give it in [fixed])" if name in FIELDS else "is not a parameter"
+            what = (
+                "is not a number parameter (give it in [fixed])" if name in FIELDS else "is not a parameter"
+            )
             raise SweepError(
                 f"{where.at('grid', name)}: {what}; allowed: {', '.join([*SCALAR_FIELDS, *UNIT_AXES])}"
             )
@@ -267,7 +289,9 @@ def _published(at: str, ref: Any) -> list[Any]:
         raise SweepError(f"{at}: published table {table!r} unknown; allowed: {', '.join(tables)}")
     if column not in tables[table] or not isinstance(tables[table][column], list):
         columns = [k for k, v in tables[table].items() if isinstance(v, list)]
-        raise SweepError(f"{at}: published table {table!r} has no column {column!r}; allowed: {', '.join(columns)}")
+        raise SweepError(
+            f"{at}: published table {table!r} has no column {column!r}; allowed: {', '.join(columns)}"
+        )
     return tables[table][column]
 
 
@@ -298,7 +322,9 @@ def _fixed(where: _Where, raw: Any) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for name, value in raw.items():
         if name not in FIELDS and name not in UNIT_AXES:
-            raise SweepError(f"{where.at('fixed', name)}: is not a parameter; allowed: {', '.join([*FIELDS, *UNIT_AXES])}")
+            raise SweepError(
+                f"{where.at('fixed', name)}: is not a parameter; allowed: {', '.join([*FIELDS, *UNIT_AXES])}"
+            )
         if name in UNIT_AXES:
             target, convert = UNIT_AXES[name]
             out[target] = convert(_number(where.at("fixed", name), value, name))
@@ -329,7 +355,9 @@ def _check_config(at: str, algo: str, settings: dict[str, Any]) -> None:
     names = [f.name for f in dataclasses.fields(entry.config_type())]
     unknown = [k for k in settings if k not in names]
     if unknown:
-        raise SweepError(f"{at}: {entry.config_class} has no option {unknown[0]!r}; options: {', '.join(names)}")
+        raise SweepError(
+            f"{at}: {entry.config_class} has no option {unknown[0]!r}; options: {', '.join(names)}"
+        )
 
 
 def _variant(where: _Where, i: int, raw: dict[str, Any], config: dict[str, dict[str, Any]]) -> Variant:
@@ -339,9 +367,13 @@ def _variant(where: _Where, i: int, raw: dict[str, Any], config: dict[str, dict[
         if not isinstance(raw.get(key), str) or not raw[key]:
             raise SweepError(f"{where.at(sub, key)}: missing or not a string")
     if raw["algorithm"] not in SOLVERS:
-        raise SweepError(f"{where.at(sub, 'algorithm')}: {raw['algorithm']!r} is not a solver; allowed: {', '.join(SOLVERS)}")
+        raise SweepError(
+            f"{where.at(sub, 'algorithm')}: {raw['algorithm']!r} is not a solver; allowed: {', '.join(SOLVERS)}"
+        )
     if raw["name"] == "default":
-        raise SweepError(f"{where.at(sub, 'name')}: 'default' names the runs without a variant; choose another name")
+        raise SweepError(
+            f"{where.at(sub, 'name')}: 'default' names the runs without a variant; choose another name"
+        )
     settings = raw.get("config", {})
     if not isinstance(settings, dict):
         raise SweepError(f"{where.at(sub, 'config')}: must be a table of option = value")
@@ -370,11 +402,17 @@ def _seeds(where: _Where, raw: Any) -> tuple[int, ...] | None:
         return None
     if isinstance(raw, int) and not isinstance(raw, bool) and raw >= 1:
         return tuple(range(raw))
-    if (isinstance(raw, list) and raw and len(set(raw)) == len(raw)
-            and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in raw)):
+    if (
+        isinstance(raw, list)
+        and raw
+        and len(set(raw)) == len(raw)
+        and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in raw)
+    ):
         return tuple(raw)
-    raise SweepError(f"{where.top('seeds')}: must be an integer R >= 1 (seeds 0..R-1) or a list of distinct "
-                     f"integers >= 0, got {raw!r}")
+    raise SweepError(
+        f"{where.top('seeds')}: must be an integer R >= 1 (seeds 0..R-1) or a list of distinct "
+        f"integers >= 0, got {raw!r}"
+    )
 
 
 # ---------------------------------------------------------------------- small checks
@@ -409,8 +447,14 @@ def _table_list(where: _Where, raw: dict[str, Any], key: str) -> list[dict[str, 
     return value
 
 
-def _names(where: _Where, raw: dict[str, Any], key: str, allowed: tuple[str, ...], what: str,
-           default: tuple[str, ...] = ()) -> tuple[str, ...]:
+def _names(
+    where: _Where,
+    raw: dict[str, Any],
+    key: str,
+    allowed: tuple[str, ...],
+    what: str,
+    default: tuple[str, ...] = (),
+) -> tuple[str, ...]:
     value = raw.get(key, list(default))
     if not isinstance(value, list) or not value:
         raise SweepError(f"{where.top(key)}: must be a non-empty list; allowed: {', '.join(allowed)}")
@@ -425,7 +469,9 @@ def _names(where: _Where, raw: dict[str, Any], key: str, allowed: tuple[str, ...
 def _string(where: _Where, raw: dict[str, Any], key: str, default: str | None) -> str | None:
     value = raw.get(key, default)
     if value is not None and (not isinstance(value, str) or (key == "name" and not value)):
-        raise SweepError(f"{where.top(key)}: must be a {'non-empty ' if key == 'name' else ''}string, got {value!r}")
+        raise SweepError(
+            f"{where.top(key)}: must be a {'non-empty ' if key == 'name' else ''}string, got {value!r}"
+        )
     return value
 
 
@@ -440,8 +486,10 @@ def _default_targets(where: _Where, raw: dict[str, Any]) -> str:
     value = raw.get("default_targets", "numpy/cpu")
     parts = value.split("/") if isinstance(value, str) else []
     if value not in DEFAULT_TARGETS and not (len(parts) == 2 and all(parts)):
-        raise SweepError(f"{where.top('default_targets')}: {value!r} not allowed; allowed: "
-                         f"BACKEND/DEVICE (e.g. numpy/cpu), {', '.join(DEFAULT_TARGETS)}")
+        raise SweepError(
+            f"{where.top('default_targets')}: {value!r} not allowed; allowed: "
+            f"BACKEND/DEVICE (e.g. numpy/cpu), {', '.join(DEFAULT_TARGETS)}"
+        )
     return value
 
 
@@ -454,6 +502,11 @@ def _flag(where: _Where, raw: dict[str, Any], key: str, default: bool) -> bool:
 
 def _positive(where: _Where, raw: dict[str, Any], key: str, default: float) -> float:
     value = raw.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0 or not math.isfinite(value):
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or not value > 0
+        or not math.isfinite(value)
+    ):
         raise SweepError(f"{where.top(key)}: must be a number > 0 [m], got {value!r}")
     return float(value)

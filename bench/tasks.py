@@ -30,7 +30,9 @@ from skycache.bench.store import OK
 from skycache.progress import ProgressCallback
 from skycache.provenance import machine_info
 from skycache.result import SolveResult
+from skycache.schemes import make_scheme
 from skycache.solution import Solution
+from skycache.solvers import attach_bound
 
 Task = tuple[Case, ...]
 """One case, or GA cases solved together by :func:`skycache.ga.run_ga_batch`."""
@@ -68,8 +70,12 @@ def solve_one(case: Case, progress: ProgressCallback | None = None) -> CaseOutco
         try:
             result = solve_case(case, progress)
         except Exception as exc:  # noqa: BLE001 - a failing case is recorded and the run continues
-            return failed(case, started, f"{type(exc).__name__}: {exc}",
-                          {"traceback": traceback.format_exc(limit=8), "warnings": _distinct(caught)})
+            return failed(
+                case,
+                started,
+                f"{type(exc).__name__}: {exc}",
+                {"traceback": traceback.format_exc(limit=8), "warnings": _distinct(caught)},
+            )
     return _outcome(case, started, result, caught)
 
 
@@ -91,8 +97,16 @@ def solve_ga_batch(task: Task, progress: ProgressCallback | None = None) -> list
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             try:
-                results = run_ga_batch([p[0].scenario() for p in points], make_config("ga", first.config, seeds[0]),
-                                       list(seeds), first.backend, first.device, first.scheme, first.H, progress)
+                results = run_ga_batch(
+                    [p[0].scenario() for p in points],
+                    make_config("ga", first.config, seeds[0]),
+                    list(seeds),
+                    first.backend,
+                    first.device,
+                    first.scheme,
+                    first.H,
+                    progress,
+                )
             except Exception:  # noqa: BLE001 - solved one by one below, each error with its case
                 results = None
         cases = [c for p in points for c in p]
@@ -100,6 +114,7 @@ def solve_ga_batch(task: Task, progress: ProgressCallback | None = None) -> list
             outcomes.update((c.key, solve_one(c, progress)) for c in cases)
             continue
         for i, (case, result) in enumerate(zip(cases, results, strict=True)):
+            result = attach_bound(result, make_scheme(case.scenario(), case.scheme, case.H))
             outcome = _outcome(case, started, result, caught)
             outcome.values["info"] = {**outcome.values["info"], "ga_batch": {"cases": len(cases), "index": i}}
             outcomes[case.key] = outcome
@@ -113,7 +128,9 @@ def failed(case: Case, started: str, error: str, info: dict[str, Any]) -> CaseOu
     return CaseOutcome(case.key, values, None)
 
 
-def _outcome(case: Case, started: str, result: SolveResult, caught: list[warnings.WarningMessage]) -> CaseOutcome:
+def _outcome(
+    case: Case, started: str, result: SolveResult, caught: list[warnings.WarningMessage]
+) -> CaseOutcome:
     values = base_values(case, started)
     values.update(result_values(result))
     if caught:
@@ -134,9 +151,11 @@ def _pool_in_a_daemon(case: Case) -> str | None:
     pool = getattr(config, "n_workers", None)  # processes for a number of runs; sys.maxsize: the most
     if pool is None or pool(sys.maxsize) <= 1:
         return None
-    return (f"ExecutorError: this worker process is daemonic and cannot start the {case.algorithm.upper()} "
-            f"process pool (option workers = {config.workers}); start the Dask workers non-daemonic "
-            "(`skycache cluster worker`, or distributed.worker.daemon: False) or set workers = 1")
+    return (
+        f"ExecutorError: this worker process is daemonic and cannot start the {case.algorithm.upper()} "
+        f"process pool (option workers = {config.workers}); start the Dask workers non-daemonic "
+        "(`skycache cluster worker`, or distributed.worker.daemon: False) or set workers = 1"
+    )
 
 
 def _scenario_key(case: Case) -> str:
@@ -215,7 +234,11 @@ def plan_tasks(cases: list[Case], ga_batch: bool | None, slots: int = 1) -> list
     groups: dict[str, list[Case]] = {}
     order: list[str] = []
     for case in cases:
-        batch = case.algorithm == "ga" and not case.timed and (case.device == "cuda" if ga_batch is None else ga_batch)
+        batch = (
+            case.algorithm == "ga"
+            and not case.timed
+            and (case.device == "cuda" if ga_batch is None else ga_batch)
+        )
         key = _batch_key(case) if batch else f"case {case.key}"
         if key not in groups:
             order.append(key)
@@ -225,13 +248,14 @@ def plan_tasks(cases: list[Case], ga_batch: bool | None, slots: int = 1) -> list
     for key in order:
         group = groups[key]
         size = min(GA_BATCH_MAX, max(1, math.ceil(len(group) / chunks)))
-        tasks += [tuple(group[i:i + size]) for i in range(0, len(group), size)]
+        tasks += [tuple(group[i : i + size]) for i in range(0, len(group), size)]
     return tasks
 
 
 def _batch_key(case: Case) -> str:
-    return json.dumps(["ga", case.scenario().N, case.config, case.backend, case.device, case.scheme, case.H],
-                      sort_keys=True)
+    return json.dumps(
+        ["ga", case.scenario().N, case.config, case.backend, case.device, case.scheme, case.H], sort_keys=True
+    )
 
 
 def _load() -> float | None:

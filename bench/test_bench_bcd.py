@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import pytest
 
+from skycache import Scenario
 from skycache.bcd import BCDConfig, run_bcd
 from skycache.bench.common import extra_info
-from skycache import Scenario
 
 pytestmark = pytest.mark.benchmark(group="bcd")
 
@@ -22,11 +22,21 @@ def _measure(benchmark, scenario: Scenario, config: BCDConfig, rounds: int) -> N
     result = benchmark.pedantic(run_bcd, args=(scenario, config), rounds=rounds, iterations=1)
     ev = result.evaluation
     assert ev.feasible.all(), "BCD returned an infeasible point"
-    benchmark.extra_info.update(extra_info(
-        "numpy", "cpu", scenario, workers=result.info["workers"], status=result.status,
-        total_throughput_mbit=float(ev.throughput.sum() / 1e6), iterations=result.iterations,
-        inner_iterations=result.info["inner_iterations"], timings_s=result.timings,
-        subproblems=result.info["subproblems"], dts=config.dts))
+    benchmark.extra_info.update(
+        extra_info(
+            "numpy",
+            "cpu",
+            scenario,
+            workers=result.info["workers"],
+            status=result.status,
+            total_throughput_mbit=float(ev.throughput.sum() / 1e6),
+            iterations=result.iterations,
+            inner_iterations=result.info["inner_iterations"],
+            timings_s=result.timings,
+            subproblems=result.info["subproblems"],
+            dts=config.dts,
+        )
+    )
 
 
 @pytest.mark.parametrize("T", [20.0, 30.0, 40.0])

@@ -35,8 +35,9 @@ CASES = {"tiny": (5.0, 20), "T20": (20.0, 50), "T50": (50.0, 50)}
 """Case id -> (horizon T [s], training episodes)."""
 
 
-@pytest.mark.parametrize(("agent", "case"), [("lean", "tiny"), ("lean", "T20"), ("lean", "T50"), ("sb3", "T20")],
-                         ids=lambda x: x)
+@pytest.mark.parametrize(
+    ("agent", "case"), [("lean", "tiny"), ("lean", "T20"), ("lean", "T50"), ("sb3", "T20")], ids=lambda x: x
+)
 def test_bench_drl_training(benchmark, agent: str, case: str) -> None:
     T, episodes = CASES[case]
     scheme = make_scheme(Scenario.preset("reference", T=T), "com")
@@ -46,10 +47,23 @@ def test_bench_drl_training(benchmark, agent: str, case: str) -> None:
     assert result.total_throughput == float(np.sum(reference.throughput))
     steps = result.info["steps"]
     assert steps == episodes * scheme.scenario.N
-    benchmark.extra_info.update(extra_info(
-        "numpy", "cpu", scheme.scenario, agent=agent, episodes=episodes, steps=steps,
-        gradient_steps=result.info["gradient_steps"],
-        steps_per_s=result.info["steps_per_s"], steps_per_cpu_s=steps / result.info["train_cpu_s"],
-        torch_threads=1, net_arch=list(config.net_arch), batch_size=config.batch_size,
-        timings_s=result.timings, greedy_throughput_mbit=result.info["greedy_throughput_mbit"],
-        greedy_feasible=result.info["greedy_feasible"], target_steps_per_s=500))
+    benchmark.extra_info.update(
+        extra_info(
+            "numpy",
+            "cpu",
+            scheme.scenario,
+            agent=agent,
+            episodes=episodes,
+            steps=steps,
+            gradient_steps=result.info["gradient_steps"],
+            steps_per_s=result.info["steps_per_s"],
+            steps_per_cpu_s=steps / result.info["train_cpu_s"],
+            torch_threads=1,
+            net_arch=list(config.net_arch),
+            batch_size=config.batch_size,
+            timings_s=result.timings,
+            greedy_throughput_mbit=result.info["greedy_throughput_mbit"],
+            greedy_feasible=result.info["greedy_feasible"],
+            target_steps_per_s=500,
+        )
+    )

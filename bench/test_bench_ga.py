@@ -16,7 +16,7 @@ numpy has one engine and runs its classic cases only.
   same launches; B = 1000 runs on the fused engine only, in rounds of :data:`BLOCK_LARGE` generations.
 
 Each case first checks the initial populations with the numpy float64 reference (every
-individual meets every hard constraint). Targets (closing note of issue 4, not asserted):
+individual meets every hard constraint). Targets (reported, not asserted):
 <= 0.25 ms per generation with the best backend; the authors' pure Python needs ~120 ms.
 """
 
@@ -42,7 +42,7 @@ BLOCK = 50
 BLOCK_LARGE = 5
 """Generations per timed round for batches above :data:`LARGE` populations."""
 LARGE = 256
-PAPER = GAConfig()
+PAPER = GAConfig(operators="paper")
 """I = 100, 10,000 generations, mutation 0.1, selection 40/40/20."""
 ENGINE = pytest.mark.parametrize("engine", ["classic", "fused"])
 
@@ -52,16 +52,20 @@ def skip_numpy_fused(backend_name: str, engine: str) -> None:
         pytest.skip("numpy has one engine (its classic cases)")
 
 
-def ready_engine(backend_name: str, device: str, scenario: Scenario, seeds: list[int], engine: str = "classic"):
+def ready_engine(
+    backend_name: str, device: str, scenario: Scenario, seeds: list[int], engine: str = "classic"
+):
     """An initialised engine whose initial populations pass the numpy reference check."""
-    config = GAConfig(engine=engine)
+    config = GAConfig(operators="paper", engine=engine)
     batch = build_batch([scenario], seeds, "com", 5.0, config.tau_max)
     ga = make_engine(backend_name, batch, config, device)
     ga.initialise()
     genes, _ = ga.population()
     q, tau, Pu, Ps = decode(genes, batch.bounds, batch.layout)
     for b in range(batch.B):
-        ev = evaluate(scenario.uav(int(batch.uav[b])), q[b][:, None], tau[b][:, None], Pu[b][:, None], Ps[b][:, None])
+        ev = evaluate(
+            scenario.uav(int(batch.uav[b])), q[b][:, None], tau[b][:, None], Pu[b][:, None], Ps[b][:, None]
+        )
         assert all(ev.constraints[k].all() for k in GA_HARD), f"population {b}: infeasible initial individual"
     ga.run(2)
     ga.synchronize()
@@ -70,6 +74,7 @@ def ready_engine(backend_name: str, device: str, scenario: Scenario, seeds: list
 
 def time_generations(benchmark, engine, rounds: int, block: int = BLOCK) -> float:
     """Benchmark rounds of ``block`` generations; returns the median ms per generation."""
+
     def run_block() -> None:
         engine.run(block)
         engine.synchronize()
@@ -89,9 +94,21 @@ def test_bench_ga_generation(benchmark, backend_name: str, device: str, engine: 
     sc = Scenario.preset("reference")
     ga = ready_engine(backend_name, device, sc, [0], engine)
     ms = time_generations(benchmark, ga, rounds_for(backend_name, sc.M))
-    benchmark.extra_info.update(extra_info(backend_name, device, sc, I=PAPER.population, M=sc.M, N=sc.N, B=sc.M,
-                                           engine=engine, ms_per_generation=ms, target_ms=0.25,
-                                           authors_python_ms=120.0))
+    benchmark.extra_info.update(
+        extra_info(
+            backend_name,
+            device,
+            sc,
+            I=PAPER.population,
+            M=sc.M,
+            N=sc.N,
+            B=sc.M,
+            engine=engine,
+            ms_per_generation=ms,
+            target_ms=0.25,
+            authors_python_ms=120.0,
+        )
+    )
 
 
 @ENGINE
@@ -99,16 +116,32 @@ def test_bench_ga_full_run(benchmark, backend_name: str, device: str, engine: st
     """10,000 generations, reference preset, T = 20, seed 0 (one round)."""
     skip_numpy_fused(backend_name, engine)
     sc = Scenario.preset("reference")
-    result = benchmark.pedantic(run_ga, args=(sc, GAConfig(engine=engine)),
-                                kwargs={"backend": backend_name, "device": device}, rounds=1, iterations=1)
+    result = benchmark.pedantic(
+        run_ga,
+        args=(sc, GAConfig(operators="paper", engine=engine)),
+        kwargs={"backend": backend_name, "device": device},
+        rounds=1,
+        iterations=1,
+    )
     ev = result.evaluation
     assert ev.feasible.all(), "the GA returned an infeasible best solution"
     pub = published()["table_algorithms"]
-    benchmark.extra_info.update(extra_info(
-        backend_name, device, sc, I=PAPER.population, generations=result.iterations, engine=engine,
-        total_throughput_mbit=float(ev.throughput.sum() / 1e6), per_uav_mbit=(ev.throughput / 1e6).tolist(),
-        published_ga_mbit=pub["ga_throughput"][0], published_ga_s=pub["ga_running_s"][0],
-        timings_s=result.timings, ms_per_generation=result.info["ms_per_generation"]))
+    benchmark.extra_info.update(
+        extra_info(
+            backend_name,
+            device,
+            sc,
+            I=PAPER.population,
+            generations=result.iterations,
+            engine=engine,
+            total_throughput_mbit=float(ev.throughput.sum() / 1e6),
+            per_uav_mbit=(ev.throughput / 1e6).tolist(),
+            published_ga_mbit=pub["ga_throughput"][0],
+            published_ga_s=pub["ga_running_s"][0],
+            timings_s=result.timings,
+            ms_per_generation=result.info["ms_per_generation"],
+        )
+    )
 
 
 @ENGINE
@@ -118,8 +151,19 @@ def test_bench_ga_uavs(benchmark, backend_name: str, device: str, M: int, engine
     sc = Scenario.preset("reference", M=M)
     ga = ready_engine(backend_name, device, sc, [0], engine)
     ms = time_generations(benchmark, ga, rounds_for(backend_name, M))
-    benchmark.extra_info.update(extra_info(backend_name, device, sc, I=PAPER.population, M=M, N=sc.N, B=M,
-                                           engine=engine, ms_per_generation=ms))
+    benchmark.extra_info.update(
+        extra_info(
+            backend_name,
+            device,
+            sc,
+            I=PAPER.population,
+            M=M,
+            N=sc.N,
+            B=M,
+            engine=engine,
+            ms_per_generation=ms,
+        )
+    )
 
 
 @ENGINE
@@ -134,6 +178,18 @@ def test_bench_ga_batch(benchmark, backend_name: str, device: str, seeds: int, e
     sc = Scenario.preset("reference")
     ga = ready_engine(backend_name, device, sc, list(range(seeds)), engine)
     ms = time_generations(benchmark, ga, rounds_for(backend_name, B), BLOCK if B <= LARGE else BLOCK_LARGE)
-    benchmark.extra_info.update(extra_info(backend_name, device, sc, I=PAPER.population, M=sc.M, N=sc.N, B=B,
-                                           engine=engine, ms_per_generation=ms, ms_per_generation_per_population=ms / B))
+    benchmark.extra_info.update(
+        extra_info(
+            backend_name,
+            device,
+            sc,
+            I=PAPER.population,
+            M=sc.M,
+            N=sc.N,
+            B=B,
+            engine=engine,
+            ms_per_generation=ms,
+            ms_per_generation_per_population=ms / B,
+        )
+    )
     assert np.isfinite(ms)

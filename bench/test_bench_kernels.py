@@ -76,13 +76,25 @@ def rounds_for(slot_evals: int) -> int:
 
 def record(benchmark, name: str, device: str, be, P: int, path: str) -> None:
     M, N = SCENARIO.M, SCENARIO.N
-    info = extra_info(name, device, SCENARIO, P=P, M=M, N=N, slot_evals=P * M * N, path=path,
-                      dtype=be.dtype, jit_s=getattr(be, "jit_seconds", None))
+    info = extra_info(
+        name,
+        device,
+        SCENARIO,
+        P=P,
+        M=M,
+        N=N,
+        slot_evals=P * M * N,
+        path=path,
+        dtype=be.dtype,
+        jit_s=getattr(be, "jit_seconds", None),
+    )
     if benchmark.stats is not None:
         info["slot_evals_per_s"] = P * M * N / benchmark.stats.stats.median
         if device == "cuda":
             info["copy_bandwidth_Bps"] = copy_bandwidth()
-            info["roofline_fraction"] = roofline_fraction(info["slot_evals_per_s"], info["copy_bandwidth_Bps"])
+            info["roofline_fraction"] = roofline_fraction(
+                info["slot_evals_per_s"], info["copy_bandwidth_Bps"]
+            )
     benchmark.extra_info.update(info)
 
 
@@ -138,6 +150,7 @@ def test_bench_evaluate_host(benchmark, backend_name: str, device: str, P: int) 
     args = population(P)
     ev = be.evaluate(SCENARIO, *args)
     check_against_numpy(ev.fitness.reshape(-1), ev.throughput.reshape(-1), P)
-    benchmark.pedantic(be.evaluate, args=(SCENARIO, *args), rounds=rounds_for(P * SCENARIO.M * SCENARIO.N),
-                       iterations=1)
+    benchmark.pedantic(
+        be.evaluate, args=(SCENARIO, *args), rounds=rounds_for(P * SCENARIO.M * SCENARIO.N), iterations=1
+    )
     record(benchmark, backend_name, device, be, P, "host")

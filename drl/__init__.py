@@ -1,7 +1,8 @@
-"""The paper's deep-reinforcement-learning baseline: a Gymnasium environment of P1 and an SB3 DDPG agent.
+"""The paper's deep-reinforcement-learning baseline: a Gymnasium environment of P1 and a DDPG agent.
 
 A solver package beside ``ga/`` and ``bcd/`` (docs/drl.md says why). It needs the optional
-``drl`` extra (torch, stable-baselines3, gymnasium): ``pip install 'skycache[drl]'``.
+``drl`` extra (torch, stable-baselines3, gymnasium): ``pip install 'skycache[drl]'``. The agent is
+the lean DDPG of :mod:`drl.ddpg` (default) or Stable-Baselines3's (``DRLConfig(agent="sb3")``).
 ``import skycache.drl`` and :mod:`drl.config` work without it; ``drl.solve``, ``drl.run_drl`` and
 ``drl.UavCacheEnv`` are imported on first use and raise :class:`drl.config.DrlUnavailableError` when
 the extra is missing.
@@ -20,8 +21,16 @@ from skycache.drl.config import DRLConfig, DrlConfigError, DrlUnavailableError, 
 
 _LAZY = {"run_drl": "skycache.drl.agent", "solve": "skycache.drl.agent", "UavCacheEnv": "skycache.drl.env"}
 
-__all__ = ["DRLConfig", "DrlConfigError", "DrlUnavailableError", "RewardWeights", "UavCacheEnv", "require_drl",
-           "run_drl", "solve"]
+__all__ = [
+    "DRLConfig",
+    "DrlConfigError",
+    "DrlUnavailableError",
+    "RewardWeights",
+    "UavCacheEnv",
+    "require_drl",
+    "run_drl",
+    "solve",
+]
 
 
 def __getattr__(name: str) -> Any:

@@ -1,8 +1,8 @@
 """The paper's DRL baseline: DDPG trained on :class:`drl.env.UavCacheEnv`, returned as a :class:`SolveResult`.
 
 Two implementations of the same algorithm and settings (``DRLConfig.agent``): ``"lean"`` (default,
-:mod:`drl.ddpg`: hand-written gradients, about 15x faster per step on one core) and ``"sb3"``
-(:mod:`drl.sb3_agent`: Stable-Baselines3's DDPG). Both train after every episode, one gradient step
+:mod:`drl.ddpg`: hand-written gradients, about twice the steps per second of SB3 on one core with
+the same schedule, docs/drl.md) and ``"sb3"`` (:mod:`drl.sb3_agent`: Stable-Baselines3's DDPG). Both train after every episode, one gradient step
 per environment step on average, and both are asked for their greedy action through ``predict``.
 
 Timing: ``train`` is the training loop for all episodes (environment steps, re-evaluation of each
@@ -13,6 +13,7 @@ trained actor, including its final re-evaluation by the kernels.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -23,6 +24,8 @@ from skycache.drl import ddpg
 from skycache.drl.config import DRLConfig, DrlUnavailableError
 from skycache.drl.env import UavCacheEnv
 from skycache.drl.history import TrainingLog
+from skycache.errors import SolveInterrupted
+from skycache.interrupt import INTERRUPTED, deferred_interrupt
 from skycache.kernels.numpy_backend import evaluate_solution
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
@@ -49,8 +52,11 @@ def greedy_episode(model: Policy, env: UavCacheEnv) -> tuple[dict[str, Any], flo
     return info, total
 
 
-def train(env: UavCacheEnv, config: DRLConfig, log: TrainingLog) -> tuple[Policy, int, int]:
-    """Train the agent ``config.agent`` names for ``config.episodes`` episodes.
+def train(
+    env: UavCacheEnv, config: DRLConfig, log: TrainingLog, interrupted: Callable[[], bool] = lambda: False
+) -> tuple[Policy, int, int]:
+    """Train the agent ``config.agent`` names for ``config.episodes`` episodes, or until ``interrupted()``
+    (Ctrl-C) is true after an episode.
 
     Returns (trained agent, environment steps, gradient steps).
 
@@ -61,15 +67,22 @@ def train(env: UavCacheEnv, config: DRLConfig, log: TrainingLog) -> tuple[Policy
         if config.agent == "sb3":
             from skycache.drl import sb3_agent
 
-            return sb3_agent.train(env, config, log)
+            return sb3_agent.train(env, config, log, interrupted)
         capacity = min(config.buffer_size, config.episodes * env.N)
         agent = ddpg.LeanDDPG(env.observation_space.shape[0], env.action_space.shape[0], config, capacity)
-        steps = ddpg.learn(env, agent, config.episodes, log.record)
+        steps = ddpg.learn(env, agent, config.episodes, log.record, interrupted)
         return agent, steps, agent.updates
 
 
-def run_drl(scenario: Scenario, config: DRLConfig | None = None, backend: str = "numpy", device: str = "cpu",
-            scheme: str = "com", H: float = DEFAULT_ALTITUDE, progress: ProgressCallback | None = None) -> SolveResult:
+def run_drl(
+    scenario: Scenario,
+    config: DRLConfig | None = None,
+    backend: str = "numpy",
+    device: str = "cpu",
+    scheme: str = "com",
+    H: float = DEFAULT_ALTITUDE,
+    progress: ProgressCallback | None = None,
+) -> SolveResult:
     """:func:`solve` on ``make_scheme(scenario, scheme, H)``: ``scenario`` is the one before the scheme.
 
     ``scheme`` is "com", "3d-op" or "2d-2uav" (MODEL.md section 8); ``H`` the altitude [m] of 2d-2uav.
@@ -77,8 +90,13 @@ def run_drl(scenario: Scenario, config: DRLConfig | None = None, backend: str = 
     return solve(make_scheme(scenario, scheme, H), config, backend, device, progress)
 
 
-def solve(scheme: Scheme, config: DRLConfig | None = None, backend: str = "numpy", device: str = "cpu",
-          progress: ProgressCallback | None = None) -> SolveResult:
+def solve(
+    scheme: Scheme,
+    config: DRLConfig | None = None,
+    backend: str = "numpy",
+    device: str = "cpu",
+    progress: ProgressCallback | None = None,
+) -> SolveResult:
     """Train DDPG on the applied ``scheme`` and return its greedy episode as a :class:`SolveResult`.
 
     Parameters
@@ -100,18 +118,24 @@ def solve(scheme: Scheme, config: DRLConfig | None = None, backend: str = "numpy
     ------
     DrlUnavailableError
         ``config.torch_device`` is "cuda" but torch sees no CUDA device.
+    SolveInterrupted
+        Ctrl-C: training ended after the episode in flight; carries the result of the current
+        actor's greedy episode (status "interrupted"); the model is saved as after a full run.
     """
     t0 = time.perf_counter()
     config = config or DRLConfig()
     if config.torch_device == "cuda" and not torch.cuda.is_available():
-        raise DrlUnavailableError(f"DRL torch_device 'cuda': torch {torch.__version__} sees no CUDA device; use 'cpu'")
+        raise DrlUnavailableError(
+            f"DRL torch_device 'cuda': torch {torch.__version__} sees no CUDA device; use 'cpu'"
+        )
     threads = torch.get_num_threads()
     torch.set_num_threads(config.torch_threads)
     try:
         env = UavCacheEnv(scheme, config.reward, backend, device)
         log = TrainingLog(config.episodes, progress)
         t_train, cpu_train = time.perf_counter(), time.process_time()
-        model, steps, gradient_steps = train(env, config, log)
+        with deferred_interrupt() as interrupted:
+            model, steps, gradient_steps = train(env, config, log, interrupted)
         train_s, train_cpu_s = time.perf_counter() - t_train, time.process_time() - cpu_train
         t_inf = time.perf_counter()
         info, greedy_return = greedy_episode(model, UavCacheEnv(scheme, config.reward, backend, device))
@@ -122,19 +146,39 @@ def solve(scheme: Scheme, config: DRLConfig | None = None, backend: str = "numpy
         Path(config.model_path).parent.mkdir(parents=True, exist_ok=True)
         model.save(config.model_path)
     ev = evaluate_solution(scheme.scenario, info["solution"])
-    return SolveResult(
-        algorithm="drl", scheme=scheme.name, scenario=scheme.scenario, solution=info["solution"], evaluation=ev,
-        history=np.asarray(log.best_history, dtype=float), iterations=len(log.throughput),
+    cut = len(log.throughput) < config.episodes
+    result = SolveResult(
+        algorithm="drl",
+        scheme=scheme.name,
+        scenario=scheme.scenario,
+        solution=info["solution"],
+        evaluation=ev,
+        history=np.asarray(log.best_history, dtype=float),
+        iterations=len(log.throughput),
         evaluations=len(log.throughput) + 1,
         timings={"train": train_s, "inference": inference_s, "total": time.perf_counter() - t0},
-        status="episodes", backend=backend, device=device, seed=config.seed,
-        info={"episodes": len(log.throughput), "steps": steps, "gradient_steps": gradient_steps,
-              "steps_per_s": steps / train_s, "train_cpu_s": train_cpu_s,
-              "agent": config.agent, "model_path": config.model_path, "greedy_return": greedy_return,
-              "greedy_feasible": bool(np.all(ev.feasible)),
-              "greedy_throughput_mbit": float(np.sum(ev.throughput) / 1e6),
-              "feasible_training_episodes": int(np.sum(log.feasible)),
-              "best_feasible_training_mbit": float(max(log.best_history, default=0.0) / 1e6),
-              "last_training_return": log.returns[-1] if log.returns else None,
-              "config": config.to_dict(), "torch": torch.__version__},
+        status=INTERRUPTED if cut else "episodes",
+        backend=backend,
+        device=device,
+        seed=config.seed,
+        info={
+            "episodes": len(log.throughput),
+            "steps": steps,
+            "gradient_steps": gradient_steps,
+            "steps_per_s": steps / train_s,
+            "train_cpu_s": train_cpu_s,
+            "agent": config.agent,
+            "model_path": config.model_path,
+            "greedy_return": greedy_return,
+            "greedy_feasible": bool(np.all(ev.feasible)),
+            "greedy_throughput_mbit": float(np.sum(ev.throughput) / 1e6),
+            "feasible_training_episodes": int(np.sum(log.feasible)),
+            "best_feasible_training_mbit": float(max(log.best_history, default=0.0) / 1e6),
+            "last_training_return": log.returns[-1] if log.returns else None,
+            "config": config.to_dict(),
+            "torch": torch.__version__,
+        },
     )
+    if cut:
+        raise SolveInterrupted(f"DRL interrupted after {len(log.throughput)} episodes", [result])
+    return result

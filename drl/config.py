@@ -60,8 +60,16 @@ class RewardWeights:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            object.__setattr__(self, f.name, _real(f"reward weight {f.name}", getattr(self, f.name),
-                                                   "a finite number >= 0", lambda x: x >= 0.0))
+            object.__setattr__(
+                self,
+                f.name,
+                _real(
+                    f"reward weight {f.name}",
+                    getattr(self, f.name),
+                    "a finite number >= 0",
+                    lambda x: x >= 0.0,
+                ),
+            )
 
 
 @dataclass(frozen=True)
@@ -118,8 +126,9 @@ class DRLConfig:
             "gamma": _real("DRL setting gamma", self.gamma, unit, _unit_interval),
             "polyak": _real("DRL setting polyak", self.polyak, unit, _unit_interval),
             "net_arch": _widths(self.net_arch),
-            "noise_sigma": _real("DRL setting noise_sigma", self.noise_sigma, "a finite number >= 0",
-                                 lambda x: x >= 0.0),
+            "noise_sigma": _real(
+                "DRL setting noise_sigma", self.noise_sigma, "a finite number >= 0", lambda x: x >= 0.0
+            ),
             "learning_starts": _integer("learning_starts", self.learning_starts, 0),
             "buffer_size": _integer("buffer_size", self.buffer_size, 1),
             "seed": _integer("seed", self.seed, 0, MAX_SEED),
@@ -185,7 +194,9 @@ def _agent(value: Any, torch_device: Any) -> str:
     if not isinstance(value, str) or value not in AGENTS:
         raise _bad("DRL setting agent", f"one of {', '.join(AGENTS)}", value)
     if value == "lean" and torch_device == "cuda":
-        raise DrlConfigError("DRL setting agent 'lean' runs on the CPU; torch_device 'cuda' needs agent 'sb3'")
+        raise DrlConfigError(
+            "DRL setting agent 'lean' runs on the CPU; torch_device 'cuda' needs agent 'sb3'"
+        )
     return value
 
 

@@ -65,8 +65,21 @@ class FlatAdam:
     def step(self) -> None:
         """One Adam step with the gradient in ``net.grad``."""
         self.steps[0].add_(1.0)
-        torch._fused_adam_(self.params, self.grads, self.exp_avg, self.exp_avg_sq, [], self.steps, lr=self.lr,
-                           beta1=BETAS[0], beta2=BETAS[1], weight_decay=0.0, eps=EPS, amsgrad=False, maximize=False)
+        torch._fused_adam_(
+            self.params,
+            self.grads,
+            self.exp_avg,
+            self.exp_avg_sq,
+            [],
+            self.steps,
+            lr=self.lr,
+            beta1=BETAS[0],
+            beta2=BETAS[1],
+            weight_decay=0.0,
+            eps=EPS,
+            amsgrad=False,
+            maximize=False,
+        )
 
 
 class LeanDDPG:
@@ -109,22 +122,29 @@ class LeanDDPG:
         q_next = self.critic_target.forward(torch.cat([s_next, a_next], 1))[-1]
         y = torch.addcmul(r, 1.0 - done, q_next, value=config.gamma)
         acts = self.critic.forward(s_a)
-        self.critic.backward(acts, (acts[-1] - y).mul_(2.0 / len(index)))      # d mean((Q - y)^2) / dQ
+        self.critic.backward(acts, (acts[-1] - y).mul_(2.0 / len(index)))  # d mean((Q - y)^2) / dQ
         self.critic_optimizer.step()
-        self.critic_target.theta.lerp_(self.critic.theta, config.polyak)       # while theta is in cache
+        self.critic_target.theta.lerp_(self.critic.theta, config.polyak)  # while theta is in cache
         pi = self.actor.forward(s)
         acts = self.critic.forward(torch.cat([s, pi[-1]], 1))
         d_s_a = self.critic.backward(acts, self._d_actor_loss, weight_grads=False, input_grad=True)
-        self.actor.backward(pi, d_s_a[:, obs_dim:])                            # d -mean(Q(s, mu(s))) / d theta_mu
+        self.actor.backward(pi, d_s_a[:, obs_dim:])  # d -mean(Q(s, mu(s))) / d theta_mu
         self.actor_optimizer.step()
         self.actor_target.theta.lerp_(self.actor.theta, config.polyak)
         self.updates += 1
 
     def save(self, path: str | Path) -> None:
         """Write the four networks and the settings to ``path`` (``torch.save``)."""
-        torch.save({"obs_dim": self.obs_dim, "act_dim": self.act_dim, "config": self.config.to_dict(),
-                    "capacity": self.buffer.capacity,
-                    "networks": {name: getattr(self, name).state() for name in NETWORKS}}, path)
+        torch.save(
+            {
+                "obs_dim": self.obs_dim,
+                "act_dim": self.act_dim,
+                "config": self.config.to_dict(),
+                "capacity": self.buffer.capacity,
+                "networks": {name: getattr(self, name).state() for name in NETWORKS},
+            },
+            path,
+        )
 
     @classmethod
     def load(cls, path: str | Path) -> LeanDDPG:
@@ -153,8 +173,16 @@ def flush_denormals() -> Iterator[None]:
         torch.set_flush_denormal(False)
 
 
-def learn(env: UavCacheEnv, agent: LeanDDPG, episodes: int, hook: EpisodeHook | None = None) -> int:
+def learn(
+    env: UavCacheEnv,
+    agent: LeanDDPG,
+    episodes: int,
+    hook: EpisodeHook | None = None,
+    interrupted: Callable[[], bool] = lambda: False,
+) -> int:
     """Train ``agent`` for ``episodes`` episodes of ``env`` (schedule in the module docstring); returns the steps.
+
+    Training ends early, between two episodes, once ``interrupted()`` (Ctrl-C) is true.
 
     The first ``learning_starts`` steps take uniform random actions, later ones ``clip(mu(s) + noise, -1, 1)``
     with ``noise ~ N(0, noise_sigma^2)`` per component; numpy draws them from ``seed``.
@@ -166,6 +194,8 @@ def learn(env: UavCacheEnv, agent: LeanDDPG, episodes: int, hook: EpisodeHook | 
     rewards = np.empty(N, dtype=np.float32)
     steps = 0
     for _ in range(episodes):
+        if interrupted():
+            break
         obs_log[0], _ = env.reset()
         noise = rng.normal(0.0, config.noise_sigma, (N, act_dim)).astype(np.float32)
         total, first_step, n, done, info = 0.0, steps, 0, False, {}
@@ -179,7 +209,7 @@ def learn(env: UavCacheEnv, agent: LeanDDPG, episodes: int, hook: EpisodeHook | 
             total += reward
             done = terminated or truncated
             steps, n = steps + 1, n + 1
-        agent.buffer.add_episode(obs_log[:n + 1], actions[:n], rewards[:n], terminated)
+        agent.buffer.add_episode(obs_log[: n + 1], actions[:n], rewards[:n], terminated)
         gradient_steps = steps - max(first_step, config.learning_starts)
         if gradient_steps > 0:
             index = torch.from_numpy(rng.integers(0, agent.buffer.size, (gradient_steps, config.batch_size)))

@@ -119,8 +119,13 @@ class UavCacheEnv(gym.Env):
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
 
-    def __init__(self, scheme: Scheme | Scenario, weights: RewardWeights | None = None,
-                 backend: str = "numpy", device: str = "cpu") -> None:
+    def __init__(
+        self,
+        scheme: Scheme | Scenario,
+        weights: RewardWeights | None = None,
+        backend: str = "numpy",
+        device: str = "cpu",
+    ) -> None:
         super().__init__()
         self.scheme = make_scheme(scheme, "com") if isinstance(scheme, Scenario) else scheme
         self.sc = sc = self.scheme.scenario
@@ -150,8 +155,10 @@ class UavCacheEnv(gym.Env):
             vz = 0.0
         norm = max(1.0, math.sqrt(vx * vx + vy * vy + vz * vz))
         q_prev = self._pos[m]
-        target = tuple(min(max(p + step_max * (v / norm), lo), hi)
-                       for p, v, (lo, hi) in zip(q_prev, (vx, vy, vz), self._box))
+        target = tuple(
+            min(max(p + step_max * (v / norm), lo), hi)
+            for p, v, (lo, hi) in zip(q_prev, (vx, vy, vz), self._box)
+        )
         q_next = project_waypoint(q_prev, target, self._qF[m], step_max, self.N - self.n - 1)
         tau = 0.5 * (a_tau + 1.0)
         if self._powers is not None:
@@ -176,7 +183,7 @@ class UavCacheEnv(gym.Env):
         a = np.asarray(action, dtype=float).ravel().tolist()
         gained = deepened = 0.0
         for m in range(self.M):
-            q_next, tau, Pu, Ps = self.decode(m, a[ACTION_PER_UAV * m: ACTION_PER_UAV * (m + 1)])
+            q_next, tau, Pu, Ps = self.decode(m, a[ACTION_PER_UAV * m : ACTION_PER_UAV * (m + 1)])
             delivered, uplink, d_energy = physics.slot(self._pos[m], q_next, tau, Pu, Ps)
             self._pos[m] = q_next
             self.q[m, n + 1], self.tau[m, n], self.Pu[m, n], self.Ps[m, n] = q_next, tau, Pu, Ps
@@ -213,10 +220,16 @@ class UavCacheEnv(gym.Env):
     def _final_info(self) -> dict[str, Any]:
         sol = self.solution()
         ev = self.backend.evaluate(self.sc, sol.q, sol.tau, sol.Pu, sol.Ps)
-        return {"solution": sol, "evaluation": ev, "throughput": float(np.sum(ev.throughput)),
-                "feasible": bool(np.all(ev.feasible)), "delivered": np.array(self._delivered),
-                "uplink": np.array(self._uplink), "energy_margin_min": np.array(self._energy_min),
-                "first_violation_29d": np.array(self._first_29d)}
+        return {
+            "solution": sol,
+            "evaluation": ev,
+            "throughput": float(np.sum(ev.throughput)),
+            "feasible": bool(np.all(ev.feasible)),
+            "delivered": np.array(self._delivered),
+            "uplink": np.array(self._uplink),
+            "energy_margin_min": np.array(self._energy_min),
+            "first_violation_29d": np.array(self._first_29d),
+        }
 
     def _reset_state(self) -> None:
         sc, M = self.sc, self.M

@@ -31,8 +31,10 @@ class TrainingLog:
         self.throughput.append(info["throughput"])
         self.feasible.append(info["feasible"])
         self.returns.append(episode_return)
-        best = max(self.best_history[-1] if self.best_history else 0.0,
-                   info["throughput"] if info["feasible"] else 0.0)
+        best = max(
+            self.best_history[-1] if self.best_history else 0.0,
+            info["throughput"] if info["feasible"] else 0.0,
+        )
         self.best_history.append(best)
         if self.progress is not None:
             self.progress(len(self.throughput), self.episodes, best)

@@ -50,10 +50,10 @@ class FlatMlp:
         for out, inp in shapes:
             for params, grads, shape in ((self.W, self.gW, (out, inp)), (self.b, self.gb, (out,))):
                 size = math.prod(shape)
-                params.append(self.theta[start:start + size].view(shape))
-                grads.append(self.grad[start:start + size].view(shape))
+                params.append(self.theta[start : start + size].view(shape))
+                grads.append(self.grad[start : start + size].view(shape))
                 start += size
-        self.W_t = [W.t() for W in self.W]           # (in, out) views, made once
+        self.W_t = [W.t() for W in self.W]  # (in, out) views, made once
         bound = [1.0 / math.sqrt(inp) for _, inp in shapes]
         for W, b, k in zip(self.W, self.b, bound):
             W.uniform_(-k, k, generator=generator)
@@ -65,8 +65,10 @@ class FlatMlp:
         Preallocated so that a gradient step allocates (and page-faults) no new memory.
         """
         if batch not in self._work:
-            self._work[batch] = ([torch.empty(batch, w) for w in self.sizes[1:]],
-                                 [torch.empty(batch, w) for w in self.sizes[:-1]])
+            self._work[batch] = (
+                [torch.empty(batch, w) for w in self.sizes[1:]],
+                [torch.empty(batch, w) for w in self.sizes[:-1]],
+            )
         return self._work[batch]
 
     def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
@@ -81,8 +83,9 @@ class FlatMlp:
             out.append(z.relu_() if l < last else (z.tanh_() if self.tanh_output else z))
         return out
 
-    def backward(self, acts: list[torch.Tensor], dy: torch.Tensor, weight_grads: bool = True,
-                 input_grad: bool = False) -> torch.Tensor | None:
+    def backward(
+        self, acts: list[torch.Tensor], dy: torch.Tensor, weight_grads: bool = True, input_grad: bool = False
+    ) -> torch.Tensor | None:
         """Back-propagate ``dy = dLoss/dy (B, sizes[-1])`` through the activations ``acts`` of :meth:`forward`.
 
         With ``weight_grads``, ``grad`` is overwritten with ``dLoss/dtheta``; without, ``grad`` is left

@@ -27,7 +27,9 @@ class ReplayBuffer:
         self.table = torch.from_numpy(self.rows)
         self.size = self.pos = 0
 
-    def add_episode(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray, terminated: bool) -> None:
+    def add_episode(
+        self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray, terminated: bool
+    ) -> None:
         """Store the ``n`` transitions of one episode: ``obs (n+1, obs_dim)``, ``actions (n, act_dim)``, ``rewards (n,)``.
 
         Transition ``k`` goes from ``obs[k]`` to ``obs[k+1]``; only the last one can be terminal.
@@ -36,11 +38,11 @@ class ReplayBuffer:
         rows = (self.pos + np.arange(n)) % self.capacity
         block = np.empty((n, self.rows.shape[1]), dtype=np.float32)
         block[:, :o] = obs[:-1]
-        block[:, o:o + a] = actions
+        block[:, o : o + a] = actions
         block[:, o + a] = rewards
         block[:, o + a + 1] = 0.0
         block[-1, o + a + 1] = float(terminated)
-        block[:, o + a + 2:] = obs[1:]
+        block[:, o + a + 2 :] = obs[1:]
         self.rows[rows] = block
         self.pos = int((self.pos + n) % self.capacity)
         self.size = min(self.size + n, self.capacity)
@@ -49,5 +51,11 @@ class ReplayBuffer:
         """The minibatch of rows ``index`` as views ``(s, a, r, done, s', s_a)``; ``s_a = [s | a]`` is the critic's input."""
         batch = self.table.index_select(0, index)
         o, a = self.obs_dim, self.act_dim
-        return (batch[:, :o], batch[:, o:o + a], batch[:, o + a:o + a + 1], batch[:, o + a + 1:o + a + 2],
-                batch[:, o + a + 2:], batch[:, :o + a])
+        return (
+            batch[:, :o],
+            batch[:, o : o + a],
+            batch[:, o + a : o + a + 1],
+            batch[:, o + a + 1 : o + a + 2],
+            batch[:, o + a + 2 :],
+            batch[:, : o + a],
+        )

@@ -15,6 +15,7 @@ counts whole episodes: ``N (E - floor(learning_starts / N))`` gradient steps in 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -46,11 +47,12 @@ class TwoRateDDPG(DDPG):
 
 
 class EpisodeCallback(BaseCallback):
-    """Adds up each training episode's reward and hands the finished episode to a :class:`TrainingLog`."""
+    """Adds up each training episode's reward and hands the finished episode to a :class:`TrainingLog`;
+    ends training after an episode once ``interrupted()`` (Ctrl-C) is true."""
 
-    def __init__(self, log: TrainingLog) -> None:
+    def __init__(self, log: TrainingLog, interrupted: Callable[[], bool] = lambda: False) -> None:
         super().__init__()
-        self.log = log
+        self.log, self.interrupted = log, interrupted
         self._return = 0.0
 
     def _on_step(self) -> bool:
@@ -58,6 +60,7 @@ class EpisodeCallback(BaseCallback):
         if self.locals["dones"][0]:
             self.log.record(self.locals["infos"][0], self._return)
             self._return = 0.0
+            return not self.interrupted()
         return True
 
 
@@ -66,17 +69,30 @@ def build_model(env: UavCacheEnv, config: DRLConfig) -> TwoRateDDPG:
     n_act = env.action_space.shape[0]
     noise = NormalActionNoise(mean=np.zeros(n_act), sigma=config.noise_sigma * np.ones(n_act))
     return TwoRateDDPG(
-        "MlpPolicy", env, learning_rate=config.actor_lr, critic_learning_rate=config.critic_lr,
-        buffer_size=min(config.buffer_size, config.episodes * env.N), learning_starts=config.learning_starts,
-        batch_size=config.batch_size, tau=config.polyak, gamma=config.gamma, action_noise=noise,
-        train_freq=(1, "episode"), gradient_steps=-1,
+        "MlpPolicy",
+        env,
+        learning_rate=config.actor_lr,
+        critic_learning_rate=config.critic_lr,
+        buffer_size=min(config.buffer_size, config.episodes * env.N),
+        learning_starts=config.learning_starts,
+        batch_size=config.batch_size,
+        tau=config.polyak,
+        gamma=config.gamma,
+        action_noise=noise,
+        train_freq=(1, "episode"),
+        gradient_steps=-1,
         policy_kwargs={"net_arch": list(config.net_arch), "optimizer_kwargs": {"fused": True}},
-        seed=config.seed, device=config.torch_device, verbose=0,
+        seed=config.seed,
+        device=config.torch_device,
+        verbose=0,
     )
 
 
-def train(env: UavCacheEnv, config: DRLConfig, log: TrainingLog) -> tuple[TwoRateDDPG, int, int]:
-    """Build the SB3 agent and train it for ``config.episodes`` episodes; returns (model, steps, gradient steps)."""
+def train(
+    env: UavCacheEnv, config: DRLConfig, log: TrainingLog, interrupted: Callable[[], bool] = lambda: False
+) -> tuple[TwoRateDDPG, int, int]:
+    """Build the SB3 agent and train it for ``config.episodes`` episodes (fewer after Ctrl-C, see
+    :class:`EpisodeCallback`); returns (model, steps, gradient steps)."""
     model = build_model(env, config)
-    model.learn(total_timesteps=config.episodes * env.N, callback=EpisodeCallback(log))
+    model.learn(total_timesteps=config.episodes * env.N, callback=EpisodeCallback(log, interrupted))
     return model, int(model.num_timesteps), int(model._n_updates)

@@ -29,24 +29,38 @@ class SlotPhysics:
     B: float
     theta: float
     alpha: float
-    eta_w0: float         # eta w0, the relayed share in (22)
+    eta_w0: float  # eta w0, the relayed share in (22)
     cache_gain: float
     P0: float
     P1: float
     k1: float
     k2: float
     k3: float
-    flight_scale: float   # flight_energy_scale s of (29d)
+    flight_scale: float  # flight_energy_scale s of (29d)
     Pb: float
-    harvest: float        # mu dt w0 P_WPT [J m^alpha], eq. (7)
+    harvest: float  # mu dt w0 P_WPT [J m^alpha], eq. (7)
 
     @classmethod
     def of(cls, sc: Scenario) -> SlotPhysics:
         """The constants of ``sc``."""
-        return cls(Ws=tuple(map(float, sc.Ws)), Wd=tuple(map(float, sc.Wd)), dt=float(sc.dt), B=float(sc.B),
-                   theta=sc.theta, alpha=float(sc.alpha), eta_w0=sc.eta * sc.w0, cache_gain=float(sc.cache_gain),
-                   P0=sc.P0, P1=sc.P1, k1=sc.k1, k2=sc.k2, k3=sc.k3, flight_scale=float(sc.flight_energy_scale),
-                   Pb=float(sc.Pb), harvest=sc.mu * sc.dt * sc.w0 * sc.P_WPT)
+        return cls(
+            Ws=tuple(map(float, sc.Ws)),
+            Wd=tuple(map(float, sc.Wd)),
+            dt=float(sc.dt),
+            B=float(sc.B),
+            theta=sc.theta,
+            alpha=float(sc.alpha),
+            eta_w0=sc.eta * sc.w0,
+            cache_gain=float(sc.cache_gain),
+            P0=sc.P0,
+            P1=sc.P1,
+            k1=sc.k1,
+            k2=sc.k2,
+            k3=sc.k3,
+            flight_scale=float(sc.flight_energy_scale),
+            Pb=float(sc.Pb),
+            harvest=sc.mu * sc.dt * sc.w0 * sc.P_WPT,
+        )
 
     def flight_energy(self, D: float) -> float:
         """Flight energy [J] of a step of ``D`` [m], eq. (9) (unscaled; cancellation-free induced term)."""
@@ -64,7 +78,9 @@ class SlotPhysics:
         ddu = max(math.dist(q, self.Wd), DIST_FLOOR)
         dsu_a, ddu_a = dsu**self.alpha, ddu**self.alpha
         Ru = self.B * math.log2(1.0 + self.theta * Ps / dsu_a)
-        Rd = self.B * math.log2(1.0 + self.theta * (self.eta_w0 * Ps / (dsu_a * ddu_a) + self.cache_gain * Pu / ddu_a))
+        Rd = self.B * math.log2(
+            1.0 + self.theta * (self.eta_w0 * Ps / (dsu_a * ddu_a) + self.cache_gain * Pu / ddu_a)
+        )
         t_dt = tau * self.dt
         E_h = self.harvest * (1.0 - tau) / dsu_a
         E_fly = self.flight_energy(math.dist(q, q_prev))

@@ -5,6 +5,8 @@ populations: between two history samples (every ``history_every`` generations) t
 it to run; at a sample it copies the B best fitness values, checks stall and time budget and reports
 progress. The final populations are copied once; each UAV's returned individual is the one ``evaluate``
 (float64, the numpy reference by default) rates best, and ``SolveResult.evaluation`` is the reference's.
+Ctrl-C during the loop stops it after the chunk in flight and raises :class:`GAInterrupted`, which carries
+those results (status "interrupted"), so ``skycache solve`` can save the best solution found so far.
 """
 
 from __future__ import annotations
@@ -14,13 +16,14 @@ import time
 
 import numpy as np
 
-from skycache.errors import BackendUnavailableError, ConfigError, ParameterTypeError
+from skycache.errors import BackendUnavailableError, ConfigError, ParameterTypeError, SolveInterrupted
 from skycache.evaluation import GA_HARD
 from skycache.ga.batch import GABatch, Run, scheme_batch
 from skycache.ga.config import GAConfig
 from skycache.ga.encoding import decode
 from skycache.ga.engine import Engine
 from skycache.ga.initialisation import Evaluator
+from skycache.interrupt import INTERRUPTED, deferred_interrupt
 from skycache.kernels.numpy_backend import evaluate as reference_evaluate
 from skycache.kernels.numpy_backend import evaluate_solution
 from skycache.kernels.registry import DEVICES
@@ -43,8 +46,13 @@ FUSED_ENGINES: dict[str, tuple[str, str]] = {
 """The same for ``GAConfig(engine="fused")``; numpy has one engine and runs it for either setting."""
 
 
-def solve(scheme: Scheme, config: GAConfig, backend: str = "numpy", device: str = "cpu",
-          progress: ProgressCallback | None = None) -> SolveResult:
+def solve(
+    scheme: Scheme,
+    config: GAConfig,
+    backend: str = "numpy",
+    device: str = "cpu",
+    progress: ProgressCallback | None = None,
+) -> SolveResult:
     """Maximise P1 (MODEL.md section 5) for ``scheme.scenario`` under ``scheme`` with the paper's GA: every
     UAV evolves its own population (UAVs are independent, MODEL.md section 1), the result holds the best of each.
 
@@ -61,23 +69,53 @@ def solve(scheme: Scheme, config: GAConfig, backend: str = "numpy", device: str 
     return solve_batch([scheme], config, None, backend, device, progress)[0]
 
 
-def run_ga(scenario: Scenario, config: GAConfig | None = None, backend: str = "numpy", device: str = "cpu",
-           scheme: str = "com", H: float = DEFAULT_ALTITUDE, progress: ProgressCallback | None = None) -> SolveResult:
+def run_ga(
+    scenario: Scenario,
+    config: GAConfig | None = None,
+    backend: str = "numpy",
+    device: str = "cpu",
+    scheme: str = "com",
+    H: float = DEFAULT_ALTITUDE,
+    progress: ProgressCallback | None = None,
+) -> SolveResult:
     """:func:`solve` of ``make_scheme(scenario, scheme, H)``; ``config`` defaults to the paper's ``GAConfig()``."""
-    return solve(make_scheme(scenario, scheme, H), GAConfig() if config is None else config, backend, device, progress)
+    return solve(
+        make_scheme(scenario, scheme, H), GAConfig() if config is None else config, backend, device, progress
+    )
 
 
-def run_ga_batch(scenarios: list[Scenario], config: GAConfig | None = None, seeds: list[int] | None = None,
-                 backend: str = "numpy", device: str = "cpu", scheme: str = "com", H: float = DEFAULT_ALTITUDE,
-                 progress: ProgressCallback | None = None, evaluate: Evaluator = reference_evaluate) -> list[SolveResult]:
+def run_ga_batch(
+    scenarios: list[Scenario],
+    config: GAConfig | None = None,
+    seeds: list[int] | None = None,
+    backend: str = "numpy",
+    device: str = "cpu",
+    scheme: str = "com",
+    H: float = DEFAULT_ALTITUDE,
+    progress: ProgressCallback | None = None,
+    evaluate: Evaluator = reference_evaluate,
+) -> list[SolveResult]:
     """:func:`solve_batch` of every scenario under ``make_scheme(scenario, scheme, H)``."""
-    return solve_batch([make_scheme(sc, scheme, H) for sc in scenarios], GAConfig() if config is None else config,
-                       seeds, backend, device, progress, evaluate)
+    return solve_batch(
+        [make_scheme(sc, scheme, H) for sc in scenarios],
+        GAConfig() if config is None else config,
+        seeds,
+        backend,
+        device,
+        progress,
+        evaluate,
+    )
 
 
-def solve_batch(schemes: list[Scheme], config: GAConfig, seeds: list[int] | None = None, backend: str = "numpy",
-                device: str = "cpu", progress: ProgressCallback | None = None,
-                evaluate: Evaluator = reference_evaluate) -> list[SolveResult]:
+def solve_batch(
+    schemes: list[Scheme],
+    config: GAConfig,
+    seeds: list[int] | None = None,
+    backend: str = "numpy",
+    device: str = "cpu",
+    progress: ProgressCallback | None = None,
+    evaluate: Evaluator = reference_evaluate,
+) -> list[SolveResult]:
     """The GA for every (scheme, seed) at once (``seeds`` default ``[config.seed]``), B = sum of M over
     schemes x seeds populations of scenarios sharing N; results scheme-major, then seed. A run that stalls
     is frozen; the generation limit and the time budget apply to all. ``evaluate`` (default: the float64
@@ -100,35 +138,69 @@ def solve_batch(schemes: list[Scheme], config: GAConfig, seeds: list[int] | None
     stopped: dict[int, tuple[str, int]] = {}
     last_gain = [0] * len(runs)
     gen = 0
-    while gen < config.max_generations and len(stopped) < len(runs):
-        n = min(config.history_every, config.max_generations - gen)
-        engine.run(n)
-        gen += n
-        best = engine.best_fitness()
-        sampled.append(gen)
-        for i, r in enumerate(runs):
-            total = float(best[r.pops].sum())
-            if i not in stopped and total > history[i][-1]:
-                last_gain[i] = gen
-            history[i].append(total if i not in stopped else history[i][-1])
-            if (i not in stopped and config.stall_generations is not None
-                    and gen - last_gain[i] >= config.stall_generations):
-                stopped[i] = ("stall", gen)
-                engine.freeze(r.pops)
-        if config.time_budget_s is not None and time.perf_counter() - t2 >= config.time_budget_s:
-            for i in range(len(runs)):
-                stopped.setdefault(i, ("time_budget", gen))
-        if progress is not None:
-            progress(gen, config.max_generations, max(h[-1] for h in history))
+    with deferred_interrupt() as interrupted:
+        while gen < config.max_generations and len(stopped) < len(runs):
+            n = min(config.history_every, config.max_generations - gen)
+            engine.run(n)
+            gen += n
+            best = engine.best_fitness()
+            sampled.append(gen)
+            for i, r in enumerate(runs):
+                total = float(best[r.pops].sum())
+                if i not in stopped and total > history[i][-1]:
+                    last_gain[i] = gen
+                history[i].append(total if i not in stopped else history[i][-1])
+                if (
+                    i not in stopped
+                    and config.stall_generations is not None
+                    and gen - last_gain[i] >= config.stall_generations
+                ):
+                    stopped[i] = ("stall", gen)
+                    engine.freeze(r.pops)
+            if config.time_budget_s is not None and time.perf_counter() - t2 >= config.time_budget_s:
+                for i in range(len(runs)):
+                    stopped.setdefault(i, ("time_budget", gen))
+            if progress is not None:
+                progress(gen, config.max_generations, max(h[-1] for h in history))
+            if interrupted() and gen < config.max_generations:  # Ctrl-C: stop here, keep the best so far
+                for i in range(len(runs)):
+                    stopped.setdefault(i, (INTERRUPTED, gen))
     t3 = time.perf_counter()
     genes, fitness = engine.population()
     timings = {"setup": t1 - t0, "init": t2 - t1, "loop": t3 - t2, "total": t3 - t0}
-    return [assemble(batch, r, genes, fitness, np.asarray(history[i]), sampled, *stopped.get(i, ("max_generations", gen)),
-                     timings, engine, config, evaluate) for i, r in enumerate(runs)]
+    results = [
+        assemble(
+            batch,
+            r,
+            genes,
+            fitness,
+            np.asarray(history[i]),
+            sampled,
+            *stopped.get(i, ("max_generations", gen)),
+            timings,
+            engine,
+            config,
+            evaluate,
+        )
+        for i, r in enumerate(runs)
+    ]
+    if any(result.status == INTERRUPTED for result in results):
+        raise GAInterrupted(results)
+    return results
 
 
-def make_engine(backend: str, batch: GABatch, config: GAConfig, device: str,
-                evaluate: Evaluator = reference_evaluate) -> Engine:
+class GAInterrupted(SolveInterrupted):
+    """Ctrl-C (SIGINT) stopped the generation loop: ``results`` holds every run's best individuals at
+    that generation (status "interrupted" for the runs still evolving), each evaluated by the float64
+    reference like a finished result."""
+
+    def __init__(self, results: list[SolveResult]) -> None:
+        super().__init__(f"GA interrupted after {max(r.iterations for r in results)} generations", results)
+
+
+def make_engine(
+    backend: str, batch: GABatch, config: GAConfig, device: str, evaluate: Evaluator = reference_evaluate
+) -> Engine:
     """The GA engine of ``backend`` on ``device`` and ``config.engine`` (allocates and compiles; no population yet)."""
     if backend not in ENGINES:
         raise BackendUnavailableError(f"unknown GA backend {backend!r}; available: {', '.join(ENGINES)}")
@@ -138,30 +210,59 @@ def make_engine(backend: str, batch: GABatch, config: GAConfig, device: str,
     return getattr(importlib.import_module(module), cls)(batch, config, device, evaluate=evaluate)
 
 
-def assemble(batch: GABatch, run: Run, genes: np.ndarray, fitness: np.ndarray, history: np.ndarray,
-             sampled: list[int], status: str, generations: int, timings: dict, engine: Engine, config: GAConfig,
-             evaluate: Evaluator = reference_evaluate) -> SolveResult:
+def assemble(
+    batch: GABatch,
+    run: Run,
+    genes: np.ndarray,
+    fitness: np.ndarray,
+    history: np.ndarray,
+    sampled: list[int],
+    status: str,
+    generations: int,
+    timings: dict,
+    engine: Engine,
+    config: GAConfig,
+    evaluate: Evaluator = reference_evaluate,
+) -> SolveResult:
     """The :class:`SolveResult` of one run: per UAV, the final individual that ``evaluate`` (float64)
     rates best (the engine's own ranking decides only on float32 backends' ties and tolerances)."""
     pops = np.asarray(run.pops)
     q, tau, Pu, Ps = decode(genes[pops], batch.bounds.take(pops), batch.layout)
     sc = run.scheme.scenario
-    ref = evaluate(sc, np.swapaxes(q, 0, 1), np.swapaxes(tau, 0, 1), np.swapaxes(Pu, 0, 1), np.swapaxes(Ps, 0, 1))
-    pick = np.argmax(ref.fitness, axis=0)                                   # (M,) best individual per UAV
+    ref = evaluate(
+        sc, np.swapaxes(q, 0, 1), np.swapaxes(tau, 0, 1), np.swapaxes(Pu, 0, 1), np.swapaxes(Ps, 0, 1)
+    )
+    pick = np.argmax(ref.fitness, axis=0)  # (M,) best individual per UAV
     m = np.arange(sc.M)
     solution = Solution(q=q[m, pick], tau=tau[m, pick], Pu=Pu[m, pick], Ps=Ps[m, pick])
     ok = np.logical_and.reduce([ref.constraints[k][pick, m] for k in GA_HARD])
     return SolveResult(
-        algorithm="ga", scheme=run.scheme.name, scenario=sc, solution=solution, evaluation=evaluate_solution(sc, solution), history=history,
-        iterations=generations, evaluations=int(engine.init_draws[pops].sum() + config.population * generations * sc.M),
-        timings=dict(timings), status=status, backend=engine.name, device=engine.device, seed=run.seed,
+        algorithm="ga",
+        scheme=run.scheme.name,
+        scenario=sc,
+        solution=solution,
+        evaluation=evaluate_solution(sc, solution),
+        history=history,
+        iterations=generations,
+        evaluations=int(engine.init_draws[pops].sum() + config.population * generations * sc.M),
+        timings=dict(timings),
+        status=status,
+        backend=engine.name,
+        device=engine.device,
+        seed=run.seed,
         info={
-            "population": config.population, "mutation_rate": config.mutation_rate,
-            "selection": list(config.selection), "tau_max": config.tau_max, "batch_populations": batch.B,
-            "history_generations": sampled[:len(history)],
+            "operators": config.operators,
+            "engine": config.engine,
+            "population": config.population,
+            "mutation_rate": config.mutation_rate,
+            "selection": list(config.selection),
+            "tau_max": config.tau_max,
+            "batch_populations": batch.B,
+            "history_generations": sampled[: len(history)],
             "best_fitness_mbit": (ref.fitness[pick, m] / 1e6).tolist(),
             "engine_best_fitness_mbit": (fitness[pops, 0] / 1e6).tolist(),
             "hard_constraints_ok": ok.tolist(),
             "init_draws": engine.init_draws[pops].tolist(),
             "ms_per_generation": 1e3 * timings["loop"] / max(generations, 1),
-        })
+        },
+    )

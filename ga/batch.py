@@ -34,9 +34,9 @@ class GABatch:
     runs: tuple[Run, ...]
     layout: GeneLayout
     bounds: Bounds
-    seed: np.ndarray        # (B,) int64
-    uav: np.ndarray         # (B,) int64
-    param_row: np.ndarray   # (B,) int32: row of the parameter table (one per scenario x UAV)
+    seed: np.ndarray  # (B,) int64
+    uav: np.ndarray  # (B,) int64
+    param_row: np.ndarray  # (B,) int32: row of the parameter table (one per scenario x UAV)
     param_entries: tuple[tuple[Scenario, int], ...]
 
     @property
@@ -53,13 +53,16 @@ class GABatch:
         """Start index and length of every block the operators evolve: not z when every population pins
         its altitude (span 0), not Pu, Ps when every population has them fixed (``2d-2uav``)."""
         skip = ({"z"} if np.all(self.bounds.span[:, 2] == 0.0) else set()) | (
-            {"Pu", "Ps"} if np.all(np.isfinite(self.bounds.Pu_fixed)) else set())
+            {"Pu", "Ps"} if np.all(np.isfinite(self.bounds.Pu_fixed)) else set()
+        )
         starts, lengths = self.layout.starts_lengths()
         keep = [i for i, name in enumerate(BLOCKS) if name not in skip]
         return starts[keep], lengths[keep]
 
 
-def build_batch(scenarios: list[Scenario], seeds: list[int], scheme: str, H: float, tau_max: float) -> GABatch:
+def build_batch(
+    scenarios: list[Scenario], seeds: list[int], scheme: str, H: float, tau_max: float
+) -> GABatch:
     """Apply ``scheme`` to every scenario and lay out ``len(scenarios) * len(seeds) * M`` populations."""
     return scheme_batch([make_scheme(sc, scheme, H) for sc in scenarios], seeds, tau_max)
 
@@ -73,7 +76,9 @@ def scheme_batch(schemes: list[Scheme], seeds: list[int], tau_max: float) -> GAB
     seeds = [integer(f"seeds[{i}]", s, 0, SEED_MAX) for i, s in enumerate(seeds)]
     N = schemes[0].scenario.N
     if any(s.scenario.N != N for s in schemes):
-        raise ShapeError(f"every scenario of one GA batch must have the same N; got {[s.scenario.N for s in schemes]}")
+        raise ShapeError(
+            f"every scenario of one GA batch must have the same N; got {[s.scenario.N for s in schemes]}"
+        )
     runs, entries, seed_col, uav_col, row_col, params = [], [], [], [], [], []
     for sch in schemes:
         M = sch.scenario.M
@@ -87,6 +92,12 @@ def scheme_batch(schemes: list[Scheme], seeds: list[int], tau_max: float) -> GAB
                 seed_col.append(s)
                 uav_col.append(m)
                 row_col.append(base_row + m)
-    return GABatch(runs=tuple(runs), layout=GeneLayout(N), bounds=bounds_for(entries, tau_max),
-                   seed=np.array(seed_col, dtype=np.int64), uav=np.array(uav_col, dtype=np.int64),
-                   param_row=np.array(row_col, dtype=np.int32), param_entries=tuple(params))
+    return GABatch(
+        runs=tuple(runs),
+        layout=GeneLayout(N),
+        bounds=bounds_for(entries, tau_max),
+        seed=np.array(seed_col, dtype=np.int64),
+        uav=np.array(uav_col, dtype=np.int64),
+        param_row=np.array(row_col, dtype=np.int32),
+        param_entries=tuple(params),
+    )

@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
-import math
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
+from skycache import options
 from skycache.errors import ConfigError
 
-SEED_MAX = 2**63 - 1          # largest seed: seeds are stored as int64 (ga.batch)
-POPULATION_SEARCH = 2**16     # largest population searched for the smallest that a selection split admits
+SEED_MAX = 2**63 - 1  # largest seed: seeds are stored as int64 (ga.batch)
+POPULATION_SEARCH = 2**16  # largest population searched for the smallest that a selection split admits
 OPERATOR_SETS = ("paper", "sep-cma", "sbx", "de")
 """Operator sets (docs/ga.md): the paper's GA, sep-CMA-ES, SBX + polynomial mutation, differential evolution."""
 GENERATION_ENGINES = ("classic", "fused")
@@ -20,7 +21,8 @@ many generations with a thread block per population (paper operators only; numpy
 
 @dataclass(frozen=True)
 class GAConfig:
-    """Settings of one GA run; the defaults are the paper's (I = 100, 10,000 generations, 10 % mutation).
+    """Settings of one GA run: the paper's I = 100, 10,000 generations and 10 % mutation; sep-CMA-ES operators
+    by default (docs/ga.md: the paper's are ``operators="paper"``).
 
     Every field is checked on construction: a wrong type or an out-of-range value raises
     :class:`~skycache.errors.ConfigError` naming the option and its allowed range. numpy scalars are
@@ -46,8 +48,8 @@ class GAConfig:
     tau_max : float                  upper bound of the decoded DTS ratio, tau in [0, tau_max] (29h)
     init_max_draws : int             initial candidates a population may draw before the scenario is
                                      declared infeasible for the GA (InfeasibleError)
-    operators : str                  operator set, one of :data:`OPERATOR_SETS`: "paper" (Section IV,
-                                     uses mutation_rate and selection), "sep-cma", "sbx", "de"
+    operators : str                  operator set, one of :data:`OPERATOR_SETS`: "sep-cma" (sep-CMA-ES, the
+                                     default), "paper" (Section IV; uses mutation_rate and selection), "sbx", "de"
     engine : str                     one of :data:`GENERATION_ENGINES`: "classic" (a generation is a few
                                      launches) or "fused" (one launch per history sample, a block per
                                      population; Warp and Taichi, paper operators)
@@ -63,7 +65,7 @@ class GAConfig:
     history_every: int = 10
     tau_max: float = 1.0
     init_max_draws: int = 10_000
-    operators: str = "paper"
+    operators: str = "sep-cma"
     engine: str = "classic"
 
     def __post_init__(self) -> None:
@@ -74,14 +76,24 @@ class GAConfig:
         put(self, "mutation_rate", number("mutation_rate", self.mutation_rate, 0.0, 1.0))
         put(self, "seed", integer("seed", self.seed, 0, SEED_MAX))
         if self.stall_generations is not None:
-            put(self, "stall_generations", integer("stall_generations", self.stall_generations, 1, hint=" or None (off)"))
+            put(
+                self,
+                "stall_generations",
+                integer("stall_generations", self.stall_generations, 1, hint=" or None (off)"),
+            )
         if self.time_budget_s is not None:
-            put(self, "time_budget_s", number("time_budget_s", self.time_budget_s, 0.0, hint=" [s] or None (off)",
-                                              open_low=True))
+            put(
+                self,
+                "time_budget_s",
+                number("time_budget_s", self.time_budget_s, 0.0, hint=" [s] or None (off)", open_low=True),
+            )
         put(self, "history_every", integer("history_every", self.history_every, 1))
         put(self, "tau_max", number("tau_max", self.tau_max, 0.0, 1.0, open_low=True))
-        put(self, "init_max_draws", integer("init_max_draws", self.init_max_draws, self.population,
-                                               hint=" (the population)"))
+        put(
+            self,
+            "init_max_draws",
+            integer("init_max_draws", self.init_max_draws, self.population, hint=" (the population)"),
+        )
         if not isinstance(self.operators, str) or self.operators not in OPERATOR_SETS:
             raise refuse("operators", self.operators, f"must be one of {', '.join(map(repr, OPERATOR_SETS))}")
         if not isinstance(self.engine, str) or self.engine not in GENERATION_ENGINES:
@@ -94,29 +106,9 @@ class GAConfig:
 
 
 # ---------------------------------------------------------------------- option checks
-def refuse(name: str, value, rule: str) -> ConfigError:
-    """The one-line error of option ``name``: its value and the rule it breaks."""
-    return ConfigError(f"GA option {name} = {value!r}: {rule}")
-
-
-def integer(name: str, value, low: int, high: int | None = None, hint: str = "") -> int:
-    """``value`` as an ``int`` if it is an integer (Python or numpy, not bool) in ``[low, high]``."""
-    if (isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low
-            or (high is not None and value > high)):
-        raise refuse(name, value, f"must be an integer {f'>= {low}' if high is None else f'in [{low}, {high}]'}{hint}")
-    return int(value)
-
-
-def number(name: str, value, low: float, high: float = math.inf, hint: str = "", open_low: bool = False) -> float:
-    """``value`` as a ``float`` if it is a finite real (Python or numpy, not bool) from ``low``
-    (excluded when ``open_low``) to ``high``."""
-    real = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-    x = float(value) if real else math.nan
-    if not (math.isfinite(x) and (x > low if open_low else x >= low) and x <= high):
-        span = (f"{'>' if open_low else '>='} {low:g}" if high == math.inf
-                else f"in {'(' if open_low else '['}{low:g}, {high:g}]")
-        raise refuse(name, value, f"must be a finite number {span}{hint}")
-    return x
+refuse = functools.partial(options.refuse, "GA")
+integer = functools.partial(options.integer, "GA")
+number = functools.partial(options.number, "GA")
 
 
 def shares(value) -> tuple[float, float, float]:
@@ -137,12 +129,20 @@ def population(value, split: tuple[float, float, float]) -> int:
     """The population size I: an even integer for which the rank slices of ``split`` fit (:func:`slices_fit`)."""
     smallest = next((i for i in range(2, POPULATION_SEARCH + 1, 2) if slices_fit(i, split)), None)
     if smallest is None:
-        raise refuse("selection", split, "its three rank slices (best, from rank 2I/3, worst) must each keep a rank "
-                                         f"without overlapping for some even population <= {POPULATION_SEARCH}")
+        raise refuse(
+            "selection",
+            split,
+            "its three rank slices (best, from rank 2I/3, worst) must each keep a rank "
+            f"without overlapping for some even population <= {POPULATION_SEARCH}",
+        )
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < smallest or value % 2:
-        raise refuse("population", value, f"must be an even integer >= {smallest} (parents are paired; the "
-                                          f"smallest that selection {split} admits)")
-    if not slices_fit(int(value), split):                   # a rounding corner above the smallest
+        raise refuse(
+            "population",
+            value,
+            f"must be an even integer >= {smallest} (parents are paired; the "
+            f"smallest that selection {split} admits)",
+        )
+    if not slices_fit(int(value), split):  # a rounding corner above the smallest
         raise refuse("selection", split, f"a rank slice is empty or two overlap for population {value}")
     return int(value)
 
@@ -161,4 +161,8 @@ def rank_slices(I: int, split: tuple[float, float, float]) -> tuple[range, range
 def slices_fit(I: int, split: tuple[float, float, float]) -> bool:
     """True when each slice of :func:`rank_slices` holds a rank and no two overlap."""
     best, middle, worst = rank_slices(I, split)
-    return min(len(best), len(middle), len(worst)) >= 1 and best.stop <= middle.start and middle.stop <= worst.start
+    return (
+        min(len(best), len(middle), len(worst)) >= 1
+        and best.stop <= middle.start
+        and middle.stop <= worst.start
+    )

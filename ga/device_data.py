@@ -40,8 +40,12 @@ def guard_bands(sc: Scenario) -> dict[str, float]:
     d = np.array(closest_bs_distance(sc))
     energy = abs(sc.E0) + sc.N * float(harvested_energy(sc, np.array(0.0), d))
     data = sc.c_r * sc.S + sc.N * sc.dt * float(uplink_rate(sc, np.array(sc.Ps_max), d))
-    return {"step": GUARD * sc.step_max, "energy": GUARD * max(1.0, energy), "data": GUARD * max(1.0, data),
-            "demand": GUARD * max(1.0, sc.S)}
+    return {
+        "step": GUARD * sc.step_max,
+        "energy": GUARD * max(1.0, energy),
+        "data": GUARD * max(1.0, data),
+        "demand": GUARD * max(1.0, sc.S),
+    }
 
 
 def device_params(batch: GABatch) -> np.ndarray:
@@ -68,13 +72,27 @@ def decode_table(batch: GABatch) -> np.ndarray:
     """``(B, 18)`` float32: box lo, span, qI, qF, Pu_max, Ps_max, P_max, fixed Pu, Ps, flag."""
     b = batch.bounds
     fixed = np.isfinite(b.Pu_fixed)
-    return np.column_stack([b.lo, b.span, b.qI, b.qF, b.Pu_max, b.Ps_max, b.P_max,
-                            np.where(fixed, b.Pu_fixed, 0.0), np.where(fixed, b.Ps_fixed, 0.0),
-                            fixed.astype(float)]).astype(np.float32)
+    return np.column_stack(
+        [
+            b.lo,
+            b.span,
+            b.qI,
+            b.qF,
+            b.Pu_max,
+            b.Ps_max,
+            b.P_max,
+            np.where(fixed, b.Pu_fixed, 0.0),
+            np.where(fixed, b.Ps_fixed, 0.0),
+            fixed.astype(float),
+        ]
+    ).astype(np.float32)
 
 
 def population_seeds(batch: GABatch) -> np.ndarray:
     """``(B,)`` int32 seed of each population's device stream, a hash of ``(seed, uav)`` only."""
-    h = (batch.seed.astype(np.uint64) * np.uint64(0x9E3779B1) + batch.uav.astype(np.uint64) * np.uint64(0x85EBCA77)
-         + np.uint64(0x165667B1)) & np.uint64(0x7FFFFFFF)
+    h = (
+        batch.seed.astype(np.uint64) * np.uint64(0x9E3779B1)
+        + batch.uav.astype(np.uint64) * np.uint64(0x85EBCA77)
+        + np.uint64(0x165667B1)
+    ) & np.uint64(0x7FFFFFFF)
     return h.astype(np.int32)

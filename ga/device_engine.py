@@ -25,7 +25,7 @@ from skycache.ga.device_data import decode_table, device_params, population_seed
 from skycache.ga.encoding import decode
 from skycache.ga.engine import Engine
 from skycache.ga.initialisation import Evaluator, initial_population
-from skycache.ga.operators import evolved_mask, survivor_ranks
+from skycache.ga.operators import evolved_mask, kept_ranks
 from skycache.kernels.numpy_backend import evaluate as reference_evaluate
 
 CMA_STATE = ("mean", "C", "ps", "pc")
@@ -44,29 +44,51 @@ class DeviceEngine(Engine):
     backend_class: type
     operator_sets: tuple[str, ...] = ("paper",)
 
-    def __init__(self, batch: GABatch, config: GAConfig, device: str = "cpu", sort: str | None = None,
-                 evaluate: Evaluator = reference_evaluate) -> None:
+    def __init__(
+        self,
+        batch: GABatch,
+        config: GAConfig,
+        device: str = "cpu",
+        sort: str | None = None,
+        evaluate: Evaluator = reference_evaluate,
+    ) -> None:
         if sort not in (None, "merge", "rank"):
-            raise ConfigError(f"GA engine sort = {sort!r}: allowed 'merge', 'rank' or None (the device's default)")
+            raise ConfigError(
+                f"GA engine sort = {sort!r}: allowed 'merge', 'rank' or None (the device's default)"
+            )
         if config.operators not in self.operator_sets:
-            raise ConfigError(f"GA option operators = {config.operators!r}: the {self.name} engine runs "
-                              f"{', '.join(map(repr, self.operator_sets))} (the numpy engine runs every set)")
+            raise ConfigError(
+                f"GA option operators = {config.operators!r}: the {self.name} engine runs "
+                f"{', '.join(map(repr, self.operator_sets))} (the numpy engine runs every set)"
+            )
         self.be = self.backend_class(device)
         self.batch, self.config, self.device, self.evaluate = batch, config, device, evaluate
         self.I, self.G = I, G = config.population, batch.layout.size
         B = batch.B
         self.fit_batch = self.be.new_batch(device_params(batch), np.repeat(batch.param_row, I), batch.N)
         starts, lengths = batch.evolved_starts_lengths()
-        kept = survivor_ranks(I, config.selection) if config.operators == "paper" else np.arange(I)
+        kept = kept_ranks(config)
         self.starts, self.lengths = self.upload(starts, "int32"), self.upload(lengths, "int32")
-        self.table, self.seeds = self.upload(decode_table(batch), "float32"), self.upload(population_seeds(batch), "int32")
-        self.keep, self.cull = self.upload(kept, "int32"), self.upload(np.setdiff1d(np.arange(2 * I), kept), "int32")
+        self.table, self.seeds = (
+            self.upload(decode_table(batch), "float32"),
+            self.upload(population_seeds(batch), "int32"),
+        )
+        self.keep, self.cull = (
+            self.upload(kept, "int32"),
+            self.upload(np.setdiff1d(np.arange(2 * I), kept), "int32"),
+        )
         self.active = self.upload(np.ones(B), "int32")
         n_mut, nb = max(config.mutants, 1), len(starts)
-        shapes = {"pool": ((B * 2 * I, G), "float32"), "pool_fit": ((B * 2 * I,), "float32"),
-                  "perm": ((B, I), "int32"), "mut_of": ((B * I,), "int32"), "mut_pos": ((B * n_mut, nb), "int32"),
-                  "mut_val": ((B * n_mut, nb), "float32"), "order": ((B, 2 * I), "int32"),
-                  "order_fit": ((B, 2 * I), "float32")}
+        shapes = {
+            "pool": ((B * 2 * I, G), "float32"),
+            "pool_fit": ((B * 2 * I,), "float32"),
+            "perm": ((B, I), "int32"),
+            "mut_of": ((B * I,), "int32"),
+            "mut_pos": ((B * n_mut, nb), "int32"),
+            "mut_val": ((B * n_mut, nb), "float32"),
+            "order": ((B, 2 * I), "int32"),
+            "order_fit": ((B, 2 * I), "float32"),
+        }
         for name, (shape, dtype) in shapes.items():
             setattr(self, name, self.be._alloc(shape, dtype))
         self.alive = [self.be._alloc((B, I), "int32") for _ in range(2)]
@@ -84,8 +106,11 @@ class DeviceEngine(Engine):
         mask, the state :data:`CMA_STATE` and ``sigma``, ``h_sigma``, the update's per-gene sums ``yw`` and
         ``wy2``, the offspring's ranking keys and their order."""
         B, I, G = self.batch.B, self.I, self.G
-        self.cma_params = p = cma.parameters(int(mask.sum()), I)
-        self.cma_table, self.weights = self.upload(cma.device_table(p), "float32"), self.upload(p.weights, "float32")
+        p = cma.parameters(int(mask.sum()), I)
+        self.cma_table, self.weights = (
+            self.upload(cma.device_table(p), "float32"),
+            self.upload(p.weights, "float32"),
+        )
         self.gene_mask, self.mask = mask, self.upload(mask, "int32")
         for name in (*CMA_STATE, "yw", "wy2"):
             setattr(self, name, self.be._alloc((B, G), "float32"))
@@ -118,8 +143,12 @@ class DeviceEngine(Engine):
         pool, pool_fit = np.zeros((B, 2 * I, G), dtype=np.float32), np.zeros((B, 2 * I), dtype=np.float32)
         pool[:, :I], pool_fit[:, :I] = genes, self.be.to_numpy(self.fit_batch, "fitness").reshape(B, I)
         first = np.tile(np.arange(I, dtype=np.int32), (B, 1))
-        for array, values in ((self.pool, pool.reshape(-1, G)), (self.pool_fit, pool_fit.reshape(-1)),
-                              (self.alive[0], first), (self.free[0], first + I)):
+        for array, values in (
+            (self.pool, pool.reshape(-1, G)),
+            (self.pool_fit, pool_fit.reshape(-1)),
+            (self.alive[0], first),
+            (self.free[0], first + I),
+        ):
             self.be._upload(array, values)
         if self.config.operators == "sep-cma":
             state = cma.initial_state(drawn, self.gene_mask)

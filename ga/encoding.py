@@ -68,7 +68,9 @@ class Bounds:
 
     def take(self, idx: np.ndarray) -> Bounds:
         """The bounds of populations ``idx`` only."""
-        return Bounds(*(getattr(self, f.name)[idx] for f in fields(self) if f.name != "tau_max"), tau_max=self.tau_max)
+        return Bounds(
+            *(getattr(self, f.name)[idx] for f in fields(self) if f.name != "tau_max"), tau_max=self.tau_max
+        )
 
 
 def bounds_for(entries: list[tuple[Scheme, int]], tau_max: float) -> Bounds:
@@ -80,9 +82,20 @@ def bounds_for(entries: list[tuple[Scheme, int]], tau_max: float) -> Bounds:
         if scheme.altitude is not None:
             lo[2] = hi[2] = scheme.altitude
         nan = float("nan")
-        rows.append((lo, hi - lo, sc.qI_array[m], sc.qF_array[m], sc.Pu_max, sc.Ps_max, sc.P_max,
-                     nan if scheme.Pu is None else scheme.Pu, nan if scheme.Ps is None else scheme.Ps,
-                     sc.step_max))
+        rows.append(
+            (
+                lo,
+                hi - lo,
+                sc.qI_array[m],
+                sc.qF_array[m],
+                sc.Pu_max,
+                sc.Ps_max,
+                sc.P_max,
+                nan if scheme.Pu is None else scheme.Pu,
+                nan if scheme.Ps is None else scheme.Ps,
+                sc.step_max,
+            )
+        )
     cols = list(zip(*rows))
     stack = [np.array(c, dtype=float) for c in cols]
     return Bounds(*stack, tau_max=float(tau_max))
@@ -103,7 +116,9 @@ def decode(genes: np.ndarray, bounds: Bounds, layout: GeneLayout) -> tuple[np.nd
         q[:, :, 1:N, axis] = bounds.lo[:, None, None, axis] + g * bounds.span[:, None, None, axis]
     tau = genes[:, :, layout.block("tau")] * bounds.tau_max
     fixed = np.isfinite(bounds.Pu_fixed)[:, None, None]
-    Pu = np.where(fixed, bounds.Pu_fixed[:, None, None], genes[:, :, layout.block("Pu")] * bounds.Pu_max[:, None, None])
+    Pu = np.where(
+        fixed, bounds.Pu_fixed[:, None, None], genes[:, :, layout.block("Pu")] * bounds.Pu_max[:, None, None]
+    )
     Ps_cap = np.minimum(bounds.Ps_max[:, None, None], bounds.P_max[:, None, None] - Pu)
     Ps = np.where(fixed, bounds.Ps_fixed[:, None, None], genes[:, :, layout.block("Ps")] * Ps_cap)
     return q, tau, Pu, Ps

@@ -36,7 +36,7 @@ def gene_blocks(layout: GeneLayout, starts: np.ndarray, lengths: np.ndarray) -> 
     """``(G,)`` int32: the evolved block (index into ``starts``) each gene belongs to, -1 for a fixed block."""
     out = np.full(layout.size, -1, dtype=np.int32)
     for j, (s, n) in enumerate(zip(starts, lengths)):
-        out[s:s + n] = j
+        out[s : s + n] = j
     return out
 
 
@@ -56,21 +56,42 @@ class FusedEngine(DeviceEngine):
     A subclass supplies ``backend_class`` and :meth:`launch`.
     """
 
-    def __init__(self, batch: GABatch, config: GAConfig, device: str = "cpu", sort: str | None = None,
-                 block_dim: int | None = None, chunk: int | None = None, evaluate: Evaluator = reference_evaluate) -> None:
+    def __init__(
+        self,
+        batch: GABatch,
+        config: GAConfig,
+        device: str = "cpu",
+        sort: str | None = None,
+        block_dim: int | None = None,
+        chunk: int | None = None,
+        evaluate: Evaluator = reference_evaluate,
+    ) -> None:
         if config.operators != "paper":
-            raise ConfigError(f"GA option engine = 'fused' runs the paper's operators; operators = "
-                              f"{config.operators!r} needs engine = 'classic'")
+            raise ConfigError(
+                f"GA option engine = 'fused' runs the paper's operators; operators = "
+                f"{config.operators!r} needs engine = 'classic'"
+            )
         if sort == "merge" and device != "cpu":
-            raise ConfigError(f"fused GA engine sort = 'merge' on device {device!r}: the merge runs on one lane "
-                              "per population, the CPU's; use 'rank' or None")
-        if block_dim is not None and (isinstance(block_dim, bool) or not isinstance(block_dim, int)
-                                      or block_dim not in (32, 64, 128, 256, 512, 1024)):
-            raise ConfigError(f"fused GA engine block_dim = {block_dim!r}: allowed 32, 64, 128, 256, 512, 1024 "
-                              "or None (256)")
-        if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or not 1 <= chunk <= config.population):
-            raise ConfigError(f"fused GA engine chunk = {chunk!r}: offspring rows per fitness pass, an integer in "
-                              f"[1, {config.population}] (the population) or None (as many as fit)")
+            raise ConfigError(
+                f"fused GA engine sort = 'merge' on device {device!r}: the merge runs on one lane "
+                "per population, the CPU's; use 'rank' or None"
+            )
+        if block_dim is not None and (
+            isinstance(block_dim, bool)
+            or not isinstance(block_dim, int)
+            or block_dim not in (32, 64, 128, 256, 512, 1024)
+        ):
+            raise ConfigError(
+                f"fused GA engine block_dim = {block_dim!r}: allowed 32, 64, 128, 256, 512, 1024 "
+                "or None (256)"
+            )
+        if chunk is not None and (
+            isinstance(chunk, bool) or not isinstance(chunk, int) or not 1 <= chunk <= config.population
+        ):
+            raise ConfigError(
+                f"fused GA engine chunk = {chunk!r}: offspring rows per fitness pass, an integer in "
+                f"[1, {config.population}] (the population) or None (as many as fit)"
+            )
         self.block_dim = 256 if block_dim is None else block_dim
         self.chunk = chunk
         super().__init__(batch, config, device, sort, evaluate)

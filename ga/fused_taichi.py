@@ -1,7 +1,8 @@
 """The fused Taichi GA engine: K generations of every population in one kernel call, a block per population.
 
-It mirrors :mod:`ga.fused_warp` function for function (same phases, draws and arithmetic, float32). The
-kernel's parallel loop runs ``B * block_dim`` lanes, ``block_dim`` per population: on a GPU one CUDA
+It mirrors :mod:`ga.fused_warp` function for function (same phases, draws and arithmetic, float32; on a
+GPU the crossover runs lanes over the genes of :data:`UNROLL` pairs at a time and the plan permutes the
+population's scratch row instead of a local vector). The kernel's parallel loop runs ``B * block_dim`` lanes, ``block_dim`` per population: on a GPU one CUDA
 block (``ti.loop_config(block_dim=...)``, a barrier ``ti.simt.block.sync()`` between phases), on the CPU
 one lane (``block_dim = 1``), so Taichi's thread pool runs the populations on every core and each walks
 its phases serially. A population's working state (parent rows, candidate fitness, the sorted order,
@@ -31,12 +32,53 @@ slot_vec = ti.types.vector(SLOT_TERMS, ti.f32)
 row_vec = ti.types.vector(6, ti.f32)
 
 Population = ti.types.struct(
-    lo=vec3, span=vec3, qI=vec3, qF=vec3, Pu_max=ti.f32, Ps_max=ti.f32, P_max=ti.f32, Pu_fix=ti.f32, Ps_fix=ti.f32,
-    fixed=ti.i32, tau_max=ti.f32, B=ti.f32, theta=ti.f32, alpha=ti.f32, eta_w0=ti.f32, gain=ti.f32, dt=ti.f32,
-    Pb=ti.f32, harvest=ti.f32, fly=tb.vec6, Ws=vec3, Wd=vec3, box_lo=vec3, box_hi=vec3, inv_lo=vec3, inv_hi=vec3,
-    qI_param=vec3, qF_param=vec3, step_max=ti.f32, inv_step=ti.f32, Pu_lim=ti.f32, Ps_lim=ti.f32, P_lim=ti.f32,
-    inv_pu=ti.f32, inv_ps=ti.f32, inv_p=ti.f32, tol=ti.f32, E0=ti.f32, S=ti.f32, c_r=ti.f32, penalty=ti.f32)
+    lo=vec3,
+    span=vec3,
+    qI=vec3,
+    qF=vec3,
+    Pu_max=ti.f32,
+    Ps_max=ti.f32,
+    P_max=ti.f32,
+    Pu_fix=ti.f32,
+    Ps_fix=ti.f32,
+    fixed=ti.i32,
+    tau_max=ti.f32,
+    B=ti.f32,
+    theta=ti.f32,
+    alpha=ti.f32,
+    eta_w0=ti.f32,
+    gain=ti.f32,
+    dt=ti.f32,
+    Pb=ti.f32,
+    harvest=ti.f32,
+    fly=tb.vec6,
+    Ws=vec3,
+    Wd=vec3,
+    box_lo=vec3,
+    box_hi=vec3,
+    inv_lo=vec3,
+    inv_hi=vec3,
+    qI_param=vec3,
+    qF_param=vec3,
+    step_max=ti.f32,
+    inv_step=ti.f32,
+    Pu_lim=ti.f32,
+    Ps_lim=ti.f32,
+    P_lim=ti.f32,
+    inv_pu=ti.f32,
+    inv_ps=ti.f32,
+    inv_p=ti.f32,
+    tol=ti.f32,
+    E0=ti.f32,
+    S=ti.f32,
+    c_r=ti.f32,
+    penalty=ti.f32,
+)
 """Per-population constants of decoding (``ga.device_data.decode_table``) and fitness (``kernels.params``)."""
+Pair = ti.types.struct(rf=ti.i32, rm=ti.i32, u=ti.f32)
+"""A parent pair: the pool rows of father and mother and the crossover weight u."""
+UNROLL = 4
+"""Pairs whose parent genes a lane loads before it stores any child gene (GPU path)."""
 
 
 @ti.func
@@ -58,7 +100,9 @@ def table_point(table: ti.template(), b: ti.i32, col: ti.template()) -> vec3:
 
 
 @ti.func
-def population(table: ti.template(), params: ti.template(), b: ti.i32, p: ti.i32, tau_max: ti.f32) -> Population:
+def population(
+    table: ti.template(), params: ti.template(), b: ti.i32, p: ti.i32, tau_max: ti.f32
+) -> Population:
     """The constants of population b (decoding row b, parameter row p)."""
     dt = params[p, tb.C_DT]
     box_lo = tb.point(params, p, tb.C_LO)
@@ -68,21 +112,56 @@ def population(table: ti.template(), params: ti.template(), b: ti.i32, p: ti.i32
     Ps_lim = params[p, tb.C_PSMAX]
     P_lim = params[p, tb.C_PMAX]
     return Population(
-        lo=table_point(table, b, dd.T_LO), span=table_point(table, b, dd.T_SPAN), qI=table_point(table, b, dd.T_QI),
-        qF=table_point(table, b, dd.T_QF), Pu_max=table[b, dd.T_PUMAX], Ps_max=table[b, dd.T_PSMAX],
-        P_max=table[b, dd.T_PMAX], Pu_fix=table[b, dd.T_PUFIX], Ps_fix=table[b, dd.T_PSFIX],
-        fixed=1 if table[b, dd.T_FIXED] > 0.5 else 0, tau_max=tau_max, B=params[p, tb.C_B],
-        theta=params[p, tb.C_THETA], alpha=params[p, tb.C_ALPHA], eta_w0=params[p, tb.C_ETA] * params[p, tb.C_W0],
-        gain=params[p, tb.C_GAIN], dt=dt, Pb=params[p, tb.C_PB],
+        lo=table_point(table, b, dd.T_LO),
+        span=table_point(table, b, dd.T_SPAN),
+        qI=table_point(table, b, dd.T_QI),
+        qF=table_point(table, b, dd.T_QF),
+        Pu_max=table[b, dd.T_PUMAX],
+        Ps_max=table[b, dd.T_PSMAX],
+        P_max=table[b, dd.T_PMAX],
+        Pu_fix=table[b, dd.T_PUFIX],
+        Ps_fix=table[b, dd.T_PSFIX],
+        fixed=1 if table[b, dd.T_FIXED] > 0.5 else 0,
+        tau_max=tau_max,
+        B=params[p, tb.C_B],
+        theta=params[p, tb.C_THETA],
+        alpha=params[p, tb.C_ALPHA],
+        eta_w0=params[p, tb.C_ETA] * params[p, tb.C_W0],
+        gain=params[p, tb.C_GAIN],
+        dt=dt,
+        Pb=params[p, tb.C_PB],
         harvest=params[p, tb.C_MU] * dt * params[p, tb.C_W0] * params[p, tb.C_PWPT],
-        fly=tb.flight_coefficients(params[p, tb.C_FES], dt, params[p, tb.C_P0], params[p, tb.C_P1],
-                                   params[p, tb.C_K1], params[p, tb.C_K2], params[p, tb.C_K3]),
-        Ws=tb.point(params, p, tb.C_WS), Wd=tb.point(params, p, tb.C_WD), box_lo=box_lo, box_hi=box_hi,
-        inv_lo=inv_scale3(box_lo), inv_hi=inv_scale3(box_hi), qI_param=tb.point(params, p, tb.C_QI),
-        qF_param=tb.point(params, p, tb.C_QF), step_max=step_max, inv_step=inv_scale(step_max), Pu_lim=Pu_lim,
-        Ps_lim=Ps_lim, P_lim=P_lim, inv_pu=inv_scale(Pu_lim), inv_ps=inv_scale(Ps_lim), inv_p=inv_scale(P_lim),
-        tol=params[p, tb.C_TOL], E0=params[p, tb.C_E0], S=params[p, tb.C_S], c_r=params[p, tb.C_CR],
-        penalty=params[p, tb.C_PEN])
+        fly=tb.flight_coefficients(
+            params[p, tb.C_FES],
+            dt,
+            params[p, tb.C_P0],
+            params[p, tb.C_P1],
+            params[p, tb.C_K1],
+            params[p, tb.C_K2],
+            params[p, tb.C_K3],
+        ),
+        Ws=tb.point(params, p, tb.C_WS),
+        Wd=tb.point(params, p, tb.C_WD),
+        box_lo=box_lo,
+        box_hi=box_hi,
+        inv_lo=inv_scale3(box_lo),
+        inv_hi=inv_scale3(box_hi),
+        qI_param=tb.point(params, p, tb.C_QI),
+        qF_param=tb.point(params, p, tb.C_QF),
+        step_max=step_max,
+        inv_step=inv_scale(step_max),
+        Pu_lim=Pu_lim,
+        Ps_lim=Ps_lim,
+        P_lim=P_lim,
+        inv_pu=inv_scale(Pu_lim),
+        inv_ps=inv_scale(Ps_lim),
+        inv_p=inv_scale(P_lim),
+        tol=params[p, tb.C_TOL],
+        E0=params[p, tb.C_E0],
+        S=params[p, tb.C_S],
+        c_r=params[p, tb.C_CR],
+        penalty=params[p, tb.C_PEN],
+    )
 
 
 @ti.func
@@ -97,8 +176,11 @@ def box_slack(q: vec3, c: Population) -> ti.f32:
 @ti.func
 def decoded_point(pool: ti.template(), row: ti.i32, i: ti.i32, W: ti.i32, c: Population) -> vec3:
     """Waypoint ``i + 1`` (``0 <= i < N - 1``) of pool row ``row``: ``lo + g span`` per axis."""
-    return vec3(c.lo[0] + pool[row, i] * c.span[0], c.lo[1] + pool[row, W + i] * c.span[1],
-                c.lo[2] + pool[row, 2 * W + i] * c.span[2])
+    return vec3(
+        c.lo[0] + pool[row, i] * c.span[0],
+        c.lo[1] + pool[row, W + i] * c.span[1],
+        c.lo[2] + pool[row, 2 * W + i] * c.span[2],
+    )
 
 
 @ti.func
@@ -129,8 +211,17 @@ def slot_terms(q_prev: vec3, q: vec3, radio: vec3, c: Population) -> slot_vec:
     harvest = tb.harvested_energy(t, g_su, c.harvest)
     tRd = t * tb.sink_rate(c.B, c.theta, c.eta_w0, c.gain, ps, pu, g_su, g_du)
     tRu = t * tb.uplink_rate(c.B, c.theta, ps, g_su)
-    slack = ti.min((c.step_max - D) * c.inv_step, box_slack(q, c), 1.0 - t, t, (c.Pu_lim - pu) * c.inv_pu, pu,
-                   (c.Ps_lim - ps) * c.inv_ps, ps, (c.P_lim - (pu + ps)) * c.inv_p)
+    slack = ti.min(
+        (c.step_max - D) * c.inv_step,
+        box_slack(q, c),
+        1.0 - t,
+        t,
+        (c.Pu_lim - pu) * c.inv_pu,
+        pu,
+        (c.Ps_lim - ps) * c.inv_ps,
+        ps,
+        (c.P_lim - (pu + ps)) * c.inv_p,
+    )
     return slot_vec(spent, harvest, tRd, tRu, slack)
 
 
@@ -209,9 +300,19 @@ def buffered_fitness(slots: ti.template(), b: ti.i32, off: ti.i32, N: ti.i32, c:
 
 
 @ti.func
-def mutation_plan(seed: ti.i32, offset: ti.i32, b: ti.i32, I: ti.i32, n_mut: ti.i32, starts: ti.template(),
-                  lengths: ti.template(), perm: ti.template(), mut_of: ti.template(), mut_pos: ti.template(),
-                  mut_val: ti.template()):
+def mutation_plan(
+    seed: ti.i32,
+    offset: ti.i32,
+    b: ti.i32,
+    I: ti.i32,
+    n_mut: ti.i32,
+    starts: ti.template(),
+    lengths: ti.template(),
+    perm: ti.template(),
+    mut_of: ti.template(),
+    mut_pos: ti.template(),
+    mut_val: ti.template(),
+):
     """Population b's mutation plan: ``n_mut`` distinct offspring by a partial Fisher-Yates shuffle and,
     for each, one gene position per evolved block with its new U(0,1) value (one thread)."""
     state = rand_init(seed, offset)
@@ -233,10 +334,26 @@ def mutation_plan(seed: ti.i32, offset: ti.i32, b: ti.i32, I: ti.i32, n_mut: ti.
 
 
 @ti.func
-def mutated(value: ti.f32, j: ti.i32, blk: ti.i32, g: ti.i32, mut_pos: ti.template(), mut_val: ti.template()) -> ti.f32:
+def pair_parents(
+    seeds: ti.template(), alive: ti.template(), b: ti.i32, base: ti.i32, offset: ti.i32, I: ti.i32
+) -> Pair:
+    """The pool rows of a pair's two distinct uniform parents and its crossover weight, from the stream
+    ``(seeds[b], offset)`` (the draws of :func:`ga.taichi_engine.variation_kernel`)."""
+    state = rand_pcg(rand_init(seeds[b], offset))
+    f = below(unit(state), I)
+    state = rand_pcg(state)
+    m = (f + 1 + below(unit(state), I - 1)) % I
+    state = rand_pcg(state)
+    return Pair(rf=base + alive[b, f], rm=base + alive[b, m], u=unit(state))
+
+
+@ti.func
+def mutated(
+    value: ti.f32, j: ti.i32, blk: ti.i32, g: ti.i32, mut_pos: ti.template(), mut_val: ti.template()
+) -> ti.f32:
     """Gene g (of evolved block blk) of an offspring with plan entry j (-1: not a mutant) after mutation."""
     out = value
-    if j >= 0:
+    if j >= 0:  # noqa: SIM102 (Taichi's `and` evaluates both sides: mut_pos[-1] must not be read)
         if mut_pos[j, blk] == g:
             out = mut_val[j, blk]
     return out
@@ -269,8 +386,17 @@ def insertion_sort(keys: ti.template(), idx: ti.template(), b: ti.i32, n: ti.i32
 
 
 @ti.func
-def merge_order(fit: ti.template(), order: ti.template(), order_fit: ti.template(), pk: ti.template(),
-                pi: ti.template(), kk: ti.template(), ki: ti.template(), b: ti.i32, I: ti.i32):
+def merge_order(
+    fit: ti.template(),
+    order: ti.template(),
+    order_fit: ti.template(),
+    pk: ti.template(),
+    pi: ti.template(),
+    kk: ti.template(),
+    ki: ti.template(),
+    b: ti.i32,
+    I: ti.i32,
+):
     """Stable descending order of the 2I candidates by one lane: insertion-sort parents (already sorted
     after a generation) and offspring, then merge them, parents first on ties (the rank sort's order)."""
     for i in range(I):
@@ -309,14 +435,46 @@ def fused_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
             ti.simt.block.sync()
 
     @ti.kernel
-    def fused_generations(pool: f32_2d, pool_fit: f32_1d, alive: i32_2d, free: i32_2d, active: i32_1d,
-                          seeds: i32_1d, gen0: ti.i32, K: ti.i32, n_mut: ti.i32, starts: i32_1d, lengths: i32_1d,
-                          gene_block: i32_1d, keep: i32_1d, cull: i32_1d, table: f32_2d, tau_max: ti.f32,
-                          params: f32_2d, pop_param: i32_1d, perm: i32_2d, mut_of: i32_1d, mut_pos: i32_2d,
-                          mut_val: f32_2d, s_alive: i32_2d, s_free: i32_2d, s_fit: f32_2d, n_alive: i32_2d,
-                          n_free: i32_2d, n_fit: f32_2d, order: i32_2d, order_fit: f32_2d, slots: f32_3d,
-                          pk: f32_2d, pi: i32_2d, kk: f32_2d, ki: i32_2d,
-                          new_alive: i32_2d, new_free: i32_2d, best: f32_1d):
+    def fused_generations(
+        pool: f32_2d,
+        pool_fit: f32_1d,
+        alive: i32_2d,
+        free: i32_2d,
+        active: i32_1d,
+        seeds: i32_1d,
+        gen0: ti.i32,
+        K: ti.i32,
+        n_mut: ti.i32,
+        starts: i32_1d,
+        lengths: i32_1d,
+        gene_block: i32_1d,
+        keep: i32_1d,
+        cull: i32_1d,
+        table: f32_2d,
+        tau_max: ti.f32,
+        params: f32_2d,
+        pop_param: i32_1d,
+        perm: i32_2d,
+        mut_of: i32_1d,
+        mut_pos: i32_2d,
+        mut_val: f32_2d,
+        s_alive: i32_2d,
+        s_free: i32_2d,
+        s_fit: f32_2d,
+        n_alive: i32_2d,
+        n_free: i32_2d,
+        n_fit: f32_2d,
+        order: i32_2d,
+        order_fit: f32_2d,
+        slots: f32_3d,
+        pk: f32_2d,
+        pi: i32_2d,
+        kk: f32_2d,
+        ki: i32_2d,
+        new_alive: i32_2d,
+        new_free: i32_2d,
+        best: f32_1d,
+    ):
         """K generations of every population (generation counter from gen0), index lists alive/free -> new_*."""
         ti.loop_config(block_dim=lanes, block_dim_adaptive=False)
         for tid in range(active.shape[0] * lanes):
@@ -342,36 +500,72 @@ def fused_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
                     gen = gen0 + k
                     # 1. mutation plan (one lane), then a barrier
                     if lane == 0:
-                        mutation_plan(seeds[b], gen * (h + 1) + h, b, I, n_mut, starts, lengths, perm, mut_of,
-                                      mut_pos, mut_val)
+                        mutation_plan(
+                            seeds[b],
+                            gen * (h + 1) + h,
+                            b,
+                            I,
+                            n_mut,
+                            starts,
+                            lengths,
+                            perm,
+                            mut_of,
+                            mut_pos,
+                            mut_val,
+                        )
                     barrier()
-                    # 2. pairing, crossover and mutation: pair by pair, lanes over the genes
-                    for kp in range(h):
-                        state = rand_pcg(rand_init(seeds[b], gen * (h + 1) + kp))
-                        f = below(unit(state), I)
-                        state = rand_pcg(state)
-                        m = (f + 1 + below(unit(state), I - 1)) % I
-                        state = rand_pcg(state)
-                        u = unit(state)
-                        rf = base + s_alive[b, f]
-                        rm = base + s_alive[b, m]
-                        r1 = base + s_free[b, 2 * kp]
-                        r2 = base + s_free[b, 2 * kp + 1]
-                        j1 = mut_of[b * I + 2 * kp]
-                        j2 = mut_of[b * I + 2 * kp + 1]
-                        for r in range((G + lanes - 1) // lanes):
-                            g = r * lanes + lane
-                            if g < G:
-                                pf = pool[rf, g]
-                                pm = pool[rm, g]
-                                v1 = u * pf + (1.0 - u) * pm
-                                v2 = (1.0 - u) * pf + u * pm
-                                blk = gene_block[g]
-                                if blk >= 0:
-                                    v1 = mutated(v1, j1, blk, g, mut_pos, mut_val)
-                                    v2 = mutated(v2, j2, blk, g, mut_pos, mut_val)
-                                pool[r1, g] = v1
-                                pool[r2, g] = v2
+                    # 2. pairing, crossover and mutation: one lane pair by pair (mutations after), or lanes over
+                    #    the genes of UNROLL pairs at a time, their parent genes loaded before any child gene is stored
+                    if ti.static(serial):
+                        for kp in range(h):
+                            p = pair_parents(seeds, s_alive, b, base, gen * (h + 1) + kp, I)
+                            r1 = base + s_free[b, 2 * kp]
+                            r2 = base + s_free[b, 2 * kp + 1]
+                            for g in range(G):
+                                pf = pool[p.rf, g]
+                                pm = pool[p.rm, g]
+                                pool[r1, g] = p.u * pf + (1.0 - p.u) * pm
+                                pool[r2, g] = (1.0 - p.u) * pf + p.u * pm
+                    else:
+                        for kq in range((h + UNROLL - 1) // UNROLL):
+                            rf = ti.Vector.zero(ti.i32, UNROLL)
+                            rm = ti.Vector.zero(ti.i32, UNROLL)
+                            uu = ti.Vector.zero(ti.f32, UNROLL)
+                            for t in ti.static(range(UNROLL)):
+                                p = pair_parents(
+                                    seeds, s_alive, b, base, gen * (h + 1) + ti.min(kq * UNROLL + t, h - 1), I
+                                )
+                                rf[t] = p.rf
+                                rm[t] = p.rm
+                                uu[t] = p.u
+                            for r in range((G + lanes - 1) // lanes):
+                                g = r * lanes + lane
+                                if g < G:
+                                    pf = ti.Vector.zero(ti.f32, UNROLL)
+                                    pm = ti.Vector.zero(ti.f32, UNROLL)
+                                    for t in ti.static(range(UNROLL)):
+                                        pf[t] = pool[rf[t], g]
+                                        pm[t] = pool[rm[t], g]
+                                    blk = gene_block[g]
+                                    for t in ti.static(range(UNROLL)):
+                                        kp = kq * UNROLL + t
+                                        if kp < h:
+                                            v1 = uu[t] * pf[t] + (1.0 - uu[t]) * pm[t]
+                                            v2 = (1.0 - uu[t]) * pf[t] + uu[t] * pm[t]
+                                            if blk >= 0:
+                                                v1 = mutated(
+                                                    v1, mut_of[b * I + 2 * kp], blk, g, mut_pos, mut_val
+                                                )
+                                                v2 = mutated(
+                                                    v2, mut_of[b * I + 2 * kp + 1], blk, g, mut_pos, mut_val
+                                                )
+                                            pool[base + s_free[b, 2 * kp], g] = v1
+                                            pool[base + s_free[b, 2 * kp + 1], g] = v2
+                    if ti.static(serial):
+                        for j in range(n_mut):
+                            row = base + s_free[b, perm[b, j]]
+                            for blk in range(starts.shape[0]):
+                                pool[row, mut_pos[b * n_mut + j, blk]] = mut_val[b * n_mut + j, blk]
                     barrier()
                     # 3. offspring fitness: one lane row by row, or per chunk lanes over (row, slot), then over rows
                     if ti.static(serial):
@@ -452,10 +646,18 @@ class FusedTaichiEngine(FusedEngine):
         """Every population's working state: parent rows and fitness, survivors, the per-slot terms (GPU)."""
         B, I = self.batch.B, self.I
         self.lanes = 1 if self.be.device == "cpu" else self.block_dim
-        shapes = {"w_alive": ((B, I), "int32"), "w_free": ((B, I), "int32"), "w_fit": ((B, 2 * I), "float32"),
-                  "n_alive": ((B, I), "int32"), "n_free": ((B, I), "int32"), "n_fit": ((B, I), "float32"),
-                  "slots": ((B, self.chunk * self.batch.N, SLOT_TERMS) if self.lanes > 1 else (1, 1, SLOT_TERMS),
-                            "float32")}
+        shapes = {
+            "w_alive": ((B, I), "int32"),
+            "w_free": ((B, I), "int32"),
+            "w_fit": ((B, 2 * I), "float32"),
+            "n_alive": ((B, I), "int32"),
+            "n_free": ((B, I), "int32"),
+            "n_fit": ((B, I), "float32"),
+            "slots": (
+                (B, self.chunk * self.batch.N, SLOT_TERMS) if self.lanes > 1 else (1, 1, SLOT_TERMS),
+                "float32",
+            ),
+        }
         for name, (shape, dtype) in shapes.items():
             setattr(self, name, self.be._alloc(shape, dtype))
 
@@ -463,8 +665,40 @@ class FusedTaichiEngine(FusedEngine):
         """One kernel call of ``generations`` generations over the B populations."""
         cfg, f = self.config, self.fit_batch.fields
         kernel = fused_kernel(self.I, self.batch.N, self.G, self.chunk, self.lanes, self.merge)
-        kernel(self.pool, self.pool_fit, self.alive[src], self.free[src], self.active, self.seeds, int(self.gen),
-               int(generations), cfg.mutants, self.starts, self.lengths, self.gene_block, self.keep, self.cull,
-               self.table, float(cfg.tau_max), f["params"], self.pop_param, self.perm, self.mut_of, self.mut_pos,
-               self.mut_val, self.w_alive, self.w_free, self.w_fit, self.n_alive, self.n_free, self.n_fit, self.order,
-               self.order_fit, self.slots, *self.scratch, self.alive[1 - src], self.free[1 - src], self.best)
+        kernel(
+            self.pool,
+            self.pool_fit,
+            self.alive[src],
+            self.free[src],
+            self.active,
+            self.seeds,
+            int(self.gen),
+            int(generations),
+            cfg.mutants,
+            self.starts,
+            self.lengths,
+            self.gene_block,
+            self.keep,
+            self.cull,
+            self.table,
+            float(cfg.tau_max),
+            f["params"],
+            self.pop_param,
+            self.perm,
+            self.mut_of,
+            self.mut_pos,
+            self.mut_val,
+            self.w_alive,
+            self.w_free,
+            self.w_fit,
+            self.n_alive,
+            self.n_free,
+            self.n_fit,
+            self.order,
+            self.order_fit,
+            self.slots,
+            *self.scratch,
+            self.alive[1 - src],
+            self.free[1 - src],
+            self.best,
+        )

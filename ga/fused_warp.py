@@ -1,20 +1,23 @@
 """The fused Warp GA engine: K generations of every population in one tiled launch, a block per population.
 
-The lanes of population b's block (``block_dim`` threads on a GPU, one on the CPU, where a block is a
-serial loop) split each phase of a generation, with a block barrier between phases (every
-``wp.tile_scatter_masked`` ends with one):
+The lanes of population b's block (``block_dim`` threads on a GPU; one on the CPU, where Warp runs a
+block as one thread) split each phase of a generation, with a block barrier between phases (every
+``wp.tile_scatter_masked`` ends with one; a masked-off one is a plain barrier):
 
-1. lane 0: the mutation plan, a partial Fisher-Yates shuffle (:func:`mutation_plan`, the draws of
-   :func:`ga.warp_engine.plan_kernel`), into the engine's global scratch;
-2. pair by pair, lanes over the genes: the pair's parents and weight (the draws of
-   :func:`ga.warp_engine.variation_kernel`), arithmetic crossover and the plan's mutations, into the
-   free pool rows;
+1. lane 0: the mutation plan, a partial Fisher-Yates shuffle in a local vector (:func:`mutation_plan`,
+   the draws of :func:`ga.warp_engine.plan_kernel`), into the engine's global scratch;
+2. the pairs' draws (:func:`ga.warp_engine.variation_kernel`'s): lanes over pairs into shared tiles, then
+   lanes over (pair, gene) items, each lane loading the parent genes of :data:`UNROLL` items before it
+   stores any child gene: arithmetic crossover with the plan's mutations, into the free pool rows.
+   One lane instead walks pair by pair and applies the mutations afterwards;
 3. per chunk of offspring rows, lanes over (row, slot): decoding and the slot's physics
-   (:func:`slot_terms`, composed of :mod:`kernels.warp_backend`'s ``@wp.func`` pieces) into a shared tile;
-   then lanes over rows: the row pass (:func:`row_fitness`), the running sums of (29d) and the sums of the
-   objective and (29b), serial over the N slots in slot order;
-4. lanes over the 2I candidates: each counts the better ones (a stable rank sort; CPU: insertion sorts
-   and a merge, :func:`merge_order`);
+   (:func:`decoded_slot`, composed of :mod:`kernels.warp_backend`'s ``@wp.func`` pieces) into a shared
+   tile; then lanes over rows (:func:`buffered_fitness`): the running sums of (29d), the objective and
+   (29b), serial over the N slots in slot order (a block-wide scan would share one float32 sum between
+   rows). One lane instead walks each row's slots (:func:`serial_fitness`, the same per-slot terms and
+   the same order of additions);
+4. lanes over the 2I candidates: each counts the better ones, a stable rank sort (one lane: insertion
+   sorts and a merge, :func:`merge_order`, the same order);
 5. lanes over the I survivor slots: kept ranks become the parents, culled ranks the next children's rows.
 
 The parents' rows, fitness and the sorted order live in shared tiles for the whole launch; the genes
@@ -25,6 +28,8 @@ consecutive genes, coalesced on a GPU and sequential on the CPU).
 from __future__ import annotations
 
 import functools
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import warp as wp
@@ -39,6 +44,9 @@ wp.set_module_options({"enable_backward": False})
 
 slot_vec = wp.types.vector(length=SLOT_TERMS, dtype=float)
 row_vec = wp.types.vector(length=6, dtype=float)
+UNROLL = 4
+"""Crossover items per lane whose parent genes are loaded before any child gene is stored (GPU path)."""
+unroll_t = wp.types.vector(length=UNROLL, dtype=float)
 
 
 @wp.struct
@@ -101,8 +109,9 @@ def inv_scale3(h: wp.vec3) -> wp.vec3:
 
 
 @wp.func
-def population(table: wp.array2d(dtype=float), params: wp.array2d(dtype=float), b: int, p: int,
-               tau_max: float) -> Population:
+def population(
+    table: wp.array2d(dtype=float), params: wp.array2d(dtype=float), b: int, p: int, tau_max: float
+) -> Population:
     """The constants of population b (decoding row b, parameter row p)."""
     c = Population()
     c.lo = wp.vec3(table[b, dd.T_LO], table[b, dd.T_LO + 1], table[b, dd.T_LO + 2])
@@ -126,8 +135,15 @@ def population(table: wp.array2d(dtype=float), params: wp.array2d(dtype=float), 
     c.dt = params[p, wb.C_DT]
     c.Pb = params[p, wb.C_PB]
     c.harvest = params[p, wb.C_MU] * c.dt * params[p, wb.C_W0] * params[p, wb.C_PWPT]
-    c.fly = wb.flight_coefficients(params[p, wb.C_FES], c.dt, params[p, wb.C_P0], params[p, wb.C_P1],
-                                   params[p, wb.C_K1], params[p, wb.C_K2], params[p, wb.C_K3])
+    c.fly = wb.flight_coefficients(
+        params[p, wb.C_FES],
+        c.dt,
+        params[p, wb.C_P0],
+        params[p, wb.C_P1],
+        params[p, wb.C_K1],
+        params[p, wb.C_K2],
+        params[p, wb.C_K3],
+    )
     c.Ws = wb.point(params, p, wb.C_WS)
     c.Wd = wb.point(params, p, wb.C_WD)
     c.box_lo = wb.point(params, p, wb.C_LO)
@@ -164,8 +180,11 @@ def box_slack(q: wp.vec3, c: Population) -> float:
 @wp.func
 def decoded_point(pool: wp.array2d(dtype=float), row: int, i: int, W: int, c: Population) -> wp.vec3:
     """Waypoint ``i + 1`` (``0 <= i < N - 1``) of pool row ``row``: ``lo + g span`` per axis."""
-    return wp.vec3(c.lo[0] + pool[row, i] * c.span[0], c.lo[1] + pool[row, W + i] * c.span[1],
-                   c.lo[2] + pool[row, 2 * W + i] * c.span[2])
+    return wp.vec3(
+        c.lo[0] + pool[row, i] * c.span[0],
+        c.lo[1] + pool[row, W + i] * c.span[1],
+        c.lo[2] + pool[row, 2 * W + i] * c.span[2],
+    )
 
 
 @wp.func
@@ -242,7 +261,7 @@ def row_fitness(acc: row_vec, c: Population) -> float:
     U = c.dt * acc[3]
     m_end = -wp.max(wp.length(c.qI - c.qI_param), wp.length(c.qF - c.qF_param))
     worst = wp.min(wp.min(acc[4], m_end), wp.min(box_slack(c.qI, c), wb.relaxed(F, U + c.c_r * c.S)))
-    fit = float(0.0)
+    fit = 0.0
     if worst >= -c.tol and acc[5] > 0.5:
         fit = F
         if wb.relaxed(c.S, F) < -c.tol:
@@ -266,7 +285,7 @@ def serial_fitness(pool: wp.array2d(dtype=float), row: int, N: int, c: Populatio
 
 
 @wp.func
-def tile_fitness(slots: Any, off: int, N: int, c: Population) -> float:
+def buffered_fitness(slots: Any, off: int, N: int, c: Population) -> float:
     """Fitness of the row whose slot terms start at ``slots[off]`` (the row pass of the GPU path)."""
     acc = row_start(c)
     for n in range(N):
@@ -275,21 +294,33 @@ def tile_fitness(slots: Any, off: int, N: int, c: Population) -> float:
 
 
 @wp.func
-def mutation_plan(seed: int, offset: int, b: int, I: int, n_mut: int, starts: wp.array(dtype=wp.int32),
-                  lengths: wp.array(dtype=wp.int32), perm: wp.array2d(dtype=wp.int32),
-                  mut_of: wp.array(dtype=wp.int32), mut_pos: wp.array2d(dtype=wp.int32),
-                  mut_val: wp.array2d(dtype=float)):
-    """Population b's mutation plan: ``n_mut`` distinct offspring by a partial Fisher-Yates shuffle and,
-    for each, one gene position per evolved block with its new U(0,1) value (one thread)."""
+def mutation_plan(
+    perm: Any,
+    seed: int,
+    offset: int,
+    b: int,
+    I: int,
+    n_mut: int,
+    starts: wp.array(dtype=wp.int32),
+    lengths: wp.array(dtype=wp.int32),
+    chosen: wp.array2d(dtype=wp.int32),
+    mut_of: wp.array(dtype=wp.int32),
+    mut_pos: wp.array2d(dtype=wp.int32),
+    mut_val: wp.array2d(dtype=float),
+):
+    """Population b's mutation plan (one thread): ``n_mut`` distinct offspring ``chosen[b, :n_mut]`` by a
+    partial Fisher-Yates shuffle of the local vector ``perm`` (length I), and for each one gene position per
+    evolved block with its new U(0,1) value; ``mut_of`` maps an offspring to its plan entry (-1: none)."""
     state = wp.rand_init(seed, offset)
     for j in range(I):
-        perm[b, j] = j
+        perm[j] = j
         mut_of[b * I + j] = -1
     for j in range(n_mut):
         k = j + wp.min(int(wp.randf(state) * float(I - j)), I - j - 1)
-        o = perm[b, k]
-        perm[b, k] = perm[b, j]
-        perm[b, j] = o
+        o = perm[k]
+        perm[k] = perm[j]
+        perm[j] = o
+        chosen[b, j] = o
         mut_of[b * I + o] = b * n_mut + j
         for blk in range(starts.shape[0]):
             L = lengths[blk]
@@ -298,12 +329,17 @@ def mutation_plan(seed: int, offset: int, b: int, I: int, n_mut: int, starts: wp
 
 
 @wp.func
-def mutated(value: float, j: int, blk: int, g: int, mut_pos: wp.array2d(dtype=wp.int32),
-            mut_val: wp.array2d(dtype=float)) -> float:
+def mutated(
+    value: float,
+    j: int,
+    blk: int,
+    g: int,
+    mut_pos: wp.array2d(dtype=wp.int32),
+    mut_val: wp.array2d(dtype=float),
+) -> float:
     """Gene g (of evolved block blk) of an offspring with plan entry j (-1: not a mutant) after mutation."""
-    if j >= 0:
-        if mut_pos[j, blk] == g:
-            return mut_val[j, blk]
+    if j >= 0 and mut_pos[j, blk] == g:
+        return mut_val[j, blk]
     return value
 
 
@@ -341,8 +377,8 @@ def merge_order(fit: Any, order: Any, order_fit: Any, pk: Any, pi: Any, kk: Any,
         wp.tile_scatter_masked(ki, i, I + i, True)
     insertion_sort(pk, pi, I)
     insertion_sort(kk, ki, I)
-    a = int(0)
-    c = int(0)
+    a = int(0)  # noqa: UP018, RUF046 (Warp: a variable changed in a loop is declared with its type)
+    c = int(0)  # noqa: UP018, RUF046
     for pos in range(2 * I):
         if c >= I or (a < I and pk[a] >= kk[c]):
             wp.tile_scatter_masked(order, pos, pi[a], True)
@@ -355,30 +391,57 @@ def merge_order(fit: Any, order: Any, order_fit: Any, pk: Any, pi: Any, kk: Any,
 
 
 @functools.cache
-def fused_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool) -> wp.Kernel:
+def fused_kernel(
+    I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, replica: int = 0
+) -> wp.Kernel:
     """The fused generation kernel for I individuals, N slots and G genes; ``serial``: one lane per
     population walks each offspring's slots (the CPU), else lanes over (row, slot) fill ``chunk`` rows of
-    slot terms at a time; ``merge`` (one lane) or rank sort. Tile shapes are compile-time constants."""
+    slot terms at a time; ``merge`` (one lane) or rank sort. Tile shapes are compile-time constants.
+
+    Each ``replica`` is the same kernel in a module of its own: a CPU module keeps its tiles' storage
+    pointer in one static variable, so concurrent CPU launches need one module per thread."""
     h = I // 2
     I2 = 2 * I
+    perm_t = wp.types.vector(length=I, dtype=wp.int32)
     items = chunk * N
     chunks = -(-I // chunk)
 
-    @wp.kernel(enable_backward=False, module="unique")
-    def fused_generations(pool: wp.array2d(dtype=float), pool_fit: wp.array(dtype=float),
-                          alive: wp.array2d(dtype=wp.int32), free: wp.array2d(dtype=wp.int32),
-                          active: wp.array(dtype=wp.int32), seeds: wp.array(dtype=wp.int32), gen0: int, K: int,
-                          n_mut: int, starts: wp.array(dtype=wp.int32), lengths: wp.array(dtype=wp.int32),
-                          gene_block: wp.array(dtype=wp.int32), keep: wp.array(dtype=wp.int32),
-                          cull: wp.array(dtype=wp.int32), table: wp.array2d(dtype=float), tau_max: float,
-                          params: wp.array2d(dtype=float), pop_param: wp.array(dtype=wp.int32),
-                          perm: wp.array2d(dtype=wp.int32), mut_of: wp.array(dtype=wp.int32),
-                          mut_pos: wp.array2d(dtype=wp.int32), mut_val: wp.array2d(dtype=float),
-                          # outputs
-                          new_alive: wp.array2d(dtype=wp.int32), new_free: wp.array2d(dtype=wp.int32),
-                          best: wp.array(dtype=float)):
-        """K generations of population b (generation counter from gen0), index lists alive/free -> new_*."""
-        b, lane = wp.tid()
+    @wp.kernel(
+        enable_backward=False,
+        module=f"skycache_fused_ga_{I}_{N}_{G}_{chunk}_{int(serial)}{int(merge)}_{replica}",
+    )
+    def fused_generations(
+        b0: int,
+        pool: wp.array2d(dtype=float),
+        pool_fit: wp.array(dtype=float),
+        alive: wp.array2d(dtype=wp.int32),
+        free: wp.array2d(dtype=wp.int32),
+        active: wp.array(dtype=wp.int32),
+        seeds: wp.array(dtype=wp.int32),
+        gen0: int,
+        K: int,
+        n_mut: int,
+        starts: wp.array(dtype=wp.int32),
+        lengths: wp.array(dtype=wp.int32),
+        gene_block: wp.array(dtype=wp.int32),
+        keep: wp.array(dtype=wp.int32),
+        cull: wp.array(dtype=wp.int32),
+        table: wp.array2d(dtype=float),
+        tau_max: float,
+        params: wp.array2d(dtype=float),
+        pop_param: wp.array(dtype=wp.int32),
+        perm: wp.array2d(dtype=wp.int32),
+        mut_of: wp.array(dtype=wp.int32),
+        mut_pos: wp.array2d(dtype=wp.int32),
+        mut_val: wp.array2d(dtype=float),
+        # outputs
+        new_alive: wp.array2d(dtype=wp.int32),
+        new_free: wp.array2d(dtype=wp.int32),
+        best: wp.array(dtype=float),
+    ):
+        """K generations of population b = b0 + block (generation counter from gen0), alive/free -> new_*."""
+        block, lane = wp.tid()
+        b = b0 + block
         bd = wp.block_dim()
         if active[b] == 0:
             for s in range(lane, I, bd):
@@ -397,12 +460,17 @@ def fused_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool) 
         order_fit = wp.tile_zeros(shape=(I2,), dtype=float, storage="shared")
         if wp.static(not serial):
             slots = wp.tile_zeros(shape=(items,), dtype=slot_vec, storage="shared")
+            pair_f = wp.tile_zeros(shape=(h,), dtype=wp.int32, storage="shared")
+            pair_m = wp.tile_zeros(shape=(h,), dtype=wp.int32, storage="shared")
+            pair_u = wp.tile_zeros(shape=(h,), dtype=float, storage="shared")
         if wp.static(merge):
             pk = wp.tile_zeros(shape=(I,), dtype=float, storage="shared")
             pi = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
             kk = wp.tile_zeros(shape=(I,), dtype=float, storage="shared")
             ki = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
         rounds_I = (I + bd - 1) // bd
+        rounds_h = (h + bd - 1) // bd
+        rounds_genes = (h * G + bd * UNROLL - 1) // (bd * UNROLL)
         rounds_2I = (2 * I + bd - 1) // bd
         rounds_items = (items + bd - 1) // bd
         rounds_rows = (chunk + bd - 1) // bd
@@ -417,32 +485,75 @@ def fused_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool) 
             gen = gen0 + k
             # 1. mutation plan (one lane), then a barrier
             if lane == 0:
-                mutation_plan(seeds[b], gen * (h + 1) + h, b, I, n_mut, starts, lengths, perm, mut_of, mut_pos,
-                              mut_val)
+                mutation_plan(
+                    perm_t(),
+                    seeds[b],
+                    gen * (h + 1) + h,
+                    b,
+                    I,
+                    n_mut,
+                    starts,
+                    lengths,
+                    perm,
+                    mut_of,
+                    mut_pos,
+                    mut_val,
+                )
             wp.tile_scatter_masked(n_fit, 0, 0.0, False)
-            # 2. pairing, crossover and mutation: pair by pair, lanes over the genes
-            for kp in range(h):
-                state = wp.rand_init(seeds[b], gen * (h + 1) + kp)
-                f = wp.min(int(wp.randf(state) * float(I)), I - 1)
-                m = (f + 1 + wp.min(int(wp.randf(state) * float(I - 1)), I - 2)) % I
-                u = wp.randf(state)
-                rf = base + s_alive[f]
-                rm = base + s_alive[m]
-                r1 = base + s_free[2 * kp]
-                r2 = base + s_free[2 * kp + 1]
-                j1 = mut_of[b * I + 2 * kp]
-                j2 = mut_of[b * I + 2 * kp + 1]
-                for g in range(lane, G, bd):
-                    pf = pool[rf, g]
-                    pm = pool[rm, g]
-                    v1 = u * pf + (1.0 - u) * pm
-                    v2 = (1.0 - u) * pf + u * pm
-                    blk = gene_block[g]
-                    if blk >= 0:
-                        v1 = mutated(v1, j1, blk, g, mut_pos, mut_val)
-                        v2 = mutated(v2, j2, blk, g, mut_pos, mut_val)
-                    pool[r1, g] = v1
-                    pool[r2, g] = v2
+            # 2. pairing, crossover and mutation: one lane pair by pair (mutations after), or lanes over pairs
+            #    for the draws, then over (pair, gene) items, UNROLL items' genes loaded before any is stored
+            if wp.static(serial):
+                for kp in range(h):
+                    state = wp.rand_init(seeds[b], gen * (h + 1) + kp)
+                    f = wp.min(int(wp.randf(state) * float(I)), I - 1)
+                    m = (f + 1 + wp.min(int(wp.randf(state) * float(I - 1)), I - 2)) % I
+                    u = wp.randf(state)
+                    rf = base + s_alive[f]
+                    rm = base + s_alive[m]
+                    r1 = base + s_free[2 * kp]
+                    r2 = base + s_free[2 * kp + 1]
+                    for g in range(G):
+                        pf = pool[rf, g]
+                        pm = pool[rm, g]
+                        pool[r1, g] = u * pf + (1.0 - u) * pm
+                        pool[r2, g] = (1.0 - u) * pf + u * pm
+            else:
+                for r in range(rounds_h):
+                    kp = r * bd + lane
+                    kc = wp.min(kp, h - 1)
+                    state = wp.rand_init(seeds[b], gen * (h + 1) + kc)
+                    f = wp.min(int(wp.randf(state) * float(I)), I - 1)
+                    m = (f + 1 + wp.min(int(wp.randf(state) * float(I - 1)), I - 2)) % I
+                    wp.tile_scatter_masked(pair_f, kc, base + s_alive[f], kp < h)
+                    wp.tile_scatter_masked(pair_m, kc, base + s_alive[m], kp < h)
+                    wp.tile_scatter_masked(pair_u, kc, wp.randf(state), kp < h)
+                for r in range(rounds_genes):
+                    pf = unroll_t()
+                    pm = unroll_t()
+                    for t in range(UNROLL):
+                        e = wp.min((r * UNROLL + t) * bd + lane, h * G - 1)
+                        kp = e // G
+                        pf[t] = pool[pair_f[kp], e - kp * G]
+                        pm[t] = pool[pair_m[kp], e - kp * G]
+                    for t in range(UNROLL):
+                        e = (r * UNROLL + t) * bd + lane
+                        if e < h * G:
+                            kp = e // G
+                            g = e - kp * G
+                            u = pair_u[kp]
+                            v1 = u * pf[t] + (1.0 - u) * pm[t]
+                            v2 = (1.0 - u) * pf[t] + u * pm[t]
+                            blk = gene_block[g]
+                            if blk >= 0:
+                                v1 = mutated(v1, mut_of[b * I + 2 * kp], blk, g, mut_pos, mut_val)
+                                v2 = mutated(v2, mut_of[b * I + 2 * kp + 1], blk, g, mut_pos, mut_val)
+                            pool[base + s_free[2 * kp], g] = v1
+                            pool[base + s_free[2 * kp + 1], g] = v2
+            if wp.static(serial):
+                for j in range(n_mut):
+                    row = base + s_free[perm[b, j]]
+                    for blk in range(starts.shape[0]):
+                        pool[row, mut_pos[b * n_mut + j, blk]] = mut_val[b * n_mut + j, blk]
             wp.tile_scatter_masked(n_fit, 0, 0.0, False)
             # 3. offspring fitness: one lane row by row, or per chunk lanes over (row, slot), then over rows
             if wp.static(serial):
@@ -464,9 +575,9 @@ def fused_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool) 
                         t = r * bd + lane
                         child = c0 + t
                         ok = t < chunk and child < I
-                        fit = float(0.0)
+                        fit = 0.0
                         if ok:
-                            fit = tile_fitness(slots, t * N, N, c)
+                            fit = buffered_fitness(slots, t * N, N, c)
                         wp.tile_scatter_masked(s_fit, I + wp.min(child, I - 1), fit, ok)
             # 4. stable descending order of the 2I candidates
             if wp.static(merge):
@@ -476,7 +587,7 @@ def fused_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool) 
                     e = r * bd + lane
                     ec = wp.min(e, 2 * I - 1)
                     key = s_fit[ec]
-                    rank = int(0)
+                    rank = int(0)  # noqa: UP018, RUF046 (Warp: declared with its type, it changes in a loop)
                     for cc in range(2 * I):
                         other = s_fit[cc]
                         if other > key or (other == key and cc < ec):
@@ -511,20 +622,68 @@ def fused_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool) 
 
 # ---------------------------------------------------------------------- host side
 class FusedWarpEngine(FusedEngine):
-    """:class:`ga.fused_engine.FusedEngine` on Warp: one ``wp.launch_tiled`` per :meth:`run`."""
+    """:class:`ga.fused_engine.FusedEngine` on Warp: one ``wp.launch_tiled`` per :meth:`run`; on the CPU,
+    where Warp runs a launch on one thread, the populations are split over one launch per core, each
+    from its own Python thread (a launch releases the GIL) with its own kernel replica."""
 
     name = "warp"
     backend_class = WarpBackend
 
+    def allocate(self) -> None:
+        """The CPU threads: one per core, at most one per population (1 on a GPU)."""
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+        self.threads = min(cores, self.batch.B) if self.be.device == "cpu" else 1
+        self.pool_threads = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
+
     def launch(self, generations: int, src: int) -> None:
-        """One tiled launch of ``generations`` generations over the B populations (a block each)."""
+        """``generations`` generations of the B populations (a block each): one tiled launch, or on the CPU
+        one per thread over contiguous ranges of populations."""
         cfg, f = self.config, self.fit_batch.fields
         lanes = 1 if self.be.device == "cpu" and not wp.config.enable_cpu_blocks else self.block_dim
         if self.merge and lanes > 1:
-            raise ConfigError(f"fused GA engine sort = 'merge' with {lanes} lanes per population: use sort='rank'")
-        kernel = fused_kernel(self.I, self.batch.N, self.G, self.chunk, lanes == 1, self.merge)
-        wp.launch_tiled(kernel, dim=[self.batch.B], block_dim=self.block_dim, device=self.be.device, inputs=[
-            self.pool, self.pool_fit, self.alive[src], self.free[src], self.active, self.seeds, int(self.gen),
-            int(generations), cfg.mutants, self.starts, self.lengths, self.gene_block, self.keep, self.cull,
-            self.table, float(cfg.tau_max), f["params"], self.pop_param, self.perm, self.mut_of, self.mut_pos,
-            self.mut_val], outputs=[self.alive[1 - src], self.free[1 - src], self.best])
+            raise ConfigError(
+                f"fused GA engine sort = 'merge' with {lanes} lanes per population: use sort='rank'"
+            )
+        args = [
+            self.pool,
+            self.pool_fit,
+            self.alive[src],
+            self.free[src],
+            self.active,
+            self.seeds,
+            int(self.gen),
+            int(generations),
+            cfg.mutants,
+            self.starts,
+            self.lengths,
+            self.gene_block,
+            self.keep,
+            self.cull,
+            self.table,
+            float(cfg.tau_max),
+            f["params"],
+            self.pop_param,
+            self.perm,
+            self.mut_of,
+            self.mut_pos,
+            self.mut_val,
+            self.alive[1 - src],
+            self.free[1 - src],
+            self.best,
+        ]
+
+        B, t = self.batch.B, self.threads if lanes == 1 else 1
+        ranges = [(B * i // t, B * (i + 1) // t) for i in range(t)]
+
+        def part(i: int) -> None:
+            lo, hi = ranges[i]
+            kernel = fused_kernel(self.I, self.batch.N, self.G, self.chunk, lanes == 1, self.merge, i)
+            wp.launch_tiled(
+                kernel, dim=[hi - lo], block_dim=self.block_dim, device=self.be.device, inputs=[lo, *args]
+            )
+
+        if t == 1:
+            part(0)
+            return
+        for done in [self.pool_threads.submit(part, i) for i in range(t)]:
+            done.result()

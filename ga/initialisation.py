@@ -24,8 +24,8 @@ from skycache.scenario import Scenario
 
 Evaluator = Callable[[Scenario, np.ndarray, np.ndarray, np.ndarray, np.ndarray], Evaluation]
 """``evaluate(sc, q (P, M, N+1, 3), tau, Pu, Ps (P, M, N)) -> Evaluation``, as :func:`kernels.numpy_backend.evaluate`."""
-ROUND_GROWTH_CAP = 6          # draw rounds grow as I, 2I, 4I, ... up to I << 6 per population still short
-DIAGNOSIS_DRAWS = 256         # fresh candidates raise_infeasible evaluates to name the failing constraint
+ROUND_GROWTH_CAP = 6  # draw rounds grow as I, 2I, 4I, ... up to I << 6 per population still short
+DIAGNOSIS_DRAWS = 256  # fresh candidates raise_infeasible evaluates to name the failing constraint
 
 
 def population_streams(batch: GABatch) -> list[np.random.Generator]:
@@ -46,7 +46,12 @@ class GenomeFitness:
         rows = self.batch.param_row[pops]
         for r in np.unique(rows):
             sel = np.flatnonzero(rows == r)
-            yield sel, self.evaluate(self.views[r], *(a[sel].reshape(-1, 1, *a.shape[2:]) for a in (q, tau, Pu, Ps)))
+            yield (
+                sel,
+                self.evaluate(
+                    self.views[r], *(a[sel].reshape(-1, 1, *a.shape[2:]) for a in (q, tau, Pu, Ps))
+                ),
+            )
 
     def __call__(self, genes: np.ndarray, pops: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(fitness [bit], hard_ok)``, both ``(b, P)``, of genes ``(b, P, G)`` of populations ``pops`` (default all)."""
@@ -65,22 +70,27 @@ class GenomeFitness:
         return key
 
 
-def draw_candidates(batch: GABatch, rngs: list[np.random.Generator], pops: np.ndarray,
-                    counts: np.ndarray) -> np.ndarray:
+def draw_candidates(
+    batch: GABatch, rngs: list[np.random.Generator], pops: np.ndarray, counts: np.ndarray
+) -> np.ndarray:
     """``counts[i]`` random genomes for population ``pops[i]`` (trajectory by
     :func:`ga.operators.sample_waypoints`, radio genes uniform), padded to ``(b, max(counts), G)``."""
     N, P = batch.N, int(counts.max())
     u = np.zeros((len(pops), P, 1 + 3 * (N - 1) + 3 * N))
     for i, (b, c) in enumerate(zip(pops, counts)):
         u[i, :c] = rngs[b].random((c, u.shape[-1]))
-    u_ball, u_radio = u[..., 1:3 * N - 2].reshape(len(pops), P, N - 1, 3), u[..., 3 * N - 2:]
+    u_ball, u_radio = u[..., 1 : 3 * N - 2].reshape(len(pops), P, N - 1, 3), u[..., 3 * N - 2 :]
     bounds = batch.bounds.take(pops)
     q_inner = op.sample_waypoints(u[..., 0], u_ball, bounds, N)
     return np.concatenate([encode_waypoints(q_inner, bounds), u_radio], axis=-1)
 
 
-def initial_population(batch: GABatch, config: GAConfig, rngs: list[np.random.Generator] | None = None,
-               evaluate: Evaluator = reference_evaluate) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def initial_population(
+    batch: GABatch,
+    config: GAConfig,
+    rngs: list[np.random.Generator] | None = None,
+    evaluate: Evaluator = reference_evaluate,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """I individuals per population that ``evaluate`` calls hard-feasible (MODEL.md section 6): their genes
     ``(B, I, G)`` float64 and fitness ``(B, I)`` [bit], best first, and the candidates drawn ``(B,)`` int64.
 
@@ -97,25 +107,36 @@ def initial_population(batch: GABatch, config: GAConfig, rngs: list[np.random.Ge
     rnd = 0
     while (short := np.flatnonzero(found < I)).size:
         if np.any(draws[short] >= cap):
-            raise_infeasible(batch, config, rngs, fitness_of, int(short[np.argmax(draws[short] >= cap)]),
-                             int(found.min()))
+            raise_infeasible(
+                batch, config, rngs, fitness_of, int(short[np.argmax(draws[short] >= cap)]), int(found.min())
+            )
         counts = np.minimum(I << min(rnd, ROUND_GROWTH_CAP), cap - draws[short])
         cand = draw_candidates(batch, rngs, short, counts)
         fit, ok = fitness_of(cand, short)
         for i, b in enumerate(short):
-            hit = np.flatnonzero(ok[i, :counts[i]])[: I - found[b]]
-            genes[b, found[b]:found[b] + hit.size] = cand[i, hit]
-            fitness[b, found[b]:found[b] + hit.size] = fit[i, hit]
+            hit = np.flatnonzero(ok[i, : counts[i]])[: I - found[b]]
+            genes[b, found[b] : found[b] + hit.size] = cand[i, hit]
+            fitness[b, found[b] : found[b] + hit.size] = fit[i, hit]
             found[b] += hit.size
             # draws are counted up to the last one used, so the count does not depend on the round size
             draws[b] += counts[i] if found[b] < I else hit[-1] + 1
         rnd += 1
     order = np.argsort(-fitness, axis=1, kind="stable")
-    return np.take_along_axis(genes, order[..., None], axis=1), np.take_along_axis(fitness, order, axis=1), draws
+    return (
+        np.take_along_axis(genes, order[..., None], axis=1),
+        np.take_along_axis(fitness, order, axis=1),
+        draws,
+    )
 
 
-def raise_infeasible(batch: GABatch, config: GAConfig, rngs: list[np.random.Generator], fitness_of: GenomeFitness,
-                     b: int, found: int) -> NoReturn:
+def raise_infeasible(
+    batch: GABatch,
+    config: GAConfig,
+    rngs: list[np.random.Generator],
+    fitness_of: GenomeFitness,
+    b: int,
+    found: int,
+) -> NoReturn:
     """Raise the :class:`InfeasibleError` of population ``b``, naming the hard constraint that fails
     most often in :data:`DIAGNOSIS_DRAWS` fresh candidates (and, for (29d), its usual first slot)."""
     run = next(r for r in batch.runs if b in r.pops)
@@ -131,5 +152,10 @@ def raise_infeasible(batch: GABatch, config: GAConfig, rngs: list[np.random.Gene
         f"{config.init_max_draws} random draws; constraint '{worst}' fails in {fails[worst]:.0%} of "
         f"draws{where} (scheme {run.scheme.name}, T = {sc.T} s, P_WPT = {sc.P_WPT} W, E0 = {sc.E0} J, "
         f"flight_energy_scale = {sc.flight_energy_scale}); the scenario admits (almost) no feasible point"
-        + ("; (29d) needs E0 or the harvest to cover the flight energy (try --preset reference, a larger E0 "
-           "or a smaller flight_energy_scale)" if worst == "energy" else ""))
+        + (
+            "; (29d) needs E0 or the harvest to cover the flight energy (try --preset reference, a larger E0 "
+            "or a smaller flight_energy_scale)"
+            if worst == "energy"
+            else ""
+        )
+    )

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from skycache.ga.config import rank_slices
+from skycache.ga.config import GAConfig, rank_slices
 from skycache.ga.encoding import Bounds
 
 STEP_SAFETY = 1.0 - 1e-5
@@ -66,7 +66,9 @@ def sample_waypoints(u_cap: np.ndarray, u_ball: np.ndarray, bounds: Bounds, N: i
     return out
 
 
-def pull_into_reach(prev: np.ndarray, p: np.ndarray, qF: np.ndarray, L: np.ndarray, reach: np.ndarray) -> np.ndarray:
+def pull_into_reach(
+    prev: np.ndarray, p: np.ndarray, qF: np.ndarray, L: np.ndarray, reach: np.ndarray
+) -> np.ndarray:
     """Move ``p`` along the segment to ``c`` (a point within ``L`` of ``prev`` and ``reach`` of qF)
     just far enough that ``||p - qF|| <= reach``; points already in reach are kept."""
     to_end = qF - prev
@@ -108,15 +110,21 @@ def mutants(u_keys: np.ndarray, count: int) -> np.ndarray:
     return np.argsort(u_keys, axis=-1, kind="stable")[:, :count]
 
 
-def mutate(offspring: np.ndarray, which: np.ndarray, u_pos: np.ndarray, u_val: np.ndarray,
-           starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+def mutate(
+    offspring: np.ndarray,
+    which: np.ndarray,
+    u_pos: np.ndarray,
+    u_val: np.ndarray,
+    starts: np.ndarray,
+    lengths: np.ndarray,
+) -> np.ndarray:
     """Replacement mutation: in each offspring ``which (B, n)``, one gene of every block is redrawn.
 
     ``u_pos, u_val (B, n, nb)`` pick the gene inside block j (``starts[j] + floor(u lengths[j])``)
     and its new value ``u_val`` in [0, 1]. Returns a mutated copy of ``offspring (B, I, G)``.
     """
     out = offspring.copy()
-    pos = starts + np.minimum((u_pos * lengths).astype(np.int64), lengths - 1)       # (B, n, nb)
+    pos = starts + np.minimum((u_pos * lengths).astype(np.int64), lengths - 1)  # (B, n, nb)
     b = np.arange(out.shape[0])[:, None, None]
     out[b, which[..., None], pos] = u_val
     return out
@@ -126,7 +134,7 @@ def evolved_mask(G: int, starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     """``(G,)`` bool: the genes of the evolved blocks ``starts, lengths`` (:meth:`ga.batch.GABatch.evolved_starts_lengths`)."""
     mask = np.zeros(G, dtype=bool)
     for s, n in zip(starts, lengths):
-        mask[s:s + n] = True
+        mask[s : s + n] = True
     return mask
 
 
@@ -134,6 +142,13 @@ def evolved_mask(G: int, starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
 def survivor_ranks(I: int, split: tuple[float, float, float]) -> np.ndarray:
     """The ranks kept from the 2I sorted parents+offspring (see :func:`ga.config.rank_slices`)."""
     return np.concatenate([np.asarray(r) for r in rank_slices(I, split)])
+
+
+def kept_ranks(config: GAConfig) -> np.ndarray:
+    """The survivor ranks of the configured operator set: the paper's slices (:func:`survivor_ranks`) for
+    ``"paper"``, the I best for the elitist sets."""
+    I = config.population
+    return survivor_ranks(I, config.selection) if config.operators == "paper" else np.arange(I)
 
 
 def select(genes: np.ndarray, fitness: np.ndarray, ranks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

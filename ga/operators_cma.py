@@ -72,8 +72,20 @@ def parameters(n: int, lam: int) -> CMAParameters:
     c1, cmu = min(1.0, c1 * sep), cmu * sep
     cmu = min(1.0 - c1, cmu)
     chin = np.sqrt(n) * (1.0 - 1.0 / (4.0 * n) + 1.0 / (21.0 * n * n))
-    return CMAParameters(n=n, lam=lam, mu=mu, weights=w, mueff=mueff, cs=cs, ds=ds, cc=cc, c1=c1, cmu=cmu,
-                         chin=float(chin), hs_limit=1.4 + 2.0 / (n + 1.0))
+    return CMAParameters(
+        n=n,
+        lam=lam,
+        mu=mu,
+        weights=w,
+        mueff=mueff,
+        cs=cs,
+        ds=ds,
+        cc=cc,
+        c1=c1,
+        cmu=cmu,
+        chin=float(chin),
+        hs_limit=1.4 + 2.0 / (n + 1.0),
+    )
 
 
 @dataclass
@@ -122,11 +134,19 @@ def update(state: CMAState, best: np.ndarray, p: CMAParameters, generation: int)
     norm = np.linalg.norm(ps, axis=1)
     hs = (norm / np.sqrt(1.0 - (1.0 - p.cs) ** (2 * (generation + 1))) < p.hs_limit * p.chin).astype(float)
     pc = (1.0 - p.cc) * state.pc + (hs * np.sqrt(p.cc * (2.0 - p.cc) * p.mueff))[:, None] * yw
-    C = ((1.0 - p.c1 - p.cmu) * state.C + p.c1 * (pc**2 + ((1.0 - hs) * p.cc * (2.0 - p.cc))[:, None] * state.C)
-         + p.cmu * np.sum(w * y**2, axis=1))
+    C = (
+        (1.0 - p.c1 - p.cmu) * state.C
+        + p.c1 * (pc**2 + ((1.0 - hs) * p.cc * (2.0 - p.cc))[:, None] * state.C)
+        + p.cmu * np.sum(w * y**2, axis=1)
+    )
     sigma = state.sigma * np.exp(p.cs / p.ds * (norm / p.chin - 1.0))
-    return CMAState(mean=state.mean + state.sigma[:, None] * yw, C=np.maximum(C, STATE_MIN),
-                    sigma=np.maximum(sigma, STATE_MIN), ps=ps, pc=pc)
+    return CMAState(
+        mean=state.mean + state.sigma[:, None] * yw,
+        C=np.maximum(C, STATE_MIN),
+        sigma=np.maximum(sigma, STATE_MIN),
+        ps=ps,
+        pc=pc,
+    )
 
 
 # columns of the device engines' strategy table (device_table)

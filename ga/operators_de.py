@@ -36,8 +36,17 @@ def donors(u0: np.ndarray, u1: np.ndarray, u2: np.ndarray) -> tuple[np.ndarray, 
     return out[0], out[1], out[2]
 
 
-def trials(genes: np.ndarray, r0: np.ndarray, r1: np.ndarray, r2: np.ndarray, u_cross: np.ndarray,
-           u_first: np.ndarray, mask: np.ndarray, weight: float = F, rate: float = CR) -> np.ndarray:
+def trials(
+    genes: np.ndarray,
+    r0: np.ndarray,
+    r1: np.ndarray,
+    r2: np.ndarray,
+    u_cross: np.ndarray,
+    u_first: np.ndarray,
+    mask: np.ndarray,
+    weight: float = F,
+    rate: float = CR,
+) -> np.ndarray:
     """DE/rand/1/bin trials of ``genes (B, I, G)``: ``u_cross (B, I, G)`` picks the genes taken from the mutant,
     ``u_first (B, I)`` the evolved gene always taken; ``mask (G,)`` the evolved genes. Clipped to [0, 1]."""
     take = lambda r: np.take_along_axis(genes, r[..., None], axis=1)

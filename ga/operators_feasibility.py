@@ -27,4 +27,3 @@ def violation(ev: Evaluation) -> np.ndarray:
 def ranking_key(fitness: np.ndarray, violation: np.ndarray) -> np.ndarray:
     """The scalar key of Deb's rules (maximised): fitness where positive, else minus the violation."""
     return np.where(fitness > 0.0, fitness, -violation)
-

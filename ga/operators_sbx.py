@@ -39,8 +39,16 @@ def spread_factor(beta: np.ndarray, u: np.ndarray, eta: float) -> np.ndarray:
     return np.where(u <= 1.0 / alpha, (u * alpha) ** e, (1.0 / (2.0 - u * alpha)) ** e)
 
 
-def sbx(p1: np.ndarray, p2: np.ndarray, u_pair: np.ndarray, u_gene: np.ndarray, u_beta: np.ndarray,
-        u_swap: np.ndarray, eta: float = ETA_C, rate: float = CROSSOVER_RATE) -> tuple[np.ndarray, np.ndarray]:
+def sbx(
+    p1: np.ndarray,
+    p2: np.ndarray,
+    u_pair: np.ndarray,
+    u_gene: np.ndarray,
+    u_beta: np.ndarray,
+    u_swap: np.ndarray,
+    eta: float = ETA_C,
+    rate: float = CROSSOVER_RATE,
+) -> tuple[np.ndarray, np.ndarray]:
     """Bounded SBX of parents ``p1, p2 (B, h, G)`` in [0, 1].
 
     ``u_pair (B, h)`` decides the pair (recombined when < ``rate``), ``u_gene``, ``u_beta``, ``u_swap
@@ -59,8 +67,9 @@ def sbx(p1: np.ndarray, p2: np.ndarray, u_pair: np.ndarray, u_gene: np.ndarray, 
     return np.where(do, c1, p1), np.where(do, c2, p2)
 
 
-def polynomial_mutation(y: np.ndarray, u_do: np.ndarray, u: np.ndarray, rate: float,
-                        eta: float = ETA_M) -> np.ndarray:
+def polynomial_mutation(
+    y: np.ndarray, u_do: np.ndarray, u: np.ndarray, rate: float, eta: float = ETA_M
+) -> np.ndarray:
     """Bounded polynomial mutation of genes ``y`` in [0, 1]: a gene with ``u_do < rate`` moves by
     ``dq = (2u + (1 - 2u)(1 - y)^(eta+1))^(1/(eta+1)) - 1`` (u < 1/2, downwards) or
     ``1 - (2(1 - u) + 2(u - 1/2) y^(eta+1))^(1/(eta+1))`` (upwards), clipped to [0, 1]."""

@@ -60,9 +60,20 @@ def below(u: ti.f32, n: ti.i32) -> ti.i32:
 
 # ---------------------------------------------------------------------- kernels
 @ti.func
-def decode_row(genes: ti.template(), g: ti.i32, r: ti.i32, b: ti.i32, table: ti.template(), tau_max: ti.f32,
-               x: ti.template(), y: ti.template(), z: ti.template(), tau: ti.template(), Pu: ti.template(),
-               Ps: ti.template()):
+def decode_row(
+    genes: ti.template(),
+    g: ti.i32,
+    r: ti.i32,
+    b: ti.i32,
+    table: ti.template(),
+    tau_max: ti.f32,
+    x: ti.template(),
+    y: ti.template(),
+    z: ti.template(),
+    tau: ti.template(),
+    Pu: ti.template(),
+    Ps: ti.template(),
+):
     """Genes of row g (population b) into column r of the slot-major batch (:func:`ga.encoding.decode`)."""
     N = tau.shape[0]
     w = N - 1
@@ -89,10 +100,28 @@ def decode_row(genes: ti.template(), g: ti.i32, r: ti.i32, b: ti.i32, table: ti.
 
 
 @ti.kernel
-def variation_kernel(seeds: i32_1d, gen: ti.i32, n_mut: ti.i32, alive: i32_2d, free: i32_2d,
-                     starts: i32_1d, lengths: i32_1d, table: f32_2d, tau_max: ti.f32,
-                     perm: i32_2d, mut_of: i32_1d, mut_pos: i32_2d, mut_val: f32_2d,
-                     pool: f32_2d, x: f32_2d, y: f32_2d, z: f32_2d, tau: f32_2d, Pu: f32_2d, Ps: f32_2d):
+def variation_kernel(
+    seeds: i32_1d,
+    gen: ti.i32,
+    n_mut: ti.i32,
+    alive: i32_2d,
+    free: i32_2d,
+    starts: i32_1d,
+    lengths: i32_1d,
+    table: f32_2d,
+    tau_max: ti.f32,
+    perm: i32_2d,
+    mut_of: i32_1d,
+    mut_pos: i32_2d,
+    mut_val: f32_2d,
+    pool: f32_2d,
+    x: f32_2d,
+    y: f32_2d,
+    z: f32_2d,
+    tau: f32_2d,
+    Pu: f32_2d,
+    Ps: f32_2d,
+):
     """Mutation plan per population, then crossover + mutation + decoding per parent pair
     (:func:`ga.warp_engine.plan_kernel` and :func:`ga.warp_engine.variation_kernel`)."""
     I = alive.shape[1]
@@ -144,8 +173,9 @@ def variation_kernel(seeds: i32_1d, gen: ti.i32, n_mut: ti.i32, alive: i32_2d, f
 
 
 @ti.func
-def candidate_fitness(pool_fit: ti.template(), alive: ti.template(), kid_fit: ti.template(), b: ti.i32,
-                      I: ti.i32, c: ti.i32) -> ti.f32:
+def candidate_fitness(
+    pool_fit: ti.template(), alive: ti.template(), kid_fit: ti.template(), b: ti.i32, I: ti.i32, c: ti.i32
+) -> ti.f32:
     """Fitness of candidate c of population b: parents are 0..I-1, offspring I..2I-1."""
     value = 0.0
     if c < I:
@@ -185,9 +215,23 @@ def make_selection_kernel(merge: bool):
     """The selection kernel, sorting by per-population merge (``merge``, CPU) or by rank counting (GPU)."""
 
     @ti.kernel
-    def selection_kernel(pool_fit: f32_1d, alive: i32_2d, free: i32_2d, kid_fit: f32_1d, keep: i32_1d,
-                         cull: i32_1d, active: i32_1d, pk: f32_2d, pi: i32_2d, kk: f32_2d, ki: i32_2d,
-                         order: i32_2d, order_fit: f32_2d, new_alive: i32_2d, new_free: i32_2d):
+    def selection_kernel(
+        pool_fit: f32_1d,
+        alive: i32_2d,
+        free: i32_2d,
+        kid_fit: f32_1d,
+        keep: i32_1d,
+        cull: i32_1d,
+        active: i32_1d,
+        pk: f32_2d,
+        pi: i32_2d,
+        kk: f32_2d,
+        ki: i32_2d,
+        order: i32_2d,
+        order_fit: f32_2d,
+        new_alive: i32_2d,
+        new_free: i32_2d,
+    ):
         """Stable descending sort of the 2I candidates of every population, then the kept ranks become
         the next parents and the culled ranks the rows of the next children (no gene moves)."""
         B = active.shape[0]
@@ -254,9 +298,24 @@ def standard_normal(s: ti.u32, g: ti.i32) -> ti.f32:
 
 
 @ti.kernel
-def cma_sample_kernel(seeds: i32_1d, gen: ti.i32, free: i32_2d, mask: i32_1d, mean: f32_2d, C: f32_2d,
-                      sigma: f32_1d, table: f32_2d, tau_max: ti.f32,
-                      pool: f32_2d, x: f32_2d, y: f32_2d, z: f32_2d, tau: f32_2d, Pu: f32_2d, Ps: f32_2d):
+def cma_sample_kernel(
+    seeds: i32_1d,
+    gen: ti.i32,
+    free: i32_2d,
+    mask: i32_1d,
+    mean: f32_2d,
+    C: f32_2d,
+    sigma: f32_1d,
+    table: f32_2d,
+    tau_max: ti.f32,
+    pool: f32_2d,
+    x: f32_2d,
+    y: f32_2d,
+    z: f32_2d,
+    tau: f32_2d,
+    Pu: f32_2d,
+    Ps: f32_2d,
+):
     """The I samples of every population into their free pool rows, decoded (:func:`ga.warp_engine.cma_sample_kernel`)."""
     I = free.shape[1]
     for tid in range(seeds.shape[0] * I):
@@ -296,9 +355,23 @@ def cma_rank_kernel(fitness: f32_1d, margins: f32_2d, n_hard: ti.i32, kid_key: f
 
 
 @ti.kernel
-def cma_update_kernel(active: i32_1d, gen: ti.i32, pool: f32_2d, free: i32_2d, kid_order: i32_2d, weights: f32_1d,
-                      par: f32_1d, mean: f32_2d, C: f32_2d, sigma: f32_1d, ps: f32_2d, pc: f32_2d, yw: f32_2d,
-                      wy2: f32_2d, hs: f32_1d):
+def cma_update_kernel(
+    active: i32_1d,
+    gen: ti.i32,
+    pool: f32_2d,
+    free: i32_2d,
+    kid_order: i32_2d,
+    weights: f32_1d,
+    par: f32_1d,
+    mean: f32_2d,
+    C: f32_2d,
+    sigma: f32_1d,
+    ps: f32_2d,
+    pc: f32_2d,
+    yw: f32_2d,
+    wy2: f32_2d,
+    hs: f32_1d,
+):
     """The sep-CMA-ES update of every active population: mean and p_sigma per gene, then sigma and h_sigma,
     then p_c and C per gene (:func:`ga.warp_engine.cma_mean_kernel`, ``cma_sigma_kernel``, ``cma_cov_kernel``)."""
     B = mean.shape[0]
@@ -333,7 +406,10 @@ def cma_update_kernel(active: i32_1d, gen: ti.i32, pool: f32_2d, free: i32_2d, k
                 n2 += ps[b, g] * ps[b, g]
             norm = ti.sqrt(n2)
             h = 0.0
-            if norm / ti.sqrt(1.0 - ti.pow(1.0 - cs, 2.0 * ti.cast(gen + 1, ti.f32))) < par[cma.K_HS_LIMIT] * chin:
+            if (
+                norm / ti.sqrt(1.0 - ti.pow(1.0 - cs, 2.0 * ti.cast(gen + 1, ti.f32)))
+                < par[cma.K_HS_LIMIT] * chin
+            ):
                 h = 1.0
             hs[b] = h
             sigma[b] = ti.max(sigma[b] * ti.exp(cs / par[cma.K_DS] * (norm / chin - 1.0)), cma.STATE_MIN)
@@ -345,8 +421,10 @@ def cma_update_kernel(active: i32_1d, gen: ti.i32, pool: f32_2d, free: i32_2d, k
             p = (1.0 - cc) * pc[b, g] + h * ti.sqrt(cc * (2.0 - cc) * mueff) * yw[b, g]
             pc[b, g] = p
             c = C[b, g]
-            C[b, g] = ti.max((1.0 - c1 - cmu) * c + c1 * (p * p + (1.0 - h) * cc * (2.0 - cc) * c) + cmu * wy2[b, g],
-                             cma.STATE_MIN)
+            C[b, g] = ti.max(
+                (1.0 - c1 - cmu) * c + c1 * (p * p + (1.0 - h) * cc * (2.0 - cc) * c) + cmu * wy2[b, g],
+                cma.STATE_MIN,
+            )
 
 
 # ---------------------------------------------------------------------- host side
@@ -371,16 +449,50 @@ class TaichiEngine(DeviceEngine):
         """Every argument of one generation's kernels by name, index buffers ``src`` -> ``1 - src``."""
         f = self.fit_batch.fields
         args = {name: f[name] for name in (*FITNESS_INPUTS, *OUTPUT_FIELDS)}
-        args.update(seeds=self.seeds, starts=self.starts, lengths=self.lengths, table=self.table, perm=self.perm,
-                    mut_of=self.mut_of, mut_pos=self.mut_pos, mut_val=self.mut_val, pool=self.pool,
-                    pool_fit=self.pool_fit, keep=self.keep, cull=self.cull, active=self.active, order=self.order,
-                    order_fit=self.order_fit, alive=self.alive[src], free=self.free[src],
-                    new_alive=self.alive[1 - src], new_free=self.free[1 - src], gen=self.gen)
+        args.update(
+            seeds=self.seeds,
+            starts=self.starts,
+            lengths=self.lengths,
+            table=self.table,
+            perm=self.perm,
+            mut_of=self.mut_of,
+            mut_pos=self.mut_pos,
+            mut_val=self.mut_val,
+            pool=self.pool,
+            pool_fit=self.pool_fit,
+            keep=self.keep,
+            cull=self.cull,
+            active=self.active,
+            order=self.order,
+            order_fit=self.order_fit,
+            alive=self.alive[src],
+            free=self.free[src],
+            new_alive=self.alive[1 - src],
+            new_free=self.free[1 - src],
+            gen=self.gen,
+        )
         args.update(zip(("pk", "pi", "kk", "ki"), self.scratch))
         args.update(n_mut=self.config.mutants, tau_max=float(self.config.tau_max))
         if self.config.operators == "sep-cma":
-            args.update({name: getattr(self, name) for name in ("mask", "mean", "C", "sigma", "ps", "pc", "yw", "wy2",
-                                                                 "hs", "weights", "kid_key", "kid_order")})
+            args.update(
+                {
+                    name: getattr(self, name)
+                    for name in (
+                        "mask",
+                        "mean",
+                        "C",
+                        "sigma",
+                        "ps",
+                        "pc",
+                        "yw",
+                        "wy2",
+                        "hs",
+                        "weights",
+                        "kid_key",
+                        "kid_order",
+                    )
+                }
+            )
             args.update(par=self.cma_table, n_hard=len(GA_HARD))
         return args
 
@@ -401,27 +513,91 @@ class TaichiEngine(DeviceEngine):
         fitness = (fitness_kernel, (*FITNESS_INPUTS, *OUTPUT_FIELDS))
 
         def selection(kid_fit: str) -> tuple:
-            return (SELECTION_KERNELS[self.merge], ("pool_fit", "alive", "free", kid_fit, "keep", "cull", "active",
-                                                    "pk", "pi", "kk", "ki", "order", "order_fit", "new_alive",
-                                                    "new_free"))
+            return (
+                SELECTION_KERNELS[self.merge],
+                (
+                    "pool_fit",
+                    "alive",
+                    "free",
+                    kid_fit,
+                    "keep",
+                    "cull",
+                    "active",
+                    "pk",
+                    "pi",
+                    "kk",
+                    "ki",
+                    "order",
+                    "order_fit",
+                    "new_alive",
+                    "new_free",
+                ),
+            )
+
         if self.config.operators == "paper":
-            return [(variation_kernel, ("seeds", "gen", "n_mut", "alive", "free", "starts", "lengths", "table",
-                                        "tau_max", "perm", "mut_of", "mut_pos", "mut_val", *rows)),
-                    fitness, selection("fitness")]
-        return [(cma_sample_kernel, ("seeds", "gen", "free", "mask", "mean", "C", "sigma", "table", "tau_max", *rows)),
+            return [
+                (
+                    variation_kernel,
+                    (
+                        "seeds",
+                        "gen",
+                        "n_mut",
+                        "alive",
+                        "free",
+                        "starts",
+                        "lengths",
+                        "table",
+                        "tau_max",
+                        "perm",
+                        "mut_of",
+                        "mut_pos",
+                        "mut_val",
+                        *rows,
+                    ),
+                ),
                 fitness,
-                (cma_rank_kernel, ("fitness", "margins", "n_hard", "kid_key", "kid_order")),
-                selection("kid_key"),
-                (cma_update_kernel, ("active", "gen", "pool", "free", "kid_order", "weights", "par", "mean", "C",
-                                     "sigma", "ps", "pc", "yw", "wy2", "hs"))]
+                selection("fitness"),
+            ]
+        return [
+            (
+                cma_sample_kernel,
+                ("seeds", "gen", "free", "mask", "mean", "C", "sigma", "table", "tau_max", *rows),
+            ),
+            fitness,
+            (cma_rank_kernel, ("fitness", "margins", "n_hard", "kid_key", "kid_order")),
+            selection("kid_key"),
+            (
+                cma_update_kernel,
+                (
+                    "active",
+                    "gen",
+                    "pool",
+                    "free",
+                    "kid_order",
+                    "weights",
+                    "par",
+                    "mean",
+                    "C",
+                    "sigma",
+                    "ps",
+                    "pc",
+                    "yw",
+                    "wy2",
+                    "hs",
+                ),
+            ),
+        ]
 
     def build_graph(self) -> None:
         """Record the generation as a Taichi compute graph (one call from Python per generation);
         stays ``None`` (plain kernel calls) where this Taichi cannot build one."""
         scalars = {"gen": ti.i32, "n_mut": ti.i32, "n_hard": ti.i32, "tau_max": ti.f32}
-        symbols = {name: ti.graph.Arg(ti.graph.ArgKind.SCALAR, name, scalars[name]) if name in scalars
-                   else ti.graph.Arg(ti.graph.ArgKind.NDARRAY, name, dtype=value.dtype, ndim=len(value.shape))
-                   for name, value in self.generation_args(0).items()}
+        symbols = {
+            name: ti.graph.Arg(ti.graph.ArgKind.SCALAR, name, scalars[name])
+            if name in scalars
+            else ti.graph.Arg(ti.graph.ArgKind.NDARRAY, name, dtype=value.dtype, ndim=len(value.shape))
+            for name, value in self.generation_args(0).items()
+        }
         try:
             builder = ti.graph.GraphBuilder()
             for kernel, names in self.sequence():

@@ -36,11 +36,23 @@ from skycache.kernels.warp_backend import WarpBackend
 
 wp.set_module_options({"enable_backward": False})
 
+
 # ---------------------------------------------------------------------- kernels
 @wp.func
-def decode_row(genes: wp.array2d(dtype=float), g: int, r: int, b: int, table: wp.array2d(dtype=float),
-               tau_max: float, x: wp.array2d(dtype=float), y: wp.array2d(dtype=float), z: wp.array2d(dtype=float),
-               tau: wp.array2d(dtype=float), Pu: wp.array2d(dtype=float), Ps: wp.array2d(dtype=float)):
+def decode_row(
+    genes: wp.array2d(dtype=float),
+    g: int,
+    r: int,
+    b: int,
+    table: wp.array2d(dtype=float),
+    tau_max: float,
+    x: wp.array2d(dtype=float),
+    y: wp.array2d(dtype=float),
+    z: wp.array2d(dtype=float),
+    tau: wp.array2d(dtype=float),
+    Pu: wp.array2d(dtype=float),
+    Ps: wp.array2d(dtype=float),
+):
     """Genes of row g (population b) into column r of the slot-major batch: waypoints ``lo + g span``
     with pinned ends (29g), ``tau = g tau_max``, ``Pu = g Pu_max``, ``Ps = g min(Ps_max, P_max - Pu)``
     (or the scheme's fixed powers) -- :func:`ga.encoding.decode` in float32."""
@@ -69,11 +81,19 @@ def decode_row(genes: wp.array2d(dtype=float), g: int, r: int, b: int, table: wp
 
 
 @wp.kernel
-def plan_kernel(seeds: wp.array(dtype=wp.int32), gen: wp.array(dtype=wp.int32), I: int, n_mut: int,
-                starts: wp.array(dtype=wp.int32), lengths: wp.array(dtype=wp.int32),
-                # outputs
-                perm: wp.array2d(dtype=wp.int32), mut_of: wp.array(dtype=wp.int32),
-                mut_pos: wp.array2d(dtype=wp.int32), mut_val: wp.array2d(dtype=float)):
+def plan_kernel(
+    seeds: wp.array(dtype=wp.int32),
+    gen: wp.array(dtype=wp.int32),
+    I: int,
+    n_mut: int,
+    starts: wp.array(dtype=wp.int32),
+    lengths: wp.array(dtype=wp.int32),
+    # outputs
+    perm: wp.array2d(dtype=wp.int32),
+    mut_of: wp.array(dtype=wp.int32),
+    mut_pos: wp.array2d(dtype=wp.int32),
+    mut_val: wp.array2d(dtype=float),
+):
     """Population b's mutation plan: ``n_mut`` distinct offspring by a partial Fisher-Yates shuffle,
     and for each one gene position per evolved block with its new U(0,1) value."""
     b = wp.tid()
@@ -95,14 +115,26 @@ def plan_kernel(seeds: wp.array(dtype=wp.int32), gen: wp.array(dtype=wp.int32), 
 
 
 @wp.kernel
-def variation_kernel(seeds: wp.array(dtype=wp.int32), gen: wp.array(dtype=wp.int32), I: int,
-                     alive: wp.array2d(dtype=wp.int32), free: wp.array2d(dtype=wp.int32),
-                     mut_of: wp.array(dtype=wp.int32), mut_pos: wp.array2d(dtype=wp.int32),
-                     mut_val: wp.array2d(dtype=float), table: wp.array2d(dtype=float), tau_max: float,
-                     # outputs
-                     pool: wp.array2d(dtype=float), x: wp.array2d(dtype=float), y: wp.array2d(dtype=float),
-                     z: wp.array2d(dtype=float), tau: wp.array2d(dtype=float), Pu: wp.array2d(dtype=float),
-                     Ps: wp.array2d(dtype=float)):
+def variation_kernel(
+    seeds: wp.array(dtype=wp.int32),
+    gen: wp.array(dtype=wp.int32),
+    I: int,
+    alive: wp.array2d(dtype=wp.int32),
+    free: wp.array2d(dtype=wp.int32),
+    mut_of: wp.array(dtype=wp.int32),
+    mut_pos: wp.array2d(dtype=wp.int32),
+    mut_val: wp.array2d(dtype=float),
+    table: wp.array2d(dtype=float),
+    tau_max: float,
+    # outputs
+    pool: wp.array2d(dtype=float),
+    x: wp.array2d(dtype=float),
+    y: wp.array2d(dtype=float),
+    z: wp.array2d(dtype=float),
+    tau: wp.array2d(dtype=float),
+    Pu: wp.array2d(dtype=float),
+    Ps: wp.array2d(dtype=float),
+):
     """Pair k of population b: distinct uniform parents f, m and one u; arithmetic crossover
     ``c1 = u f + (1-u) m``, ``c2 = (1-u) f + u m`` into two free pool rows; the plan's mutations;
     both children decoded into batch columns b*I + 2k, b*I + 2k + 1."""
@@ -137,8 +169,14 @@ def variation_kernel(seeds: wp.array(dtype=wp.int32), gen: wp.array(dtype=wp.int
 
 
 @wp.func
-def candidate_fitness(pool_fit: wp.array(dtype=float), alive: wp.array2d(dtype=wp.int32),
-                      kid_fit: wp.array(dtype=float), b: int, I: int, c: int) -> float:
+def candidate_fitness(
+    pool_fit: wp.array(dtype=float),
+    alive: wp.array2d(dtype=wp.int32),
+    kid_fit: wp.array(dtype=float),
+    b: int,
+    I: int,
+    c: int,
+) -> float:
     """Fitness of candidate c of population b: parents are 0..I-1, offspring I..2I-1."""
     if c < I:
         return pool_fit[b * 2 * I + alive[b, c]]
@@ -146,10 +184,15 @@ def candidate_fitness(pool_fit: wp.array(dtype=float), alive: wp.array2d(dtype=w
 
 
 @wp.kernel
-def rank_order_kernel(pool_fit: wp.array(dtype=float), alive: wp.array2d(dtype=wp.int32),
-                      kid_fit: wp.array(dtype=float), I: int,
-                      # outputs
-                      order: wp.array2d(dtype=wp.int32), order_fit: wp.array2d(dtype=float)):
+def rank_order_kernel(
+    pool_fit: wp.array(dtype=float),
+    alive: wp.array2d(dtype=wp.int32),
+    kid_fit: wp.array(dtype=float),
+    I: int,
+    # outputs
+    order: wp.array2d(dtype=wp.int32),
+    order_fit: wp.array2d(dtype=float),
+):
     """Candidate e of population b finds its rank (better fitness first, ties by index) in O(2I): GPU sort."""
     tid = wp.tid()
     b = tid // (2 * I)
@@ -180,12 +223,19 @@ def insertion_sort(keys: wp.array2d(dtype=float), idx: wp.array2d(dtype=wp.int32
 
 
 @wp.kernel
-def merge_order_kernel(pool_fit: wp.array(dtype=float), alive: wp.array2d(dtype=wp.int32),
-                       kid_fit: wp.array(dtype=float), I: int,
-                       pk: wp.array2d(dtype=float), pi: wp.array2d(dtype=wp.int32),
-                       kk: wp.array2d(dtype=float), ki: wp.array2d(dtype=wp.int32),
-                       # outputs
-                       order: wp.array2d(dtype=wp.int32), order_fit: wp.array2d(dtype=float)):
+def merge_order_kernel(
+    pool_fit: wp.array(dtype=float),
+    alive: wp.array2d(dtype=wp.int32),
+    kid_fit: wp.array(dtype=float),
+    I: int,
+    pk: wp.array2d(dtype=float),
+    pi: wp.array2d(dtype=wp.int32),
+    kk: wp.array2d(dtype=float),
+    ki: wp.array2d(dtype=wp.int32),
+    # outputs
+    order: wp.array2d(dtype=wp.int32),
+    order_fit: wp.array2d(dtype=float),
+):
     """Population b: insertion-sort parents (already sorted after a generation) and offspring, then
     merge them stably (parents first on ties) -- the same order as :func:`rank_order_kernel`, CPU sort."""
     b = wp.tid()
@@ -210,8 +260,9 @@ def merge_order_kernel(pool_fit: wp.array(dtype=float), alive: wp.array2d(dtype=
 
 
 @wp.func
-def candidate_row(alive: wp.array2d(dtype=wp.int32), free: wp.array2d(dtype=wp.int32), b: int, I: int,
-                  c: int) -> int:
+def candidate_row(
+    alive: wp.array2d(dtype=wp.int32), free: wp.array2d(dtype=wp.int32), b: int, I: int, c: int
+) -> int:
     """Pool row (within population b) of candidate c: a parent's row or the free row its child went to."""
     if c < I:
         return alive[b, c]
@@ -219,13 +270,20 @@ def candidate_row(alive: wp.array2d(dtype=wp.int32), free: wp.array2d(dtype=wp.i
 
 
 @wp.kernel
-def survivor_kernel(alive: wp.array2d(dtype=wp.int32), free: wp.array2d(dtype=wp.int32),
-                    order: wp.array2d(dtype=wp.int32), order_fit: wp.array2d(dtype=float),
-                    keep: wp.array(dtype=wp.int32), cull: wp.array(dtype=wp.int32),
-                    active: wp.array(dtype=wp.int32), I: int,
-                    # outputs
-                    new_alive: wp.array2d(dtype=wp.int32), new_free: wp.array2d(dtype=wp.int32),
-                    pool_fit: wp.array(dtype=float)):
+def survivor_kernel(
+    alive: wp.array2d(dtype=wp.int32),
+    free: wp.array2d(dtype=wp.int32),
+    order: wp.array2d(dtype=wp.int32),
+    order_fit: wp.array2d(dtype=float),
+    keep: wp.array(dtype=wp.int32),
+    cull: wp.array(dtype=wp.int32),
+    active: wp.array(dtype=wp.int32),
+    I: int,
+    # outputs
+    new_alive: wp.array2d(dtype=wp.int32),
+    new_free: wp.array2d(dtype=wp.int32),
+    pool_fit: wp.array(dtype=float),
+):
     """Slot s of population b: the candidate at sorted rank ``keep[s]`` survives (its pool row becomes
     parent s, best first), the one at rank ``cull[s]`` dies (its row takes a child next time). No gene moves."""
     tid = wp.tid()
@@ -259,14 +317,26 @@ def standard_normal(s: wp.uint32, g: int) -> float:
 
 
 @wp.kernel
-def cma_sample_kernel(seeds: wp.array(dtype=wp.int32), gen: wp.array(dtype=wp.int32), I: int,
-                      free: wp.array2d(dtype=wp.int32), mask: wp.array(dtype=wp.int32),
-                      mean: wp.array2d(dtype=float), C: wp.array2d(dtype=float), sigma: wp.array(dtype=float),
-                      table: wp.array2d(dtype=float), tau_max: float,
-                      # outputs
-                      pool: wp.array2d(dtype=float), x: wp.array2d(dtype=float), y: wp.array2d(dtype=float),
-                      z: wp.array2d(dtype=float), tau: wp.array2d(dtype=float), Pu: wp.array2d(dtype=float),
-                      Ps: wp.array2d(dtype=float)):
+def cma_sample_kernel(
+    seeds: wp.array(dtype=wp.int32),
+    gen: wp.array(dtype=wp.int32),
+    I: int,
+    free: wp.array2d(dtype=wp.int32),
+    mask: wp.array(dtype=wp.int32),
+    mean: wp.array2d(dtype=float),
+    C: wp.array2d(dtype=float),
+    sigma: wp.array(dtype=float),
+    table: wp.array2d(dtype=float),
+    tau_max: float,
+    # outputs
+    pool: wp.array2d(dtype=float),
+    x: wp.array2d(dtype=float),
+    y: wp.array2d(dtype=float),
+    z: wp.array2d(dtype=float),
+    tau: wp.array2d(dtype=float),
+    Pu: wp.array2d(dtype=float),
+    Ps: wp.array2d(dtype=float),
+):
     """Sample i of population b: ``clip(m + sigma sqrt(C) z, 0, 1)`` on the evolved genes (the others
     keep m) into the free pool row i, decoded into batch column b*I + i (:func:`ga.operators_cma.sample`)."""
     tid = wp.tid()
@@ -283,9 +353,13 @@ def cma_sample_kernel(seeds: wp.array(dtype=wp.int32), gen: wp.array(dtype=wp.in
 
 
 @wp.kernel
-def key_kernel(fitness: wp.array(dtype=float), margins: wp.array2d(dtype=float), n_hard: int,
-               # outputs
-               kid_key: wp.array(dtype=float)):
+def key_kernel(
+    fitness: wp.array(dtype=float),
+    margins: wp.array2d(dtype=float),
+    n_hard: int,
+    # outputs
+    kid_key: wp.array(dtype=float),
+):
     """Deb's ranking key of row r (:func:`ga.operators_feasibility.ranking_key`): the fitness where positive,
     else minus the summed violation of the first ``n_hard`` margins (the hard constraints)."""
     r = wp.tid()
@@ -300,9 +374,12 @@ def key_kernel(fitness: wp.array(dtype=float), margins: wp.array2d(dtype=float),
 
 
 @wp.kernel
-def kid_rank_kernel(kid_key: wp.array(dtype=float), I: int,
-                    # outputs
-                    kid_order: wp.array2d(dtype=wp.int32)):
+def kid_rank_kernel(
+    kid_key: wp.array(dtype=float),
+    I: int,
+    # outputs
+    kid_order: wp.array2d(dtype=wp.int32),
+):
     """Sample e of population b finds its rank among the I samples (larger key first, ties by index)."""
     tid = wp.tid()
     b = tid // I
@@ -317,13 +394,22 @@ def kid_rank_kernel(kid_key: wp.array(dtype=float), I: int,
 
 
 @wp.kernel
-def cma_mean_kernel(active: wp.array(dtype=wp.int32), pool: wp.array2d(dtype=float),
-                    free: wp.array2d(dtype=wp.int32), kid_order: wp.array2d(dtype=wp.int32),
-                    weights: wp.array(dtype=float), par: wp.array(dtype=float), C: wp.array2d(dtype=float),
-                    sigma: wp.array(dtype=float), I: int,
-                    # outputs
-                    mean: wp.array2d(dtype=float), ps: wp.array2d(dtype=float), yw: wp.array2d(dtype=float),
-                    wy2: wp.array2d(dtype=float)):
+def cma_mean_kernel(
+    active: wp.array(dtype=wp.int32),
+    pool: wp.array2d(dtype=float),
+    free: wp.array2d(dtype=wp.int32),
+    kid_order: wp.array2d(dtype=wp.int32),
+    weights: wp.array(dtype=float),
+    par: wp.array(dtype=float),
+    C: wp.array2d(dtype=float),
+    sigma: wp.array(dtype=float),
+    I: int,
+    # outputs
+    mean: wp.array2d(dtype=float),
+    ps: wp.array2d(dtype=float),
+    yw: wp.array2d(dtype=float),
+    wy2: wp.array2d(dtype=float),
+):
     """Gene g of population b: ``y_w = sum w_j y_j`` and ``sum w_j y_j^2`` over the mu best samples,
     ``m' = m + sigma y_w`` and ``p_sigma'`` (:func:`ga.operators_cma.update`)."""
     tid = wp.tid()
@@ -348,10 +434,15 @@ def cma_mean_kernel(active: wp.array(dtype=wp.int32), pool: wp.array2d(dtype=flo
 
 
 @wp.kernel
-def cma_sigma_kernel(active: wp.array(dtype=wp.int32), gen: wp.array(dtype=wp.int32), par: wp.array(dtype=float),
-                     ps: wp.array2d(dtype=float),
-                     # outputs
-                     hs: wp.array(dtype=float), sigma: wp.array(dtype=float)):
+def cma_sigma_kernel(
+    active: wp.array(dtype=wp.int32),
+    gen: wp.array(dtype=wp.int32),
+    par: wp.array(dtype=float),
+    ps: wp.array2d(dtype=float),
+    # outputs
+    hs: wp.array(dtype=float),
+    sigma: wp.array(dtype=float),
+):
     """Population b: ``||p_sigma'||``, ``h_sigma`` and the step-size update ``sigma'`` (:func:`ga.operators_cma.update`)."""
     b = wp.tid()
     if active[b] == 0:
@@ -370,10 +461,16 @@ def cma_sigma_kernel(active: wp.array(dtype=wp.int32), gen: wp.array(dtype=wp.in
 
 
 @wp.kernel
-def cma_cov_kernel(active: wp.array(dtype=wp.int32), par: wp.array(dtype=float), hs: wp.array(dtype=float),
-                   yw: wp.array2d(dtype=float), wy2: wp.array2d(dtype=float),
-                   # outputs
-                   pc: wp.array2d(dtype=float), C: wp.array2d(dtype=float)):
+def cma_cov_kernel(
+    active: wp.array(dtype=wp.int32),
+    par: wp.array(dtype=float),
+    hs: wp.array(dtype=float),
+    yw: wp.array2d(dtype=float),
+    wy2: wp.array2d(dtype=float),
+    # outputs
+    pc: wp.array2d(dtype=float),
+    C: wp.array2d(dtype=float),
+):
     """Gene g of population b: ``p_c'`` and the rank-one + rank-mu update of the diagonal C (:func:`ga.operators_cma.update`)."""
     tid = wp.tid()
     G = C.shape[1]
@@ -388,8 +485,9 @@ def cma_cov_kernel(active: wp.array(dtype=wp.int32), par: wp.array(dtype=float),
     p = (1.0 - cc) * pc[b, g] + h * wp.sqrt(cc * (2.0 - cc) * par[cma.K_MUEFF]) * yw[b, g]
     pc[b, g] = p
     c = C[b, g]
-    C[b, g] = wp.max((1.0 - c1 - cmu) * c + c1 * (p * p + (1.0 - h) * cc * (2.0 - cc) * c) + cmu * wy2[b, g],
-                     cma.STATE_MIN)
+    C[b, g] = wp.max(
+        (1.0 - c1 - cmu) * c + c1 * (p * p + (1.0 - h) * cc * (2.0 - cc) * c) + cmu * wy2[b, g], cma.STATE_MIN
+    )
 
 
 # ---------------------------------------------------------------------- host side
@@ -422,31 +520,85 @@ class WarpEngine(DeviceEngine):
         alive, free = self.alive[src], self.free[src]
         rows = [self.pool, f["x"], f["y"], f["z"], f["tau"], f["Pu"], f["Ps"]]
         if cfg.operators == "paper":
-            wp.launch(plan_kernel, dim=B, inputs=[self.seeds, self.gen, I, cfg.mutants, self.starts, self.lengths],
-                      outputs=[self.perm, self.mut_of, self.mut_pos, self.mut_val], device=dev)
-            wp.launch(variation_kernel, dim=B * I // 2,
-                      inputs=[self.seeds, self.gen, I, alive, free, self.mut_of, self.mut_pos, self.mut_val,
-                              self.table, float(cfg.tau_max)], outputs=rows, device=dev)
+            wp.launch(
+                plan_kernel,
+                dim=B,
+                inputs=[self.seeds, self.gen, I, cfg.mutants, self.starts, self.lengths],
+                outputs=[self.perm, self.mut_of, self.mut_pos, self.mut_val],
+                device=dev,
+            )
+            wp.launch(
+                variation_kernel,
+                dim=B * I // 2,
+                inputs=[
+                    self.seeds,
+                    self.gen,
+                    I,
+                    alive,
+                    free,
+                    self.mut_of,
+                    self.mut_pos,
+                    self.mut_val,
+                    self.table,
+                    float(cfg.tau_max),
+                ],
+                outputs=rows,
+                device=dev,
+            )
             self.be.run_fitness(self.fit_batch)
             kid_key = self.fit_batch.fitness
         else:
-            wp.launch(cma_sample_kernel, dim=B * I,
-                      inputs=[self.seeds, self.gen, I, free, self.mask, self.mean, self.C, self.sigma, self.table,
-                              float(cfg.tau_max)], outputs=rows, device=dev)
+            wp.launch(
+                cma_sample_kernel,
+                dim=B * I,
+                inputs=[
+                    self.seeds,
+                    self.gen,
+                    I,
+                    free,
+                    self.mask,
+                    self.mean,
+                    self.C,
+                    self.sigma,
+                    self.table,
+                    float(cfg.tau_max),
+                ],
+                outputs=rows,
+                device=dev,
+            )
             self.be.run_fitness(self.fit_batch)
             kid_key = self.kid_key
-            wp.launch(key_kernel, dim=B * I, inputs=[self.fit_batch.fitness, self.fit_batch.margins, len(GA_HARD)],
-                      outputs=[kid_key], device=dev)
+            wp.launch(
+                key_kernel,
+                dim=B * I,
+                inputs=[self.fit_batch.fitness, self.fit_batch.margins, len(GA_HARD)],
+                outputs=[kid_key],
+                device=dev,
+            )
             wp.launch(kid_rank_kernel, dim=B * I, inputs=[kid_key, I], outputs=[self.kid_order], device=dev)
         if self.merge:
-            wp.launch(merge_order_kernel, dim=B, inputs=[self.pool_fit, alive, kid_key, I, *self.scratch],
-                      outputs=[self.order, self.order_fit], device=dev)
+            wp.launch(
+                merge_order_kernel,
+                dim=B,
+                inputs=[self.pool_fit, alive, kid_key, I, *self.scratch],
+                outputs=[self.order, self.order_fit],
+                device=dev,
+            )
         else:
-            wp.launch(rank_order_kernel, dim=B * 2 * I, inputs=[self.pool_fit, alive, kid_key, I],
-                      outputs=[self.order, self.order_fit], device=dev)
-        wp.launch(survivor_kernel, dim=B * I,
-                  inputs=[alive, free, self.order, self.order_fit, self.keep, self.cull, self.active, I],
-                  outputs=[self.alive[1 - src], self.free[1 - src], self.pool_fit], device=dev)
+            wp.launch(
+                rank_order_kernel,
+                dim=B * 2 * I,
+                inputs=[self.pool_fit, alive, kid_key, I],
+                outputs=[self.order, self.order_fit],
+                device=dev,
+            )
+        wp.launch(
+            survivor_kernel,
+            dim=B * I,
+            inputs=[alive, free, self.order, self.order_fit, self.keep, self.cull, self.active, I],
+            outputs=[self.alive[1 - src], self.free[1 - src], self.pool_fit],
+            device=dev,
+        )
         if cfg.operators == "sep-cma":
             self.launch_cma_update(free)
         wp.launch(tick_kernel, dim=1, inputs=[self.gen], device=dev)
@@ -454,13 +606,27 @@ class WarpEngine(DeviceEngine):
     def launch_cma_update(self, free: wp.array) -> None:
         """The sep-CMA-ES update from this generation's samples (rows ``free``, order ``kid_order``)."""
         B, G, dev, active, par = self.batch.B, self.G, self.be.device, self.active, self.cma_table
-        wp.launch(cma_mean_kernel, dim=B * G,
-                  inputs=[active, self.pool, free, self.kid_order, self.weights, par, self.C, self.sigma, self.I],
-                  outputs=[self.mean, self.ps, self.yw, self.wy2], device=dev)
-        wp.launch(cma_sigma_kernel, dim=B, inputs=[active, self.gen, par, self.ps], outputs=[self.hs, self.sigma],
-                  device=dev)
-        wp.launch(cma_cov_kernel, dim=B * G, inputs=[active, par, self.hs, self.yw, self.wy2],
-                  outputs=[self.pc, self.C], device=dev)
+        wp.launch(
+            cma_mean_kernel,
+            dim=B * G,
+            inputs=[active, self.pool, free, self.kid_order, self.weights, par, self.C, self.sigma, self.I],
+            outputs=[self.mean, self.ps, self.yw, self.wy2],
+            device=dev,
+        )
+        wp.launch(
+            cma_sigma_kernel,
+            dim=B,
+            inputs=[active, self.gen, par, self.ps],
+            outputs=[self.hs, self.sigma],
+            device=dev,
+        )
+        wp.launch(
+            cma_cov_kernel,
+            dim=B * G,
+            inputs=[active, par, self.hs, self.yw, self.wy2],
+            outputs=[self.pc, self.C],
+            device=dev,
+        )
 
     def generation(self, src: int) -> None:
         """One generation: a graph replay when captured, else the launches."""

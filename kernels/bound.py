@@ -84,9 +84,18 @@ def _cell_distance(W: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.clip(W, lo, hi) - W, axis=-1)
 
 
-def max_rate_mix(sc: Scenario, lam: float, lo: np.ndarray, hi: np.ndarray, Pu: float, Ps: float,
-                 balls: Sequence[tuple[np.ndarray, float]] = (), seed_point: np.ndarray | None = None,
-                 rtol: float = 1e-7, max_cells: int = MAX_CELLS) -> tuple[float, float, np.ndarray | None]:
+def max_rate_mix(
+    sc: Scenario,
+    lam: float,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    Pu: float,
+    Ps: float,
+    balls: Sequence[tuple[np.ndarray, float]] = (),
+    seed_point: np.ndarray | None = None,
+    rtol: float = 1e-7,
+    max_cells: int = MAX_CELLS,
+) -> tuple[float, float, np.ndarray | None]:
     """Certified ``(upper, lower, argmax)`` of ``max rate_mix`` over the box ``[lo, hi]`` cut by ``balls``.
 
     ``lower`` is the value at ``argmax``, a point of the region (``seed_point``, if given, must lie
@@ -130,7 +139,7 @@ def max_rate_mix(sc: Scenario, lam: float, lo: np.ndarray, hi: np.ndarray, Pu: f
     if seed_point is not None:
         best_at = np.asarray(seed_point, dtype=float)
         best = float(value(best_at[None])[0])
-    settled = -np.inf                                    # largest upper bound of cells no longer split
+    settled = -np.inf  # largest upper bound of cells no longer split
     while len(cells_lo):
         keep = np.ones(len(cells_lo), dtype=bool)
         for c, r in balls:
@@ -153,7 +162,7 @@ def max_rate_mix(sc: Scenario, lam: float, lo: np.ndarray, hi: np.ndarray, Pu: f
         if 2 * len(cells_lo) > max_cells:
             return max(settled, float(upper.max()), best), best, best_at
         gain = np.empty_like(cells_lo)
-        for i in range(3):                               # upper bound with axis i collapsed onto `near`
+        for i in range(3):  # upper bound with axis i collapsed onto `near`
             c_lo, c_hi = cells_lo.copy(), cells_hi.copy()
             c_lo[:, i] = c_hi[:, i] = near[:, i]
             gain[:, i] = upper - cell_upper(c_lo, c_hi)
@@ -185,8 +194,14 @@ def reach_balls(sc: Scenario, m: int, n: int, altitude: float | None) -> list[tu
     return [(qI, n * sc.step_max * REACH_SLACK), (qF, (sc.N - n) * sc.step_max * REACH_SLACK)]
 
 
-def reach_rates(sc: Scenario, m: int, altitude: float | None = None, Pu: float | None = None,
-                Ps: float | None = None, rtol: float = 1e-6) -> dict[int, tuple[float, float]]:
+def reach_rates(
+    sc: Scenario,
+    m: int,
+    altitude: float | None = None,
+    Pu: float | None = None,
+    Ps: float | None = None,
+    rtol: float = 1e-6,
+) -> dict[int, tuple[float, float]]:
     """``{n: (max Rd, max Ru)}`` [bit/s] over slot n's reachable region, for the slots whose region
     is not the whole box (certified upper bounds; independent of lambda, so computed once)."""
     lo, hi, Pu_v, Ps_v = _powers_and_box(sc, altitude, Pu, Ps)
@@ -196,15 +211,22 @@ def reach_rates(sc: Scenario, m: int, altitude: float | None = None, Pu: float |
         balls = reach_balls(sc, m, n, altitude)
         if all(np.linalg.norm(corners - c, axis=1).max() <= r for c, r in balls):
             continue
-        seed = balls[0][0] + n / sc.N * (balls[1][0] - balls[0][0])       # on the straight path
-        out[n] = tuple(max_rate_mix(sc, lam, lo, hi, Pu_v, Ps_v, balls, seed, rtol, REACH_CELLS)[0]
-                       for lam in (0.0, 1.0))
+        seed = balls[0][0] + n / sc.N * (balls[1][0] - balls[0][0])  # on the straight path
+        out[n] = tuple(
+            max_rate_mix(sc, lam, lo, hi, Pu_v, Ps_v, balls, seed, rtol, REACH_CELLS)[0] for lam in (0.0, 1.0)
+        )
     return out
 
 
-def dual_function(sc: Scenario, lam: float, altitude: float | None = None, Pu: float | None = None,
-                  Ps: float | None = None, rtol: float = 1e-7,
-                  reach: dict[int, tuple[float, float]] | None = None) -> float:
+def dual_function(
+    sc: Scenario,
+    lam: float,
+    altitude: float | None = None,
+    Pu: float | None = None,
+    Ps: float | None = None,
+    rtol: float = 1e-7,
+    reach: dict[int, tuple[float, float]] | None = None,
+) -> float:
     """``g(lambda)`` [bit] (module docstring), with the inner max certified from above.
 
     ``reach`` (from :func:`reach_rates`) tightens the listed slots to
@@ -218,8 +240,15 @@ def dual_function(sc: Scenario, lam: float, altitude: float | None = None, Pu: f
     return lam * sc.c_r * sc.S + sc.dt * slots
 
 
-def uav_bound(sc: Scenario, m: int = 0, reach: bool = False, altitude: float | None = None,
-              Pu: float | None = None, Ps: float | None = None, rtol: float = 1e-7) -> dict:
+def uav_bound(
+    sc: Scenario,
+    m: int = 0,
+    reach: bool = False,
+    altitude: float | None = None,
+    Pu: float | None = None,
+    Ps: float | None = None,
+    rtol: float = 1e-7,
+) -> dict:
     """The relaxation bound of UAV ``m``: ``{"bound": min g [bit], "lambda": its multiplier, "g0", "g1"}``.
 
     Golden-section search of g over [0, 1]; the smallest g evaluated is returned (each is a valid bound).
@@ -244,11 +273,22 @@ def uav_bound(sc: Scenario, m: int = 0, reach: bool = False, altitude: float | N
             x2 = a + GOLDEN * (b - a)
             f2 = evaluated[x2] = g(x2)
     lam = min(evaluated, key=evaluated.get)
-    return {"bound": evaluated[lam] * ADMITTED_SLACK, "lambda": lam, "g0": evaluated[0.0], "g1": evaluated[1.0]}
+    return {
+        "bound": evaluated[lam] * ADMITTED_SLACK,
+        "lambda": lam,
+        "g0": evaluated[0.0],
+        "g1": evaluated[1.0],
+    }
 
 
-def uav_bounds(sc: Scenario, reach: bool = False, altitude: float | None = None, Pu: float | None = None,
-               Ps: float | None = None, rtol: float = 1e-7) -> np.ndarray:
+def uav_bounds(
+    sc: Scenario,
+    reach: bool = False,
+    altitude: float | None = None,
+    Pu: float | None = None,
+    Ps: float | None = None,
+    rtol: float = 1e-7,
+) -> np.ndarray:
     """Per-UAV relaxation bounds [bit], shape (M,). Without ``reach`` they are equal (end points are dropped)."""
     if not reach:
         return np.full(sc.M, uav_bound(sc, 0, False, altitude, Pu, Ps, rtol)["bound"])

@@ -45,8 +45,9 @@ class DeviceBackendBase(ABC):
         if device in DEVICES and (device == "cpu" or cuda_seen):
             return
         problem = f"has no device {device!r}" if device not in DEVICES else "sees no CUDA device"
-        raise BackendUnavailableError(f"backend {cls.name!r} {problem}; available devices: "
-                                      f"{', '.join(cls.available_devices())}")
+        raise BackendUnavailableError(
+            f"backend {cls.name!r} {problem}; available devices: {', '.join(cls.available_devices())}"
+        )
 
     # hooks, documented in the module docstring
     @staticmethod
@@ -74,8 +75,10 @@ class DeviceBackendBase(ABC):
     def _allocate(self, params: np.ndarray, row_param: np.ndarray, N: int, per_slot: bool) -> Batch:
         params32, row_param32 = layout.check_batch_spec(params, row_param, N)
         R, N = row_param32.size, int(N)
-        fields = {name: self._alloc(shape, dtype)
-                  for name, (shape, dtype) in layout.field_shapes(R, N, params32.shape[0], per_slot).items()}
+        fields = {
+            name: self._alloc(shape, dtype)
+            for name, (shape, dtype) in layout.field_shapes(R, N, params32.shape[0], per_slot).items()
+        }
         self._upload(fields["params"], params32)
         self._upload(fields["row_param"], row_param32)
         return Batch(R, N, fields)
@@ -99,10 +102,14 @@ class DeviceBackendBase(ABC):
         """Launch ``dts_kernel``: overwrite ``batch.tau`` with the closed-form DTS ratios (Theorem 1)."""
         self._run("dts", batch, layout.DTS_INPUTS, ("tau",), float(bounds[0]), float(bounds[1]))
 
-    def _run(self, kernel: str, batch: Batch, inputs: tuple[str, ...], outputs: tuple[str, ...], *scalars) -> None:
+    def _run(
+        self, kernel: str, batch: Batch, inputs: tuple[str, ...], outputs: tuple[str, ...], *scalars
+    ) -> None:
         """Launch ``kernels[kernel]`` on the named input fields, then ``scalars``, then the named output fields."""
         f = batch.fields
-        self._launch(self.kernels[kernel], batch, [*(f[k] for k in inputs), *scalars], [f[k] for k in outputs])
+        self._launch(
+            self.kernels[kernel], batch, [*(f[k] for k in inputs), *scalars], [f[k] for k in outputs]
+        )
 
     def to_numpy(self, batch: Batch, field_name: str) -> np.ndarray:
         """Host copy of one batch field (synchronises); never a view of device memory."""
@@ -132,7 +139,9 @@ class DeviceBackendBase(ABC):
         out = {k: self.to_numpy(batch, k) for k in (*layout.OUTPUT_FIELDS, *layout.SLOT_FIELDS)}
         return layout.assemble_evaluation(sc, lead, out, self.tol, self.name, self.device)
 
-    def dts_closed_form(self, sc: Scenario, q, Pu, Ps, bounds: tuple[float, float] = (0.1, 0.9)) -> np.ndarray:
+    def dts_closed_form(
+        self, sc: Scenario, q, Pu, Ps, bounds: tuple[float, float] = (0.1, 0.9)
+    ) -> np.ndarray:
         """:func:`kernels.numpy_backend.dts_closed_form` in float32 on the device; ``tau (..., M, N)``."""
         lead, batch = self._host_batch(sc, *check_inputs(sc, q, np.zeros(np.shape(Pu)), Pu, Ps))
         self.run_dts(batch, bounds)

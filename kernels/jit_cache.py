@@ -49,10 +49,13 @@ def kernel_cache_dir(backend: str) -> Path:
         path.mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError):
         file = next((p for p in (path, *path.parents) if p.exists() and not p.is_dir()), path)
-        raise BackendUnavailableError(f"kernel cache {path} is not usable: {file} is a file, not a directory"
-                                      f"{hint}") from None
+        raise BackendUnavailableError(
+            f"kernel cache {path} is not usable: {file} is a file, not a directory{hint}"
+        ) from None
     except OSError as exc:
-        raise BackendUnavailableError(f"kernel cache {path} cannot be created: {exc.strerror}{hint}") from None
+        raise BackendUnavailableError(
+            f"kernel cache {path} cannot be created: {exc.strerror}{hint}"
+        ) from None
     if not os.access(path, os.W_OK | os.X_OK):
         raise BackendUnavailableError(f"kernel cache {path} is not writable{hint}")
     return path

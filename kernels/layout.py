@@ -70,11 +70,21 @@ class Batch:
 
 def field_shapes(R: int, N: int, n_param_rows: int, per_slot: bool) -> dict[str, tuple[tuple[int, ...], str]]:
     """Field name -> (shape, dtype) of a batch of ``R`` rows and ``N`` slots."""
-    shapes = {"x": ((N + 1, R), "float32"), "y": ((N + 1, R), "float32"), "z": ((N + 1, R), "float32"),
-              "tau": ((N, R), "float32"), "Pu": ((N, R), "float32"), "Ps": ((N, R), "float32"),
-              "params": ((n_param_rows, K), "float32"), "row_param": ((R,), "int32"),
-              "fitness": ((R,), "float32"), "throughput": ((R,), "float32"), "uplink": ((R,), "float32"),
-              "margins": ((len(CONSTRAINTS), R), "float32"), "first_violation": ((R,), "int32")}
+    shapes = {
+        "x": ((N + 1, R), "float32"),
+        "y": ((N + 1, R), "float32"),
+        "z": ((N + 1, R), "float32"),
+        "tau": ((N, R), "float32"),
+        "Pu": ((N, R), "float32"),
+        "Ps": ((N, R), "float32"),
+        "params": ((n_param_rows, K), "float32"),
+        "row_param": ((R,), "int32"),
+        "fitness": ((R,), "float32"),
+        "throughput": ((R,), "float32"),
+        "uplink": ((R,), "float32"),
+        "margins": ((len(CONSTRAINTS), R), "float32"),
+        "first_violation": ((R,), "int32"),
+    }
     if per_slot:
         shapes.update({name: ((N, R), "float32") for name in SLOT_FIELDS})
     return shapes
@@ -84,16 +94,22 @@ def check_batch_spec(params: np.ndarray, row_param: np.ndarray, N: int) -> tuple
     """Validate ``new_batch`` arguments; returns ``params`` float32 (n, K) and ``row_param`` int32 (R,)."""
     params = np.asarray(params, dtype=np.float64)
     if params.ndim != 2 or params.shape[1] != K or params.shape[0] < 1:
-        raise ShapeError(f"params has shape {params.shape}; expected (n_param_rows >= 1, K = {K}) from pack_params")
+        raise ShapeError(
+            f"params has shape {params.shape}; expected (n_param_rows >= 1, K = {K}) from pack_params"
+        )
     if not np.all(np.isfinite(params)):
         raise ShapeError("params holds NaN or inf; build it with kernels.params.pack_params")
     row_param = np.asarray(row_param)
     if row_param.ndim != 1 or row_param.size < 1 or not np.issubdtype(row_param.dtype, np.integer):
-        raise ShapeError(f"row_param must be a 1-D integer array with R >= 1 entries, got shape {row_param.shape} "
-                         f"dtype {row_param.dtype}")
+        raise ShapeError(
+            f"row_param must be a 1-D integer array with R >= 1 entries, got shape {row_param.shape} "
+            f"dtype {row_param.dtype}"
+        )
     if row_param.min() < 0 or row_param.max() >= params.shape[0]:
-        raise ShapeError(f"row_param entries must lie in [0, {params.shape[0] - 1}] (rows of params), "
-                         f"got [{row_param.min()}, {row_param.max()}]")
+        raise ShapeError(
+            f"row_param entries must lie in [0, {params.shape[0] - 1}] (rows of params), "
+            f"got [{row_param.min()}, {row_param.max()}]"
+        )
     if int(N) != N or N < 1:
         raise ShapeError(f"N must be a positive integer, got {N!r}")
     return params.astype(np.float32), row_param.astype(np.int32)
@@ -102,12 +118,21 @@ def check_batch_spec(params: np.ndarray, row_param: np.ndarray, N: int) -> tuple
 def slot_major(R: int, N: int, q, tau, Pu, Ps) -> dict[str, np.ndarray]:
     """Host arrays ``q (R, N+1, 3)``, ``tau, Pu, Ps (R, N)`` -> contiguous float32 slot-major fields."""
     arrays = {}
-    for name, value, shape in (("q", q, (R, N + 1, 3)), ("tau", tau, (R, N)), ("Pu", Pu, (R, N)), ("Ps", Ps, (R, N))):
+    for name, value, shape in (
+        ("q", q, (R, N + 1, 3)),
+        ("tau", tau, (R, N)),
+        ("Pu", Pu, (R, N)),
+        ("Ps", Ps, (R, N)),
+    ):
         arr = np.asarray(value, dtype=np.float32)
         if arr.shape != shape:
-            raise ShapeError(f"{name} has shape {arr.shape}; expected {shape} (R rows of the batch, N = {N} slots)")
+            raise ShapeError(
+                f"{name} has shape {arr.shape}; expected {shape} (R rows of the batch, N = {N} slots)"
+            )
         if not np.all(np.isfinite(arr)):
-            raise ShapeError(f"{name} holds NaN or inf (or a value beyond float32 range); every entry must be finite")
+            raise ShapeError(
+                f"{name} holds NaN or inf (or a value beyond float32 range); every entry must be finite"
+            )
         arrays[name] = arr
     q32 = arrays["q"]
     out = {axis: np.ascontiguousarray(q32[:, :, i].T) for i, axis in enumerate("xyz")}
@@ -125,12 +150,20 @@ def population_rows(sc: Scenario, q: np.ndarray, tau: np.ndarray, Pu: np.ndarray
     P = int(np.prod(lead, dtype=np.int64))
     R = P * M
     row_param = np.tile(np.arange(M, dtype=np.int32), P)
-    return (lead, pack_params(scenario_rows(sc)), row_param, q.reshape(R, N + 1, 3),
-            tau.reshape(R, N), Pu.reshape(R, N), Ps.reshape(R, N))
+    return (
+        lead,
+        pack_params(scenario_rows(sc)),
+        row_param,
+        q.reshape(R, N + 1, 3),
+        tau.reshape(R, N),
+        Pu.reshape(R, N),
+        Ps.reshape(R, N),
+    )
 
 
-def assemble_evaluation(sc: Scenario, lead: tuple[int, ...], out: dict[str, np.ndarray], tol: float,
-                        backend: str, device: str) -> Evaluation:
+def assemble_evaluation(
+    sc: Scenario, lead: tuple[int, ...], out: dict[str, np.ndarray], tol: float, backend: str, device: str
+) -> Evaluation:
     """Build an :class:`Evaluation` with axes ``(*lead, M)`` from host copies of the batch outputs.
 
     The flags are ``margin >= -tol`` compared in float32, exactly as the kernels decide the fitness.
@@ -140,7 +173,17 @@ def assemble_evaluation(sc: Scenario, lead: tuple[int, ...], out: dict[str, np.n
     margins = {k: out["margins"][i].reshape(shape) for i, k in enumerate(CONSTRAINTS)}
     ok = {k: margins[k] >= neg_tol for k in CONSTRAINTS}
     per_slot = {k: np.ascontiguousarray(out[k].T).reshape(*shape, sc.N) for k in SLOT_FIELDS}
-    return Evaluation(**per_slot, throughput=out["throughput"].reshape(shape), uplink=out["uplink"].reshape(shape),
-                      fitness=out["fitness"].reshape(shape), feasible=np.logical_and.reduce([ok[k] for k in CONSTRAINTS]),
-                      constraints=ok, margins=margins, first_violation_29d=out["first_violation"].reshape(shape),
-                      tol=tol, backend=backend, dtype="float32", meta={"device": device})
+    return Evaluation(
+        **per_slot,
+        throughput=out["throughput"].reshape(shape),
+        uplink=out["uplink"].reshape(shape),
+        fitness=out["fitness"].reshape(shape),
+        feasible=np.logical_and.reduce([ok[k] for k in CONSTRAINTS]),
+        constraints=ok,
+        margins=margins,
+        first_violation_29d=out["first_violation"].reshape(shape),
+        tol=tol,
+        backend=backend,
+        dtype="float32",
+        meta={"device": device},
+    )

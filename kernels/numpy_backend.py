@@ -19,6 +19,7 @@ DIST_FLOOR = 1e-3
 """Distances below this [m] are raised to it, so a waypoint on top of Ws or Wd gives a large
 finite rate instead of 0/0 (such a point is outside every physical flight box)."""
 
+
 # ---------------------------------------------------------------------- section 4, per slot
 def distances(sc: Scenario, q_end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``dsu = ||q - Ws||`` and ``ddu = ||q - Wd||`` [m] at slot end points ``q_end (..., 3)``."""
@@ -98,17 +99,31 @@ def evaluate(sc: Scenario, q, tau, Pu, Ps) -> Evaluation:
 
     margins = {
         "speed": relaxed(D, sc.step_max).min(axis=-1),
-        "endpoints": 0.0 - np.maximum(np.linalg.norm(q[..., 0, :] - sc.qI_array, axis=-1),
-                                 np.linalg.norm(q[..., -1, :] - sc.qF_array, axis=-1)),
-        "box": np.minimum(relaxed(q, np.asarray(sc.box_hi)), relaxed(-q, -np.asarray(sc.box_lo))).min(axis=(-2, -1)),
-        "bounds": np.minimum.reduce([
-            relaxed(tau, 1.0), relaxed(-tau, 0.0), relaxed(Pu, sc.Pu_max), relaxed(-Pu, 0.0),
-            relaxed(Ps, sc.Ps_max), relaxed(-Ps, 0.0), relaxed(Pu + Ps, sc.P_max),
-        ]).min(axis=-1),
+        "endpoints": 0.0
+        - np.maximum(
+            np.linalg.norm(q[..., 0, :] - sc.qI_array, axis=-1),
+            np.linalg.norm(q[..., -1, :] - sc.qF_array, axis=-1),
+        ),
+        "box": np.minimum(relaxed(q, np.asarray(sc.box_hi)), relaxed(-q, -np.asarray(sc.box_lo))).min(
+            axis=(-2, -1)
+        ),
+        "bounds": np.minimum.reduce(
+            [
+                relaxed(tau, 1.0),
+                relaxed(-tau, 0.0),
+                relaxed(Pu, sc.Pu_max),
+                relaxed(-Pu, 0.0),
+                relaxed(Ps, sc.Ps_max),
+                relaxed(-Ps, 0.0),
+                relaxed(Pu + Ps, sc.P_max),
+            ]
+        ).min(axis=-1),
         "29b": relaxed(F, uplink + sc.c_r * sc.S),
         "29c": relaxed(sc.S, F),
     }
-    energy_slack = relaxed(np.cumsum(sc.flight_energy_scale * E_fly + E_tx, axis=-1), sc.E0 + np.cumsum(E_h, axis=-1))
+    energy_slack = relaxed(
+        np.cumsum(sc.flight_energy_scale * E_fly + E_tx, axis=-1), sc.E0 + np.cumsum(E_h, axis=-1)
+    )
     margins["energy"] = energy_slack.min(axis=-1)
     violated = energy_slack < -tol
     first = np.where(violated.any(axis=-1), violated.argmax(axis=-1) + 1, -1)
@@ -117,9 +132,22 @@ def evaluate(sc: Scenario, q, tau, Pu, Ps) -> Evaluation:
     hard = np.logical_and.reduce([ok[k] for k in GA_HARD])
     fitness = np.where(hard, np.where(ok["29c"], F, sc.penalty * F), 0.0)
     feasible = hard & ok["29c"]
-    return Evaluation(Ru=Ru, Rd=Rd, E_fly=E_fly, E_tx=E_tx, E_h=E_h, D=D, throughput=F, uplink=uplink,
-                      fitness=fitness, feasible=feasible, constraints={k: ok[k] for k in CONSTRAINTS},
-                      margins={k: margins[k] for k in CONSTRAINTS}, first_violation_29d=first, tol=tol)
+    return Evaluation(
+        Ru=Ru,
+        Rd=Rd,
+        E_fly=E_fly,
+        E_tx=E_tx,
+        E_h=E_h,
+        D=D,
+        throughput=F,
+        uplink=uplink,
+        fitness=fitness,
+        feasible=feasible,
+        constraints={k: ok[k] for k in CONSTRAINTS},
+        margins={k: margins[k] for k in CONSTRAINTS},
+        first_violation_29d=first,
+        tol=tol,
+    )
 
 
 # ---------------------------------------------------------------------- section 7
@@ -153,8 +181,11 @@ def dts_closed_form(sc: Scenario, q, Pu, Ps, bounds: tuple[float, float] = (0.1,
     E_fly = sc.flight_energy_scale * flight_energy(sc, step_lengths(q))
     gap = Rd - Ru
     with np.errstate(divide="ignore", invalid="ignore"):
-        tau = np.where(gap > 0, sc.c_r * sc.S / (sc.N * sc.dt * np.where(gap > 0, gap, 1.0)),
-                       (X1 - E_fly) / (X1 + sc.dt * (sc.Pb + Pu)))
+        tau = np.where(
+            gap > 0,
+            sc.c_r * sc.S / (sc.N * sc.dt * np.where(gap > 0, gap, 1.0)),
+            (X1 - E_fly) / (X1 + sc.dt * (sc.Pb + Pu)),
+        )
     return safeguard(tau, bounds)
 
 
@@ -174,8 +205,10 @@ class NumpyBackend:
 
     def __init__(self, device: str = "cpu") -> None:
         if device != "cpu":
-            raise BackendUnavailableError(f"backend 'numpy' runs on the CPU only (device 'cpu'), got device "
-                                          f"{device!r}; use --backend warp or taichi for cuda")
+            raise BackendUnavailableError(
+                f"backend 'numpy' runs on the CPU only (device 'cpu'), got device "
+                f"{device!r}; use --backend warp or taichi for cuda"
+            )
         self.device = device
 
     def __repr__(self) -> str:

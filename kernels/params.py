@@ -20,15 +20,52 @@ from skycache.scenario import Scenario
 
 PARAM_NAMES: tuple[str, ...] = (
     # radio, eqs. (21)-(22), (7)
-    "B", "theta", "alpha", "w0", "eta", "cache_gain", "mu", "P_WPT", "Pb",
+    "B",
+    "theta",
+    "alpha",
+    "w0",
+    "eta",
+    "cache_gain",
+    "mu",
+    "P_WPT",
+    "Pb",
     # bounds (29e), (29f), demand (29b)-(29c)
-    "Pu_max", "Ps_max", "P_max", "S", "c_r", "step_max",
+    "Pu_max",
+    "Ps_max",
+    "P_max",
+    "S",
+    "c_r",
+    "step_max",
     # time and flight energy, eq. (9), (29d)
-    "dt", "P0", "P1", "k1", "k2", "k3", "flight_energy_scale", "E0", "penalty", "tol",
+    "dt",
+    "P0",
+    "P1",
+    "k1",
+    "k2",
+    "k3",
+    "flight_energy_scale",
+    "E0",
+    "penalty",
+    "tol",
     # geometry [m]
-    "Ws_x", "Ws_y", "Ws_z", "Wd_x", "Wd_y", "Wd_z",
-    "lo_x", "lo_y", "lo_z", "hi_x", "hi_y", "hi_z",
-    "qI_x", "qI_y", "qI_z", "qF_x", "qF_y", "qF_z",
+    "Ws_x",
+    "Ws_y",
+    "Ws_z",
+    "Wd_x",
+    "Wd_y",
+    "Wd_z",
+    "lo_x",
+    "lo_y",
+    "lo_z",
+    "hi_x",
+    "hi_y",
+    "hi_z",
+    "qI_x",
+    "qI_y",
+    "qI_z",
+    "qF_x",
+    "qF_y",
+    "qF_z",
 )
 COL: dict[str, int] = {name: i for i, name in enumerate(PARAM_NAMES)}
 K = len(PARAM_NAMES)
@@ -37,14 +74,40 @@ K = len(PARAM_NAMES)
 def param_row(sc: Scenario, m: int, dtype: str = "float32") -> np.ndarray:
     """The parameter row (K,) float64 of UAV ``m`` of ``sc``; ``tol`` is that of ``dtype``."""
     values = {
-        "B": sc.B, "theta": sc.theta, "alpha": sc.alpha, "w0": sc.w0, "eta": sc.eta, "cache_gain": sc.cache_gain,
-        "mu": sc.mu, "P_WPT": sc.P_WPT, "Pb": sc.Pb, "Pu_max": sc.Pu_max, "Ps_max": sc.Ps_max, "P_max": sc.P_max,
-        "S": sc.S, "c_r": sc.c_r, "step_max": sc.step_max, "dt": sc.dt, "P0": sc.P0, "P1": sc.P1, "k1": sc.k1,
-        "k2": sc.k2, "k3": sc.k3, "flight_energy_scale": sc.flight_energy_scale, "E0": sc.E0,
-        "penalty": sc.penalty, "tol": TOL[dtype],
+        "B": sc.B,
+        "theta": sc.theta,
+        "alpha": sc.alpha,
+        "w0": sc.w0,
+        "eta": sc.eta,
+        "cache_gain": sc.cache_gain,
+        "mu": sc.mu,
+        "P_WPT": sc.P_WPT,
+        "Pb": sc.Pb,
+        "Pu_max": sc.Pu_max,
+        "Ps_max": sc.Ps_max,
+        "P_max": sc.P_max,
+        "S": sc.S,
+        "c_r": sc.c_r,
+        "step_max": sc.step_max,
+        "dt": sc.dt,
+        "P0": sc.P0,
+        "P1": sc.P1,
+        "k1": sc.k1,
+        "k2": sc.k2,
+        "k3": sc.k3,
+        "flight_energy_scale": sc.flight_energy_scale,
+        "E0": sc.E0,
+        "penalty": sc.penalty,
+        "tol": TOL[dtype],
     }
-    for prefix, point in (("Ws", sc.Ws), ("Wd", sc.Wd), ("lo", sc.box_lo), ("hi", sc.box_hi),
-                          ("qI", sc.qI[m]), ("qF", sc.qF[m])):
+    for prefix, point in (
+        ("Ws", sc.Ws),
+        ("Wd", sc.Wd),
+        ("lo", sc.box_lo),
+        ("hi", sc.box_hi),
+        ("qI", sc.qI[m]),
+        ("qF", sc.qF[m]),
+    ):
         values.update({f"{prefix}_{axis}": v for axis, v in zip("xyz", point)})
     return np.array([values[name] for name in PARAM_NAMES], dtype=np.float64)
 

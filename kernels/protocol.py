@@ -28,7 +28,9 @@ class Backend(Protocol):
     def evaluate(self, sc: Scenario, q, tau, Pu, Ps) -> Evaluation:
         """Objective, uplink sum, every constraint margin and flag, GA fitness (sections 4-6), axes ``(..., M)``."""
 
-    def dts_closed_form(self, sc: Scenario, q, Pu, Ps, bounds: tuple[float, float] = (0.1, 0.9)) -> np.ndarray:
+    def dts_closed_form(
+        self, sc: Scenario, q, Pu, Ps, bounds: tuple[float, float] = (0.1, 0.9)
+    ) -> np.ndarray:
         """Per-slot DTS ratio ``tau (..., M, N)``, Theorem 1 with the safeguard ``bounds`` (section 7)."""
 
 
@@ -39,7 +41,9 @@ class DeviceBackend(Backend, Protocol):
 
     jit_seconds: float | None
 
-    def new_batch(self, params: np.ndarray, row_param: np.ndarray, N: int, per_slot: bool = False) -> Batch: ...
+    def new_batch(
+        self, params: np.ndarray, row_param: np.ndarray, N: int, per_slot: bool = False
+    ) -> Batch: ...
     def load(self, batch: Batch, q, tau, Pu, Ps) -> None: ...
     def run_fitness(self, batch: Batch) -> None: ...
     def run_slots(self, batch: Batch) -> None: ...

@@ -35,8 +35,10 @@ def get_backend(name: str = "numpy", device: str = "cpu", **options: Any) -> Bac
     if device not in DEVICES:
         raise BackendUnavailableError(f"unknown device {device!r}; allowed devices: {', '.join(DEVICES)}")
     if name not in available_backends():
-        raise BackendUnavailableError(f"backend {name!r} needs {PACKAGES[name][1]}: pip install {PACKAGES[name][1]}; "
-                                      f"available backends: {', '.join(available_backends())}")
+        raise BackendUnavailableError(
+            f"backend {name!r} needs {PACKAGES[name][1]}: pip install {PACKAGES[name][1]}; "
+            f"available backends: {', '.join(available_backends())}"
+        )
     module, cls = BACKENDS[name]
     return getattr(importlib.import_module(module), cls)(device=device, **options)
 

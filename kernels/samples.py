@@ -31,7 +31,7 @@ def random_population(sc: Scenario, P: int, rng: np.random.Generator) -> tuple[n
     Pu = rng.uniform(0.0, sc.Pu_max, size=(P, M, N))
     Ps = rng.uniform(0.0, min(sc.Ps_max, sc.P_max - sc.Pu_max), size=(P, M, N))
 
-    n = rng.integers(1, N, size=(P, M))          # a free waypoint per individual
+    n = rng.integers(1, N, size=(P, M))  # a free waypoint per individual
     p_idx, m_idx = np.indices((P, M))
     speed = kind == 1
     q[p_idx[speed], m_idx[speed], n[speed], 0] += 2.0 * sc.step_max

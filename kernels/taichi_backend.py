@@ -102,15 +102,17 @@ def uplink_rate(B: ti.f32, theta: ti.f32, Ps: ti.f32, g_su: ti.f32) -> ti.f32:
 
 
 @ti.func
-def sink_rate(B: ti.f32, theta: ti.f32, eta_w0: ti.f32, gain: ti.f32, Ps: ti.f32, Pu: ti.f32,
-              g_su: ti.f32, g_du: ti.f32) -> ti.f32:
+def sink_rate(
+    B: ti.f32, theta: ti.f32, eta_w0: ti.f32, gain: ti.f32, Ps: ti.f32, Pu: ti.f32, g_su: ti.f32, g_du: ti.f32
+) -> ti.f32:
     """``Rd = B log2(1 + theta ddu^-a (eta w0 Ps dsu^-a + cache_gain Pu))`` [bit/s], eq. (22)."""
     return B * log2_1p(theta * g_du * (eta_w0 * Ps * g_su + gain * Pu))
 
 
 @ti.func
-def flight_coefficients(scale: ti.f32, dt: ti.f32, P0: ti.f32, P1: ti.f32, k1: ti.f32, k2: ti.f32,
-                        k3: ti.f32) -> vec6:
+def flight_coefficients(
+    scale: ti.f32, dt: ti.f32, P0: ti.f32, P1: ti.f32, k1: ti.f32, k2: ti.f32, k3: ti.f32
+) -> vec6:
     """Per-row constants of eq. (9), the energy ones times ``scale``:
     ``(s P0 dt, s P0 k1 / dt, s P1 dt^2, s k3 / dt^2, dt^4, k2)`` (the divisions leave the slot loop)."""
     dt2 = dt * dt
@@ -159,20 +161,49 @@ def box_margin(q_min: vec3, q_max: vec3, lo: vec3, hi: vec3) -> ti.f32:
 
 
 @ti.func
-def bounds_margin(tau_min: ti.f32, tau_max: ti.f32, Pu_min: ti.f32, Pu_top: ti.f32, Ps_min: ti.f32,
-                  Ps_top: ti.f32, PuPs_top: ti.f32, Pu_max: ti.f32, Ps_max: ti.f32, P_max: ti.f32) -> ti.f32:
+def bounds_margin(
+    tau_min: ti.f32,
+    tau_max: ti.f32,
+    Pu_min: ti.f32,
+    Pu_top: ti.f32,
+    Ps_min: ti.f32,
+    Ps_top: ti.f32,
+    PuPs_top: ti.f32,
+    Pu_max: ti.f32,
+    Ps_max: ti.f32,
+    P_max: ti.f32,
+) -> ti.f32:
     """Worst normalised slack of (29h) ``0 <= tau <= 1`` and the (29e) power bounds over all slots,
     from the per-row extremes of tau, Pu, Ps and Pu + Ps (the slacks are monotone in each)."""
-    return ti.min(relaxed(tau_max, 1.0), tau_min, relaxed(Pu_top, Pu_max), Pu_min, relaxed(Ps_top, Ps_max),
-                  Ps_min, relaxed(PuPs_top, P_max))
+    return ti.min(
+        relaxed(tau_max, 1.0),
+        tau_min,
+        relaxed(Pu_top, Pu_max),
+        Pu_min,
+        relaxed(Ps_top, Ps_max),
+        Ps_min,
+        relaxed(PuPs_top, P_max),
+    )
 
 
 # ---------------------------------------------------------------------- sections 5-6
 @ti.kernel
-def fitness_kernel(params: f32_2d, row_param: i32_1d, x: f32_2d, y: f32_2d, z: f32_2d,
-                   tau: f32_2d, Pu: f32_2d, Ps: f32_2d,
-                   # outputs
-                   fitness: f32_1d, throughput: f32_1d, uplink: f32_1d, margins: f32_2d, first_violation: i32_1d):
+def fitness_kernel(
+    params: f32_2d,
+    row_param: i32_1d,
+    x: f32_2d,
+    y: f32_2d,
+    z: f32_2d,
+    tau: f32_2d,
+    Pu: f32_2d,
+    Ps: f32_2d,
+    # outputs
+    fitness: f32_1d,
+    throughput: f32_1d,
+    uplink: f32_1d,
+    margins: f32_2d,
+    first_violation: i32_1d,
+):
     """Objective, uplink sum, the 7 constraint margins, first (29d) violation and GA fitness of every row."""
     for r in range(row_param.shape[0]):
         p = row_param[r]
@@ -185,8 +216,15 @@ def fitness_kernel(params: f32_2d, row_param: i32_1d, x: f32_2d, y: f32_2d, z: f
         dt = params[p, C_DT]
         Pb = params[p, C_PB]
         harvest = params[p, C_MU] * dt * params[p, C_W0] * params[p, C_PWPT]
-        fly = flight_coefficients(params[p, C_FES], dt, params[p, C_P0], params[p, C_P1], params[p, C_K1],
-                                  params[p, C_K2], params[p, C_K3])
+        fly = flight_coefficients(
+            params[p, C_FES],
+            dt,
+            params[p, C_P0],
+            params[p, C_P1],
+            params[p, C_K1],
+            params[p, C_K2],
+            params[p, C_K3],
+        )
         step_max = params[p, C_STEP]
         Pu_max = params[p, C_PUMAX]
         Ps_max = params[p, C_PSMAX]
@@ -198,8 +236,10 @@ def fitness_kernel(params: f32_2d, row_param: i32_1d, x: f32_2d, y: f32_2d, z: f
         hi = point(params, p, C_HI)
 
         q_prev = waypoint(x, y, z, 0, r)
-        m_end = -ti.max((q_prev - point(params, p, C_QI)).norm(),
-                        (waypoint(x, y, z, N, r) - point(params, p, C_QF)).norm())
+        m_end = -ti.max(
+            (q_prev - point(params, p, C_QI)).norm(),
+            (waypoint(x, y, z, N, r) - point(params, p, C_QF)).norm(),
+        )
         q_min = q_prev
         q_max = q_prev
         D_max = 0.0
@@ -249,7 +289,9 @@ def fitness_kernel(params: f32_2d, row_param: i32_1d, x: f32_2d, y: f32_2d, z: f
         U = dt * sum_tau_Ru
         m_speed = relaxed(D_max, step_max)
         m_box = box_margin(q_min, q_max, lo, hi)
-        m_bounds = bounds_margin(tau_min, tau_max, Pu_min, Pu_top, Ps_min, Ps_top, PuPs_top, Pu_max, Ps_max, P_max)
+        m_bounds = bounds_margin(
+            tau_min, tau_max, Pu_min, Pu_top, Ps_min, Ps_top, PuPs_top, Pu_max, Ps_max, P_max
+        )
 
         S = params[p, C_S]
         m_29b = relaxed(F, U + params[p, C_CR] * S)
@@ -274,18 +316,32 @@ def fitness_kernel(params: f32_2d, row_param: i32_1d, x: f32_2d, y: f32_2d, z: f
 
 
 @ti.kernel
-def slots_kernel(params: f32_2d, row_param: i32_1d, x: f32_2d, y: f32_2d, z: f32_2d,
-                 tau: f32_2d, Pu: f32_2d, Ps: f32_2d,
-                 # outputs
-                 D_out: f32_2d, Ru_out: f32_2d, Rd_out: f32_2d, E_fly_out: f32_2d, E_tx_out: f32_2d, E_h_out: f32_2d):
+def slots_kernel(
+    params: f32_2d,
+    row_param: i32_1d,
+    x: f32_2d,
+    y: f32_2d,
+    z: f32_2d,
+    tau: f32_2d,
+    Pu: f32_2d,
+    Ps: f32_2d,
+    # outputs
+    D_out: f32_2d,
+    Ru_out: f32_2d,
+    Rd_out: f32_2d,
+    E_fly_out: f32_2d,
+    E_tx_out: f32_2d,
+    E_h_out: f32_2d,
+):
     """Per-slot D, Ru, Rd, E_fly (unscaled), E_tx, E_h of every row (what ``Evaluation`` reports)."""
     for r in range(row_param.shape[0]):
         p = row_param[r]
         alpha = params[p, C_ALPHA]
         dt = params[p, C_DT]
         harvest = params[p, C_MU] * dt * params[p, C_W0] * params[p, C_PWPT]
-        fly = flight_coefficients(1.0, dt, params[p, C_P0], params[p, C_P1], params[p, C_K1], params[p, C_K2],
-                                  params[p, C_K3])
+        fly = flight_coefficients(
+            1.0, dt, params[p, C_P0], params[p, C_P1], params[p, C_K1], params[p, C_K2], params[p, C_K3]
+        )
         Ws = point(params, p, C_WS)
         Wd = point(params, p, C_WD)
         q_prev = waypoint(x, y, z, 0, r)
@@ -297,8 +353,16 @@ def slots_kernel(params: f32_2d, row_param: i32_1d, x: f32_2d, y: f32_2d, z: f32
             D = step_lengths(q_prev, q)
             D_out[n, r] = D
             Ru_out[n, r] = uplink_rate(params[p, C_B], params[p, C_THETA], Ps[n, r], g_su)
-            Rd_out[n, r] = sink_rate(params[p, C_B], params[p, C_THETA], params[p, C_ETA] * params[p, C_W0],
-                                     params[p, C_GAIN], Ps[n, r], Pu[n, r], g_su, g_du)
+            Rd_out[n, r] = sink_rate(
+                params[p, C_B],
+                params[p, C_THETA],
+                params[p, C_ETA] * params[p, C_W0],
+                params[p, C_GAIN],
+                Ps[n, r],
+                Pu[n, r],
+                g_su,
+                g_du,
+            )
             E_fly_out[n, r] = flight_energy(D, fly)
             E_tx_out[n, r] = radio_energy(tau[n, r], dt, params[p, C_PB], Pu[n, r])
             E_h_out[n, r] = harvested_energy(tau[n, r], g_su, harvest)
@@ -307,8 +371,17 @@ def slots_kernel(params: f32_2d, row_param: i32_1d, x: f32_2d, y: f32_2d, z: f32
 
 # ---------------------------------------------------------------------- section 7
 @ti.func
-def dts_closed_form(Ru: ti.f32, Rd: ti.f32, X1: ti.f32, E_fly: ti.f32, c_r_S: ti.f32, N_dt: ti.f32,
-                    dt: ti.f32, Pb: ti.f32, Pu: ti.f32) -> ti.f32:
+def dts_closed_form(
+    Ru: ti.f32,
+    Rd: ti.f32,
+    X1: ti.f32,
+    E_fly: ti.f32,
+    c_r_S: ti.f32,
+    N_dt: ti.f32,
+    dt: ti.f32,
+    Pb: ti.f32,
+    Pu: ti.f32,
+) -> ti.f32:
     """Theorem 1: ``c_r S / (N dt (Rd - Ru))`` if ``Rd > Ru`` else ``(X1 - E_fly) / (X1 + dt (Pb + Pu))``.
 
     ``E_fly`` is already scaled by ``flight_energy_scale``; ``X1 = mu dt w0 P_WPT dsu^-alpha`` [J].
@@ -332,10 +405,19 @@ def safeguard(tau: ti.f32, low: ti.f32, high: ti.f32) -> ti.f32:
 
 
 @ti.kernel
-def dts_kernel(params: f32_2d, row_param: i32_1d, x: f32_2d, y: f32_2d, z: f32_2d,
-               Pu: f32_2d, Ps: f32_2d, low: ti.f32, high: ti.f32,
-               # outputs
-               tau: f32_2d):
+def dts_kernel(
+    params: f32_2d,
+    row_param: i32_1d,
+    x: f32_2d,
+    y: f32_2d,
+    z: f32_2d,
+    Pu: f32_2d,
+    Ps: f32_2d,
+    low: ti.f32,
+    high: ti.f32,
+    # outputs
+    tau: f32_2d,
+):
     """Closed-form DTS ratio of every slot of every row, with the safeguard, written into ``tau``."""
     for r in range(row_param.shape[0]):
         p = row_param[r]
@@ -347,8 +429,15 @@ def dts_kernel(params: f32_2d, row_param: i32_1d, x: f32_2d, y: f32_2d, z: f32_2
         harvest = params[p, C_MU] * dt * params[p, C_W0] * params[p, C_PWPT]
         c_r_S = params[p, C_CR] * params[p, C_S]
         N_dt = ti.cast(N, ti.f32) * dt
-        fly = flight_coefficients(params[p, C_FES], dt, params[p, C_P0], params[p, C_P1], params[p, C_K1],
-                                  params[p, C_K2], params[p, C_K3])
+        fly = flight_coefficients(
+            params[p, C_FES],
+            dt,
+            params[p, C_P0],
+            params[p, C_P1],
+            params[p, C_K1],
+            params[p, C_K2],
+            params[p, C_K3],
+        )
         Ws = point(params, p, C_WS)
         Wd = point(params, p, C_WD)
         q_prev = waypoint(x, y, z, 0, r)
@@ -358,8 +447,16 @@ def dts_kernel(params: f32_2d, row_param: i32_1d, x: f32_2d, y: f32_2d, z: f32_2
             g_su = path_gain(d2[0], alpha)
             g_du = path_gain(d2[1], alpha)
             Ru = uplink_rate(B, theta, Ps[n, r], g_su)
-            Rd = sink_rate(B, theta, params[p, C_ETA] * params[p, C_W0], params[p, C_GAIN], Ps[n, r], Pu[n, r],
-                           g_su, g_du)
+            Rd = sink_rate(
+                B,
+                theta,
+                params[p, C_ETA] * params[p, C_W0],
+                params[p, C_GAIN],
+                Ps[n, r],
+                Pu[n, r],
+                g_su,
+                g_du,
+            )
             E_fly = flight_energy(step_lengths(q_prev, q), fly)
             value = dts_closed_form(Ru, Rd, harvest * g_su, E_fly, c_r_S, N_dt, dt, params[p, C_PB], Pu[n, r])
             tau[n, r] = safeguard(value, low, high)
@@ -381,17 +478,25 @@ def init_taichi(device: str) -> None:
     if _ARCH is not None:
         raise BackendUnavailableError(
             f"backend 'taichi' is already initialised for device {_ARCH!r} in this process and ti.init is "
-            f"process-global; use device {_ARCH!r} or start a new process for {device!r}")
+            f"process-global; use device {_ARCH!r} or start a new process for {device!r}"
+        )
     # Taichi reads the cache path from this variable (a ti.init argument would warn when it is set too)
     os.environ["TI_OFFLINE_CACHE_FILE_PATH"] = str(kernel_cache_dir("taichi"))
     with contextlib.redirect_stdout(io.StringIO()):  # drops "[Taichi] Starting on arch=..."
-        ti.init(arch=ti.cuda if device == "cuda" else ti.cpu, default_fp=ti.f32, default_ip=ti.i32,
-                offline_cache=True, log_level=ti.WARN)
+        ti.init(
+            arch=ti.cuda if device == "cuda" else ti.cpu,
+            default_fp=ti.f32,
+            default_ip=ti.i32,
+            offline_cache=True,
+            log_level=ti.WARN,
+        )
     arch = ti.lang.impl.current_cfg().arch
     if device == "cuda" and arch != ti.cuda:
         ti.reset()
-        raise BackendUnavailableError(f"backend 'taichi' sees no CUDA device (Taichi fell back to {arch.name}); "
-                                      f"available devices: {', '.join(available_devices())}")
+        raise BackendUnavailableError(
+            f"backend 'taichi' sees no CUDA device (Taichi fell back to {arch.name}); "
+            f"available devices: {', '.join(available_devices())}"
+        )
     _ARCH = device
 
 

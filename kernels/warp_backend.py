@@ -33,7 +33,9 @@ C_PUMAX, C_PSMAX, C_PMAX = (wp.constant(COL[k]) for k in ("Pu_max", "Ps_max", "P
 C_S, C_CR, C_STEP, C_DT = (wp.constant(COL[k]) for k in ("S", "c_r", "step_max", "dt"))
 C_P0, C_P1, C_K1, C_K2, C_K3 = (wp.constant(COL[k]) for k in ("P0", "P1", "k1", "k2", "k3"))
 C_FES, C_E0, C_PEN, C_TOL = (wp.constant(COL[k]) for k in ("flight_energy_scale", "E0", "penalty", "tol"))
-C_WS, C_WD, C_LO, C_HI, C_QI, C_QF = (wp.constant(COL[f"{k}_x"]) for k in ("Ws", "Wd", "lo", "hi", "qI", "qF"))
+C_WS, C_WD, C_LO, C_HI, C_QI, C_QF = (
+    wp.constant(COL[f"{k}_x"]) for k in ("Ws", "Wd", "lo", "hi", "qI", "qF")
+)
 D2_FLOOR = wp.constant(DIST_FLOOR * DIST_FLOOR)
 BIG = wp.constant(3.0e38)
 INV_LN2 = wp.constant(1.4426950408889634)
@@ -49,8 +51,9 @@ def point(params: wp.array2d(dtype=float), p: int, c: int) -> wp.vec3:
 
 
 @wp.func
-def waypoint(x: wp.array2d(dtype=float), y: wp.array2d(dtype=float), z: wp.array2d(dtype=float),
-             n: int, r: int) -> wp.vec3:
+def waypoint(
+    x: wp.array2d(dtype=float), y: wp.array2d(dtype=float), z: wp.array2d(dtype=float), n: int, r: int
+) -> wp.vec3:
     """Waypoint ``q[n]`` of row ``r`` from the slot-major coordinate arrays [m]."""
     return wp.vec3(x[n, r], y[n, r], z[n, r])
 
@@ -96,15 +99,17 @@ def uplink_rate(B: float, theta: float, Ps: float, g_su: float) -> float:
 
 
 @wp.func
-def sink_rate(B: float, theta: float, eta_w0: float, gain: float, Ps: float, Pu: float,
-              g_su: float, g_du: float) -> float:
+def sink_rate(
+    B: float, theta: float, eta_w0: float, gain: float, Ps: float, Pu: float, g_su: float, g_du: float
+) -> float:
     """``Rd = B log2(1 + theta ddu^-a (eta w0 Ps dsu^-a + cache_gain Pu))`` [bit/s], eq. (22)."""
     return B * log2_1p(theta * g_du * (eta_w0 * Ps * g_su + gain * Pu))
 
 
 @wp.func
-def flight_coefficients(scale: float, dt: float, P0: float, P1: float, k1: float, k2: float,
-                        k3: float) -> vec6:
+def flight_coefficients(
+    scale: float, dt: float, P0: float, P1: float, k1: float, k2: float, k3: float
+) -> vec6:
     """Per-row constants of eq. (9), the energy ones times ``scale``:
     ``(s P0 dt, s P0 k1 / dt, s P1 dt^2, s k3 / dt^2, dt^4, k2)`` (the divisions leave the slot loop)."""
     dt2 = dt * dt
@@ -153,8 +158,18 @@ def box_margin(q_min: wp.vec3, q_max: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> floa
 
 
 @wp.func
-def bounds_margin(tau_min: float, tau_max: float, Pu_min: float, Pu_top: float, Ps_min: float, Ps_top: float,
-                  PuPs_top: float, Pu_max: float, Ps_max: float, P_max: float) -> float:
+def bounds_margin(
+    tau_min: float,
+    tau_max: float,
+    Pu_min: float,
+    Pu_top: float,
+    Ps_min: float,
+    Ps_top: float,
+    PuPs_top: float,
+    Pu_max: float,
+    Ps_max: float,
+    P_max: float,
+) -> float:
     """Worst normalised slack of (29h) ``0 <= tau <= 1`` and the (29e) power bounds over all slots,
     from the per-row extremes of tau, Pu, Ps and Pu + Ps (the slacks are monotone in each)."""
     m = wp.min(relaxed(tau_max, 1.0), tau_min)
@@ -165,13 +180,22 @@ def bounds_margin(tau_min: float, tau_max: float, Pu_min: float, Pu_top: float, 
 
 # ---------------------------------------------------------------------- sections 5-6
 @wp.kernel
-def fitness_kernel(params: wp.array2d(dtype=float), row_param: wp.array(dtype=wp.int32),
-                   x: wp.array2d(dtype=float), y: wp.array2d(dtype=float), z: wp.array2d(dtype=float),
-                   tau: wp.array2d(dtype=float), Pu: wp.array2d(dtype=float), Ps: wp.array2d(dtype=float),
-                   # outputs
-                   fitness: wp.array(dtype=float), throughput: wp.array(dtype=float),
-                   uplink: wp.array(dtype=float), margins: wp.array2d(dtype=float),
-                   first_violation: wp.array(dtype=wp.int32)):
+def fitness_kernel(
+    params: wp.array2d(dtype=float),
+    row_param: wp.array(dtype=wp.int32),
+    x: wp.array2d(dtype=float),
+    y: wp.array2d(dtype=float),
+    z: wp.array2d(dtype=float),
+    tau: wp.array2d(dtype=float),
+    Pu: wp.array2d(dtype=float),
+    Ps: wp.array2d(dtype=float),
+    # outputs
+    fitness: wp.array(dtype=float),
+    throughput: wp.array(dtype=float),
+    uplink: wp.array(dtype=float),
+    margins: wp.array2d(dtype=float),
+    first_violation: wp.array(dtype=wp.int32),
+):
     """Objective, uplink sum, the 7 constraint margins, first (29d) violation and GA fitness of row r."""
     r = wp.tid()
     p = row_param[r]
@@ -184,8 +208,15 @@ def fitness_kernel(params: wp.array2d(dtype=float), row_param: wp.array(dtype=wp
     dt = params[p, C_DT]
     Pb = params[p, C_PB]
     harvest = params[p, C_MU] * dt * params[p, C_W0] * params[p, C_PWPT]
-    fly = flight_coefficients(params[p, C_FES], dt, params[p, C_P0], params[p, C_P1], params[p, C_K1],
-                              params[p, C_K2], params[p, C_K3])
+    fly = flight_coefficients(
+        params[p, C_FES],
+        dt,
+        params[p, C_P0],
+        params[p, C_P1],
+        params[p, C_K1],
+        params[p, C_K2],
+        params[p, C_K3],
+    )
     step_max = params[p, C_STEP]
     Pu_max = params[p, C_PUMAX]
     Ps_max = params[p, C_PSMAX]
@@ -197,8 +228,10 @@ def fitness_kernel(params: wp.array2d(dtype=float), row_param: wp.array(dtype=wp
     hi = point(params, p, C_HI)
 
     q_prev = waypoint(x, y, z, 0, r)
-    m_end = -wp.max(wp.length(q_prev - point(params, p, C_QI)),
-                    wp.length(waypoint(x, y, z, N, r) - point(params, p, C_QF)))
+    m_end = -wp.max(
+        wp.length(q_prev - point(params, p, C_QI)),
+        wp.length(waypoint(x, y, z, N, r) - point(params, p, C_QF)),
+    )
     q_min = q_prev
     q_max = q_prev
     D_max = wp.float32(0.0)
@@ -248,7 +281,9 @@ def fitness_kernel(params: wp.array2d(dtype=float), row_param: wp.array(dtype=wp
     U = dt * sum_tau_Ru
     m_speed = relaxed(D_max, step_max)
     m_box = box_margin(q_min, q_max, lo, hi)
-    m_bounds = bounds_margin(tau_min, tau_max, Pu_min, Pu_top, Ps_min, Ps_top, PuPs_top, Pu_max, Ps_max, P_max)
+    m_bounds = bounds_margin(
+        tau_min, tau_max, Pu_min, Pu_top, Ps_min, Ps_top, PuPs_top, Pu_max, Ps_max, P_max
+    )
 
     S = params[p, C_S]
     m_29b = relaxed(F, U + params[p, C_CR] * S)
@@ -273,21 +308,32 @@ def fitness_kernel(params: wp.array2d(dtype=float), row_param: wp.array(dtype=wp
 
 
 @wp.kernel
-def slots_kernel(params: wp.array2d(dtype=float), row_param: wp.array(dtype=wp.int32),
-                 x: wp.array2d(dtype=float), y: wp.array2d(dtype=float), z: wp.array2d(dtype=float),
-                 tau: wp.array2d(dtype=float), Pu: wp.array2d(dtype=float), Ps: wp.array2d(dtype=float),
-                 # outputs
-                 D_out: wp.array2d(dtype=float), Ru_out: wp.array2d(dtype=float), Rd_out: wp.array2d(dtype=float),
-                 E_fly_out: wp.array2d(dtype=float), E_tx_out: wp.array2d(dtype=float),
-                 E_h_out: wp.array2d(dtype=float)):
+def slots_kernel(
+    params: wp.array2d(dtype=float),
+    row_param: wp.array(dtype=wp.int32),
+    x: wp.array2d(dtype=float),
+    y: wp.array2d(dtype=float),
+    z: wp.array2d(dtype=float),
+    tau: wp.array2d(dtype=float),
+    Pu: wp.array2d(dtype=float),
+    Ps: wp.array2d(dtype=float),
+    # outputs
+    D_out: wp.array2d(dtype=float),
+    Ru_out: wp.array2d(dtype=float),
+    Rd_out: wp.array2d(dtype=float),
+    E_fly_out: wp.array2d(dtype=float),
+    E_tx_out: wp.array2d(dtype=float),
+    E_h_out: wp.array2d(dtype=float),
+):
     """Per-slot D, Ru, Rd, E_fly (unscaled), E_tx, E_h of row r (what ``Evaluation`` reports)."""
     r = wp.tid()
     p = row_param[r]
     alpha = params[p, C_ALPHA]
     dt = params[p, C_DT]
     harvest = params[p, C_MU] * dt * params[p, C_W0] * params[p, C_PWPT]
-    fly = flight_coefficients(1.0, dt, params[p, C_P0], params[p, C_P1], params[p, C_K1], params[p, C_K2],
-                              params[p, C_K3])
+    fly = flight_coefficients(
+        1.0, dt, params[p, C_P0], params[p, C_P1], params[p, C_K1], params[p, C_K2], params[p, C_K3]
+    )
     Ws = point(params, p, C_WS)
     Wd = point(params, p, C_WD)
     q_prev = waypoint(x, y, z, 0, r)
@@ -299,8 +345,16 @@ def slots_kernel(params: wp.array2d(dtype=float), row_param: wp.array(dtype=wp.i
         D = step_lengths(q_prev, q)
         D_out[n, r] = D
         Ru_out[n, r] = uplink_rate(params[p, C_B], params[p, C_THETA], Ps[n, r], g_su)
-        Rd_out[n, r] = sink_rate(params[p, C_B], params[p, C_THETA], params[p, C_ETA] * params[p, C_W0],
-                                 params[p, C_GAIN], Ps[n, r], Pu[n, r], g_su, g_du)
+        Rd_out[n, r] = sink_rate(
+            params[p, C_B],
+            params[p, C_THETA],
+            params[p, C_ETA] * params[p, C_W0],
+            params[p, C_GAIN],
+            Ps[n, r],
+            Pu[n, r],
+            g_su,
+            g_du,
+        )
         E_fly_out[n, r] = flight_energy(D, fly)
         E_tx_out[n, r] = radio_energy(tau[n, r], dt, params[p, C_PB], Pu[n, r])
         E_h_out[n, r] = harvested_energy(tau[n, r], g_su, harvest)
@@ -309,8 +363,9 @@ def slots_kernel(params: wp.array2d(dtype=float), row_param: wp.array(dtype=wp.i
 
 # ---------------------------------------------------------------------- section 7
 @wp.func
-def dts_closed_form(Ru: float, Rd: float, X1: float, E_fly: float, c_r_S: float, N_dt: float,
-                    dt: float, Pb: float, Pu: float) -> float:
+def dts_closed_form(
+    Ru: float, Rd: float, X1: float, E_fly: float, c_r_S: float, N_dt: float, dt: float, Pb: float, Pu: float
+) -> float:
     """Theorem 1: ``c_r S / (N dt (Rd - Ru))`` if ``Rd > Ru`` else ``(X1 - E_fly) / (X1 + dt (Pb + Pu))``.
 
     ``E_fly`` is already scaled by ``flight_energy_scale``; ``X1 = mu dt w0 P_WPT dsu^-alpha`` [J].
@@ -332,11 +387,19 @@ def safeguard(tau: float, low: float, high: float) -> float:
 
 
 @wp.kernel
-def dts_kernel(params: wp.array2d(dtype=float), row_param: wp.array(dtype=wp.int32),
-               x: wp.array2d(dtype=float), y: wp.array2d(dtype=float), z: wp.array2d(dtype=float),
-               Pu: wp.array2d(dtype=float), Ps: wp.array2d(dtype=float), low: float, high: float,
-               # outputs
-               tau: wp.array2d(dtype=float)):
+def dts_kernel(
+    params: wp.array2d(dtype=float),
+    row_param: wp.array(dtype=wp.int32),
+    x: wp.array2d(dtype=float),
+    y: wp.array2d(dtype=float),
+    z: wp.array2d(dtype=float),
+    Pu: wp.array2d(dtype=float),
+    Ps: wp.array2d(dtype=float),
+    low: float,
+    high: float,
+    # outputs
+    tau: wp.array2d(dtype=float),
+):
     """Closed-form DTS ratio of every slot of row r, with the safeguard, written into ``tau``."""
     r = wp.tid()
     p = row_param[r]
@@ -348,8 +411,15 @@ def dts_kernel(params: wp.array2d(dtype=float), row_param: wp.array(dtype=wp.int
     harvest = params[p, C_MU] * dt * params[p, C_W0] * params[p, C_PWPT]
     c_r_S = params[p, C_CR] * params[p, C_S]
     N_dt = float(N) * dt
-    fly = flight_coefficients(params[p, C_FES], dt, params[p, C_P0], params[p, C_P1], params[p, C_K1],
-                              params[p, C_K2], params[p, C_K3])
+    fly = flight_coefficients(
+        params[p, C_FES],
+        dt,
+        params[p, C_P0],
+        params[p, C_P1],
+        params[p, C_K1],
+        params[p, C_K2],
+        params[p, C_K3],
+    )
     Ws = point(params, p, C_WS)
     Wd = point(params, p, C_WD)
     q_prev = waypoint(x, y, z, 0, r)
@@ -359,8 +429,9 @@ def dts_kernel(params: wp.array2d(dtype=float), row_param: wp.array(dtype=wp.int
         g_su = path_gain(d2[0], alpha)
         g_du = path_gain(d2[1], alpha)
         Ru = uplink_rate(B, theta, Ps[n, r], g_su)
-        Rd = sink_rate(B, theta, params[p, C_ETA] * params[p, C_W0], params[p, C_GAIN], Ps[n, r], Pu[n, r],
-                       g_su, g_du)
+        Rd = sink_rate(
+            B, theta, params[p, C_ETA] * params[p, C_W0], params[p, C_GAIN], Ps[n, r], Pu[n, r], g_su, g_du
+        )
         E_fly = flight_energy(step_lengths(q_prev, q), fly)
         value = dts_closed_form(Ru, Rd, harvest * g_su, E_fly, c_r_S, N_dt, dt, params[p, C_PB], Pu[n, r])
         tau[n, r] = safeguard(value, low, high)
@@ -388,7 +459,11 @@ class WarpBackend(DeviceBackendBase):
     """``get_backend("warp", device)``: float32 Warp kernels on ``cpu`` or ``cuda`` (the first GPU)."""
 
     name = "warp"
-    kernels: ClassVar[dict[str, wp.Kernel]] = {"fitness": fitness_kernel, "slots": slots_kernel, "dts": dts_kernel}
+    kernels: ClassVar[dict[str, wp.Kernel]] = {
+        "fitness": fitness_kernel,
+        "slots": slots_kernel,
+        "dts": dts_kernel,
+    }
     available_devices = staticmethod(available_devices)
 
     def __init__(self, device: str = "cpu") -> None:

@@ -11,8 +11,13 @@ local NLP). The names are imported on first use, so importing the package does n
 
 import importlib
 
-_LAZY = {"NLPConfig": "skycache.nlp.config", "START_KINDS": "skycache.nlp.config", "solve": "skycache.nlp.solver",
-         "run_nlp": "skycache.nlp.solver", "polish": "skycache.nlp.solver"}
+_LAZY = {
+    "NLPConfig": "skycache.nlp.config",
+    "START_KINDS": "skycache.nlp.config",
+    "solve": "skycache.nlp.solver",
+    "run_nlp": "skycache.nlp.solver",
+    "polish": "skycache.nlp.solver",
+}
 __all__ = ["START_KINDS", "NLPConfig", "polish", "run_nlp", "solve"]
 
 

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import math
+import functools
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from skycache.errors import ConfigError
+from skycache import options
 
 START_KINDS = ("initial", "line", "hover", "two-phase", "random")
 """Generated start families (``nlp.starts``); user starts are passed to ``solve`` separately."""
@@ -75,8 +75,10 @@ class NLPConfig:
         put("lp_tau", bool(self.lp_tau))
         put("seed", integer("seed", self.seed, 0, SEED_MAX))
         if self.time_budget_s is not None:
-            put("time_budget_s", number("time_budget_s", self.time_budget_s, 0.0, open_low=True,
-                                        hint=" [s] or None (off)"))
+            put(
+                "time_budget_s",
+                number("time_budget_s", self.time_budget_s, 0.0, open_low=True, hint=" [s] or None (off)"),
+            )
 
     def to_dict(self) -> dict:
         """JSON-ready settings."""
@@ -86,30 +88,9 @@ class NLPConfig:
 
 
 # ---------------------------------------------------------------------- option checks
-def refuse(name: str, value, rule: str) -> ConfigError:
-    """The one-line error of option ``name``: its value and the rule it breaks."""
-    return ConfigError(f"NLP option {name} = {value!r}: {rule}")
-
-
-def integer(name: str, value, low: int, high: int | None = None, hint: str = "") -> int:
-    """``value`` as an ``int`` if it is an integer (Python or numpy, not bool) in ``[low, high]``."""
-    ok = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
-    if not ok or value < low or (high is not None and value > high):
-        span = f">= {low}" if high is None else f"in [{low}, {high}]"
-        raise refuse(name, value, f"must be an integer {span}{hint}")
-    return int(value)
-
-
-def number(name: str, value, low: float, high: float = math.inf, open_low: bool = False, hint: str = "") -> float:
-    """``value`` as a ``float`` if it is a finite real (Python or numpy, not bool) from ``low``
-    (excluded when ``open_low``) to ``high``."""
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-    x = float(value) if ok else math.nan
-    if not (math.isfinite(x) and (x > low if open_low else x >= low) and x <= high):
-        span = (("> " if open_low else ">= ") + f"{low:g}" if high == math.inf
-                else f"in {'(' if open_low else '['}{low:g}, {high:g}]")
-        raise refuse(name, value, f"must be a finite number {span}{hint}")
-    return x
+refuse = functools.partial(options.refuse, "NLP")
+integer = functools.partial(options.integer, "NLP")
+number = functools.partial(options.number, "NLP")
 
 
 def start_kinds(value) -> tuple[str, ...]:

@@ -38,8 +38,28 @@ HOVER_EPS = 1e-4
 """Smoothing length [m] of the parasitic flight term at a hover (module docstring)."""
 MW, MJ, MBIT = 1e3, 1e3, 1e-6
 """Scale factors into the NLP's units: W -> mW, J -> mJ, bit -> Mbit."""
-PARAMS = ("dt", "B", "theta", "alpha", "eta_w0", "cache_gain", "harvest", "Pb", "fly_scale",
-          "P0", "P1", "k1", "k2", "k3", "Ws_x", "Ws_y", "Ws_z", "Wd_x", "Wd_y", "Wd_z")
+PARAMS = (
+    "dt",
+    "B",
+    "theta",
+    "alpha",
+    "eta_w0",
+    "cache_gain",
+    "harvest",
+    "Pb",
+    "fly_scale",
+    "P0",
+    "P1",
+    "k1",
+    "k2",
+    "k3",
+    "Ws_x",
+    "Ws_y",
+    "Ws_z",
+    "Wd_x",
+    "Wd_y",
+    "Wd_z",
+)
 """Names of the NLP parameter vector, in order (``harvest = mu w0 P_WPT`` [W m^alpha])."""
 G_BLOCKS = ("speed", "energy", "29b", "29c", "power")
 """Constraint blocks of ``g``, in order (module docstring)."""
@@ -101,10 +121,22 @@ class Layout:
 
 def parameter_values(sc: Scenario) -> np.ndarray:
     """The NLP parameter vector (:data:`PARAMS`) of a scenario."""
-    values = {"dt": sc.dt, "B": sc.B, "theta": sc.theta, "alpha": sc.alpha, "eta_w0": sc.eta * sc.w0,
-              "cache_gain": sc.cache_gain, "harvest": sc.mu * sc.w0 * sc.P_WPT, "Pb": sc.Pb,
-              "fly_scale": sc.flight_energy_scale, "P0": sc.P0, "P1": sc.P1, "k1": sc.k1, "k2": sc.k2,
-              "k3": sc.k3}
+    values = {
+        "dt": sc.dt,
+        "B": sc.B,
+        "theta": sc.theta,
+        "alpha": sc.alpha,
+        "eta_w0": sc.eta * sc.w0,
+        "cache_gain": sc.cache_gain,
+        "harvest": sc.mu * sc.w0 * sc.P_WPT,
+        "Pb": sc.Pb,
+        "fly_scale": sc.flight_energy_scale,
+        "P0": sc.P0,
+        "P1": sc.P1,
+        "k1": sc.k1,
+        "k2": sc.k2,
+        "k3": sc.k3,
+    }
     values.update({f"Ws_{a}": v for a, v in zip("xyz", sc.Ws)})
     values.update({f"Wd_{a}": v for a, v in zip("xyz", sc.Wd)})
     return np.array([values[k] for k in PARAMS], dtype=float)
@@ -117,7 +149,7 @@ def _p1_expressions(N: int) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
     p = ca.SX.sym("p", len(PARAMS))
     P = {name: p[i] for i, name in enumerate(PARAMS)}
     dt = P["dt"]
-    q = ca.reshape(x[lay.q], 3, N + 1).T                     # (N+1, 3)
+    q = ca.reshape(x[lay.q], 3, N + 1).T  # (N+1, 3)
     tau, Pu, Ps = x[lay.tau], x[lay.Pu] / MW, x[lay.Ps] / MW  # [-], [W], [W]
     Ws = ca.horzcat(P["Ws_x"], P["Ws_y"], P["Ws_z"])
     Wd = ca.horzcat(P["Wd_x"], P["Wd_y"], P["Wd_z"])
@@ -126,15 +158,21 @@ def _p1_expressions(N: int) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
     dsu2 = ca.fmax(ca.sum2((end - ca.repmat(Ws, N, 1)) ** 2), DIST_FLOOR**2)
     ddu2 = ca.fmax(ca.sum2((end - ca.repmat(Wd, N, 1)) ** 2), DIST_FLOOR**2)
     dsu_a, ddu_a = dsu2 ** (P["alpha"] / 2), ddu2 ** (P["alpha"] / 2)
-    Ru = P["B"] * ca.log1p(P["theta"] * Ps / dsu_a) / np.log(2.0)                                   # (21)
-    Rd = P["B"] * ca.log1p(P["theta"] * (P["eta_w0"] * Ps / (dsu_a * ddu_a) + P["cache_gain"] * Pu / ddu_a)) \
-        / np.log(2.0)                                                                                # (22)
+    Ru = P["B"] * ca.log1p(P["theta"] * Ps / dsu_a) / np.log(2.0)  # (21)
+    Rd = (
+        P["B"]
+        * ca.log1p(P["theta"] * (P["eta_w0"] * Ps / (dsu_a * ddu_a) + P["cache_gain"] * Pu / ddu_a))
+        / np.log(2.0)
+    )  # (22)
     D2 = ca.sum2((q[1:, :] - q[:-1, :]) ** 2)
     induced = dt * dt / ca.sqrt(ca.sqrt(dt**4 * ones + (P["k2"] * D2) ** 2) + P["k2"] * D2)
-    E_fly = P["P0"] * (dt + P["k1"] * D2 / dt) + P["P1"] * induced \
-        + P["k3"] * D2 * ca.sqrt(D2 + HOVER_EPS**2) / (dt * dt)                                     # (9)
+    E_fly = (
+        P["P0"] * (dt + P["k1"] * D2 / dt)
+        + P["P1"] * induced
+        + P["k3"] * D2 * ca.sqrt(D2 + HOVER_EPS**2) / (dt * dt)
+    )  # (9)
     E_tx = tau * dt * (P["Pb"] + Pu)
-    E_h = (1 - tau) * dt * P["harvest"] / dsu_a                                                     # (7)
+    E_h = (1 - tau) * dt * P["harvest"] / dsu_a  # (7)
     F = ca.sum1(tau * dt * Rd) * MBIT
     U = ca.sum1(tau * dt * Ru) * MBIT
     balance = ca.cumsum(P["fly_scale"] * E_fly + E_tx - E_h) * MJ
@@ -159,15 +197,25 @@ def build_solver(N: int, max_iter: int, tol: float, print_level: int) -> ca.Func
     rounding; the monotone barrier update was measured about twice as fast here as the adaptive one.
     """
     x, p, f, g = _p1_expressions(N)
-    opts = {"print_time": False, "error_on_fail": False,
-            "ipopt": {"max_iter": int(max_iter), "tol": float(tol), "constr_viol_tol": float(tol),
-                      "acceptable_tol": 1e3 * float(tol), "print_level": int(print_level), "sb": "yes",
-                      "bound_relax_factor": 0.0}}
+    opts = {
+        "print_time": False,
+        "error_on_fail": False,
+        "ipopt": {
+            "max_iter": int(max_iter),
+            "tol": float(tol),
+            "constr_viol_tol": float(tol),
+            "acceptable_tol": 1e3 * float(tol),
+            "print_level": int(print_level),
+            "sb": "yes",
+            "bound_relax_factor": 0.0,
+        },
+    }
     return ca.nlpsol("p1_uav", "ipopt", {"x": x, "p": p, "f": f, "g": g}, opts)
 
 
-def bounds(sc: Scenario, altitude: float | None, Pu_fixed: float | None, Ps_fixed: float | None,
-           margin: float) -> dict[str, np.ndarray]:
+def bounds(
+    sc: Scenario, altitude: float | None, Pu_fixed: float | None, Ps_fixed: float | None, margin: float
+) -> dict[str, np.ndarray]:
     """``lbx, ubx, lbg, ubg`` of one-UAV scenario ``sc`` under a scheme's fixed altitude/powers.
 
     ``margin`` (relative, >= 0) tightens (29b), (29c), (29d) and (29f) so that IPOPT's small

@@ -9,11 +9,12 @@ number in the result is the float64 reference's.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from skycache.errors import BackendUnavailableError
+from skycache.errors import BackendUnavailableError, SolveInterrupted
+from skycache.interrupt import INTERRUPTED, deferred_interrupt
 from skycache.kernels.numpy_backend import evaluate_solution
 from skycache.kernels.registry import BACKENDS, DEVICES
 from skycache.nlp.config import NLPConfig
@@ -26,15 +27,30 @@ from skycache.schemes import DEFAULT_ALTITUDE, Scheme, make_scheme
 from skycache.solution import Solution
 
 
-def run_nlp(scenario: Scenario, config: NLPConfig | None = None, backend: str = "numpy", device: str = "cpu",
-            scheme: str = "com", H: float = DEFAULT_ALTITUDE, progress: ProgressCallback | None = None, *,
-            starts: Sequence[Solution] = ()) -> SolveResult:
+def run_nlp(
+    scenario: Scenario,
+    config: NLPConfig | None = None,
+    backend: str = "numpy",
+    device: str = "cpu",
+    scheme: str = "com",
+    H: float = DEFAULT_ALTITUDE,
+    progress: ProgressCallback | None = None,
+    *,
+    starts: Sequence[Solution] = (),
+) -> SolveResult:
     """:func:`solve` on ``make_scheme(scenario, scheme, H)`` (MODEL.md section 8)."""
     return solve(make_scheme(scenario, scheme, H), config, backend, device, progress, starts=starts)
 
 
-def solve(scheme: Scheme, config: NLPConfig | None = None, backend: str = "numpy", device: str = "cpu",
-          progress: ProgressCallback | None = None, *, starts: Sequence[Solution] = ()) -> SolveResult:
+def solve(
+    scheme: Scheme,
+    config: NLPConfig | None = None,
+    backend: str = "numpy",
+    device: str = "cpu",
+    progress: ProgressCallback | None = None,
+    *,
+    starts: Sequence[Solution] = (),
+) -> SolveResult:
     """Maximise P1 for ``scheme.scenario`` by IPOPT from many starts, then the exact LP for tau.
 
     Parameters
@@ -53,23 +69,46 @@ def solve(scheme: Scheme, config: NLPConfig | None = None, backend: str = "numpy
     answer and LP polish; ``history`` [bit] the total incumbent after each start (and after the final
     LP), non-decreasing; ``info["uav"]`` per-UAV records of every start (kind, IPOPT status, iterations,
     objective, reference F and feasibility) and of the LP.
+
+    Raises
+    ------
+    SolveInterrupted
+        Ctrl-C: after the IPOPT solve in flight, carrying the result of the starts solved so far
+        (status "interrupted"; :func:`run_starts`).
     """
     t0 = time.perf_counter()
     config = config or NLPConfig()
     check_backend(backend, device)
     sc = scheme.scenario
     user = [s.check_matches(sc, f"start {i}") for i, s in enumerate(starts)]
-    problems = [UAVProblem(scheme, m, config) for m in range(sc.M)]
-    setup_s = time.perf_counter() - t0
-    plan = [start_points(scheme, m, config, problems[m], user) for m in range(sc.M)]
-    init_s = time.perf_counter() - t0 - setup_s
-    outcomes = run_starts(problems, plan, config, progress)
-    return assemble(scheme, outcomes, config, backend, device,
-                    {"setup": setup_s, "init": init_s, "loop": time.perf_counter() - t0 - setup_s - init_s})
+    with deferred_interrupt() as interrupted:
+        problems = [UAVProblem(scheme, m, config) for m in range(sc.M)]
+        setup_s = time.perf_counter() - t0
+        plan = [start_points(scheme, m, config, problems[m], user) for m in range(sc.M)]
+        init_s = time.perf_counter() - t0 - setup_s
+        outcomes = run_starts(
+            problems, plan, config, progress, fixed_by_scheme(scheme, Solution.initial(sc)), interrupted
+        )
+    return finished(
+        assemble(
+            scheme,
+            outcomes,
+            config,
+            backend,
+            device,
+            {"setup": setup_s, "init": init_s, "loop": time.perf_counter() - t0 - setup_s - init_s},
+        )
+    )
 
 
-def polish(scheme: Scheme, solution: Solution, config: NLPConfig | None = None, backend: str = "numpy",
-           device: str = "cpu", progress: ProgressCallback | None = None) -> SolveResult:
+def polish(
+    scheme: Scheme,
+    solution: Solution,
+    config: NLPConfig | None = None,
+    backend: str = "numpy",
+    device: str = "cpu",
+    progress: ProgressCallback | None = None,
+) -> SolveResult:
     """Refine ``solution`` of ``scheme.scenario``: the exact LP for tau, then IPOPT from that point.
 
     Per UAV IPOPT starts from the better of the given point and its tau-LP point; that start, IPOPT's
@@ -81,26 +120,35 @@ def polish(scheme: Scheme, solution: Solution, config: NLPConfig | None = None, 
     check_backend(backend, device)
     sc = scheme.scenario
     given = fixed_by_scheme(scheme, solution.check_matches(sc, "solution to polish"))
-    problems = [UAVProblem(scheme, m, config) for m in range(sc.M)]
-    plan = []
-    for m, problem in enumerate(problems):
-        point = Point(given.q[m], given.tau[m], given.Pu[m], given.Ps[m]).judged(problem.sc)
-        lp = problem.lp_tau(point, problem.sc.S if point.feasible else 0.0)
-        plan.append([("given", lp if lp is not None and lp.better_than(point) else point)])
-    setup_s = time.perf_counter() - t0
-    outcomes = run_starts(problems, plan, config, progress)
-    result = assemble(scheme, outcomes, config, backend, device,
-                      {"setup": setup_s, "init": 0.0, "loop": time.perf_counter() - t0 - setup_s})
+    with deferred_interrupt() as interrupted:
+        problems = [UAVProblem(scheme, m, config) for m in range(sc.M)]
+        plan = []
+        for m, problem in enumerate(problems):
+            point = Point(given.q[m], given.tau[m], given.Pu[m], given.Ps[m]).judged(problem.sc)
+            lp = problem.lp_tau(point, problem.sc.S if point.feasible else 0.0)
+            plan.append([("given", lp if lp is not None and lp.better_than(point) else point)])
+        setup_s = time.perf_counter() - t0
+        outcomes = run_starts(problems, plan, config, progress, given, interrupted)
+    result = assemble(
+        scheme,
+        outcomes,
+        config,
+        backend,
+        device,
+        {"setup": setup_s, "init": 0.0, "loop": time.perf_counter() - t0 - setup_s},
+    )
     result.info["polish"] = True
     result.info["given_mbit"] = (evaluate_solution(sc, given).throughput * 1e-6).tolist()
-    return result
+    return finished(result)
 
 
 # ---------------------------------------------------------------------- pieces
 def check_backend(backend: str, device: str) -> None:
     """Refuse an unknown backend or device name (the backend only labels the result here)."""
     if backend not in BACKENDS:
-        raise BackendUnavailableError(f"unknown backend {backend!r}; available backends: {', '.join(BACKENDS)}")
+        raise BackendUnavailableError(
+            f"unknown backend {backend!r}; available backends: {', '.join(BACKENDS)}"
+        )
     if device not in DEVICES:
         raise BackendUnavailableError(f"unknown device {device!r}; allowed devices: {', '.join(DEVICES)}")
 
@@ -115,21 +163,37 @@ def fixed_by_scheme(scheme: Scheme, sol: Solution) -> Solution:
     return Solution(q=q, tau=sol.tau, Pu=np.full_like(sol.Pu, scheme.Pu), Ps=np.full_like(sol.Ps, scheme.Ps))
 
 
-def start_points(scheme: Scheme, m: int, config: NLPConfig, problem: UAVProblem,
-                 user: list[Solution]) -> list[tuple[str, Point]]:
+def start_points(
+    scheme: Scheme, m: int, config: NLPConfig, problem: UAVProblem, user: list[Solution]
+) -> list[tuple[str, Point]]:
     """UAV ``m``'s starts: the generated paths (tau from the LP) followed by the user's."""
     Pu, Ps = start_powers(scheme, scheme.scenario.N)
-    out = [(kind, Point(q, problem.start_tau(q, Pu, Ps), Pu.copy(), Ps.copy()))
-           for kind, q in generated_paths(scheme, m, config)]
+    out = [
+        (kind, Point(q, problem.start_tau(q, Pu, Ps), Pu.copy(), Ps.copy()))
+        for kind, q in generated_paths(scheme, m, config)
+    ]
     for sol in user:
         s = fixed_by_scheme(scheme, sol)
         out.append(("user", Point(s.q[m], np.clip(s.tau[m], 0.0, 1.0), s.Pu[m], s.Ps[m])))
     return out
 
 
-def run_starts(problems: list[UAVProblem], plan: list[list[tuple[str, Point]]], config: NLPConfig,
-               progress: ProgressCallback | None) -> list[UAVOutcome]:
-    """:func:`solve_uav` for every UAV in turn, each with an even share of the remaining time budget."""
+def run_starts(
+    problems: list[UAVProblem],
+    plan: list[list[tuple[str, Point]]],
+    config: NLPConfig,
+    progress: ProgressCallback | None,
+    initial: Solution,
+    interrupted: Callable[[], bool] = lambda: False,
+) -> list[UAVOutcome]:
+    """:func:`solve_uav` for every UAV in turn, each with an even share of the remaining time budget.
+
+    Once ``interrupted()`` (Ctrl-C, recorded by :func:`~skycache.interrupt.deferred_interrupt`: IPOPT
+    runs on, CasADi only lets Python's handler record the signal) is true, no further start is
+    solved, and a UAV with no solved start keeps :func:`unstarted`'s point (``initial`` is its point
+    of last resort). A second Ctrl-C within an IPOPT solve is caught by CasADi: that solve ends at
+    its iterate (status "NonIpopt_Exception_Thrown"), which is repaired and judged like any answer.
+    """
     t0 = time.perf_counter()
     M = len(problems)
     total = sum(len(p) for p in plan)
@@ -148,17 +212,47 @@ def run_starts(problems: list[UAVProblem], plan: list[list[tuple[str, Point]]], 
         if config.time_budget_s is not None:
             left = config.time_budget_s - (time.perf_counter() - t0)
             deadline = time.perf_counter() + left / (M - m)
-        outcomes.append(solve_uav(problem, m, plan[m], deadline, on_start))
+        outcome = solve_uav(problem, m, plan[m], deadline, on_start, interrupted)
+        if outcome.best is None:
+            outcome.best = unstarted(problem, plan[m], initial, m)
+            outcome.history = [outcome.best.F if outcome.best.feasible else 0.0]
+        outcomes.append(outcome)
         done[0] = sum(len(p) for p in plan[: m + 1])
     return outcomes
 
 
-def assemble(scheme: Scheme, outcomes: list[UAVOutcome], config: NLPConfig, backend: str, device: str,
-             timings: dict[str, float]) -> SolveResult:
+def unstarted(problem: UAVProblem, starts: list[tuple[str, Point]], initial: Solution, m: int) -> Point:
+    """The point of UAV ``m`` when Ctrl-C came before any of its starts was solved: its best start that
+    the reference finds feasible, else UAV ``m`` of ``initial``; judged by the reference either way."""
+    feasible = [p for _, p in starts if p.judged(problem.sc).feasible]
+    if feasible:
+        return max(feasible, key=lambda p: p.F)
+    return Point(initial.q[m], initial.tau[m], initial.Pu[m], initial.Ps[m]).judged(problem.sc)
+
+
+def finished(result: SolveResult) -> SolveResult:
+    """``result``, or :class:`SolveInterrupted` carrying it when Ctrl-C stopped the starts."""
+    if result.status == INTERRUPTED:
+        raise SolveInterrupted(f"NLP interrupted after {result.evaluations} starts", [result])
+    return result
+
+
+def assemble(
+    scheme: Scheme,
+    outcomes: list[UAVOutcome],
+    config: NLPConfig,
+    backend: str,
+    device: str,
+    timings: dict[str, float],
+) -> SolveResult:
     """Stack the per-UAV incumbents into one :class:`SolveResult` evaluated by the reference."""
     sc = scheme.scenario
-    sol = Solution(q=np.stack([o.best.q for o in outcomes]), tau=np.stack([o.best.tau for o in outcomes]),
-                   Pu=np.stack([o.best.Pu for o in outcomes]), Ps=np.stack([o.best.Ps for o in outcomes]))
+    sol = Solution(
+        q=np.stack([o.best.q for o in outcomes]),
+        tau=np.stack([o.best.tau for o in outcomes]),
+        Pu=np.stack([o.best.Pu for o in outcomes]),
+        Ps=np.stack([o.best.Ps for o in outcomes]),
+    )
     K = max(len(o.history) for o in outcomes)
     history = np.zeros(K)
     for o in outcomes:
@@ -169,13 +263,42 @@ def assemble(scheme: Scheme, outcomes: list[UAVOutcome], config: NLPConfig, back
     timings = dict(timings, nlp=sum(o.nlp_s for o in outcomes), evaluate=time.perf_counter() - t_eval)
     timings["total"] = timings["setup"] + timings["init"] + timings["loop"] + timings["evaluate"]
     stops = [o.stopped for o in outcomes]
-    status = ("infeasible" if not bool(np.all(evaluation.feasible))
-              else next((s for s in ("time_budget", "max_starts") if s in stops), "completed"))
-    info = {"config": config.to_dict(), "fixed_altitude": scheme.altitude, "fixed_powers": scheme.fixed_powers,
-            "uav": [{"starts": o.starts, "lp": o.lp, "stopped": o.stopped, "best_mbit": o.best.F * 1e-6,
-                     "feasible": o.best.feasible} for o in outcomes],
-            "starts_solved": [len(o.starts) for o in outcomes]}
-    return SolveResult(algorithm="nlp", scheme=scheme.name, scenario=sc, solution=sol, evaluation=evaluation,
-                       history=history, iterations=sum(o.iterations for o in outcomes),
-                       evaluations=sum(len(o.starts) for o in outcomes), timings=timings, status=status,
-                       backend=backend, device=device, seed=config.seed, info=info)
+    status = (
+        INTERRUPTED
+        if INTERRUPTED in stops
+        else "infeasible"
+        if not bool(np.all(evaluation.feasible))
+        else next((s for s in ("time_budget", "max_starts") if s in stops), "completed")
+    )
+    info = {
+        "config": config.to_dict(),
+        "fixed_altitude": scheme.altitude,
+        "fixed_powers": scheme.fixed_powers,
+        "uav": [
+            {
+                "starts": o.starts,
+                "lp": o.lp,
+                "stopped": o.stopped,
+                "best_mbit": o.best.F * 1e-6,
+                "feasible": o.best.feasible,
+            }
+            for o in outcomes
+        ],
+        "starts_solved": [len(o.starts) for o in outcomes],
+    }
+    return SolveResult(
+        algorithm="nlp",
+        scheme=scheme.name,
+        scenario=sc,
+        solution=sol,
+        evaluation=evaluation,
+        history=history,
+        iterations=sum(o.iterations for o in outcomes),
+        evaluations=sum(len(o.starts) for o in outcomes),
+        timings=timings,
+        status=status,
+        backend=backend,
+        device=device,
+        seed=config.seed,
+        info=info,
+    )

@@ -42,8 +42,10 @@ def stop_path(sc: Scenario, stops: list[np.ndarray], dwell: list[int]) -> np.nda
     """
     N, step = sc.N, sc.step_max * SPEED_FRACTION
     points = [sc.qI_array[0], *stops, sc.qF_array[0]]
-    legs = [max(1, math.ceil(np.linalg.norm(b - a) / step)) if np.linalg.norm(b - a) > 0 else 0
-            for a, b in itertools.pairwise(points)]
+    legs = [
+        max(1, math.ceil(np.linalg.norm(b - a) / step)) if np.linalg.norm(b - a) > 0 else 0
+        for a, b in itertools.pairwise(points)
+    ]
     rest = N - sum(legs) - sum(dwell)
     if rest < 0:
         return None
@@ -93,14 +95,22 @@ def generated_paths(scheme: Scheme, m: int, config: NLPConfig) -> list[tuple[str
                 q[:, 2] = scheme.altitude
             out.append((kind, q))
         elif kind == "line":
-            out.append((kind, one.qI_array[0] + np.linspace(0.0, 1.0, N + 1)[:, None]
-                        * (one.qF_array[0] - one.qI_array[0])))
+            out.append(
+                (
+                    kind,
+                    one.qI_array[0]
+                    + np.linspace(0.0, 1.0, N + 1)[:, None] * (one.qF_array[0] - one.qI_array[0]),
+                )
+            )
         elif kind == "hover":
             for f in np.linspace(0.0, 1.0, config.hover_points) if config.hover_points > 1 else [1.0]:
                 out.append((kind, stop_path(one, [Ws + f * (Wd - Ws)], [])))
         elif kind == "two-phase":
-            for frac in TWO_PHASE_DWELL[: config.two_phase] if config.two_phase <= len(TWO_PHASE_DWELL) \
-                    else np.linspace(0.05, 0.6, config.two_phase):
+            for frac in (
+                TWO_PHASE_DWELL[: config.two_phase]
+                if config.two_phase <= len(TWO_PHASE_DWELL)
+                else np.linspace(0.05, 0.6, config.two_phase)
+            ):
                 out.append((kind, stop_path(one, [Ws, Wd], [max(1, round(frac * N))])))
         elif kind == "random":
             lo, hi = np.asarray(sc.box_lo, dtype=float), np.asarray(sc.box_hi, dtype=float)

@@ -33,28 +33,41 @@ SHRINK_STEPS = 40
 """Tries of :func:`shrink_tau` (the factor doubles each try, from ``1e-12``)."""
 
 
-def tau_lp(sc: Scenario, q: np.ndarray, Pu: np.ndarray, Ps: np.ndarray, S_req: float,
-           margin: float = 1e-9) -> np.ndarray | None:
+def tau_lp(
+    sc: Scenario, q: np.ndarray, Pu: np.ndarray, Ps: np.ndarray, S_req: float, margin: float = 1e-9
+) -> np.ndarray | None:
     """Optimal tau (N,) of one-UAV scenario ``sc`` at ``q (N+1, 3)``, ``Pu, Ps (N,)`` [W]; None if infeasible.
 
     ``S_req`` [bit] is the right-hand side of (29c) (0 drops it).
     """
     dsu, ddu = distances(sc, q[1:])
-    Rd = sink_rate(sc, Ps, Pu, dsu, ddu) * sc.dt * 1e-6                 # Mbit per unit tau
+    Rd = sink_rate(sc, Ps, Pu, dsu, ddu) * sc.dt * 1e-6  # Mbit per unit tau
     Ru = uplink_rate(sc, Ps, dsu) * sc.dt * 1e-6
-    h = sc.mu * sc.dt * sc.w0 * sc.P_WPT / dsu**sc.alpha * 1e3            # mJ
+    h = sc.mu * sc.dt * sc.w0 * sc.P_WPT / dsu**sc.alpha * 1e3  # mJ
     cost = sc.dt * (sc.Pb + Pu) * 1e3 + h
     budget = sc.E0 * 1e3 + np.cumsum(h - sc.flight_energy_scale * flight_energy(sc, step_lengths(q)) * 1e3)
     N = len(Rd)
     A = np.vstack([(Rd - Ru)[None], -Rd[None], np.tril(np.ones((N, N))) * cost[None, :]])
-    b = np.concatenate([[sc.c_r * sc.S * 1e-6 * (1 - margin) - margin, -(S_req * 1e-6 * (1 + margin) + margin)],
-                        budget - margin * np.maximum(1.0, np.abs(budget))])
-    res = linprog(-Rd, A_ub=A, b_ub=b, bounds=(0.0, 1.0), method="highs",
-                  options={"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10})
+    b = np.concatenate(
+        [
+            [sc.c_r * sc.S * 1e-6 * (1 - margin) - margin, -(S_req * 1e-6 * (1 + margin) + margin)],
+            budget - margin * np.maximum(1.0, np.abs(budget)),
+        ]
+    )
+    res = linprog(
+        -Rd,
+        A_ub=A,
+        b_ub=b,
+        bounds=(0.0, 1.0),
+        method="highs",
+        options={"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10},
+    )
     return np.clip(res.x, 0.0, 1.0) if res.status == 0 else None
 
 
-def shrink_tau(sc: Scenario, q: np.ndarray, tau: np.ndarray, Pu: np.ndarray, Ps: np.ndarray) -> np.ndarray | None:
+def shrink_tau(
+    sc: Scenario, q: np.ndarray, tau: np.ndarray, Pu: np.ndarray, Ps: np.ndarray
+) -> np.ndarray | None:
     """The largest ``tau (1 - f)`` (f = 1e-12, 2e-12, ...) feasible by the reference, or None.
 
     Shrinking tau lowers the energy spent and raises the energy harvested (29d), and lowers the

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from skycache.interrupt import INTERRUPTED
 from skycache.kernels.numpy_backend import evaluate
 from skycache.nlp.config import NLPConfig
 from skycache.nlp.model import Layout, bounds, build_solver, parameter_values
@@ -40,7 +41,11 @@ class Point:
     def judged(self, sc: Scenario) -> Point:
         """Fill F, feasibility and GA fitness from the float64 reference; returns self."""
         ev = evaluate(sc, self.q[None], self.tau[None], self.Pu[None], self.Ps[None])
-        self.F, self.feasible, self.fitness = float(ev.throughput[0]), bool(ev.feasible[0]), float(ev.fitness[0])
+        self.F, self.feasible, self.fitness = (
+            float(ev.throughput[0]),
+            bool(ev.feasible[0]),
+            float(ev.fitness[0]),
+        )
         return self
 
     def better_than(self, other: Point | None) -> bool:
@@ -54,10 +59,10 @@ class Point:
 
 @dataclass
 class UAVOutcome:
-    """The result of :func:`solve_uav`: incumbent, per-start records and timings."""
+    """The result of :func:`solve_uav`: incumbent (None if Ctrl-C came before any start), per-start records and timings."""
 
     m: int
-    best: Point
+    best: Point | None
     history: list[float] = field(default_factory=list)
     starts: list[dict] = field(default_factory=list)
     lp: dict = field(default_factory=dict)
@@ -87,11 +92,17 @@ class UAVProblem:
     def nlp(self, start: Point, drop_29c: bool = False) -> tuple[Point, dict]:
         """IPOPT from ``start``; returns the projected answer and ``{status, iterations, objective, seconds}``."""
         t0 = time.perf_counter()
-        x0 = np.clip(self.layout.pack(start.q, start.tau, start.Pu, start.Ps), self.bounds["lbx"], self.bounds["ubx"])
+        x0 = np.clip(
+            self.layout.pack(start.q, start.tau, start.Pu, start.Ps), self.bounds["lbx"], self.bounds["ubx"]
+        )
         out = self.solver(x0=x0, p=self.p, **(self.no_29c if drop_29c else self.bounds))
         stats = self.solver.stats()
-        info = {"status": stats["return_status"], "iterations": int(stats["iter_count"]),
-                "objective_mbit": -float(out["f"]), "seconds": time.perf_counter() - t0}
+        info = {
+            "status": stats["return_status"],
+            "iterations": int(stats["iter_count"]),
+            "objective_mbit": -float(out["f"]),
+            "seconds": time.perf_counter() - t0,
+        }
         return self.project(np.asarray(out["x"]).ravel()), info
 
     def lp_tau(self, point: Point, S_req: float) -> Point | None:
@@ -125,11 +136,19 @@ class UAVProblem:
         return np.full(self.sc.N, 0.5) if tau is None else tau
 
 
-def solve_uav(problem: UAVProblem, m: int, starts: list[tuple[str, Point]], deadline: float | None,
-              on_start: Callable[[int, int, float], None] | None = None) -> UAVOutcome:
+def solve_uav(
+    problem: UAVProblem,
+    m: int,
+    starts: list[tuple[str, Point]],
+    deadline: float | None,
+    on_start: Callable[[int, int, float], None] | None = None,
+    interrupted: Callable[[], bool] = lambda: False,
+) -> UAVOutcome:
     """Solve P1 of UAV ``m`` from every start (until ``deadline``, a ``perf_counter`` time), then the tau LP.
 
-    ``on_start(m, done, best_F)`` is called after each start. At least one start is always solved.
+    ``on_start(m, done, best_F)`` is called after each start. At least one start is solved unless
+    ``interrupted()`` (Ctrl-C) is true before a start: then the loop stops there (``stopped`` =
+    "interrupted") and, when no start was solved, ``best`` is None.
     """
     cfg, sc = problem.config, problem.sc
     best: Point | None = None
@@ -137,6 +156,9 @@ def solve_uav(problem: UAVProblem, m: int, starts: list[tuple[str, Point]], dead
     history: list[float] = []
     stopped, nlp_s, iterations = "completed", 0.0, 0
     for k, (kind, start) in enumerate(starts):
+        if interrupted():
+            stopped = INTERRUPTED
+            break
         if k and deadline is not None and time.perf_counter() > deadline:
             stopped = "time_budget"
             break
@@ -158,23 +180,39 @@ def solve_uav(problem: UAVProblem, m: int, starts: list[tuple[str, Point]], dead
         for cand in (start, point):
             if cand.better_than(best):
                 best = cand
-        info.update(kind=kind, start_mbit=start.F * 1e-6, start_feasible=start.feasible,
-                    F_mbit=point.F * 1e-6, feasible=point.feasible)
+        info.update(
+            kind=kind,
+            start_mbit=start.F * 1e-6,
+            start_feasible=start.feasible,
+            F_mbit=point.F * 1e-6,
+            feasible=point.feasible,
+        )
         records.append(info)
         history.append(best.F if best.feasible else 0.0)
         if on_start is not None:
             on_start(m, k + 1, history[-1])
     lp: dict = {}
-    if cfg.lp_tau:
+    if cfg.lp_tau and best is not None:
         cand = problem.lp_tau(best, sc.S if best.feasible else 0.0)
         if best.feasible:
             accepted = cand is not None and cand.feasible and cand.F > best.F
         else:
             accepted = cand is not None and cand.better_than(best)
-        lp = {"F_before_mbit": best.F * 1e-6, "F_lp_mbit": None if cand is None else cand.F * 1e-6,
-              "accepted": bool(accepted)}
+        lp = {
+            "F_before_mbit": best.F * 1e-6,
+            "F_lp_mbit": None if cand is None else cand.F * 1e-6,
+            "accepted": bool(accepted),
+        }
         if accepted:
             best = cand
         history.append(best.F if best.feasible else 0.0)
-    return UAVOutcome(m=m, best=best, history=history, starts=records, lp=lp, stopped=stopped, nlp_s=nlp_s,
-                      iterations=iterations)
+    return UAVOutcome(
+        m=m,
+        best=best,
+        history=history,
+        starts=records,
+        lp=lp,
+        stopped=stopped,
+        nlp_s=nlp_s,
+        iterations=iterations,
+    )

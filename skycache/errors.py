@@ -43,3 +43,14 @@ class SolverFailedError(SkycacheError, RuntimeError):
 
 class InfeasibleError(SkycacheError, ValueError):
     """The scenario admits no feasible point for the requested operation."""
+
+
+class SolveInterrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) stopped a solver at a safe point: ``results`` holds its best so far (status
+    "interrupted"), each evaluated by the float64 reference like a finished result. A
+    ``KeyboardInterrupt`` (not a :class:`SkycacheError`), so a caller that does not look for the
+    results stops as before."""
+
+    def __init__(self, message: str, results: list) -> None:
+        super().__init__(message)
+        self.results = results

@@ -69,8 +69,10 @@ class Evaluation:
             "total_throughput_mbit": float(np.sum(self.throughput) / 1e6),
             "fitness_mbit": (self.fitness / 1e6).tolist(),
             "feasible": self.feasible.tolist(),
-            "constraints": {k: {"ok": self.constraints[k].tolist(), "margin": self.margins[k].tolist()}
-                            for k in CONSTRAINTS},
+            "constraints": {
+                k: {"ok": self.constraints[k].tolist(), "margin": self.margins[k].tolist()}
+                for k in CONSTRAINTS
+            },
             "first_violation_29d": self.first_violation_29d.tolist(),
         }
 

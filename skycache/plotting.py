@@ -7,11 +7,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from skycache.scenario import Scenario  # noqa: E402
-from skycache.solution import Solution  # noqa: E402
+from skycache.scenario import Scenario
+from skycache.solution import Solution
 
 
 def plot_trajectories(scenario: Scenario, solution: Solution, path: str | Path, title: str = "") -> Path:

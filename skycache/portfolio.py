@@ -2,8 +2,8 @@
 
 Stages, in order (docs/solvers.md gives the measurements behind the defaults):
 
-1. the seed solvers of ``seeds``, through the registry: the GA for ``ga_generations`` generations
-   on the call's backend and device, the BCD with its defaults (on numpy);
+1. the seed solvers (:func:`seed_solvers`), through the registry: the GA for ``ga_generations``
+   generations on the call's backend and device, the BCD with its defaults (on numpy);
 2. each seed's solution polished by :func:`skycache.nlp.polish` (the exact LP for tau, then IPOPT
    from there);
 3. the multi-start NLP (:func:`skycache.nlp.solve`) from its generated starts ``nlp_kinds``, with
@@ -14,13 +14,11 @@ the best point the float64 reference admits among every stage's result (feasible
 infeasible, then the larger throughput): it is never below any stage's result, UAV by UAV.
 
 The module is the ``best`` entry of the registry (:data:`skycache.solvers.SOLVERS`): ``solve`` is
-its solver face, :class:`PortfolioConfig` its options, ``add_options``/``config_from_args`` its
-command-line face (``skycache solve --algo best --best-...``).
+its solver face and :class:`PortfolioConfig` its options (``skycache solve --algo best --best-...``).
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 from dataclasses import asdict, dataclass
@@ -29,6 +27,7 @@ import numpy as np
 
 from skycache.errors import ConfigError
 from skycache.kernels.numpy_backend import evaluate_solution
+from skycache.nlp.config import START_KINDS
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
 from skycache.schemes import Scheme
@@ -38,8 +37,6 @@ from skycache.solvers import solve as registry_solve
 
 SEED_SOLVERS = ("ga", "bcd")
 """Solvers whose results may seed the NLP."""
-NLP_KINDS = ("initial", "line", "hover", "two-phase", "random")
-"""The NLP's generated start families (``skycache.nlp.START_KINDS``)."""
 SEED_MAX = 2**63 - 1
 
 
@@ -49,48 +46,58 @@ class PortfolioConfig:
 
     Attributes
     ----------
-    seeds : tuple of str           seed solvers run first, in order, distinct names from :data:`SEED_SOLVERS`
-                                   (may be empty)
-    ga_generations : int           generations of the GA seed run, >= 1
+    seeds : tuple of str | None    seed solvers run first, in order, distinct names from :data:`SEED_SOLVERS`
+                                   (may be empty); None = the GA on a device backend (Warp, Taichi), the
+                                   BCD on numpy (:func:`seed_solvers`)
+    ga_generations : int           generations of the GA seed run, >= 1 (the GA's own default)
     nlp_kinds : tuple of str       generated start families of the NLP stage, distinct names from
-                                   :data:`NLP_KINDS`; empty = no NLP stage (then ``seeds`` must not be empty)
+                                   :data:`skycache.nlp.config.START_KINDS`; empty = no NLP stage (then ``seeds`` must not be empty)
     hover_points : int             the NLP's ``hover`` starts, >= 1
     two_phase : int                the NLP's ``two-phase`` starts (BS-dwell lengths), >= 1
     seed : int                     seed of the GA and of the NLP's ``random`` starts, in [0, 2**63 - 1]
-    time_budget_s : float | None   wall-time budget [s] of the whole portfolio: the NLP stage gets what
-                                   the seeds and polishes left (each UAV still solves one start); None = off
+    time_budget_s : float | None   wall-time budget [s] of the whole portfolio: the GA seed stops after half
+                                   of it, the NLP stage gets what the seeds and polishes left (each UAV
+                                   still solves one start; the BCD has no budget); None = off
     """
 
-    seeds: tuple[str, ...] = ("ga",)
-    ga_generations: int = 500
+    seeds: tuple[str, ...] | None = None
+    ga_generations: int = 10_000
     nlp_kinds: tuple[str, ...] = ("two-phase", "hover")
-    hover_points: int = 5
+    hover_points: int = 2
     two_phase: int = 3
     seed: int = 0
     time_budget_s: float | None = None
 
     def __post_init__(self) -> None:
         put = object.__setattr__
-        put(self, "seeds", _names("seeds", self.seeds, SEED_SOLVERS))
-        put(self, "nlp_kinds", _names("nlp_kinds", self.nlp_kinds, NLP_KINDS))
-        if not self.seeds and not self.nlp_kinds:
-            raise ConfigError("portfolio options seeds and nlp_kinds are both empty: the portfolio needs a stage")
+        if self.seeds is not None:
+            put(self, "seeds", _names("seeds", self.seeds, SEED_SOLVERS, " or None (by backend)"))
+        put(self, "nlp_kinds", _names("nlp_kinds", self.nlp_kinds, START_KINDS))
+        if self.seeds == () and not self.nlp_kinds:
+            raise ConfigError(
+                "portfolio options seeds and nlp_kinds are both empty: the portfolio needs a stage"
+            )
         put(self, "ga_generations", _integer("ga_generations", self.ga_generations, 1))
         put(self, "hover_points", _integer("hover_points", self.hover_points, 1))
         put(self, "two_phase", _integer("two_phase", self.two_phase, 1))
         put(self, "seed", _integer("seed", self.seed, 0, SEED_MAX))
         if self.time_budget_s is not None:
             budget = self.time_budget_s
-            ok = isinstance(budget, (int, float, np.integer, np.floating)) and not isinstance(budget, (bool, np.bool_))
+            ok = isinstance(budget, (int, float, np.integer, np.floating)) and not isinstance(
+                budget, (bool, np.bool_)
+            )
             if not (ok and math.isfinite(float(budget)) and budget > 0):
-                raise ConfigError(f"portfolio option time_budget_s = {budget!r}: must be a finite number > 0 [s] "
-                                  "or None (off)")
+                raise ConfigError(
+                    f"portfolio option time_budget_s = {budget!r}: must be a finite number > 0 [s] "
+                    "or None (off)"
+                )
             put(self, "time_budget_s", float(budget))
 
     def to_dict(self) -> dict:
         """JSON-ready settings."""
         d = asdict(self)
-        d["seeds"], d["nlp_kinds"] = list(self.seeds), list(self.nlp_kinds)
+        d["seeds"] = None if self.seeds is None else list(self.seeds)
+        d["nlp_kinds"] = list(self.nlp_kinds)
         return d
 
 
@@ -102,18 +109,37 @@ def _integer(name: str, value, low: int, high: int | None = None) -> int:
     return int(value)
 
 
-def _names(name: str, value, allowed: tuple[str, ...]) -> tuple[str, ...]:
+def _names(name: str, value, allowed: tuple[str, ...], hint: str = "") -> tuple[str, ...]:
     ok = isinstance(value, (tuple, list)) and all(isinstance(v, str) and v in allowed for v in value)
     if not ok or len(set(value)) != len(value):
-        raise ConfigError(f"portfolio option {name} = {value!r}: must be a list of distinct names from "
-                          f"{', '.join(allowed)}")
+        raise ConfigError(
+            f"portfolio option {name} = {value!r}: must be a list of distinct names from "
+            f"{', '.join(allowed)}{hint}"
+        )
     return tuple(value)
 
 
+def seed_solvers(config: PortfolioConfig, backend: str) -> tuple[str, ...]:
+    """The seed solvers a run uses: ``config.seeds``, or by default the GA on a device backend and the BCD on numpy.
+
+    Measured (docs/solvers.md): the GA's 10,000 generations, polished, reach the basin of the best
+    known result, but take about 50 s on numpy at T = 20 s against 10-25 s with Warp on the CPU
+    (about 7 s on a GPU); the BCD seed (5-45 s) serves as well on numpy.
+    """
+    if config.seeds is not None:
+        return config.seeds
+    return ("bcd",) if backend == "numpy" else ("ga",)
+
+
 # ---------------------------------------------------------------------- the solver face
-def solve(scheme: Scheme, config: PortfolioConfig | None = None, backend: str = "numpy", device: str = "cpu",
-          progress: ProgressCallback | None = None) -> SolveResult:
-    """Run the portfolio (module docstring) on ``scheme``.
+def solve(
+    scheme: Scheme,
+    config: PortfolioConfig | None = None,
+    backend: str = "numpy",
+    device: str = "cpu",
+    progress: ProgressCallback | None = None,
+) -> SolveResult:
+    """Run the portfolio (module docstring) on ``scheme``; ``progress`` follows the seed solvers, then the NLP.
 
     Returns
     -------
@@ -132,10 +158,18 @@ def solve(scheme: Scheme, config: PortfolioConfig | None = None, backend: str = 
     config = config or PortfolioConfig()
     stages: list[tuple[str, SolveResult]] = []
     timings: dict[str, float] = {}
-    for name in config.seeds:
-        settings = {"max_generations": config.ga_generations, "seed": config.seed} if name == "ga" else {}
-        run_on = (backend, device) if name == "ga" else ("numpy", "cpu")
-        result = registry_solve(name, scheme, get_solver(name).make_config(settings), *run_on, certify=False)
+    for name in seed_solvers(config, backend):
+        settings, run_on = {}, ("numpy", "cpu")
+        if name == "ga":
+            settings = {
+                "max_generations": config.ga_generations,
+                "seed": config.seed,
+                "time_budget_s": None if config.time_budget_s is None else config.time_budget_s / 2,
+            }
+            run_on = (backend, device)
+        result = registry_solve(
+            name, scheme, get_solver(name).make_config(settings), *run_on, progress, certify=False
+        )
         stages.append((name, result))
         timings[name] = time.perf_counter() - t0 - sum(timings.values())
         stages.append((f"{name}+polish", polish(scheme, result.solution, NLPConfig(), backend, device)))
@@ -145,8 +179,13 @@ def solve(scheme: Scheme, config: PortfolioConfig | None = None, backend: str = 
         budget = None
         if config.time_budget_s is not None:
             budget = max(config.time_budget_s - (time.perf_counter() - t0), 1e-3)
-        nlp_config = NLPConfig(kinds=config.nlp_kinds, hover_points=config.hover_points,
-                               two_phase=config.two_phase, seed=config.seed, time_budget_s=budget)
+        nlp_config = NLPConfig(
+            kinds=config.nlp_kinds,
+            hover_points=config.hover_points,
+            two_phase=config.two_phase,
+            seed=config.seed,
+            time_budget_s=budget,
+        )
         result = nlp_solve(scheme, nlp_config, backend, device, progress)
         stages.append(("nlp", result))
         status = result.status
@@ -154,8 +193,16 @@ def solve(scheme: Scheme, config: PortfolioConfig | None = None, backend: str = 
     return _combine(scheme, stages, config, backend, device, status, timings, t0)
 
 
-def _combine(scheme: Scheme, stages: list[tuple[str, SolveResult]], config: PortfolioConfig, backend: str,
-             device: str, status: str, timings: dict[str, float], t0: float) -> SolveResult:
+def _combine(
+    scheme: Scheme,
+    stages: list[tuple[str, SolveResult]],
+    config: PortfolioConfig,
+    backend: str,
+    device: str,
+    status: str,
+    timings: dict[str, float],
+    t0: float,
+) -> SolveResult:
     """Per UAV the best stage's point (feasible first, then throughput), stacked and evaluated by the reference."""
     sc = scheme.scenario
     chosen: list[int] = []
@@ -165,56 +212,45 @@ def _combine(scheme: Scheme, stages: list[tuple[str, SolveResult]], config: Port
         history.append(sum(float(stages[j][1].throughput[m]) for m, j in enumerate(picks)))
         chosen = picks
     parts = [stages[j][1].solution for j in chosen]
-    sol = Solution(**{f: np.stack([getattr(p, f)[m] for m, p in enumerate(parts)]) for f in ("q", "tau", "Pu", "Ps")})
+    sol = Solution(
+        **{f: np.stack([getattr(p, f)[m] for m, p in enumerate(parts)]) for f in ("q", "tau", "Pu", "Ps")}
+    )
     evaluation = evaluate_solution(sc, sol)
     if not bool(np.all(evaluation.feasible)):
         status = "infeasible"
     timings["total"] = time.perf_counter() - t0
-    info = {"config": config.to_dict(), "chosen": [stages[j][0] for j in chosen],
-            "stages": {name: {"total_throughput_mbit": r.total_throughput / 1e6,
-                              "throughput_mbit": (r.throughput / 1e6).tolist(),
-                              "feasible": r.evaluation.feasible.tolist(), "time_s": r.timings.get("total"),
-                              "status": r.status} for name, r in stages}}
-    return SolveResult(algorithm="best", scheme=scheme.name, scenario=sc, solution=sol, evaluation=evaluation,
-                       history=np.array(history), iterations=sum(r.iterations for _, r in stages),
-                       evaluations=sum(r.evaluations for _, r in stages), timings=timings, status=status,
-                       backend=backend, device=device, seed=config.seed, info=info)
+    info = {
+        "config": config.to_dict(),
+        "chosen": [stages[j][0] for j in chosen],
+        "stages": {
+            name: {
+                "total_throughput_mbit": r.total_throughput / 1e6,
+                "throughput_mbit": (r.throughput / 1e6).tolist(),
+                "feasible": r.evaluation.feasible.tolist(),
+                "time_s": r.timings.get("total"),
+                "status": r.status,
+            }
+            for name, r in stages
+        },
+    }
+    return SolveResult(
+        algorithm="best",
+        scheme=scheme.name,
+        scenario=sc,
+        solution=sol,
+        evaluation=evaluation,
+        history=np.array(history),
+        iterations=sum(r.iterations for _, r in stages),
+        evaluations=sum(r.evaluations for _, r in stages),
+        timings=timings,
+        status=status,
+        backend=backend,
+        device=device,
+        seed=config.seed,
+        info=info,
+    )
 
 
 def _rank(result: SolveResult, m: int) -> tuple[bool, float]:
     """UAV ``m``'s point of ``result``: feasible first, then its throughput."""
     return bool(result.evaluation.feasible[m]), float(result.throughput[m])
-
-
-# ---------------------------------------------------------------------- command line
-_DEFAULT = PortfolioConfig()
-
-
-def add_options(group: argparse._ArgumentGroup) -> None:
-    """Register the ``--best-*`` options (defaults from :class:`PortfolioConfig`; the seed is the common ``--seed``)."""
-    group.add_argument("--best-seeds", type=_list, default=_DEFAULT.seeds, metavar="SOLVER[,SOLVER...]",
-                       help=f"seed solvers, from {', '.join(SEED_SOLVERS)}; 'none' for no seed "
-                            f"(default {','.join(_DEFAULT.seeds)})")
-    group.add_argument("--best-ga-generations", type=int, default=_DEFAULT.ga_generations,
-                       help=f"generations of the GA seed (default {_DEFAULT.ga_generations})")
-    group.add_argument("--best-nlp-kinds", type=_list, default=_DEFAULT.nlp_kinds, metavar="KIND[,KIND...]",
-                       help=f"NLP start families, from {', '.join(NLP_KINDS)}; 'none' for no NLP stage "
-                            f"(default {','.join(_DEFAULT.nlp_kinds)})")
-    group.add_argument("--best-hover-points", type=int, default=_DEFAULT.hover_points,
-                       help=f"NLP hover starts (default {_DEFAULT.hover_points})")
-    group.add_argument("--best-two-phase", type=int, default=_DEFAULT.two_phase,
-                       help=f"NLP two-phase starts (default {_DEFAULT.two_phase})")
-    group.add_argument("--best-time-budget", type=float, default=None, metavar="SECONDS",
-                       help="wall-time budget of the whole portfolio (default: none)")
-
-
-def _list(text: str) -> tuple[str, ...]:
-    """A comma-separated option value ('none': empty; names checked by PortfolioConfig)."""
-    return () if text.strip() == "none" else tuple(k.strip() for k in text.split(",") if k.strip())
-
-
-def config_from_args(args: argparse.Namespace) -> PortfolioConfig:
-    """The :class:`PortfolioConfig` of the parsed ``--best-*`` options and the common ``--seed`` (validated)."""
-    return PortfolioConfig(seeds=args.best_seeds, ga_generations=args.best_ga_generations,
-                           nlp_kinds=args.best_nlp_kinds, hover_points=args.best_hover_points,
-                           two_phase=args.best_two_phase, seed=args.seed, time_budget_s=args.best_time_budget)

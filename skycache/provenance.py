@@ -57,8 +57,11 @@ def provenance() -> dict[str, Any]:
 
 def versions() -> dict[str, str]:
     """Python, skycache, numpy, every package of :data:`IMPORTED_PACKAGES` imported so far, and git."""
-    out = {"python": platform.python_version(), "skycache": _distribution_version("skycache"),
-           "numpy": np.__version__}
+    out = {
+        "python": platform.python_version(),
+        "skycache": _distribution_version("skycache"),
+        "numpy": np.__version__,
+    }
     for module, dist in IMPORTED_PACKAGES.items():
         if module in sys.modules:
             out[dist] = _distribution_version(dist, sys.modules[module])
@@ -85,8 +88,9 @@ def git_commit() -> str | None:
     root = Path(__file__).resolve().parents[1]
 
     def git(*args: str) -> str:
-        return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=5,
-                              check=True).stdout.strip()
+        return subprocess.run(
+            ["git", "-C", str(root), *args], capture_output=True, text=True, timeout=5, check=True
+        ).stdout.strip()
 
     try:
         if Path(git("rev-parse", "--show-toplevel")).resolve() != root:

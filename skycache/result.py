@@ -75,17 +75,27 @@ class SolveResult:
         """JSON-ready summary: reference throughput and feasibility, the bound and gap, time split, iterations."""
         ev = self.evaluation
         return {
-            "algorithm": self.algorithm, "scheme": self.scheme, "backend": self.backend, "device": self.device,
-            "seed": self.seed, "status": self.status, "iterations": self.iterations,
-            "evaluations": self.evaluations, "timings_s": self.timings,
+            "algorithm": self.algorithm,
+            "scheme": self.scheme,
+            "backend": self.backend,
+            "device": self.device,
+            "seed": self.seed,
+            "status": self.status,
+            "iterations": self.iterations,
+            "evaluations": self.evaluations,
+            "timings_s": self.timings,
             "throughput_mbit": (ev.throughput / 1e6).tolist(),
             "total_throughput_mbit": float(ev.throughput.sum() / 1e6),
             "feasible": ev.feasible.tolist(),
             "bound_mbit": None if self.bound is None else self.bound / 1e6,
-            "uav_bound_mbit": None if self.uav_bounds is None else (np.asarray(self.uav_bounds) / 1e6).tolist(),
+            "uav_bound_mbit": None
+            if self.uav_bounds is None
+            else (np.asarray(self.uav_bounds) / 1e6).tolist(),
             "gap": self.gap,
             "constraints": {k: v.tolist() for k, v in ev.constraints.items()},
-            "M": self.scenario.M, "N": self.scenario.N, "T": self.scenario.T,
+            "M": self.scenario.M,
+            "N": self.scenario.N,
+            "T": self.scenario.T,
             "history_mbit": (np.asarray(self.history, dtype=float) / 1e6).tolist(),
             "info": self.info,
         }
@@ -93,8 +103,15 @@ class SolveResult:
     def solver_record(self) -> dict:
         """What solved it (JSON-ready): algorithm, scheme, backend, device, seed, status, iterations and
         the solver's settings (``info["config"]`` where the solver reports them)."""
-        record = {"algorithm": self.algorithm, "scheme": self.scheme, "backend": self.backend, "device": self.device,
-                  "seed": self.seed, "status": self.status, "iterations": self.iterations}
+        record = {
+            "algorithm": self.algorithm,
+            "scheme": self.scheme,
+            "backend": self.backend,
+            "device": self.device,
+            "seed": self.seed,
+            "status": self.status,
+            "iterations": self.iterations,
+        }
         if isinstance(self.info.get("config"), dict):
             record["config"] = self.info["config"]
         return record
@@ -110,8 +127,16 @@ class SolveResult:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         solver = self.solver_record()
-        paths = {name: self.solution.save(out / f"solution.{name}", self.scenario, solver) for name in ("npz", "json")}
+        paths = {
+            name: self.solution.save(out / f"solution.{name}", self.scenario, solver)
+            for name in ("npz", "json")
+        }
         paths["scenario"] = write_atomic(out / "scenario.toml", self.scenario.to_toml_string())
-        summary = {**self.summary(), "scenario": self.scenario.to_dict(), "solver": solver, "provenance": provenance()}
+        summary = {
+            **self.summary(),
+            "scenario": self.scenario.to_dict(),
+            "solver": solver,
+            "provenance": provenance(),
+        }
         paths["summary"] = write_atomic(out / "summary.json", finite_json(summary))
         return paths

@@ -25,6 +25,9 @@ EULER_GAMMA = 0.5772156649015329
 PRESETS = ("reference", "paper")
 MAX_EXTENDED_UAVS = 12
 """Largest M for which :func:`extended_endpoints` can place start/end points."""
+MAX_SLOTS = 10_000
+"""Largest number of slots N = T/dt: every solver holds arrays of N slots per UAV (and per
+individual), so a mistyped T or dt must fail here, not as an allocation of terabytes."""
 
 Vec3 = tuple[float, float, float]
 
@@ -70,9 +73,11 @@ class Scenario:
     P_max: float = _p("W", "bound on Pu + Ps per slot, (29e)")
     S: float = _p("bit", "data demanded per UAV, (29c)")
     c_r: float = _p("-", "cache ratio")
-    cache_gain_offset: float = _p("-", "cache_gain = cache_gain_offset + ceil(c_r) (factor on Pu in the sink SNR)")
+    cache_gain_offset: float = _p(
+        "-", "cache_gain = cache_gain_offset + ceil(c_r) (factor on Pu in the sink SNR)"
+    )
     rho: float = _p("kg/m^3", "air density")
-    I: float = _p("-", "incremental correction factor to induced power, I(k)")  # noqa: E741
+    I: float = _p("-", "incremental correction factor to induced power, I(k)")
     A: float = _p("m^2", "rotor disc area")
     s: float = _p("-", "rotor solidity")
     W: float = _p("N", "aircraft weight")
@@ -115,7 +120,9 @@ class Scenario:
             )
         missing = sorted(names - set(values) - {"qI", "qF"})
         if missing:
-            raise ScenarioError(f"parameter {missing[0]!r} is missing (a scenario file needs all of section 2)")
+            raise ScenarioError(
+                f"parameter {missing[0]!r} is missing (a scenario file needs all of section 2)"
+            )
         if "qI" not in values or "qF" not in values:
             ext_I, ext_F = extended_endpoints(_coerce("M", values["M"], "int"))
             values.setdefault("qI", ext_I)
@@ -155,12 +162,16 @@ class Scenario:
     def replace(self, **changes: Any) -> Scenario:
         """A copy with some parameters changed (validated again).
 
-        Changing ``M`` without giving ``qI``/``qF`` re-places the UAVs by :func:`extended_endpoints`.
+        Changing ``M`` without giving ``qI``/``qF`` keeps the end points of the first UAVs as they
+        are (custom ones too) and places any added UAV by :func:`extended_endpoints`.
         """
         values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         if "M" in changes and "qI" not in changes and "qF" not in changes:
-            values.pop("qI")
-            values.pop("qF")
+            M = _coerce("M", changes["M"], int)
+            if isinstance(M, int) and M >= 1 and M != self.M:
+                ext_I, ext_F = extended_endpoints(max(M, self.M)) if M > self.M else ([], [])
+                values["qI"] = [*self.qI[:M], *ext_I[self.M : M]]
+                values["qF"] = [*self.qF[:M], *ext_F[self.M : M]]
         values.update(changes)
         return Scenario.from_dict(values)
 
@@ -229,11 +240,17 @@ class Scenario:
 
     def derived(self) -> dict[str, float]:
         """The derived constants of MODEL.md section 3 by name."""
-        return {k: getattr(self, k) for k in ("N", "theta", "cache_gain", "v0", "d0", "P0", "P1", "k1", "k2", "k3")}
+        return {
+            k: getattr(self, k)
+            for k in ("N", "theta", "cache_gain", "v0", "d0", "P0", "P1", "k1", "k2", "k3")
+        }
 
     def describe(self) -> list[tuple[str, Any, str, str]]:
         """Rows ``(name, value, unit, description)`` of every parameter."""
-        return [(f.name, getattr(self, f.name), f.metadata["unit"], f.metadata["doc"]) for f in dataclasses.fields(self)]
+        return [
+            (f.name, getattr(self, f.name), f.metadata["unit"], f.metadata["doc"])
+            for f in dataclasses.fields(self)
+        ]
 
     @property
     def qI_array(self) -> np.ndarray:
@@ -268,8 +285,19 @@ def extended_endpoints(M: int) -> tuple[list[list[float]], list[list[float]]]:
 
 # ---------------------------------------------------------------------- validation
 _POSITIVE = ("T", "dt", "Vmax", "alpha", "w0", "sigma2", "B", "rho", "A", "s", "W", "Omega", "R")
-_NONNEGATIVE = ("P_WPT", "Pb", "Pu_max", "Ps_max", "P_max", "S", "I", "delta", "flight_energy_scale", "E0",
-                "cache_gain_offset")
+_NONNEGATIVE = (
+    "P_WPT",
+    "Pb",
+    "Pu_max",
+    "Ps_max",
+    "P_max",
+    "S",
+    "I",
+    "delta",
+    "flight_energy_scale",
+    "E0",
+    "cache_gain_offset",
+)
 _UNIT_INTERVAL = ("c_r", "mu", "eta", "penalty")
 
 
@@ -285,7 +313,9 @@ def _coerce(name: str, value: Any, annotation: Any) -> Any:
     if kind.startswith("tuple[Vec3"):
         arr = _numeric_array(name, value)
         if arr.ndim != 2 or arr.shape[1] != 3:
-            raise ScenarioError(f"parameter {name!r} must be a list of 3-D points (M, 3), got shape {arr.shape}")
+            raise ScenarioError(
+                f"parameter {name!r} must be a list of 3-D points (M, 3), got shape {arr.shape}"
+            )
         return tuple(tuple(float(x) for x in row) for row in arr)
     if kind == "Vec3":
         arr = _numeric_array(name, value)
@@ -322,7 +352,14 @@ def _validate(sc: Scenario) -> None:
             raise ScenarioError(f"parameter {name!r} must lie in [0, 1], got {getattr(sc, name)}")
     ratio = sc.T / sc.dt
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
-        raise ScenarioError(f"T/dt must be a positive integer (the number of slots N), got T={sc.T}, dt={sc.dt}")
+        raise ScenarioError(
+            f"T/dt must be a positive integer (the number of slots N), got T={sc.T}, dt={sc.dt}"
+        )
+    if round(ratio) > MAX_SLOTS:
+        raise ScenarioError(
+            f"the number of slots N = T/dt = {ratio:.6g} (T={sc.T}, dt={sc.dt}) exceeds "
+            f"{MAX_SLOTS}; raise dt or lower T"
+        )
     lo, hi = np.asarray(sc.box_lo), np.asarray(sc.box_hi)
     if np.any(lo >= hi):
         raise ScenarioError(f"flight box: box_lo {sc.box_lo} must be below box_hi {sc.box_hi} in every axis")

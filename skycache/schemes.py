@@ -47,12 +47,18 @@ def make_scheme(scenario: Scenario, name: str = "com", H: float = DEFAULT_ALTITU
     if name == "com":
         return Scheme(name, scenario)
     if name == "3d-op":
-        return Scheme(name, scenario.replace(M=1, qI=[scenario.qI[0]], qF=[scenario.qF[0]], c_r=OP3D_CACHE_RATIO))
+        return Scheme(
+            name, scenario.replace(M=1, qI=[scenario.qI[0]], qF=[scenario.qF[0]], c_r=OP3D_CACHE_RATIO)
+        )
     if name == "2d-2uav":
         lo, hi = scenario.box_lo[2], scenario.box_hi[2]
         if not lo <= H <= hi:
-            raise ScenarioError(f"2d-2uav altitude H = {H} m must lie in the flight box's z range [{lo}, {hi}]")
-        flat = scenario.replace(qI=[(x, y, H) for x, y, _ in scenario.qI], qF=[(x, y, H) for x, y, _ in scenario.qF])
+            raise ScenarioError(
+                f"2d-2uav altitude H = {H} m must lie in the flight box's z range [{lo}, {hi}]"
+            )
+        flat = scenario.replace(
+            qI=[(x, y, H) for x, y, _ in scenario.qI], qF=[(x, y, H) for x, y, _ in scenario.qF]
+        )
         Pu = min(INITIAL_PU, scenario.Pu_max)
         Ps = max(0.0, min(dbm_to_w(INITIAL_PS_DBM), scenario.Ps_max, scenario.P_max - Pu))
         return Scheme(name, flat, altitude=float(H), Pu=Pu, Ps=Ps)

@@ -33,7 +33,9 @@ def check_array(name: str, value: np.ndarray, shape: tuple[int, ...], what: str)
     if arr.shape != shape:
         raise ShapeError(f"{name} has shape {arr.shape}; expected {what} = {shape}")
     if not np.all(np.isfinite(arr)):
-        raise ShapeError(f"{name} holds NaN or inf (first at index {np.argwhere(~np.isfinite(arr))[0].tolist()})")
+        raise ShapeError(
+            f"{name} holds NaN or inf (first at index {np.argwhere(~np.isfinite(arr))[0].tolist()})"
+        )
     return arr
 
 
@@ -113,16 +115,29 @@ class Solution:
             raise SolutionFileError(f"solution file {str(path)!r}: suffix must be .npz or .json")
         if scenario is not None:
             self.check_matches(scenario, "the solution")
-        meta = {"scenario": scenario.to_dict() if scenario is not None else None, "solver": solver,
-                "provenance": provenance()}
+        meta = {
+            "scenario": scenario.to_dict() if scenario is not None else None,
+            "solver": solver,
+            "provenance": provenance(),
+        }
         meta = {k: v for k, v in meta.items() if v is not None}
         arrays = {k: getattr(self, k) for k in ARRAYS}
         if path.suffix == ".npz":
             buf = io.BytesIO()
-            np.savez(buf, format=np.array(FORMAT), **arrays,
-                     **{k: np.array(finite_json(v, indent=None)) for k, v in meta.items()})
+            np.savez(
+                buf,
+                format=np.array(FORMAT),
+                **arrays,
+                **{k: np.array(finite_json(v, indent=None)) for k, v in meta.items()},
+            )
             return write_atomic(path, buf.getvalue())
-        payload = {"format": FORMAT, "M": self.M, "N": self.N, **{k: v.tolist() for k, v in arrays.items()}, **meta}
+        payload = {
+            "format": FORMAT,
+            "M": self.M,
+            "N": self.N,
+            **{k: v.tolist() for k, v in arrays.items()},
+            **meta,
+        }
         return write_atomic(path, finite_json(payload, indent=None))
 
     @classmethod
@@ -146,7 +161,14 @@ SUFFIXES = (".npz", ".json")
 RUN_FILES = ("solution.npz", "solution.json")
 """What a run folder of ``skycache solve`` holds, in the order a folder is read."""
 _ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
-_JSON_KINDS = {list: "array", str: "string", int: "number", float: "number", bool: "boolean", type(None): "null"}
+_JSON_KINDS = {
+    list: "array",
+    str: "string",
+    int: "number",
+    float: "number",
+    bool: "boolean",
+    type(None): "null",
+}
 
 
 @dataclass(frozen=True)
@@ -201,7 +223,11 @@ def _read_npz(path: Path, size: int) -> dict[str, Any]:
     with path.open("rb") as fh:
         head = fh.read(8)
     if head[:4] not in _ZIP_MAGIC:
-        kind = "a single .npy array" if head.startswith(b"\x93NUMPY") else f"not a zip archive (it starts with {head!r})"
+        kind = (
+            "a single .npy array"
+            if head.startswith(b"\x93NUMPY")
+            else f"not a zip archive (it starts with {head!r})"
+        )
         raise _bad(path, f"is not an .npz archive: it is {kind}")
     raw: dict[str, Any] = {}
     try:
@@ -217,15 +243,20 @@ def _read_npz(path: Path, size: int) -> dict[str, Any]:
         if name in raw:
             value = raw[name]
             if value.dtype.kind != "U" or value.ndim != 0:
-                raise _bad(path, f"has a {name!r} entry of dtype {value.dtype} and shape {value.shape}; "
-                                 "expected one string")
+                raise _bad(
+                    path,
+                    f"has a {name!r} entry of dtype {value.dtype} and shape {value.shape}; "
+                    "expected one string",
+                )
             raw[name] = str(value)
     for name in META:
         if name in raw:
             try:
                 raw[name] = json.loads(raw[name])
             except json.JSONDecodeError as exc:
-                raise _bad(path, f"has a {name!r} entry that is not valid JSON ({exc.msg} at character {exc.pos})") from None
+                raise _bad(
+                    path, f"has a {name!r} entry that is not valid JSON ({exc.msg} at character {exc.pos})"
+                ) from None
     return raw
 
 
@@ -254,8 +285,11 @@ def _read_json(path: Path, size: int) -> dict[str, Any]:
     except json.JSONDecodeError as exc:
         raise _bad(path, f"is not valid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})") from None
     if not isinstance(data, dict):
-        raise _bad(path, f"holds a JSON {_JSON_KINDS.get(type(data), type(data).__name__)}; expected an object "
-                         f"with the keys format, {', '.join(ARRAYS)}")
+        raise _bad(
+            path,
+            f"holds a JSON {_JSON_KINDS.get(type(data), type(data).__name__)}; expected an object "
+            f"with the keys format, {', '.join(ARRAYS)}",
+        )
     return data
 
 
@@ -268,12 +302,18 @@ def _parse(path: Path, raw: dict[str, Any]) -> SolutionFile:
         raise _bad(path, f"has format {fmt!r}; this skycache reads format {FORMAT!r}")
     missing = [k for k in ARRAYS if k not in raw]
     if missing:
-        raise _bad(path, f"lacks the array{'s' if len(missing) > 1 else ''} {', '.join(missing)} "
-                         f"(a solution holds {', '.join(ARRAYS)})")
+        raise _bad(
+            path,
+            f"lacks the array{'s' if len(missing) > 1 else ''} {', '.join(missing)} "
+            f"(a solution holds {', '.join(ARRAYS)})",
+        )
     for name in META:
         if name in raw and not isinstance(raw[name], dict):
-            raise _bad(path, f"has a {name!r} entry of JSON type {_JSON_KINDS.get(type(raw[name]), '?')}; "
-                             "expected an object")
+            raise _bad(
+                path,
+                f"has a {name!r} entry of JSON type {_JSON_KINDS.get(type(raw[name]), '?')}; "
+                "expected an object",
+            )
     scenario = None
     if "scenario" in raw:
         try:
@@ -287,31 +327,49 @@ def _parse(path: Path, raw: dict[str, Any]) -> SolutionFile:
         except (TypeError, ValueError):
             raise _bad(path, f"has a non-numeric or ragged array {name!r}") from None
     M, N, source = _sizes(path, raw, scenario, arrays["q"])
-    for name, shape, what in (("q", (M, N + 1, 3), "(M, N+1, 3)"), ("tau", (M, N), "(M, N)"),
-                              ("Pu", (M, N), "(M, N)"), ("Ps", (M, N), "(M, N)")):
+    for name, shape, what in (
+        ("q", (M, N + 1, 3), "(M, N+1, 3)"),
+        ("tau", (M, N), "(M, N)"),
+        ("Pu", (M, N), "(M, N)"),
+        ("Ps", (M, N), "(M, N)"),
+    ):
         arr = arrays[name]
         if arr.shape != shape:
-            raise _bad(path, f"has array {name!r} of shape {arr.shape}; expected {what} = {shape} "
-                             f"(M = {M}, N = {N} from {source})")
+            raise _bad(
+                path,
+                f"has array {name!r} of shape {arr.shape}; expected {what} = {shape} "
+                f"(M = {M}, N = {N} from {source})",
+            )
         if not np.all(np.isfinite(arr)):
-            raise _bad(path, f"has NaN or inf in {name!r} (first at index {np.argwhere(~np.isfinite(arr))[0].tolist()})")
+            raise _bad(
+                path,
+                f"has NaN or inf in {name!r} (first at index {np.argwhere(~np.isfinite(arr))[0].tolist()})",
+            )
     for name in ("Pu", "Ps"):
         if np.any(arrays[name] < 0.0):
             at = np.argwhere(arrays[name] < 0.0)[0]
-            raise _bad(path, f"has a negative power {name}[{', '.join(map(str, at))}] = {arrays[name][tuple(at)]:g} W; "
-                             "powers must be >= 0 (29e; the rates (21), (22) are undefined below 0)")
+            raise _bad(
+                path,
+                f"has a negative power {name}[{', '.join(map(str, at))}] = {arrays[name][tuple(at)]:g} W; "
+                "powers must be >= 0 (29e; the rates (21), (22) are undefined below 0)",
+            )
     return SolutionFile(path, Solution(**arrays), scenario, raw.get("solver", {}), raw.get("provenance", {}))
 
 
 def _sizes(path: Path, raw: dict[str, Any], scenario: Scenario | None, q: np.ndarray) -> tuple[int, int, str]:
     """(M, N, where they come from): the embedded scenario, else the file's M and N, else q's shape."""
     stated = (raw.get("M"), raw.get("N"))
-    if stated != (None, None) and not all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in stated):
+    if stated != (None, None) and not all(
+        isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in stated
+    ):
         raise _bad(path, f"has M = {stated[0]!r}, N = {stated[1]!r}; expected two integers >= 1")
     if scenario is not None:
         if stated != (None, None) and stated != (scenario.M, scenario.N):
-            raise _bad(path, f"says M = {stated[0]}, N = {stated[1]}; its embedded scenario has "
-                             f"M = {scenario.M}, N = {scenario.N}")
+            raise _bad(
+                path,
+                f"says M = {stated[0]}, N = {stated[1]}; its embedded scenario has "
+                f"M = {scenario.M}, N = {scenario.N}",
+            )
         return scenario.M, scenario.N, "its embedded scenario"
     if stated != (None, None):
         return stated[0], stated[1], "its M and N"

@@ -1,8 +1,8 @@
 """The one table of solvers, used by ``skycache solve`` and by the benchmark harness.
 
 Every solver package (``skycache.ga``, ``skycache.bcd``, ``skycache.nlp``, ``skycache.drl``) exposes the same face,
-``solve(scheme, config, backend, device, progress) -> SolveResult``, a config dataclass, and a
-``cli`` module with ``add_options(group)`` and ``config_from_args(args)``; the portfolio ``best``
+``solve(scheme, config, backend, device, progress) -> SolveResult`` and a config dataclass (the
+command line generates its flags from the config's fields); the portfolio ``best``
 (:mod:`skycache.portfolio`) has the same face and combines them. :data:`SOLVERS` names them;
 nothing here imports a solver until it is asked for, so listing the table, building the
 ``skycache solve`` parser or reading a config's defaults needs neither cvxpy nor torch.
@@ -27,7 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from skycache.errors import BackendUnavailableError, ConfigError
+from skycache.errors import BackendUnavailableError, ConfigError, SolveInterrupted
+from skycache.interrupt import INTERRUPTED
 from skycache.kernels.bound import scheme_bound
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
@@ -45,8 +46,8 @@ class SolverEntry:
     config_class : str    its config dataclass, an attribute of ``package`` ("GAConfig")
     description : str     one line for ``--help`` and reports
     extra : str | None    the pip extra its dependencies come with ("drl"), None when always installed
-    cli_module : str | None   the module with ``add_options``/``config_from_args``; None = ``<package>.cli``
     polished : bool       its result is already an NLP local optimum, so ``solve(polish=True)`` leaves it as is
+    uses : tuple[str, ...]  the solver packages a composite solver runs (its results depend on their code)
     """
 
     name: str
@@ -54,8 +55,12 @@ class SolverEntry:
     config_class: str
     description: str
     extra: str | None = None
-    cli_module: str | None = None
     polished: bool = False
+    uses: tuple[str, ...] = ()
+
+    def sources(self) -> tuple[str, ...]:
+        """The packages whose code decides this solver's numbers: its own, or those it runs."""
+        return self.uses or (self.package,)
 
     def module(self) -> ModuleType:
         """The solver package (importing it imports no heavy dependency)."""
@@ -64,10 +69,6 @@ class SolverEntry:
     def config_type(self) -> type:
         """The config dataclass."""
         return getattr(self.module(), self.config_class)
-
-    def cli(self) -> ModuleType:
-        """``<package>.cli`` (or :attr:`cli_module`): ``add_options(group)`` and ``config_from_args(args)``."""
-        return importlib.import_module(self.cli_module or f"{self.package}.cli")
 
     def solve_function(self) -> Any:
         """The package's ``solve``; imports the solver and its dependencies (cvxpy, torch, ...).
@@ -95,22 +96,49 @@ class SolverEntry:
         names = [f.name for f in dataclasses.fields(cls)]
         unknown = sorted(set(settings or {}) - set(names))
         if unknown:
-            raise ConfigError(f"{self.config_class} has no option {unknown[0]!r}; options: {', '.join(names)}")
+            raise ConfigError(
+                f"{self.config_class} has no option {unknown[0]!r}; options: {', '.join(names)}"
+            )
         return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in (settings or {}).items()})
 
 
 SOLVERS: dict[str, SolverEntry] = {
     entry.name: entry
     for entry in (
-        SolverEntry("bcd", "skycache.bcd", "BCDConfig", "block coordinate descent (Algorithm 1) with cvxpy subproblems"),
-        SolverEntry("ga", "skycache.ga", "GAConfig", "genetic algorithm of Section IV on numpy, Warp or Taichi engines"),
-        SolverEntry("nlp", "skycache.nlp", "NLPConfig",
-                    "direct NLP of P1: multi-start IPOPT (CasADi) and the exact LP for tau", polished=True),
-        SolverEntry("drl", "skycache.drl", "DRLConfig", "DDPG baseline (Stable-Baselines3) on a Gymnasium model of P1",
-                    extra="drl"),
-        SolverEntry("best", "skycache.portfolio", "PortfolioConfig",
-                    "portfolio: a short GA run seeds the multi-start NLP (best known results, docs/solvers.md)",
-                    cli_module="skycache.portfolio", polished=True),
+        SolverEntry(
+            "bcd",
+            "skycache.bcd",
+            "BCDConfig",
+            "block coordinate descent (Algorithm 1) with cvxpy subproblems",
+        ),
+        SolverEntry(
+            "ga",
+            "skycache.ga",
+            "GAConfig",
+            "genetic algorithm of Section IV on numpy, Warp or Taichi engines",
+        ),
+        SolverEntry(
+            "nlp",
+            "skycache.nlp",
+            "NLPConfig",
+            "direct NLP of P1: multi-start IPOPT (CasADi) and the exact LP for tau",
+            polished=True,
+        ),
+        SolverEntry(
+            "drl",
+            "skycache.drl",
+            "DRLConfig",
+            "DDPG baseline (lean torch DDPG, Stable-Baselines3 optional) on a Gymnasium model of P1",
+            extra="drl",
+        ),
+        SolverEntry(
+            "best",
+            "skycache.portfolio",
+            "PortfolioConfig",
+            "portfolio: a GA (Warp, Taichi) or BCD (numpy) seed, polished, and a multi-start NLP; best per UAV",
+            polished=True,
+            uses=("skycache.ga", "skycache.bcd", "skycache.nlp"),
+        ),
     )
 }
 """Registered solvers by name."""
@@ -139,9 +167,18 @@ def available_solvers(candidates: tuple[str, ...] | None = None) -> tuple[str, .
     return tuple(found)
 
 
-def solve(algorithm: str, scheme: Scheme, config: Any = None, backend: str = "numpy", device: str = "cpu",
-          progress: ProgressCallback | None = None, *, certify: bool = True, reach: bool = False,
-          polish: bool = False) -> SolveResult:
+def solve(
+    algorithm: str,
+    scheme: Scheme,
+    config: Any = None,
+    backend: str = "numpy",
+    device: str = "cpu",
+    progress: ProgressCallback | None = None,
+    *,
+    certify: bool = True,
+    reach: bool = False,
+    polish: bool = False,
+) -> SolveResult:
     """Run solver ``algorithm`` on the applied ``scheme``: ``<package>.solve(scheme, config, backend, device, progress)``.
 
     ``config`` None means the solver's defaults; any other value must be its config class.
@@ -180,8 +217,9 @@ def attach_bound(result: SolveResult, scheme: Scheme, reach: bool = False) -> So
     t0 = time.perf_counter()
     uav = np.array(_scheme_bound(scheme, reach))
     certificate = {"bound_mbit": (uav / 1e6).tolist(), "reach": reach, "seconds": time.perf_counter() - t0}
-    return dataclasses.replace(result, bound=float(uav.sum()), uav_bounds=uav,
-                               info={**result.info, "certificate": certificate})
+    return dataclasses.replace(
+        result, bound=float(uav.sum()), uav_bounds=uav, info={**result.info, "certificate": certificate}
+    )
 
 
 @functools.lru_cache(maxsize=64)
@@ -203,22 +241,54 @@ def polish_result(result: SolveResult, scheme: Scheme) -> SolveResult:
     from skycache.nlp import NLPConfig, polish
 
     t0 = time.perf_counter()
-    polished = polish(scheme, result.solution, NLPConfig(), result.backend, result.device)
-    seconds = time.perf_counter() - t0
+    try:
+        polished, stopped = polish(scheme, result.solution, NLPConfig(), result.backend, result.device), False
+    except SolveInterrupted as exc:  # Ctrl-C while polishing: the solver's result, polished as far as it got
+        polished, stopped = (exc.results[0] if exc.results else None), True
+    if polished is None:
+        raise SolveInterrupted(
+            "interrupted before the polish finished a UAV", [dataclasses.replace(result, status=INTERRUPTED)]
+        ) from None
+    combined = _with_polish(result, polished, time.perf_counter() - t0)
+    if stopped:
+        raise SolveInterrupted(
+            "interrupted while polishing", [dataclasses.replace(combined, status=INTERRUPTED)]
+        ) from None
+    return combined
+
+
+def _with_polish(result: SolveResult, polished: SolveResult, seconds: float) -> SolveResult:
+    """``result`` with ``polished`` in its place where that is feasible and better; both recorded in ``info``."""
     raw_feasible = bool(np.all(result.evaluation.feasible))
     gain = polished.total_throughput - result.total_throughput
     accepted = bool(np.all(polished.evaluation.feasible)) and (gain > 0.0 or not raw_feasible)
-    info = {**result.info,
-            "raw": {"total_throughput_mbit": result.total_throughput / 1e6,
-                    "throughput_mbit": (result.throughput / 1e6).tolist(), "feasible": raw_feasible,
-                    "time_s": result.timings.get("total")},
-            "polish": {"accepted": accepted, "gain_mbit": gain / 1e6 if accepted else 0.0, "seconds": seconds,
-                       "status": polished.status, "iterations": polished.iterations}}
+    info = {
+        **result.info,
+        "raw": {
+            "total_throughput_mbit": result.total_throughput / 1e6,
+            "throughput_mbit": (result.throughput / 1e6).tolist(),
+            "feasible": raw_feasible,
+            "time_s": result.timings.get("total"),
+        },
+        "polish": {
+            "accepted": accepted,
+            "gain_mbit": gain / 1e6 if accepted else 0.0,
+            "seconds": seconds,
+            "status": polished.status,
+            "iterations": polished.iterations,
+        },
+    }
     timings = {**result.timings, "polish": seconds}
     if "total" in timings:
         timings["total"] += seconds
     if not accepted:
         return dataclasses.replace(result, timings=timings, info=info)
-    return dataclasses.replace(result, solution=polished.solution, evaluation=polished.evaluation,
-                               history=np.append(np.asarray(result.history, dtype=float), polished.total_throughput),
-                               evaluations=result.evaluations + polished.evaluations, timings=timings, info=info)
+    return dataclasses.replace(
+        result,
+        solution=polished.solution,
+        evaluation=polished.evaluation,
+        history=np.append(np.asarray(result.history, dtype=float), polished.total_throughput),
+        evaluations=result.evaluations + polished.evaluations,
+        timings=timings,
+        info=info,
+    )

@@ -32,9 +32,21 @@ def test_batch_fields_have_the_documented_layout(backend_name, device):
     sc = Scenario.preset("reference")
     batch = be.new_batch(pack_params([(sc, 0), (sc, 1)]), np.array([0, 1, 1], dtype=np.int32), sc.N)
     R, N = 3, sc.N
-    expected = {"x": (N + 1, R), "y": (N + 1, R), "z": (N + 1, R), "tau": (N, R), "Pu": (N, R), "Ps": (N, R),
-                "params": (2, len(pack_params([(sc, 0)])[0])), "row_param": (R,), "fitness": (R,),
-                "throughput": (R,), "uplink": (R,), "margins": (len(CONSTRAINTS), R), "first_violation": (R,)}
+    expected = {
+        "x": (N + 1, R),
+        "y": (N + 1, R),
+        "z": (N + 1, R),
+        "tau": (N, R),
+        "Pu": (N, R),
+        "Ps": (N, R),
+        "params": (2, len(pack_params([(sc, 0)])[0])),
+        "row_param": (R,),
+        "fitness": (R,),
+        "throughput": (R,),
+        "uplink": (R,),
+        "margins": (len(CONSTRAINTS), R),
+        "first_violation": (R,),
+    }
     for name, shape in expected.items():
         assert tuple(getattr(batch, name).shape) == shape, name
     assert be.to_numpy(batch, "row_param").tolist() == [0, 1, 1]
@@ -55,15 +67,22 @@ def test_mixed_scenario_launch_equals_per_scenario_evaluate(backend_name, device
     params = pack_params([(sc_a, 0), (sc_a, 1), (sc_b, 0), (sc_b, 1)])
     row_param = np.concatenate([np.tile([0, 1], P), np.tile([2, 3], P)]).astype(np.int32)
     batch = be.new_batch(params, row_param, N)
-    be.load(batch, np.concatenate([qa.reshape(-1, N + 1, 3), qb.reshape(-1, N + 1, 3)]),
-            *(np.concatenate([a.reshape(-1, N), b.reshape(-1, N)]) for a, b in ((ta, tb), (ua, ub), (sa, sb))))
+    be.load(
+        batch,
+        np.concatenate([qa.reshape(-1, N + 1, 3), qb.reshape(-1, N + 1, 3)]),
+        *(np.concatenate([a.reshape(-1, N), b.reshape(-1, N)]) for a, b in ((ta, tb), (ua, ub), (sa, sb))),
+    )
     be.run_fitness(batch)
     be.synchronize()
     ev_a = be.evaluate(sc_a, qa, ta, ua, sa)
     ev_b = be.evaluate(sc_b, qb, tb, ub, sb)
     R_half = P * M
-    for field, attr in (("fitness", "fitness"), ("throughput", "throughput"), ("uplink", "uplink"),
-                        ("first_violation", "first_violation_29d")):
+    for field, attr in (
+        ("fitness", "fitness"),
+        ("throughput", "throughput"),
+        ("uplink", "uplink"),
+        ("first_violation", "first_violation_29d"),
+    ):
         got = be.to_numpy(batch, field)
         np.testing.assert_array_equal(got[:R_half], getattr(ev_a, attr).reshape(-1), err_msg=field)
         np.testing.assert_array_equal(got[R_half:], getattr(ev_b, attr).reshape(-1), err_msg=field)
@@ -88,7 +107,9 @@ def test_repeated_launches_and_reload(backend_name, device):
     np.testing.assert_array_equal(be.to_numpy(batch, "throughput"), first)
     be.load(batch, q2[:, 0], t2[:, 0], u2[:, 0], s2[:, 0])
     be.run_fitness(batch)
-    np.testing.assert_array_equal(be.to_numpy(batch, "throughput"), be.evaluate(sc, q2, t2, u2, s2).throughput[:, 0])
+    np.testing.assert_array_equal(
+        be.to_numpy(batch, "throughput"), be.evaluate(sc, q2, t2, u2, s2).throughput[:, 0]
+    )
 
 
 def test_device_dts_equals_host_dts(backend_name, device):
@@ -96,7 +117,9 @@ def test_device_dts_equals_host_dts(backend_name, device):
     sc = Scenario.preset("paper")
     q, tau, Pu, Ps, _ = random_population(sc, 5, np.random.default_rng(5))
     batch = be.new_batch(pack_params([(sc, 0), (sc, 1)]), np.tile([0, 1], 5).astype(np.int32), sc.N)
-    be.load(batch, q.reshape(-1, sc.N + 1, 3), tau.reshape(-1, sc.N), Pu.reshape(-1, sc.N), Ps.reshape(-1, sc.N))
+    be.load(
+        batch, q.reshape(-1, sc.N + 1, 3), tau.reshape(-1, sc.N), Pu.reshape(-1, sc.N), Ps.reshape(-1, sc.N)
+    )
     be.run_dts(batch, (0.2, 0.8))
     host = be.dts_closed_form(sc, q, Pu, Ps, (0.2, 0.8))
     np.testing.assert_array_equal(be.to_numpy(batch, "tau").T.reshape(5, 2, sc.N), host)

@@ -47,7 +47,9 @@ def assert_agree(ev, ref) -> None:
         np.testing.assert_allclose(ev.margins[k], ref.margins[k], rtol=RTOL, atol=BAND / 2, err_msg=k)
         differ = ev.constraints[k] != ref.constraints[k]
         outside = differ & (np.abs(ref.margins[k]) > BAND)
-        assert not outside.any(), f"{k}: flags differ outside the float32 band at {np.argwhere(outside).tolist()}"
+        assert not outside.any(), (
+            f"{k}: flags differ outside the float32 band at {np.argwhere(outside).tolist()}"
+        )
     same = np.logical_and.reduce([ev.constraints[k] == ref.constraints[k] for k in CONSTRAINTS])
     np.testing.assert_allclose(ev.fitness[same], ref.fitness[same], rtol=RTOL, atol=1.0)
     energy_same = ev.constraints["energy"] == ref.constraints["energy"]
@@ -122,11 +124,13 @@ def assert_dts_agree(tau, sc: Scenario, q, Pu, Ps) -> None:
     raw = np.where(Rd > Ru, rule_a, rule_b)
     ok = np.abs(tau - ref) <= 1e-4
     branch = np.abs(Rd - Ru) <= 1e-5 * np.maximum(Rd, Ru)
-    either_rule = np.isclose(tau, nb.safeguard(rule_a, (0.1, 0.9)), atol=1e-4) | \
-        np.isclose(tau, nb.safeguard(rule_b, (0.1, 0.9)), atol=1e-4)
+    either_rule = np.isclose(tau, nb.safeguard(rule_a, (0.1, 0.9)), atol=1e-4) | np.isclose(
+        tau, nb.safeguard(rule_b, (0.1, 0.9)), atol=1e-4
+    )
     near_bound = (np.abs(raw) < 1e-5) | (np.abs(raw - 1.0) < 1e-5)
-    bound_side = near_bound & (np.isclose(tau, raw, atol=1e-4) | np.isin(tau.astype(np.float32),
-                                                                        np.float32([0.1, 0.9])))
+    bound_side = near_bound & (
+        np.isclose(tau, raw, atol=1e-4) | np.isin(tau.astype(np.float32), np.float32([0.1, 0.9]))
+    )
     assert (ok | (branch & either_rule) | bound_side).all()
 
 

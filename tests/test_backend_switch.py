@@ -53,9 +53,17 @@ def test_cli_backend_option_selects_the_backend(capsys, name):
 def test_environment_default_selects_the_backend():
     """SKYCACHE_BACKEND is read when the parser is built (a fresh process, as a user would run it)."""
     env = {"SKYCACHE_BACKEND": "taichi", "PATH": "/usr/bin:/bin"}
-    env.update({k: v for k, v in os.environ.items() if k.startswith(("SKYCACHE_KERNEL", "WARP_", "TI_", "HOME"))})
-    res = subprocess.run([sys.executable, "-m", "skycache", "evaluate", "--initial", "--json"], env=env, check=False,
-                         capture_output=True, text=True, timeout=300)
+    env.update(
+        {k: v for k, v in os.environ.items() if k.startswith(("SKYCACHE_KERNEL", "WARP_", "TI_", "HOME"))}
+    )
+    res = subprocess.run(
+        [sys.executable, "-m", "skycache", "evaluate", "--initial", "--json"],
+        env=env,
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert res.returncode == 0, res.stderr
     assert json.loads(res.stdout)["backend"] == "taichi"
 
@@ -78,11 +86,15 @@ def test_cuda_without_gpu_is_a_one_line_error(capsys, name):
 
 def test_missing_package_names_the_install_and_what_is_available(monkeypatch):
     real = registry.importlib.util.find_spec
-    monkeypatch.setattr(registry.importlib.util, "find_spec", lambda n, *a: None if n == "warp" else real(n, *a))
+    monkeypatch.setattr(
+        registry.importlib.util, "find_spec", lambda n, *a: None if n == "warp" else real(n, *a)
+    )
     assert registry.available_backends() == ["numpy", "taichi"]
-    with pytest.raises(BackendUnavailableError,
-                       match=r"^backend 'warp' needs warp-lang: pip install warp-lang; available backends: numpy, "
-                             r"taichi$"):
+    with pytest.raises(
+        BackendUnavailableError,
+        match=r"^backend 'warp' needs warp-lang: pip install warp-lang; available backends: numpy, "
+        r"taichi$",
+    ):
         get_backend("warp")
 
 
@@ -96,9 +108,13 @@ def test_taichi_refuses_a_second_arch_in_one_process():
 
 
 def test_import_does_not_load_warp_or_taichi():
-    code = ("import sys, skycache, skycache.kernels, skycache.cli; skycache.kernels.get_backend('numpy'); "
-            "print(sorted(m for m in ('warp', 'taichi') if m in sys.modules))")
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    code = (
+        "import sys, skycache, skycache.kernels, skycache.cli; skycache.kernels.get_backend('numpy'); "
+        "print(sorted(m for m in ('warp', 'taichi') if m in sys.modules))"
+    )
+    res = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
+    )
     assert res.stdout.strip() == "[]"
 
 
@@ -142,21 +158,35 @@ def quiet_env() -> dict[str, str]:
 def test_cpu_start_up_prints_nothing(backend_name):
     """Import, initialise, compile or load, launch, copy back: stdout and stderr stay empty, also with a
     wrapped ``sys.stdout`` as notebooks and test runners have (Taichi's print buffer would log a line)."""
-    code = ("import io, sys; wrapped = sys.stdout = io.StringIO()\n"
-            "from skycache.kernels import get_backend; from skycache import Scenario, Solution\n"
-            "sc = Scenario.preset('reference'); s = Solution.initial(sc)\n"
-            f"ev = get_backend({backend_name!r}, 'cpu').evaluate(sc, s.q, s.tau, s.Pu, s.Ps)\n"
-            "sys.stdout = sys.__stdout__; sys.stdout.write(wrapped.getvalue()); assert ev.throughput.shape == (2,)\n")
-    res = subprocess.run([sys.executable, "-c", code], env=quiet_env(), capture_output=True, text=True,
-                         timeout=300, check=False)
+    code = (
+        "import io, sys; wrapped = sys.stdout = io.StringIO()\n"
+        "from skycache.kernels import get_backend; from skycache import Scenario, Solution\n"
+        "sc = Scenario.preset('reference'); s = Solution.initial(sc)\n"
+        f"ev = get_backend({backend_name!r}, 'cpu').evaluate(sc, s.q, s.tau, s.Pu, s.Ps)\n"
+        "sys.stdout = sys.__stdout__; sys.stdout.write(wrapped.getvalue()); assert ev.throughput.shape == (2,)\n"
+    )
+    res = subprocess.run(
+        [sys.executable, "-c", code],
+        env=quiet_env(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
     assert (res.returncode, res.stdout, res.stderr) == (0, "", "")
 
 
 @pytest.mark.backends("taichi")
 def test_taichi_imported_by_another_module_prints_no_banner(backend_name):
     """The defaults come from ``import skycache.kernels``, so a module importing taichi itself is quiet too."""
-    res = subprocess.run([sys.executable, "-c", "import skycache.kernels, taichi"], env=quiet_env(),
-                         capture_output=True, text=True, timeout=120, check=False)
+    res = subprocess.run(
+        [sys.executable, "-c", "import skycache.kernels, taichi"],
+        env=quiet_env(),
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
     assert (res.returncode, res.stdout, res.stderr) == (0, "", "")
 
 
@@ -172,9 +202,15 @@ def test_kernel_cache_that_is_a_file_is_a_one_line_error(tmp_path, monkeypatch):
     blocker.write_text("")
     for root in (blocker, blocker / "deeper"):
         monkeypatch.setenv(CACHE_ENV, str(root))
-        with pytest.raises(BackendUnavailableError, match="^" + re.escape(
+        with pytest.raises(
+            BackendUnavailableError,
+            match="^"
+            + re.escape(
                 f"kernel cache {root}/warp is not usable: {blocker} is a file, not a directory; set {CACHE_ENV} "
-                "to a writable directory") + "$"):
+                "to a writable directory"
+            )
+            + "$",
+        ):
             kernel_cache_dir("warp")
 
 
@@ -186,11 +222,14 @@ def test_kernel_cache_without_write_permission_is_a_one_line_error(tmp_path, mon
     (locked / "taichi").chmod(0o500)
     try:
         monkeypatch.setenv(CACHE_ENV, str(locked))
-        with pytest.raises(BackendUnavailableError, match="^" + re.escape(f"kernel cache {locked}/taichi is not "
-                                                                          "writable; ")):
+        with pytest.raises(
+            BackendUnavailableError, match="^" + re.escape(f"kernel cache {locked}/taichi is not writable; ")
+        ):
             kernel_cache_dir("taichi")
-        with pytest.raises(BackendUnavailableError, match="^" + re.escape(f"kernel cache {locked}/warp cannot be "
-                                                                          "created: Permission denied; ")):
+        with pytest.raises(
+            BackendUnavailableError,
+            match="^" + re.escape(f"kernel cache {locked}/warp cannot be created: Permission denied; "),
+        ):
             kernel_cache_dir("warp")
     finally:
         (locked / "taichi").chmod(0o700)
@@ -203,8 +242,16 @@ def test_cli_with_a_file_as_kernel_cache_exits_with_one_line(tmp_path, backend_n
     blocker = tmp_path / "cache-file"
     blocker.write_text("")
     env = quiet_env() | {CACHE_ENV: str(blocker)}
-    res = subprocess.run([sys.executable, "-m", "skycache", "evaluate", "--initial", "--backend", backend_name],
-                         env=env, capture_output=True, text=True, timeout=300, check=False)
+    res = subprocess.run(
+        [sys.executable, "-m", "skycache", "evaluate", "--initial", "--backend", backend_name],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
     assert res.returncode == 2 and res.stdout == ""
-    assert res.stderr == (f"skycache: error: kernel cache {blocker}/{backend_name} is not usable: {blocker} is a "
-                          f"file, not a directory; set {CACHE_ENV} to a writable directory\n")
+    assert res.stderr == (
+        f"skycache: error: kernel cache {blocker}/{backend_name} is not usable: {blocker} is a "
+        f"file, not a directory; set {CACHE_ENV} to a writable directory\n"
+    )

@@ -35,8 +35,10 @@ def test_reference_closed_form_is_feasible_but_not_optimal():
 def test_lp_solvers_agree():
     sc = Scenario.preset("reference")
     x0 = Solution.initial(sc)
-    F = [evaluate(sc, x0.q, dts_lp(sc, x0.q, x0.Pu, x0.Ps, solver=s), x0.Pu, x0.Ps).throughput
-         for s in ("HIGHS", "CLARABEL")]
+    F = [
+        evaluate(sc, x0.q, dts_lp(sc, x0.q, x0.Pu, x0.Ps, solver=s), x0.Pu, x0.Ps).throughput
+        for s in ("HIGHS", "CLARABEL")
+    ]
     np.testing.assert_allclose(F[0], F[1], rtol=1e-5)
 
 
@@ -47,6 +49,6 @@ def test_paper_preset_initial_point_admits_no_tau():
     cmp = compare_dts(sc, x0)
     assert cmp["tau_lp"] is None and "infeasible" in cmp["lp_status"]
     assert not cmp["constraints_closed_form"]["energy"].any()
-    assert np.allclose(cmp["tau_closed_form"], 0.1)   # X1 < E_fly in every slot -> safeguard low value
+    assert np.allclose(cmp["tau_closed_form"], 0.1)  # X1 < E_fly in every slot -> safeguard low value
     with pytest.raises(SolverFailedError):
         dts_lp(sc, x0.q, x0.Pu, x0.Ps)

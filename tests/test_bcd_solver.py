@@ -71,7 +71,7 @@ def test_reference_T20_default_is_within_1_percent_of_the_best_known():
     F0 = evaluate(sc, x0.q, x0.tau, x0.Pu, x0.Ps).throughput.sum()
     res = run_bcd(sc, BCDConfig(workers=1))
     ev = check_feasible_and_reported(res)
-    assert ev.throughput.sum() > F0 * 3.3          # 102.5 Mbit (infeasible: 29c) -> 342 Mbit, feasible
+    assert ev.throughput.sum() > F0 * 3.3  # 102.5 Mbit (infeasible: 29c) -> 342 Mbit, feasible
     assert ev.throughput.sum() >= 0.99 * 342.2e6 and np.all(ev.throughput >= sc.S)
     assert res.info["uav_start"] == ["mid", "mid"] and res.status == "converged"
 
@@ -130,19 +130,23 @@ def test_forced_solver_failure_keeps_last_feasible_point(monkeypatch, mode):
         return original(self, *args, **kwargs)
 
     monkeypatch.setattr(cp.Problem, "solve", flaky)
-    sc = Scenario.preset("reference", T=5.0, S=10e6).replace(M=1, qI=[[0.0, 10.0, 10.0]], qF=[[20.0, 10.0, 10.0]])
+    sc = Scenario.preset("reference", T=5.0, S=10e6).replace(
+        M=1, qI=[[0.0, 10.0, 10.0]], qF=[[20.0, 10.0, 10.0]]
+    )
     res = run_bcd(sc, BCDConfig(workers=1, max_outer=3, max_inner=4, starts="initial"))
     assert res.status == "solver_failed"
     (failure,) = res.info["failures"]
     assert ("infeasible" if mode == "status" else "solver_error") in failure["status"]
     assert failure["subproblem"] == "trajectory" and failure["after_block"] == "dts_lp"
     assert np.all(np.diff(res.history) >= 0.0)
-    check_feasible_and_reported(res)        # the incumbent after the first trajectory step
+    check_feasible_and_reported(res)  # the incumbent after the first trajectory step
 
 
 def test_initial_point_must_match_the_schemes_scenario():
     sc = Scenario.preset("reference", T=5.0, S=10e6)
-    with pytest.raises(SolutionFileError, match="initial solution has M=2, N=20; the scenario needs M=2, N=10"):
+    with pytest.raises(
+        SolutionFileError, match="initial solution has M=2, N=20; the scenario needs M=2, N=10"
+    ):
         run_bcd(sc, SHORT, initial=Solution.initial(Scenario.preset("reference", T=10.0)))
 
 
@@ -161,11 +165,13 @@ def test_float32_backend_accepts_only_points_the_float64_reference_admits():
     q = np.tile([0.0, 5.0, 5.0], (N + 1, 1))
     tau, Pu, Ps = np.zeros(N), np.full(N, 1e-3), np.full(N, 1e-2)
     ev = evaluate(sc, q[None], tau[None], Pu[None], Ps[None])
-    deficit = -ev.margins["energy"][0]            # J missing for (29d) with E0 = 0 (hovering costs more)
+    deficit = -ev.margins["energy"][0]  # J missing for (29d) with E0 = 0 (hovering costs more)
     assert deficit > 0
     # E0 short of the need by 1e-6 J: inside the float32 tolerance band (1e-5), outside float64's (1e-9)
     tight = sc.replace(E0=deficit - 1e-6)
-    warp_flags = get_backend("warp").evaluate(tight, q[None], tau[None], Pu[None], Ps[None]).constraints["energy"]
+    warp_flags = (
+        get_backend("warp").evaluate(tight, q[None], tau[None], Pu[None], Ps[None]).constraints["energy"]
+    )
     assert warp_flags[0]
     _, admissible, _ = _State(tight, get_backend("warp"), True, (q, tau, Pu, Ps)).check(q, tau, Pu, Ps)
     assert not admissible
@@ -190,7 +196,10 @@ def accepted_F(trace: list[dict], start: str) -> np.ndarray:
 @pytest.fixture(scope="module")
 def both_modes():
     sc = Scenario.preset("reference", T=10.0, S=20e6)
-    return {mode: run_bcd(sc, BCDConfig(workers=1, acceptance=mode, starts="initial")) for mode in ("monotone", "paper")}
+    return {
+        mode: run_bcd(sc, BCDConfig(workers=1, acceptance=mode, starts="initial"))
+        for mode in ("monotone", "paper")
+    }
 
 
 def test_monotone_accepted_iterates_never_lower_F(both_modes):
@@ -204,7 +213,7 @@ def test_monotone_accepted_iterates_never_lower_F(both_modes):
 def test_paper_acceptance_takes_updates_that_lower_F(both_modes):
     """Theorem 1 lowers F once the UAV flies where Rd > Ru; paper acceptance takes that step, monotone does not."""
     drops = [np.diff(accepted_F(trace, "initial")).min() for trace in both_modes["paper"].info["trace"]]
-    assert min(drops) < -1e6                       # more than 1 Mbit lost by one accepted update
+    assert min(drops) < -1e6  # more than 1 Mbit lost by one accepted update
     assert both_modes["monotone"].total_throughput > both_modes["paper"].total_throughput
 
 
@@ -214,7 +223,7 @@ def test_returned_point_is_the_best_admissible_point_visited(both_modes, mode):
     for m, trace in enumerate(res.info["trace"]):
         best = max(t["F"] for t in trace if t["admissible"])
         assert res.evaluation.throughput[m] == pytest.approx(best, rel=1e-12)
-        assert best == max(t["F"] for t in trace if t["feasible"])       # (29c) met: best admissible is feasible
+        assert best == max(t["F"] for t in trace if t["feasible"])  # (29c) met: best admissible is feasible
     check_feasible_and_reported(res)
 
 
@@ -232,11 +241,13 @@ def test_iteration_and_update_counts_match_the_trace(both_modes, mode):
     for m, trace in enumerate(res.info["trace"]):
         blocks = [t["block"] for t in trace[1:]]
         assert res.info["inner_iterations"][m] == blocks.count("trajectory")
-        assert res.info["outer_iterations"][m] == blocks.count("power")        # no failure: every outer ends with it
+        assert res.info["outer_iterations"][m] == blocks.count(
+            "power"
+        )  # no failure: every outer ends with it
         for block, counts in res.info["updates"][m].items():
             on_trace = [t["accepted"] for t in trace if t["block"] == block]
             assert counts == {"accepted": sum(on_trace), "rejected": len(on_trace) - sum(on_trace)}
-        assert len(res.info["uav_history_mbit"][m]) == len(blocks)              # one entry per candidate
+        assert len(res.info["uav_history_mbit"][m]) == len(blocks)  # one entry per candidate
 
 
 def test_monotone_dts_block_keeps_the_better_of_theorem1_and_the_lp(both_modes):
@@ -271,11 +282,16 @@ def test_multi_start_is_at_least_every_single_start(structured_run, both_modes):
     """Exactly against its own runs; against separate single-start runs up to round-off: a run's first solve
     on a fresh cvxpy problem differs from a re-solve in the last digits (1e-6), which BCD carries on (< 1e-4)."""
     runs = structured_run.info["starts"]
-    assert all(structured_run.evaluation.throughput[m] / 1e6 >= r["F_mbit"] for m in range(2) for r in runs[m])
+    assert all(
+        structured_run.evaluation.throughput[m] / 1e6 >= r["F_mbit"] for m in range(2) for r in runs[m]
+    )
     single = both_modes["monotone"]
     assert np.all(structured_run.evaluation.throughput >= single.evaluation.throughput * (1 - 1e-4))
-    one = run_bcd(single.scenario, BCDConfig(workers=1, starts="initial"),
-                  initial=_structured_solution(single.scenario, "bs"))
+    one = run_bcd(
+        single.scenario,
+        BCDConfig(workers=1, starts="initial"),
+        initial=_structured_solution(single.scenario, "bs"),
+    )
     assert np.all(structured_run.evaluation.throughput >= one.evaluation.throughput * (1 - 1e-4))
 
 
@@ -284,15 +300,19 @@ def _structured_solution(sc: Scenario, name: str) -> Solution:
 
     scheme = make_scheme(sc, "com")
     pts = [structured_path(scheme, sc.uav(m), name) for m in range(sc.M)]
-    return Solution(q=np.stack([p[0] for p in pts]), tau=np.stack([p[1] for p in pts]),
-                    Pu=np.stack([p[2] for p in pts]), Ps=np.stack([p[3] for p in pts]))
+    return Solution(
+        q=np.stack([p[0] for p in pts]),
+        tau=np.stack([p[1] for p in pts]),
+        Pu=np.stack([p[2] for p in pts]),
+        Ps=np.stack([p[3] for p in pts]),
+    )
 
 
 def test_a_user_start_is_used_and_a_bad_one_discarded(structured_run):
     sc = Scenario.preset("reference", T=10.0, S=20e6)
     good = structured_run.solution
     bad_q = Solution.initial(sc).q.copy()
-    bad_q[:, 1] = [20.0, 0.0, 3.0]                   # 23.4 m / 21.2 m in slot 1 > Vmax dt = 10 m
+    bad_q[:, 1] = [20.0, 0.0, 3.0]  # 23.4 m / 21.2 m in slot 1 > Vmax dt = 10 m
     bad = Solution(q=bad_q, tau=good.tau, Pu=good.Pu, Ps=good.Ps)
     res = run_bcd(sc, BCDConfig(workers=1, starts="initial"), starts=[bad, good])
     assert [d["start"] for d in res.info["starts_discarded"]] == ["user-0", "user-0"]

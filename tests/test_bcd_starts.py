@@ -69,7 +69,7 @@ def test_full_speed_legs_are_slowed_where_the_harvest_cannot_pay_for_them():
 
 
 def test_too_short_a_horizon_has_no_structured_start():
-    sc1 = Scenario.preset("reference", T=1.0).uav(0)          # N = 2: 10 m to the midpoint and back is 31.6 m
+    sc1 = Scenario.preset("reference", T=1.0).uav(0)  # N = 2: 10 m to the midpoint and back is 31.6 m
     assert hover_path(sc1, [np.array([10.0, 0.0, 3.0])], [1.0]) is None
     points, discarded = start_points(make_scheme(sc1, "com"), BCDConfig(starts=3))
     assert [name for name, _ in points[0]] == ["initial"]
@@ -82,15 +82,16 @@ def test_repair_clips_into_the_box_and_bounds_and_discards_a_too_long_step():
     sc1 = scheme.scenario.uav(0)
     x0 = Solution.initial(sc1)
     q = x0.q[0].copy()
-    q[3, 2] = 50.0                                   # above the box: clipped to 10 m
-    q[0] = [1.0, 1.0, 1.0]                           # wrong start point: set to qI
-    (q_r, tau_r, Pu_r, Ps_r), reason = repair(scheme, sc1, (q, np.full(sc1.N, 1.5), np.full(sc1.N, 1.0),
-                                                            np.full(sc1.N, -1.0)))
+    q[3, 2] = 50.0  # above the box: clipped to 10 m
+    q[0] = [1.0, 1.0, 1.0]  # wrong start point: set to qI
+    (q_r, tau_r, Pu_r, Ps_r), reason = repair(
+        scheme, sc1, (q, np.full(sc1.N, 1.5), np.full(sc1.N, 1.0), np.full(sc1.N, -1.0))
+    )
     assert reason == "" and geometry_ok(sc1, q_r) and q_r[3, 2] == 10.0
     np.testing.assert_array_equal(q_r[0], sc1.qI_array[0])
     assert np.all(tau_r == 1.0) and np.all(Pu_r == sc1.Pu_max) and np.all(Ps_r == 0.0)
     jump = x0.q[0].copy()
-    jump[1] = [20.0, 0.0, 3.0]                        # sqrt(549) = 23.43 m in slot 1 > Vmax dt = 10 m
+    jump[1] = [20.0, 0.0, 3.0]  # sqrt(549) = 23.43 m in slot 1 > Vmax dt = 10 m
     fixed, reason = repair(scheme, sc1, (jump, x0.tau[0], x0.Pu[0], x0.Ps[0]))
     assert fixed is None and reason.startswith("step 1 is 23.43 m > Vmax dt = 10 m")
 

@@ -49,12 +49,16 @@ def test_resolve_does_not_rebuild(one_uav):
 @pytest.mark.parametrize("workers", [1, 2])
 def test_run_builds_each_problem_once_per_process(workers):
     """Each kind is built once per run and process (never per iteration, at most once per UAV)."""
-    res = run_bcd(Scenario.preset("reference", T=5.0, S=10e6, M=3), BCDConfig(workers=workers, max_outer=3, max_inner=3))
+    res = run_bcd(
+        Scenario.preset("reference", T=5.0, S=10e6, M=3), BCDConfig(workers=workers, max_outer=3, max_inner=3)
+    )
     b = res.info["builds"]
     assert b["trajectory"] == workers and b["power"] == workers
     assert b.get("tau_lp", 0) <= workers
     solves = res.info["subproblems"]["trajectory"]["solves"]
-    assert solves >= 2 * 3 and solves == sum(1 for t in res.info["trace"] for x in t if x["block"] == "trajectory")
+    assert solves >= 2 * 3 and solves == sum(
+        1 for t in res.info["trace"] for x in t if x["block"] == "trajectory"
+    )
 
 
 def test_trajectory_surrogate_is_tight_and_below(one_uav):
@@ -65,7 +69,9 @@ def test_trajectory_surrogate_is_tight_and_below(one_uav):
 
     def surrogate(q_new):
         dsu, ddu = distances(sc, q_new[1:])
-        return 1e6 * (v["obj_const"] + v["obj_a"] @ (dsu**sc.alpha / v["a0"]) + v["obj_b"] @ (ddu**sc.alpha / v["b0"]))
+        return 1e6 * (
+            v["obj_const"] + v["obj_a"] @ (dsu**sc.alpha / v["a0"]) + v["obj_b"] @ (ddu**sc.alpha / v["b0"])
+        )
 
     assert surrogate(q) == pytest.approx(F, rel=1e-12)
     rng = np.random.default_rng(0)

@@ -159,31 +159,48 @@ def test_a_local_cluster_stores_the_same_results_as_serial(cluster, sweep, seria
     store.close()
 
 
-def test_a_worker_killed_mid_case_loses_nothing_and_stores_every_case_once(cluster, faults, sweep, serial, tmp_path):
+def test_a_worker_killed_mid_case_loses_nothing_and_stores_every_case_once(
+    cluster, faults, sweep, serial, tmp_path
+):
     faults.MARKER.unlink(missing_ok=True)
     store = ResultStore(tmp_path / "r.sqlite")
-    log = run_experiment(sweep, Options(), store, executor=cluster, runner=faults.kill_once, show_progress=False)
+    log = run_experiment(
+        sweep, Options(), store, executor=cluster, runner=faults.kill_once, show_progress=False
+    )
     assert faults.MARKER.exists()  # a worker did die after solving its case, before returning it
     assert sorted(log.solved) == sorted(serial) and not log.failed
     _same_results(store, serial)
     store.close()
 
 
-def test_a_case_that_keeps_killing_its_worker_is_a_stored_failure_after_the_retries(cluster, faults, sweep, tmp_path):
+def test_a_case_that_keeps_killing_its_worker_is_a_stored_failure_after_the_retries(
+    cluster, faults, sweep, tmp_path
+):
     store = ResultStore(tmp_path / "r.sqlite")
-    log = run_experiment(sweep, Options(algorithms=("bcd",)), store, executor=cluster, runner=faults.kill_at_T6,
-                         retries=1, show_progress=False)
+    log = run_experiment(
+        sweep,
+        Options(algorithms=("bcd",)),
+        store,
+        executor=cluster,
+        runner=faults.kill_at_T6,
+        retries=1,
+        show_progress=False,
+    )
     rows = {r["params"]["x"]: r for r in store.rows()}
     assert len(store.rows()) == 2 and len(log.solved) == 1 and log.failed == [rows[6.0]["case_key"]]
     assert rows[4.0].ok and rows[6.0]["status"] == "failed"
-    assert rows[6.0]["error"].startswith("WorkerLost: the worker running this case died 2 times, the last time alone")
+    assert rows[6.0]["error"].startswith(
+        "WorkerLost: the worker running this case died 2 times, the last time alone"
+    )
     assert "KilledWorker" in rows[6.0]["error"] and store.claims() == []
     store.close()
     cluster.client.wait_for_workers(2, timeout=120)  # the nannies restart the killed workers
     assert slots(cluster) == 2
 
 
-def test_a_task_function_that_raises_on_its_worker_stores_its_cases_as_failed(cluster, faults, sweep, tmp_path):
+def test_a_task_function_that_raises_on_its_worker_stores_its_cases_as_failed(
+    cluster, faults, sweep, tmp_path
+):
     store = ResultStore(tmp_path / "r.sqlite")
     log = run_experiment(sweep, Options(), store, executor=cluster, runner=faults.broken, show_progress=False)
     assert len(log.failed) == 6 and not log.solved
@@ -224,7 +241,8 @@ def test_in_a_daemonic_worker_a_bcd_case_with_a_pool_is_a_clear_failure(sweep):
     values = queue.get(timeout=300)
     proc.join()
     assert values["status"] == "failed" and values["error"].startswith(
-        "ExecutorError: this worker process is daemonic and cannot start the BCD process pool (option workers = 2)")
+        "ExecutorError: this worker process is daemonic and cannot start the BCD process pool (option workers = 2)"
+    )
 
 
 def test_gpu_tasks_need_a_gpu_worker_and_cluster_worker_starts_one_per_gpu(cluster):
@@ -238,8 +256,9 @@ def test_gpu_tasks_need_a_gpu_worker_and_cluster_worker_starts_one_per_gpu(clust
             time.sleep(0.2)
         (gpu_worker,) = cluster.gpu_workers()
         env = cluster.submit(lambda: os.environ.get("CUDA_VISIBLE_DEVICES"), gpu=True).result(timeout=60)
-        daemon = cluster.client.run(lambda: __import__("multiprocessing").current_process().daemon,
-                                    workers=[gpu_worker])
+        daemon = cluster.client.run(
+            lambda: __import__("multiprocessing").current_process().daemon, workers=[gpu_worker]
+        )
         assert env == "0" and daemon == {gpu_worker: False}
     finally:
         cmd.send_signal(signal.SIGTERM)
@@ -265,8 +284,9 @@ def test_any_concurrent_futures_executor_is_accepted(sweep, serial, tmp_path):
     with ThreadPoolExecutor(2) as pool:
         log = run_experiment(sweep, Options(algorithms=("ga",)), store, executor=pool, show_progress=False)
     rows = {r["case_key"]: r for r in store.rows()}
-    assert len(log.solved) == len(rows) == 4 and all(rows[k]["throughput_mbit"] == serial[k]["throughput_mbit"]
-                                                     for k in rows)
+    assert len(log.solved) == len(rows) == 4 and all(
+        rows[k]["throughput_mbit"] == serial[k]["throughput_mbit"] for k in rows
+    )
     assert store.runs()[-1]["options"]["executor"] == "ThreadPoolExecutor"
     store.close()
 
@@ -276,12 +296,18 @@ def test_any_concurrent_futures_executor_is_accepted(sweep, serial, tmp_path):
     [
         (["--jobs", "0"], None, "--jobs must be an integer >= 1 (worker processes), got 0"),
         (["--cluster", "local:0"], None, "--cluster local:N needs a worker count N >= 1, got 'local:0'"),
-        (["--cluster", "somewhere"], None, "--cluster must be local:N or a scheduler address tcp://HOST:PORT"),
+        (
+            ["--cluster", "somewhere"],
+            None,
+            "--cluster must be local:N or a scheduler address tcp://HOST:PORT",
+        ),
         ([], "local:x", "--cluster local:N needs a worker count N >= 1, got 'local:x'"),
         (["--retries", "-1"], None, "--retries must be an integer >= 0, got -1"),
     ],
 )
-def test_bad_executor_options_are_one_line_and_leave_no_file(sweep, tmp_path, capsys, monkeypatch, argv, env, message):
+def test_bad_executor_options_are_one_line_and_leave_no_file(
+    sweep, tmp_path, capsys, monkeypatch, argv, env, message
+):
     if env is not None:
         monkeypatch.setenv("SKYCACHE_CLUSTER", env)
     path = tmp_path / "r.sqlite"

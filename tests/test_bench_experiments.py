@@ -95,7 +95,8 @@ def test_case_keys_are_unique_and_solve_keys_shared_by_identical_solves():
 
 def test_overrides_from_the_command_line_are_part_of_the_case():
     cases = build_cases(
-        "gpu-table", Options(config={"ga": {"max_generations": 500}, "bcd": {"max_outer": 3}}, T_values=(25.0,))
+        "gpu-table",
+        Options(config={"ga": {"max_generations": 500}, "bcd": {"max_outer": 3}}, T_values=(25.0,)),
     )
     assert {c.x for c in cases} == {25.0}
     assert {c.algorithm: c.config for c in cases} == {"bcd": {"max_outer": 3}, "ga": {"max_generations": 500}}
@@ -105,7 +106,11 @@ def test_overrides_from_the_command_line_are_part_of_the_case():
     ("experiment", "options", "message"),
     [
         ("nope", Options(), "unknown experiment 'nope'"),
-        ("figures", Options(panels=("fig_x",)), "unknown panel 'fig_x' of sweep 'figures'; panels: fig_algorithms_vs_T"),
+        (
+            "figures",
+            Options(panels=("fig_x",)),
+            "unknown panel 'fig_x' of sweep 'figures'; panels: fig_algorithms_vs_T",
+        ),
         ("gpu-table", Options(targets=()), "no backend/device"),
         ("gpu-table", Options(algorithms=("drl",)), "select no case"),
     ],
@@ -118,34 +123,82 @@ def test_bad_experiment_options_raise_one_line_errors(experiment, options, messa
 # ---------------------------------------------------------------------- the same cases as before the sweep files
 T3 = (("numpy", "cpu"), ("warp", "cpu"), ("taichi", "cuda"))
 GOLDEN = {
-    "full": ({}, {"gpu-table": (6, "4d30fa55e21380c2"), "uav-table": (10, "e117671341e00102"),
-                  "algorithms": (20, "1b46b24fb8720b50"), "figures": (103, "98bb4f17e92bf55a")}),
+    "full": (
+        {},
+        {
+            "gpu-table": (6, "4d30fa55e21380c2"),
+            "uav-table": (10, "e117671341e00102"),
+            "algorithms": (20, "1b46b24fb8720b50"),
+            "figures": (103, "98bb4f17e92bf55a"),
+        },
+    ),
     "full-3-targets-3-seeds": (
         {"targets": T3, "seeds": 3},
-        {"gpu-table": (36, "99169a81436f0d70"), "uav-table": (60, "72141e2c05fc6bfb"),
-         "algorithms": (44, "c3af46de840e9c72"), "figures": (137, "93f4743c8703d3fc")}),
-    "quick": ({"quick": True}, {"gpu-table": (4, "04cb17610f25b0a7"), "uav-table": (4, "ca92815eca15bb11"),
-                                "algorithms": (10, "36f60adcd4205bc9"), "figures": (30, "a38795fa6e6e620c")}),
+        {
+            "gpu-table": (36, "99169a81436f0d70"),
+            "uav-table": (60, "72141e2c05fc6bfb"),
+            "algorithms": (44, "c3af46de840e9c72"),
+            "figures": (137, "93f4743c8703d3fc"),
+        },
+    ),
+    "quick": (
+        {"quick": True},
+        {
+            "gpu-table": (4, "04cb17610f25b0a7"),
+            "uav-table": (4, "ca92815eca15bb11"),
+            "algorithms": (10, "36f60adcd4205bc9"),
+            "figures": (30, "a38795fa6e6e620c"),
+        },
+    ),
     "quick-3-targets-2-seeds": (
         {"quick": True, "targets": T3, "seeds": 2},
-        {"gpu-table": (18, "a44a4ade31ff47fc"), "uav-table": (18, "7c31e8a6037c4f1d"),
-         "algorithms": (16, "b2af7d0a73646427"), "figures": (36, "d9a2540c4afcbe8f")}),
-    "T-20-25": ({"T_values": (20.0, 25.0)},
-                {"gpu-table": (4, "22ced855598ab43d"), "uav-table": (10, "e117671341e00102"),
-                 "algorithms": (10, "ec7a090ddae5c4cd"), "figures": (103, "98bb4f17e92bf55a")}),
-    "quick-T-7": ({"quick": True, "T_values": (7.0,)},
-                  {"gpu-table": (2, "075f44840185d23c"), "uav-table": (4, "1df89a71745322a5"),
-                   "algorithms": (5, "30cb6ded51400829"), "figures": (30, "a38795fa6e6e620c")}),
-    "max-points-3-panels": ({"max_points": 3, "panels": ("fig_cache", "fig_schemes_vs_T")},
-                            {"figures": (15, "78cb5616732f93b1")}),
+        {
+            "gpu-table": (18, "a44a4ade31ff47fc"),
+            "uav-table": (18, "7c31e8a6037c4f1d"),
+            "algorithms": (16, "b2af7d0a73646427"),
+            "figures": (36, "d9a2540c4afcbe8f"),
+        },
+    ),
+    "T-20-25": (
+        {"T_values": (20.0, 25.0)},
+        {
+            "gpu-table": (4, "22ced855598ab43d"),
+            "uav-table": (10, "e117671341e00102"),
+            "algorithms": (10, "ec7a090ddae5c4cd"),
+            "figures": (103, "98bb4f17e92bf55a"),
+        },
+    ),
+    "quick-T-7": (
+        {"quick": True, "T_values": (7.0,)},
+        {
+            "gpu-table": (2, "075f44840185d23c"),
+            "uav-table": (4, "1df89a71745322a5"),
+            "algorithms": (5, "30cb6ded51400829"),
+            "figures": (30, "a38795fa6e6e620c"),
+        },
+    ),
+    "max-points-3-panels": (
+        {"max_points": 3, "panels": ("fig_cache", "fig_schemes_vs_T")},
+        {"figures": (15, "78cb5616732f93b1")},
+    ),
     "ga-only-settings": (
         {"algorithms": ("ga",), "config": {"ga": {"max_generations": 500, "population": 20}}, "seeds": 2},
-        {"gpu-table": (6, "f53387990d9ee890"), "uav-table": (10, "7c42e4c885613fa3"),
-         "algorithms": (16, "82fd7c813566332a"), "figures": (34, "270450cfb51d3d37")}),
+        {
+            "gpu-table": (6, "f53387990d9ee890"),
+            "uav-table": (10, "7c42e4c885613fa3"),
+            "algorithms": (16, "82fd7c813566332a"),
+            "figures": (34, "270450cfb51d3d37"),
+        },
+    ),
     "bcd-drl-settings": (
         {"algorithms": ("bcd", "drl"), "config": {"bcd": {"max_outer": 3}, "drl": {"episodes": 100}}},
-        {"gpu-table": (3, "c340ff4e1f025c07"), "uav-table": (5, "80633d94266fa1ad"),
-         "algorithms": (12, "a375a3f31ab22d20"), "figures": (86, "bba97a690032efd0")}),
+        {
+            "gpu-table": (3, "c340ff4e1f025c07"),
+            "uav-table": (5, "80633d94266fa1ad"),
+            "algorithms": (12, "a375a3f31ab22d20"),
+            "figures": (86, "bba97a690032efd0"),
+        },
+    ),
 }
 """Per option set and experiment: (number of cases, SHA-1 of their keys in run order) as the Python
 tables built them before the experiments became sweep files (identical keys: existing stores resume)."""
@@ -156,20 +209,32 @@ def test_shipped_sweeps_give_the_case_keys_and_order_of_the_former_python_tables
     options, expected = GOLDEN[name]
     for experiment, (count, digest) in expected.items():
         keys = [c.key for c in build_cases(experiment, Options(**options))]
-        assert (len(keys), hashlib.sha1(" ".join(keys).encode()).hexdigest()[:16]) == (count, digest), experiment
+        assert (len(keys), hashlib.sha1(" ".join(keys).encode()).hexdigest()[:16]) == (count, digest), (
+            experiment
+        )
 
 
 def _logged_options(logged):
     """The Options of a ``runs`` row written before the sweep files (flat GA flags, bcd/drl dicts)."""
     config = {k: v for k, v in (("bcd", logged["bcd_config"]), ("drl", logged["drl_config"])) if v}
-    ga = {k: logged[f"ga_{f}"] for k, f in (("max_generations", "generations"), ("population", "population"))
-          if logged[f"ga_{f}"] is not None}
+    ga = {
+        k: logged[f"ga_{f}"]
+        for k, f in (("max_generations", "generations"), ("population", "population"))
+        if logged[f"ga_{f}"] is not None
+    }
     if ga:
         config["ga"] = ga
-    return Options(quick=logged["quick"], targets=tuple(map(tuple, logged["targets"])), preset=logged["preset"],
-                   seeds=logged["seeds"], config=config, panels=tuple(logged["panels"]),
-                   max_points=logged["max_points"], algorithms=tuple(logged["algorithms"]),
-                   T_values=tuple(logged["T_values"]))
+    return Options(
+        quick=logged["quick"],
+        targets=tuple(map(tuple, logged["targets"])),
+        preset=logged["preset"],
+        seeds=logged["seeds"],
+        config=config,
+        panels=tuple(logged["panels"]),
+        max_points=logged["max_points"],
+        algorithms=tuple(logged["algorithms"]),
+        T_values=tuple(logged["T_values"]),
+    )
 
 
 @pytest.mark.parametrize("report", ["cpu-2026-12-14", "gpu-h100-2026-12-14"])

@@ -191,12 +191,18 @@ def test_a_failing_case_is_stored_with_its_error_and_the_run_goes_on(tmp_path):
     store = ResultStore(tmp_path / "r.sqlite")
     # the paper preset (E0 = 0, flight energy in J) admits no feasible GA initial population: the GA raises
     bad = Options(quick=True, algorithms=("bcd", "ga"), preset="paper")
-    with pytest.raises(ConfigError, match="population = 3"):  # a setting no case can use: refused before the run
-        run_experiment("gpu-table", Options(quick=True, config={"ga": {"population": 3}}), store, show_progress=False)
+    with pytest.raises(
+        ConfigError, match="population = 3"
+    ):  # a setting no case can use: refused before the run
+        run_experiment(
+            "gpu-table", Options(quick=True, config={"ga": {"population": 3}}), store, show_progress=False
+        )
     log = run_experiment("gpu-table", bad, store, show_progress=False)
     rows = {r["algorithm"]: r for r in store.rows("gpu-table")}
     assert len(log.failed) == 2 and len(log.solved) == 2
-    assert rows["ga"]["status"] == "failed" and rows["ga"]["error"].startswith("InfeasibleError: GA initialisation")
+    assert rows["ga"]["status"] == "failed" and rows["ga"]["error"].startswith(
+        "InfeasibleError: GA initialisation"
+    )
     assert rows["ga"]["throughput_mbit"] is None and rows["bcd"].ok
     again = run_experiment("gpu-table", bad, store, show_progress=False)
     assert again.failed == [] and len(again.skipped) == 4
@@ -306,13 +312,20 @@ def _foreign(path, application_id=0):
     return path
 
 
-@pytest.mark.parametrize(("app_id", "found"), [(0, "tables users"), (0x4D504246, "application id 0x4d504246")])
+@pytest.mark.parametrize(
+    ("app_id", "found"), [(0, "tables users"), (0x4D504246, "application id 0x4d504246")]
+)
 def test_a_foreign_sqlite_file_is_refused_in_one_line_and_left_untouched(tmp_path, capsys, app_id, found):
     path = _foreign(tmp_path / "other.sqlite", app_id)
     before = _sha(path)
-    line = (f"skycache: error: results file {str(path)!r} is not a skycache results file ({found}); "
-            "skycache writes nothing into it\n")
-    for argv in ([*BENCH_QUICK, "--results", str(path)], ["report", "--results", str(path), "--out", str(tmp_path / "r")]):
+    line = (
+        f"skycache: error: results file {str(path)!r} is not a skycache results file ({found}); "
+        "skycache writes nothing into it\n"
+    )
+    for argv in (
+        [*BENCH_QUICK, "--results", str(path)],
+        ["report", "--results", str(path), "--out", str(tmp_path / "r")],
+    ):
         assert main(argv) == 2
         assert capsys.readouterr().err == line
     assert _sha(path) == before and sorted(p.name for p in tmp_path.iterdir()) == ["other.sqlite"]
@@ -331,13 +344,18 @@ def test_a_damaged_results_file_is_one_line(quick_results, tmp_path, capsys):
     for path in (truncated, tmp_path / "garbled.sqlite"):
         assert main(["report", "--results", str(path), "--out", str(tmp_path / "r")]) == 2
         err = capsys.readouterr().err
-        assert err.startswith(f"skycache: error: results file {str(path)!r} is damaged (") and err.count("\n") == 1
+        assert (
+            err.startswith(f"skycache: error: results file {str(path)!r} is damaged (")
+            and err.count("\n") == 1
+        )
         assert "Traceback" not in err and "DatabaseError" not in err
 
 
 def test_an_earlier_skycache_file_is_read_unchanged_and_upgraded_on_first_write(tmp_path):
     path = tmp_path / "v1.sqlite"  # a results file of the first schema: no application id, no claims table
-    path.write_bytes((Path(__file__).parents[1] / "reports" / "cpu-2026-12-14" / "results.sqlite").read_bytes())
+    path.write_bytes(
+        (Path(__file__).parents[1] / "reports" / "cpu-2026-12-14" / "results.sqlite").read_bytes()
+    )
     before = _sha(path)
     store = ResultStore(path)
     rows = len(store.rows())
@@ -369,8 +387,10 @@ def test_a_fresh_file_is_marked_as_skycache_and_in_wal_mode(tmp_path):
 # ---------------------------------------------------------------------- claims
 def _insert_claim(store, key, host, pid, started):
     with store.db:
-        store.db.execute("INSERT OR REPLACE INTO claims VALUES ('e', ?, ?, ?, ?, 'token', 'then')",
-                         (key, host, pid, started))
+        store.db.execute(
+            "INSERT OR REPLACE INTO claims VALUES ('e', ?, ?, ?, ?, 'token', 'then')",
+            (key, host, pid, started),
+        )
 
 
 def test_claims_respect_live_owners_and_take_over_those_that_are_gone(tmp_path):
@@ -433,10 +453,28 @@ def test_run_leaves_a_case_claimed_elsewhere_and_skips_one_stored_meanwhile(tmp_
 
 def test_two_bench_processes_on_one_file_solve_every_case_exactly_once(tmp_path):
     path = tmp_path / "shared.sqlite"
-    argv = [sys.executable, "-m", "skycache", *BENCH_QUICK, "--T", "5", "--T", "6", "--T", "7",
-            "--algorithm", "bcd", "--algorithm", "ga", "--results", str(path)]
-    procs = [subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
-             for _ in range(2)]
+    argv = [
+        sys.executable,
+        "-m",
+        "skycache",
+        *BENCH_QUICK,
+        "--T",
+        "5",
+        "--T",
+        "6",
+        "--T",
+        "7",
+        "--algorithm",
+        "bcd",
+        "--algorithm",
+        "ga",
+        "--results",
+        str(path),
+    ]
+    procs = [
+        subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+        for _ in range(2)
+    ]
     outputs = [p.communicate(timeout=600) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], outputs
     cases = build_cases("gpu-table", Options(quick=True, algorithms=("bcd", "ga"), T_values=(5.0, 6.0, 7.0)))
@@ -475,7 +513,9 @@ def test_bench_exits_1_when_a_case_failed(tmp_path, capsys, monkeypatch):
         (["--algorithm", "drl"], "the options select no case"),
     ],
 )
-def test_option_values_that_no_case_can_use_are_errors_before_the_file_exists(tmp_path, capsys, extra, message):
+def test_option_values_that_no_case_can_use_are_errors_before_the_file_exists(
+    tmp_path, capsys, extra, message
+):
     path = tmp_path / "r.sqlite"
     assert main([*BENCH_QUICK, "--results", str(path), *extra]) == 2
     err = capsys.readouterr().err

@@ -6,6 +6,7 @@ cases are marked and kept out of the paper's columns.
 """
 
 import pytest
+
 from skycache.bench.ablation import ablation_table, ablation_verdict
 from skycache.bench.algorithm_tables import algorithms_tables
 from skycache.bench.cells import Cells, aggregate, by_mode, describe, settings, target
@@ -16,8 +17,23 @@ from skycache.bench.store import Row
 from skycache.bench.table import QUICK_MARK, QUICK_NOTE, gap_pct
 
 
-def row(algorithm, x, thr, time, variant="default", seed=0, status="ok", backend="numpy", M=2, config=None,
-        overrides=None, mode="full", panel="p", scheme="com", feasible=1):
+def row(
+    algorithm,
+    x,
+    thr,
+    time,
+    variant="default",
+    seed=0,
+    status="ok",
+    backend="numpy",
+    M=2,
+    config=None,
+    overrides=None,
+    mode="full",
+    panel="p",
+    scheme="com",
+    feasible=1,
+):
     config = config or {}
     overrides = {"T": x} if overrides is None else overrides
     return Row(
@@ -299,3 +315,72 @@ def test_ablation_verdict_without_paper_numbers_leaves_the_paper_out():
     del entry["gaps_pct"]["paper"]
     text = ablation_verdict([entry])
     assert "paper" not in text.replace("paper's caps", "") and text.endswith("under the paper's caps.")
+
+
+# ---------------------------------------------------------------------- bound and gap
+def bounded(r: Row, bound_mbit: list[float]) -> Row:
+    """``r`` stored with the registry's certificate: per-UAV bounds [Mbit]."""
+    return Row(
+        id=r.id, values={**r.values, "info": {"certificate": {"bound_mbit": bound_mbit, "reach": False}}}
+    )
+
+
+def test_algorithm_table_shows_the_bound_and_each_solvers_gap():
+    rows = [
+        bounded(row("bcd", 20.0, 300.0, 5.0), [175.0, 175.0]),
+        bounded(row("ga", 20.0, 330.0, 50.0), [175.0, 175.0]),
+        row("ga", 20.0, 310.0, 40.0, seed=1),
+    ]  # stored without a bound: in the throughput mean, not in the gap
+    main = algorithms_tables(rows)[0]
+    assert main.headers[-4:] == ["bound [Mbit]", "DRL / bound", "BCD / bound", "GA / bound"]
+    assert main.cells[0][-4:] == ["350.00", "not run", "85.7 %", "94.3 %"]  # 300/350, 330/350
+    assert main.cells[0][main.headers.index("GA [Mbit]")] == "295.88 / 320.00"
+    ours = main.data[0]["ours"]
+    assert ours["bcd"]["bound_mbit"] == 350.0 and ours["bcd"]["gap"] == pytest.approx(300.0 / 350.0)
+    assert ours["ga"]["gap"] == pytest.approx(330.0 / 350.0) and ours["drl"] is None
+    assert any("relaxation upper bound" in n for n in main.notes)
+    plain = algorithms_tables([row("bcd", 20.0, 300.0, 5.0)])[0]
+    assert "bound [Mbit]" not in plain.headers and not any("relaxation" in n for n in plain.notes)
+
+
+def test_quick_algorithm_table_keeps_the_gap_and_drops_the_paper():
+    rows = [bounded(row("bcd", 5.0, 40.0, 1.0, mode="quick"), [25.0, 25.0])]
+    (main, _) = algorithms_tables(rows)
+    assert QUICK_MARK in main.title and main.cells[0][-4:] == ["50.00", "not run", "80.0 %", "not run"]
+
+
+def test_gap_is_averaged_per_case_and_only_within_a_cell():
+    agg = aggregate(
+        [
+            bounded(row("ga", 20.0, 300.0, 1.0), [200.0, 200.0]),
+            bounded(row("ga", 20.0, 200.0, 1.0, seed=1), [100.0, 150.0]),
+        ]
+    )
+    assert agg.bound_mbit == pytest.approx(325.0) and agg.gap == pytest.approx((0.75 + 0.8) / 2)
+    cells = Cells(
+        [
+            bounded(row("ga", 20.0, 300.0, 1.0, config={"max_generations": 12}), [200.0, 200.0]),
+            bounded(row("ga", 20.0, 380.0, 1.0, config={"max_generations": 300}), [200.0, 200.0]),
+        ],
+        lambda r: r["algorithm"],
+    )
+    gaps = sorted(cells.get("ga", 20.0, lab).gap for lab in cells.labels("ga"))
+    assert gaps == pytest.approx([0.75, 0.95])  # settings apart: never one mean
+
+
+def test_figure_tables_get_a_gap_column_per_bounded_curve():
+    rows = [
+        bounded(row("bcd", 20.0, 300.0, 5.0, panel="fig_algorithms_vs_T"), [200.0, 200.0]),
+        row("bcd", 30.0, 450.0, 9.0, panel="fig_algorithms_vs_T"),
+        row("ga", 20.0, 320.0, 4.0, panel="fig_algorithms_vs_T"),
+    ]
+    series = figure_series(rows, "fig_algorithms_vs_T")
+    assert series["bcd"]["gap"] == [0.75, None] and series["ga"]["gap"] == [None]
+    table = series_table("T", "T [s]", series)
+    assert table.headers[1:3] == ["BCD paper / ours", "BCD / bound"]
+    assert "GA / bound" not in table.headers
+    assert table.cells[0][2] == "75.0 %" and table.cells[1][2] == "—"
+    assert table.data[0]["bcd"]["gap"] == 0.75 and "gap" not in table.data[0]["ga"]
+    assert any("relaxation upper bound" in n for n in table.notes)
+    times = series_table("runtime", "T [s]", runtime_series(rows), seconds=True)
+    assert not any("bound" in h for h in times.headers)

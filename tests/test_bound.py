@@ -43,14 +43,22 @@ def test_hand_derived_bound_when_29b_cannot_bind():
 @pytest.mark.parametrize("lam", [0.0, 0.3, 0.47, 0.8, 1.0])
 def test_certified_max_is_above_a_dense_grid_and_close_to_it(small, lam):
     lo, hi = np.asarray(small.box_lo), np.asarray(small.box_hi)
-    grid = np.stack(np.meshgrid(*[np.linspace(a, b, k) for a, b, k in zip(lo, hi, (201, 101, 71))],
-                                indexing="ij"), axis=-1).reshape(-1, 3)
-    values = rate_mix(small, lam, np.linalg.norm(grid - small.Ws, axis=1), np.linalg.norm(grid - small.Wd, axis=1),
-                      small.Pu_max, small.Ps_max)
+    grid = np.stack(
+        np.meshgrid(*[np.linspace(a, b, k) for a, b, k in zip(lo, hi, (201, 101, 71))], indexing="ij"),
+        axis=-1,
+    ).reshape(-1, 3)
+    values = rate_mix(
+        small,
+        lam,
+        np.linalg.norm(grid - small.Ws, axis=1),
+        np.linalg.norm(grid - small.Wd, axis=1),
+        small.Pu_max,
+        small.Ps_max,
+    )
     upper, lower, at = max_rate_mix(small, lam, lo, hi, small.Pu_max, small.Ps_max, rtol=1e-9)
     assert upper >= values.max() and upper >= lower
     assert upper - lower <= 1e-9 * lower
-    assert upper <= values.max() * (1 + 1e-3)           # a 0.1 m grid already comes within 0.1 %
+    assert upper <= values.max() * (1 + 1e-3)  # a 0.1 m grid already comes within 0.1 %
     assert np.all(at >= lo) and np.all(at <= hi)
 
 
@@ -60,7 +68,7 @@ def test_bound_is_above_every_feasible_point(small):
     result = solve(make_scheme(small, "com"), NLPConfig(hover_points=2, two_phase=1))
     plain, reach = uav_bounds(small), uav_bounds(small, reach=True)
     assert bool(initial.feasible.all()) and bool(result.evaluation.feasible.all())
-    assert np.all(plain == plain[0])                           # end points are dropped: one value for all UAVs
+    assert np.all(plain == plain[0])  # end points are dropped: one value for all UAVs
     assert np.all(reach <= plain) and np.all(reach > plain[0] * 0.5)
     assert np.all(result.throughput <= reach) and np.all(initial.throughput <= reach)
 

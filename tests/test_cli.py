@@ -54,7 +54,10 @@ def test_evaluate_solution_file(capsys, tmp_path):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["scenario", "show", "--preset", "nope"], "unknown preset 'nope'; available presets: reference, paper"),
+        (
+            ["scenario", "show", "--preset", "nope"],
+            "unknown preset 'nope'; available presets: reference, paper",
+        ),
         (["scenario", "show", "--set", "foo=1"], "unknown parameter 'foo'"),
         (["scenario", "show", "--set", "T=abc"], "parameter 'T' must be a number"),
         (["scenario", "show", "--set", "T=nan"], "parameter 'T' must be finite"),
@@ -73,9 +76,21 @@ def test_evaluate_solution_file(capsys, tmp_path):
         (["scenario", "show", "--set", "sigma2=-1"], "parameter 'sigma2' must be > 0"),
         (["scenario", "show", "--set", "w0=-1"], "parameter 'w0' must be > 0"),
         (["scenario", "show", "--set", "qI=[[0,10,10]]"], "parameter 'qI' has 1 points; expected M = 2"),
-        (["scenario", "show", "--set", "qF=[[20,10,10],[20,10,50]]"], "qF[1] = [20.0, 10.0, 50.0] lies outside"),
+        (
+            ["scenario", "show", "--set", "qF=[[20,10,10],[20,10,50]]"],
+            "qF[1] = [20.0, 10.0, 50.0] lies outside",
+        ),
         (["scenario", "show", "--set", "T=0.5"], "farther than Vmax*T = 10.000 m"),
         (["scenario", "show", "--set", "T"], "--set expects NAME=VALUE"),
+        (
+            ["scenario", "show", "--set", "T=1e9"],
+            (
+                "the number of slots N = T/dt = 2e+09 (T=1000000000.0, dt=0.5) "
+                "exceeds 10000; raise dt or lower T"
+            ),
+        ),
+        (["scenario", "show", "--set", "dt=1e-9"], "N = T/dt = 2e+10 (T=20.0, dt=1e-09) exceeds 10000"),
+        (["scenario", "show", "--set", "M=13"], "M = 13: the built-in placement rule covers M <= 12"),
         (["scenario", "show", "--scenario", "/nonexistent.toml"], "does not exist"),
         (["evaluate", "/nonexistent.npz"], "solution file '/nonexistent.npz' does not exist"),
         (["evaluate"], "give either a solution file or --initial"),
@@ -97,23 +112,46 @@ def test_mismatched_solution_file(capsys, tmp_path):
 
 
 def test_console_entry_point_runs_as_a_process():
-    proc = subprocess.run([sys.executable, "-m", "skycache", "scenario", "show", "--set", "T=-1"],
-                          check=False, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "skycache", "scenario", "show", "--set", "T=-1"],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2
     assert proc.stderr.strip() == "skycache: error: parameter 'T' must be > 0, got -1.0"
 
 
 def test_building_the_parser_imports_no_solver_dependency():
-    code = ("import sys; from skycache.cli import build_parser; build_parser(); "
-            "print(*(m in sys.modules for m in ('cvxpy', 'torch', 'stable_baselines3', 'gymnasium')))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    code = (
+        "import sys; from skycache.cli import build_parser; build_parser(); "
+        "print(*(m in sys.modules for m in ('cvxpy', 'torch', 'stable_baselines3', 'gymnasium')))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
+    )
     assert out.stdout.split() == ["False", "False", "False", "False"]
 
 
-def test_solve_lists_the_registered_solvers(capsys):
+def test_solve_lists_the_registered_solvers_in_one_line(capsys):
     with pytest.raises(SystemExit) as info:
         main(["solve", "--algo", "nope"])
     assert info.value.code == 2
-    line = capsys.readouterr().err.splitlines()[-1]
-    assert "argument --algo: invalid choice: 'nope'" in line
-    assert line.replace("'", "").endswith("(choose from bcd, drl, ga, nlp)")
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(
+        "skycache solve: error: argument --algorithm/--algo: invalid choice: 'nope'"
+    )
+    assert "(choose from bcd, best, drl, ga, nlp)" in err.replace("'", "")
+
+
+def test_the_slot_limit_is_inclusive():
+    assert Scenario.preset("reference", T=5000.0).N == 10_000
+    code = subprocess.run(
+        [sys.executable, "-m", "skycache", "scenario", "show", "--set", "T=5000.5"],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert code.returncode == 2 and "N = T/dt = 10001 (T=5000.5, dt=0.5) exceeds 10000" in code.stderr

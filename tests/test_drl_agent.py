@@ -109,8 +109,16 @@ def test_sb3_agent_reports_the_reference_evaluation_and_the_papers_learning_rate
     info, _ = greedy_episode(model, UavCacheEnv(EASY))
     np.testing.assert_array_equal(info["solution"].q, sol.q)
     # the defaults are the paper's; SB3 alone would give the critic the actor's rate
-    model = TwoRateDDPG("MlpPolicy", UavCacheEnv(EASY), learning_rate=1e-4, critic_learning_rate=1e-3,
-                        learning_starts=0, batch_size=8, seed=0, device="cpu")
+    model = TwoRateDDPG(
+        "MlpPolicy",
+        UavCacheEnv(EASY),
+        learning_rate=1e-4,
+        critic_learning_rate=1e-3,
+        learning_starts=0,
+        batch_size=8,
+        seed=0,
+        device="cpu",
+    )
     model.learn(total_timesteps=12)
     assert model.actor.optimizer.param_groups[0]["lr"] == DRLConfig().actor_lr == 1e-4
     assert model.critic.optimizer.param_groups[0]["lr"] == DRLConfig().critic_lr == 1e-3

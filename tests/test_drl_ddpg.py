@@ -43,7 +43,7 @@ def test_flat_mlp_gradients_are_autograds(tanh_output):
     model, linears = autograd_copy(net)
     x = torch.randn(B, 7, generator=torch.Generator().manual_seed(2), requires_grad=True)
     weights = torch.randn(B, 3, generator=torch.Generator().manual_seed(3))
-    loss = (model(x) * weights).sum()                       # dLoss/dy = weights
+    loss = (model(x) * weights).sum()  # dLoss/dy = weights
     loss.backward()
     acts = net.forward(x.detach())
     torch.testing.assert_close(acts[-1], model(x).detach(), rtol=1e-6, atol=1e-6)
@@ -54,7 +54,7 @@ def test_flat_mlp_gradients_are_autograds(tanh_output):
         torch.testing.assert_close(gb, lin.bias.grad, rtol=1e-5, atol=1e-6)
     before = net.grad.clone()
     assert net.backward(net.forward(x.detach()), weights, weight_grads=False) is None
-    torch.testing.assert_close(net.grad, before, rtol=0, atol=0)   # left alone
+    torch.testing.assert_close(net.grad, before, rtol=0, atol=0)  # left alone
 
 
 def test_flat_adam_is_torch_adam():
@@ -75,12 +75,26 @@ def test_flat_adam_is_torch_adam():
 def sb3_twin(agent: LeanDDPG, env: UavCacheEnv) -> TwoRateDDPG:
     """SB3's DDPG with the lean agent's settings and weights (actor, critic and both targets)."""
     c = agent.config
-    model = TwoRateDDPG("MlpPolicy", env, learning_rate=c.actor_lr, critic_learning_rate=c.critic_lr,
-                        batch_size=c.batch_size, tau=c.polyak, gamma=c.gamma, learning_starts=0,
-                        policy_kwargs={"net_arch": list(c.net_arch)}, seed=0, device="cpu")
+    model = TwoRateDDPG(
+        "MlpPolicy",
+        env,
+        learning_rate=c.actor_lr,
+        critic_learning_rate=c.critic_lr,
+        batch_size=c.batch_size,
+        tau=c.polyak,
+        gamma=c.gamma,
+        learning_starts=0,
+        policy_kwargs={"net_arch": list(c.net_arch)},
+        seed=0,
+        device="cpu",
+    )
     model.set_logger(Logger(None, []))
-    pairs = ((model.actor.mu, agent.actor), (model.actor_target.mu, agent.actor_target),
-             (model.critic.qf0, agent.critic), (model.critic_target.qf0, agent.critic_target))
+    pairs = (
+        (model.actor.mu, agent.actor),
+        (model.actor_target.mu, agent.actor_target),
+        (model.critic.qf0, agent.critic),
+        (model.critic_target.qf0, agent.critic_target),
+    )
     with torch.no_grad():
         for seq, net in pairs:
             for lin, W, b in zip([m for m in seq if isinstance(m, torch.nn.Linear)], net.W, net.b):
@@ -90,8 +104,10 @@ def sb3_twin(agent: LeanDDPG, env: UavCacheEnv) -> TwoRateDDPG:
 
 
 def sb3_parameters(model: TwoRateDDPG) -> list[torch.Tensor]:
-    return [torch.cat([p.detach().ravel() for p in seq.parameters()])
-            for seq in (model.actor.mu, model.actor_target.mu, model.critic.qf0, model.critic_target.qf0)]
+    return [
+        torch.cat([p.detach().ravel() for p in seq.parameters()])
+        for seq in (model.actor.mu, model.actor_target.mu, model.critic.qf0, model.critic_target.qf0)
+    ]
 
 
 def test_lean_update_is_sb3s_ddpg_train_step():
@@ -100,27 +116,36 @@ def test_lean_update_is_sb3s_ddpg_train_step():
     agent = LeanDDPG(OBS, ACT, config, capacity=40)
     rng = np.random.default_rng(0)
     for _ in range(4):
-        agent.buffer.add_episode(rng.normal(size=(11, OBS)).astype(np.float32),
-                                 rng.uniform(-1, 1, (10, ACT)).astype(np.float32),
-                                 rng.normal(size=10).astype(np.float32), terminated=True)
+        agent.buffer.add_episode(
+            rng.normal(size=(11, OBS)).astype(np.float32),
+            rng.uniform(-1, 1, (10, ACT)).astype(np.float32),
+            rng.normal(size=10).astype(np.float32),
+            terminated=True,
+        )
     model = sb3_twin(agent, env)
     for step in range(3):
         index = torch.from_numpy(rng.integers(0, 40, B))
         s, a, r, done, s_next, _ = agent.buffer.sample(index)
-        batch = ReplayBufferSamples(observations=s.clone(), actions=a.clone(), next_observations=s_next.clone(),
-                                    dones=done.clone(), rewards=r.clone())
+        batch = ReplayBufferSamples(
+            observations=s.clone(),
+            actions=a.clone(),
+            next_observations=s_next.clone(),
+            dones=done.clone(),
+            rewards=r.clone(),
+        )
         model.replay_buffer.sample = lambda *_, batch=batch, **__: batch
         model.train(gradient_steps=1, batch_size=B)
         agent.update(index)
-        for theirs, net in zip(sb3_parameters(model), (agent.actor, agent.actor_target, agent.critic,
-                                                       agent.critic_target)):
+        for theirs, net in zip(
+            sb3_parameters(model), (agent.actor, agent.actor_target, agent.critic, agent.critic_target)
+        ):
             torch.testing.assert_close(net.theta, theirs, rtol=1e-5, atol=1e-6, msg=f"step {step}")
     assert agent.updates == model._n_updates == 3
-    assert float(done.sum()) > 0            # some terminal transitions took part: their y is r alone
+    assert float(done.sum()) > 0  # some terminal transitions took part: their y is r alone
 
 
 def test_learn_takes_one_gradient_step_per_step_past_learning_starts():
-    env = UavCacheEnv(Scenario.preset("reference", T=5.0))            # N = 10
+    env = UavCacheEnv(Scenario.preset("reference", T=5.0))  # N = 10
     config = DRLConfig(episodes=4, net_arch=(8,), batch_size=B, learning_starts=15)
     agent = LeanDDPG(OBS, ACT, config, capacity=40)
     returns = []
@@ -128,23 +153,29 @@ def test_learn_takes_one_gradient_step_per_step_past_learning_starts():
     assert steps == 40 and agent.updates == 40 - 15 and len(returns) == 4
     rows = agent.buffer.rows
     o, a = OBS, ACT
-    np.testing.assert_array_equal(rows[:, o + a + 1], np.tile([0.0] * 9 + [1.0], 4))     # done at each episode end
+    np.testing.assert_array_equal(
+        rows[:, o + a + 1], np.tile([0.0] * 9 + [1.0], 4)
+    )  # done at each episode end
     for k in range(40):
-        if (k + 1) % 10:                                                              # s' of k is s of k + 1
-            np.testing.assert_array_equal(rows[k, o + a + 2:], rows[k + 1, :o])
-    assert np.all(np.abs(rows[:, o:o + a]) <= 1.0)
+        if (k + 1) % 10:  # s' of k is s of k + 1
+            np.testing.assert_array_equal(rows[k, o + a + 2 :], rows[k + 1, :o])
+    assert np.all(np.abs(rows[:, o : o + a]) <= 1.0)
     # the returns are those of the stored rewards
-    np.testing.assert_allclose([ret for _, ret in returns], rows[:, o + a].reshape(4, 10).sum(axis=1), rtol=1e-6)
+    np.testing.assert_allclose(
+        [ret for _, ret in returns], rows[:, o + a].reshape(4, 10).sum(axis=1), rtol=1e-6
+    )
 
 
 def test_replay_buffer_overwrites_the_oldest_transitions():
     buf = ReplayBuffer(capacity=25, obs_dim=2, act_dim=1)
     for episode in range(3):
         obs = np.arange(11, dtype=np.float32)[:, None].repeat(2, 1) + 100 * episode
-        buf.add_episode(obs, np.full((10, 1), episode, dtype=np.float32), np.arange(10, dtype=np.float32), True)
+        buf.add_episode(
+            obs, np.full((10, 1), episode, dtype=np.float32), np.arange(10, dtype=np.float32), True
+        )
     assert (buf.size, buf.pos) == (25, 5)
-    np.testing.assert_array_equal(buf.rows[:5, 0], [205, 206, 207, 208, 209])   # episode 2's last five ...
-    np.testing.assert_array_equal(buf.rows[5:10, 0], [5, 6, 7, 8, 9])           # ... after episode 0's last five
+    np.testing.assert_array_equal(buf.rows[:5, 0], [205, 206, 207, 208, 209])  # episode 2's last five ...
+    np.testing.assert_array_equal(buf.rows[5:10, 0], [5, 6, 7, 8, 9])  # ... after episode 0's last five
     np.testing.assert_array_equal(buf.rows[5:, 2], [0] * 5 + [1] * 10 + [2] * 5)
     s, a, r, done, s_next, s_a = buf.sample(torch.tensor([4, 5]))
     np.testing.assert_array_equal(s.numpy(), [[209, 209], [5, 5]])

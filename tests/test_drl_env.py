@@ -17,7 +17,7 @@ from skycache.drl.env import UavCacheEnv, project_waypoint
 from skycache.kernels.numpy_backend import evaluate
 from skycache.schemes import make_scheme
 
-SMALL = Scenario.preset("reference", T=5.0)          # N = 10 slots
+SMALL = Scenario.preset("reference", T=5.0)  # N = 10 slots
 
 
 def run_episode(env: UavCacheEnv, actions) -> tuple[dict, float, list[np.ndarray]]:
@@ -40,8 +40,8 @@ def test_check_env_passes(scheme):
 
 def test_spaces_match_the_paper_for_two_uavs():
     env = UavCacheEnv(Scenario.preset("reference"))
-    assert env.action_space.shape == (12,)                      # 6 per UAV, the paper's 12
-    assert env.observation_space.shape == (13,)                 # 6 M + 1
+    assert env.action_space.shape == (12,)  # 6 per UAV, the paper's 12
+    assert env.observation_space.shape == (13,)  # 6 M + 1
     obs, _ = env.reset()
     lo, hi = np.asarray(env.sc.box_lo), np.asarray(env.sc.box_hi)
     np.testing.assert_allclose(obs[:6], (2 * (env.sc.qI_array - lo) / (hi - lo) - 1).ravel(), rtol=1e-6)
@@ -55,7 +55,7 @@ def test_project_waypoint_hand_derived():
     # at distance 2 from qF: (1+t)^2 + t^2 = 4, t = (sqrt(7) - 1)/2
     t = (math.sqrt(7.0) - 1.0) / 2.0
     np.testing.assert_allclose(project_waypoint(q_prev, target, qF, 1.0, 2), [1 - t, t, 0.0], rtol=1e-12)
-    np.testing.assert_array_equal(project_waypoint(q_prev, target, qF, 1.0, 3), target)   # reachable: kept
+    np.testing.assert_array_equal(project_waypoint(q_prev, target, qF, 1.0, 3), target)  # reachable: kept
     np.testing.assert_array_equal(project_waypoint(np.array([1.5, 0, 0]), target, qF, 1.0, 0), qF)
 
 
@@ -126,7 +126,7 @@ def test_random_actions_reach_qF_within_vmax(scheme, seed):
 
 
 def test_step_after_the_end_and_bad_weights_are_errors():
-    env = UavCacheEnv(Scenario.preset("reference", T=1.0))      # N = 2; qF is exactly 2 Vmax dt away
+    env = UavCacheEnv(Scenario.preset("reference", T=1.0))  # N = 2; qF is exactly 2 Vmax dt away
     env.reset()
     for _ in range(2):
         env.step(np.zeros(12, dtype=np.float32))

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from skycache import Scenario, Solution
 from skycache.bcd import dts_closed_form
 from skycache.kernels.numpy_backend import evaluate, safeguard
-from skycache import Scenario, Solution
 from tests.test_numpy_backend import one_slot
 
 

@@ -132,54 +132,102 @@ MALFORMED = {
     "empty npz": (lambda p: _empty(p, ".npz"), "is empty (0 bytes)"),
     "empty json": (lambda p: _empty(p, ".json"), "is empty (0 bytes)"),
     "truncated npz": (_truncated_npz, "is truncated or damaged (BadZipFile: File is not a zip file)"),
-    "text as npz": (_text_npz, "is not an .npz archive: it is not a zip archive (it starts with b'q,tau,Pu')"),
+    "text as npz": (
+        _text_npz,
+        "is not an .npz archive: it is not a zip archive (it starts with b'q,tau,Pu')",
+    ),
     "npy as npz": (_npy_npz, "is not an .npz archive: it is a single .npy array"),
-    "pickled npz": (_pickled_npz, ("has an unreadable entry 'q' (it holds pickled Python objects, which skycache "
-                                  "never loads)")),
-    "damaged npz entry": (_crc_npz, "has an unreadable entry 'tau' (BadZipFile: Bad CRC-32 for file 'tau.npy')"),
-    "npz without format": (_npz_without("format"), ("has no format tag; expected format 'skycache-solution-1' "
-                                                   "(not a skycache solution file?)")),
-    "npz other format": (_npz_with("format", np.array("other-tool-3")),
-                         "has format 'other-tool-3'; this skycache reads format 'skycache-solution-1'"),
-    "npz numeric format": (_npz_with("format", np.array(1.0)),
-                           "has a 'format' entry of dtype float64 and shape (); expected one string"),
+    "pickled npz": (
+        _pickled_npz,
+        ("has an unreadable entry 'q' (it holds pickled Python objects, which skycache never loads)"),
+    ),
+    "damaged npz entry": (
+        _crc_npz,
+        "has an unreadable entry 'tau' (BadZipFile: Bad CRC-32 for file 'tau.npy')",
+    ),
+    "npz without format": (
+        _npz_without("format"),
+        ("has no format tag; expected format 'skycache-solution-1' (not a skycache solution file?)"),
+    ),
+    "npz other format": (
+        _npz_with("format", np.array("other-tool-3")),
+        "has format 'other-tool-3'; this skycache reads format 'skycache-solution-1'",
+    ),
+    "npz numeric format": (
+        _npz_with("format", np.array(1.0)),
+        "has a 'format' entry of dtype float64 and shape (); expected one string",
+    ),
     "npz without Ps": (_npz_without("Ps"), "lacks the array Ps (a solution holds q, tau, Pu, Ps)"),
-    "npz short tau": (_npz_with("tau", np.zeros((2, 9))),
-                      ("has array 'tau' of shape (2, 9); expected (M, N) = (2, 10) (M = 2, N = 10 from its "
-                      "embedded scenario)")),
-    "npz broken scenario JSON": (_npz_with("scenario", np.array("{not json")),
-                                 ("has a 'scenario' entry that is not valid JSON (Expecting property name enclosed in "
-                                 "double quotes at character 1)")),
-    "invalid JSON": (_json_text('{"format": "skycache-solution-1", "q": [1, 2'),
-                     "is not valid JSON (Expecting ',' delimiter at line 1 column 45)"),
-    "JSON array": (_json_text("[1, 2, 3]"), ("holds a JSON array; expected an object with the keys format, q, tau, "
-                                            "Pu, Ps")),
-    "JSON string": (_json_text('"skycache-solution-1"'), ("holds a JSON string; expected an object with the keys "
-                                                         "format, q, tau, Pu, Ps")),
-    "JSON without format": (_json_edit(lambda d: d.pop("format")), ("has no format tag; expected format "
-                                                                   "'skycache-solution-1' (not a skycache solution "
-                                                                   "file?)")),
-    "JSON other format": (_json_edit(lambda d: d.update(format="skycache-solution-9")),
-                          "has format 'skycache-solution-9'; this skycache reads format 'skycache-solution-1'"),
-    "JSON without tau and Pu": (_json_edit(lambda d: [d.pop("tau"), d.pop("Pu")]),
-                                "lacks the arrays tau, Pu (a solution holds q, tau, Pu, Ps)"),
-    "JSON short q": (_json_edit(lambda d: d["q"][0].pop()),
-                     "has a non-numeric or ragged array 'q'"),
+    "npz short tau": (
+        _npz_with("tau", np.zeros((2, 9))),
+        (
+            "has array 'tau' of shape (2, 9); expected (M, N) = (2, 10) (M = 2, N = 10 from its "
+            "embedded scenario)"
+        ),
+    ),
+    "npz broken scenario JSON": (
+        _npz_with("scenario", np.array("{not json")),
+        (
+            "has a 'scenario' entry that is not valid JSON (Expecting property name enclosed in "
+            "double quotes at character 1)"
+        ),
+    ),
+    "invalid JSON": (
+        _json_text('{"format": "skycache-solution-1", "q": [1, 2'),
+        "is not valid JSON (Expecting ',' delimiter at line 1 column 45)",
+    ),
+    "JSON array": (
+        _json_text("[1, 2, 3]"),
+        ("holds a JSON array; expected an object with the keys format, q, tau, Pu, Ps"),
+    ),
+    "JSON string": (
+        _json_text('"skycache-solution-1"'),
+        ("holds a JSON string; expected an object with the keys format, q, tau, Pu, Ps"),
+    ),
+    "JSON without format": (
+        _json_edit(lambda d: d.pop("format")),
+        ("has no format tag; expected format 'skycache-solution-1' (not a skycache solution file?)"),
+    ),
+    "JSON other format": (
+        _json_edit(lambda d: d.update(format="skycache-solution-9")),
+        "has format 'skycache-solution-9'; this skycache reads format 'skycache-solution-1'",
+    ),
+    "JSON without tau and Pu": (
+        _json_edit(lambda d: [d.pop("tau"), d.pop("Pu")]),
+        "lacks the arrays tau, Pu (a solution holds q, tau, Pu, Ps)",
+    ),
+    "JSON short q": (_json_edit(lambda d: d["q"][0].pop()), "has a non-numeric or ragged array 'q'"),
     "JSON q of strings": (_json_edit(lambda d: d.update(q="here")), "has a non-numeric or ragged array 'q'"),
-    "JSON wrong Pu shape": (_json_edit(lambda d: d.update(Pu=[row[:-1] for row in d["Pu"]])),
-                            ("has array 'Pu' of shape (2, 9); expected (M, N) = (2, 10) (M = 2, N = 10 from its "
-                            "embedded scenario)")),
-    "JSON M disagrees": (_json_edit(lambda d: d.update(M=3)),
-                         "says M = 3, N = 10; its embedded scenario has M = 2, N = 10"),
-    "JSON NaN": (_json_edit(lambda d: _set_entry(d, "Ps", 0, 3, float("nan"))),
-                 "has NaN or inf in 'Ps' (first at index [0, 3])"),
-    "JSON negative power": (_json_edit(lambda d: _set_entry(d, "Pu", 1, 2, -0.5)),
-                            ("has a negative power Pu[1, 2] = -0.5 W; powers must be >= 0 (29e; the rates (21), (22) "
-                            "are undefined below 0)")),
-    "JSON invalid scenario": (_json_edit(lambda d: d["scenario"].update(c_r=2.0)),
-                              "embeds an invalid scenario: parameter 'c_r' must lie in [0, 1], got 2.0"),
-    "JSON scenario list": (_json_edit(lambda d: d.update(scenario=[1])),
-                           "has a 'scenario' entry of JSON type array; expected an object"),
+    "JSON wrong Pu shape": (
+        _json_edit(lambda d: d.update(Pu=[row[:-1] for row in d["Pu"]])),
+        (
+            "has array 'Pu' of shape (2, 9); expected (M, N) = (2, 10) (M = 2, N = 10 from its "
+            "embedded scenario)"
+        ),
+    ),
+    "JSON M disagrees": (
+        _json_edit(lambda d: d.update(M=3)),
+        "says M = 3, N = 10; its embedded scenario has M = 2, N = 10",
+    ),
+    "JSON NaN": (
+        _json_edit(lambda d: _set_entry(d, "Ps", 0, 3, float("nan"))),
+        "has NaN or inf in 'Ps' (first at index [0, 3])",
+    ),
+    "JSON negative power": (
+        _json_edit(lambda d: _set_entry(d, "Pu", 1, 2, -0.5)),
+        (
+            "has a negative power Pu[1, 2] = -0.5 W; powers must be >= 0 (29e; the rates (21), (22) "
+            "are undefined below 0)"
+        ),
+    ),
+    "JSON invalid scenario": (
+        _json_edit(lambda d: d["scenario"].update(c_r=2.0)),
+        "embeds an invalid scenario: parameter 'c_r' must lie in [0, 1], got 2.0",
+    ),
+    "JSON scenario list": (
+        _json_edit(lambda d: d.update(scenario=[1])),
+        "has a 'scenario' entry of JSON type array; expected an object",
+    ),
 }
 
 
@@ -196,7 +244,9 @@ def test_every_malformed_file_is_one_line_naming_the_file(family, tmp_path, caps
 def test_a_run_folder_without_a_solution_is_one_line(tmp_path, capsys):
     code, out, err = run_cli(capsys, "evaluate", str(tmp_path))
     assert code == 2 and out == ""
-    assert err == f"skycache: error: run folder {str(tmp_path)!r} holds neither solution.npz nor solution.json\n"
+    assert (
+        err == f"skycache: error: run folder {str(tmp_path)!r} holds neither solution.npz nor solution.json\n"
+    )
 
 
 def test_an_overflowing_solution_is_a_clear_error_not_an_infinite_throughput(tmp_path, capsys):
@@ -204,8 +254,10 @@ def test_an_overflowing_solution_is_a_clear_error_not_an_infinite_throughput(tmp
     for extra in ((), ("--json",)):
         code, out, err = run_cli(capsys, "evaluate", str(path), *extra)
         assert code == 2 and out == ""
-        assert err == ("skycache: error: the model gives UAV 1 a non-finite throughput (inf): the solution's values "
-                       "overflow float64 (bounds margin -1e+308, box margin 0)\n")
+        assert err == (
+            "skycache: error: the model gives UAV 1 a non-finite throughput (inf): the solution's values "
+            "overflow float64 (bounds margin -1e+308, box margin 0)\n"
+        )
 
 
 def _strict(token):
@@ -233,7 +285,10 @@ def test_options_override_the_embedded_scenario_with_one_warning(tmp_path, capsy
     assert err == f"skycache: warning: --set c_r=0.5 changes the scenario embedded in {str(path)!r}\n"
     code, out, err = run_cli(capsys, "evaluate", str(path), "--preset", "paper", "--set", "T=5")
     assert code == 0 and "scenario: --preset paper --set T=5" in out
-    assert err == f"skycache: warning: --preset paper --set T=5 replaces the scenario embedded in {str(path)!r}\n"
+    assert (
+        err
+        == f"skycache: warning: --preset paper --set T=5 replaces the scenario embedded in {str(path)!r}\n"
+    )
     code, out, err = run_cli(capsys, "evaluate", str(path), "--set", "T=10")
     assert code == 2 and "has M=2, N=10; the scenario needs M=2, N=20" in err and err.count("\n") == 2
 
@@ -246,9 +301,27 @@ def test_a_file_without_an_embedded_scenario_takes_the_options(tmp_path, capsys)
 
 def test_solve_then_evaluate_the_run_folder_uses_the_solved_scenario(tmp_path, capsys):
     run = tmp_path / "run"
-    code, out, err = run_cli(capsys, "solve", "--algo", "bcd", "--set", "T=5", "--set", "c_r=0.9", "--set", "S=30e6",
-                             "--bcd-max-outer", "2", "--bcd-max-inner", "3", "--bcd-workers", "1", "--quiet",
-                             "--out", str(run))
+    code, out, err = run_cli(
+        capsys,
+        "solve",
+        "--algo",
+        "bcd",
+        "--set",
+        "T=5",
+        "--set",
+        "c_r=0.9",
+        "--set",
+        "S=30e6",
+        "--bcd-max-outer",
+        "2",
+        "--bcd-max-inner",
+        "3",
+        "--bcd-workers",
+        "1",
+        "--quiet",
+        "--out",
+        str(run),
+    )
     assert code == 0, err
     summary = json.loads((run / "summary.json").read_text(), parse_constant=_strict)
     assert summary["scenario"]["c_r"] == 0.9 and summary["scenario"]["S"] == 30e6 and all(summary["feasible"])
@@ -257,5 +330,7 @@ def test_solve_then_evaluate_the_run_folder_uses_the_solved_scenario(tmp_path, c
     assert code == 0 and err == "" and out.splitlines()[-1].endswith("all feasible: True")
     assert f"{summary['total_throughput_mbit']:.4f} Mbit" in out.splitlines()[-1]
     # the same solution under the preset's own demand S = 70 Mbit fails (29c): the scenario matters
-    code, out, err = run_cli(capsys, "evaluate", str(run / "solution.json"), "--preset", "reference", "--set", "T=5")
+    code, out, err = run_cli(
+        capsys, "evaluate", str(run / "solution.json"), "--preset", "reference", "--set", "T=5"
+    )
     assert code == 0 and out.splitlines()[-1].endswith("all feasible: False") and "29c        FAIL" in out

@@ -35,7 +35,9 @@ def test_warp_and_taichi_draw_the_same_generations(device):
     CPU only: on an H100 the genes differed after a few generations, most likely because Taichi
     compiles CUDA code with fast math and the two compilers contract multiply-adds differently."""
     if device != "cpu":
-        pytest.skip("bit-identical Warp/Taichi genes hold on the CPU only (CUDA fast math and FMA contraction)")
+        pytest.skip(
+            "bit-identical Warp/Taichi genes hold on the CPU only (CUDA fast math and FMA contraction)"
+        )
     w, t = engine("warp", device), engine("taichi", device)
     w.initialise(), t.initialise()
     np.testing.assert_array_equal(w.population()[0], t.population()[0])
@@ -44,7 +46,7 @@ def test_warp_and_taichi_draw_the_same_generations(device):
     gt, ft = t.population()
     np.testing.assert_array_equal(gw, gt)
     np.testing.assert_allclose(fw, ft, rtol=1e-5)
-    assert np.all(np.diff(fw, axis=1) <= 0)                       # survivors stored best first
+    assert np.all(np.diff(fw, axis=1) <= 0)  # survivors stored best first
 
 
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
@@ -75,15 +77,25 @@ def test_device_batch_equals_separate_runs(backend, device):
     cfg = GAConfig(population=20, max_generations=9, history_every=3, operators="paper")
     both = run_ga_batch([SMALL], cfg, [4, 7], backend=backend, device=device)
     for got, s in zip(both, (4, 7)):
-        one = run_ga(SMALL, GAConfig(population=20, max_generations=9, history_every=3, seed=s, operators="paper"),
-                     backend=backend, device=device)
+        one = run_ga(
+            SMALL,
+            GAConfig(population=20, max_generations=9, history_every=3, seed=s, operators="paper"),
+            backend=backend,
+            device=device,
+        )
         np.testing.assert_array_equal(got.solution.q, one.solution.q)
 
 
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
 def test_2d_scheme_on_device_keeps_altitude_and_powers(backend, device):
-    r = run_ga(SMALL, GAConfig(population=20, max_generations=10), backend=backend, device=device, scheme="2d-2uav",
-               H=5.0)
+    r = run_ga(
+        SMALL,
+        GAConfig(population=20, max_generations=10),
+        backend=backend,
+        device=device,
+        scheme="2d-2uav",
+        H=5.0,
+    )
     assert np.all(r.solution.q[..., 2] == 5.0) and np.all(r.solution.Pu == 5e-3)
     assert all(r.info["hard_constraints_ok"])
 
@@ -94,9 +106,17 @@ def test_backends_reach_similar_best_fitness(device):
     their mean here, so the means (standard error ~2 %) must agree within 6 %. (sep-CMA-ES shares its
     draws across the engines and is compared generation by generation in tests/test_ga_strong.py.)"""
     cfg = GAConfig(population=30, max_generations=80, history_every=20, operators="paper")
-    means = {be: np.mean([r.total_throughput for r in run_ga_batch([SMALL], cfg, [0, 1, 2, 3], backend=be,
-                                                                   device="cpu" if be == "numpy" else device)])
-             for be in ("numpy", *DEVICE_BACKENDS)}
+    means = {
+        be: np.mean(
+            [
+                r.total_throughput
+                for r in run_ga_batch(
+                    [SMALL], cfg, [0, 1, 2, 3], backend=be, device="cpu" if be == "numpy" else device
+                )
+            ]
+        )
+        for be in ("numpy", *DEVICE_BACKENDS)
+    }
     for be in DEVICE_BACKENDS:
         assert means[be] == pytest.approx(means["numpy"], rel=0.06), means
 
@@ -112,7 +132,7 @@ def hazard(kind: str):
     delta = 5e-6
     if kind == "energy":
         ev0 = evaluate(base.replace(flight_energy_scale=0.0), s.q, s.tau, s.Pu, s.Ps)
-        radio_slack = np.cumsum(ev0.E_h - ev0.E_tx, axis=-1)[0]      # E0 + sum E_h - sum E_tx per slot [J]
+        radio_slack = np.cumsum(ev0.E_h - ev0.E_tx, axis=-1)[0]  # E0 + sum E_h - sum E_tx per slot [J]
         fly = np.cumsum(ev0.E_fly, axis=-1)[0]
         sc = base.replace(flight_energy_scale=float(np.min((radio_slack + delta) / fly)))
     else:
@@ -137,8 +157,10 @@ def test_guard_bands_reject_points_inside_the_float32_tolerance(backend, device,
     plain = be.new_batch(pack_params(scenario_rows(sc)), np.zeros(1, np.int32), sc.N)
     be.load(plain, *rows)
     be.run_fitness(plain)
-    assert be.to_numpy(plain, "fitness")[0] > 0                        # the hazard the guard removes
-    guarded = be.new_batch(device_params(build_batch([sc], [0], "com", 5.0, 1.0)), np.zeros(1, np.int32), sc.N)
+    assert be.to_numpy(plain, "fitness")[0] > 0  # the hazard the guard removes
+    guarded = be.new_batch(
+        device_params(build_batch([sc], [0], "com", 5.0, 1.0)), np.zeros(1, np.int32), sc.N
+    )
     be.load(guarded, *rows)
     be.run_fitness(guarded)
     assert be.to_numpy(guarded, "fitness")[0] == 0
@@ -146,7 +168,11 @@ def test_guard_bands_reject_points_inside_the_float32_tolerance(backend, device,
 
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
 def test_device_stall_freezes_and_stops(backend, device):
-    r = run_ga(SMALL, GAConfig(population=20, max_generations=3000, history_every=5, stall_generations=10),
-               backend=backend, device=device)
+    r = run_ga(
+        SMALL,
+        GAConfig(population=20, max_generations=3000, history_every=5, stall_generations=10),
+        backend=backend,
+        device=device,
+    )
     assert r.status == "stall" and r.iterations < 3000 and r.history[-1] == r.history[-3]
     assert r.evaluation.feasible.all()

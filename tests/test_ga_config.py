@@ -1,15 +1,12 @@
 """GAConfig validation: every field refuses a wrong type or an out-of-range value with a one-line
 ConfigError naming the option and its allowed range; numpy scalars are accepted and normalised."""
 
-import argparse
-
 import numpy as np
 import pytest
 
 from skycache import Scenario
 from skycache.errors import ConfigError, ParameterTypeError, SkycacheError
 from skycache.ga import GAConfig, run_ga, run_ga_batch, solve
-from skycache.ga.cli import add_options, config_from_args
 from skycache.ga.config import SEED_MAX, rank_slices, slices_fit
 from skycache.schemes import make_scheme
 
@@ -18,35 +15,60 @@ INF, NAN = float("inf"), float("nan")
 
 BAD = [
     # (field, value, text the message must contain)
-    ("population", "100", "even integer >= 6"), ("population", None, "even integer >= 6"),
-    ("population", True, "even integer >= 6"), ("population", 100.0, "even integer >= 6"),
-    ("population", 7, "even integer >= 6"), ("population", 4, "even integer >= 6"),
+    ("population", "100", "even integer >= 6"),
+    ("population", None, "even integer >= 6"),
+    ("population", True, "even integer >= 6"),
+    ("population", 100.0, "even integer >= 6"),
+    ("population", 7, "even integer >= 6"),
+    ("population", 4, "even integer >= 6"),
     ("population", -2, "even integer >= 6"),
-    ("max_generations", -1, "integer >= 0"), ("max_generations", "10", "integer >= 0"),
-    ("max_generations", 1.5, "integer >= 0"), ("max_generations", False, "integer >= 0"),
+    ("max_generations", -1, "integer >= 0"),
+    ("max_generations", "10", "integer >= 0"),
+    ("max_generations", 1.5, "integer >= 0"),
+    ("max_generations", False, "integer >= 0"),
     ("max_generations", None, "integer >= 0"),
-    ("mutation_rate", 1.5, "finite number in [0, 1]"), ("mutation_rate", -0.1, "finite number in [0, 1]"),
-    ("mutation_rate", NAN, "finite number in [0, 1]"), ("mutation_rate", INF, "finite number in [0, 1]"),
-    ("mutation_rate", "0.1", "finite number in [0, 1]"), ("mutation_rate", True, "finite number in [0, 1]"),
+    ("mutation_rate", 1.5, "finite number in [0, 1]"),
+    ("mutation_rate", -0.1, "finite number in [0, 1]"),
+    ("mutation_rate", NAN, "finite number in [0, 1]"),
+    ("mutation_rate", INF, "finite number in [0, 1]"),
+    ("mutation_rate", "0.1", "finite number in [0, 1]"),
+    ("mutation_rate", True, "finite number in [0, 1]"),
     ("mutation_rate", None, "finite number in [0, 1]"),
-    ("selection", (0.5, 0.5), "three finite shares"), ("selection", "abc", "three finite shares"),
-    ("selection", (0.4, 0.4, NAN), "three finite shares"), ("selection", (0.6, 0.6, -0.2), "three finite shares"),
-    ("selection", (0.4, 0.4, 0.3), "summing to 1"), ("selection", None, "three finite shares"),
-    ("selection", (0.5, 0.5, 0.0), "must each keep a rank"), ("selection", (1.0, 0.0, 0.0), "must each keep a rank"),
-    ("seed", -1, f"integer in [0, {SEED_MAX}]"), ("seed", 2**63, f"integer in [0, {SEED_MAX}]"),
-    ("seed", "0", f"integer in [0, {SEED_MAX}]"), ("seed", True, f"integer in [0, {SEED_MAX}]"),
-    ("seed", 0.0, f"integer in [0, {SEED_MAX}]"), ("seed", None, f"integer in [0, {SEED_MAX}]"),
-    ("stall_generations", 0, "integer >= 1 or None (off)"), ("stall_generations", "5", "integer >= 1 or None"),
-    ("stall_generations", 2.0, "integer >= 1 or None"), ("stall_generations", True, "integer >= 1 or None"),
-    ("time_budget_s", 0, "finite number > 0 [s] or None (off)"), ("time_budget_s", -1.0, "> 0 [s] or None"),
-    ("time_budget_s", INF, "> 0 [s] or None"), ("time_budget_s", NAN, "> 0 [s] or None"),
-    ("time_budget_s", "60", "> 0 [s] or None"), ("time_budget_s", True, "> 0 [s] or None"),
-    ("history_every", 0, "integer >= 1"), ("history_every", None, "integer >= 1"),
+    ("selection", (0.5, 0.5), "three finite shares"),
+    ("selection", "abc", "three finite shares"),
+    ("selection", (0.4, 0.4, NAN), "three finite shares"),
+    ("selection", (0.6, 0.6, -0.2), "three finite shares"),
+    ("selection", (0.4, 0.4, 0.3), "summing to 1"),
+    ("selection", None, "three finite shares"),
+    ("selection", (0.5, 0.5, 0.0), "must each keep a rank"),
+    ("selection", (1.0, 0.0, 0.0), "must each keep a rank"),
+    ("seed", -1, f"integer in [0, {SEED_MAX}]"),
+    ("seed", 2**63, f"integer in [0, {SEED_MAX}]"),
+    ("seed", "0", f"integer in [0, {SEED_MAX}]"),
+    ("seed", True, f"integer in [0, {SEED_MAX}]"),
+    ("seed", 0.0, f"integer in [0, {SEED_MAX}]"),
+    ("seed", None, f"integer in [0, {SEED_MAX}]"),
+    ("stall_generations", 0, "integer >= 1 or None (off)"),
+    ("stall_generations", "5", "integer >= 1 or None"),
+    ("stall_generations", 2.0, "integer >= 1 or None"),
+    ("stall_generations", True, "integer >= 1 or None"),
+    ("time_budget_s", 0, "finite number > 0 [s] or None (off)"),
+    ("time_budget_s", -1.0, "> 0 [s] or None"),
+    ("time_budget_s", INF, "> 0 [s] or None"),
+    ("time_budget_s", NAN, "> 0 [s] or None"),
+    ("time_budget_s", "60", "> 0 [s] or None"),
+    ("time_budget_s", True, "> 0 [s] or None"),
+    ("history_every", 0, "integer >= 1"),
+    ("history_every", None, "integer >= 1"),
     ("history_every", 2.5, "integer >= 1"),
-    ("tau_max", 0.0, "finite number in (0, 1]"), ("tau_max", 1.5, "finite number in (0, 1]"),
-    ("tau_max", NAN, "finite number in (0, 1]"), ("tau_max", INF, "finite number in (0, 1]"),
-    ("tau_max", None, "finite number in (0, 1]"), ("tau_max", "1", "finite number in (0, 1]"),
-    ("init_max_draws", 99, "integer >= 100 (the population)"), ("init_max_draws", 1e4, "integer >= 100"),
+    ("tau_max", 0.0, "finite number in (0, 1]"),
+    ("tau_max", 1.5, "finite number in (0, 1]"),
+    ("tau_max", NAN, "finite number in (0, 1]"),
+    ("tau_max", INF, "finite number in (0, 1]"),
+    ("tau_max", None, "finite number in (0, 1]"),
+    ("tau_max", "1", "finite number in (0, 1]"),
+    ("init_max_draws", 99, "integer >= 100 (the population)"),
+    ("init_max_draws", 1e4, "integer >= 100"),
     ("init_max_draws", None, "integer >= 100"),
 ]
 
@@ -62,11 +84,24 @@ def test_bad_option_is_a_one_line_config_error_naming_it(field, value, rule):
 
 
 def test_numpy_scalars_are_accepted_and_stored_as_python_numbers():
-    cfg = GAConfig(population=np.int64(20), max_generations=np.int32(3), mutation_rate=np.float32(0.25),
-                   selection=np.array([0.4, 0.4, 0.2]), seed=np.uint64(SEED_MAX), stall_generations=np.int16(4),
-                   time_budget_s=np.float64(2.5), history_every=np.int8(1), tau_max=np.float16(0.5),
-                   init_max_draws=np.int64(200))
-    assert cfg.population == 20 and type(cfg.population) is int and type(cfg.seed) is int and cfg.seed == SEED_MAX
+    cfg = GAConfig(
+        population=np.int64(20),
+        max_generations=np.int32(3),
+        mutation_rate=np.float32(0.25),
+        selection=np.array([0.4, 0.4, 0.2]),
+        seed=np.uint64(SEED_MAX),
+        stall_generations=np.int16(4),
+        time_budget_s=np.float64(2.5),
+        history_every=np.int8(1),
+        tau_max=np.float16(0.5),
+        init_max_draws=np.int64(200),
+    )
+    assert (
+        cfg.population == 20
+        and type(cfg.population) is int
+        and type(cfg.seed) is int
+        and cfg.seed == SEED_MAX
+    )
     assert type(cfg.mutation_rate) is float and cfg.mutation_rate == 0.25 and cfg.tau_max == 0.5
     assert cfg.selection == (0.4, 0.4, 0.2) and all(type(s) is float for s in cfg.selection)
     assert cfg.mutants == 5 and GAConfig(time_budget_s=3).time_budget_s == 3.0
@@ -105,14 +140,40 @@ def test_solve_refuses_what_is_not_a_config_or_a_scheme():
 
 
 def test_cli_options_make_the_config():
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--seed", type=int, default=0)
-    add_options(parser.add_argument_group("ga"))
-    cfg = config_from_args(parser.parse_args(["--generations", "7", "--population", "12", "--stall", "3",
-                                              "--time-budget", "9.5", "--tau-max", "0.9", "--history-every", "2",
-                                              "--seed", "5"]))
-    assert cfg == GAConfig(population=12, max_generations=7, seed=5, stall_generations=3, time_budget_s=9.5,
-                           tau_max=0.9, history_every=2)
-    assert config_from_args(parser.parse_args([])) == GAConfig()
+    from skycache.cli import build_parser
+    from skycache.cli.solve_cmd import config_from_args
+    from skycache.solvers import get_solver
+
+    def config(*flags: str) -> GAConfig:
+        return config_from_args(
+            get_solver("ga"), build_parser().parse_args(["solve", "--algo", "ga", *flags])
+        )
+
+    cfg = config(
+        "--generations",
+        "7",
+        "--population",
+        "12",
+        "--ga-stall-generations",
+        "3",
+        "--ga-time-budget-s",
+        "9.5",
+        "--ga-tau-max",
+        "0.9",
+        "--ga-history-every",
+        "2",
+        "--seed",
+        "5",
+    )
+    assert cfg == GAConfig(
+        population=12,
+        max_generations=7,
+        seed=5,
+        stall_generations=3,
+        time_budget_s=9.5,
+        tau_max=0.9,
+        history_every=2,
+    )
+    assert config() == GAConfig()
     with pytest.raises(ConfigError, match="population = 5"):
-        config_from_args(parser.parse_args(["--population", "5"]))
+        config("--population", "5")

@@ -31,9 +31,13 @@ def engine_device(backend, device):
 
 def rejecting(name):
     """The reference evaluation with hard constraint ``name`` failing for every point."""
+
     def evaluate_rejecting(sc, q, tau, Pu, Ps):
         ev = evaluate(sc, q, tau, Pu, Ps)
-        return dataclasses.replace(ev, constraints={**ev.constraints, name: np.zeros_like(ev.constraints[name])})
+        return dataclasses.replace(
+            ev, constraints={**ev.constraints, name: np.zeros_like(ev.constraints[name])}
+        )
+
     return evaluate_rejecting
 
 
@@ -46,7 +50,8 @@ def test_every_engine_satisfies_the_protocol(backend, device):
         owner = next(c for c in cls.__mro__ if method in vars(c))
         assert owner is not Engine or method == "run", f"{cls.__name__}.{method} is the protocol's stub"
         assert list(inspect.signature(getattr(cls, method)).parameters) == list(
-            inspect.signature(getattr(Engine, method)).parameters), method
+            inspect.signature(getattr(Engine, method)).parameters
+        ), method
     assert (backend == "numpy") != issubclass(cls, DeviceEngine)
     eng.initialise()
     genes, fitness = eng.population()
@@ -60,14 +65,18 @@ def test_every_engine_satisfies_the_protocol(backend, device):
 def test_initialisation_uses_the_injected_evaluator(backend, device):
     """An evaluator that fails (29b) everywhere leaves no feasible candidate: the error names it."""
     eng = make_engine(backend, batch(), CFG, engine_device(backend, device), evaluate=rejecting("29b"))
-    with pytest.raises(InfeasibleError, match=r"found 0 of I = 12 .* in 120 random draws; constraint '29b' fails "
-                                              r"in 100% of draws"):
+    with pytest.raises(
+        InfeasibleError,
+        match=r"found 0 of I = 12 .* in 120 random draws; constraint '29b' fails "
+        r"in 100% of draws",
+    ):
         eng.initialise()
 
 
 def test_injected_fitness_is_what_the_initial_population_is_ranked_by():
     """An evaluator rating every point by minus its reference fitness: the same feasible points are
     drawn (feasibility is the reference's), and they come sorted by the injected fitness."""
+
     def negated(sc, q, tau, Pu, Ps):
         ev = evaluate(sc, q, tau, Pu, Ps)
         return dataclasses.replace(ev, fitness=-ev.fitness)
@@ -76,7 +85,7 @@ def test_injected_fitness_is_what_the_initial_population_is_ranked_by():
     genes, fitness, draws = initial_population(b, CFG)
     genes_neg, fitness_neg, draws_neg = initial_population(b, CFG, evaluate=negated)
     np.testing.assert_array_equal(draws, draws_neg)
-    np.testing.assert_array_equal(genes_neg, genes[:, ::-1])             # distinct fitness: exactly reversed
+    np.testing.assert_array_equal(genes_neg, genes[:, ::-1])  # distinct fitness: exactly reversed
     np.testing.assert_array_equal(fitness_neg, -fitness[:, ::-1])
     assert np.all(np.diff(fitness, axis=1) < 0) and np.all(fitness > 0)
 

@@ -24,8 +24,8 @@ from skycache.kernels.numpy_backend import evaluate
 
 SMALL = Scenario.preset("reference", T=5.0, S=10e6)
 I = 20
-FUSED = GAConfig(population=I, engine="fused")
-CLASSIC = GAConfig(population=I)
+FUSED = GAConfig(operators="paper", population=I, engine="fused")
+CLASSIC = GAConfig(operators="paper", population=I)
 CLEAR = 1e-3
 """Rows whose margins of (29f), (29d), (29b), (29c) lie farther than this from 0 are unaffected by float32
 rounding and by the device engines' guard bands (ga.device_data: ~4e-6 of a bound of each right-hand side);
@@ -58,7 +58,9 @@ def device_draws(seed: int, gen: int, n_mut: int, lengths: np.ndarray):
     """One generation's draws of one population: pair draws ``(h, 3)`` (father, mother, weight) and the
     plan: mutants by partial Fisher-Yates, and per mutant and evolved block a position and a value draw."""
     h = I // 2
-    pairs = np.array([[s.randf(), s.randf(), s.randf()] for s in (Stream(seed, gen * (h + 1) + k) for k in range(h))])
+    pairs = np.array(
+        [[s.randf(), s.randf(), s.randf()] for s in (Stream(seed, gen * (h + 1) + k) for k in range(h))]
+    )
     plan = Stream(seed, gen * (h + 1) + h)
     perm, which = list(range(I)), []
     u_pos, u_val = np.zeros((n_mut, len(lengths))), np.zeros((n_mut, len(lengths)))
@@ -96,8 +98,14 @@ def test_fused_generation_is_the_numpy_operators_on_the_device_draws(backend, de
         pairs = np.stack([d[0] for d in draws])
         father, mother = op.draw_pairs(pairs[..., 0], pairs[..., 1], I)
         kids = op.crossover(genes, father, mother, pairs[..., 2])
-        kids = op.mutate(kids, np.stack([d[1] for d in draws]), np.stack([d[2] for d in draws]),
-                         np.stack([d[3] for d in draws]), starts, lengths)
+        kids = op.mutate(
+            kids,
+            np.stack([d[1] for d in draws]),
+            np.stack([d[2] for d in draws]),
+            np.stack([d[3] for d in draws]),
+            starts,
+            lengths,
+        )
         eng.run(1)
         pool = eng.be._download(eng.pool).reshape(batch.B, 2 * I, -1)
         pool_fit = eng.be._download(eng.pool_fit).reshape(batch.B, 2 * I)
@@ -107,13 +115,16 @@ def test_fused_generation_is_the_numpy_operators_on_the_device_draws(backend, de
         # fitness of the offspring (decoding included) against the float64 reference
         q, tau, Pu, Ps = decode(dev_kids, batch.bounds, batch.layout)
         for b in range(batch.B):
-            ref = evaluate(SMALL.uav(int(batch.uav[b])), q[b][:, None], tau[b][:, None], Pu[b][:, None], Ps[b][:, None])
+            ref = evaluate(
+                SMALL.uav(int(batch.uav[b])), q[b][:, None], tau[b][:, None], Pu[b][:, None], Ps[b][:, None]
+            )
             clear = np.logical_and.reduce([np.abs(ref.margins[k][:, 0]) > CLEAR for k in PUSHED])
             np.testing.assert_allclose(kid_fit[b][clear], ref.fitness[clear, 0], rtol=1e-4, atol=1.0)
             clear_rows += clear.sum()
         # rank sort and survivor selection
-        sel_genes, sel_fit = op.select(np.concatenate([genes, dev_kids], axis=1),
-                                       np.concatenate([fit, kid_fit], axis=1), ranks)
+        sel_genes, sel_fit = op.select(
+            np.concatenate([genes, dev_kids], axis=1), np.concatenate([fit, kid_fit], axis=1), ranks
+        )
         new_genes, new_fit = eng.population()
         np.testing.assert_array_equal(new_fit, sel_fit)
         np.testing.assert_array_equal(new_genes, np.clip(sel_genes, 0.0, 1.0))
@@ -164,12 +175,26 @@ def test_warp_lanes_over_slots_match_one_lane_per_population(device):
 def test_fused_quality_matches_classic_over_20_seeds(backend, device):
     """Mean best total throughput over 20 seeds (40 generations of I = 20): the fused engine's mean lies
     within two standard errors of the classic engine's."""
-    cfg = dict(population=I, max_generations=40, history_every=20)
-    totals = {eng: np.array([r.total_throughput for r in run_ga_batch(
-        [SMALL], GAConfig(engine=eng, **cfg), list(range(20)), backend=backend, device=device)])
-        for eng in ("classic", "fused")}
+    cfg = {"population": I, "max_generations": 40, "history_every": 20}
+    totals = {
+        eng: np.array(
+            [
+                r.total_throughput
+                for r in run_ga_batch(
+                    [SMALL],
+                    GAConfig(operators="paper", engine=eng, **cfg),
+                    list(range(20)),
+                    backend=backend,
+                    device=device,
+                )
+            ]
+        )
+        for eng in ("classic", "fused")
+    }
     spread = totals["classic"].std(ddof=1) / np.sqrt(20)
-    assert abs(totals["fused"].mean() - totals["classic"].mean()) <= 2 * spread + 1e-9 * totals["classic"].mean()
+    assert (
+        abs(totals["fused"].mean() - totals["classic"].mean()) <= 2 * spread + 1e-9 * totals["classic"].mean()
+    )
     assert totals["fused"].std() > 0
 
 
@@ -177,13 +202,19 @@ def test_fused_quality_matches_classic_over_20_seeds(backend, device):
 def test_fused_batch_of_hundreds_in_one_launch(backend, device):
     """B = 300 populations (150 seeds x 2 UAVs) evolve in one launch per history sample: each run equals
     its separate run, every returned point meets every hard constraint, and the history never decreases."""
-    cfg = GAConfig(population=I, max_generations=6, history_every=3, engine="fused")
+    cfg = GAConfig(operators="paper", population=I, max_generations=6, history_every=3, engine="fused")
     seeds = list(range(150))
     results = run_ga_batch([SMALL], cfg, seeds, backend=backend, device=device)
     assert results[0].info["batch_populations"] == 300
     for s in (0, 149):
-        one = run_ga(SMALL, GAConfig(population=I, max_generations=6, history_every=3, engine="fused", seed=s),
-                     backend=backend, device=device)
+        one = run_ga(
+            SMALL,
+            GAConfig(
+                operators="paper", population=I, max_generations=6, history_every=3, engine="fused", seed=s
+            ),
+            backend=backend,
+            device=device,
+        )
         np.testing.assert_array_equal(results[s].solution.q, one.solution.q)
         np.testing.assert_array_equal(results[s].history, one.history)
     assert all(all(r.info["hard_constraints_ok"]) and np.all(np.diff(r.history) >= 0) for r in results)
@@ -191,17 +222,34 @@ def test_fused_batch_of_hundreds_in_one_launch(backend, device):
 
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
 def test_fused_stall_freezes_and_2d_scheme_keeps_its_fixed_genes(backend, device):
-    r = run_ga(SMALL, GAConfig(population=I, max_generations=3000, history_every=5, stall_generations=10,
-                               engine="fused"), backend=backend, device=device)
+    r = run_ga(
+        SMALL,
+        GAConfig(
+            operators="paper",
+            population=I,
+            max_generations=3000,
+            history_every=5,
+            stall_generations=10,
+            engine="fused",
+        ),
+        backend=backend,
+        device=device,
+    )
     assert r.status == "stall" and r.iterations < 3000 and r.history[-1] == r.history[-3]
     assert r.evaluation.feasible.all()
-    r2 = run_ga(SMALL, GAConfig(population=I, max_generations=10, engine="fused"), backend=backend, device=device,
-                scheme="2d-2uav", H=5.0)
+    r2 = run_ga(
+        SMALL,
+        GAConfig(operators="paper", population=I, max_generations=10, engine="fused"),
+        backend=backend,
+        device=device,
+        scheme="2d-2uav",
+        H=5.0,
+    )
     assert np.all(r2.solution.q[..., 2] == 5.0) and np.all(r2.solution.Pu == 5e-3)
 
 
 def test_frozen_population_keeps_its_state(device):
-    batch, eng = fused("taichi", device)
+    _, eng = fused("taichi", device)
     eng.initialise()
     eng.run(2)
     before = eng.population()
@@ -224,7 +272,7 @@ def test_engine_option_selects_the_fused_engines(device):
         eng = make_engine(backend, batch, FUSED, device)
         assert type(eng) is cls and isinstance(eng, Engine) and isinstance(eng, DeviceEngine)
         assert eng.name == backend
-    assert make_engine("numpy", batch, FUSED, "cpu").name == "numpy"      # numpy has one engine
+    assert make_engine("numpy", batch, FUSED, "cpu").name == "numpy"  # numpy has one engine
     assert GAConfig().engine == "classic"
 
 
@@ -244,3 +292,34 @@ def test_fused_engine_refuses_other_operator_sets_and_a_gpu_merge():
         FusedWarpEngine(batch, FUSED, "cuda", sort="merge")
     with pytest.raises(ConfigError, match=r"GA option engine = 'fast': must be one of 'classic', 'fused'"):
         GAConfig(engine="fast")
+
+
+def test_taichi_lanes_path_compiles_on_the_cpu(device, monkeypatch):
+    """Taichi's GPU path (lanes over genes and (row, slot), rank sort) cannot run on the CPU, whose
+    threads have no block barrier; with the barrier stubbed out it must still compile (types, shapes),
+    and a launch of 0 generations leaves the populations as they were."""
+    import taichi as ti
+
+    from skycache.ga.fused_taichi import FusedTaichiEngine
+
+    if device != "cpu":
+        pytest.skip("the lanes path runs for real on a GPU (the other tests)")
+
+    class LanesOnCpu(FusedTaichiEngine):
+        def allocate(self) -> None:
+            super().allocate()
+            self.lanes = 32
+            self.slots = self.be._alloc((self.batch.B, self.chunk * self.batch.N, 5), "float32")
+
+    @ti.func
+    def no_barrier():
+        pass
+
+    monkeypatch.setattr(ti.simt.block, "sync", no_barrier)
+    batch = build_batch([SMALL], [1, 2], "com", 5.0, 1.0)
+    eng = LanesOnCpu(batch, FUSED, device, sort="rank", chunk=7)
+    eng.initialise()
+    before = eng.population()
+    eng.launch(0, eng.cur)
+    eng.cur = 1 - eng.cur
+    np.testing.assert_array_equal(eng.population()[0], before[0])

@@ -62,9 +62,12 @@ def test_mutation_changes_one_gene_per_block_of_each_mutant_only():
 
 def test_selection_keeps_exactly_the_specified_ranks():
     assert [list(r) for r in rank_slices(100, (0.4, 0.4, 0.2))] == [
-        list(range(40)), list(range(66, 106)), list(range(180, 200))]
+        list(range(40)),
+        list(range(66, 106)),
+        list(range(180, 200)),
+    ]
     I = 30
-    fitness = RNG.permutation(2 * I).astype(float)[None]          # distinct values: rank k has value 2I-1-k
+    fitness = RNG.permutation(2 * I).astype(float)[None]  # distinct values: rank k has value 2I-1-k
     genes = fitness[..., None] * np.ones((1, 2 * I, 4))
     kept, kept_fit = op.select(genes, fitness, op.survivor_ranks(I, (0.4, 0.4, 0.2)))
     ranks = (2 * I - 1 - kept_fit[0]).astype(int)
@@ -89,23 +92,31 @@ def test_initial_population_is_feasible_by_the_reference(scheme):
     assert np.all(eng.init_draws >= cfg.population)
     q, tau, Pu, Ps = decode(eng.genes, batch.bounds, batch.layout)
     run_sc = batch.runs[0].scheme.scenario
-    ev = evaluate(run_sc, np.swapaxes(q, 0, 1), np.swapaxes(tau, 0, 1), np.swapaxes(Pu, 0, 1), np.swapaxes(Ps, 0, 1))
+    ev = evaluate(
+        run_sc, np.swapaxes(q, 0, 1), np.swapaxes(tau, 0, 1), np.swapaxes(Pu, 0, 1), np.swapaxes(Ps, 0, 1)
+    )
     for k in GA_HARD:
         assert ev.constraints[k].all(), k
     np.testing.assert_allclose(ev.fitness.T, eng.fitness, rtol=1e-12)
-    assert np.all(np.diff(eng.fitness, axis=1) <= 0)             # stored best first
+    assert np.all(np.diff(eng.fitness, axis=1) <= 0)  # stored best first
     if scheme == "2d-2uav":
         assert np.all(q[..., 2] == 5.0)
         assert np.all(Pu == batch.runs[0].scheme.Pu) and np.all(Ps == batch.runs[0].scheme.Ps)
 
 
 def test_waypoint_sampler_meets_speed_box_and_reach():
-    sc = Scenario.preset("reference", T=5.0, Vmax=4.5)            # tight: 2.25 m per slot, 20 m to fly in 10 slots
+    sc = Scenario.preset("reference", T=5.0, Vmax=4.5)  # tight: 2.25 m per slot, 20 m to fly in 10 slots
     batch = build_batch([sc], [0], "com", 5.0, 1.0)
     N = sc.N
     q_in = op.sample_waypoints(RNG.random((2, 50)), RNG.random((2, 50, N - 1, 3)), batch.bounds, N)
-    q = np.concatenate([np.broadcast_to(batch.bounds.qI[:, None, None], (2, 50, 1, 3)), q_in,
-                        np.broadcast_to(batch.bounds.qF[:, None, None], (2, 50, 1, 3))], axis=2)
+    q = np.concatenate(
+        [
+            np.broadcast_to(batch.bounds.qI[:, None, None], (2, 50, 1, 3)),
+            q_in,
+            np.broadcast_to(batch.bounds.qF[:, None, None], (2, 50, 1, 3)),
+        ],
+        axis=2,
+    )
     D = np.linalg.norm(np.diff(q, axis=2), axis=-1)
     assert D.max() <= sc.step_max
     assert np.all(q >= np.array(sc.box_lo)) and np.all(q <= np.array(sc.box_hi))

@@ -11,7 +11,7 @@ from skycache.errors import InfeasibleError
 from skycache.ga.algorithm import run_ga, run_ga_batch
 from skycache.ga.config import GAConfig
 
-SMALL = Scenario.preset("reference", T=5.0, S=10e6)              # N = 10, demand reachable in few generations
+SMALL = Scenario.preset("reference", T=5.0, S=10e6)  # N = 10, demand reachable in few generations
 CFG = GAConfig(population=20, max_generations=40, history_every=2, seed=3)
 
 
@@ -24,7 +24,7 @@ def test_best_fitness_never_decreases(result):
     assert len(result.history) == CFG.max_generations // CFG.history_every + 1
     assert result.info["history_generations"][-1] == CFG.max_generations
     assert np.all(np.diff(result.history) >= 0)
-    assert result.history[-1] > result.history[0]                # it does optimise
+    assert result.history[-1] > result.history[0]  # it does optimise
 
 
 def test_best_solution_is_feasible_and_fitness_is_reproduced(result):
@@ -34,7 +34,9 @@ def test_best_solution_is_feasible_and_fitness_is_reproduced(result):
     np.testing.assert_allclose(ev.fitness / 1e6, result.info["engine_best_fitness_mbit"], rtol=1e-4)
     np.testing.assert_allclose(ev.fitness.sum(), result.history[-1], rtol=1e-4)
     assert result.status == "max_generations" and result.iterations == CFG.max_generations
-    assert result.evaluations == sum(result.info["init_draws"]) + CFG.population * CFG.max_generations * SMALL.M
+    assert (
+        result.evaluations == sum(result.info["init_draws"]) + CFG.population * CFG.max_generations * SMALL.M
+    )
     assert set(result.timings) == {"setup", "init", "loop", "total"}
 
 
@@ -55,7 +57,9 @@ def test_batch_equals_separate_runs():
     assert len(batch) == 4 and batch[0].info["batch_populations"] == 4 * SMALL.M
     for k, sc in enumerate(scenarios):
         for j, s in enumerate(seeds):
-            one = run_ga(sc, GAConfig(population=20, max_generations=12, history_every=3, stall_generations=6, seed=s))
+            one = run_ga(
+                sc, GAConfig(population=20, max_generations=12, history_every=3, stall_generations=6, seed=s)
+            )
             got = batch[2 * k + j]
             assert got.seed == s and got.iterations == one.iterations and got.status == one.status
             assert np.array_equal(got.history, one.history)
@@ -64,9 +68,11 @@ def test_batch_equals_separate_runs():
 
 
 def test_stall_stops_early():
-    r = run_ga(SMALL, GAConfig(population=20, max_generations=2000, history_every=5, stall_generations=10, seed=0))
+    r = run_ga(
+        SMALL, GAConfig(population=20, max_generations=2000, history_every=5, stall_generations=10, seed=0)
+    )
     assert r.status == "stall" and r.iterations < 2000
-    assert r.history[-1] == r.history[-3]                        # 10 generations = 2 samples without gain
+    assert r.history[-1] == r.history[-3]  # 10 generations = 2 samples without gain
 
 
 @pytest.mark.parametrize("scheme,M", [("3d-op", 1), ("2d-2uav", 2)])
@@ -87,21 +93,62 @@ def test_tau_max_caps_tau():
 
 def test_paper_preset_is_infeasible_with_a_clear_message():
     with pytest.raises(InfeasibleError, match=r"energy.*slot 1"):
-        run_ga(Scenario.preset("paper", T=5.0), GAConfig(population=20, max_generations=5, init_max_draws=400))
+        run_ga(
+            Scenario.preset("paper", T=5.0), GAConfig(population=20, max_generations=5, init_max_draws=400)
+        )
 
 
 def test_cli_solve_ga(tmp_path, capsys):
     out = tmp_path / "run"
-    rc = main(["solve", "--algo", "ga", "--generations", "6", "--population", "20", "--quiet", "--set", "T=5",
-               "--set", "S=1e7", "--seed", "2", "--out", str(out)])
+    rc = main(
+        [
+            "solve",
+            "--algo",
+            "ga",
+            "--generations",
+            "6",
+            "--population",
+            "20",
+            "--quiet",
+            "--set",
+            "T=5",
+            "--set",
+            "S=1e7",
+            "--seed",
+            "2",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["algorithm"] == "ga" and summary["iterations"] == 6 and summary["seed"] == 2
     assert main(["solve", "--population", "7", "--quiet", "--out", str(out)]) == 2
     assert "population" in capsys.readouterr().err
     for ops in ("paper", "sbx"):
-        assert main(["solve", "--algo", "ga", "--generations", "3", "--population", "12", "--quiet", "--set", "T=5",
-                     "--ga-operators", ops, "--out", str(tmp_path / ops)]) == 0
+        assert (
+            main(
+                [
+                    "solve",
+                    "--algo",
+                    "ga",
+                    "--backend",
+                    "numpy",
+                    "--generations",
+                    "3",
+                    "--population",
+                    "12",
+                    "--quiet",
+                    "--set",
+                    "T=5",
+                    "--ga-operators",
+                    ops,
+                    "--out",
+                    str(tmp_path / ops),
+                ]
+            )
+            == 0
+        )
     assert main(["solve", "--ga-operators", "cma", "--quiet", "--out", str(out)]) == 2
     assert "GA option operators = 'cma': must be one of" in capsys.readouterr().err
 

@@ -2,7 +2,6 @@
 operators on synthetic problems, the numpy engine on the model, and the Warp and Taichi sep-CMA-ES
 kernels against the numpy reference on the same random draws (the PCG streams are shared)."""
 
-import argparse
 import importlib
 
 import numpy as np
@@ -16,7 +15,6 @@ from skycache.ga import operators_de as de
 from skycache.ga import operators_sbx as sbx
 from skycache.ga.algorithm import ENGINES, make_engine, run_ga, run_ga_batch
 from skycache.ga.batch import build_batch
-from skycache.ga.cli import add_options, config_from_args
 from skycache.ga.config import OPERATOR_SETS, GAConfig
 from skycache.ga.encoding import decode
 from skycache.ga.initialisation import GenomeFitness, initial_population
@@ -31,33 +29,32 @@ DEVICE_BACKENDS = ("warp", "taichi")
 
 
 # ---------------------------------------------------------------------- configuration
-def test_operator_set_is_validated_and_reaches_the_cli():
+def test_operator_set_is_validated():
     assert GAConfig(operators="paper").operators == "paper"
     for bad in ("cma", "", None, 3, "PAPER"):
-        with pytest.raises(ConfigError, match=r"^GA option operators = .*: must be one of 'paper', 'sep-cma', "
-                                              r"'sbx', 'de'$"):
+        with pytest.raises(
+            ConfigError,
+            match=r"^GA option operators = .*: must be one of 'paper', 'sep-cma', "
+            r"'sbx', 'de'$",
+        ):
             GAConfig(operators=bad)
-    parser = argparse.ArgumentParser()
-    add_options(parser.add_argument_group("ga"))
-    parser.add_argument("--seed", type=int, default=0)
-    assert config_from_args(parser.parse_args(["--ga-operators", "sbx"])).operators == "sbx"
-    assert config_from_args(parser.parse_args([])).operators == GAConfig().operators
-    with pytest.raises(ConfigError, match="operators = 'bogus'"):
-        config_from_args(parser.parse_args(["--ga-operators", "bogus"]))
 
 
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
 def test_device_engines_refuse_the_numpy_only_sets(backend, device):
     batch = build_batch([SMALL], [0], "com", 5.0, 1.0)
     for ops in ("sbx", "de"):
-        with pytest.raises(ConfigError, match=rf"operators = '{ops}': the {backend} engine runs 'paper', 'sep-cma' "
-                                              r"\(the numpy engine runs every set\)"):
+        with pytest.raises(
+            ConfigError,
+            match=rf"operators = '{ops}': the {backend} engine runs 'paper', 'sep-cma' "
+            r"\(the numpy engine runs every set\)",
+        ):
             make_engine(backend, batch, GAConfig(population=12, operators=ops), device)
 
 
 # ---------------------------------------------------------------------- ranking key (Deb's rules)
 def test_ranking_key_orders_feasible_by_fitness_then_infeasible_by_violation():
-    fitness = np.array([3.0, 0.0, 5.0, 0.0, 1.5])          # 0: a hard constraint failed
+    fitness = np.array([3.0, 0.0, 5.0, 0.0, 1.5])  # 0: a hard constraint failed
     violation = np.array([0.0, 0.2, 0.0, 0.05, 0.0])
     key = ranking_key(fitness, violation)
     np.testing.assert_array_equal(key, [3.0, -0.2, 5.0, -0.05, 1.5])
@@ -68,16 +65,16 @@ def test_genome_keys_are_fitness_or_minus_the_summed_hard_violation():
     batch = build_batch([SMALL], [0], "com", 5.0, 1.0)
     genes, fitness, _ = initial_population(batch, GAConfig(population=12))
     bad = genes.copy()
-    bad[:, :, :SMALL.N - 1] = np.arange(SMALL.N - 1) % 2          # x zig-zags over the box: (29f) breaks
+    bad[:, :, : SMALL.N - 1] = np.arange(SMALL.N - 1) % 2  # x zig-zags over the box: (29f) breaks
     rate = GenomeFitness(batch)
-    np.testing.assert_array_equal(rate.keys(genes), fitness)   # every initial individual is feasible
+    np.testing.assert_array_equal(rate.keys(genes), fitness)  # every initial individual is feasible
     key = rate.keys(bad)
     q, tau, Pu, Ps = decode(bad, batch.bounds, batch.layout)
     ev = evaluate(SMALL.uav(0), q[0][:, None], tau[0][:, None], Pu[0][:, None], Ps[0][:, None])
     assert not ev.constraints["speed"].any()
     expected = -sum(np.maximum(0.0, -ev.margins[k][:, 0]) for k in GA_HARD)
     np.testing.assert_allclose(key[0], expected, rtol=1e-12)
-    assert np.all(key < 0) and CONSTRAINTS[:len(GA_HARD)] == GA_HARD   # the device kernels read margins 0..5
+    assert np.all(key < 0) and CONSTRAINTS[: len(GA_HARD)] == GA_HARD  # the device kernels read margins 0..5
 
 
 # ---------------------------------------------------------------------- shared random streams
@@ -85,10 +82,12 @@ def test_pcg_port_is_warps_randf_bit_for_bit():
     wp = pytest.importorskip("warp")
     from skycache.kernels import get_backend
 
-    get_backend("warp", "cpu")                                   # initialises Warp with the project's cache
+    get_backend("warp", "cpu")  # initialises Warp with the project's cache
 
     @wp.kernel
-    def draws(seeds: wp.array(dtype=wp.int32), offsets: wp.array(dtype=wp.int32), out: wp.array2d(dtype=float)):
+    def draws(
+        seeds: wp.array(dtype=wp.int32), offsets: wp.array(dtype=wp.int32), out: wp.array2d(dtype=float)
+    ):
         i = wp.tid()
         s = wp.rand_init(seeds[i], offsets[i])
         for k in range(3):
@@ -97,8 +96,13 @@ def test_pcg_port_is_warps_randf_bit_for_bit():
     seeds = np.array([0, 7, 2**31 - 1, 123456789], dtype=np.int32)
     offsets = np.array([0, 99, 5, 2**30], dtype=np.int32)
     out = wp.zeros((4, 3), dtype=float, device="cpu")
-    wp.launch(draws, dim=4, inputs=[wp.array(seeds, device="cpu"), wp.array(offsets, device="cpu")], outputs=[out],
-              device="cpu")
+    wp.launch(
+        draws,
+        dim=4,
+        inputs=[wp.array(seeds, device="cpu"), wp.array(offsets, device="cpu")],
+        outputs=[out],
+        device="cpu",
+    )
     s, ours = rand_init(seeds, offsets), []
     for _ in range(3):
         s = rand_pcg(s)
@@ -110,8 +114,8 @@ def test_sample_normals_are_standard_normal_and_keyed_by_population_generation_s
     z = sample_normals(np.array([3, 9]), 5, 50, 400)
     assert z.shape == (2, 50, 400) and np.all(np.isfinite(z))
     assert abs(z.mean()) < 4 / np.sqrt(z.size) and abs(z.std() - 1) < 0.02
-    assert abs(np.mean(z**4) - 3) < 0.1                          # normal kurtosis
-    np.testing.assert_array_equal(sample_normals(np.array([9]), 5, 50, 400)[0], z[1])   # batch-independent
+    assert abs(np.mean(z**4) - 3) < 0.1  # normal kurtosis
+    np.testing.assert_array_equal(sample_normals(np.array([9]), 5, 50, 400)[0], z[1])  # batch-independent
     assert not np.any(sample_normals(np.array([3, 9]), 6, 50, 400) == z)
     assert abs(np.corrcoef(z[0, :-1].ravel(), z[0, 1:].ravel())[0, 1]) < 0.02
 
@@ -132,11 +136,16 @@ def test_cma_parameters_match_the_tutorials_defaults():
 def run_cma(objective, n: int, generations: int, lam: int = 12, start: float = 0.7, sigma: float = 0.2):
     """sep-CMA-ES on ``objective (B, lam, n) -> key (B, lam)`` (maximised) from m = ``start``, ``sigma``, C = 1."""
     p, mask = cma.parameters(n, lam), np.ones(n, dtype=bool)
-    state = cma.CMAState(mean=np.full((1, n), start), C=np.ones((1, n)), sigma=np.array([sigma]),
-                         ps=np.zeros((1, n)), pc=np.zeros((1, n)))
+    state = cma.CMAState(
+        mean=np.full((1, n), start),
+        C=np.ones((1, n)),
+        sigma=np.array([sigma]),
+        ps=np.zeros((1, n)),
+        pc=np.zeros((1, n)),
+    )
     for g in range(generations):
         x = cma.sample(state, sample_normals(np.array([5]), g, lam, n), mask)
-        order = np.argsort(-objective(x), axis=1, kind="stable")[:, :p.mu]
+        order = np.argsort(-objective(x), axis=1, kind="stable")[:, : p.mu]
         state = cma.update(state, np.take_along_axis(x, order[..., None], axis=1), p, g)
     return state
 
@@ -148,7 +157,7 @@ def test_cma_learns_a_diagonal_scaling_and_converges_inside_the_box():
     state = run_cma(lambda x: -np.sum(scale * (x - 0.3) ** 2, axis=-1), n, 400)
     assert np.abs(state.mean[0] - 0.3).max() < 1e-4
     step = state.sigma[0] * np.sqrt(state.C[0])
-    assert step[0] / step[-1] > 10                               # wider along the flat axis (ideal ratio 31.6)
+    assert step[0] / step[-1] > 10  # wider along the flat axis (ideal ratio 31.6)
 
 
 def test_cma_reaches_an_optimum_on_the_bounds_exactly():
@@ -176,9 +185,10 @@ def test_cma_keeps_masked_genes_and_floors_its_state():
     x = cma.sample(state, RNG.standard_normal((2, 8, 4)), mask)
     np.testing.assert_array_equal(x[:, :, 1], np.broadcast_to(state.mean[:, None, 1], (2, 8)))
     assert x.min() >= 0 and x.max() <= 1
-    frozen = cma.CMAState(mean=state.mean, C=np.full_like(state.C, 1e-30), sigma=np.full(2, 1e-30), ps=state.ps,
-                          pc=state.pc)
-    new = cma.update(frozen, np.repeat(state.mean[:, None], p.mu, axis=1), p, 3)   # samples = mean: y = 0
+    frozen = cma.CMAState(
+        mean=state.mean, C=np.full_like(state.C, 1e-30), sigma=np.full(2, 1e-30), ps=state.ps, pc=state.pc
+    )
+    new = cma.update(frozen, np.repeat(state.mean[:, None], p.mu, axis=1), p, 3)  # samples = mean: y = 0
     assert np.all(new.C == cma.STATE_MIN) and np.all(new.sigma == cma.STATE_MIN)
     np.testing.assert_array_equal(new.mean, state.mean)
 
@@ -189,12 +199,12 @@ def test_sbx_children_stay_in_the_box_and_keep_the_pair_mean_far_from_the_bounds
     u = [RNG.random((2, 5, 30)) for _ in range(3)]
     c1, c2 = sbx.sbx(p1, p2, np.zeros((2, 5)), *u)
     assert c1.min() >= 0 and c2.min() >= 0 and c1.max() <= 1 and c2.max() <= 1
-    near1, near2 = 0.5 + 1e-4 * p1, 0.5 + 1e-4 * p2                # bounds 5000 gaps away: both sides spread alike
+    near1, near2 = 0.5 + 1e-4 * p1, 0.5 + 1e-4 * p2  # bounds 5000 gaps away: both sides spread alike
     n1, n2 = sbx.sbx(near1, near2, np.zeros((2, 5)), *u)
     np.testing.assert_allclose(n1 + n2, near1 + near2, rtol=0, atol=1e-15)
     moved = (c1 != p1) & (c1 != p2)
-    np.testing.assert_array_equal(moved, u[0] < 0.5)             # each gene with probability 1/2
-    same = sbx.sbx(p1, p2, np.ones((2, 5)), *u)                   # u_pair >= rate: copies
+    np.testing.assert_array_equal(moved, u[0] < 0.5)  # each gene with probability 1/2
+    same = sbx.sbx(p1, p2, np.ones((2, 5)), *u)  # u_pair >= rate: copies
     np.testing.assert_array_equal(same[0], p1)
     np.testing.assert_array_equal(same[1], p2)
     assert sbx.spread_factor(np.array([1e9]), np.array([0.5]), 15.0)[0] == pytest.approx(1.0)
@@ -206,8 +216,10 @@ def test_polynomial_mutation_moves_only_drawn_genes_and_stays_in_the_box():
     out = sbx.polynomial_mutation(y, do, RNG.random(y.shape), 0.1)
     assert np.array_equal(out[do >= 0.1], y[do >= 0.1]) and np.all(out[do < 0.1] != y[do < 0.1])
     assert out.min() >= 0 and out.max() <= 1
-    assert np.abs(out - y).mean() < 0.01                          # eta_m = 20: small steps
-    np.testing.assert_array_equal(sbx.polynomial_mutation(np.ones(5), np.zeros(5), np.full(5, 0.999999), 1.0), 1.0)
+    assert np.abs(out - y).mean() < 0.01  # eta_m = 20: small steps
+    np.testing.assert_array_equal(
+        sbx.polynomial_mutation(np.ones(5), np.zeros(5), np.full(5, 0.999999), 1.0), 1.0
+    )
 
 
 def test_tournament_returns_the_better_of_two():
@@ -225,7 +237,7 @@ def test_de_donors_are_distinct_and_uniform():
     assert np.all(r0 != r1) and np.all(r0 != r2) and np.all(r1 != r2)
     big = de.donors(*(RNG.random((1, 2000 * I)) for _ in range(3)))[0]
     counts = np.bincount(big.ravel(), minlength=2000 * I)
-    assert counts.max() < 10                                      # no index favoured
+    assert counts.max() < 10  # no index favoured
 
 
 def test_de_trials_cross_over_binomially_within_the_evolved_genes():
@@ -238,8 +250,8 @@ def test_de_trials_cross_over_binomially_within_the_evolved_genes():
     mutant = np.clip(take(r0) + de.F * (take(r1) - take(r2)), 0, 1)
     from_mutant = np.isclose(trial, mutant, atol=0, rtol=0) & ~np.isclose(trial, genes, atol=0, rtol=0)
     np.testing.assert_array_equal(trial[:, :, ~mask], genes[:, :, ~mask])
-    assert np.all(from_mutant.sum(-1) >= 1)                       # at least one gene always comes from v
-    assert 0.8 < from_mutant[:, :, mask].mean() < 0.95            # CR = 0.9
+    assert np.all(from_mutant.sum(-1) >= 1)  # at least one gene always comes from v
+    assert 0.8 < from_mutant[:, :, mask].mean() < 0.95  # CR = 0.9
 
 
 # ---------------------------------------------------------------------- the engines on the model
@@ -258,9 +270,11 @@ def test_strong_sets_are_feasible_elitist_and_reproducible(ops):
 
 def test_sep_cma_beats_the_papers_operators_on_the_same_budget():
     """Same seeds, same initial populations, I = 20, 150 generations at T = 5 s (mean of 3 seeds)."""
+
     def mean_total(ops):
         cfg = GAConfig(population=20, max_generations=150, history_every=50, operators=ops)
         return np.mean([r.total_throughput for r in run_ga_batch([SMALL], cfg, [0, 1, 2])])
+
     paper, strong = mean_total("paper"), mean_total("sep-cma")
     assert strong > 1.1 * paper, (paper / 1e6, strong / 1e6)
 
@@ -310,15 +324,25 @@ def test_device_sep_cma_sorts_agree_and_batches_reproduce_runs(backend, device):
     cfg = GAConfig(population=20, max_generations=12, history_every=4, operators="sep-cma")
     both = run_ga_batch([SMALL], cfg, [4, 7], backend=backend, device=device)
     for got, s in zip(both, (4, 7)):
-        one = run_ga(SMALL, GAConfig(population=20, max_generations=12, history_every=4, seed=s, operators="sep-cma"),
-                     backend=backend, device=device)
+        one = run_ga(
+            SMALL,
+            GAConfig(population=20, max_generations=12, history_every=4, seed=s, operators="sep-cma"),
+            backend=backend,
+            device=device,
+        )
         np.testing.assert_array_equal(got.solution.q, one.solution.q)
         assert got.evaluation.feasible.all() and np.all(np.diff(got.history) >= 0)
 
 
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
 def test_device_sep_cma_freezes_stalled_runs(backend, device):
-    r = run_ga(SMALL, GAConfig(population=20, max_generations=3000, history_every=5, stall_generations=10,
-                               operators="sep-cma"), backend=backend, device=device)
+    r = run_ga(
+        SMALL,
+        GAConfig(
+            population=20, max_generations=3000, history_every=5, stall_generations=10, operators="sep-cma"
+        ),
+        backend=backend,
+        device=device,
+    )
     assert r.status == "stall" and r.iterations < 3000 and r.history[-1] == r.history[-3]
     assert r.evaluation.feasible.all()

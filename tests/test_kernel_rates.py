@@ -21,7 +21,9 @@ def test_uplink_rate_keeps_float32_precision_at_tiny_snr(request, backend_name, 
     if backend_name == "taichi" and device == "cuda":
         # seen on an H100 (Taichi 1.7.4): with Taichi's default fast math, CUDA's approximate log2 misses
         # this per-slot bound; throughput and fitness still meet the 1e-4 parity of test_backend_parity
-        request.applymarker(pytest.mark.xfail(strict=True, reason="Taichi CUDA fast-math log2 (see docs/kernels.md)"))
+        request.applymarker(
+            pytest.mark.xfail(strict=True, reason="Taichi CUDA fast-math log2 (see docs/kernels.md)")
+        )
     sc = Scenario.preset("reference")
     init = Solution.initial(sc)
     Ps = np.broadcast_to(np.geomspace(1e-16, sc.Ps_max, sc.N), (sc.M, sc.N)).copy()

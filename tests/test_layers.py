@@ -13,9 +13,15 @@ import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-FOLDERS = {"skycache": "skycache", "kernels": "skycache.kernels", "ga": "skycache.ga", "bcd": "skycache.bcd",
-           "drl": "skycache.drl", "nlp": "skycache.nlp",
-           "bench": "skycache.bench"}
+FOLDERS = {
+    "skycache": "skycache",
+    "kernels": "skycache.kernels",
+    "ga": "skycache.ga",
+    "bcd": "skycache.bcd",
+    "drl": "skycache.drl",
+    "nlp": "skycache.nlp",
+    "bench": "skycache.bench",
+}
 """Source folder -> installed package (pyproject.toml ``package-dir``)."""
 LAYERS = (
     ("ground", ("skycache",)),
@@ -61,7 +67,11 @@ def imported_modules(path: Path, module: str) -> list[tuple[int, str]]:
                 anchor = package.split(".")[: len(package.split(".")) - (node.level - 1)]
                 base = ".".join(anchor + ([base] if base else []))
             found += [(node.lineno, f"{base}.{a.name}" if base else a.name) for a in node.names]
-        elif isinstance(node, ast.Constant) and isinstance(node.value, str) and MODULE_STRING.fullmatch(node.value):
+        elif (
+            isinstance(node, ast.Constant)
+            and isinstance(node.value, str)
+            and MODULE_STRING.fullmatch(node.value)
+        ):
             found.append((node.lineno, node.value))
     return [(line, name) for line, name in found if name == "skycache" or name.startswith("skycache.")]
 
@@ -78,8 +88,10 @@ def violations(root: Path) -> list[str]:
                 upward = there > here
                 sideways = there == here and LAYERS[here][0] == PEERS and other != own
                 if upward or sideways:
-                    out.append(f"{path.relative_to(root)}:{line}: {module} ({LAYERS[here][0]}) imports "
-                               f"{target} ({LAYERS[there][0]})")
+                    out.append(
+                        f"{path.relative_to(root)}:{line}: {module} ({LAYERS[here][0]}) imports "
+                        f"{target} ({LAYERS[there][0]})"
+                    )
     return sorted(out)
 
 
@@ -103,20 +115,32 @@ def _tree(tmp_path: Path, files: dict[str, str]) -> Path:
 
 
 def test_an_upward_import_is_reported(tmp_path):
-    root = _tree(tmp_path, {"skycache/result.py": "from skycache.kernels.numpy_backend import evaluate\n",
-                            "kernels/layout.py": "def f():\n    import skycache.bench.store\n",
-                            "ga/encoding.py": "from skycache.scenario import Scenario\n"})
+    root = _tree(
+        tmp_path,
+        {
+            "skycache/result.py": "from skycache.kernels.numpy_backend import evaluate\n",
+            "kernels/layout.py": "def f():\n    import skycache.bench.store\n",
+            "ga/encoding.py": "from skycache.scenario import Scenario\n",
+        },
+    )
     found = violations(root)
     assert len(found) == 2
-    assert found[0].startswith("kernels/layout.py:2: skycache.kernels.layout (kernels) imports skycache.bench.store")
+    assert found[0].startswith(
+        "kernels/layout.py:2: skycache.kernels.layout (kernels) imports skycache.bench.store"
+    )
     assert found[1].startswith("skycache/result.py:1: skycache.result (ground) imports skycache.kernels")
 
 
 def test_solver_peers_lazy_strings_and_relative_imports_are_checked(tmp_path):
-    root = _tree(tmp_path, {"ga/algorithm.py": "from ..bcd import solver\n",
-                            "bcd/solver.py": "MODULES = {'x': 'skycache.drl.agent'}\nfrom . import dts\n",
-                            "bench/report.py": "from skycache.cli import main\n",
-                            "skycache/solvers.py": "import skycache.ga.algorithm\n"})
+    root = _tree(
+        tmp_path,
+        {
+            "ga/algorithm.py": "from ..bcd import solver\n",
+            "bcd/solver.py": "MODULES = {'x': 'skycache.drl.agent'}\nfrom . import dts\n",
+            "bench/report.py": "from skycache.cli import main\n",
+            "skycache/solvers.py": "import skycache.ga.algorithm\n",
+        },
+    )
     found = violations(root)
     assert [f.split(":")[0] for f in found] == ["bcd/solver.py", "bench/report.py", "ga/algorithm.py"]
     assert "imports skycache.drl.agent (solvers)" in found[0]

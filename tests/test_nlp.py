@@ -16,7 +16,7 @@ from skycache.scenario import Scenario
 from skycache.schemes import SCHEMES, make_scheme
 from skycache.solution import Solution
 
-T_SMALL = 5.0                          # N = 10 slots: every solve well under a second
+T_SMALL = 5.0  # N = 10 slots: every solve well under a second
 FAST = NLPConfig(hover_points=2, two_phase=1)
 
 
@@ -97,7 +97,9 @@ def test_every_scheme_feasible_by_the_reference(scenario, name):
     assert bool(ev.feasible.all()) and bool(result.evaluation.feasible.all())
     np.testing.assert_array_equal(ev.throughput, result.evaluation.throughput)
     assert np.all(ev.throughput >= scheme.scenario.S)
-    assert np.all(np.diff(result.history) >= 0) and result.history[-1] == pytest.approx(result.total_throughput)
+    assert np.all(np.diff(result.history) >= 0) and result.history[-1] == pytest.approx(
+        result.total_throughput
+    )
     if scheme.altitude is not None:
         np.testing.assert_array_equal(result.solution.q[:, :, 2], scheme.altitude)
         np.testing.assert_array_equal(result.solution.Pu, scheme.Pu)
@@ -121,7 +123,7 @@ def test_a_user_start_is_kept_when_ipopt_cannot_improve_on_it(scenario, com):
 
 
 def test_tau_lp_never_lowers_F(scenario):
-    sc = scenario.uav(0).replace(S=5e6)           # the authors' initial point meets (29c) only for a small S
+    sc = scenario.uav(0).replace(S=5e6)  # the authors' initial point meets (29c) only for a small S
     x0 = Solution.initial(sc)
     before = evaluate_solution(sc, x0)
     tau = tau_lp(sc, x0.q[0], x0.Pu[0], x0.Ps[0], sc.S)
@@ -138,13 +140,15 @@ def test_final_lp_is_accepted_only_when_it_raises_F(com):
 
 
 def test_polish_never_lowers_a_feasible_solution(scenario):
-    sc = scenario.replace(S=5e6)                  # the authors' initial point meets (29c) only for a small S
+    sc = scenario.replace(S=5e6)  # the authors' initial point meets (29c) only for a small S
     x0 = Solution.initial(sc)
     result = polish(make_scheme(sc, "com"), x0, NLPConfig())
     before = evaluate_solution(sc, x0)
     assert bool(before.feasible.all()) and bool(result.evaluation.feasible.all())
     assert np.all(result.throughput >= before.throughput)
-    assert result.info["polish"] and result.info["given_mbit"] == pytest.approx((before.throughput / 1e6).tolist())
+    assert result.info["polish"] and result.info["given_mbit"] == pytest.approx(
+        (before.throughput / 1e6).tolist()
+    )
 
 
 def test_time_budget_stops_after_one_start_per_uav(scenario):
@@ -161,14 +165,28 @@ def test_progress_reports_every_start(scenario):
 
 
 # ---------------------------------------------------------------------- errors
-@pytest.mark.parametrize("kwargs, match", [
-    ({"max_iter": 0}, "max_iter"), ({"max_iter": True}, "max_iter"), ({"max_iter": 2.5}, "max_iter"),
-    ({"tol": "1e-8"}, "tol"), ({"tol": 0.0}, "tol"), ({"tol": float("nan")}, "tol"),
-    ({"kinds": "hover"}, "kinds"), ({"kinds": ("hover", "spiral")}, "kinds"), ({"kinds": ()}, "kinds"),
-    ({"kinds": ("line", "line")}, "kinds"), ({"hover_points": 0}, "hover_points"),
-    ({"print_level": 13}, "print_level"), ({"margin": -1e-9}, "margin"), ({"lp_tau": 1}, "lp_tau"),
-    ({"seed": -1}, "seed"), ({"time_budget_s": 0}, "time_budget_s"), ({"max_starts": 0}, "max_starts"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"max_iter": 0}, "max_iter"),
+        ({"max_iter": True}, "max_iter"),
+        ({"max_iter": 2.5}, "max_iter"),
+        ({"tol": "1e-8"}, "tol"),
+        ({"tol": 0.0}, "tol"),
+        ({"tol": float("nan")}, "tol"),
+        ({"kinds": "hover"}, "kinds"),
+        ({"kinds": ("hover", "spiral")}, "kinds"),
+        ({"kinds": ()}, "kinds"),
+        ({"kinds": ("line", "line")}, "kinds"),
+        ({"hover_points": 0}, "hover_points"),
+        ({"print_level": 13}, "print_level"),
+        ({"margin": -1e-9}, "margin"),
+        ({"lp_tau": 1}, "lp_tau"),
+        ({"seed": -1}, "seed"),
+        ({"time_budget_s": 0}, "time_budget_s"),
+        ({"max_starts": 0}, "max_starts"),
+    ],
+)
 def test_config_errors_name_the_option(kwargs, match):
     with pytest.raises(ConfigError, match=f"NLP option {match} ") as info:
         NLPConfig(**kwargs)
@@ -176,8 +194,13 @@ def test_config_errors_name_the_option(kwargs, match):
 
 
 def test_config_accepts_numpy_scalars():
-    cfg = NLPConfig(max_iter=np.int64(50), tol=np.float32(1e-6), seed=np.uint8(3), lp_tau=np.bool_(False),
-                    time_budget_s=np.int32(5))
+    cfg = NLPConfig(
+        max_iter=np.int64(50),
+        tol=np.float32(1e-6),
+        seed=np.uint8(3),
+        lp_tau=np.bool_(False),
+        time_budget_s=np.int32(5),
+    )
     assert type(cfg.max_iter) is int and type(cfg.tol) is float and type(cfg.seed) is int
     assert cfg.lp_tau is False and cfg.time_budget_s == 5.0
 
@@ -197,24 +220,37 @@ def test_out_of_reach_demand_reports_infeasible_with_the_best_penalised_point(sc
     ev = result.evaluation
     assert result.status == "infeasible" and not bool(ev.feasible.any())
     assert not bool(ev.constraints["29c"].any())
-    assert all(bool(ev.constraints[k].all()) for k in ("speed", "endpoints", "box", "bounds", "energy", "29b"))
+    assert all(
+        bool(ev.constraints[k].all()) for k in ("speed", "endpoints", "box", "bounds", "energy", "29b")
+    )
     assert ev.fitness[0] == pytest.approx(scenario.penalty * ev.throughput[0])
 
 
 def test_cli_options_build_the_config():
-    import argparse
+    from skycache.cli import build_parser
+    from skycache.cli.solve_cmd import config_from_args
+    from skycache.solvers import get_solver
 
-    from skycache.nlp.cli import add_options, config_from_args
+    def config(*flags: str) -> NLPConfig:
+        return config_from_args(
+            get_solver("nlp"), build_parser().parse_args(["solve", "--algo", "nlp", *flags])
+        )
 
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--seed", type=int, default=0)
-    add_options(parser.add_argument_group("nlp"))
-    cfg = config_from_args(parser.parse_args(["--nlp-kinds", "hover,random", "--nlp-random-starts", "4",
-                                              "--nlp-max-iter", "200", "--nlp-no-lp-tau", "--seed", "7"]))
+    cfg = config(
+        "--nlp-kinds",
+        "hover,random",
+        "--nlp-random-starts",
+        "4",
+        "--nlp-max-iter",
+        "200",
+        "--no-nlp-lp-tau",
+        "--seed",
+        "7",
+    )
     assert cfg == NLPConfig(kinds=("hover", "random"), random_starts=4, max_iter=200, lp_tau=False, seed=7)
-    assert config_from_args(parser.parse_args([])) == NLPConfig()
+    assert config() == NLPConfig()
     with pytest.raises(ConfigError, match="kinds"):
-        config_from_args(parser.parse_args(["--nlp-kinds", "hover,spiral"]))
+        config("--nlp-kinds", "hover,spiral")
 
 
 def test_result_saves_as_strict_json(com, tmp_path):

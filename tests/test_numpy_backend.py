@@ -56,8 +56,9 @@ def test_one_slot_by_hand_paper():
 def straight_line(steps: list[float], Vmax: float) -> tuple[Scenario, np.ndarray]:
     """One UAV along x at y = 5, z = 5 with the given step lengths (dt = 0.5 s)."""
     x = np.concatenate([[0.0], np.cumsum(steps)])
-    sc = Scenario.preset("reference", M=1, T=0.5 * len(steps), Vmax=Vmax,
-                         qI=[[0.0, 5.0, 5.0]], qF=[[float(x[-1]), 5.0, 5.0]])
+    sc = Scenario.preset(
+        "reference", M=1, T=0.5 * len(steps), Vmax=Vmax, qI=[[0.0, 5.0, 5.0]], qF=[[float(x[-1]), 5.0, 5.0]]
+    )
     q = np.stack([x, np.full_like(x, 5.0), np.full_like(x, 5.0)], axis=-1)[None]
     return sc, q
 
@@ -116,8 +117,13 @@ def test_batch_shapes_are_consistent():
         single = evaluate(sc, q[p], tau[p], s.Pu, s.Ps)
         np.testing.assert_array_equal(single.fitness, batch.fitness[p])
         np.testing.assert_array_equal(single.margins["energy"], batch.margins["energy"][p])
-    nested = evaluate(sc, q.reshape(1, P, *s.q.shape), tau[None], np.broadcast_to(s.Pu, (1, *tau.shape)),
-                      np.broadcast_to(s.Ps, (1, *tau.shape)))
+    nested = evaluate(
+        sc,
+        q.reshape(1, P, *s.q.shape),
+        tau[None],
+        np.broadcast_to(s.Pu, (1, *tau.shape)),
+        np.broadcast_to(s.Ps, (1, *tau.shape)),
+    )
     np.testing.assert_array_equal(nested.throughput[0], batch.throughput)
 
 

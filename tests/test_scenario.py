@@ -27,10 +27,20 @@ def test_reference_derived_constants_match_model_md():
 
 def test_paper_preset_differs_where_model_md_says():
     ref, pap = Scenario.preset("reference"), Scenario.preset("paper")
-    assert (pap.alpha, pap.S, pap.delta, pap.flight_energy_scale, pap.cache_gain) == (2.3, 50e6, 0.1, 1.0, 1.0)
+    assert (pap.alpha, pap.S, pap.delta, pap.flight_energy_scale, pap.cache_gain) == (
+        2.3,
+        50e6,
+        0.1,
+        1.0,
+        1.0,
+    )
     # P0 scales with delta: 0.1 / 0.012 * 0.037632 = 0.3136 W
     assert pap.P0 == pytest.approx(0.3136, rel=1e-12)
-    same = [k for k in ref.to_dict() if k not in ("alpha", "S", "delta", "flight_energy_scale", "cache_gain_offset")]
+    same = [
+        k
+        for k in ref.to_dict()
+        if k not in ("alpha", "S", "delta", "flight_energy_scale", "cache_gain_offset")
+    ]
     assert all(ref.to_dict()[k] == pap.to_dict()[k] for k in same)
 
 
@@ -118,3 +128,13 @@ def test_bad_toml_files(tmp_path):
     bad.write_text("T = = 3\n")
     with pytest.raises(ScenarioError, match="not valid TOML"):
         Scenario.from_toml(bad)
+
+
+def test_changing_M_keeps_custom_end_points_and_adds_extended_ones():
+    sc = Scenario.preset("reference").replace(qI=[[0.0, 3.0, 4.0], [0.0, 7.0, 6.0]])
+    grown = sc.replace(M=3)
+    assert grown.qI[:2] == sc.qI and grown.qF[:2] == sc.qF
+    assert list(grown.qI[2]) == [0.0, 8.0, 10.0] and list(grown.qF[2]) == [20.0, 8.0, 10.0]
+    shrunk = grown.replace(M=1)
+    assert shrunk.qI == sc.qI[:1] and shrunk.qF == sc.qF[:1]
+    assert Scenario.preset("reference").replace(M=4) == Scenario.preset("reference", M=4)

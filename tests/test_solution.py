@@ -83,8 +83,12 @@ def test_bad_solution_files(tmp_path):
 def _random_solution(sc: Scenario, seed: int = 2) -> Solution:
     rng = np.random.default_rng(seed)
     init = Solution.initial(sc)
-    return Solution(init.q + rng.normal(0, 0.1, init.q.shape), rng.random(init.tau.shape),
-                    rng.random(init.Pu.shape) * 1e-2, rng.random(init.Ps.shape) * 1e-2)
+    return Solution(
+        init.q + rng.normal(0, 0.1, init.q.shape),
+        rng.random(init.tau.shape),
+        rng.random(init.Pu.shape) * 1e-2,
+        rng.random(init.Ps.shape) * 1e-2,
+    )
 
 
 @pytest.mark.parametrize("suffix", [".npz", ".json"])
@@ -99,7 +103,10 @@ def test_file_embeds_scenario_solver_and_provenance(tmp_path, suffix, monkeypatc
         np.testing.assert_array_equal(getattr(file.solution, k), getattr(sol, k))
     prov = file.provenance
     assert prov["command"] == ["skycache", "solve", "--set", "c_r=0.9"]
-    assert prov["versions"]["numpy"] == np.__version__ and prov["versions"]["python"] == platform.python_version()
+    assert (
+        prov["versions"]["numpy"] == np.__version__
+        and prov["versions"]["python"] == platform.python_version()
+    )
     assert prov["machine"]["cores"] >= 1 and prov["machine"]["host"] == socket.gethostname()
     assert Solution.load(tmp_path / f"s{suffix}").N == 12  # checked against the embedded scenario
 
@@ -113,30 +120,52 @@ def test_run_folder_reads_its_npz_first_then_its_json(tmp_path):
     assert SolutionFile.read(tmp_path).path == tmp_path / "solution.npz"
     np.testing.assert_array_equal(Solution.load(tmp_path).q, sol.q)
     (tmp_path / "empty").mkdir()
-    with pytest.raises(SolutionFileError, match=r"run folder '.*empty' holds neither solution.npz nor solution.json"):
+    with pytest.raises(
+        SolutionFileError, match=r"run folder '.*empty' holds neither solution.npz nor solution.json"
+    ):
         Solution.load(tmp_path / "empty")
 
 
 def test_solve_result_save_writes_four_files_with_provenance(tmp_path):
     sc = Scenario.preset("reference", T=5.0, c_r=0.9)
     sol = Solution.initial(sc)
-    result = SolveResult(algorithm="ga", scheme="com", scenario=sc, solution=sol,
-                         evaluation=evaluate_solution(sc, sol), history=np.array([1e6, 2e6]), iterations=2,
-                         evaluations=40, timings={"total": float("nan")}, status="max_generations", seed=3,
-                         info={"config": {"population": 16}})
+    result = SolveResult(
+        algorithm="ga",
+        scheme="com",
+        scenario=sc,
+        solution=sol,
+        evaluation=evaluate_solution(sc, sol),
+        history=np.array([1e6, 2e6]),
+        iterations=2,
+        evaluations=40,
+        timings={"total": float("nan")},
+        status="max_generations",
+        seed=3,
+        info={"config": {"population": 16}},
+    )
     paths = result.save(tmp_path / "run")
     assert sorted(p.name for p in (tmp_path / "run").iterdir()) == [
-        "scenario.toml", "solution.json", "solution.npz", "summary.json"]  # no temporary file left
+        "scenario.toml",
+        "solution.json",
+        "solution.npz",
+        "summary.json",
+    ]  # no temporary file left
     assert Scenario.from_toml(paths["scenario"]) == sc
     text = paths["summary"].read_text()
     summary = json.loads(text, parse_constant=_no_constant)
     assert summary["timings_s"]["total"] is None and summary["non_finite"] == {"timings_s.total": "nan"}
     assert summary["scenario"] == sc.to_dict() and summary["solver"]["config"] == {"population": 16}
     assert summary["solver"]["seed"] == 3 and summary["provenance"]["versions"]["numpy"] == np.__version__
-    assert summary["total_throughput_mbit"] == pytest.approx(evaluate_solution(sc, sol).throughput.sum() / 1e6)
+    assert summary["total_throughput_mbit"] == pytest.approx(
+        evaluate_solution(sc, sol).throughput.sum() / 1e6
+    )
     for name in ("npz", "json"):
         file = SolutionFile.read(paths[name])
-        assert file.scenario == sc and file.solver["algorithm"] == "ga" and file.solver["config"] == {"population": 16}
+        assert (
+            file.scenario == sc
+            and file.solver["algorithm"] == "ga"
+            and file.solver["config"] == {"population": 16}
+        )
 
 
 def _no_constant(token):
@@ -144,10 +173,16 @@ def _no_constant(token):
 
 
 def test_finite_json_reports_every_non_finite_value():
-    text = finite_json({"a": [1.0, float("inf")], "b": {"c": np.float64("nan")}, "d": np.array([-np.inf, 2.0])})
+    text = finite_json(
+        {"a": [1.0, float("inf")], "b": {"c": np.float64("nan")}, "d": np.array([-np.inf, 2.0])}
+    )
     data = json.loads(text, parse_constant=_no_constant)
-    assert data == {"a": [1.0, None], "b": {"c": None}, "d": [None, 2.0],
-                    "non_finite": {"a[1]": "inf", "b.c": "nan", "d[0]": "-inf"}}
+    assert data == {
+        "a": [1.0, None],
+        "b": {"c": None},
+        "d": [None, 2.0],
+        "non_finite": {"a[1]": "inf", "b.c": "nan", "d[0]": "-inf"},
+    }
     assert "non_finite" not in json.loads(finite_json({"x": 1.5}))
 
 

@@ -14,12 +14,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from skycache.bench import solvers as bench_solvers
-from skycache.bench.experiments import Case
-from skycache.drl import config as drl_config
 
 from skycache import Scenario
+from skycache.bench import solvers as bench_solvers
+from skycache.bench.experiments import Case
 from skycache.cli import build_parser, main
+from skycache.cli.solve_cmd import config_from_args
+from skycache.drl import config as drl_config
 from skycache.errors import BackendUnavailableError, ConfigError
 from skycache.schemes import make_scheme
 from skycache.solution import Solution
@@ -35,48 +36,57 @@ HAVE_DRL = all(importlib.util.find_spec(m) is not None for m in drl_config.REQUI
 
 
 @pytest.mark.parametrize("name", sorted(SOLVERS))
-def test_every_entry_names_an_importable_config_class_and_cli(name):
+def test_every_entry_names_an_importable_config_class(name):
     entry = SOLVERS[name]
     assert entry.name == name and entry.package == PACKAGES.get(name, f"skycache.{name}")
     assert entry.description and "\n" not in entry.description
     cls = entry.config_type()
     assert dataclasses.is_dataclass(cls) and cls.__name__ == entry.config_class
     assert entry.make_config() == cls() == entry.make_config({})
-    cli = entry.cli()
-    assert callable(cli.add_options) and callable(cli.config_from_args)
 
 
 @pytest.mark.parametrize("name", sorted(SOLVERS))
 def test_the_cli_defaults_are_the_config_defaults(name):
     args = build_parser().parse_args(["solve", "--algo", name])
-    assert get_solver(name).cli().config_from_args(args) == get_solver(name).config_type()()
+    assert config_from_args(get_solver(name), args) == get_solver(name).config_type()()
 
 
 def test_the_common_seed_reaches_every_seeded_config():
     parser = build_parser()
-    seeded = [n for n in SOLVERS if "seed" in {f.name for f in dataclasses.fields(get_solver(n).config_type())}]
+    seeded = [
+        n for n in SOLVERS if "seed" in {f.name for f in dataclasses.fields(get_solver(n).config_type())}
+    ]
     assert seeded == ["ga", "nlp", "drl", "best"]
     for name in seeded:
         args = parser.parse_args(["solve", "--algo", name, "--seed", "3"])
-        assert get_solver(name).cli().config_from_args(args).seed == 3
+        assert config_from_args(get_solver(name), args).seed == 3
 
 
 def test_extras_are_declared_in_pyproject():
     extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]
-    assert {e.name: e.extra for e in SOLVERS.values()} == {"bcd": None, "ga": None, "nlp": None, "drl": "drl",
-                                                         "best": None}
+    assert {e.name: e.extra for e in SOLVERS.values()} == {
+        "bcd": None,
+        "ga": None,
+        "nlp": None,
+        "drl": "drl",
+        "best": None,
+    }
     assert all(e.extra in extras for e in SOLVERS.values() if e.extra is not None)
 
 
 def test_unknown_solver_lists_the_registered_ones():
-    with pytest.raises(ConfigError, match=r"^unknown solver 'nlpx'; available solvers: bcd, ga, nlp, drl, best$"):
+    with pytest.raises(
+        ConfigError, match=r"^unknown solver 'nlpx'; available solvers: bcd, ga, nlp, drl, best$"
+    ):
         get_solver("nlpx")
     with pytest.raises(ConfigError, match="unknown solver 'nlpx'"):
         solve("nlpx", make_scheme(Scenario.preset("reference")))
 
 
 def test_settings_with_an_unknown_option_list_the_options():
-    with pytest.raises(ConfigError, match=r"^BCDConfig has no option 'max_iter'; options: tau_bounds, epsilon, "):
+    with pytest.raises(
+        ConfigError, match=r"^BCDConfig has no option 'max_iter'; options: tau_bounds, epsilon, "
+    ):
         get_solver("bcd").make_config({"max_inner": 3, "max_iter": 5})
     assert get_solver("bcd").make_config({"tau_bounds": [0.0, 1.0]}).tau_bounds == (0.0, 1.0)
 
@@ -92,14 +102,16 @@ def test_available_solvers_import_each_solver_and_drop_what_cannot(monkeypatch):
     assert ("drl" in available_solvers()) == HAVE_DRL
     monkeypatch.setattr(drl_config, "REQUIRED_MODULES", {"skycache_no_such_module": "stable-baselines3"})
     assert available_solvers() == ("bcd", "ga", "nlp", "best")
-    with pytest.raises(BackendUnavailableError, match=r"needs stable-baselines3: pip install 'skycache\[drl\]'"):
+    with pytest.raises(
+        BackendUnavailableError, match=r"needs stable-baselines3: pip install 'skycache\[drl\]'"
+    ):
         solve("drl", make_scheme(Scenario.preset("reference", T=2.0)))
 
 
 # ---------------------------------------------------------------- one table for CLI and harness
 
 FAKE_PACKAGE = {
-    "__init__.py": '''
+    "__init__.py": """
         from dataclasses import dataclass
 
         import numpy as np
@@ -124,25 +136,28 @@ FAKE_PACKAGE = {
                                evaluation=evaluate_solution(scheme.scenario, sol), history=np.zeros(1),
                                iterations=0, evaluations=1, timings={"total": 0.0}, status="done",
                                backend=backend, device=device, seed=config.seed)
-        ''',
-    "cli.py": '''
-        from skc_fake_solver import FakeConfig
-
-
-        def add_options(group):
-            group.add_argument("--fake-level", type=int, default=1)
-
-
-        def config_from_args(args):
-            return FakeConfig(level=args.fake_level, seed=args.seed)
-        ''',
+        """,
 }
 
 
 def _case(algorithm: str, config: dict, scheme: str = "3d-op", seed: int = 5) -> Case:
-    return Case(experiment="test", mode="quick", panel="p", x_name="T", x=5.0, algorithm=algorithm,
-                variant="default", scheme=scheme, H=5.0, preset="reference", overrides={"T": 5.0, "S": 10e6},
-                config=config, backend="numpy", device="cpu", seed=seed)
+    return Case(
+        experiment="test",
+        mode="quick",
+        panel="p",
+        x_name="T",
+        x=5.0,
+        algorithm=algorithm,
+        variant="default",
+        scheme=scheme,
+        H=5.0,
+        preset="reference",
+        overrides={"T": 5.0, "S": 10e6},
+        config=config,
+        backend="numpy",
+        device="cpu",
+        seed=seed,
+    )
 
 
 def test_skycache_solve_and_the_harness_call_the_same_registered_solver(monkeypatch, tmp_path):
@@ -154,25 +169,76 @@ def test_skycache_solve_and_the_harness_call_the_same_registered_solver(monkeypa
     monkeypatch.setitem(SOLVERS, "fake", SolverEntry("fake", "skc_fake_solver", "FakeConfig", "test double"))
     fake = importlib.import_module("skc_fake_solver")
     try:
-        assert main(["solve", "--algo", "fake", "--fake-level", "3", "--seed", "5", "--scheme", "3d-op",
-                     "--set", "T=5", "--set", "S=10e6", "--quiet", "--out", str(tmp_path / "run")]) == 0
+        assert (
+            main(
+                [
+                    "solve",
+                    "--algo",
+                    "fake",
+                    "--fake-level",
+                    "3",
+                    "--seed",
+                    "5",
+                    "--scheme",
+                    "3d-op",
+                    "--set",
+                    "T=5",
+                    "--set",
+                    "S=10e6",
+                    "--quiet",
+                    "--out",
+                    str(tmp_path / "run"),
+                ]
+            )
+            == 0
+        )
         result = bench_solvers.solve_case(_case("fake", {"level": 3}))
     finally:
-        sys.modules.pop("skc_fake_solver.cli", None)
         sys.modules.pop("skc_fake_solver", None)
     from_cli, from_harness = fake.CALLS
     assert from_cli == from_harness
     scheme, config, backend, device = from_cli
-    assert (scheme.name, scheme.scenario.M, scheme.scenario.c_r, config.level, config.seed) == ("3d-op", 1, 0.9, 3, 5)
+    assert (scheme.name, scheme.scenario.M, scheme.scenario.c_r, config.level, config.seed) == (
+        "3d-op",
+        1,
+        0.9,
+        3,
+        5,
+    )
     assert (backend, device, result.algorithm) == ("numpy", "cpu", "fake")
     assert "fake" in bench_solvers.available_algorithms(("fake",))
 
 
 def test_skycache_solve_and_the_harness_give_the_same_bcd_solution(tmp_path):
     out = tmp_path / "run"
-    assert main(["solve", "--algo", "bcd", "--scheme", "com", "--set", "T=5", "--set", "S=10e6", "--quiet",
-                 "--out", str(out), "--bcd-max-outer", "2", "--bcd-max-inner", "3", "--bcd-workers", "1"]) == 0
-    result = bench_solvers.solve_case(_case("bcd", {"max_outer": 2, "max_inner": 3, "workers": 1}, scheme="com"))
+    assert (
+        main(
+            [
+                "solve",
+                "--algo",
+                "bcd",
+                "--scheme",
+                "com",
+                "--set",
+                "T=5",
+                "--set",
+                "S=10e6",
+                "--quiet",
+                "--out",
+                str(out),
+                "--bcd-max-outer",
+                "2",
+                "--bcd-max-inner",
+                "3",
+                "--bcd-workers",
+                "1",
+            ]
+        )
+        == 0
+    )
+    result = bench_solvers.solve_case(
+        _case("bcd", {"max_outer": 2, "max_inner": 3, "workers": 1}, scheme="com")
+    )
     from_cli = Solution.load(out / "solution.npz")
     for name in ("q", "tau", "Pu", "Ps"):
         np.testing.assert_array_equal(getattr(from_cli, name), getattr(result.solution, name))
@@ -188,10 +254,22 @@ def test_fingerprinted_files_are_the_solvers_own_the_kernels_and_the_ground():
     assert packages == {"skycache.bcd", "skycache.kernels", "skycache"}
     bcd_dir = bench_solvers.source_roots("bcd")["skycache.bcd"]
     assert {f"skycache.bcd/{p.name}" for p in bcd_dir.glob("*.py") if p.name != "cli.py"} <= set(names)
-    assert {"skycache.kernels/numpy_backend.py", "skycache/scenario.py", "skycache/schemes.py",
-            "skycache/presets/reference.toml"} <= set(names)
-    assert not any(n in names for n in ("skycache.bcd/cli.py", "skycache/plotting.py", "skycache/progress.py",
-                                        "skycache.kernels/warp_backend.py", "skycache.kernels/taichi_backend.py"))
+    assert {
+        "skycache.kernels/numpy_backend.py",
+        "skycache/scenario.py",
+        "skycache/schemes.py",
+        "skycache/presets/reference.toml",
+    } <= set(names)
+    assert not any(
+        n in names
+        for n in (
+            "skycache.bcd/cli.py",
+            "skycache/plotting.py",
+            "skycache/progress.py",
+            "skycache.kernels/warp_backend.py",
+            "skycache.kernels/taichi_backend.py",
+        )
+    )
     assert not any(n.startswith("skycache/cli/") for n in names)
     warp = {name for name, _ in bench_solvers.source_files("ga", "warp")}
     assert {"skycache.ga/warp_engine.py", "skycache.kernels/warp_backend.py"} <= warp
@@ -222,9 +300,12 @@ def _append(path: Path, text: str) -> None:
 
 def test_fingerprint_follows_code_in_the_kernels_the_solver_and_the_ground(copied_sources):
     copies, original = copied_sources
-    assert _digest() == original                       # names are package paths: the location does not count
-    for package, file in (("skycache.kernels", "numpy_backend.py"), ("skycache.bcd", "uav.py"),
-                          ("skycache", "scenario.py")):
+    assert _digest() == original  # names are package paths: the location does not count
+    for package, file in (
+        ("skycache.kernels", "numpy_backend.py"),
+        ("skycache.bcd", "uav.py"),
+        ("skycache", "scenario.py"),
+    ):
         path = copies[package] / file
         before = path.read_text()
         _append(path, "\nFINGERPRINT_PROBE = 1\n")
@@ -239,8 +320,10 @@ def test_fingerprint_ignores_docstrings_comments_and_modules_that_cannot_change_
     text = kernel.read_text()
     first_line = ast.get_docstring(ast.parse(text), clean=False).splitlines()[0]
     assert first_line in text
-    kernel.write_text(text.replace(first_line, first_line + " Reworded.", 1)
-                      + '\n\n# a comment\n"""A bare string statement, as an attribute docstring is."""\n')
-    _append(copies["skycache.bcd"] / "cli.py", "\nCLI_ONLY = 1\n")
+    kernel.write_text(
+        text.replace(first_line, first_line + " Reworded.", 1)
+        + '\n\n# a comment\n"""A bare string statement, as an attribute docstring is."""\n'
+    )
+    (copies["skycache.bcd"] / "cli.py").write_text("CLI_ONLY = 1\n")  # a cli module never counts
     _append(copies["skycache"] / "plotting.py", "\nPLOT_ONLY = 1\n")
     assert _digest() == original

@@ -1,8 +1,12 @@
 """``skycache backends``: which compute backends are installed, their versions, the devices each sees.
 
-``--probe`` also builds each backend on each device it sees, evaluates the authors' initial point
-once and reports the first-call JIT time (compile, or load from the kernel cache) separately from
-the steady-state time of a second call, and the largest relative throughput error against numpy.
+``--probe`` also builds each backend on each device it sees and measures, on the reference
+scenario: the first ``evaluate`` of the authors' initial point (JIT compile or kernel-cache load)
+against a second, steady-state call, with the largest relative throughput error against numpy;
+and the fitness of a GA population (``--population`` individuals of every UAV) as the GA computes
+it: the numpy reference's ``evaluate``, or the device backends' fitness kernel on a batch already
+resident on the device. The fastest population fitness is the recommendation for the GA, next to
+what ``--backend auto`` picks (:func:`skycache.cli.common.resolve_target`).
 """
 
 from __future__ import annotations
@@ -14,18 +18,36 @@ import time
 
 import numpy as np
 
+from skycache.cli.common import resolve_target, results_only_stdout
+from skycache.errors import BackendUnavailableError, ConfigError
 from skycache.kernels.jit_cache import CACHE_ENV, kernel_cache_root
 from skycache.kernels.registry import BACKENDS, PACKAGES, available_backends, get_backend
-from skycache.errors import BackendUnavailableError
 from skycache.scenario import Scenario
 from skycache.solution import Solution
+
+PROBE_POPULATION = 10_000
+"""Default GA population of ``--probe`` (individuals per UAV)."""
+MAX_PROBE_POPULATION = 1_000_000
+PROBE_REPEATS = 3
+"""Timed population evaluations per backend (the median is reported)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("backends", help="list compute backends, versions and the devices each sees")
-    p.add_argument("--probe", action="store_true",
-                   help="run each backend once per device: JIT seconds, steady-state seconds, error vs numpy")
-    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument(
+        "--probe",
+        action="store_true",
+        help="run each backend once per device: JIT seconds, steady-state seconds, error vs numpy, "
+        "and the fitness time of a GA population (recommends the GA's backend)",
+    )
+    p.add_argument(
+        "--population",
+        type=int,
+        default=PROBE_POPULATION,
+        metavar="I",
+        help=f"individuals per UAV of the probe's GA population (default {PROBE_POPULATION:,})",
+    )
+    p.add_argument("--json", action="store_true", help="machine-readable output (only JSON on stdout)")
     p.set_defaults(handler=run)
 
 
@@ -35,8 +57,10 @@ def backend_devices(name: str) -> list[str]:
         return ["cpu"]
     if name == "warp":
         from skycache.kernels.warp_backend import available_devices
+
         return sorted({"cuda" if d.startswith("cuda") else d for d in available_devices()})
     from skycache.kernels.taichi_backend import available_devices
+
     return available_devices()
 
 
@@ -46,7 +70,13 @@ def describe() -> list[dict]:
     rows = []
     for name in BACKENDS:
         dist = PACKAGES[name][1] if name in PACKAGES else "numpy"
-        entry = {"backend": name, "installed": name in installed, "package": dist, "version": None, "devices": []}
+        entry = {
+            "backend": name,
+            "installed": name in installed,
+            "package": dist,
+            "version": None,
+            "devices": [],
+        }
         if entry["installed"]:
             entry["version"] = importlib.metadata.version(dist)
             entry["devices"] = backend_devices(name)
@@ -54,8 +84,24 @@ def describe() -> list[dict]:
     return rows
 
 
-def probe(name: str, device: str) -> dict:
-    """First-call (JIT) and second-call seconds of ``evaluate`` on the initial point, and its error vs numpy."""
+def probe_population(sc: Scenario, population: int, seed: int = 0) -> tuple[np.ndarray, ...]:
+    """A GA-like population ``q (P, M, N+1, 3)``, ``tau, Pu, Ps (P, M, N)``: the initial point with its
+    waypoints moved by up to 0.5 m and every ratio and power drawn uniformly within its bounds."""
+    sol = Solution.initial(sc)
+    rng = np.random.default_rng(seed)
+    shape = (population, *sol.tau.shape)
+    q = np.broadcast_to(sol.q, (population, *sol.q.shape)).copy()
+    q[:, :, 1:-1] += rng.uniform(-0.5, 0.5, q[:, :, 1:-1].shape)
+    q = np.clip(q, sc.box_lo, sc.box_hi)
+    Pu = rng.uniform(0.0, sc.Pu_max, shape)
+    Ps = np.minimum(rng.uniform(0.0, sc.Ps_max, shape), sc.P_max - Pu)
+    return q, rng.uniform(0.0, 1.0, shape), Pu, np.maximum(Ps, 0.0)
+
+
+def probe(name: str, device: str, population: int, reference: tuple[float, np.ndarray]) -> dict:
+    """First-call (JIT) and second-call seconds of ``evaluate`` on the initial point, its error vs numpy,
+    and the median seconds of the fitness of ``population`` individuals per UAV (``reference``: numpy's
+    seconds and fitness, :func:`population_fitness`, reused for numpy itself)."""
     sc = Scenario.preset("reference")
     sol = Solution.initial(sc)
     start = time.perf_counter()
@@ -70,38 +116,157 @@ def probe(name: str, device: str) -> dict:
     steady = time.perf_counter() - start
     ref = get_backend("numpy").evaluate(sc, sol.q, sol.tau, sol.Pu, sol.Ps)
     err = float(np.max(np.abs(ev.throughput - ref.throughput) / np.abs(ref.throughput)))
-    return {"backend": name, "device": device, "device_name": getattr(be, "device_name", "host"),
-            "first_call_s": first, "jit_s": getattr(be, "jit_seconds", None), "steady_s": steady,
-            "max_rel_err_vs_numpy": err}
+    seconds, fitness = reference if name == "numpy" else population_fitness(be, sc, population)
+    agree, flipped = fitness_agreement(fitness, reference[1])
+    return {
+        "backend": name,
+        "device": device,
+        "device_name": getattr(be, "device_name", "host"),
+        "first_call_s": first,
+        "jit_s": getattr(be, "jit_seconds", None),
+        "steady_s": steady,
+        "max_rel_err_vs_numpy": err,
+        "population": population,
+        "population_fitness_s": seconds,
+        "population_fitness_rel_err_vs_numpy": agree,
+        "population_feasibility_flips": flipped,
+    }
+
+
+def fitness_agreement(fitness: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
+    """(largest relative fitness error among the individuals both rate alike, share rated differently).
+
+    An individual whose (29d) or (29b) margin lies between the float32 and float64 tolerances
+    (1e-5 and 1e-9, MODEL.md section 5) passes in one precision and fails (fitness 0) in the other;
+    such flips are counted apart from the rounding error of the rest."""
+    alike = (fitness > 0) == (reference > 0)
+    rel = np.abs(fitness - reference) / np.maximum(np.abs(reference), 1.0)
+    return float(np.max(rel[alike], initial=0.0)), float(np.mean(~alike))
+
+
+def population_fitness(be, sc: Scenario, population: int) -> tuple[float, np.ndarray]:
+    """Median seconds of the fitness of a :func:`probe_population` as the GA computes it, and the fitness (P, M).
+
+    numpy: ``evaluate`` of the whole population (the numpy GA's fitness). Warp, Taichi: the fitness
+    kernel on a batch loaded once onto the device, synchronised (the device engines' fitness).
+    """
+    from skycache.kernels.params import pack_params, scenario_rows
+
+    q, tau, Pu, Ps = probe_population(sc, population)
+    times = []
+    if not hasattr(be, "new_batch"):
+        for _ in range(PROBE_REPEATS):
+            start = time.perf_counter()
+            fitness = be.evaluate(sc, q, tau, Pu, Ps).fitness
+            times.append(time.perf_counter() - start)
+        return float(np.median(times)), fitness
+    R = population * sc.M
+    batch = be.new_batch(
+        pack_params(scenario_rows(sc)), np.tile(np.arange(sc.M, dtype=np.int32), population), sc.N
+    )
+    be.load(batch, q.reshape(R, sc.N + 1, 3), tau.reshape(R, sc.N), Pu.reshape(R, sc.N), Ps.reshape(R, sc.N))
+    be.run_fitness(batch)
+    be.synchronize()
+    for _ in range(PROBE_REPEATS):
+        start = time.perf_counter()
+        be.run_fitness(batch)
+        be.synchronize()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times)), be.to_numpy(batch, "fitness").reshape(population, sc.M)
+
+
+def recommendation(probes: list[dict]) -> dict | None:
+    """The fastest population fitness among the probes, and what ``--backend auto`` picks for the GA."""
+    timed = [p for p in probes if "population_fitness_s" in p]
+    if not timed:
+        return None
+    best = min(timed, key=lambda p: p["population_fitness_s"])
+    numpy_s = next((p["population_fitness_s"] for p in timed if p["backend"] == "numpy"), None)
+    auto = resolve_target("ga", "auto", "auto")
+    return {
+        "backend": best["backend"],
+        "device": best["device"],
+        "population_fitness_s": best["population_fitness_s"],
+        "speedup_vs_numpy": None if numpy_s is None else numpy_s / best["population_fitness_s"],
+        "auto": {"backend": auto[0], "device": auto[1]},
+    }
 
 
 def run(args: argparse.Namespace) -> int:
-    rows = describe()
-    probes = []
-    if args.probe:
-        for row in rows:
-            for device in row["devices"]:
-                if row["backend"] == "taichi" and device != row["devices"][0]:
-                    probes.append({"backend": "taichi", "device": device,
-                                   "error": f"not probed: ti.init is process-global and this process already "
-                                            f"runs Taichi on {row['devices'][0]}"})
-                    continue
-                probes.append(probe(row["backend"], device))
+    if not 2 <= args.population <= MAX_PROBE_POPULATION or args.population % 2:
+        raise ConfigError(
+            f"--population must be an even integer in [2, {MAX_PROBE_POPULATION:,}], got {args.population}"
+        )
+    with results_only_stdout():
+        rows = describe()
+        probes = _probe_all(rows, args.population) if args.probe else []
+    advice = recommendation(probes)
     if args.json:
-        print(json.dumps({"backends": rows, "kernel_cache": str(kernel_cache_root()), "probes": probes},
-                         indent=2))
+        print(
+            json.dumps(
+                {
+                    "backends": rows,
+                    "kernel_cache": str(kernel_cache_root()),
+                    "probes": probes,
+                    "ga_recommendation": advice,
+                },
+                indent=2,
+            )
+        )
         return 0
     for row in rows:
-        state = (f"{row['package']} {row['version']}, devices: {', '.join(row['devices']) or 'none'}"
-                 if row["installed"] else f"not installed (pip install {row['package']})")
+        state = (
+            f"{row['package']} {row['version']}, devices: {', '.join(row['devices']) or 'none'}"
+            if row["installed"]
+            else f"not installed (pip install {row['package']})"
+        )
         print(f"{row['backend']:<8} {state}")
     print(f"kernel cache: {kernel_cache_root()}  (set ${CACHE_ENV} to move it)")
     for p in probes:
         if "error" in p:
             print(f"probe {p['backend']}/{p['device']}: {p['error']}")
-        else:
-            jit = "n/a" if p["jit_s"] is None else f"{p['jit_s']:.3f} s"
-            print(f"probe {p['backend']}/{p['device']} ({p['device_name']}): first call {p['first_call_s']:.3f} s "
-                  f"(JIT/cache load {jit}), steady {p['steady_s'] * 1e3:.2f} ms, "
-                  f"max rel. throughput error vs numpy {p['max_rel_err_vs_numpy']:.1e}")
+            continue
+        jit = "n/a" if p["jit_s"] is None else f"{p['jit_s']:.3f} s"
+        print(
+            f"probe {p['backend']}/{p['device']} ({p['device_name']}): first call {p['first_call_s']:.3f} s "
+            f"(JIT/cache load {jit}), steady {p['steady_s'] * 1e3:.2f} ms, "
+            f"max rel. throughput error vs numpy {p['max_rel_err_vs_numpy']:.1e}; GA population fitness "
+            f"({p['population']:,} x M individuals) {p['population_fitness_s'] * 1e3:.1f} ms "
+            f"(vs numpy: max rel. error {p['population_fitness_rel_err_vs_numpy']:.1e}, "
+            f"{p['population_feasibility_flips']:.2%} flip feasibility at the float32 tolerance)"
+        )
+    if advice is not None:
+        speed = "" if advice["speedup_vs_numpy"] is None else f", {advice['speedup_vs_numpy']:.1f}x numpy"
+        auto = advice["auto"]
+        same = (auto["backend"], auto["device"]) == (advice["backend"], advice["device"])
+        print(
+            f"GA: fastest population fitness here: {advice['backend']}/{advice['device']}{speed}; "
+            f"--backend auto picks {auto['backend']}/{auto['device']}"
+            + (
+                ""
+                if same
+                else f" (pass --backend {advice['backend']} --device {advice['device']} for the faster)"
+            )
+        )
     return 0
+
+
+def _probe_all(rows: list[dict], population: int) -> list[dict]:
+    """:func:`probe` of every installed backend on every device it sees (Taichi on its first only)."""
+    sc = Scenario.preset("reference")
+    reference = population_fitness(get_backend("numpy"), sc, population)
+    probes = []
+    for row in rows:
+        for device in row["devices"]:
+            if row["backend"] == "taichi" and device != row["devices"][0]:
+                probes.append(
+                    {
+                        "backend": "taichi",
+                        "device": device,
+                        "error": f"not probed: ti.init is process-global and this process already "
+                        f"runs Taichi on {row['devices'][0]}",
+                    }
+                )
+                continue
+            probes.append(probe(row["backend"], device, population, reference))
+    return probes

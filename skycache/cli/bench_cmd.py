@@ -31,7 +31,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     from skycache.bench.experiments import EXPERIMENTS
     from skycache.bench.harness import DEFAULT_RETRIES
 
-    p = sub.add_parser("bench", help="run the paper's tables and figures, or a sweep file, into a results file")
+    p = sub.add_parser(
+        "bench", help="run the paper's tables and figures, or a sweep file, into a results file"
+    )
     p.add_argument(
         "experiment",
         choices=(*EXPERIMENTS, ALL, SWEEP),
@@ -62,8 +64,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="DEV",
         help="device(s): cpu, cuda; repeatable or comma-separated (default: every visible one)",
     )
-    p.add_argument("--seeds", type=int, help="seeds per case of solvers that take one: 0..SEEDS-1 "
-                   "(default: the sweep's, else 1)")
+    p.add_argument(
+        "--seeds",
+        type=int,
+        help="seeds per case of solvers that take one: 0..SEEDS-1 (default: the sweep's, else 1)",
+    )
     p.add_argument(
         "--T",
         dest="T_values",
@@ -117,8 +122,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"runs again, alone, a case whose worker died, N times before storing it as failed "
         f"(default {DEFAULT_RETRIES})",
     )
-    p.add_argument("--dry-run", action="store_true",
-                   help="list the cases, which are stored and an estimate from stored timings; run nothing")
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="list the cases, which are stored and an estimate from stored timings; run nothing",
+    )
     p.add_argument("--retry-failed", action="store_true", help="run stored failed cases again")
     p.add_argument(
         "--rerun-stale",
@@ -135,24 +143,31 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def add_solver_options(p: argparse.ArgumentParser) -> None:
-    """The solver-settings flags; :func:`solver_settings` reads them (the two go together)."""
-    group = p.add_argument_group("solver settings (for every case)")
-    group.add_argument("--ga-generations", type=int, metavar="G", help="GA generation limit for every GA case")
-    group.add_argument("--ga-population", type=int, metavar="I", help="GA population for every GA case")
-    group.add_argument("--drl-episodes", type=int, metavar="E", help="DRL training episodes for every DRL case")
-    group.add_argument("--bcd-max-outer", type=int, metavar="K", help="BCD outer (power) iteration cap")
-    group.add_argument("--bcd-max-inner", type=int, metavar="K", help="BCD inner (DTS + trajectory) iteration cap")
+    """The solver-settings flags, generated from the config dataclasses like those of ``skycache solve``
+    (:mod:`skycache.cli.config_flags`; the seed is ``--seeds``); :func:`solver_settings` reads them."""
+    from skycache.cli.config_flags import add_config_flags
+
+    add_config_flags(p, title="{name} settings (for every {name} case; {config})")
 
 
 def solver_settings(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
-    """Solver settings per algorithm from the flags of :func:`add_solver_options` (only those given)."""
-    flags = {
-        "ga": {"max_generations": args.ga_generations, "population": args.ga_population},
-        "bcd": {"max_outer": args.bcd_max_outer, "max_inner": args.bcd_max_inner},
-        "drl": {"episodes": args.drl_episodes},
-    }
-    settings = {algo: {k: v for k, v in values.items() if v is not None} for algo, values in flags.items()}
-    return {algo: values for algo, values in settings.items() if values}
+    """Solver settings per algorithm from the flags of :func:`add_solver_options` (only those given).
+
+    Raises
+    ------
+    ConfigError
+        a value that cannot be read, or settings of a solver that ``--algorithm`` leaves out.
+    """
+    from skycache.cli.config_flags import given_flags, settings_from_args
+
+    settings = settings_from_args(args)
+    for algorithm in settings:
+        if args.algorithms and algorithm not in args.algorithms:
+            raise ConfigError(
+                f"{given_flags(args, algorithm)[0]} sets solver {algorithm}, which --algorithm "
+                f"{','.join(args.algorithms)} leaves out"
+            )
+    return settings
 
 
 def run(args: argparse.Namespace) -> int:
@@ -206,8 +221,11 @@ def run(args: argparse.Namespace) -> int:
         finally:
             store.close()
     if failed:
-        print(f"skycache: {failed} case{'s' * (failed > 1)} failed (stored with their errors; "
-              "`skycache report` lists them, --retry-failed runs them again)", file=sys.stderr)
+        print(
+            f"skycache: {failed} case{'s' * (failed > 1)} failed (stored with their errors; "
+            "`skycache report` lists them, --retry-failed runs them again)",
+            file=sys.stderr,
+        )
         return FAILED_EXIT
     return 0
 
@@ -304,8 +322,11 @@ def _dry_run(args: argparse.Namespace, plans: list, cases: dict) -> int:
         for sweep, _ in plans:
             todo = cases[sweep.name]
             sources = {(c.algorithm, c.backend): source_fingerprint(c.algorithm, c.backend) for c in todo}
-            stored = (store.finished_keys(sweep.name, not args.retry_failed, sources if args.rerun_stale else None)
-                      if store is not None else set())
+            stored = (
+                store.finished_keys(sweep.name, not args.retry_failed, sources if args.rerun_stale else None)
+                if store is not None
+                else set()
+            )
             print("\n".join(plan_lines(sweep.name, todo, stored, timings, workers)))
     finally:
         if store is not None:

@@ -29,20 +29,39 @@ def register(sub: argparse._SubParsersAction) -> None:
     what = p.add_subparsers(dest="cluster_command", required=True)
     w = what.add_parser("worker", help="start workers attached to a running Dask scheduler")
     w.add_argument("address", metavar="ADDRESS", help="the scheduler, e.g. tcp://head-node:8786")
-    w.add_argument("--gpus", default="", metavar="IDS",
-                   help="GPU indices, comma-separated (e.g. 0,1): one worker per GPU with resource GPU=1")
-    w.add_argument("--cpus", type=int, default=0, metavar="N", help="N more workers without a GPU (default 0)")
+    w.add_argument(
+        "--gpus",
+        default="",
+        metavar="IDS",
+        help="GPU indices, comma-separated (e.g. 0,1): one worker per GPU with resource GPU=1",
+    )
+    w.add_argument(
+        "--cpus", type=int, default=0, metavar="N", help="N more workers without a GPU (default 0)"
+    )
     w.add_argument("--name", default=socket.gethostname(), help="worker name prefix (default: host name)")
     w.set_defaults(handler=run)
 
 
-def worker_commands(address: str, gpus: list[str], cpus: int, name: str) -> list[tuple[list[str], dict[str, str]]]:
+def worker_commands(
+    address: str, gpus: list[str], cpus: int, name: str
+) -> list[tuple[list[str], dict[str, str]]]:
     """(command line, environment) of every worker process to start."""
-    base = [sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1", "--nworkers", "1",
-            "--no-dashboard"]
+    base = [
+        sys.executable,
+        "-m",
+        "distributed.cli.dask_worker",
+        address,
+        "--nthreads",
+        "1",
+        "--nworkers",
+        "1",
+        "--no-dashboard",
+    ]
     env = {**os.environ, **WORKER_ENV}
-    out = [([*base, "--resources", "GPU=1", "--name", f"{name}-gpu{gpu}"], {**env, "CUDA_VISIBLE_DEVICES": gpu})
-           for gpu in gpus]
+    out = [
+        ([*base, "--resources", "GPU=1", "--name", f"{name}-gpu{gpu}"], {**env, "CUDA_VISIBLE_DEVICES": gpu})
+        for gpu in gpus
+    ]
     out += [([*base, "--name", f"{name}-cpu{i}"], {**env, "CUDA_VISIBLE_DEVICES": ""}) for i in range(cpus)]
     return out
 
@@ -51,7 +70,9 @@ def run(args: argparse.Namespace) -> int:
     gpus = [g.strip() for g in args.gpus.split(",") if g.strip()]
     bad = [g for g in gpus if not g.isdigit()]
     if bad or len(set(gpus)) != len(gpus):
-        raise ConfigError(f"--gpus must be distinct GPU indices separated by commas (e.g. 0,1), got {args.gpus!r}")
+        raise ConfigError(
+            f"--gpus must be distinct GPU indices separated by commas (e.g. 0,1), got {args.gpus!r}"
+        )
     if args.cpus < 0:
         raise ConfigError(f"--cpus must be an integer >= 0, got {args.cpus}")
     if not gpus and not args.cpus:
@@ -59,11 +80,19 @@ def run(args: argparse.Namespace) -> int:
     try:
         import distributed  # noqa: F401 - only checks that the cluster extra is installed
     except ImportError as exc:
-        raise BackendUnavailableError(f"skycache cluster needs distributed ({exc}): pip install 'skycache[cluster]'") from None
-    procs = [subprocess.Popen(cmd, env=env) for cmd, env in worker_commands(args.address, gpus, args.cpus, args.name)]
+        raise BackendUnavailableError(
+            f"skycache cluster needs distributed ({exc}): pip install 'skycache[cluster]'"
+        ) from None
+    procs = [
+        subprocess.Popen(cmd, env=env)
+        for cmd, env in worker_commands(args.address, gpus, args.cpus, args.name)
+    ]
     signal.signal(signal.SIGTERM, _interrupt)
-    print(f"skycache cluster: {len(gpus)} GPU and {args.cpus} CPU worker(s) for {args.address} "
-          f"(pids {', '.join(str(p.pid) for p in procs)}); Ctrl-C stops them", file=sys.stderr)
+    print(
+        f"skycache cluster: {len(gpus)} GPU and {args.cpus} CPU worker(s) for {args.address} "
+        f"(pids {', '.join(str(p.pid) for p in procs)}); Ctrl-C stops them",
+        file=sys.stderr,
+    )
     exited = None
     try:
         while exited is None:
@@ -75,8 +104,11 @@ def run(args: argparse.Namespace) -> int:
         _stop(procs)
     if exited is None:
         return 0
-    print(f"skycache cluster: worker pid {exited.pid} exited with status {exited.returncode}; "
-          "the others were stopped", file=sys.stderr)
+    print(
+        f"skycache cluster: worker pid {exited.pid} exited with status {exited.returncode}; "
+        "the others were stopped",
+        file=sys.stderr,
+    )
     return 1
 
 

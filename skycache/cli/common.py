@@ -1,24 +1,65 @@
-"""Options shared by the ``skycache`` subcommands: scenario selection and the backend switch."""
+"""Options shared by the ``skycache`` subcommands: scenario selection, the backend switch, stdout kept for results."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import ctypes
 import os
+import sys
 import tomllib
+from collections.abc import Iterator
 from typing import Any
 
-from skycache.errors import ParameterTypeError, ScenarioError
+import numpy as np
+
+from skycache.errors import BackendUnavailableError, ParameterTypeError, ScenarioError
+from skycache.evaluation import CONSTRAINTS, Evaluation
 from skycache.scenario import PRESETS, Scenario
+
+AUTO = "auto"
+SOLVER_BACKENDS: dict[str, tuple[str, ...]] = {
+    "ga": ("warp", "taichi", "numpy"),
+    "bcd": ("numpy", "warp", "taichi"),
+    "drl": ("numpy", "warp", "taichi"),
+    "nlp": ("numpy",),
+    "best": ("warp", "taichi", "numpy"),
+}
+"""The backends each solver computes with, the one ``--backend auto`` picks first.
+
+The GA (and the portfolio ``best``, whose GA stage runs on the call's backend) evolves whole
+populations per launch: the fused float32 engines of Warp, then Taichi, are the fastest installed
+(docs/ga.md, Performance). The BCD and the DRL evaluate one solution at a time, where the float64
+numpy reference has no launch overhead. The NLP computes with CasADi on the CPU; its backend only
+labels the result, so only numpy is honest."""
+CONSTRAINT_LABELS = {
+    "speed": "speed (29f)",
+    "endpoints": "endpoints (29g)",
+    "box": "box",
+    "bounds": "bounds (29e, 29h)",
+    "energy": "energy (29d)",
+    "29b": "29b",
+    "29c": "29c",
+}
+"""Constraint names of :data:`skycache.evaluation.CONSTRAINTS` with their equations, for messages."""
 
 
 def add_scenario_options(parser: argparse.ArgumentParser) -> None:
     """``--preset P | --scenario FILE`` and repeatable ``--set NAME=VALUE``."""
     group = parser.add_argument_group("scenario")
     src = group.add_mutually_exclusive_group()
-    src.add_argument("--preset", default="reference", help=f"named preset: {', '.join(PRESETS)} (default: reference)")
+    src.add_argument(
+        "--preset", default="reference", help=f"named preset: {', '.join(PRESETS)} (default: reference)"
+    )
     src.add_argument("--scenario", metavar="FILE", help="scenario TOML file (every parameter, SI units)")
-    group.add_argument("--set", dest="overrides", metavar="NAME=VALUE", action="append", default=[],
-                       help="override one parameter, e.g. --set T=30 --set 'qI=[[0,10,10],[0,10,5]]'")
+    group.add_argument(
+        "--set",
+        dest="overrides",
+        metavar="NAME=VALUE",
+        action="append",
+        default=[],
+        help="override one parameter, e.g. --set T=30 --set 'qI=[[0,10,10],[0,10,5]]'",
+    )
 
 
 def parse_override(text: str) -> tuple[str, Any]:
@@ -30,7 +71,9 @@ def parse_override(text: str) -> tuple[str, Any]:
     try:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
     except tomllib.TOMLDecodeError:
-        raise ParameterTypeError(f"parameter {name!r} must be a number (or a list of numbers), got {raw!r}") from None
+        raise ParameterTypeError(
+            f"parameter {name!r} must be a number (or a list of numbers), got {raw!r}"
+        ) from None
     return name, value
 
 
@@ -43,10 +86,131 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     return Scenario.preset(args.preset, **overrides)
 
 
-def add_backend_options(parser: argparse.ArgumentParser) -> None:
-    """``--backend`` and ``--device``, defaulting to $SKYCACHE_BACKEND / $SKYCACHE_DEVICE."""
+# ---------------------------------------------------------------------- backend and device
+def add_backend_options(parser: argparse.ArgumentParser, auto: bool = True) -> None:
+    """``--backend`` and ``--device``, defaulting to $SKYCACHE_BACKEND / $SKYCACHE_DEVICE, else ``auto``.
+
+    ``auto=True``: auto is resolved per solver by :func:`resolve_target`; ``auto=False`` (a
+    command that evaluates given solutions): auto is the float64 numpy reference on the CPU.
+    """
+    if auto:
+        meaning = (
+            "the fastest installed backend for the solver",
+            "cuda where a GPU is visible and the backend uses it",
+        )
+    else:
+        meaning = ("numpy, the float64 reference", "cpu")
     group = parser.add_argument_group("compute backend")
-    group.add_argument("--backend", default=os.environ.get("SKYCACHE_BACKEND", "numpy"),
-                       help="numpy | warp | taichi (default: $SKYCACHE_BACKEND or numpy)")
-    group.add_argument("--device", default=os.environ.get("SKYCACHE_DEVICE", "cpu"),
-                       help="cpu | cuda (default: $SKYCACHE_DEVICE or cpu)")
+    group.add_argument(
+        "--backend",
+        default=os.environ.get("SKYCACHE_BACKEND", AUTO),
+        help=f"auto | numpy | warp | taichi (default: $SKYCACHE_BACKEND or auto; auto: {meaning[0]})",
+    )
+    group.add_argument(
+        "--device",
+        default=os.environ.get("SKYCACHE_DEVICE", AUTO),
+        help=f"auto | cpu | cuda (default: $SKYCACHE_DEVICE or auto; auto: {meaning[1]})",
+    )
+
+
+def resolve_target(algorithm: str, backend: str, device: str) -> tuple[str, str]:
+    """The (backend, device) that solver ``algorithm`` runs on, ``auto`` resolved; checked before any work.
+
+    ``--backend auto`` takes the first installed backend of :data:`SOLVER_BACKENDS` that runs on
+    the device; ``--device auto`` is "cuda" when a CUDA GPU is visible and the backend is not
+    numpy, else "cpu".
+
+    Raises
+    ------
+    BackendUnavailableError
+        an unknown name, a backend the solver does not compute with, a backend that is not
+        installed, or a device it cannot use (``--device cuda`` with numpy, or without a GPU).
+    """
+    from skycache.kernels.registry import BACKENDS, DEVICES, PACKAGES, available_backends, cuda_present
+
+    if backend != AUTO and backend not in BACKENDS:
+        raise BackendUnavailableError(
+            f"unknown backend {backend!r}; available backends: auto, {', '.join(BACKENDS)}"
+        )
+    if device != AUTO and device not in DEVICES:
+        raise BackendUnavailableError(
+            f"unknown device {device!r}; allowed devices: auto, {', '.join(DEVICES)}"
+        )
+    usable = SOLVER_BACKENDS.get(algorithm, ("numpy",))
+    if backend != AUTO and backend not in usable:
+        raise BackendUnavailableError(
+            f"solver {algorithm} computes with {', '.join(usable)} only, not --backend {backend}"
+        )
+    on_gpu = [b for b in (usable if backend == AUTO else (backend,)) if b != "numpy"]
+    if device == "cuda" and not on_gpu:
+        gpu_backends = [b for b in usable if b != "numpy"]
+        hint = (
+            f"solver {algorithm} computes on CUDA with --backend {' or '.join(gpu_backends)}"
+            if gpu_backends
+            else f"solver {algorithm} computes on the CPU only"
+        )
+        raise BackendUnavailableError(f"--device cuda: the numpy backend runs on the CPU only; {hint}")
+    gpu = device in (AUTO, "cuda") and cuda_present()
+    if device == "cuda" and not gpu:
+        raise BackendUnavailableError("--device cuda: no CUDA GPU is visible here (use --device cpu or auto)")
+    installed = set(available_backends())
+    candidates = [b for b in (usable if backend == AUTO else (backend,)) if b in installed]
+    if not candidates:
+        from skycache.kernels.registry import get_backend
+
+        get_backend(backend)  # raises, naming the package to install
+    if device == "cuda":
+        installed_gpu = [b for b in candidates if b != "numpy"]
+        if not installed_gpu:
+            raise BackendUnavailableError(
+                f"--device cuda: none of {', '.join(on_gpu)} is installed "
+                f"(pip install {' or '.join(PACKAGES[b][1] for b in on_gpu)})"
+            )
+        return installed_gpu[0], "cuda"
+    chosen = candidates[0]
+    return chosen, "cuda" if device == AUTO and gpu and chosen != "numpy" else "cpu"
+
+
+# ---------------------------------------------------------------------- output
+@contextlib.contextmanager
+def results_only_stdout() -> Iterator[None]:
+    """Within: whatever is written to stdout (by Python or by a library's C code: Warp, Taichi,
+    IPOPT, a solver log) goes to stderr, so stdout carries only the command's results.
+
+    File descriptor 1 is pointed at 2 and restored after C's stdio buffers are flushed; where the
+    descriptors cannot be duplicated, only Python-level writes are redirected.
+    """
+    sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+        os.dup2(2, 1)
+    except OSError:
+        saved = None
+    try:
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        if saved is not None:
+            _flush_c_stdio()
+            os.dup2(saved, 1)
+            os.close(saved)
+
+
+def _flush_c_stdio() -> None:
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None).fflush(None)
+
+
+def feasibility_line(ev: Evaluation) -> str:
+    """``feasible: yes`` or ``feasible: no (29c fails for UAV 2, margin -0.03; ...)``: every failed check named."""
+    failed = [
+        f"{CONSTRAINT_LABELS.get(k, k)} fails for UAV {m + 1}, margin {float(ev.margins[k][m]):.3g}"
+        for m in range(np.size(ev.feasible))
+        for k in CONSTRAINTS
+        if not bool(ev.constraints[k][m])
+    ]
+    return (
+        "feasible: yes (every constraint holds for every UAV)"
+        if not failed
+        else f"feasible: no ({'; '.join(failed)})"
+    )

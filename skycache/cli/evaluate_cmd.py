@@ -12,7 +12,14 @@ import sys
 
 import numpy as np
 
-from skycache.cli.common import add_backend_options, add_scenario_options, parse_override, scenario_from_args
+from skycache.cli.common import (
+    AUTO,
+    add_backend_options,
+    add_scenario_options,
+    parse_override,
+    results_only_stdout,
+    scenario_from_args,
+)
 from skycache.errors import SolutionFileError
 from skycache.kernels import CONSTRAINTS, get_backend
 from skycache.provenance import finite_json
@@ -23,13 +30,20 @@ DEFAULT_PRESET = "reference"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("evaluate", help="evaluate a solution file or run folder (or the authors' initial point)")
-    p.add_argument("solution", nargs="?",
-                   help="solution file (.npz or .json, as written by skycache) or a run folder of `skycache solve`")
-    p.add_argument("--initial", action="store_true", help="evaluate the authors' initial point (MODEL.md section 8)")
+    p = sub.add_parser(
+        "evaluate", help="evaluate a solution file or run folder (or the authors' initial point)"
+    )
+    p.add_argument(
+        "solution",
+        nargs="?",
+        help="solution file (.npz or .json, as written by skycache) or a run folder of `skycache solve`",
+    )
+    p.add_argument(
+        "--initial", action="store_true", help="evaluate the authors' initial point (MODEL.md section 8)"
+    )
     p.add_argument("--json", action="store_true", help="machine-readable output (strict JSON)")
     add_scenario_options(p)
-    add_backend_options(p)
+    add_backend_options(p, auto=False)
     p.set_defaults(handler=run, preset=None)  # None: no --preset given (the embedded scenario stays)
 
 
@@ -43,8 +57,8 @@ def run(args: argparse.Namespace) -> int:
         file = SolutionFile.read(args.solution)
         sc, source = _scenario_for(file, args)
         sol = file.solution.check_matches(sc, f"solution file {str(file.path)!r}")
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # non-finite results are reported below
-        ev = get_backend(args.backend, args.device).evaluate(sc, sol.q, sol.tau, sol.Pu, sol.Ps)
+    with results_only_stdout(), np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        ev = get_backend(*_target(args)).evaluate(sc, sol.q, sol.tau, sol.Pu, sol.Ps)  # non-finite: below
     bad = np.flatnonzero(~np.isfinite(ev.throughput))
     if bad.size:
         m = int(bad[0])
@@ -55,18 +69,29 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(finite_json({**ev.summary(), "scenario_source": source, "M": sc.M, "N": sc.N, "T": sc.T}))
         return 0
-    print(f"backend {ev.backend} ({ev.dtype}); M = {sc.M}, N = {sc.N}; scenario: {source}; margins are normalised "
-          f"slacks, ok when >= -{ev.tol:g}")
+    print(
+        f"backend {ev.backend} ({ev.dtype}); M = {sc.M}, N = {sc.N}; scenario: {source}; margins are normalised "
+        f"slacks, ok when >= -{ev.tol:g}"
+    )
     for m in range(sc.M):
-        print(f"UAV {m + 1}: throughput {ev.throughput[m] / 1e6:10.4f} Mbit   fitness {ev.fitness[m] / 1e6:10.4f} Mbit"
-              f"   feasible {bool(ev.feasible[m])}")
+        print(
+            f"UAV {m + 1}: throughput {ev.throughput[m] / 1e6:10.4f} Mbit   fitness {ev.fitness[m] / 1e6:10.4f} Mbit"
+            f"   feasible {bool(ev.feasible[m])}"
+        )
         for k in CONSTRAINTS:
             extra = ""
             if k == "energy" and ev.first_violation_29d[m] > 0:
                 extra = f"  (first violated in slot {int(ev.first_violation_29d[m])})"
-            print(f"    {k:<10} {'ok  ' if ev.constraints[k][m] else 'FAIL'}  margin {ev.margins[k][m]: .6g}{extra}")
+            print(
+                f"    {k:<10} {'ok  ' if ev.constraints[k][m] else 'FAIL'}  margin {ev.margins[k][m]: .6g}{extra}"
+            )
     print(f"total throughput {ev.throughput.sum() / 1e6:.4f} Mbit; all feasible: {bool(ev.feasible.all())}")
     return 0
+
+
+def _target(args: argparse.Namespace) -> tuple[str, str]:
+    """``--backend``/``--device``; ``auto`` (e.g. from $SKYCACHE_BACKEND) is the float64 numpy reference on the CPU."""
+    return ("numpy" if args.backend == AUTO else args.backend, "cpu" if args.device == AUTO else args.device)
 
 
 def _scenario_from_options(args: argparse.Namespace) -> Scenario:
@@ -80,14 +105,21 @@ def _scenario_for(file: SolutionFile, args: argparse.Namespace) -> tuple[Scenari
     changes it; either way one warning line goes to stderr.
     """
     where = f"embedded in {str(file.path)!r}"
-    flags = [f"--preset {args.preset}"] * bool(args.preset) + [f"--scenario {args.scenario}"] * bool(args.scenario)
+    flags = [f"--preset {args.preset}"] * bool(args.preset) + [f"--scenario {args.scenario}"] * bool(
+        args.scenario
+    )
     flags += [f"--set {text}" for text in args.overrides]
     if file.scenario is None:
         return _scenario_from_options(args), " ".join(flags) or f"preset {DEFAULT_PRESET} (none embedded)"
     if not flags:
         return file.scenario, where
-    print(f"skycache: warning: {' '.join(flags)} {'replaces' if args.preset or args.scenario else 'changes'} "
-          f"the scenario {where}", file=sys.stderr)
+    print(
+        f"skycache: warning: {' '.join(flags)} {'replaces' if args.preset or args.scenario else 'changes'} "
+        f"the scenario {where}",
+        file=sys.stderr,
+    )
     if args.preset or args.scenario:
         return _scenario_from_options(args), " ".join(flags)
-    return file.scenario.replace(**dict(parse_override(t) for t in args.overrides)), f"{where}, {' '.join(flags)}"
+    return file.scenario.replace(
+        **dict(parse_override(t) for t in args.overrides)
+    ), f"{where}, {' '.join(flags)}"

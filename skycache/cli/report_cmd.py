@@ -16,7 +16,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"SQLite results file of `skycache bench` (default "
         f"{DEFAULT_RESULTS} unless only --benchmarks is given)",
     )
-    p.add_argument("--out", metavar="DIR", help="output folder (default reports/report-<date>)")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="output folder (default runs/report-<date>; the tracked reports/ "
+        "folder holds the published reports)",
+    )
     p.add_argument(
         "--mode",
         choices=("auto", "full", "quick"),
@@ -40,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     from skycache.bench.report import write_report
 
     results = args.results or (None if args.benchmarks else DEFAULT_RESULTS)
-    out = args.out or f"reports/report-{_dt.date.today().isoformat()}"
+    out = args.out or f"runs/report-{_dt.date.today().isoformat()}"
     report = write_report(results, out, args.mode, args.benchmarks, args.notes)
     print(
         f"wrote {len(report.files)} files into {report.out}: "

@@ -1,63 +1,263 @@
-"""``skycache solve --algo bcd|ga|drl``: run a solver, write the solution, summary and a plot.
+"""``skycache solve``: run a registered solver, write the solution, summary and (``--plot``) a figure.
 
-The solvers come from the registry (:data:`skycache.solvers.SOLVERS`): each solver's ``cli``
-module adds its own options (``add_options``) and turns them into its config
-(``config_from_args``); this module owns the options common to all of them, builds the scheme
-and calls :func:`skycache.solvers.solve`.
+Every option is checked, the backend resolved and the output folder made before any work
+(:mod:`skycache.cli.run_folder`); a bad value is a one-line error with exit code 2. The solver
+options are generated from the config dataclasses (:mod:`skycache.cli.config_flags`), only those
+of the chosen solver are accepted. Progress goes to stderr; stdout carries the result lines only,
+or, with ``--json``, one JSON document.
+
+Ctrl-C (exit code 130): the solver stops at its next safe point and its best solution so far is
+saved with ``status = "interrupted"``, evaluated by the reference like a finished one: the GA after
+the generation chunk in flight, BCD before the next outer iteration (worker processes are ended;
+their unfinished runs keep the start point), the NLP after the IPOPT solve in flight, DRL after the
+training episode in flight (the current actor's greedy episode). A second Ctrl-C stops at once and
+saves nothing (within an IPOPT solve, CasADi ends that solve instead, and the NLP saves its point
+as after one Ctrl-C). A solver hands its best back by raising :class:`skycache.errors.SolveInterrupted`
+carrying ``results`` (a list of its own :class:`SolveResult`); where none comes back (a second
+Ctrl-C, or a portfolio interrupted in a stage, whose result is not the portfolio's), nothing is
+saved and the message says so, with the best objective the progress reported.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import time
+import dataclasses
+import math
+import sys
 from pathlib import Path
 
-from skycache.cli.common import add_backend_options, add_scenario_options, scenario_from_args
+from skycache.cli.common import (
+    add_backend_options,
+    add_scenario_options,
+    feasibility_line,
+    resolve_target,
+    results_only_stdout,
+    scenario_from_args,
+)
+from skycache.cli.config_flags import ALIASES, add_config_flags, given_flags, parse_value, settings_from_args
+from skycache.cli.limits import check_ga_size
+from skycache.cli.run_folder import RunFolder, given_run_folder, new_run_folder, write_atomic_file
+from skycache.errors import ConfigError, SolveInterrupted
 from skycache.progress import progress_bar
-from skycache.schemes import DEFAULT_ALTITUDE, SCHEMES, make_scheme
-from skycache.solvers import SOLVERS, get_solver, solve
+from skycache.provenance import finite_json
+from skycache.result import SolveResult
+from skycache.schemes import DEFAULT_ALTITUDE, SCHEMES, Scheme, make_scheme
+from skycache.solvers import SOLVERS, SolverEntry, attach_bound, get_solver, solve
+
+INTERRUPTED = "interrupted"
+INTERRUPTED_EXIT = 130
+"""Exit code after Ctrl-C (128 + SIGINT, as a shell reports it)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("solve", help="optimise trajectories, DTS ratios and powers (GA, BCD, ...)")
-    p.add_argument("--algo", choices=sorted(SOLVERS), default="ga",
-                   help="solver (default: ga): " + "; ".join(f"{e.name}: {e.description}" for e in SOLVERS.values()))
-    p.add_argument("--scheme", choices=SCHEMES, default="com", help="scheme of MODEL.md section 8 (default: com)")
-    p.add_argument("--H", type=float, default=DEFAULT_ALTITUDE, help="altitude [m] of the 2d-2uav scheme (default 5)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--out", metavar="DIR", help="output folder (default: runs/<algo>-<scheme>-<time>)")
+    p = sub.add_parser(
+        "solve",
+        help="optimise trajectories, DTS ratios and powers (GA, BCD, NLP, DRL, ...)",
+        description="Run a solver on a scenario and write solution.npz/.json, scenario.toml and "
+        "summary.json into a run folder.",
+    )
+    p.add_argument(
+        "--algorithm",
+        "--algo",
+        choices=sorted(SOLVERS),
+        default="ga",
+        help="solver (default ga): " + "; ".join(f"{e.name}: {e.description}" for e in SOLVERS.values()),
+    )
+    p.add_argument(
+        "--scheme", choices=SCHEMES, default="com", help="scheme of MODEL.md section 8 (default com)"
+    )
+    p.add_argument(
+        "--altitude",
+        type=float,
+        default=DEFAULT_ALTITUDE,
+        metavar="H",
+        help=f"flight altitude H [m] of the 2d-2uav scheme (default {DEFAULT_ALTITUDE:g})",
+    )
+    p.add_argument(
+        "--seed",
+        metavar="INT",
+        help="random seed of a solver that draws random numbers (default: the solver's, 0)",
+    )
+    p.add_argument(
+        "--polish",
+        action="store_true",
+        help="refine the result by the NLP (exact LP for tau, then IPOPT); kept only where better",
+    )
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="run folder (default: a new runs/<algorithm>-<scheme>-<YYYYmmdd-HHMMSS>-<suffix>)",
+    )
+    p.add_argument(
+        "--overwrite", action="store_true", help="replace the run in an --out folder that holds one"
+    )
     p.add_argument("--plot", action="store_true", help="also write trajectories.png")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--json", action="store_true", help="also print the summary as JSON")
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print the summary as JSON on stdout (nothing else goes to stdout)",
+    )
     add_scenario_options(p)
     add_backend_options(p)
-    for entry in SOLVERS.values():
-        entry.cli().add_options(p.add_argument_group(f"{entry.name} options"))
+    add_config_flags(p)
+    p.epilog = "aliases: " + ", ".join(f"{a} = {t}" for a, t in ALIASES.items()) + ", --algo = --algorithm"
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Options -> config and scheme (every bad value fails here, before any work) -> solve -> files."""
-    args.out = args.out or f"runs/{args.algo}-{args.scheme}-{time.strftime('%Y%m%d-%H%M%S')}"
-    config = get_solver(args.algo).cli().config_from_args(args)
-    scheme = make_scheme(scenario_from_args(args), args.scheme, args.H)
-    with progress_bar(f"{args.algo} {args.scheme}", enabled=not args.quiet) as progress:
-        result = solve(args.algo, scheme, config, args.backend, args.device, progress)
-    out = Path(args.out)
-    paths = result.save(out)
+    """Options -> config, scheme, backend, folder (every bad value fails here, before any work) -> solve -> files."""
+    entry = get_solver(args.algorithm)
+    config = config_from_args(entry, args)
+    scheme = make_scheme(scenario_from_args(args), args.scheme, args.altitude)
+    backend, device = resolve_target(entry.name, args.backend, args.device)
+    if entry.name == "ga":
+        check_ga_size(scheme, config.population)
+    folder = (
+        given_run_folder(args.out, args.overwrite) if args.out else new_run_folder(entry.name, args.scheme)
+    )
+    try:
+        with results_only_stdout():
+            result = run_solver(entry, scheme, config, backend, device, folder, args)
+            paths = save(result, folder, args) if result is not None else None
+    except BaseException:
+        folder.discard()
+        raise
+    if result is None:
+        folder.discard()
+        return INTERRUPTED_EXIT
+    report(result, folder, paths, args, backend_choice(args))
+    if result.status == INTERRUPTED:
+        print(
+            f"skycache: interrupted after {result.iterations} iterations; the best solution so far is saved in "
+            f"{folder.path} (status interrupted)",
+            file=sys.stderr,
+        )
+        return INTERRUPTED_EXIT
+    return 0
+
+
+def run_solver(
+    entry: SolverEntry,
+    scheme: Scheme,
+    config,
+    backend: str,
+    device: str,
+    folder: RunFolder,
+    args: argparse.Namespace,
+) -> SolveResult | None:
+    """The solver's result; after Ctrl-C, the best so far where the solver hands it back (status
+    "interrupted"), else None (and the message saying that nothing is saved)."""
+    model = model_file(entry.name, config)
+    if model is not None:
+        config = dataclasses.replace(config, model_path=str(folder.path / model))
+    seen = {"done": 0, "total": 0, "best": math.nan}
+    try:
+        with progress_bar(f"{entry.name} {args.scheme} ({backend}/{device})", enabled=not args.quiet) as bar:
+
+            def progress(done: int, total: int, best: float) -> None:
+                seen.update(done=done, total=total, best=best)
+                bar(done, total, best)
+
+            return solve(entry.name, scheme, config, backend, device, progress, polish=args.polish)
+    except KeyboardInterrupt as exc:
+        handed = exc.results if isinstance(exc, SolveInterrupted) else []
+        partial = [r for r in handed if r.algorithm == entry.name]  # not a stage's (best)
+        if partial:
+            return attach_bound(partial[0], scheme)
+        print(
+            f"skycache: interrupted: solver {entry.name} handed back no solution, so nothing was "
+            f"saved{_progress_note(seen)}",
+            file=sys.stderr,
+        )
+        return None
+
+
+def config_from_args(entry: SolverEntry, args: argparse.Namespace):
+    """The config of solver ``entry``: its defaults, the generated flags given and ``--seed``.
+
+    Raises
+    ------
+    ConfigError
+        a flag of another solver, ``--seed`` for a solver without one, or a bad value.
+    """
+    for flag in given_flags(args):
+        owner = flag[2:].split("-", 1)[0]
+        if owner != entry.name:
+            raise ConfigError(
+                f"{flag} is an option of solver {owner}; this run solves with {entry.name} "
+                f"(--algorithm {entry.name})"
+            )
+    settings = settings_from_args(args).get(entry.name, {})
+    if args.seed is not None:
+        if "seed" not in {f.name for f in dataclasses.fields(entry.config_type())}:
+            raise ConfigError(f"--seed: solver {entry.name} draws no random numbers and takes no seed")
+        settings["seed"] = parse_value(int, args.seed, "--seed")
+    return entry.make_config(settings)
+
+
+def model_file(algorithm: str, config) -> str | None:
+    """The file name of the trained model a solver saves into the run folder (DRL, by agent); None for the others."""
+    if algorithm != "drl":
+        return None
+    return "drl_model.zip" if config.agent == "sb3" else "drl_model.pt"
+
+
+def backend_choice(args: argparse.Namespace) -> str:
+    """How the backend and device were chosen, for the summary line ("auto", or what was given)."""
+    given = [f"--{name} {getattr(args, name)}" for name in ("backend", "device")]
+    return ", ".join(given)
+
+
+def save(result: SolveResult, folder: RunFolder, args: argparse.Namespace) -> dict[str, Path]:
+    """Write the result (atomically) and, with ``--plot``, trajectories.png; with ``--overwrite``, delete
+    an earlier run's files that this run did not write."""
+    paths = result.save(folder.path)
     if args.plot:
         from skycache.plotting import plot_trajectories
 
-        paths["plot"] = plot_trajectories(result.scenario, result.solution, out / "trajectories.png",
-                                          f"{args.algo.upper()} {args.scheme}, T = {result.scenario.T:g} s")
+        title = f"{result.algorithm.upper()} {result.scheme}, T = {result.scenario.T:g} s"
+        paths["plot"] = write_atomic_file(
+            folder.path / "trajectories.png",
+            lambda tmp: plot_trajectories(result.scenario, result.solution, tmp, title),
+        )
+    model = result.info.get("model_path")
+    if model and Path(model).is_file():
+        paths["model"] = Path(model)
+    if args.overwrite:
+        folder.remove_stale(paths.values())
+    return paths
+
+
+def report(
+    result: SolveResult, folder: RunFolder, paths: dict[str, Path], args: argparse.Namespace, choice: str
+) -> None:
+    """The summary: JSON on stdout with ``--json``, else three lines ending with the feasibility verdict."""
     summary = result.summary()
-    print(f"{args.algo} ({result.backend}/{result.device}), scheme {args.scheme}: total throughput "
-          f"{summary['total_throughput_mbit']:.4f} Mbit "
-          f"(per UAV {', '.join(f'{x:.3f}' for x in summary['throughput_mbit'])}), "
-          f"feasible {all(summary['feasible'])}, {result.iterations} iterations, status {result.status}, "
-          f"{result.timings.get('total', float('nan')):.3f} s")
-    print(f"wrote {', '.join(str(p) for p in paths.values())}")
     if args.json:
-        print(json.dumps(summary, indent=2))
-    return 0
+        print(
+            finite_json(
+                {
+                    **summary,
+                    "run_folder": str(folder.path),
+                    "files": {k: str(p) for k, p in paths.items()},
+                    "feasibility": feasibility_line(result.evaluation),
+                }
+            )
+        )
+        return
+    bound = "" if result.bound is None else f", bound {result.bound / 1e6:.4f} Mbit (gap {result.gap:.3f})"
+    print(
+        f"{result.algorithm} on {result.backend}/{result.device} ({choice}), scheme {result.scheme}: total "
+        f"throughput {summary['total_throughput_mbit']:.4f} Mbit (per UAV "
+        f"{', '.join(f'{x:.3f}' for x in summary['throughput_mbit'])}){bound}, {result.iterations} iterations, "
+        f"status {result.status}, {result.timings.get('total', math.nan):.3f} s"
+    )
+    print(f"wrote {folder.path}: {', '.join(p.name for p in paths.values())}")
+    print(feasibility_line(result.evaluation))
+
+
+def _progress_note(seen: dict) -> str:
+    if not seen["done"]:
+        return ""
+    return f" (its progress had reached step {seen['done']} of {seen['total']}, best {seen['best'] / 1e6:.4f} Mbit)"

@@ -1,0 +1,38 @@
+"""Ctrl-C in a solver loop: the first SIGINT is deferred to the next safe point, a second one stops at once."""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
+INTERRUPTED = "interrupted"
+"""Status of a result whose run was stopped by Ctrl-C (:class:`skycache.errors.SolveInterrupted`)."""
+
+
+@contextmanager
+def deferred_interrupt() -> Iterator[Callable[[], bool]]:
+    """Within: the first SIGINT is recorded (the callable yielded tells whether one came) instead of
+    raised, so the step in flight (a GA chunk, an IPOPT solve, a BCD outer iteration, a DRL episode)
+    finishes and the solver's state stays consistent; a second SIGINT raises ``KeyboardInterrupt`` at
+    once. Only in the main thread, and only where SIGINT has Python's default handler (elsewhere, e.g.
+    nested in another solver's deferral, nothing changes and the callable stays False)."""
+    if (
+        threading.current_thread() is not threading.main_thread()
+        or signal.getsignal(signal.SIGINT) is not signal.default_int_handler
+    ):
+        yield lambda: False
+        return
+    received: list[int] = []
+
+    def record(signum: int, frame: object) -> None:
+        if received:
+            raise KeyboardInterrupt
+        received.append(signum)
+
+    signal.signal(signal.SIGINT, record)
+    try:
+        yield lambda: bool(received)
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)

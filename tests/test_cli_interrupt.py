@@ -1,0 +1,391 @@
+"""Ctrl-C: GA, BCD, NLP and DRL hand back their best so far (status "interrupted"), ``skycache solve``
+saves it and exits 130; a second Ctrl-C saves nothing and says so; ``skycache bench`` stops with 130
+and keeps every finished case. Real SIGINTs, to this process (the solver loops) and to child processes."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from skycache.bcd import BCDConfig
+from skycache.bcd.solver import solve as solve_bcd
+from skycache.bench.store import ResultStore
+from skycache.drl import DRLConfig
+from skycache.drl.agent import solve as solve_drl
+from skycache.errors import SolveInterrupted
+from skycache.ga import GAConfig
+from skycache.ga.algorithm import GAInterrupted, solve
+from skycache.interrupt import deferred_interrupt
+from skycache.kernels.numpy_backend import evaluate_solution
+from skycache.nlp import NLPConfig
+from skycache.nlp.solver import solve as solve_nlp
+from skycache.scenario import Scenario
+from skycache.schemes import make_scheme
+from skycache.solution import Solution, SolutionFile
+
+SKYCACHE = [sys.executable, "-m", "skycache"]
+
+
+def _sigint_at(call: int, times: int = 1):
+    """A progress callback that sends this process ``times`` SIGINTs at its ``call``-th report."""
+    calls = []
+
+    def progress(done: int, total: int, best: float) -> None:
+        calls.append(done)
+        if len(calls) == call:
+            for _ in range(times):
+                os.kill(os.getpid(), signal.SIGINT)
+
+    return progress, calls
+
+
+def test_the_ga_stops_after_the_chunk_in_flight_and_hands_back_its_best():
+    sc = Scenario.preset("reference", T=5.0)
+    progress, calls = _sigint_at(3)
+    with pytest.raises(GAInterrupted) as info:
+        solve(
+            make_scheme(sc, "com"),
+            GAConfig(population=20, max_generations=10_000, history_every=5),
+            "numpy",
+            "cpu",
+            progress,
+        )
+    (result,) = info.value.results
+    assert calls == [5, 10, 15] and result.status == "interrupted" and result.iterations == 15
+    assert len(result.history) == 4 and result.info["history_generations"] == [0, 5, 10, 15]
+    reference = evaluate_solution(result.scenario, result.solution)  # the saved numbers are the reference's
+    np.testing.assert_array_equal(result.evaluation.throughput, reference.throughput)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_a_second_ctrl_c_stops_the_ga_at_once_without_results():
+    progress, calls = _sigint_at(2, times=2)
+    with pytest.raises(KeyboardInterrupt) as info:
+        solve(
+            make_scheme(Scenario.preset("reference", T=5.0), "com"),
+            GAConfig(population=20, max_generations=10_000, history_every=5),
+            "numpy",
+            "cpu",
+            progress,
+        )
+    assert not isinstance(info.value, GAInterrupted) and calls == [5, 10]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_ga_interrupted_is_the_shared_solve_interrupted():
+    assert issubclass(GAInterrupted, SolveInterrupted) and issubclass(SolveInterrupted, KeyboardInterrupt)
+
+
+def test_the_deferral_records_the_first_sigint_and_raises_on_the_second():
+    with deferred_interrupt() as interrupted:
+        assert not interrupted()
+        os.kill(os.getpid(), signal.SIGINT)
+        assert interrupted()
+        with (
+            pytest.raises(KeyboardInterrupt),
+            deferred_interrupt() as inner,
+        ):  # nested: a no-op, no new deferral
+            assert not inner()
+            os.kill(os.getpid(), signal.SIGINT)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def _interrupted_result(run, sends_at: int):
+    """``run(progress)``'s :class:`SolveInterrupted` result after a SIGINT at the ``sends_at``-th progress
+    report, with the reports seen; checks that the result carries the reference's evaluation."""
+    progress, calls = _sigint_at(sends_at)
+    with pytest.raises(SolveInterrupted) as info:
+        run(progress)
+    (result,) = info.value.results
+    assert result.status == "interrupted"
+    reference = evaluate_solution(result.scenario, result.solution)
+    np.testing.assert_array_equal(result.evaluation.throughput, reference.throughput)
+    np.testing.assert_array_equal(result.evaluation.feasible, reference.feasible)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    return result, calls
+
+
+def test_the_nlp_stops_after_the_ipopt_solve_in_flight():
+    sc = Scenario.preset("reference", T=10.0)
+    config = NLPConfig(kinds=("initial", "line", "random"), random_starts=40)
+    result, calls = _interrupted_result(
+        lambda progress: solve_nlp(make_scheme(sc, "com"), config, progress=progress), 3
+    )
+    # UAV 0 solved the 3 starts before the signal and no more (feasible); UAV 1 none, and none of its
+    # start points is feasible at T = 10 s: it keeps the authors' initial point, infeasible by the reference
+    assert calls == [1, 2, 3] and result.info["starts_solved"] == [3, 0]
+    assert (
+        result.evaluation.feasible.tolist() == [True, False]
+        and result.info["uav"][1]["stopped"] == "interrupted"
+    )
+    initial = Solution.initial(sc)
+    for name in ("q", "tau", "Pu", "Ps"):
+        np.testing.assert_array_equal(getattr(result.solution, name)[1], getattr(initial, name)[1])
+
+
+def test_bcd_stops_before_the_next_outer_iteration():
+    sc = Scenario.preset("reference", T=10.0)
+    config = BCDConfig(starts="initial", max_outer=10_000, epsilon=1e-12, workers=1)
+    result, calls = _interrupted_result(
+        lambda progress: solve_bcd(make_scheme(sc, "com"), config, progress=progress), 1
+    )
+    # the signal came in UAV 0's first outer iteration: it completes that one; UAV 1 keeps its start point,
+    # the authors' initial point
+    assert result.info["outer_iterations"] == [1, 0] and result.info["uav_status"] == ["interrupted"] * 2
+    assert (
+        sum(result.info["starts"][0][0]["updates"]["power"].values()) == 1
+    )  # one power step: one outer iteration
+    initial = Solution.initial(sc)
+    np.testing.assert_array_equal(result.solution.q[1], initial.q[1])
+    assert calls[0] == 1 and len(calls) < 2 * (2 * config.max_inner + 1)
+
+
+@pytest.mark.parametrize("agent", ["lean", "sb3"])
+def test_drl_stops_after_the_episode_in_flight_with_the_greedy_episode(agent):
+    sc = Scenario.preset("reference", T=5.0)
+    config = DRLConfig(episodes=100_000, learning_starts=20, agent=agent)
+    result, calls = _interrupted_result(
+        lambda progress: solve_drl(make_scheme(sc, "com"), config, progress=progress), 4
+    )
+    assert calls == [1, 2, 3, 4] and result.iterations == 4 and result.info["episodes"] == 4
+
+
+def _start(argv: list[str], ready: Path, wait_s: float) -> subprocess.Popen:
+    """Start ``skycache ARGV``; once ``ready`` exists, ``wait_s`` more seconds; then SIGINT."""
+    proc = subprocess.Popen([*SKYCACHE, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    while not ready.exists():
+        assert proc.poll() is None, f"ended before the signal: {proc.communicate()}"
+        assert time.monotonic() < deadline, "never got ready"
+        time.sleep(0.1)
+    time.sleep(wait_s)
+    assert proc.poll() is None, f"ended before the signal: {proc.communicate()}"
+    proc.send_signal(signal.SIGINT)
+    return proc
+
+
+def _saved_interrupted(proc: subprocess.Popen, out: Path) -> dict:
+    """The summary of the run ``proc`` saved in ``out`` after Ctrl-C; checks exit code 130, no traceback,
+    status "interrupted" in summary and solution file, and the summary's numbers are the reference's."""
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "the best solution so far is saved in" in stderr
+    summary = json.loads((out / "summary.json").read_text())
+    file = SolutionFile.read(out / "solution.json")
+    assert summary["status"] == "interrupted" and file.solver["status"] == "interrupted"
+    ev = evaluate_solution(file.scenario, file.solution)
+    assert np.isclose(summary["total_throughput_mbit"], ev.throughput.sum() / 1e6, rtol=1e-12)
+    assert summary["feasible"] == ev.feasible.tolist()
+    assert "status interrupted" in stdout.splitlines()[0] and stdout.splitlines()[-1].startswith("feasible: ")
+    return summary
+
+
+def test_sigint_to_skycache_solve_saves_the_ga_best_so_far(tmp_path):
+    out = tmp_path / "run"
+    proc = _start(
+        [
+            "solve",
+            "--backend",
+            "numpy",
+            "--set",
+            "T=5",
+            "--generations",
+            "100000000",
+            "--quiet",
+            "--out",
+            str(out),
+        ],
+        out,
+        3.0,
+    )
+    summary = _saved_interrupted(proc, out)
+    assert 0 < summary["iterations"] < 100_000_000
+
+
+def test_sigint_to_skycache_solve_saves_the_nlp_best_so_far(tmp_path):
+    out = tmp_path / "run"
+    proc = _start(
+        [
+            "solve",
+            "--algo",
+            "nlp",
+            "--set",
+            "T=10",
+            "--nlp-kinds",
+            "hover,random",
+            "--nlp-random-starts",
+            "100",
+            "--quiet",
+            "--out",
+            str(out),
+        ],
+        out,
+        2.0,
+    )
+    summary = _saved_interrupted(proc, out)
+    solved = summary["info"]["starts_solved"]
+    assert summary["feasible"] == [True, True] and 0 < sum(solved) < 2 * 105
+    assert "interrupted" in [u["stopped"] for u in summary["info"]["uav"]]
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_sigint_to_skycache_solve_saves_the_bcd_best_so_far(tmp_path, workers):
+    out = tmp_path / "run"
+    proc = _start(
+        [
+            "solve",
+            "--algo",
+            "bcd",
+            "--set",
+            "T=30",
+            "--bcd-starts",
+            "structured",
+            "--bcd-workers",
+            str(workers),
+            "--bcd-max-outer",
+            "10000",
+            "--bcd-epsilon",
+            "1e-12",
+            "--quiet",
+            "--out",
+            str(out),
+        ],
+        out,
+        2.0,
+    )
+    summary = _saved_interrupted(proc, out)
+    assert summary["feasible"] == [True, True] and summary["info"]["workers"] == workers
+    assert "interrupted" in [s["status"] for runs in summary["info"]["starts"] for s in runs]
+
+
+def test_sigint_to_skycache_solve_saves_the_drl_greedy_episode(tmp_path):
+    out = tmp_path / "run"
+    proc = _start(
+        [
+            "solve",
+            "--algo",
+            "drl",
+            "--set",
+            "T=5",
+            "--drl-episodes",
+            "100000000",
+            "--quiet",
+            "--out",
+            str(out),
+        ],
+        out,
+        2.0,
+    )
+    summary = _saved_interrupted(proc, out)
+    assert 0 < summary["iterations"] == summary["info"]["episodes"] < 100_000_000
+    assert (out / "drl_model.pt").is_file()
+
+
+def test_a_second_sigint_to_skycache_solve_saves_nothing_and_says_so(tmp_path):
+    out = tmp_path / "run"  # both SIGINTs come within one outer iteration of BCD
+    proc = _start(
+        [
+            "solve",
+            "--algorithm",
+            "bcd",
+            "--set",
+            "T=30",
+            "--bcd-starts",
+            "structured",
+            "--bcd-workers",
+            "1",
+            "--quiet",
+            "--out",
+            str(out),
+        ],
+        out,
+        2.0,
+    )
+    time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and stdout == "", stderr
+    assert (
+        stderr.strip()
+        .splitlines()[-1]
+        .startswith("skycache: interrupted: solver bcd handed back no solution, so nothing was saved")
+    )
+    assert "Traceback" not in stderr and not out.exists()  # the folder it made is gone again
+
+
+def test_a_second_sigint_within_an_ipopt_solve_ends_it_and_the_nlp_still_saves(tmp_path):
+    out = tmp_path / "run"  # at T = 60 s one IPOPT solve takes seconds: both SIGINTs come within it
+    proc = _start(
+        ["solve", "--algo", "nlp", "--set", "T=60", "--nlp-kinds", "initial", "--quiet", "--out", str(out)],
+        out,
+        1.5,
+    )
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)  # CasADi catches it in IPOPT's callback: the solve ends at its iterate
+    summary = _saved_interrupted(proc, out)
+    (record,) = summary["info"]["uav"][0]["starts"]
+    assert summary["info"]["starts_solved"] == [1, 0] and record["status"] == "NonIpopt_Exception_Thrown"
+    assert record["iterations"] < 3000
+
+
+SWEEP = """
+name = "interrupt"
+algorithms = ["ga"]
+[fixed]
+T = 5.0
+S = 10e6
+[config.ga]
+max_generations = 20
+population = 20
+[[variants]]
+algorithm = "ga"
+name = "long"
+config = { max_generations = 100000000 }
+"""
+
+
+def test_sigint_to_skycache_bench_keeps_every_finished_case(tmp_path):
+    sweep, results = tmp_path / "interrupt.toml", tmp_path / "results.sqlite"
+    sweep.write_text(SWEEP)
+    argv = ["bench", "sweep", str(sweep), "--results", str(results), "--quiet"]
+    proc = subprocess.Popen([*SKYCACHE, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    while not _stored(results):  # the short case is stored, the long one runs
+        assert proc.poll() is None, f"ended before the signal: {proc.communicate()}"
+        assert time.monotonic() < deadline, "the first case was never stored"
+        time.sleep(0.2)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "Traceback" not in stderr
+    assert stderr.strip().splitlines()[-1] == (
+        f"skycache: interrupted; every finished case is stored in {results} (the same command resumes)"
+    )
+    store = ResultStore(results)
+    try:
+        rows = store.rows()
+    finally:
+        store.close()
+    assert [(r["variant"], r["status"]) for r in rows] == [("default", "ok")]
+    plan = subprocess.run(
+        [*SKYCACHE, *argv, "--dry-run"], check=False, capture_output=True, text=True, timeout=120
+    )
+    assert plan.returncode == 0 and "1 already stored, 1 to run" in plan.stdout, plan.stdout
+
+
+def _stored(results: Path) -> bool:
+    if not results.exists():
+        return False
+    store = ResultStore(results, create=False)
+    try:
+        return len(store.rows()) > 0
+    finally:
+        store.close()
