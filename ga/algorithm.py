@@ -23,6 +23,7 @@ from skycache.ga.config import GAConfig
 from skycache.ga.encoding import decode
 from skycache.ga.engine import Engine
 from skycache.ga.initialisation import Evaluator
+from skycache.ga.limits import check_batch_memory
 from skycache.interrupt import INTERRUPTED, deferred_interrupt
 from skycache.kernels.numpy_backend import evaluate as reference_evaluate
 from skycache.kernels.numpy_backend import evaluate_solution
@@ -127,6 +128,7 @@ def solve_batch(
         raise ParameterTypeError("the GA solves a Scheme: skycache.schemes.make_scheme(scenario, name, H)")
     t0 = time.perf_counter()
     batch = scheme_batch(list(schemes), [config.seed] if seeds is None else list(seeds), config.tau_max)
+    check_batch_memory(batch.B, config.population, batch.N)
     engine = make_engine(backend, batch, config, device, evaluate)
     t1 = time.perf_counter()
     engine.initialise()

@@ -177,3 +177,14 @@ def test_cli_options_make_the_config():
     assert config() == GAConfig()
     with pytest.raises(ConfigError, match="population = 5"):
         config("--population", "5")
+
+
+def test_a_batch_larger_than_the_memory_is_refused_before_any_allocation():
+    from skycache.ga.limits import batch_bytes, check_batch_memory
+
+    assert batch_bytes(2, 100, 40) == 700 * 2 * 100 * 40
+    check_batch_memory(2, 100, 40, available=batch_bytes(2, 100, 40))
+    with pytest.raises(
+        ConfigError, match=r"^GA batch of B = 10000 populations x I = 100 individuals x N = 40 slots"
+    ):
+        check_batch_memory(10_000, 100, 40, available=2**30)

@@ -10,28 +10,9 @@ feasible initial population.
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 from skycache.errors import ConfigError
+from skycache.ga.limits import GA_BYTES_PER_INDIVIDUAL_SLOT, available_memory, batch_bytes
 from skycache.schemes import Scheme
-
-GA_BYTES_PER_INDIVIDUAL_SLOT = 700
-"""Measured peak resident bytes of a GA run per individual and slot (the larger, Warp, figure)."""
-
-
-def available_memory() -> int | None:
-    """Bytes of memory available now (``MemAvailable`` of /proc/meminfo, else free pages); None if unknown."""
-    try:
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemAvailable:"):
-                return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return None
 
 
 def check_ga_size(scheme: Scheme, population: int, available: int | None = None) -> None:
@@ -45,7 +26,7 @@ def check_ga_size(scheme: Scheme, population: int, available: int | None = None)
     """
     available = available_memory() if available is None else available
     sc = scheme.scenario
-    need = GA_BYTES_PER_INDIVIDUAL_SLOT * sc.M * population * sc.N
+    need = batch_bytes(sc.M, population, sc.N)
     if available is not None and need > available:
         raise ConfigError(
             f"--ga-population {population}: B = {sc.M} populations x I = {population} individuals x N = {sc.N} "

@@ -1,0 +1,53 @@
+"""The GA's memory guard: refuse, before any allocation, a batch this machine cannot hold.
+
+A batch holds ``B`` populations of ``I`` individuals of ``N`` slots; the peak resident memory of a
+run was measured at 500-700 bytes per individual and slot (numpy and Warp engines on the CPU,
+I = 20,000, N = 40 and 160: 0.86-3.8 GB), most of it while drawing the feasible initial population.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from skycache.errors import ConfigError
+
+GA_BYTES_PER_INDIVIDUAL_SLOT = 700
+"""Measured peak resident bytes of a GA run per individual and slot (the larger, Warp, figure)."""
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available now (``MemAvailable`` of /proc/meminfo, else free pages); None if unknown."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def batch_bytes(populations: int, population: int, N: int) -> int:
+    """Estimated peak memory [bytes] of ``populations`` populations of ``population`` individuals of ``N`` slots."""
+    return GA_BYTES_PER_INDIVIDUAL_SLOT * populations * population * N
+
+
+def check_batch_memory(populations: int, population: int, N: int, available: int | None = None) -> None:
+    """Refuse a GA batch whose estimated peak memory exceeds the memory available now.
+
+    Raises
+    ------
+    ConfigError
+        naming the batch (B populations of I individuals of N slots), the estimate and what is available.
+    """
+    available = available_memory() if available is None else available
+    need = batch_bytes(populations, population, N)
+    if available is not None and need > available:
+        raise ConfigError(
+            f"GA batch of B = {populations} populations x I = {population} individuals x N = {N} slots needs "
+            f"about {need / 2**30:.3g} GiB (~{GA_BYTES_PER_INDIVIDUAL_SLOT} B per individual and slot), more "
+            f"than the {available / 2**30:.3g} GiB available; lower the population, the batch, M or N"
+        )
