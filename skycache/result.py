@@ -75,13 +75,7 @@ class SolveResult:
         """JSON-ready summary: reference throughput and feasibility, the bound and gap, time split, iterations."""
         ev = self.evaluation
         return {
-            "algorithm": self.algorithm,
-            "scheme": self.scheme,
-            "backend": self.backend,
-            "device": self.device,
-            "seed": self.seed,
-            "status": self.status,
-            "iterations": self.iterations,
+            **self._identity(),
             "evaluations": self.evaluations,
             "timings_s": self.timings,
             "throughput_mbit": (ev.throughput / 1e6).tolist(),
@@ -100,10 +94,9 @@ class SolveResult:
             "info": self.info,
         }
 
-    def solver_record(self) -> dict:
-        """What solved it (JSON-ready): algorithm, scheme, backend, device, seed, status, iterations and
-        the solver's settings (``info["config"]`` where the solver reports them)."""
-        record = {
+    def _identity(self) -> dict:
+        """Algorithm, scheme, backend, device, seed, status and iterations: the head of every record of a run."""
+        return {
             "algorithm": self.algorithm,
             "scheme": self.scheme,
             "backend": self.backend,
@@ -112,6 +105,11 @@ class SolveResult:
             "status": self.status,
             "iterations": self.iterations,
         }
+
+    def solver_record(self) -> dict:
+        """What solved it (JSON-ready): algorithm, scheme, backend, device, seed, status, iterations and
+        the solver's settings (``info["config"]`` where the solver reports them)."""
+        record = self._identity()
         if isinstance(self.info.get("config"), dict):
             record["config"] = self.info["config"]
         return record
