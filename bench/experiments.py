@@ -292,7 +292,7 @@ def _panel_cases(sweep: Sweep, panel: Panel, opt: Options, backend: str, device:
                     point=point,
                     timed=panel.timed,
                 )
-                for seed in _seeds(panel, opt, algo)
+                for seed in _seeds(panel, opt, algo, config)
             ]
     return cases
 
@@ -461,18 +461,23 @@ def _config(opt: Options, panel: Panel, algo: str, variant_config: dict[str, Any
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in sorted(config.items())}
 
 
-def _seeds(panel: Panel, opt: Options, algo: str) -> tuple[int, ...]:
-    """A solver without a seed option (BCD: deterministic) runs once (seed 0); the others run
-    seeds 0..``opt.seeds``-1, else the panel's seeds, else seed 0."""
-    if not _takes_seed(algo):
+def _seeds(panel: Panel, opt: Options, algo: str, config: dict[str, Any]) -> tuple[int, ...]:
+    """A run whose seed cannot change its result runs once (seed 0); the others run seeds
+    0..``opt.seeds``-1, else the panel's seeds, else seed 0."""
+    if not _seed_matters(algo, config):
         return (0,)
     if opt.seeds is not None:
         return tuple(range(opt.seeds))
     return panel.seeds if panel.seeds is not None else (0,)
 
 
-def _takes_seed(algo: str) -> bool:
-    return any(f.name == "seed" for f in dataclasses.fields(get_solver(algo).config_type()))
+def _seed_matters(algo: str, config: dict[str, Any]) -> bool:
+    """Whether the solver's settings draw random numbers: a ``seed`` option (BCD has none: it is
+    deterministic), and, for the NLP, ``random_starts > 0`` (its other starts are deterministic)."""
+    settings = get_solver(algo).make_config(config)
+    if not any(f.name == "seed" for f in dataclasses.fields(settings)):
+        return False
+    return getattr(settings, "random_starts", 1) > 0
 
 
 def _digest(payload: dict[str, Any]) -> str:

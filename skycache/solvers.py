@@ -21,6 +21,7 @@ import dataclasses
 import functools
 import importlib
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from types import ModuleType
 from typing import Any
@@ -33,6 +34,7 @@ from skycache.kernels.bound import scheme_bound
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
 from skycache.schemes import Scheme
+from skycache.solution import Solution
 
 
 @dataclass(frozen=True)
@@ -48,6 +50,7 @@ class SolverEntry:
     extra : str | None    the pip extra its dependencies come with ("drl"), None when always installed
     polished : bool       its result is already an NLP local optimum, so ``solve(polish=True)`` leaves it as is
     uses : tuple[str, ...]  the solver packages a composite solver runs (its results depend on their code)
+    takes_starts : bool   its ``solve`` accepts ``starts`` (start points, e.g. a neighbouring sweep point's solution)
     """
 
     name: str
@@ -57,6 +60,7 @@ class SolverEntry:
     extra: str | None = None
     polished: bool = False
     uses: tuple[str, ...] = ()
+    takes_starts: bool = False
 
     def sources(self) -> tuple[str, ...]:
         """The packages whose code decides this solver's numbers: its own, or those it runs."""
@@ -110,6 +114,7 @@ SOLVERS: dict[str, SolverEntry] = {
             "skycache.bcd",
             "BCDConfig",
             "block coordinate descent (Algorithm 1) with cvxpy subproblems",
+            takes_starts=True,
         ),
         SolverEntry(
             "ga",
@@ -123,6 +128,7 @@ SOLVERS: dict[str, SolverEntry] = {
             "NLPConfig",
             "direct NLP of P1: multi-start IPOPT (CasADi) and the exact LP for tau",
             polished=True,
+            takes_starts=True,
         ),
         SolverEntry(
             "drl",
@@ -178,28 +184,35 @@ def solve(
     certify: bool = True,
     reach: bool = False,
     polish: bool = False,
+    starts: Sequence[Solution] = (),
 ) -> SolveResult:
     """Run solver ``algorithm`` on the applied ``scheme``: ``<package>.solve(scheme, config, backend, device, progress)``.
 
     ``config`` None means the solver's defaults; any other value must be its config class.
     ``polish`` refines the result by the NLP (:func:`polish_result`; solvers whose result is already
     an NLP local optimum, ``nlp`` and ``best``, are left as they are). ``certify`` attaches the
-    relaxation bound and the gap (:func:`attach_bound`, with ``reach``).
+    relaxation bound and the gap (:func:`attach_bound`, with ``reach``). ``starts`` are further
+    start points for a solver that takes them (:attr:`SolverEntry.takes_starts`: BCD, NLP), e.g. the
+    solution of a neighbouring sweep point; each is repaired or discarded by the solver.
 
     Raises
     ------
     ConfigError
-        unknown ``algorithm``, or ``config`` of another class.
+        unknown ``algorithm``, ``config`` of another class, or ``starts`` for a solver without them.
     BackendUnavailableError
         the solver's dependencies are not installed.
     """
     entry = get_solver(algorithm)
+    if starts and not entry.takes_starts:
+        takers = ", ".join(s.name for s in SOLVERS.values() if s.takes_starts)
+        raise ConfigError(f"solver {algorithm!r} takes no start points; solvers that do: {takers}")
     cls = entry.config_type()
     if config is None:
         config = cls()
     elif not isinstance(config, cls):
         raise ConfigError(f"solver {algorithm!r} takes a {entry.config_class}, got {type(config).__name__}")
-    result = entry.solve_function()(scheme, config, backend, device, progress)
+    extra = {"starts": tuple(starts)} if starts else {}
+    result = entry.solve_function()(scheme, config, backend, device, progress, **extra)
     if polish and not entry.polished:
         result = polish_result(result, scheme)
     return attach_bound(result, scheme, reach) if certify else result

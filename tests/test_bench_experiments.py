@@ -51,19 +51,24 @@ def test_algorithms_has_the_tau_cap_ablation_and_seeds_only_for_stochastic_solve
     assert variants == {
         ("bcd", "default"): {},
         ("ga", "default"): {},
+        ("bcd", "paper"): {"acceptance": "paper"},
+        ("ga", "paper"): {"operators": "paper"},
         ("bcd", "tau-0-1"): {"tau_bounds": [0.0, 1.0]},
         ("ga", "tau-max-0.9"): {"tau_max": 0.9},
     }
     assert ABLATION["ga"][1] == {"tau_max": 0.9}
     per_T = [c for c in cases if c.x == 30.0]
-    assert sum(c.algorithm == "bcd" for c in per_T) == 2 and sum(c.algorithm == "ga" for c in per_T) == 6
+    assert sum(c.algorithm == "bcd" for c in per_T) == 3 and sum(c.algorithm == "ga" for c in per_T) == 9
     assert sorted({c.x for c in cases}) == series("table_algorithms", "T")
 
 
 def test_figures_take_sweeps_from_published_and_fixed_settings_from_its_headers():
     cases = build_cases("figures", Options())
     pwpt = [c for c in cases if c.panel == "fig_schemes_vs_PWPT" and c.x == 30.0]
-    assert {c.scheme for c in pwpt} == {"com", "3d-op", "2d-2uav"} and {c.algorithm for c in pwpt} == {"bcd"}
+    assert {c.scheme for c in pwpt} == {"com", "3d-op", "2d-2uav"} and {c.algorithm for c in pwpt} == {
+        "bcd",
+        "nlp",
+    }
     sc = pwpt[0].scenario()
     assert math.isclose(sc.P_WPT, 1000.0) and sc.T == 30.0 and sc.S == 20e6 and pwpt[0].H == 5.0
     t_sweep = [c for c in cases if c.panel == "fig_schemes_vs_T"]
@@ -71,7 +76,16 @@ def test_figures_take_sweeps_from_published_and_fixed_settings_from_its_headers(
     cache = [c for c in cases if c.panel == "fig_cache"]
     assert sorted({c.scenario().c_r for c in cache}) == published()["fig_cache"]["c_r"]
     n_points = sum(len(published()[f.name][f.x_key]) * len(set(f.curves.values())) for f in FIGURES.values())
-    assert len(cases) == n_points
+    defaults = [c for c in cases if c.variant == "default" and c.algorithm != "nlp"]
+    assert len(defaults) == n_points  # one run per published point of every curve
+    # the NLP beside every (point, scheme); the paper's BCD and GA beside the two-algorithm panels
+    assert len([c for c in cases if c.algorithm == "nlp"]) == len(
+        {(c.panel, c.x, c.scheme) for c in defaults}
+    )
+    paper = [c for c in cases if c.variant == "paper"]
+    assert {(c.algorithm, c.x) for c in paper} == {
+        (c.algorithm, c.x) for c in defaults if c.panel in {c.panel for c in paper}
+    } and len(paper) == 2 * len({(c.panel, c.x) for c in paper})
 
 
 def test_quick_shrinks_T_and_scales_S_with_it():
@@ -89,8 +103,9 @@ def test_case_keys_are_unique_and_solve_keys_shared_by_identical_solves():
     for cases in (alg, fig):
         assert len({c.key for c in cases}) == len(cases)
     shared = {c.solve_key for c in alg} & {c.solve_key for c in fig}
-    # T = 20..50 with S = 70 Mbit, P_WPT = 40 dB is the reference scenario in both: BCD and GA each
-    assert len(shared) == 2 * 4
+    # T = 20..50 with S = 70 Mbit, P_WPT = 40 dB is the reference scenario in both: BCD and GA each,
+    # default and paper operators
+    assert len(shared) == 2 * 2 * 4
 
 
 def test_overrides_from_the_command_line_are_part_of_the_case():
@@ -202,13 +217,22 @@ GOLDEN = {
 }
 """Per option set and experiment: (number of cases, SHA-1 of their keys in run order) as the Python
 tables built them before the experiments became sweep files (identical keys: existing stores resume)."""
+FORMER_RUNS = {
+    ("bcd", "default"),
+    ("ga", "default"),
+    ("drl", "default"),
+    ("bcd", "tau-0-1"),
+    ("ga", "tau-max-0.9"),
+}
+"""The runs of those tables; the sweep files added the NLP, the portfolio and the paper variants."""
 
 
 @pytest.mark.parametrize("name", GOLDEN)
 def test_shipped_sweeps_give_the_case_keys_and_order_of_the_former_python_tables(name):
     options, expected = GOLDEN[name]
     for experiment, (count, digest) in expected.items():
-        keys = [c.key for c in build_cases(experiment, Options(**options))]
+        cases = build_cases(experiment, Options(**options))
+        keys = [c.key for c in cases if (c.algorithm, c.variant) in FORMER_RUNS]
         assert (len(keys), hashlib.sha1(" ".join(keys).encode()).hexdigest()[:16]) == (count, digest), (
             experiment
         )
@@ -249,3 +273,12 @@ def test_every_case_of_the_committed_results_files_is_a_case_of_the_sweeps_under
     db.close()
     assert stored and stored <= built
     assert {e for e, _ in stored} <= set(EXPERIMENTS)
+
+
+def test_the_nlp_runs_once_per_point_unless_it_draws_random_starts():
+    cases = build_cases("algorithms", Options(seeds=3, algorithms=("nlp",)))
+    assert {c.seed for c in cases} == {0} and len(cases) == len(series("table_algorithms", "T"))
+    drawn = build_cases(
+        "algorithms", Options(seeds=3, algorithms=("nlp",), config={"nlp": {"random_starts": 2}})
+    )
+    assert sorted({c.seed for c in drawn}) == [0, 1, 2] and len(drawn) == 3 * len(cases)
