@@ -3,7 +3,9 @@ should take by the times already stored.
 
 The estimate of a case is the mean solve time (``time_total_s``; a GA batch's time divided by its
 cases) of the successful, solved (not copied) cases in the results file with the same algorithm,
-N, backend and device. Nothing is claimed, solved or written.
+N, backend and device. Warm cases (:mod:`skycache.bench.warm_start`) are decided from the stored
+cold results, so they cannot be listed beforehand: the summary says how many cases may get one.
+Nothing is claimed, solved or written.
 """
 
 from __future__ import annotations
@@ -36,9 +38,15 @@ def case_key(case: Case) -> TimingKey:
 
 
 def plan_lines(
-    experiment: str, cases: list[Case], stored: set[str], timings: dict[TimingKey, float], workers: int | None
+    experiment: str,
+    cases: list[Case],
+    stored: set[str],
+    timings: dict[TimingKey, float],
+    workers: int | None,
+    warm: int = 0,
 ) -> list[str]:
-    """One line per case (stored or to run, with its estimate), then a summary line."""
+    """One line per case (stored or to run, with its estimate), then a summary line; ``warm`` cases
+    may get warm cases (a line says so when there are any)."""
     lines = [f"{experiment}: {len(cases)} cases"]
     todo_s: list[float] = []
     unknown = 0
@@ -65,6 +73,11 @@ def plan_lines(
     if unknown:
         summary += f"; {unknown} without a stored timing to estimate from"
     lines.append(summary)
+    if warm:
+        lines.append(
+            f"{experiment}: warm starts on for {warm} BCD/NLP cases: their warm cases are decided after "
+            "the cold ones are stored and cannot be listed beforehand (--no-warm-start: none)"
+        )
     return lines
 
 

@@ -17,6 +17,9 @@
   those that shared the loss; a task lost while alone more than ``retries`` times is stored as failed.
   A task function that raises on its worker (one that cannot import skycache, say) stores its cases
   as failed with that error.
+- After the cold cases, warm passes (:mod:`bench.warm_start`) solve again, from their grid
+  neighbours' solutions, the BCD/NLP points that a neighbour's solution beats; the warm cases go
+  through the same driver (executor, claims, reuse, resume) as the cold ones.
 - Only an interrupt (Ctrl-C, a kill) stops a run, and then every case finished so far is on disk
   (and this run's claims are released). A run that completes is logged (options, command line,
   executor, duration, counts) in the file's ``runs`` table.
@@ -39,11 +42,12 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from skycache.bench.executors import describe, lost_worker, slots, takes_gpu_flag
-from skycache.bench.experiments import Case, Options, build_cases
+from skycache.bench.experiments import Case, Options, build_cases, paper_sweep
 from skycache.bench.solvers import source_fingerprint
-from skycache.bench.store import BUSY, OK, STORED, ResultStore
+from skycache.bench.store import BUSY, OK, STORED, ResultStore, Row
 from skycache.bench.sweep_file import Sweep
 from skycache.bench.tasks import CaseOutcome, Task, TaskRunner, failed, identity_values, plan_tasks, run_task
+from skycache.bench.warm_start import WarmCase, run_warm_passes, warm_enabled
 from skycache.errors import ConfigError
 
 CaseHook = Callable[[Case, dict[str, Any]], None]
@@ -57,7 +61,8 @@ WINDOW_PER_SLOT = 2
 
 @dataclass
 class RunLog:
-    """What one :func:`run_experiment` call did, by case key (``claimed``: left to another live process)."""
+    """What one :func:`run_experiment` call did, by case key (``claimed``: left to another live process;
+    ``warm``: the warm cases decided, each also in one of the other lists)."""
 
     experiment: str
     total: int
@@ -66,6 +71,7 @@ class RunLog:
     skipped: list[str] = field(default_factory=list)
     claimed: list[str] = field(default_factory=list)
     failed: list[str] = field(default_factory=list)
+    warm: list[str] = field(default_factory=list)
     seconds: float = 0.0
 
 
@@ -83,6 +89,7 @@ def run_experiment(
     ga_batch: bool | None = None,
     retries: int = DEFAULT_RETRIES,
     runner: TaskRunner = run_task,
+    warm_start: bool | None = None,
 ) -> RunLog:
     """Run every case of ``experiment`` (a paper experiment's name or a :class:`Sweep`) not yet in
     ``store``; returns what ran, was reused, skipped or left to another process.
@@ -92,7 +99,8 @@ def run_experiment(
     (None: this process, one case after another) runs the tasks; ``ga_batch`` groups GA cases into
     :func:`skycache.ga.run_ga_batch` tasks (None: on CUDA only; :func:`bench.tasks.plan_tasks`);
     ``retries`` bounds the runs of a task whose worker died; ``runner`` is the top-level function
-    the workers call with each task.
+    the workers call with each task. ``warm_start`` turns the warm passes on or off for every panel
+    (None: each panel's ``warm_start`` key, default on; off for ``--quick`` cases).
     """
     if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
         raise ConfigError(f"retries must be an integer >= 0, got {retries!r}")
@@ -110,7 +118,12 @@ def run_experiment(
                     log.skipped.append(case.key)
                     bar.finish(case, "skipped", ran=False)
             tasks = plan_tasks([c for c in cases if c.key not in done], ga_batch, slots(executor))
-            _Driver(store, executor, runner, retries, bar, log, reuse, after_case, since).run(tasks)
+            driver = _Driver(store, executor, runner, retries, bar, log, reuse, after_case, since)
+            driver.run(tasks)
+            sweep = paper_sweep(experiment) if isinstance(experiment, str) else experiment
+            warm = [c for c in cases if warm_enabled(c, sweep, warm_start)]
+            if warm:
+                _warm_passes(warm, driver, ga_batch, done, sources if rerun_stale else None)
     finally:
         store.release_claims()
     log.seconds = time.perf_counter() - start
@@ -121,11 +134,12 @@ def run_experiment(
             "command": list(sys.argv),
             "executor": describe(executor),
             "ga_batch": ga_batch,
+            "warm_start": warm_start,
         },
         started,
         _now(),
         log.seconds,
-        {k: len(getattr(log, k)) for k in ("solved", "reused", "skipped", "claimed", "failed")},
+        {k: len(getattr(log, k)) for k in ("solved", "reused", "skipped", "claimed", "failed", "warm")},
     )
     return log
 
@@ -264,6 +278,32 @@ class _Driver:
                 self.after_case(case, outcome.values)
 
 
+def _warm_passes(
+    cases: list[Case],
+    driver: _Driver,
+    ga_batch: bool | None,
+    done: set[str],
+    sources: dict[tuple[str, str], str] | None,
+) -> None:
+    """The warm passes over ``cases`` (:func:`bench.warm_start.run_warm_passes`), run by ``driver``;
+    with ``sources`` (``rerun_stale``) only rows of the current solver code count."""
+    store, log = driver.store, driver.log
+
+    def stored_rows() -> list[Row]:
+        fresh = lambda r: sources is None or sources.get((r["algorithm"], r["backend"])) == r["source"]
+        return [r for r in store.rows(cases[0].experiment) if r.ok and fresh(r)]
+
+    def run(todo: list[WarmCase]) -> None:
+        log.total += len(todo)
+        driver.bar.grow(len(todo))
+        driver.run(plan_tasks(list(todo), ga_batch, slots(driver.executor)))
+
+    decided = run_warm_passes(cases, store, stored_rows, run, done)
+    log.warm = [w.key for w in decided]
+    log.skipped += [w.key for w in decided if w.key in done]
+    log.total += sum(w.key in done for w in decided)
+
+
 def _lost(case: Case, times: int, exc: BaseException) -> CaseOutcome:
     return failed(
         case,
@@ -294,6 +334,7 @@ class _Bar:
 
     def __init__(self, progress: Progress | None, experiment: str, total: int, serial: bool) -> None:
         self.progress = progress
+        self.total = total
         self.done = 0
         self.active = 0
         if progress is None:
@@ -302,6 +343,12 @@ class _Bar:
         self.solver = (
             progress.add_task("  solver", total=None, note="", running="", visible=False) if serial else None
         )
+
+    def grow(self, cases: int) -> None:
+        """``cases`` more to run (warm cases, decided after the cold ones)."""
+        self.total += cases
+        if self.progress is not None:
+            self.progress.update(self.cases, total=self.total)
 
     def running(self, task: Task) -> None:
         self.active += len(task)

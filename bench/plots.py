@@ -1,4 +1,5 @@
-"""PNG plots of the report (matplotlib, Agg backend): each figure ours (solid) vs paper (dashed)."""
+"""PNG plots of the report (matplotlib, Agg backend): each figure ours (solid) vs paper (dashed), and the
+panels of user sweeps (ours only, with error bars over seeds)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,8 @@ COLORS = {
     "bcd": "tab:blue",
     "ga": "tab:red",
     "drl": "tab:green",
+    "nlp": "tab:brown",
+    "best": "tab:gray",
     "com": "tab:blue",
     "op3d": "tab:orange",
     "uav2d": "tab:purple",
@@ -31,13 +34,17 @@ def plot_series(
     y_label: str,
     log_y: bool = False,
 ) -> Path:
-    """One line per series: ours solid with dots, the paper's dashed with crosses, one colour per curve.
+    """One line per series: ours solid with dots, the paper's dashed with crosses, one colour per curve
+    (ours labelled "(ours)" where a paper line is drawn).
 
     Series of one curve kept apart by their settings share its colour (with other markers) and
-    its paper line, drawn once; the title is marked when a series holds quick-mode cases.
+    its paper line, drawn once; the title is marked when a series holds quick-mode cases. A
+    series with a ``std`` list (one entry per x, None: no spread) gets error bars of one standard
+    deviation.
     """
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     drawn: dict[str, int] = {}
+    mine = " (ours)" if any(s["x_paper"] for s in series.values()) else ""
     for s in series.values():
         curve = s["curve"]
         color = COLORS.get(curve)
@@ -45,7 +52,14 @@ def plot_series(
         ours = [(x, y) for x, y in zip(s["x"], s["ours"], strict=True) if y is not None]
         if ours:
             marker = "-" + MARKERS[seen % len(MARKERS)]
-            ax.plot(*zip(*ours, strict=True), marker, color=color, ms=4, label=f"{s['label']} (ours)")
+            xs, ys = zip(*ours, strict=True)
+            label = s["label"] + mine
+            std = s.get("std") or [None] * len(s["ours"])
+            spread = [e or 0.0 for e, y in zip(std, s["ours"], strict=True) if y is not None]
+            if any(spread):
+                ax.errorbar(xs, ys, yerr=spread, fmt=marker, color=color, ms=4, capsize=3, label=label)
+            else:
+                ax.plot(xs, ys, marker, color=color, ms=4, label=label)
         if s["x_paper"] and not seen:
             label = f"{CURVE_LABELS.get(curve, curve)} (paper)"
             ax.plot(s["x_paper"], s["paper"], "--x", color=color, ms=5, alpha=0.8, label=label)

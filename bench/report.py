@@ -6,6 +6,9 @@ there are any and the ``quick`` ones otherwise (``mode`` forces one); quick tabl
 are marked and carry no paper numbers. The tables come from :mod:`~skycache.bench.runtime_tables`,
 :mod:`~skycache.bench.algorithm_tables` and :mod:`~skycache.bench.figure_series`, the consistency
 checks (where the feasible set grows, the best result must not drop) from :mod:`~skycache.bench.consistency`.
+Every other stored experiment (a user's sweep file) gets a section of its own from
+:mod:`~skycache.bench.sweep_report`; the machine, consistency, infeasible and failed-case sections
+and ``results.json`` cover every reported experiment.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import datetime as _dt
 import json
 import statistics
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,9 +36,11 @@ from skycache.bench.consistency import (
 from skycache.bench.experiments import EXPERIMENTS, FIGURES, SCHEME_LABELS
 from skycache.bench.figure_series import figure_series, runtime_series, series_table
 from skycache.bench.plots import plot_series
+from skycache.bench.quality import quality_json, quality_section
 from skycache.bench.runtime_tables import gpu_table, uav_table
 from skycache.bench.solvers import source_fingerprint
 from skycache.bench.store import ResultStore, Row
+from skycache.bench.sweep_report import sweep_section
 from skycache.bench.table import Table
 from skycache.errors import SkycacheError
 from skycache.kernels.numpy_backend import evaluate
@@ -81,10 +87,13 @@ def write_report(
     mode: str = "auto",
     benchmarks: list[str | Path] = (),
     notes: str | Path | None = None,
+    experiments: Sequence[str] = (),
 ) -> Report:
     """Write ``REPORT.md``, the PNGs and ``results.json`` into ``out`` and return what was written.
 
     ``notes`` is a Markdown file placed under the heading (e.g. what a run reduced and why).
+    ``experiments`` restricts the report to these stored experiments (empty: every one): the
+    paper's first, in :data:`EXPERIMENTS` order, then the others (user sweeps) by name.
     """
     out = Path(out)
     report = Report(out)
@@ -97,13 +106,15 @@ def write_report(
             raise ReportError(f"results file {str(results)!r} does not exist (run `skycache bench` first)")
         store = ResultStore(results)
         try:
-            for name in EXPERIMENTS:
+            for name in _chosen(store.experiments(), experiments, results):
                 rows, used = select_rows(store.rows(name, with_solution=True), mode)
                 if rows:
                     by_exp[name] = (rows, used)
-            runs = store.runs()
+            runs = [r for r in store.runs() if not experiments or r["experiment"] in experiments]
         finally:
             store.close()
+    elif experiments:
+        raise ReportError("--experiment needs a results file (--results)")
     bench_data = [(str(p), load_benchmarks(p)) for p in benchmarks]
     if not by_exp and not bench_data:
         raise ReportError(f"nothing to report: no cases in {str(results)!r} and no --benchmarks file")
@@ -121,7 +132,10 @@ def write_report(
     sections = {
         "gpu-table": ("Running time with / without GPU", gpu_table),
         "uav-table": ("Running time vs number of UAVs", uav_table),
-        "algorithms": ("Algorithms: DRL, BCD, GA, and the tau-cap ablation", algorithms_tables),
+        "algorithms": (
+            "Algorithms: DRL, BCD, GA, NLP and the portfolio, paper-mode beside improved, and the tau-cap ablation",
+            algorithms_tables,
+        ),
     }
     for name, (heading, build) in sections.items():
         if name not in by_exp:
@@ -133,7 +147,11 @@ def write_report(
         md.append(_trajectory_section(report, name, rows))
     if "figures" in by_exp:
         md.append(_figures_section(report, *by_exp["figures"]))
+    for name, (rows, used) in by_exp.items():
+        if name not in EXPERIMENTS:
+            md.append(_sweep_section(report, name, rows, used, runs))
     if by_exp:
+        md.append(quality_section([r for rows, _ in by_exp.values() for r in rows]))
         md.append(_consistency_section(report, by_exp))
     md.append(_infeasible_section([r for rows, _ in by_exp.values() for r in rows]))
     failures = [r for rows, _ in by_exp.values() for r in rows if not r.ok]
@@ -153,7 +171,26 @@ def write_report(
     return report
 
 
+def _chosen(stored: list[str], wanted: Sequence[str], results: Any) -> list[str]:
+    """The experiments to report, the paper's first: ``wanted`` (each must be stored), else every one."""
+    missing = [n for n in wanted if n not in stored]
+    if missing:
+        raise ReportError(
+            f"--experiment {missing[0]!r}: no case of it in {str(results)!r}; stored: {', '.join(stored) or 'none'}"
+        )
+    names = [n for n in stored if not wanted or n in wanted]
+    return [n for n in EXPERIMENTS if n in names] + sorted(n for n in names if n not in EXPERIMENTS)
+
+
 # ---------------------------------------------------------------------- sections
+def _sweep_section(report: Report, name: str, rows: list[Row], used: str, runs: list[dict[str, Any]]) -> str:
+    """A user sweep: its description, a table per panel and a PNG per panel of one or two axes."""
+    section = sweep_section(name, rows, runs, report.out)
+    report.tables[name] = section.tables
+    report.files += section.files
+    return f"## Sweep `{name}` ({used} mode)\n\n{_settings(rows)}\n\n{section.markdown}"
+
+
 def _machine_section(by_exp: dict[str, tuple[list[Row], str]]) -> str:
     rows = [r for rs, _ in by_exp.values() for r in rs]
     if not rows:
@@ -404,6 +441,7 @@ def _write_json(path: Path, results: Any, by_exp: dict[str, tuple[list[Row], str
     for name, (rows, used) in by_exp.items():
         payload["experiments"][name] = {"mode": used, "cases": [_row_json(r) for r in rows]}
     payload["consistency"] = {c.experiment: c.to_json() for c in report.consistency}
+    payload["quality"] = quality_json([r for rows, _ in by_exp.values() for r in rows])
     for name, tables in report.tables.items():
         payload["tables"][name] = [
             {"title": t.title, "headers": t.headers, "cells": t.cells, "data": t.data, "notes": t.notes}

@@ -3,9 +3,11 @@
 A sweep is one or more *panels*. A panel is a grid over scenario parameters (every combination of
 its axes' values, first axis outermost), solved at each point by each of its algorithms under each
 of its schemes, for each seed, plus its named *variants* (one algorithm with extra solver
-settings). The paper's experiments ship as sweep files (``skycache/bench/sweeps/*.toml``); a user's
-file has the same format. :func:`load_sweep` checks every key and the form of every value: a
-problem is one :class:`SweepError` line naming the file, the table, the key and what is allowed.
+settings). A panel with ``warm_start`` (default true) also solves again, from a grid neighbour's
+solution, the BCD/NLP points that solution beats (:mod:`skycache.bench.warm_start`). The paper's
+experiments ship as sweep files (``skycache/bench/sweeps/*.toml``); a user's file has the same
+format. :func:`load_sweep` checks every key and the form of every value: a problem is one
+:class:`SweepError` line naming the file, the table, the key and what is allowed.
 What needs the base scenario or a solver (parameter ranges, solver option values) is checked, in
 the same form, when the cases are built (:func:`skycache.bench.experiments.build_cases`).
 """
@@ -66,6 +68,7 @@ PANEL_KEYS = (
     "replace_T",
     "curves",
     "x_label",
+    "warm_start",
 )
 """Keys of a panel; every one but ``name`` may also stand at the top level as the panels' default."""
 VARIANT_KEYS = ("algorithm", "name", "config")
@@ -116,6 +119,7 @@ class Panel:
     replace_T: bool = True
     curves: dict[str, tuple[str, str]] = field(default_factory=dict)
     x_label: str = ""
+    warm_start: bool = True
 
 
 @dataclass(frozen=True)
@@ -245,6 +249,7 @@ def _panel(where: _Where, raw: dict[str, Any], name: str) -> Panel:
         replace_T=_flag(where, raw, "replace_T", True),
         curves=_curves(where, raw.get("curves", {}), algorithms),
         x_label=_string(where, raw, "x_label", grid[0].name if grid else ""),
+        warm_start=_flag(where, raw, "warm_start", True),
     )
 
 

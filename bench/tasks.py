@@ -6,7 +6,9 @@ share N, settings, backend, device and scheme (:func:`plan_tasks`) and are solve
 data (dataclasses of numbers, strings and numpy arrays), so any ``concurrent.futures`` executor,
 a process pool or a Dask cluster, can ship it; the driver (``bench/harness.py``) alone writes the
 returned :class:`CaseOutcome` s into the results file. A case that raises becomes a failed outcome
-with its error; the warnings a solve raises are kept with its case (``info["warnings"]``).
+with its error; the warnings a solve raises are kept with its case (``info["warnings"]``). A warm
+case (:class:`~skycache.bench.warm_start.WarmCase`) carries its start solutions and is solved from
+them; its ``info`` records the cases they came from (``warm_of``, ``warm_from``).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from skycache.bench.common import device_name, package_versions
 from skycache.bench.experiments import Case
 from skycache.bench.solvers import make_config, solve_case, source_fingerprint
 from skycache.bench.store import OK
+from skycache.bench.warm_start import WarmCase, solve_warm
 from skycache.progress import ProgressCallback
 from skycache.provenance import machine_info
 from skycache.result import SolveResult
@@ -68,7 +71,7 @@ def solve_one(case: Case, progress: ProgressCallback | None = None) -> CaseOutco
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            result = solve_case(case, progress)
+            result = solve_warm(case, progress) if isinstance(case, WarmCase) else solve_case(case, progress)
         except Exception as exc:  # noqa: BLE001 - a failing case is recorded and the run continues
             return failed(
                 case,
@@ -124,7 +127,7 @@ def solve_ga_batch(task: Task, progress: ProgressCallback | None = None) -> list
 def failed(case: Case, started: str, error: str, info: dict[str, Any]) -> CaseOutcome:
     """The outcome of a case that did not finish: status ``failed`` with its error."""
     values = base_values(case, started)
-    values.update(status="failed", error=error, info=info)
+    values.update(status="failed", error=error, info={**info, **_warm_info(case)})
     return CaseOutcome(case.key, values, None)
 
 
@@ -133,9 +136,14 @@ def _outcome(
 ) -> CaseOutcome:
     values = base_values(case, started)
     values.update(result_values(result))
+    values["info"] = {**values["info"], **_warm_info(case)}
     if caught:
         values["info"] = {**values["info"], "warnings": _distinct(caught)}
     return CaseOutcome(case.key, values, result.solution)
+
+
+def _warm_info(case: Case) -> dict[str, Any]:
+    return case.info() if isinstance(case, WarmCase) else {}
 
 
 def _pool_in_a_daemon(case: Case) -> str | None:

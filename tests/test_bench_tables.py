@@ -78,7 +78,7 @@ def test_gap_is_relative_to_bcd_and_matches_the_published_8_to_11_percent():
 
 def test_algorithm_table_cells_pair_paper_and_ours_and_say_not_run():
     tables = algorithms_tables([row("bcd", 20.0, 300.0, 5.0), row("ga", 20.0, 330.0, 50.0)])
-    main, ratios, ablation = tables
+    main, _, ratios, ablation = tables
     first = main.cells[0]
     assert first[0] == "20" and first[1] == "87.22 / not run" and first[4] == "265.51 / 300.00"
     assert first[8] == "1168 / 50"
@@ -156,7 +156,7 @@ def test_algorithm_table_repeats_the_one_bcd_run_next_to_each_ga_setting():
         row("ga", 20.0, 250.0, 6.0, config={"max_generations": 12}),
         row("ga", 20.0, 330.0, 50.0, config={"max_generations": 300}),
     ]
-    main, ratios, _ = algorithms_tables(rows)
+    main, _, ratios, _ = algorithms_tables(rows)
     assert main.headers[1] == "settings"
     assert [(c[1], c[5], c[8]) for c in main.cells] == [
         ("ga max_generations=12", "265.51 / 300.00", "295.88 / 250.00"),
@@ -243,7 +243,7 @@ def test_quick_cases_get_their_own_marked_table_without_the_paper():
 
 def test_quick_algorithm_table_shows_ours_only_and_no_ratios_to_the_paper():
     rows = [row("bcd", 5.0, 40.0, 0.5, mode="quick"), row("ga", 5.0, 44.0, 0.4, mode="quick")]
-    main, ablation = algorithms_tables(rows)
+    main, _, ablation = algorithms_tables(rows)
     assert main.title.endswith(QUICK_MARK) and "paper / ours" not in main.title
     assert main.cells[0][4] == "40.00" and main.cells[0][7] == "44.00"
     assert "paper" not in main.data[0]
@@ -345,7 +345,7 @@ def test_algorithm_table_shows_the_bound_and_each_solvers_gap():
 
 def test_quick_algorithm_table_keeps_the_gap_and_drops_the_paper():
     rows = [bounded(row("bcd", 5.0, 40.0, 1.0, mode="quick"), [25.0, 25.0])]
-    (main, _) = algorithms_tables(rows)
+    main, _, _ = algorithms_tables(rows)
     assert QUICK_MARK in main.title and main.cells[0][-4:] == ["50.00", "not run", "80.0 %", "not run"]
 
 
@@ -384,3 +384,45 @@ def test_figure_tables_get_a_gap_column_per_bounded_curve():
     assert any("relaxation upper bound" in n for n in table.notes)
     times = series_table("runtime", "T [s]", runtime_series(rows), seconds=True)
     assert not any("bound" in h for h in times.headers)
+
+
+# ---------------------------------------------------------------------- every solver side by side
+def test_solvers_table_puts_paper_mode_beside_the_improved_runs_and_spreads_seeds():
+    rows = [
+        bounded(row("bcd", 20.0, 280.0, 3.0, variant="paper"), [200.0, 200.0]),
+        bounded(row("bcd", 20.0, 320.0, 4.0), [200.0, 200.0]),
+        row("ga", 20.0, 300.0, 10.0),
+        row("ga", 20.0, 310.0, 12.0, seed=1),
+        row("ga", 20.0, 290.0, 9.0, seed=2),
+        row("nlp", 20.0, 330.0, 20.0),
+        row("drl", 20.0, 90.0, 100.0, feasible=0),
+    ]
+    side = algorithms_tables(rows)[1]
+    assert side.headers == [
+        "T [s]", "solver", "paper [Mbit]", "ours [Mbit]", "ours / paper", "paper time [s]", "time [s]",
+        "ours / bound",
+    ]  # fmt: skip
+    by_solver = {c[1]: c for c in side.cells}
+    assert list(by_solver) == ["BCD (paper)", "BCD", "GA (paper)", "GA", "DRL", "NLP", "best"]
+    # both BCD rows against the published BCD 265.51 Mbit, 569.51 s; gap 280/400, 320/400
+    assert by_solver["BCD (paper)"][2:] == ["265.51", "280.00", "1.05×", "570", "3", "70.0 %"]
+    assert by_solver["BCD"][2:] == ["265.51", "320.00", "1.21×", "570", "4", "80.0 %"]
+    # GA: mean 300 over 3 seeds, sample std of (300, 310, 290) = 10; not stored with a bound
+    assert by_solver["GA"][3] == "300.00 ± 10.00 (3 seeds)" and by_solver["GA"][-1] == "—"
+    assert by_solver["GA (paper)"][2:] == ["295.88", "—", "—", "1168", "—", "—"]  # not run: dashes
+    # DRL's paper time is training + inference: 2640 + 1.13 s; its case is infeasible
+    assert by_solver["DRL"][2:6] == ["87.22", "90.00†", "1.03×", "2641"]
+    assert by_solver["NLP"][2:5] == ["—", "330.00", "—"] and by_solver["best"][3] == "—"
+    ours = side.data[0]["ours"]
+    assert ours["ga_default"]["throughput_std_mbit"] == pytest.approx(10.0)
+    assert ours["bcd_paper"]["gap"] == pytest.approx(0.7) and ours["ga_paper"] is None
+
+
+def test_quick_solvers_table_has_no_paper_columns():
+    rows = [
+        row("bcd", 5.0, 40.0, 0.5, mode="quick", variant="paper"),
+        row("best", 5.0, 44.0, 2.0, mode="quick"),
+    ]
+    side = algorithms_tables(rows)[1]
+    assert side.title.endswith(QUICK_MARK) and side.headers == ["T [s]", "solver", "ours [Mbit]", "time [s]"]
+    assert [c[2] for c in side.cells] == ["40.00", "—", "—", "—", "—", "—", "44.00"]

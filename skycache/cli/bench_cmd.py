@@ -122,6 +122,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"runs again, alone, a case whose worker died, N times before storing it as failed "
         f"(default {DEFAULT_RETRIES})",
     )
+    run_group.add_argument(
+        "--warm-start",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="after the cold cases, solve BCD/NLP sweep points again from a grid neighbour's better "
+        "solution (default: each panel's warm_start key, true unless the sweep file says false; "
+        "off with --quick)",
+    )
     p.add_argument(
         "--dry-run",
         action="store_true",
@@ -211,12 +219,14 @@ def run(args: argparse.Namespace) -> int:
                     executor=executor,
                     ga_batch=args.ga_batch,
                     retries=args.retries,
+                    warm_start=args.warm_start,
                 )
                 failed += len(log.failed)
+                warm = f" ({len(log.warm)} of them warm-started)" if log.warm else ""
                 print(
-                    f"{sweep.name}: {log.total} cases: {len(log.solved)} solved, {len(log.reused)} reused, "
-                    f"{len(log.skipped)} already stored, {len(log.claimed)} running in another process, "
-                    f"{len(log.failed)} failed ({log.seconds:.1f} s) -> {args.results}"
+                    f"{sweep.name}: {log.total} cases{warm}: {len(log.solved)} solved, {len(log.reused)} "
+                    f"reused, {len(log.skipped)} already stored, {len(log.claimed)} running in another "
+                    f"process, {len(log.failed)} failed ({log.seconds:.1f} s) -> {args.results}"
                 )
         finally:
             store.close()
@@ -314,6 +324,7 @@ def _dry_run(args: argparse.Namespace, plans: list, cases: dict) -> int:
     from skycache.bench.dry_run import plan_lines, stored_timings
     from skycache.bench.solvers import source_fingerprint
     from skycache.bench.store import ResultStore
+    from skycache.bench.warm_start import warm_enabled
 
     store = ResultStore(args.results, create=False) if Path(args.results).is_file() else None
     try:
@@ -321,13 +332,14 @@ def _dry_run(args: argparse.Namespace, plans: list, cases: dict) -> int:
         workers = args.jobs or _local_workers(args.cluster)
         for sweep, _ in plans:
             todo = cases[sweep.name]
+            warm = sum(warm_enabled(c, sweep, args.warm_start) for c in todo)
             sources = {(c.algorithm, c.backend): source_fingerprint(c.algorithm, c.backend) for c in todo}
             stored = (
                 store.finished_keys(sweep.name, not args.retry_failed, sources if args.rerun_stale else None)
                 if store is not None
                 else set()
             )
-            print("\n".join(plan_lines(sweep.name, todo, stored, timings, workers)))
+            print("\n".join(plan_lines(sweep.name, todo, stored, timings, workers, warm)))
     finally:
         if store is not None:
             store.close()

@@ -38,6 +38,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--notes", metavar="FILE.md", help="Markdown placed under the report's heading (e.g. reductions)"
     )
+    p.add_argument(
+        "--experiment",
+        action="append",
+        default=[],
+        dest="experiments",
+        metavar="NAME",
+        help="report only this stored experiment (repeatable): a paper experiment or a sweep's name",
+    )
     p.set_defaults(handler=run)
 
 
@@ -46,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
 
     results = args.results or (None if args.benchmarks else DEFAULT_RESULTS)
     out = args.out or f"runs/report-{_dt.date.today().isoformat()}"
-    report = write_report(results, out, args.mode, args.benchmarks, args.notes)
+    report = write_report(results, out, args.mode, args.benchmarks, args.notes, args.experiments)
     print(
         f"wrote {len(report.files)} files into {report.out}: "
         f"{', '.join(p.name for p in report.files[:6])}{' ...' if len(report.files) > 6 else ''}"
