@@ -5,6 +5,10 @@ differ in nothing but their seed. :func:`settings` is everything else that decid
 numbers; :class:`Cells` keeps cases whose settings differ inside one cell apart, under a
 :data:`Label` naming what differs, so a table shows them as separate rows or curves. Quick-mode
 and full cases never share a table: :func:`by_mode` splits them before one is built.
+
+A case's number is the harness's result along the sweep (:func:`~skycache.bench.warm_start.harness_rows`):
+the better of its cold solve and its warm re-solves from neighbouring grid points, so a run's cell
+averages, seed by seed, the best of the two; a cell holding a warm result is marked :data:`WARM_MARK`.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from typing import Any
 
 from skycache.bench.store import Row
 from skycache.bench.table import INFEASIBLE_MARK, MISSING, NOT_RUN, fmt, fmt_share, ratio
+from skycache.bench.warm_start import from_warm, harness_rows
 
 Setting = tuple[str, str]
 """A setting's (scope, name): scope ``case``, ``scenario`` (an override of the preset) or the solver."""
@@ -28,6 +33,12 @@ _COMMON_SCOPES = ("case", "scenario")
 SPLIT_NOTE = (
     "Cases whose settings differ are shown apart, never averaged: the settings column names what "
     "differs (default: the solver's or the preset's own value)."
+)
+WARM_MARK = "ʷ"
+"""Marks a throughput cell holding a warm result (of one seed at least)."""
+WARM_NOTE = (
+    f"{WARM_MARK}: from a warm start at a neighbouring sweep point (docs/harness.md), better than the "
+    "cold solve; its time (and iterations) are the cold solve's plus the warm re-solve's."
 )
 
 
@@ -91,7 +102,8 @@ class Agg:
     """Cases of one table cell: counts, and means over the successful ones (None when none).
 
     ``bound_mbit`` and ``gap`` (throughput / bound, per case) are means over the successful cases
-    stored with a bound; None when there is none.
+    stored with a bound; None when there is none. ``warm`` counts the successful cases whose result
+    comes from a warm case (:func:`~skycache.bench.warm_start.from_warm`).
     """
 
     n: int
@@ -104,6 +116,7 @@ class Agg:
     timings: dict[str, float]
     bound_mbit: float | None
     gap: float | None
+    warm: int
     rows: list[Row] = field(repr=False)
 
     @property
@@ -123,11 +136,13 @@ class Agg:
             "bound_mbit": self.bound_mbit,
             "gap": self.gap,
             "seeds": sorted({r["seed"] for r in self.rows}),
+            "warm_seeds": sorted({r["seed"] for r in self.rows if r.ok and from_warm(r)}),
         }
 
 
 def aggregate(rows: Iterable[Row]) -> Agg:
-    """Mean throughput, time and iterations over the successful cases of ``rows``."""
+    """Mean throughput, time and iterations over the successful cases of ``rows`` (one cell's
+    :func:`~skycache.bench.warm_start.harness_rows`: a cold case and its warm cases in one row)."""
     rows = list(rows)
     good = [r for r in rows if r.ok]
 
@@ -149,6 +164,7 @@ def aggregate(rows: Iterable[Row]) -> Agg:
         timings={k: mean([(r["timings"] or {}).get(k) for r in good]) for k in keys},
         bound_mbit=mean([b for _, b in bounded]),
         gap=mean([ratio(f, b) for f, b in bounded]),
+        warm=sum(from_warm(r) for r in good),
         rows=rows,
     )
 
@@ -164,11 +180,12 @@ class Cells:
     ``family(row)`` names the column group a case belongs to (a backend/device, a solver, a
     solver variant, a curve). :attr:`split` lists the settings that differ between cases of
     some cell; every case is labelled with its values of those (the ones of its own solver and
-    the common ones), and only cases of one label are averaged.
+    the common ones), and only cases of one label are averaged. Warm cases join their cold
+    case first (:func:`~skycache.bench.warm_start.harness_rows`): never a family of their own.
     """
 
     def __init__(self, rows: Iterable[Row], family: Callable[[Row], Hashable]) -> None:
-        rows = list(rows)
+        rows = harness_rows(rows)
         per_cell: dict[Any, list[dict[Setting, str]]] = defaultdict(list)
         for r in rows:
             per_cell[(family(r), case_x(r))].append(settings(r))
@@ -237,10 +254,12 @@ class Cells:
         return {"settings": {setting_name(k): json.loads(v) for k, v in combo}} if self.split else {}
 
     def note(self) -> list[str]:
-        """The note that explains the settings column (empty when there is none)."""
-        if not self.split:
-            return []
-        return [SPLIT_NOTE]
+        """The notes that explain the settings column and the warm mark (those the table needs)."""
+        return ([SPLIT_NOTE] if self.split else []) + ([WARM_NOTE] if self.warm() else [])
+
+    def warm(self) -> bool:
+        """Whether a cell holds a warm result."""
+        return any(agg.warm for agg in self.aggs.values())
 
 
 def throughput(agg: Agg | None) -> float | None:
@@ -261,8 +280,14 @@ def fmt_gap(agg: Agg) -> str:
 
 
 def fmt_thr(agg: Agg) -> str:
-    """Mean throughput [Mbit], marked when a solution fails a constraint under the float64 reference."""
-    return fmt(agg.throughput_mbit) + (INFEASIBLE_MARK if agg.feasible is False else "")
+    """Mean throughput [Mbit], marked when a solution fails a constraint under the float64 reference
+    and when it holds a warm result."""
+    return fmt(agg.throughput_mbit) + marks(agg)
+
+
+def marks(agg: Agg) -> str:
+    """A throughput cell's marks: :data:`INFEASIBLE_MARK`, then :data:`WARM_MARK` (those that apply)."""
+    return (INFEASIBLE_MARK if agg.feasible is False else "") + (WARM_MARK if agg.warm else "")
 
 
 def cell(agg: Agg | None, value: Callable[[Agg], str]) -> str:

@@ -1,8 +1,10 @@
 """The series behind the paper's figures (``figures``), ours next to the published ones, and their tables.
 
 A series is one curve of a figure: ``{"curve", "label", "quick", "x", "ours", "gap", "infeasible",
-"x_paper", "paper"}``; ``gap`` is ours / the relaxation bound at each x (None where the cases were
-stored without a bound), shown as a column of its own in the figure's table. Cases of one curve
+"warm", "x_paper", "paper"}``; ``gap`` is ours / the relaxation bound at each x (None where the cases
+were stored without a bound), shown as a column of its own in the figure's table; ``warm`` lists the
+x whose value holds a warm result (the better of a point's cold and warm solves,
+:class:`~skycache.bench.cells.Cells`), marked in the table. Cases of one curve
 whose settings differ become curves of their own (labelled with what differs); quick-mode cases
 become curves without the paper's series.
 """
@@ -12,7 +14,17 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from skycache.bench.cells import Agg, Cells, Label, by_mode, describe, throughput, total_time
+from skycache.bench.cells import (
+    WARM_MARK,
+    WARM_NOTE,
+    Agg,
+    Cells,
+    Label,
+    by_mode,
+    describe,
+    throughput,
+    total_time,
+)
 from skycache.bench.experiments import FIGURES, SCHEME_LABELS
 from skycache.bench.published import published
 from skycache.bench.store import Row
@@ -76,6 +88,7 @@ def _series(
                 s["ours"] = [value(a) for a in aggs.values()]
                 s["gap"] = [a.gap for a in aggs.values()]
                 s["infeasible"] = [x for x, a in aggs.items() if a.feasible is False]
+                s["warm"] = [x for x, a in aggs.items() if a.warm]
                 key = curve + (f" [{describe(label)}]" if label else "") + (" (quick)" if quick else "")
                 out[key] = s
     return out
@@ -93,6 +106,7 @@ def _entry(curve: str, label: Label, quick: bool, x_paper: list[float], paper: l
         "ours": [],
         "gap": [],
         "infeasible": [],
+        "warm": [],
         "x_paper": x_paper,
         "paper": paper,
     }
@@ -108,7 +122,8 @@ def series_table(
 ) -> Table:
     """A figure's numbers as a table: one row per x, "paper / ours" per curve ("ours" for quick ones).
 
-    A throughput curve with cases stored with a bound gets a gap column (ours / bound) next to it.
+    A throughput curve with cases stored with a bound gets a gap column (ours / bound) next to it;
+    ours is marked where it fails a constraint (throughput only) and where it holds a warm result.
     """
     xs = sorted({x for s in series.values() for x in (*s["x"], *s["x_paper"])})
     show = fmt_s if seconds else (lambda v: fmt(v, digits))
@@ -122,14 +137,16 @@ def series_table(
         for key, s in series.items():
             o = _at(s["x"], s["ours"], x)
             bad = not seconds and x in s["infeasible"]
-            ours = show(o) + (INFEASIBLE_MARK if bad else "") if s["x"] else NOT_RUN
+            warm = x in s["warm"]
+            marks = (INFEASIBLE_MARK if bad else "") + (WARM_MARK if warm else "")
+            ours = show(o) + marks if s["x"] else NOT_RUN
+            entry[key] = {"ours": o, "ours_feasible": None if o is None else not bad, "ours_warm": warm}
             if s["quick"]:
                 row.append(ours)
-                entry[key] = {"ours": o, "ours_feasible": None if o is None else not bad}
             else:
                 p = _at(s["x_paper"], s["paper"], x)
                 row.append(pair(show(p), ours))
-                entry[key] = {"paper": p, "ours": o, "ours_feasible": None if o is None else not bad}
+                entry[key] = {"paper": p, **entry[key]}
             if key in gapped:
                 g = _at(s["x"], s["gap"], x)
                 row.append(fmt_share(g, 1))
@@ -148,6 +165,8 @@ def series_table(
             "<curve> / bound: ours / the relaxation upper bound on the optimum (kernels/bound.py), "
             "a share of the optimum the solution is proven to reach at least."
         )
+    if any(s["warm"] for s in series.values()):
+        notes.append(WARM_NOTE)
     return Table(series_title(title, series), headers, body, data, notes)
 
 

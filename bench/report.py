@@ -42,6 +42,7 @@ from skycache.bench.solvers import source_fingerprint
 from skycache.bench.store import ResultStore, Row
 from skycache.bench.sweep_report import sweep_section
 from skycache.bench.table import Table
+from skycache.bench.warm_start import from_warm
 from skycache.errors import SkycacheError
 from skycache.kernels.numpy_backend import evaluate
 from skycache.plotting import plot_trajectories
@@ -328,7 +329,9 @@ def _runs_section(runs: list[dict[str, Any]]) -> str:
 def _settings(rows: list[Row]) -> str:
     """The solver settings the cases used (everything else: the solver's defaults)."""
     seen = Counter(
-        (r["algorithm"], r["params"]["variant"], json.dumps(r["config"], sort_keys=True)) for r in rows
+        (r["algorithm"], r["params"]["variant"], json.dumps(r["config"], sort_keys=True))
+        for r in rows
+        if not from_warm(r)
     )
     parts = [
         f"{a}{'' if v == 'default' else ' [' + v + ']'}: {c if c != '{}' else 'defaults'} ({n} cases)"

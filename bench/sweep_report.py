@@ -2,9 +2,13 @@
 
 Per panel of the sweep, one table (a row per grid point with every axis's value, per run --
 algorithm, variant, scheme -- the throughput, mean ± standard deviation over the seeds where a
-run has several, † where the numpy float64 reference finds a solution infeasible, and the mean
-total time) and, for grids of one or two axes, one PNG: throughput over the first axis, a line
-per run (and per value of the second axis), error bars of one standard deviation over the seeds.
+run has several, † where the numpy float64 reference finds a solution infeasible, ʷ where it holds
+a warm result, and the mean total time) and, for grids of one or two axes, one PNG: throughput over
+the first axis, a line per run (and per value of the second axis), error bars of one standard
+deviation over the seeds. A run's number at a point is, seed by seed, the harness's result along
+the sweep (:func:`~skycache.bench.warm_start.harness_rows`): the better of the cold case and its
+warm cases, whose time is the cold solve's plus the warm re-solve's; a warm case is never a run of
+its own.
 
 Everything comes from the stored cases. A case's grid point is read from its label
 (:attr:`skycache.bench.experiments.Case.label` names every axis value); the first axis's value
@@ -20,12 +24,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from skycache.bench.cells import Agg, Cells, case_x, cell, describe
+from skycache.bench.cells import Agg, Cells, case_x, cell, describe, marks
 from skycache.bench.experiments import SCHEME_LABELS
 from skycache.bench.plots import plot_series
 from skycache.bench.store import Row
 from skycache.bench.sweep_file import Sweep, SweepError, load_sweep
-from skycache.bench.table import INFEASIBLE_MARK, MISSING, Table, fmt, fmt_s
+from skycache.bench.table import MISSING, Table, fmt, fmt_s
+from skycache.bench.warm_start import harness_rows
 
 Point = tuple[tuple[str, float], ...]
 """A grid point: (axis name, value) for every axis of the panel, first axis first."""
@@ -62,7 +67,7 @@ def sweep_section(name: str, rows: list[Row], runs: list[dict[str, Any]], out: P
     ]
     section = SweepSection("")
     for panel in dict.fromkeys(r["params"]["panel"] for r in rows):
-        part = [r for r in rows if r["params"]["panel"] == panel]
+        part = harness_rows(r for r in rows if r["params"]["panel"] == panel)
         x_label = _x_label(sweep, panel, part)
         table, cells = panel_table(name, panel, part, x_label, quick)
         section.tables.append(table)
@@ -122,7 +127,8 @@ def case_point(row: Row) -> Point:
 def panel_table(
     experiment: str, panel: str, rows: list[Row], x_label: str, quick: bool
 ) -> tuple[Table, Cells]:
-    """A panel's table: a row per grid point (and setting), per run throughput and time."""
+    """A panel's table: a row per grid point (and setting), per run throughput and time; ``rows``
+    are the panel's :func:`~skycache.bench.warm_start.harness_rows`."""
     runs = _runs(rows)
     schemes = len({r["scheme"] for r in rows}) > 1
     cells = Cells(rows, _family)
@@ -188,6 +194,7 @@ def panel_series(rows: list[Row], cells: Cells) -> dict[str, dict[str, Any]]:
                     "std": [a.throughput_std for a in aggs.values()],
                     "gap": [a.gap for a in aggs.values()],
                     "infeasible": [x for x, a in aggs.items() if a.feasible is False],
+                    "warm": [x for x, a in aggs.items() if a.warm],
                     "x_paper": [],
                     "paper": [],
                 }
@@ -205,9 +212,9 @@ def run_label(run: Run, schemes: bool) -> str:
 
 
 def fmt_spread(agg: Agg) -> str:
-    """Mean throughput [Mbit], ``± std`` over several seeds, † when a solution fails a constraint."""
+    """Mean throughput [Mbit], ``± std`` over several seeds, then its marks (:func:`~skycache.bench.cells.marks`)."""
     spread = "" if agg.throughput_std is None else f" ± {fmt(agg.throughput_std)}"
-    return fmt(agg.throughput_mbit) + spread + (INFEASIBLE_MARK if agg.feasible is False else "")
+    return fmt(agg.throughput_mbit) + spread + marks(agg)
 
 
 def _run(row: Row) -> Run:

@@ -23,6 +23,10 @@ it is stored once and a re-run skips it; its solve identity adds the start solut
 identical warm solves of other experiments are reused. Passes repeat (a warmed point may improve
 its own neighbour) until one creates no case to run, at most as many passes as the longest axis has
 values. A ``--quick`` run makes none unless ``warm_start`` is given explicitly (``--warm-start``).
+
+The report's tables and figures show, per cold case, the harness's result along the sweep:
+:func:`harness_rows` keeps the better of the cold case and its warm cases, as the cold case's run,
+at the cost of both solves.
 """
 
 from __future__ import annotations
@@ -200,6 +204,58 @@ def best_rows(rows: list[Row]) -> dict[str, Row]:
         if cold not in best or _rank(row) > _rank(best[cold]):
             best[cold] = row
     return best
+
+
+COSTS = ("time_total_s", "iterations", "evaluations")
+"""What getting a row's number cost: the report adds a warm case's to its cold case's."""
+
+
+def harness_rows(rows: Iterable[Row]) -> list[Row]:
+    """The harness's result along the sweep: one row per cold case of ``rows``, in their order.
+
+    A cold case keeps its own row unless a successful warm case of it ranks higher (feasible first,
+    then throughput, as in :func:`best_rows`); then its row carries the cold case's identity
+    (``case_key``, ``label``, ``variant``, ``params``: the same run) with the best warm case's
+    solution, numbers and ``info`` (whose ``warm_of`` :func:`from_warm` reads), at the cost of both
+    solves: ``time_total_s``, ``iterations``, ``evaluations`` and each ``timings`` phase are the
+    cold case's plus the warm re-solve's. A failed warm case changes nothing; a warm row whose cold case is not in ``rows`` is
+    left out (the result it improves, and its cost, are not known).
+    """
+    rows = list(rows)
+    warm: dict[tuple[str | None, str], list[Row]] = defaultdict(list)
+    for row in rows:
+        if row["params"].get("warm_of") and row.ok:
+            warm[(row.get("experiment"), row["params"]["warm_of"])].append(row)
+    out = []
+    for row in rows:
+        if row["params"].get("warm_of"):
+            continue
+        best = row
+        for other in warm.get((row.get("experiment"), row.get("case_key")), ()):
+            if not best.ok or _rank(other) > _rank(best):
+                best = other
+        out.append(row if best is row else _warm_result(row, best))
+    return out
+
+
+def from_warm(row: Row) -> bool:
+    """Whether a row's numbers come from a warm case (a warm row, or a :func:`harness_rows` row it won)."""
+    return bool((row.get("info") or {}).get("warm_of"))
+
+
+def _warm_result(cold: Row, warm: Row) -> Row:
+    """``warm``'s result as ``cold``'s row, its costs the sum of both (see :func:`harness_rows`)."""
+    values = {**warm.values, **{k: cold[k] for k in ("case_key", "label", "variant", "params")}}
+    values.update({k: _total(cold.get(k), warm.get(k)) for k in COSTS})
+    cold_t, warm_t = cold.get("timings") or {}, warm.get("timings") or {}
+    values["timings"] = {k: _total(cold_t.get(k), warm_t.get(k)) for k in {**cold_t, **warm_t}}
+    return Row(warm.id, values)
+
+
+def _total(*costs: float | None) -> float | None:
+    """The sum of the known costs (None when none is)."""
+    known = [c for c in costs if c is not None]
+    return sum(known) if known else None
 
 
 def _rank(row: Row) -> tuple[bool, float]:

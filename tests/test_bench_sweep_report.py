@@ -1,8 +1,10 @@
 """``skycache report`` on a user's sweep (bench/sweep_report.py): a section per stored experiment that is
-not the paper's, its tables' cells equal to the stored throughputs and times (mean ± std over seeds),
-a PNG per panel of one or two axes, ``results.json`` holding its cases and tables, ``--experiment``.
+not the paper's, its tables' cells equal to the stored throughputs and times (mean ± std over seeds of
+the better of each cold case and its warm cases, marked where a warm case won), a PNG per panel of one
+or two axes, ``results.json`` holding its cases and tables, ``--experiment``.
 
-Every solve is real and tiny (numpy, T = 4 s, BCD one outer and one inner iteration, GA 8 x 3).
+Every solve is real and tiny (numpy, T = 4 s, BCD one outer and one inner iteration, GA 8 x 3); BCD's
+by-S points are warm-started from each other (the harness decides it, the tests read what it stored).
 """
 
 import json
@@ -12,6 +14,7 @@ import textwrap
 
 import pytest
 
+from skycache.bench.cells import WARM_MARK, WARM_NOTE
 from skycache.bench.experiments import Options, build_cases
 from skycache.bench.harness import run_experiment
 from skycache.bench.store import ResultStore
@@ -98,19 +101,33 @@ def _table(md: str, title: str) -> list[dict[str, str]]:
     ]
 
 
+def _results(rows):
+    """Per successful cold case: (cold row, throughput, feasible, time, from a warm case) of the better
+    of it and its successful warm cases (feasible first, then throughput), the time of both solves
+    where a warm case won."""
+    out = []
+    for cold in (r for r in rows if r.ok and "warm_of" not in r["params"]):
+        warm = [r for r in rows if r.ok and r["params"].get("warm_of") == cold["case_key"]]
+        best = max([cold, *warm], key=lambda r: (bool(r["feasible"]), r["throughput_mbit"]))
+        time_s = cold["time_total_s"] + (0.0 if best is cold else best["time_total_s"])
+        out.append((cold, best["throughput_mbit"], bool(best["feasible"]), time_s, best is not cold))
+    return out
+
+
 def _expected(rows, run, point):
-    """(mean, std or None, mean time, any infeasible) of the stored cases of one run at one point;
+    """(mean, std or None, mean time, any infeasible, any warm) of one run's results at one point;
     None where the run has no case there."""
-    mine = [r for r in rows if r.ok and _run(r) == run and case_point(r) == point]
+    mine = [res for res in _results(rows) if _run(res[0]) == run and case_point(res[0]) == point]
     if not mine:
         return None
-    thr = [r["throughput_mbit"] for r in mine]
+    thr = [t for _, t, _, _, _ in mine]
     std = statistics.stdev(thr) if len(thr) > 1 else None
     return (
         statistics.fmean(thr),
         std,
-        statistics.fmean(r["time_total_s"] for r in mine),
-        not all(r["feasible"] for r in mine),
+        statistics.fmean(time_s for _, _, _, time_s, _ in mine),
+        not all(feasible for _, _, feasible, _, _ in mine),
+        any(warm for *_, warm in mine),
     )
 
 
@@ -119,8 +136,8 @@ def _run(r):
 
 
 def _runs(rows):
-    """Column name -> run of every run stored (warm cases of BCD included, where a neighbour improved)."""
-    runs = dict.fromkeys(_run(r) for r in rows)
+    """Column name -> run of every run stored (a warm case is its cold case's run, no column of its own)."""
+    runs = dict.fromkeys(_run(r) for r in rows if "warm_of" not in r["params"])
     return {a.upper() + ("" if v == "default" else f" [{v}]"): (a, v) for a, v in runs}
 
 
@@ -128,7 +145,9 @@ def _check_cell(text, time_text, expected):
     if expected is None:
         assert (text, time_text) == (NOT_RUN, NOT_RUN)
         return
-    mean, std, time_s, infeasible = expected
+    mean, std, time_s, infeasible, warm = expected
+    assert text.endswith(WARM_MARK) is warm
+    text = text.removesuffix(WARM_MARK)
     assert text.endswith(INFEASIBLE_MARK) is infeasible
     numbers = [float(v) for v in text.rstrip(INFEASIBLE_MARK).split(" ± ")]
     assert numbers[0] == pytest.approx(mean, abs=0.005)
@@ -160,13 +179,19 @@ def test_a_user_sweep_gets_a_section_whose_cells_are_the_stored_numbers(sweep_ru
     table = _table(section, "my-sweep: by-S")
     assert [r["S_Mbit"] for r in table] == ["10", "20"]
     runs = _runs([r for r in rows if r["params"]["panel"] == "by-S"])
-    assert {"BCD", "GA", "GA [tau-max-0.9]"} <= set(runs)
+    assert set(runs) == {"BCD", "GA", "GA [tau-max-0.9]"}
     assert list(table[0]) == ["S_Mbit", *(f"{k}{c}" for k in runs for c in (" [Mbit]", " time [s]"))]
     for line in table:
         for text, run in runs.items():
             expected = _expected(rows, run, (("S_Mbit", float(line["S_Mbit"])),))
             _check_cell(line[f"{text} [Mbit]"], line[f"{text} time [s]"], expected)
     assert "Seeds per run: BCD 1, GA 2, GA [tau-max-0.9] 2" in section
+    # at 1 x 1 iterations a neighbour's BCD solution beats the cold one, so the harness warm-started
+    # BCD: the winning warm value is in BCD's column, marked, and the note says what the mark means
+    won = [res for res in _results(rows) if res[4]]
+    assert won and all(res[0]["algorithm"] == "bcd" for res in won)
+    assert any(line["BCD [Mbit]"].endswith(WARM_MARK) for line in table) and WARM_NOTE in section
+    assert "+warm" not in section.split("**my-sweep: by-S**")[1]
     png = out / "sweep-my-sweep-by-S.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and "(sweep-my-sweep-by-S.png)" in section
 
@@ -218,10 +243,11 @@ def test_results_json_holds_the_sweeps_cases_and_tables(sweep_run):
     for entry in by_s["data"]:
         point = tuple(entry["point"].items())
         for text, run in (("BCD", ("bcd", "default")), ("GA [tau-max-0.9]", ("ga", "tau-max-0.9"))):
-            mean, std, _, _ = _expected(rows, run, point)
+            mean, std, _, _, warm = _expected(rows, run, point)
             got = entry["runs"][text]
             assert got["throughput_mbit"] == pytest.approx(mean, rel=1e-12)
             assert got["throughput_std_mbit"] == (None if std is None else pytest.approx(std, rel=1e-12))
+            assert bool(got["warm_seeds"]) is warm
 
 
 def test_report_experiment_keeps_only_the_named_experiments(sweep_run, tmp_path, capsys):
