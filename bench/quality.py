@@ -32,13 +32,12 @@ from skycache.bench.cells import case_bound
 from skycache.bench.consistency import Point, points
 from skycache.bench.store import Row
 from skycache.bench.table import MISSING, Table, fmt, fmt_share
+from skycache.bench.warm_start import WARM_SUFFIX
 
 TARGET_PCT = 1.0
 """A default run more than this many percent below a point's best-known value is a violation."""
 FLAGGED = ("bcd", "ga")
 """The algorithms whose default run is held to :data:`TARGET_PCT`."""
-WARM = "+warm"
-"""Suffix of a variant that warm-starts the run of the variant before it."""
 ORDER = ("bcd", "ga", "nlp", "best", "drl")
 INFEASIBLE, FAILED = "infeasible", "failed"
 
@@ -53,7 +52,7 @@ class Run:
 
     @classmethod
     def of(cls, row: Row) -> Run:
-        variant = row["params"]["variant"].removesuffix(WARM)
+        variant = row["params"]["variant"].removesuffix(WARM_SUFFIX)
         return cls(row["algorithm"], variant, json.dumps(row["config"], sort_keys=True))
 
     @property

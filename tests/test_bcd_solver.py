@@ -104,10 +104,10 @@ def test_parallel_workers_give_the_same_result():
 
 
 def test_starts_share_the_worker_pool():
-    """2 UAVs x 2 starts = 4 runs on 2 worker processes; each worker builds its subproblems once."""
+    """2 UAVs x 3 starts = 6 runs on 2 worker processes; each worker builds its subproblems once."""
     res = run_bcd(Scenario.preset("reference", T=5.0, S=10e6), BCDConfig(workers=2, max_outer=3, max_inner=4))
     assert res.info["workers"] == 2 and res.info["builds"]["trajectory"] <= 2
-    assert [[r["start"] for r in runs] for runs in res.info["starts"]] == [["initial", "mid"]] * 2
+    assert [[r["start"] for r in runs] for runs in res.info["starts"]] == [["initial", "mid", "bs-sink"]] * 2
     for m, runs in enumerate(res.info["starts"]):
         assert res.evaluation.throughput[m] / 1e6 == pytest.approx(max(r["F_mbit"] for r in runs), rel=1e-12)
     check_feasible_and_reported(res)

@@ -110,7 +110,7 @@ def test_start_points_per_uav_with_a_user_start_and_the_scheme_applied():
 
 
 def test_start_selection_by_option():
-    assert BCDConfig().start_names() == ("initial", "mid")
+    assert BCDConfig().start_names() == ("initial", "mid", "bs-sink")
     assert BCDConfig(acceptance="paper").start_names() == ("initial",)
     assert BCDConfig(acceptance="paper", starts="structured").start_names() == STRUCTURED_STARTS
     assert BCDConfig(starts="initial").start_names() == ("initial",)
