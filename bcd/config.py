@@ -21,8 +21,8 @@ STRUCTURED_STARTS = ("initial", "mid", "bs-sink", "sink", "bs")
 """The start points of :mod:`bcd.starts`, in the order an integer ``starts = k`` takes them."""
 DEFAULT_STARTS = 3
 """Starts per UAV under monotone acceptance when ``starts`` is None: the initial point, ``mid`` and
-``bs-sink``, the fewest that reach within 1 % of the best-known result at T = 20 and where energy is
-scarce (low P_WPT, the 2D+2UAV scheme; docs/bcd.md)."""
+``bs-sink``: within 1 % of the best-known result at T = 20 and at 68 of the 70 points of the
+``figures`` experiment, where two starts miss it at low P_WPT and in the 2D+2UAV scheme (docs/bcd.md)."""
 POWER_SURROGATES = ("exact", "paper")
 CANON_BACKENDS = ("CPP", "SCIPY", "COO", "RUST")
 """cvxpy's canonicalisation backends (``cvxpy.settings.*_CANON_BACKEND``)."""
