@@ -9,7 +9,7 @@ variant, scheme, seed, backend, device, settings and mode, and the same N = T/dt
 (a solution of another shape cannot start ``p``: a T, dt or M axis has no transferable neighbour).
 
 ``q``'s best stored solution (its cold case or its warm cases), with the scheme's fixed altitude and
-powers applied (:func:`scheme_start`), is evaluated on ``p``'s applied scheme by the float64
+powers applied (:func:`skycache.nlp.solver.fixed_by_scheme`), is evaluated on ``p``'s applied scheme by the float64
 reference (:func:`skycache.kernels.numpy_backend.evaluate_solution`). When every UAV is feasible
 there and the total throughput exceeds ``p``'s best stored result (cold or warm, feasible ones
 first) by more than a relative :data:`RTOL`, ``p`` gets a :class:`WarmCase`: ``p`` solved with the
@@ -105,18 +105,6 @@ def solution_digest(solution: Solution) -> str:
     return digest.hexdigest()[:16]
 
 
-def scheme_start(scheme: Scheme, solution: Solution) -> Solution:
-    """``solution`` as a start of ``scheme``: waypoints at the scheme's altitude and its fixed powers
-    (``2d-2uav``); other schemes take it as it is."""
-    q, Pu, Ps = solution.q, solution.Pu, solution.Ps
-    if scheme.altitude is not None:
-        q = q.copy()
-        q[:, :, 2] = scheme.altitude
-    if scheme.fixed_powers:
-        Pu, Ps = np.full_like(Pu, scheme.Pu), np.full_like(Ps, scheme.Ps)
-    return Solution(q=q, tau=solution.tau, Pu=Pu, Ps=Ps)
-
-
 def warm_enabled(case: Case, sweep: Sweep, warm_start: bool | None) -> bool:
     """Whether ``case`` may get warm cases: its solver takes starts, its panel has a grid, and warm
     starts are on: ``warm_start`` (the command line's), else the panel's ``warm_start`` key, which
@@ -138,6 +126,8 @@ def max_passes(cases: Iterable[Case]) -> int:
 def warm_cases(cases: list[Case], store: ResultStore, rows: list[Row]) -> list[WarmCase]:
     """The warm cases of one pass over ``cases`` (those :func:`warm_enabled`), given the successful
     stored ``rows`` of their experiment; see the module docstring."""
+    from skycache.nlp.solver import fixed_by_scheme  # imports CasADi: only when a pass runs
+
     best = best_rows(rows)
     solutions: dict[int, Solution] = {}
     out = []
@@ -155,7 +145,7 @@ def warm_cases(cases: list[Case], store: ResultStore, rows: list[Row]) -> list[W
                     continue
                 if theirs.id not in solutions:
                     solutions[theirs.id] = store.solution(theirs.id)
-                start = scheme_start(scheme, solutions[theirs.id])
+                start = fixed_by_scheme(scheme, solutions[theirs.id])
                 judged = evaluate_solution(scheme.scenario, start)
                 gain = float(judged.throughput.sum()) / 1e6
                 if bool(np.all(judged.feasible)) and gain > floor + RTOL * abs(floor):

@@ -20,10 +20,11 @@ from skycache.bench.experiments import Options, build_cases
 from skycache.bench.harness import run_experiment
 from skycache.bench.store import ResultStore
 from skycache.bench.sweep_file import SweepError, load_sweep
-from skycache.bench.warm_start import RTOL, WarmCase, scheme_start, warm_cases, warm_enabled
+from skycache.bench.warm_start import RTOL, WarmCase, warm_cases, warm_enabled
 from skycache.cli import main
 from skycache.errors import ConfigError
 from skycache.kernels.numpy_backend import evaluate_solution
+from skycache.nlp.solver import fixed_by_scheme
 from skycache.scenario import Scenario
 from skycache.schemes import make_scheme
 from skycache.solution import Solution
@@ -54,7 +55,7 @@ def _file(tmp_path: Path, text: str, name: str = "warm.toml") -> Path:
 def _at(case, solution: Solution) -> tuple[bool, float]:
     """(feasible, total throughput [Mbit]) of ``solution`` on the applied scheme of ``case`` (numpy float64)."""
     scheme = make_scheme(case.scenario(), case.scheme, case.H)
-    judged = evaluate_solution(scheme.scenario, scheme_start(scheme, solution))
+    judged = evaluate_solution(scheme.scenario, fixed_by_scheme(scheme, solution))
     return bool(np.all(judged.feasible)), float(judged.throughput.sum()) / 1e6
 
 
