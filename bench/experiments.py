@@ -268,9 +268,9 @@ def panels_of(sweeps: list[Sweep], names: tuple[str, ...]) -> dict[str, tuple[st
 def _panel_cases(sweep: Sweep, panel: Panel, opt: Options, backend: str, device: str) -> list[Case]:
     base = _base(sweep, panel, opt)
     cases = []
-    runs = _runs(sweep, panel, opt)
+    runs = [(*run, _seeds(panel, opt, run[0], run[3])) for run in _runs(sweep, panel, opt)]
     for x_name, x, point, overrides in _points(sweep, panel, opt, base):
-        for algo, variant, scheme, config in runs:
+        for algo, variant, scheme, config, seeds in runs:
             cases += [
                 Case(
                     experiment=sweep.name,
@@ -292,7 +292,7 @@ def _panel_cases(sweep: Sweep, panel: Panel, opt: Options, backend: str, device:
                     point=point,
                     timed=panel.timed,
                 )
-                for seed in _seeds(panel, opt, algo, config)
+                for seed in seeds
             ]
     return cases
 
