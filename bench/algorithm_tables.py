@@ -41,7 +41,7 @@ from skycache.bench.table import (
     paper_columns,
     ratio,
 )
-from skycache.bench.warm_start import WARM_SUFFIX
+from skycache.bench.warm_start import cold_variant
 
 ALGORITHMS = ("drl", "bcd", "ga")
 SOLVERS = (
@@ -74,7 +74,7 @@ def algorithms_tables(rows: list[Row]) -> list[Table]:
 
 def _algorithm_table(rows: list[Row], quick: bool) -> list[Table]:
     """The main table, every solver side by side and (full mode only) the ratios to the paper."""
-    cells = Cells([r for r in rows if _cold_variant(r) == "default"], lambda r: r["algorithm"])
+    cells = Cells([r for r in rows if cold_variant(r) == "default"], lambda r: r["algorithm"])
     show = (lambda paper, ours: ours) if quick else pair
     bounded = any(case_bound(r) is not None for r in rows)
     records, ratios, data = [], [], []
@@ -145,7 +145,7 @@ def _solvers_table(rows: list[Row], quick: bool) -> Table:
     """Every solver of :data:`SOLVERS` per T: the published number of its algorithm, ours (mean ± std
     over seeds), the time and the gap to the bound; "—" where a solver has no case."""
     families = [(a, v) for a, v, _ in SOLVERS]
-    cells = Cells([r for r in rows if (r["algorithm"], _cold_variant(r)) in families], _family)
+    cells = Cells([r for r in rows if (r["algorithm"], cold_variant(r)) in families], _family)
     bounded = any(case_bound(r) is not None for r in rows)
     records, data = [], []
     for T in sorted({case_x(r) for r in rows}):
@@ -235,8 +235,3 @@ def _iterations(agg: Agg) -> str:
 def _phase(name: str) -> Callable[[Agg], str]:
     """The mean time [s] of one phase of the solver's time split (DRL: ``train``, ``inference``)."""
     return lambda agg: fmt_s(agg.timings.get(name))
-
-
-def _cold_variant(row: Row) -> str:
-    """The run a case belongs to: a warm case (variant ``<v>+warm``) is run ``<v>`` (:class:`Cells` keeps the better)."""
-    return row["params"]["variant"].removesuffix(WARM_SUFFIX)

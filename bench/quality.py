@@ -32,7 +32,7 @@ from skycache.bench.cells import case_bound
 from skycache.bench.consistency import Point, points
 from skycache.bench.store import Row
 from skycache.bench.table import MISSING, Table, fmt, fmt_share
-from skycache.bench.warm_start import WARM_SUFFIX
+from skycache.bench.warm_start import cold_variant
 
 TARGET_PCT = 1.0
 """A default run more than this many percent below a point's best-known value is a violation."""
@@ -52,8 +52,7 @@ class Run:
 
     @classmethod
     def of(cls, row: Row) -> Run:
-        variant = row["params"]["variant"].removesuffix(WARM_SUFFIX)
-        return cls(row["algorithm"], variant, json.dumps(row["config"], sort_keys=True))
+        return cls(row["algorithm"], cold_variant(row), json.dumps(row["config"], sort_keys=True))
 
     @property
     def flagged(self) -> bool:

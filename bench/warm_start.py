@@ -228,6 +228,11 @@ def harness_rows(rows: Iterable[Row]) -> list[Row]:
     return out
 
 
+def cold_variant(row: Row) -> str:
+    """The variant of the run a case belongs to: a warm case's (``<v>+warm``) is its cold case's ``<v>``."""
+    return row["params"]["variant"].removesuffix(WARM_SUFFIX)
+
+
 def from_warm(row: Row) -> bool:
     """Whether a row's numbers come from a warm case (a warm row, or a :func:`harness_rows` row it won)."""
     return bool((row.get("info") or {}).get("warm_of"))
