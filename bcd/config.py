@@ -17,12 +17,12 @@ ACCEPTANCE_MODES = ("monotone", "paper")
 """How a block update is accepted (docs/bcd.md): never lowering F and stopping on the best point, or as printed."""
 START_SETS = ("initial", "structured")
 """Named start sets: the authors' initial point alone, or every one of :data:`STRUCTURED_STARTS`."""
-STRUCTURED_STARTS = ("initial", "mid", "bs-sink", "sink", "bs")
+STRUCTURED_STARTS = ("initial", "mid", "bs-sink", "bs", "sink")
 """The start points of :mod:`bcd.starts`, in the order an integer ``starts = k`` takes them."""
-DEFAULT_STARTS = 3
-"""Starts per UAV under monotone acceptance when ``starts`` is None: the initial point, ``mid`` and
-``bs-sink``: within 1 % of the best-known result at T = 20 and at 68 of the 70 points of the
-``figures`` experiment, where two starts miss it at low P_WPT and in the 2D+2UAV scheme (docs/bcd.md)."""
+DEFAULT_STARTS = 4
+"""Starts per UAV under monotone acceptance when ``starts`` is None: the initial point, ``mid``,
+``bs-sink`` and ``bs``; three (without ``bs``) missed the best-known result by more than 1 % at two
+points of the ``figures`` experiment, 3D+OP at low P_WPT and 2D+2UAV at T = 30 s (docs/bcd.md)."""
 POWER_SURROGATES = ("exact", "paper")
 CANON_BACKENDS = ("CPP", "SCIPY", "COO", "RUST")
 """cvxpy's canonicalisation backends (``cvxpy.settings.*_CANON_BACKEND``)."""
@@ -30,8 +30,6 @@ SCA_CONES = ("SOC", "ExpCone")
 """Cones of the SCA subproblems: the trajectory's path-loss powers need SOC, the power step's logs ExpCone."""
 RESERVED_SOLVE_ARGUMENTS = ("solver", "verbose", "canon_backend")
 """``problem.solve`` arguments the BCD sets itself; ``solver_options`` may not repeat them."""
-SEQUENTIAL_MAX_CORES = 2
-"""Up to this many cores the default is one process: measured faster on the 2-core dev machine (docs/bcd.md)."""
 
 
 @dataclass(frozen=True)
@@ -74,8 +72,7 @@ class BCDConfig:
                                ``solve(..., starts=[...])`` adds user starts.
     power_surrogate : "exact" | "paper"   exact concave log in the power objective and (29c), or the
                                SCA minoriser of ln(1+z) (see docs/bcd.md).
-    workers : int | None       >= 1 worker processes over the runs (UAV and start pairs); None = 1 on <= 2
-                               cores, else min(runs, cores).
+    workers : int | None       >= 1 worker processes over the runs (UAV and start pairs); None = min(runs, cores).
     verbose : int              0 silent, 1 one line per block update, 2 also the solver's log.
     """
 
@@ -127,14 +124,11 @@ class BCDConfig:
     def n_workers(self, runs: int) -> int:
         """Worker processes for ``runs`` runs (UAV and start pairs): ``workers`` if given, never above ``runs``.
 
-        Default: 1 (sequential, one built problem set for all runs) on machines with at most
-        ``SEQUENTIAL_MAX_CORES`` cores, where worker processes were measured to be slower
-        (docs/bcd.md); ``min(runs, os.cpu_count())`` on larger machines.
+        Default ``min(runs, os.cpu_count())``: on the 2-core dev machine two processes solve the
+        default eight runs at T = 20 in 2.4-3.0 s against 4.6-4.7 s in one (docs/bcd.md).
         """
-        if self.workers is not None:
-            return max(1, min(runs, self.workers))
-        cores = os.cpu_count() or 1
-        return 1 if cores <= SEQUENTIAL_MAX_CORES else max(1, min(runs, cores))
+        workers = self.workers if self.workers is not None else os.cpu_count() or 1
+        return max(1, min(runs, workers))
 
 
 def _starts(value: Any) -> str | int | None:

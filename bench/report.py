@@ -42,7 +42,7 @@ from skycache.bench.solvers import source_fingerprint
 from skycache.bench.store import ResultStore, Row
 from skycache.bench.sweep_report import sweep_section
 from skycache.bench.table import Table
-from skycache.bench.warm_start import from_warm
+from skycache.bench.warm_start import from_warm, orphan_warm_rows
 from skycache.errors import SkycacheError
 from skycache.kernels.numpy_backend import evaluate
 from skycache.plotting import plot_trajectories
@@ -71,6 +71,8 @@ class Report:
     files: list[Path] = field(default_factory=list)
     tables: dict[str, list[Table]] = field(default_factory=dict)
     consistency: list[Consistency] = field(default_factory=list)
+    orphans: int = 0
+    """Warm rows left out (:func:`~skycache.bench.warm_start.orphan_warm_rows`)."""
 
 
 def select_rows(rows: list[Row], mode: str) -> tuple[list[Row], str]:
@@ -109,6 +111,9 @@ def write_report(
         try:
             for name in _chosen(store.experiments(), experiments, results):
                 rows, used = select_rows(store.rows(name, with_solution=True), mode)
+                orphans = {r.id for r in orphan_warm_rows(rows)}
+                report.orphans += len(orphans)
+                rows = [r for r in rows if r.id not in orphans]
                 if rows:
                     by_exp[name] = (rows, used)
             runs = [r for r in store.runs() if not experiments or r["experiment"] in experiments]
@@ -128,7 +133,7 @@ def write_report(
     ]
     if notes is not None:
         md.append(Path(notes).read_text().rstrip() + "\n")
-    md.append(_machine_section(by_exp))
+    md.append(_machine_section(by_exp, report.orphans))
     md.append(_runs_section(runs))
     sections = {
         "gpu-table": ("Running time with / without GPU", gpu_table),
@@ -192,7 +197,7 @@ def _sweep_section(report: Report, name: str, rows: list[Row], used: str, runs: 
     return f"## Sweep `{name}` ({used} mode)\n\n{_settings(rows)}\n\n{section.markdown}"
 
 
-def _machine_section(by_exp: dict[str, tuple[list[Row], str]]) -> str:
+def _machine_section(by_exp: dict[str, tuple[list[Row], str]], orphans: int = 0) -> str:
     rows = [r for rs, _ in by_exp.values() for r in rs]
     if not rows:
         return ""
@@ -227,6 +232,11 @@ def _machine_section(by_exp: dict[str, tuple[list[Row], str]]) -> str:
         if stale
         else "- every case was solved by the solver code installed now"
     )
+    if orphans:
+        lines.append(
+            f"- {orphans} warm re-solve(s) of earlier solver code left out: their cold cases were re-solved "
+            "by the code above and its warm pass did not repeat them (bench.warm_start.orphan_warm_rows)"
+        )
     originals = [r for r in rows if r["reused_from"] is None and r.ok]
     started = min((r["started_at"] for r in rows if r["started_at"]), default="?")
     finished = max((r["finished_at"] for r in rows if r["finished_at"]), default="?")
@@ -440,6 +450,7 @@ def _write_json(path: Path, results: Any, by_exp: dict[str, tuple[list[Row], str
         "results_file": str(results) if results else None,
         "experiments": {},
         "tables": {},
+        "orphan_warm_rows_left_out": report.orphans,
     }
     for name, (rows, used) in by_exp.items():
         payload["experiments"][name] = {"mode": used, "cases": [_row_json(r) for r in rows]}

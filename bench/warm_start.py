@@ -228,6 +228,26 @@ def harness_rows(rows: Iterable[Row]) -> list[Row]:
     return out
 
 
+def orphan_warm_rows(rows: Iterable[Row]) -> list[Row]:
+    """The warm rows of ``rows`` solved by other solver code than their cold case's row.
+
+    A warm re-solve belongs to the run of its cold case (same experiment, ``warm_of``). When the cold
+    case is re-solved by new code (``--rerun-stale``), that run's warm pass decides afresh which points
+    a neighbour's solution improves; an earlier warm row it did not repeat belongs to no current run,
+    and counting it would credit the new run with the old code's result. A report leaves such rows out.
+    """
+    rows = list(rows)
+    cold = {
+        (r.get("experiment"), r["case_key"]): r.get("source") for r in rows if not r["params"].get("warm_of")
+    }
+    return [
+        r
+        for r in rows
+        if r["params"].get("warm_of")
+        and cold.get((r.get("experiment"), r["params"]["warm_of"]), r.get("source")) != r.get("source")
+    ]
+
+
 def cold_variant(row: Row) -> str:
     """The variant of the run a case belongs to: a warm case's (``<v>+warm``) is its cold case's ``<v>``."""
     return row["params"]["variant"].removesuffix(WARM_SUFFIX)

@@ -65,7 +65,7 @@ def test_timings_split(short_run):
 
 
 def test_reference_T20_default_is_within_1_percent_of_the_best_known():
-    """Default (monotone, initial + mid start): 169.93 + 172.18 = 342.11 Mbit; best known 342.2 Mbit."""
+    """Default (monotone, four starts, the mid start best): 169.93 + 172.18 = 342.11 Mbit; best known 342.2 Mbit."""
     sc = Scenario.preset("reference")
     x0 = Solution.initial(sc)
     F0 = evaluate(sc, x0.q, x0.tau, x0.Pu, x0.Ps).throughput.sum()
@@ -74,6 +74,16 @@ def test_reference_T20_default_is_within_1_percent_of_the_best_known():
     assert ev.throughput.sum() > F0 * 3.3  # 102.5 Mbit (infeasible: 29c) -> 342 Mbit, feasible
     assert ev.throughput.sum() >= 0.99 * 342.2e6 and np.all(ev.throughput >= sc.S)
     assert res.info["uav_start"] == ["mid", "mid"] and res.status == "converged"
+
+
+def test_3d_op_at_30_dB_is_within_1_percent_of_the_nlp_from_the_paced_bs_start():
+    """3D+OP, T = 30 s, S = 20 Mbit, P_WPT = 30 dB, E0 = 0: no structured path can fly full speed, so all
+    are paced; from ``bs`` BCD reaches 222.43 Mbit, within 1 % of the NLP's 223.58 (three starts on paths
+    at a uniform 1/4 of Vmax ended at 220.73, 1.27 % below)."""
+    res = run_bcd(Scenario.preset("reference", T=30.0, S=20e6, P_WPT=1000.0), BCDConfig(), scheme="3d-op")
+    ev = check_feasible_and_reported(res)
+    assert ev.throughput.sum() >= 0.99 * 223.58e6
+    assert res.info["uav_start"] == ["bs"]
 
 
 def test_scheme_2d_fixes_altitude_and_powers():
@@ -104,10 +114,12 @@ def test_parallel_workers_give_the_same_result():
 
 
 def test_starts_share_the_worker_pool():
-    """2 UAVs x 3 starts = 6 runs on 2 worker processes; each worker builds its subproblems once."""
+    """2 UAVs x 4 starts = 8 runs on 2 worker processes; each worker builds its subproblems once."""
     res = run_bcd(Scenario.preset("reference", T=5.0, S=10e6), BCDConfig(workers=2, max_outer=3, max_inner=4))
     assert res.info["workers"] == 2 and res.info["builds"]["trajectory"] <= 2
-    assert [[r["start"] for r in runs] for runs in res.info["starts"]] == [["initial", "mid", "bs-sink"]] * 2
+    assert [[r["start"] for r in runs] for runs in res.info["starts"]] == [
+        ["initial", "mid", "bs-sink", "bs"]
+    ] * 2
     for m, runs in enumerate(res.info["starts"]):
         assert res.evaluation.throughput[m] / 1e6 == pytest.approx(max(r["F_mbit"] for r in runs), rel=1e-12)
     check_feasible_and_reported(res)
@@ -270,7 +282,7 @@ def test_multi_start_keeps_the_best_start_per_uav(structured_run):
     res = structured_run
     check_feasible_and_reported(res)
     for m, runs in enumerate(res.info["starts"]):
-        assert [r["start"] for r in runs] == ["initial", "mid", "bs-sink", "sink", "bs"]
+        assert [r["start"] for r in runs] == ["initial", "mid", "bs-sink", "bs", "sink"]
         F = [r["F_mbit"] for r in runs if r["feasible"]]
         assert res.evaluation.throughput[m] / 1e6 == pytest.approx(max(F), rel=1e-12)
         chosen = next(r for r in runs if r["start"] == res.info["uav_start"][m])

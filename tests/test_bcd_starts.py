@@ -8,7 +8,15 @@ import pytest
 from skycache import Scenario, Solution
 from skycache.bcd import BCDConfig
 from skycache.bcd.config import STRUCTURED_STARTS
-from skycache.bcd.starts import harvest_pays_flight, hover_path, repair, start_points, structured_path
+from skycache.bcd.starts import (
+    _slot_balance,
+    harvest_pays_flight,
+    hover_path,
+    paced_path,
+    repair,
+    start_points,
+    structured_path,
+)
 from skycache.errors import SolutionFileError
 from skycache.kernels.numpy_backend import evaluate
 from skycache.schemes import make_scheme
@@ -57,15 +65,37 @@ def test_bs_sink_start_passes_the_bs_before_hovering_above_the_sink():
     assert at_bs.size and at_sink.size and at_bs.max() < at_sink.min() and at_sink.size > at_bs.size
 
 
-def test_full_speed_legs_are_slowed_where_the_harvest_cannot_pay_for_them():
+def test_full_speed_legs_are_paced_where_the_harvest_cannot_pay_for_them():
     """To above the sink at full speed: two 9.67 m steps cost 0.0338 J each (flight_energy_scale 1e-3) while
-    0.0372 + 0.0241 J are harvested even at tau = 0, so (29d) fails in slot 2 (-6.3 mJ); the sink start is
-    flown at half speed or slower."""
+    0.0372 + 0.0241 J are harvested even at tau = 0, so (29d) fails in slot 2 (-6.3 mJ). Paced, slot 1 takes
+    the full 10 m step (+0.88 mJ), slot 2 the longest affordable of the 64 lengths, 56/64 of it (8.75 m,
+    +1.00 mJ; 57/64 would end below zero), slot 3 the remaining 0.59 m."""
     sc1 = Scenario.preset("reference").uav(0)
-    fast = hover_path(sc1, [np.array([15.0, 0.0, 3.0])], [1.0], speed=1.0)
+    sink = np.array([15.0, 0.0, 3.0])
+    fast = hover_path(sc1, [sink], [1.0])
     assert geometry_ok(sc1, fast) and not harvest_pays_flight(sc1, fast)
     q = structured_path(make_scheme(sc1, "com"), sc1, "sink")[0]
-    assert np.linalg.norm(q[1] - q[0]) <= 0.5 * sc1.step_max
+    assert geometry_ok(sc1, q) and harvest_pays_flight(sc1, q)
+    D = np.linalg.norm(np.diff(q, axis=0), axis=1)
+    step = sc1.step_max - 2e-6
+    np.testing.assert_allclose(D[:2], [step, 56 / 64 * step])
+    np.testing.assert_allclose(D[0] + D[1] + D[2], np.linalg.norm(sink - q[0]))
+    assert np.all(q[3 : sc1.N - 1] == sink)
+    balance = _slot_balance(sc1, q[0], q[1][None])[0]
+    np.testing.assert_allclose(balance, 0.88e-3, rtol=0.01)
+    longer = q[1] + 57 / 64 * step * (sink - q[1]) / np.linalg.norm(sink - q[1])
+    assert (
+        balance + _slot_balance(sc1, q[1], longer[None])[0]
+        < 0
+        <= balance + _slot_balance(sc1, q[1], q[2][None])[0]
+    )
+
+
+def test_paced_path_is_none_where_not_even_hovering_is_paid_for():
+    """P_WPT = 1 W harvests 3.7e-5 J a slot above the BS at tau = 0, less than the 1.6e-4 J of one hover slot."""
+    sc1 = Scenario.preset("reference", P_WPT=1.0).uav(0)
+    assert paced_path(sc1, [np.array([5.0, 0.0, 3.0])], [1.0]) is None
+    assert structured_path(make_scheme(sc1, "com"), sc1, "bs") is None
 
 
 def test_too_short_a_horizon_has_no_structured_start():
@@ -74,7 +104,7 @@ def test_too_short_a_horizon_has_no_structured_start():
     points, discarded = start_points(make_scheme(sc1, "com"), BCDConfig(starts=3))
     assert [name for name, _ in points[0]] == ["initial"]
     assert [d["start"] for d in discarded] == ["mid", "bs-sink"]
-    assert all("no leg speed" in d["reason"] for d in discarded)
+    assert all("no path reaches its hover points" in d["reason"] for d in discarded)
 
 
 def test_repair_clips_into_the_box_and_bounds_and_discards_a_too_long_step():
@@ -110,7 +140,7 @@ def test_start_points_per_uav_with_a_user_start_and_the_scheme_applied():
 
 
 def test_start_selection_by_option():
-    assert BCDConfig().start_names() == ("initial", "mid", "bs-sink")
+    assert BCDConfig().start_names() == ("initial", "mid", "bs-sink", "bs")
     assert BCDConfig(acceptance="paper").start_names() == ("initial",)
     assert BCDConfig(acceptance="paper", starts="structured").start_names() == STRUCTURED_STARTS
     assert BCDConfig(starts="initial").start_names() == ("initial",)

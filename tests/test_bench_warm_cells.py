@@ -16,7 +16,7 @@ from skycache.bench.runtime_tables import gpu_table
 from skycache.bench.store import Row
 from skycache.bench.sweep_report import sweep_section
 from skycache.bench.table import INFEASIBLE_MARK
-from skycache.bench.warm_start import from_warm, harness_rows
+from skycache.bench.warm_start import from_warm, harness_rows, orphan_warm_rows
 
 PANELS = {"fig_cache": ("figures", "c_r"), "by-S": ("mine", "S_Mbit"), "table_gpu": ("gpu-table", "T")}
 
@@ -151,3 +151,17 @@ def test_a_running_time_table_times_both_solves_where_the_warm_case_won():
     line = dict(zip(bcd.headers, bcd.cells[0], strict=True))
     assert line["ours numpy/cpu [s]"] == "7" and line["ours throughput [Mbit]"] == "320.00" + WARM_MARK
     assert line["ours iterations"] == "7" and WARM_NOTE in bcd.notes
+
+
+def test_a_warm_row_of_other_solver_code_than_its_cold_row_is_an_orphan():
+    """After ``--rerun-stale`` the cold case is the new code's; a warm row the new warm pass did not
+    repeat (old code, 120 Mbit) is left out, while the new code's warm row (110 Mbit) still counts."""
+    c = cold(1.0, 100.0, 2.0)
+    c.values["source"] = "new"
+    old, new = warm(c, 120.0, 1.0, n=1), warm(c, 110.0, 1.0, n=2)
+    old.values["source"], new.values["source"] = "old", "new"
+    assert orphan_warm_rows([c, old, new]) == [old]
+    (row,) = harness_rows([r for r in (c, old, new) if r not in orphan_warm_rows([c, old, new])])
+    assert row["throughput_mbit"] == 110.0 and from_warm(row)
+    other = cold(2.0, 90.0, 2.0)  # a warm row whose cold row is absent is no orphan (harness_rows drops it)
+    assert orphan_warm_rows([warm(other, 95.0, 1.0)]) == []
