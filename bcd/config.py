@@ -23,12 +23,18 @@ DEFAULT_STARTS = 4
 """Starts per UAV under monotone acceptance when ``starts`` is None: the initial point, ``mid``,
 ``bs-sink`` and ``bs``; three (without ``bs``) missed the best-known result by more than 1 % at two
 points of the ``figures`` experiment, 3D+OP at low P_WPT and 2D+2UAV at T = 30 s (docs/bcd.md)."""
+PAPER_EPSILON = 1e-4
+"""The paper's stopping tolerance of Algorithm 1 (``published.toml``): the default under paper acceptance."""
+MONOTONE_EPSILON = 1e-5
+"""The default stopping tolerance under monotone acceptance. The SCA steps gain little per iteration on
+some paths, and 1e-4 stopped runs early: 2D+2UAV at T = 30 s (H = 10 m) ended 1.32 % below the NLP
+with 1e-4, 0.07 % with 1e-5 (docs/bcd.md); the reference point at T = 20 s takes 3.5 s instead of 2.5 s."""
 POWER_SURROGATES = ("exact", "paper")
 CANON_BACKENDS = ("CPP", "SCIPY", "COO", "RUST")
 """cvxpy's canonicalisation backends (``cvxpy.settings.*_CANON_BACKEND``)."""
 SCA_CONES = ("SOC", "ExpCone")
 """Cones of the SCA subproblems: the trajectory's path-loss powers need SOC, the power step's logs ExpCone."""
-RESERVED_SOLVE_ARGUMENTS = ("solver", "verbose", "canon_backend")
+RESERVED_SOLVE_ARGUMENTS = ("solver", "verbose", "canon_backend", "warm_start")
 """``problem.solve`` arguments the BCD sets itself; ``solver_options`` may not repeat them."""
 
 
@@ -45,8 +51,10 @@ class BCDConfig:
     tau_bounds : (low, high)   safeguard replacements of Theorem 1 (MODEL.md section 7),
                                ``0 <= low <= high <= 1``; the authors' (0.1, 0.9); (0.0, 1.0) turns
                                the safeguard into a clip.
-    epsilon : float            in (0, 1): relative improvement of the true objective below which the
-                               inner (DTS + trajectory) and the outer (power) loops stop.
+    epsilon : float | None     in (0, 1): relative improvement of the true objective below which the
+                               inner (DTS + trajectory) and the outer (power) loops stop. None = the
+                               paper's :data:`PAPER_EPSILON` under paper acceptance, else
+                               :data:`MONOTONE_EPSILON` (:meth:`stop_epsilon`).
     max_inner, max_outer : int >= 1: iteration caps of the two loops (per run: one UAV from one start).
     solver : str               installed cvxpy solver with second-order and exponential cones, for the
                                trajectory and power subproblems.
@@ -77,7 +85,7 @@ class BCDConfig:
     """
 
     tau_bounds: tuple[float, float] = (0.1, 0.9)
-    epsilon: float = 1e-4
+    epsilon: float | None = None
     max_inner: int = 20
     max_outer: int = 10
     solver: str = "CLARABEL"
@@ -94,7 +102,9 @@ class BCDConfig:
     def __post_init__(self) -> None:
         values = {
             "tau_bounds": _tau_bounds(self.tau_bounds),
-            "epsilon": _real("epsilon", self.epsilon, "a number in (0, 1)", lambda x: 0.0 < x < 1.0),
+            "epsilon": None
+            if self.epsilon is None
+            else _real("epsilon", self.epsilon, "a number in (0, 1) or None", lambda x: 0.0 < x < 1.0),
             "max_inner": _integer("max_inner", self.max_inner, 1),
             "max_outer": _integer("max_outer", self.max_outer, 1),
             "solver_options": _solver_options(self.solver_options),
@@ -111,6 +121,13 @@ class BCDConfig:
         for name, value in values.items():
             object.__setattr__(self, name, value)  # frozen: store the coerced value
         _check_cvxpy_solvers(self.solver, self.lp_solver)
+
+    def stop_epsilon(self) -> float:
+        """The loops' stopping tolerance: ``epsilon``, or by default :data:`PAPER_EPSILON` under paper
+        acceptance and :data:`MONOTONE_EPSILON` under monotone acceptance."""
+        if self.epsilon is not None:
+            return self.epsilon
+        return PAPER_EPSILON if self.acceptance == "paper" else MONOTONE_EPSILON
 
     def start_names(self) -> tuple[str, ...]:
         """The structured starts of a run, the authors' initial point first (``starts`` resolved)."""

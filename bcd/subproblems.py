@@ -70,6 +70,12 @@ class Subproblem:
     ) -> dict[str, np.ndarray]:
         """Solve with the current Parameter values; returns the variables' values.
 
+        ``warm_start=False``: cvxpy would otherwise hand the data to the solver object of the previous
+        solve (Clarabel's ``update``, which keeps that problem's equilibration), so a run's numbers
+        would depend on what the process solved before it (the start order, the worker layout).
+        A new solver object per solve makes every run's result a function of its own inputs only,
+        and was measured faster (4.1-4.3 s against 4.5-4.7 s for the default at T = 20, one process).
+
         Raises
         ------
         SolverFailedError
@@ -80,7 +86,9 @@ class Subproblem:
             with warnings.catch_warnings():
                 # alpha = 2.2 (11/5), 2.3 (23/10) are rational: cvxpy's SOC form of x^alpha is exact
                 warnings.filterwarnings("ignore", message="Power atom with exponent", category=UserWarning)
-                self.problem.solve(solver=solver, verbose=verbose, canon_backend=canon_backend, **options)
+                self.problem.solve(
+                    solver=solver, verbose=verbose, canon_backend=canon_backend, warm_start=False, **options
+                )
             status = self.problem.status
         except cp.error.SolverError as exc:
             status = f"solver_error ({exc})".splitlines()[0]

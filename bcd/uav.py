@@ -295,7 +295,7 @@ def solve_uav(
                 say(
                     f"outer {outer} inner {inner}: F = {st.F / 1e6:.4f} Mbit, best {st.best_F / 1e6:.4f} Mbit"
                 )
-                if stalled(st.level(), ref_inner, config.epsilon):
+                if stalled(st.level(), ref_inner, config.stop_epsilon()):
                     break
             if not task.scheme.fixed_powers:
                 power = problems.get("power")
@@ -308,7 +308,7 @@ def solve_uav(
                 notify()
                 say(f"outer {outer} power: F = {st.F / 1e6:.4f} Mbit, best {st.best_F / 1e6:.4f} Mbit")
             outer_done += 1
-            if stalled(st.level(), ref_outer, config.epsilon):
+            if stalled(st.level(), ref_outer, config.stop_epsilon()):
                 status = "converged"
                 break
     except SolverFailedError as exc:

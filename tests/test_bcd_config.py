@@ -36,7 +36,6 @@ BAD = {
         (NAN, "(0, 1)"),
         (INF, "(0, 1)"),
         ("1e-4", "(0, 1)"),
-        (None, "(0, 1)"),
         (True, "(0, 1)"),
     ],
     "max_inner": [
@@ -118,7 +117,9 @@ def test_bad_value_is_a_one_line_config_error_naming_the_option(name, value, mes
 
 def test_defaults_are_the_authors_settings_with_monotone_acceptance():
     c = BCDConfig()
-    assert (c.tau_bounds, c.epsilon, c.max_inner, c.max_outer) == ((0.1, 0.9), 1e-4, 20, 10)
+    assert (c.tau_bounds, c.epsilon, c.max_inner, c.max_outer) == ((0.1, 0.9), None, 20, 10)
+    assert c.stop_epsilon() == 1e-5 and BCDConfig(acceptance="paper").stop_epsilon() == 1e-4
+    assert BCDConfig(acceptance="paper", epsilon=1e-3).stop_epsilon() == 1e-3
     assert (c.solver, c.lp_solver, c.canon_backend, c.dts, c.power_surrogate) == (
         "CLARABEL",
         "CLARABEL",

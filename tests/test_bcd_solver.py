@@ -20,7 +20,11 @@ from skycache.schemes import make_scheme
 SHORT = BCDConfig(workers=1, max_outer=3, max_inner=4)
 PAPER_T10 = 143526929.34898278
 """[bit] T = 10 s, S = 20 Mbit, com, ``BCDConfig(workers=1)`` before monotone acceptance existed (paper
-acceptance, authors' start only): 65.9446 + 77.5823 Mbit, outer iterations [2, 2], inner [4, 5], repairs [1, 2]."""
+acceptance, authors' start only): 65.9446 + 77.5823 Mbit, outer iterations [2, 2], inner [4, 5], repairs [1, 2].
+That code handed each solve to the previous solve's Clarabel object (cvxpy's warm_start)."""
+PAPER_T10_NOW = 143508616.59322965
+"""[bit] The same with a new solver object per solve (bcd/subproblems.py): 65.9436 + 77.5650 Mbit, inner
+iterations [5, 5], repairs [1, 2]; 0.013 % below :data:`PAPER_T10`."""
 
 
 def check_feasible_and_reported(res):
@@ -102,15 +106,17 @@ def test_scheme_3d_op_single_uav():
 
 
 def test_parallel_workers_give_the_same_result():
+    """A run's numbers depend on its own inputs only (a new solver object per solve, bcd/subproblems.py),
+    so one process and two worker processes give the same result bit for bit, in any order."""
     sc = Scenario.preset("reference", T=5.0, S=10e6)
-    one = BCDConfig(workers=1, max_outer=3, max_inner=4, starts="initial")
+    one = BCDConfig(workers=1, max_outer=3, max_inner=4)
     a = run_bcd(sc, one)
     b = run_bcd(sc, dataclasses.replace(one, workers=2))
     assert b.info["workers"] == 2 and a.info["workers"] == 1
-    # same algorithm per UAV; only solver round-off differs (a reused problem vs a fresh one per worker),
-    # which the LP's choice among equally good tau carries into the trajectory (seen: 1e-3 m, 1e-5 relative)
-    np.testing.assert_allclose(a.solution.q, b.solution.q, atol=1e-2)
-    assert a.total_throughput == pytest.approx(b.total_throughput, rel=1e-5)
+    np.testing.assert_array_equal(a.solution.q, b.solution.q)
+    np.testing.assert_array_equal(a.solution.tau, b.solution.tau)
+    assert a.total_throughput == b.total_throughput
+    np.testing.assert_array_equal(a.history, b.history)
 
 
 def test_starts_share_the_worker_pool():
@@ -241,9 +247,10 @@ def test_returned_point_is_the_best_admissible_point_visited(both_modes, mode):
 
 def test_paper_acceptance_reproduces_the_published_algorithm():
     res = run_bcd(Scenario.preset("reference", T=10.0, S=20e6), BCDConfig(workers=1, acceptance="paper"))
-    assert res.total_throughput == pytest.approx(PAPER_T10, rel=1e-7)
-    np.testing.assert_allclose(res.evaluation.throughput, [65944581.48491321, 77582347.86406957], rtol=1e-7)
-    assert res.info["outer_iterations"] == [2, 2] and res.info["inner_iterations"] == [4, 5]
+    assert res.total_throughput == pytest.approx(PAPER_T10_NOW, rel=1e-9)
+    assert res.total_throughput == pytest.approx(PAPER_T10, rel=2e-4)
+    np.testing.assert_allclose(res.evaluation.throughput, [65943602.39086312, 77565014.20236655], rtol=1e-9)
+    assert res.info["outer_iterations"] == [2, 2] and res.info["inner_iterations"] == [5, 5]
     assert res.info["dts_repairs"] == [1, 2] and res.info["uav_start"] == ["initial", "initial"]
 
 
@@ -291,20 +298,22 @@ def test_multi_start_keeps_the_best_start_per_uav(structured_run):
 
 
 def test_multi_start_is_at_least_every_single_start(structured_run, both_modes):
-    """Exactly against its own runs; against separate single-start runs up to round-off: a run's first solve
-    on a fresh cvxpy problem differs from a re-solve in the last digits (1e-6), which BCD carries on (< 1e-4)."""
+    """Exactly, against its own runs and against separate single-start runs: a run does not depend on
+    what the process solved before it, so the bs start alone gives the bs run of the multi-start."""
     runs = structured_run.info["starts"]
     assert all(
         structured_run.evaluation.throughput[m] / 1e6 >= r["F_mbit"] for m in range(2) for r in runs[m]
     )
     single = both_modes["monotone"]
-    assert np.all(structured_run.evaluation.throughput >= single.evaluation.throughput * (1 - 1e-4))
+    assert np.all(structured_run.evaluation.throughput >= single.evaluation.throughput)
     one = run_bcd(
         single.scenario,
         BCDConfig(workers=1, starts="initial"),
         initial=_structured_solution(single.scenario, "bs"),
     )
-    assert np.all(structured_run.evaluation.throughput >= one.evaluation.throughput * (1 - 1e-4))
+    assert np.all(structured_run.evaluation.throughput >= one.evaluation.throughput)
+    bs = [next(r["F_mbit"] for r in runs[m] if r["start"] == "bs") for m in range(2)]
+    np.testing.assert_array_equal(one.evaluation.throughput / 1e6, bs)
 
 
 def _structured_solution(sc: Scenario, name: str) -> Solution:

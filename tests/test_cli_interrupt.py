@@ -290,14 +290,14 @@ def test_sigint_to_skycache_solve_saves_the_drl_greedy_episode(tmp_path):
 
 
 def test_a_second_sigint_to_skycache_solve_saves_nothing_and_says_so(tmp_path):
-    out = tmp_path / "run"  # both SIGINTs come within one outer iteration of BCD
+    out = tmp_path / "run"  # both SIGINTs come within one outer iteration of BCD (seconds at T = 60 s)
     proc = _start(
         [
             "solve",
             "--algorithm",
             "bcd",
             "--set",
-            "T=30",
+            "T=60",
             "--bcd-starts",
             "structured",
             "--bcd-workers",
