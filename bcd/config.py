@@ -28,7 +28,7 @@ PAPER_EPSILON = 1e-4
 MONOTONE_EPSILON = 1e-5
 """The default stopping tolerance under monotone acceptance. The SCA steps gain little per iteration on
 some paths, and 1e-4 stopped runs early: 2D+2UAV at T = 30 s (H = 10 m) ended 1.32 % below the NLP
-with 1e-4, 0.07 % with 1e-5 (docs/bcd.md); the reference point at T = 20 s takes 3.5 s instead of 2.5 s."""
+with 1e-4, 0.08 % with 1e-5 (docs/bcd.md); the reference point at T = 20 s takes 3.8-4.0 s instead of 2.5 s."""
 POWER_SURROGATES = ("exact", "paper")
 CANON_BACKENDS = ("CPP", "SCIPY", "COO", "RUST")
 """cvxpy's canonicalisation backends (``cvxpy.settings.*_CANON_BACKEND``)."""
@@ -142,7 +142,7 @@ class BCDConfig:
         """Worker processes for ``runs`` runs (UAV and start pairs): ``workers`` if given, never above ``runs``.
 
         Default ``min(runs, os.cpu_count())``: on the 2-core dev machine two processes solve the
-        default eight runs at T = 20 in 2.4-3.0 s against 4.6-4.7 s in one (docs/bcd.md).
+        default eight runs at T = 20 in 3.8-4.0 s against 6.4-6.6 s in one (docs/bcd.md).
         """
         workers = self.workers if self.workers is not None else os.cpu_count() or 1
         return max(1, min(runs, workers))
