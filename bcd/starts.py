@@ -5,8 +5,8 @@ several starts and keep the best result per UAV (the UAVs are independent, MODEL
 
 Structured starts are paths flown at (just under) full speed between *hover points*, with the
 spare slots spent hovering there; where the harvest cannot pay for full-speed legs, every slot's
-step is the longest the energy balance (29d) affords so far (:func:`paced_path`). The radio variables start as the authors' (tau 0.5,
-Ps 16 dBm, Pu 5 mW), and the first DTS block replaces tau:
+step is the longest the energy balance (29d) affords so far (:func:`paced_path`). The radio
+variables start as the authors' (tau 0.5, Ps 16 dBm, Pu 5 mW), and the first DTS block replaces tau:
 
 - ``mid``: a single hover point above the midpoint of Ws and Wd at the lowest altitude;
 - ``bs-sink``: pass the base station (hover point above Ws at the lowest altitude, a

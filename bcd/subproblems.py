@@ -74,7 +74,8 @@ class Subproblem:
         solve (Clarabel's ``update``, which keeps that problem's equilibration), so a run's numbers
         would depend on what the process solved before it (the start order, the worker layout).
         A new solver object per solve makes every run's result a function of its own inputs only,
-        and was measured faster (4.1-4.3 s against 4.5-4.7 s for the default at T = 20, one process).
+        and was measured faster (4.1-4.3 s against 4.5-4.7 s for the default at T = 20, one process,
+        epsilon 1e-4).
 
         Raises
         ------

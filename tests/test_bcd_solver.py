@@ -82,8 +82,8 @@ def test_reference_T20_default_is_within_1_percent_of_the_best_known():
 
 def test_3d_op_at_30_dB_is_within_1_percent_of_the_nlp_from_the_paced_bs_start():
     """3D+OP, T = 30 s, S = 20 Mbit, P_WPT = 30 dB, E0 = 0: no structured path can fly full speed, so all
-    are paced; from ``bs`` BCD reaches 222.43 Mbit, within 1 % of the NLP's 223.58 (three starts on paths
-    at a uniform 1/4 of Vmax ended at 220.73, 1.27 % below)."""
+    are paced; from ``bs`` BCD reaches 222.73 Mbit, within 1 % of the NLP's 223.58 (three starts on paths
+    at a uniform 1/4 of Vmax, epsilon 1e-4, ended at 220.73, 1.27 % below)."""
     res = run_bcd(Scenario.preset("reference", T=30.0, S=20e6, P_WPT=1000.0), BCDConfig(), scheme="3d-op")
     ev = check_feasible_and_reported(res)
     assert ev.throughput.sum() >= 0.99 * 223.58e6
