@@ -12,6 +12,10 @@ The file is marked as skycache's (``PRAGMA application_id`` = :data:`APPLICATION
 written into it, and a damaged one is reported in one line. It runs in WAL mode, and a process
 claims a case (table ``claims``: host, pid and start time of the owner) before solving it, so
 several ``skycache bench`` processes can share one file without solving any case twice.
+
+A committed report keeps its store compressed, ``results.sqlite.xz`` (:data:`COMPRESSED_SUFFIX`): such a
+file is opened read-only, unpacked into memory (``skycache report --results FILE.xz`` renders it as it
+is); adding results to it needs the plain file (``xz -dk FILE.xz``).
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import datetime as _dt
 import functools
 import io
 import json
+import lzma
 import os
 import socket
 import sqlite3
@@ -102,6 +107,8 @@ BUSY_TIMEOUT_S = 60.0
 CLAIMED, STORED, BUSY = "claimed", "stored", "busy"
 """Outcomes of :meth:`ResultStore.claim`: ours to solve, stored meanwhile, held by a live process."""
 _TABLES = {"meta", "cases", "runs"}
+COMPRESSED_SUFFIX = ".xz"
+"""A results file whose name ends so is an xz-compressed store: read-only (see the module docstring)."""
 
 
 @dataclass(frozen=True)
@@ -199,6 +206,11 @@ class ResultStore:
     def __init__(self, path: str | Path, create: bool = True) -> None:
         self.path = str(path)
         self.owner = Owner.current()
+        self.read_only = self.path.endswith(COMPRESSED_SUFFIX)
+        if self.read_only:
+            self.db = self._open_compressed(Path(self.path))
+            self._current = self._state() == "current"
+            return
         if self.path != ":memory:":
             file = Path(self.path)
             if file.is_file():
@@ -229,6 +241,39 @@ class ResultStore:
         except BaseException:
             self.db.close()
             raise
+
+    def _open_compressed(self, file: Path) -> sqlite3.Connection:
+        """An in-memory copy of the xz-compressed store ``file`` (read-only, see the module docstring)."""
+        if not file.is_file():
+            what = "is not a file" if file.exists() else "does not exist"
+            raise ResultsFileError(f"results file {self.path!r} {what}")
+        try:
+            data = lzma.decompress(file.read_bytes())
+        except (lzma.LZMAError, EOFError) as exc:
+            raise ResultsFileError(
+                f"results file {self.path!r} is not an xz file or is damaged ({exc})"
+            ) from None
+        except OSError as exc:
+            raise ResultsFileError(f"results file {self.path!r} cannot be read ({exc.strerror})") from None
+        if not data.startswith(SQLITE_MAGIC):
+            raise ResultsFileError(f"results file {self.path!r} does not hold a SQLite database")
+        # bytes 18-19 of the header say "WAL" (2) for a file in WAL mode, which an in-memory copy cannot
+        # open; 1 (rollback journal) reads the same pages
+        data = data[:18] + b"\x01\x01" + data[20:]
+        db = sqlite3.connect(":memory:", isolation_level=None)
+        try:
+            db.deserialize(data)
+        except sqlite3.DatabaseError as exc:
+            db.close()
+            raise self.file_error(exc) from None
+        return db
+
+    def _refuse_write(self) -> None:
+        if self.read_only:
+            raise ResultsFileError(
+                f"results file {self.path!r} is compressed and read-only: unpack it first "
+                f"(xz -dk {self.path}) and use the .sqlite file"
+            )
 
     def _check_header(self, file: Path) -> None:
         with file.open("rb") as fh:
@@ -287,6 +332,7 @@ class ResultStore:
     @contextmanager
     def _write(self) -> Iterator[None]:
         """One write transaction, taken at once (``BEGIN IMMEDIATE``: no other writer in between)."""
+        self._refuse_write()
         if not self._current:
             self._upgrade()
         self.db.execute("BEGIN IMMEDIATE")
@@ -299,6 +345,7 @@ class ResultStore:
 
     def _upgrade(self) -> None:
         """Create the schema in a fresh file or complete an earlier skycache's file, then switch to WAL."""
+        self._refuse_write()
         cols = ", ".join(f"{name} {kind}" for name, kind in _COLUMNS.items())
         self.db.execute("BEGIN IMMEDIATE")
         try:
@@ -367,7 +414,7 @@ class ResultStore:
     @_guarded
     def release_claims(self) -> None:
         """Drop every claim this store object holds (a run that stops early calls it)."""
-        if not self._current:
+        if not self._current or self.read_only:
             return
         with self._write():
             self.db.execute("DELETE FROM claims WHERE token = ?", (self.owner.token,))

@@ -3,7 +3,6 @@ published.toml, identities, and the case keys of the stores written before the e
 
 import hashlib
 import math
-import sqlite3
 from pathlib import Path
 
 import pytest
@@ -18,6 +17,7 @@ from skycache.bench.experiments import (
     build_cases,
 )
 from skycache.bench.published import published, series
+from skycache.bench.store import ResultStore
 from skycache.scenario import extended_endpoints
 
 REPORTS = Path(__file__).parents[1] / "reports"
@@ -265,7 +265,7 @@ def _logged_options(logged):
 def test_every_case_of_the_committed_results_files_is_a_case_of_the_sweeps_under_its_logged_options(report):
     import json
 
-    db = sqlite3.connect(f"file:{REPORTS / report / 'results.sqlite'}?mode=ro", uri=True)
+    db = ResultStore(REPORTS / report / "results.sqlite.xz").db
     stored = set(db.execute("SELECT experiment, case_key FROM cases"))
     built = set()
     for experiment, options in db.execute("SELECT experiment, options FROM runs"):

@@ -6,6 +6,7 @@ Every solve here is real (GA, BCD and, when installed, DRL at ``--quick`` sizes:
 
 import hashlib
 import json
+import lzma
 import re
 import socket
 import sqlite3
@@ -351,10 +352,35 @@ def test_a_damaged_results_file_is_one_line(quick_results, tmp_path, capsys):
         assert "Traceback" not in err and "DatabaseError" not in err
 
 
+def test_a_compressed_results_file_is_read_in_memory_and_refuses_writes(tmp_path):
+    plain = tmp_path / "r.sqlite"
+    store = ResultStore(plain)
+    store.record_run("gpu-table", {"seeds": 1}, "2026-12-22T00:00:00", "2026-12-22T00:00:01", 1.0, {"ok": 0})
+    store.close()
+    packed = tmp_path / "r.sqlite.xz"
+    packed.write_bytes(lzma.compress(plain.read_bytes()))
+    before = _sha(packed)
+    store = ResultStore(packed)
+    assert [r["experiment"] for r in store.runs()] == ["gpu-table"] and store.claims() == []
+    store.release_claims()  # nothing to drop, nothing written
+    with pytest.raises(ResultsFileError, match=r"is compressed and read-only: unpack it first \(xz -dk "):
+        store.claim("gpu-table", "k")
+    store.close()
+    assert _sha(packed) == before
+    damaged = tmp_path / "bad.sqlite.xz"
+    damaged.write_bytes(packed.read_bytes()[:40])
+    with pytest.raises(ResultsFileError, match="is not an xz file or is damaged"):
+        ResultStore(damaged)
+    with pytest.raises(ResultsFileError, match="does not exist"):
+        ResultStore(tmp_path / "absent.sqlite.xz")
+
+
 def test_an_earlier_skycache_file_is_read_unchanged_and_upgraded_on_first_write(tmp_path):
     path = tmp_path / "v1.sqlite"  # a results file of the first schema: no application id, no claims table
     path.write_bytes(
-        (Path(__file__).parents[1] / "reports" / "cpu-2026-12-14" / "results.sqlite").read_bytes()
+        lzma.decompress(
+            (Path(__file__).parents[1] / "reports" / "cpu-2026-12-14" / "results.sqlite.xz").read_bytes()
+        )
     )
     before = _sha(path)
     store = ResultStore(path)
