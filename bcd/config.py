@@ -48,7 +48,7 @@ class BCDConfig:
 
     Attributes
     ----------
-    tau_bounds : (low, high)   safeguard replacements of Theorem 1 (MODEL.md section 7),
+    tau_bounds : (low, high)   safeguard replacements of Theorem 1 (docs/model.md section 7),
                                ``0 <= low <= high <= 1``; the authors' (0.1, 0.9); (0.0, 1.0) turns
                                the safeguard into a clip.
     epsilon : float | None     in (0, 1): relative improvement of the true objective below which the

@@ -27,7 +27,7 @@ from skycache.ga import GAConfig, run_ga_batch
 from skycache.scenario import Scenario
 
 VARIANTS = {
-    "skycache (MODEL.md)": (True, "end"),
+    "skycache (docs/model.md)": (True, "end"),
     "(29d) total only": (False, "end"),
     "channel at slot start": (True, "start"),
     "both (authors' GA code)": (False, "start"),
@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> None:
     cfg = GAConfig(operators="paper", max_generations=args.generations, history_every=100)
     print(f"GA numpy, reference preset, T = {args.T:g} s, {args.generations} generations, seeds {seeds}")
     print(
-        "| variant | its own best total [Mbit] | re-evaluated by MODEL.md [Mbit] | feasible under MODEL.md |"
+        "| variant | its own best total [Mbit] | re-evaluated by docs/model.md [Mbit] | feasible under docs/model.md |"
     )
     print("|---|---|---|---|")
     for name, (cumulative, channel) in VARIANTS.items():

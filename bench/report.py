@@ -258,7 +258,7 @@ def _infeasible_section(rows: list[Row]) -> str:
         return ""
     lines = [
         "## Infeasible results\n",
-        "Solutions the numpy float64 reference (MODEL.md section 5, tol 1e-9) finds infeasible; "
+        "Solutions the numpy float64 reference (docs/model.md section 5, tol 1e-9) finds infeasible; "
         + "their throughput is marked † in the tables.\n",
     ]
     for r in bad:

@@ -36,6 +36,25 @@ class Parser(argparse.ArgumentParser):
     def error(self, message: str):
         self.exit(ERROR_EXIT, f"{self.prog}: error: {message} (`{self.prog} --help` lists the options)\n")
 
+    def parse_args(self, args=None, namespace=None) -> argparse.Namespace:
+        """As argparse's, but an unknown option is reported by the (sub)command it was given to, whose
+        ``--help`` lists the options (argparse leaves it to the top-level parser)."""
+        parsed, extras = self.parse_known_args(args, namespace)
+        if extras:
+            chosen_command(self, parsed).error(f"unrecognized arguments: {' '.join(extras)}")
+        return parsed
+
+
+def chosen_command(parser: argparse.ArgumentParser, parsed: argparse.Namespace) -> argparse.ArgumentParser:
+    """The innermost (sub)command parser that ``parsed`` went through (``skycache scenario show``'s for
+    ``skycache scenario show ...``); ``parser`` itself when no subcommand was chosen."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            name = getattr(parsed, action.dest, None)
+            if name in action.choices:
+                return chosen_command(action.choices[name], parsed)
+    return parser
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = Parser(prog="skycache", description="Multi-UAV cached IoT: model, GA, BCD, benchmarks")

@@ -39,7 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="solution file (.npz or .json, as written by skycache) or a run folder of `skycache solve`",
     )
     p.add_argument(
-        "--initial", action="store_true", help="evaluate the authors' initial point (MODEL.md section 8)"
+        "--initial", action="store_true", help="evaluate the authors' initial point (docs/model.md section 8)"
     )
     p.add_argument("--json", action="store_true", help="machine-readable output (strict JSON)")
     add_scenario_options(p)

@@ -28,7 +28,7 @@ def run(args: argparse.Namespace) -> int:
         width = max(len(n) for n, *_ in sc.describe())
         for name, value, unit, doc in sc.describe():
             print(f"{name:<{width}}  {_fmt(value):<44} [{unit}]  {doc}")
-        print("\nderived (MODEL.md section 3)")
+        print("\nderived (docs/model.md section 3)")
         for name, value in sc.derived().items():
             print(f"{name:<{width}}  {_fmt(value)}")
     return 0

@@ -64,7 +64,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="solver (default ga): " + "; ".join(f"{e.name}: {e.description}" for e in SOLVERS.values()),
     )
     p.add_argument(
-        "--scheme", choices=SCHEMES, default="com", help="scheme of MODEL.md section 8 (default com)"
+        "--scheme", choices=SCHEMES, default="com", help="scheme of docs/model.md section 8 (default com)"
     )
     p.add_argument(
         "--altitude",
@@ -219,7 +219,9 @@ def save(result: SolveResult, folder: RunFolder, args: argparse.Namespace) -> di
         title = f"{result.algorithm.upper()} {result.scheme}, T = {result.scenario.T:g} s"
         paths["plot"] = write_atomic_file(
             folder.path / "trajectories.png",
-            lambda tmp: plot_trajectories(result.scenario, result.solution, tmp, title),
+            lambda tmp: plot_trajectories(
+                result.scenario, result.solution, tmp, title, result.total_throughput
+            ),
         )
     model = result.info.get("model_path")
     if model and Path(model).is_file():
