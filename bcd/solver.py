@@ -23,7 +23,11 @@ from skycache.result import SolveResult
 from skycache.scenario import Scenario
 from skycache.schemes import DEFAULT_ALTITUDE, Scheme, make_scheme
 from skycache.solution import Solution
+from skycache.solver_warnings import captured_warnings, merge, summarise
 
+SUMMED_TIMINGS = ("build_summed", "compile_summed", "solve_summed", "evaluate_summed")
+"""Timing keys [s] summed over every run (UAV and start), each timed in the process that ran it: with
+several worker processes their sum exceeds the wall-clock ``loop`` (``docs/files.md``)."""
 _QUEUE = None  # progress queue of a worker process (set by _init_worker)
 _PROBLEMS: dict[tuple, ProblemSet] = {}  # subproblems of a worker process (its pool lives for one run)
 
@@ -74,8 +78,9 @@ def solve(
     Returns
     -------
     SolveResult with, per UAV, the best admissible point over all its starts, the total incumbent
-    objective after each block update (``history`` [bit], non-decreasing), and timings split into
-    build, compile (first solve), solve and evaluate [s] (summed over runs) plus wall ``loop`` and ``total``.
+    objective after each block update (``history`` [bit], non-decreasing), and timings [s]: wall-clock
+    ``loop`` and ``total``, and :data:`SUMMED_TIMINGS`, the build, compile (first solve), solve and
+    evaluate times summed over the runs (over the worker processes: more than ``loop`` with several).
 
     Raises
     ------
@@ -109,7 +114,7 @@ def solve(
     with deferred_interrupt() as interrupted:
         if workers == 1:
             problems = tasks[0].problem_set()
-            outcomes = [solve_uav(task, on_update, problems, interrupted) for task in tasks]
+            outcomes = [_solve_uav(task, on_update, problems, interrupted) for task in tasks]
         else:
             outcomes = _parallel(tasks, workers, on_update, interrupted)
     loop_s = time.perf_counter() - t_loop
@@ -133,7 +138,21 @@ def _worker(task: UAVTask) -> UAVOutcome:
     key = task.problem_key()
     if key not in _PROBLEMS:
         _PROBLEMS[key] = task.problem_set()
-    return solve_uav(task, lambda m, F: _QUEUE.put((m, F)), _PROBLEMS[key])
+    return _solve_uav(task, lambda m, F: _QUEUE.put((m, F)), _PROBLEMS[key])
+
+
+def _solve_uav(
+    task: UAVTask,
+    on_update: Callable[[int, float], None],
+    problems: ProblemSet,
+    interrupted: Callable[[], bool] = lambda: False,
+) -> UAVOutcome:
+    """:func:`solve_uav` with the warnings it raises (cvxpy's "Solution may be inaccurate" of an
+    ``optimal_inaccurate`` subproblem) captured into the outcome, in whichever process it runs."""
+    with captured_warnings() as caught:
+        outcome = solve_uav(task, on_update, problems, interrupted)
+    outcome.warnings = summarise(caught)
+    return outcome
 
 
 def start_method(device: str) -> str:
@@ -222,7 +241,7 @@ def _assemble(
     histories = [uav_history(r) for r in runs]
     K = max(len(h) for h in histories)
     history = np.sum([np.concatenate([h, np.full(K - len(h), h[-1])]) for h in histories], axis=0)
-    timings: dict[str, float] = {"build": 0.0, "compile": 0.0, "solve": 0.0, "evaluate": 0.0}
+    timings: dict[str, float] = dict.fromkeys(SUMMED_TIMINGS, 0.0)
     subproblems: dict[str, dict[str, float]] = {}
     for o in outcomes:
         for kind, t in o.timings.items():
@@ -232,11 +251,11 @@ def _assemble(
             for k, v in t.items():
                 agg[k] += v
             if kind == "evaluate":
-                timings["evaluate"] += t["solve_s"]
+                timings["evaluate_summed"] += t["solve_s"]
             else:
-                timings["build"] += t["build_s"]
-                timings["compile"] += t["compile_s"]
-                timings["solve"] += t["solve_s"]
+                timings["build_summed"] += t["build_s"]
+                timings["compile_summed"] += t["compile_s"]
+                timings["solve_summed"] += t["solve_s"]
     statuses = [o.status for o in chosen]
     status = (
         INTERRUPTED
@@ -296,6 +315,7 @@ def _assemble(
         device=device,
         seed=None,
         info=info,
+        warnings=merge(o.warnings for o in outcomes),
     )
 
 

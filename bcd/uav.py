@@ -82,6 +82,7 @@ class UAVOutcome:
     failures: list[dict] = field(default_factory=list)
     timings: dict[str, dict[str, float]] = field(default_factory=dict)
     builds: dict[str, int] = field(default_factory=dict)
+    warnings: list[dict] = field(default_factory=list)
 
 
 class _State:

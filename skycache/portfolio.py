@@ -28,10 +28,11 @@ import numpy as np
 from skycache.errors import ConfigError
 from skycache.kernels.numpy_backend import evaluate_solution
 from skycache.nlp.config import START_KINDS
-from skycache.progress import ProgressCallback
+from skycache.progress import ITERATION_UNITS, PROGRESS_UNITS, STAGE_NAMES, ProgressCallback, begin_stage
 from skycache.result import SolveResult
 from skycache.schemes import Scheme
 from skycache.solution import Solution
+from skycache.solver_warnings import merge
 from skycache.solvers import get_solver
 from skycache.solvers import solve as registry_solve
 
@@ -148,7 +149,8 @@ def solve(
     ``bcd``, ``polish``, ``nlp``) and ``total``; ``iterations``/``evaluations`` summed over the stages;
     ``status`` the NLP stage's (``completed``, ``time_budget``), ``seeds`` without one, or
     ``infeasible`` when some UAV has no feasible point; ``info["stages"]`` each stage's
-    ``{"total_throughput_mbit", "throughput_mbit", "feasible", "time_s", "status"}``,
+    ``{"total_throughput_mbit", "throughput_mbit", "feasible", "time_s", "status", "iterations",
+    "iterations_unit", "evaluations"}`` (``iterations`` above is their sum; ``warnings`` all stages'),
     ``info["chosen"]`` the stage that gave each UAV's point.
     """
     from skycache.nlp import NLPConfig, polish
@@ -167,12 +169,15 @@ def solve(
                 "time_budget_s": None if config.time_budget_s is None else config.time_budget_s / 2,
             }
             run_on = (backend, device)
+        begin_stage(progress, f"{STAGE_NAMES[name]} seed", PROGRESS_UNITS[name])
         result = registry_solve(
             name, scheme, get_solver(name).make_config(settings), *run_on, progress, certify=False
         )
         stages.append((name, result))
         timings[name] = time.perf_counter() - t0 - sum(timings.values())
-        stages.append((f"{name}+polish", polish(scheme, result.solution, NLPConfig(), backend, device)))
+        begin_stage(progress, f"polish of the {STAGE_NAMES[name]} seed", "UAVs")
+        polished = polish(scheme, result.solution, NLPConfig(), backend, device, progress)
+        stages.append((f"{name}+polish", polished))
         timings["polish"] = timings.get("polish", 0.0) + time.perf_counter() - t0 - sum(timings.values())
     status = "seeds"
     if config.nlp_kinds:
@@ -186,6 +191,7 @@ def solve(
             seed=config.seed,
             time_budget_s=budget,
         )
+        begin_stage(progress, "NLP starts", PROGRESS_UNITS["nlp"])
         result = nlp_solve(scheme, nlp_config, backend, device, progress)
         stages.append(("nlp", result))
         status = result.status
@@ -229,6 +235,9 @@ def _combine(
                 "feasible": r.evaluation.feasible.tolist(),
                 "time_s": r.timings.get("total"),
                 "status": r.status,
+                "iterations": r.iterations,
+                "iterations_unit": ITERATION_UNITS[r.algorithm],
+                "evaluations": r.evaluations,
             }
             for name, r in stages
         },
@@ -248,6 +257,7 @@ def _combine(
         device=device,
         seed=config.seed,
         info=info,
+        warnings=merge(r.warnings for _, r in stages),
     )
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from skycache.evaluation import Evaluation
+from skycache.progress import ITERATION_UNITS
 from skycache.provenance import finite_json, provenance, write_atomic
 from skycache.scenario import Scenario
 from skycache.solution import Solution
@@ -37,6 +38,8 @@ class SolveResult:
                                       relaxation bound of ``kernels/bound.py``, attached by the registry's
                                       ``solve``); None when not computed
     uav_bounds : ndarray (M,) | None  the per-UAV bounds [bit] summing to ``bound``
+    warnings : list of dict           the warnings the solve raised, captured instead of printed
+                                      (:mod:`skycache.solver_warnings`): ``{"category", "message", "count"}``
     """
 
     algorithm: str
@@ -55,6 +58,7 @@ class SolveResult:
     info: dict = field(default_factory=dict)
     bound: float | None = None
     uav_bounds: np.ndarray | None = None
+    warnings: list[dict] = field(default_factory=list)
 
     @property
     def throughput(self) -> np.ndarray:
@@ -71,8 +75,16 @@ class SolveResult:
         """Total throughput / :attr:`bound`, in (0, 1] for a feasible result (1: proven optimal); None without a bound."""
         return None if self.bound is None else self.total_throughput / self.bound
 
+    @property
+    def shortfall_pct(self) -> float | None:
+        """How far the total throughput lies below :attr:`bound`, in percent: ``100 (1 - gap)`` (3.3 for a
+        gap of 0.967: "within 3.3 % of the bound"); None without a bound."""
+        return None if self.bound is None else 100.0 * (1.0 - self.total_throughput / self.bound)
+
     def summary(self) -> dict:
-        """JSON-ready summary: reference throughput and feasibility, the bound and gap, time split, iterations."""
+        """JSON-ready summary: reference throughput and feasibility, the bound, the gap (``gap`` =
+        ``bound_ratio`` = throughput / bound) and ``shortfall_pct`` (percent below the bound), time
+        split, iterations and their unit, the warnings the solve raised."""
         ev = self.evaluation
         return {
             **self._identity(),
@@ -86,6 +98,9 @@ class SolveResult:
             if self.uav_bounds is None
             else (np.asarray(self.uav_bounds) / 1e6).tolist(),
             "gap": self.gap,
+            "bound_ratio": self.gap,
+            "shortfall_pct": self.shortfall_pct,
+            "warnings": self.warnings,
             "constraints": {k: v.tolist() for k, v in ev.constraints.items()},
             "M": self.scenario.M,
             "N": self.scenario.N,
@@ -104,6 +119,7 @@ class SolveResult:
             "seed": self.seed,
             "status": self.status,
             "iterations": self.iterations,
+            "iterations_unit": ITERATION_UNITS.get(self.algorithm, "iterations"),
         }
 
     def solver_record(self) -> dict:

@@ -31,10 +31,11 @@ import numpy as np
 from skycache.errors import BackendUnavailableError, ConfigError, SolveInterrupted
 from skycache.interrupt import INTERRUPTED
 from skycache.kernels.bound import scheme_bound
-from skycache.progress import ProgressCallback
+from skycache.progress import ProgressCallback, begin_stage
 from skycache.result import SolveResult
 from skycache.schemes import Scheme
 from skycache.solution import Solution
+from skycache.solver_warnings import captured_warnings, merge, summarise
 
 
 @dataclass(frozen=True)
@@ -189,7 +190,8 @@ def solve(
     """Run solver ``algorithm`` on the applied ``scheme``: ``<package>.solve(scheme, config, backend, device, progress)``.
 
     ``config`` None means the solver's defaults; any other value must be its config class.
-    ``polish`` refines the result by the NLP (:func:`polish_result`; solvers whose result is already
+    The warnings the solve raises are captured into ``result.warnings`` (:mod:`skycache.solver_warnings`),
+    not shown. ``polish`` refines the result by the NLP (:func:`polish_result`; solvers whose result is already
     an NLP local optimum, ``nlp`` and ``best``, are left as they are). ``certify`` attaches the
     relaxation bound and the gap (:func:`attach_bound`, with ``reach``). ``starts`` are further
     start points for a solver that takes them (:attr:`SolverEntry.takes_starts`: BCD, NLP), e.g. the
@@ -212,9 +214,12 @@ def solve(
     elif not isinstance(config, cls):
         raise ConfigError(f"solver {algorithm!r} takes a {entry.config_class}, got {type(config).__name__}")
     extra = {"starts": tuple(starts)} if starts else {}
-    result = entry.solve_function()(scheme, config, backend, device, progress, **extra)
-    if polish and not entry.polished:
-        result = polish_result(result, scheme)
+    with captured_warnings() as caught:
+        result = entry.solve_function()(scheme, config, backend, device, progress, **extra)
+        if polish and not entry.polished:
+            begin_stage(progress, "polish", "UAVs")
+            result = polish_result(result, scheme, progress)
+    result = dataclasses.replace(result, warnings=merge([result.warnings, summarise(caught)]))
     return attach_bound(result, scheme, reach) if certify else result
 
 
@@ -241,7 +246,9 @@ def _scheme_bound(scheme: Scheme, reach: bool) -> tuple[float, ...]:
     return tuple(float(b) for b in scheme_bound(scheme, reach=reach))
 
 
-def polish_result(result: SolveResult, scheme: Scheme) -> SolveResult:
+def polish_result(
+    result: SolveResult, scheme: Scheme, progress: ProgressCallback | None = None
+) -> SolveResult:
     """``result`` refined by :func:`skycache.nlp.polish` (tau LP, then IPOPT from there), never worse.
 
     The polished point replaces the solver's only when the float64 reference finds it feasible and
@@ -255,7 +262,8 @@ def polish_result(result: SolveResult, scheme: Scheme) -> SolveResult:
 
     t0 = time.perf_counter()
     try:
-        polished, stopped = polish(scheme, result.solution, NLPConfig(), result.backend, result.device), False
+        polished = polish(scheme, result.solution, NLPConfig(), result.backend, result.device, progress)
+        stopped = False
     except SolveInterrupted as exc:  # Ctrl-C while polishing: the solver's result, polished as far as it got
         polished, stopped = (exc.results[0] if exc.results else None), True
     if polished is None:

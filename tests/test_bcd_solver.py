@@ -64,8 +64,10 @@ def test_progress_reports_true_objective(short_run):
 def test_timings_split(short_run):
     res, _ = short_run
     t = res.timings
-    assert all(t[k] >= 0 for k in ("build", "compile", "solve", "evaluate", "loop", "total"))
-    assert t["compile"] > 0 and res.info["subproblems"]["trajectory"]["compile_s"] > 0
+    summed = ("build_summed", "compile_summed", "solve_summed", "evaluate_summed")
+    assert all(t[k] >= 0 for k in (*summed, "loop", "total"))
+    assert t["compile_summed"] > 0 and res.info["subproblems"]["trajectory"]["compile_s"] > 0
+    assert t["total"] >= t["loop"]  # wall clock; the summed ones may exceed it with worker processes
 
 
 def test_reference_T20_default_is_within_1_percent_of_the_best_known():

@@ -53,7 +53,7 @@ def test_every_family_writes_its_run_and_ends_with_the_verdict(capsys, tmp_path,
     code, out, err = run_cli(
         capsys, "solve", "--algorithm", algorithm, *SMALL, *FAMILIES[algorithm], "--out", str(out_dir)
     )
-    assert code == 0, err
+    assert code in (0, solve_cmd.NO_FEASIBLE_EXIT), err
     lines = out.splitlines()
     backend, device = resolve_target(algorithm, "numpy" if algorithm == "ga" else "auto", "auto")
     assert lines[0].startswith(f"{algorithm} on {backend}/{device} (--backend ")
@@ -62,6 +62,7 @@ def test_every_family_writes_its_run_and_ends_with_the_verdict(capsys, tmp_path,
     file = SolutionFile.read(out_dir / "solution.npz")
     ev = evaluate_solution(file.scenario, file.solution)  # the verdict is the float64 reference's
     assert lines[-1] == feasibility_line(ev)
+    assert code == (0 if ev.feasible.all() else solve_cmd.NO_FEASIBLE_EXIT)  # a few DRL episodes may not be
     assert np.isclose(summary["total_throughput_mbit"], ev.throughput.sum() / 1e6, rtol=1e-12)
     expected = {"solution.npz", "solution.json", "scenario.toml", "summary.json"} | (
         {"drl_model.pt"} if algorithm == "drl" else set()
@@ -98,6 +99,8 @@ def test_json_is_the_only_thing_on_stdout_with_the_auto_backend(tmp_path):
             "--json",
             "--set",
             "T=5",
+            "--set",
+            "S=10e6",
             "--generations",
             "20",
             "--out",

@@ -26,6 +26,8 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from skycache.cli.common import (
     add_backend_options,
     add_scenario_options,
@@ -38,15 +40,18 @@ from skycache.cli.config_flags import ALIASES, add_config_flags, given_flags, pa
 from skycache.cli.limits import check_ga_size
 from skycache.cli.run_folder import RunFolder, given_run_folder, new_run_folder, write_atomic_file
 from skycache.errors import ConfigError, SolveInterrupted
-from skycache.progress import progress_bar
+from skycache.progress import ITERATION_UNITS, PROGRESS_UNITS, StageProgress, progress_bar
 from skycache.provenance import finite_json
 from skycache.result import SolveResult
 from skycache.schemes import DEFAULT_ALTITUDE, SCHEMES, Scheme, make_scheme
+from skycache.solver_warnings import describe
 from skycache.solvers import SOLVERS, SolverEntry, attach_bound, get_solver, solve
 
 INTERRUPTED = "interrupted"
 INTERRUPTED_EXIT = 130
 """Exit code after Ctrl-C (128 + SIGINT, as a shell reports it)."""
+NO_FEASIBLE_EXIT = 3
+"""Exit code of a run that ends without a feasible point for every UAV (its files are written)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -129,11 +134,18 @@ def run(args: argparse.Namespace) -> int:
     report(result, folder, paths, args, backend_choice(args))
     if result.status == INTERRUPTED:
         print(
-            f"skycache: interrupted after {result.iterations} iterations; the best solution so far is saved in "
+            f"skycache: interrupted after {work_text(result)}; the best solution so far is saved in "
             f"{folder.path} (status interrupted)",
             file=sys.stderr,
         )
         return INTERRUPTED_EXIT
+    if not bool(np.all(result.evaluation.feasible)):
+        print(
+            f"skycache: no feasible point: the result in {folder.path} fails a constraint (status "
+            f"{result.status}; the verdict names it); exit code {NO_FEASIBLE_EXIT}",
+            file=sys.stderr,
+        )
+        return NO_FEASIBLE_EXIT
     return 0
 
 
@@ -151,15 +163,14 @@ def run_solver(
     model = model_file(entry.name, config)
     if model is not None:
         config = dataclasses.replace(config, model_path=str(folder.path / model))
-    seen = {"done": 0, "total": 0, "best": math.nan}
+    report = StageProgress("", "steps")  # replaced by the drawn one below; read after Ctrl-C
     try:
-        with progress_bar(f"{entry.name} {args.scheme} ({backend}/{device})", enabled=not args.quiet) as bar:
-
-            def progress(done: int, total: int, best: float) -> None:
-                seen.update(done=done, total=total, best=best)
-                bar(done, total, best)
-
-            return solve(entry.name, scheme, config, backend, device, progress, polish=args.polish)
+        with progress_bar(
+            f"{entry.name} {args.scheme} ({backend}/{device})",
+            enabled=not args.quiet,
+            unit=PROGRESS_UNITS.get(entry.name, "steps"),
+        ) as report:
+            return solve(entry.name, scheme, config, backend, device, report, polish=args.polish)
     except KeyboardInterrupt as exc:
         handed = exc.results if isinstance(exc, SolveInterrupted) else []
         partial = [r for r in handed if r.algorithm == entry.name]  # not a stage's (best)
@@ -167,7 +178,7 @@ def run_solver(
             return attach_bound(partial[0], scheme)
         print(
             f"skycache: interrupted: solver {entry.name} handed back no solution, so nothing was "
-            f"saved{_progress_note(seen)}",
+            f"saved{_progress_note(report)}",
             file=sys.stderr,
         )
         return None
@@ -248,18 +259,64 @@ def report(
             )
         )
         return
-    bound = "" if result.bound is None else f", bound {result.bound / 1e6:.4f} Mbit (gap {result.gap:.3f})"
+    warned = describe(result.warnings)
     print(
         f"{result.algorithm} on {result.backend}/{result.device} ({choice}), scheme {result.scheme}: total "
         f"throughput {summary['total_throughput_mbit']:.4f} Mbit (per UAV "
-        f"{', '.join(f'{x:.3f}' for x in summary['throughput_mbit'])}){bound}, {result.iterations} iterations, "
-        f"status {result.status}, {result.timings.get('total', math.nan):.3f} s"
+        f"{', '.join(f'{x:.3f}' for x in summary['throughput_mbit'])}){bound_text(result)}, "
+        f"{work_text(result)}, status {result.status}, {result.timings.get('total', math.nan):.3f} s wall"
+        + (f"; {warned}" if warned else "")
     )
     print(f"wrote {folder.path}: {', '.join(p.name for p in paths.values())}")
     print(feasibility_line(result.evaluation))
 
 
-def _progress_note(seen: dict) -> str:
-    if not seen["done"]:
+def bound_text(result: SolveResult) -> str:
+    """``, bound 353.8618 Mbit: within 3.3 % of the bound (throughput / bound 0.967)``; "" without a bound."""
+    if result.bound is None:
         return ""
-    return f" (its progress had reached step {seen['done']} of {seen['total']}, best {seen['best'] / 1e6:.4f} Mbit)"
+    short = result.shortfall_pct
+    where = (
+        f"within {_pct(short)} % of the bound"
+        if short >= 0
+        else f"{_pct(-short)} % above the bound (the point is not feasible)"
+    )
+    return f", bound {result.bound / 1e6:.4f} Mbit: {where} (throughput / bound {result.gap:.3f})"
+
+
+def _pct(x: float) -> str:
+    return f"{x:.1f}" if x >= 0.1 else f"{x:.2g}"
+
+
+def work_text(result: SolveResult) -> str:
+    """The work done in the solver's own units (``8 outer BCD iterations``); per stage for the
+    portfolio (``GA seed: 10000 generations, ...``), never a sum across units."""
+    stages = result.info.get("stages") if result.algorithm == "best" else None
+    if not isinstance(stages, dict):
+        unit = ITERATION_UNITS.get(result.algorithm, "iterations")
+        starts = f"{result.evaluations} starts, " if result.algorithm == "nlp" else ""
+        return f"{starts}{result.iterations} {unit}"
+    parts = []
+    for name, stage in stages.items():
+        seed, _, polished = name.partition("+")
+        label = f"polish of the {seed.upper()} seed" if polished else STAGE_LABELS.get(name, name)
+        nlp = stage.get("iterations_unit") == ITERATION_UNITS["nlp"]
+        starts = f"{stage.get('evaluations')} starts, " if nlp and not polished else ""
+        parts.append(
+            f"{label}: {starts}{stage.get('iterations')} {stage.get('iterations_unit', 'iterations')}"
+        )
+    return "; ".join(parts)
+
+
+STAGE_LABELS = {"ga": "GA seed", "bcd": "BCD seed", "nlp": "NLP"}
+"""The portfolio's stage names (``info["stages"]``) as the summary line writes them."""
+
+
+def _progress_note(report: StageProgress) -> str:
+    if not report.done:
+        return ""
+    stage = f"{report.stage_name} " if report.stage_name else "step "
+    return (
+        f" (its progress had reached {stage}{report.done} of {report.total} {report.unit}, "
+        f"best {report.best / 1e6:.4f} Mbit)"
+    )
