@@ -8,6 +8,7 @@ from typing import Any
 
 from skycache.bench.table import MISSING, Table, fmt_s
 from skycache.errors import SkycacheError
+from skycache.paths import read_text
 
 SHOWN_EXTRA = (
     "backend",
@@ -31,11 +32,10 @@ class BenchmarkFileError(SkycacheError, ValueError):
 
 def load_benchmarks(path: str | Path) -> dict[str, Any]:
     """Read a pytest-benchmark JSON file, checking it has a ``benchmarks`` list."""
+    text = read_text(path, "benchmark file", BenchmarkFileError, expected="a pytest --benchmark-json file")
     path = Path(path)
-    if not path.is_file():
-        raise BenchmarkFileError(f"benchmark file {str(path)!r} does not exist")
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise BenchmarkFileError(f"benchmark file {str(path)!r} is not JSON: {exc}") from None
     if not isinstance(data, dict) or not isinstance(data.get("benchmarks"), list):

@@ -45,6 +45,7 @@ from skycache.bench.table import Table
 from skycache.bench.warm_start import from_warm, orphan_warm_rows
 from skycache.errors import SkycacheError
 from skycache.kernels.numpy_backend import evaluate
+from skycache.paths import check_input_file, check_output_dir, read_text
 from skycache.plotting import plot_trajectories
 from skycache.scenario import Scenario
 
@@ -98,16 +99,20 @@ def write_report(
     ``experiments`` restricts the report to these stored experiments (empty: every one): the
     paper's first, in :data:`EXPERIMENTS` order, then the others (user sweeps) by name.
     """
-    out = Path(out)
+    out = check_output_dir(out, "report folder", ReportError, create=False)
     report = Report(out)
     by_exp: dict[str, tuple[list[Row], str]] = {}
     runs: list[dict[str, Any]] = []
-    if notes is not None and not Path(notes).is_file():
-        raise ReportError(f"notes file {str(notes)!r} does not exist")
+    notes_text = (
+        None if notes is None else read_text(notes, "notes file", ReportError, expected="a Markdown file")
+    )
     if results is not None:
-        if not Path(results).is_file():
-            raise ReportError(f"results file {str(results)!r} does not exist (run `skycache bench` first)")
-        store = ResultStore(results)
+        try:
+            check_input_file(results, "results file", ReportError, empty_ok=True)
+        except ReportError as exc:
+            hint = " (run `skycache bench` first)" if str(exc).endswith("does not exist") else ""
+            raise ReportError(f"{exc}{hint}") from None
+        store = ResultStore(results, create=False)  # reading never turns a file into a results file
         try:
             for name in _chosen(store.experiments(), experiments, results):
                 rows, used = select_rows(store.rows(name, with_solution=True), mode)
@@ -124,7 +129,7 @@ def write_report(
     bench_data = [(str(p), load_benchmarks(p)) for p in benchmarks]
     if not by_exp and not bench_data:
         raise ReportError(f"nothing to report: no cases in {str(results)!r} and no --benchmarks file")
-    out.mkdir(parents=True, exist_ok=True)
+    check_output_dir(out, "report folder", ReportError)
 
     md = [
         f"# skycache benchmark report\n\nGenerated {_now()} from `{results}`"
@@ -132,7 +137,7 @@ def write_report(
         + ".\n"
     ]
     if notes is not None:
-        md.append(Path(notes).read_text().rstrip() + "\n")
+        md.append(notes_text.rstrip() + "\n")
     md.append(_machine_section(by_exp, report.orphans))
     md.append(_runs_section(runs))
     sections = {

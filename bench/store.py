@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from skycache.errors import SkycacheError
+from skycache.paths import check_input_file, check_output_file
 from skycache.solution import Solution
 
 SCHEMA_VERSION = 2
@@ -212,15 +213,13 @@ class ResultStore:
             self._current = self._state() == "current"
             return
         if self.path != ":memory:":
-            file = Path(self.path)
+            # a folder, a path below a file, a link loop, an unreadable file: one line each (skycache.paths)
+            if create:
+                file = check_output_file(path, "results file", ResultsFileError)
+            else:
+                file = check_input_file(path, "results file", ResultsFileError, empty_ok=True)
             if file.is_file():
                 self._check_header(file)
-            elif file.exists():
-                raise ResultsFileError(f"results file {self.path!r} is not a file")
-            elif not create:
-                raise ResultsFileError(f"results file {self.path!r} does not exist")
-            else:
-                file.parent.mkdir(parents=True, exist_ok=True)
         try:
             self.db = sqlite3.connect(self.path, timeout=BUSY_TIMEOUT_S, isolation_level=None)
             # In WAL mode a commit survives a killed process without an fsync of its own (only a power

@@ -26,6 +26,7 @@ from typing import Any
 
 from skycache.bench.published import published
 from skycache.errors import SkycacheError
+from skycache.paths import read_text
 from skycache.scenario import Scenario
 from skycache.schemes import DEFAULT_ALTITUDE, SCHEMES
 from skycache.solvers import SOLVERS, get_solver
@@ -160,10 +161,9 @@ def shipped_sweep(name: str) -> Sweep:
 
 def load_sweep(path: str | Path) -> Sweep:
     """Read and check a sweep file; the experiment is named by its ``name`` key, else the file's stem."""
+    text = read_text(path, "sweep file", SweepError, expected="a sweep TOML file (docs/harness.md)")
     path = Path(path)
-    if not path.is_file():
-        raise SweepError(f"sweep file {str(path)!r} does not exist")
-    return parse_sweep(path.read_text(), str(path), path.stem)
+    return parse_sweep(text, str(path), path.stem)
 
 
 def parse_sweep(text: str, path: str, default_name: str) -> Sweep:

@@ -33,6 +33,32 @@ class SolutionFileError(SkycacheError, ValueError):
     """A solution file is missing, unreadable, or does not match the scenario's M and N."""
 
 
+class PathError(SkycacheError, ValueError):
+    """A file or folder argument does not exist, is of the wrong kind (a folder where a file is
+    expected, a path below a regular file, a link loop), cannot be read or written, or is not text
+    (:mod:`skycache.paths`)."""
+
+
+class PathTypeError(SkycacheError, TypeError):
+    """A file or folder argument is not a path at all (not a str or ``os.PathLike``, or empty)."""
+
+
+class OutputError(PathError):
+    """An output path cannot take the results (a file, unwritable, or holding a run not to be overwritten)."""
+
+
+class OutputStreamError(SkycacheError, OSError):
+    """Standard output cannot be written (closed, or the disk/device behind it is full)."""
+
+
+class ParameterValueError(SkycacheError, ValueError):
+    """An argument of a public function is out of range or inconsistent with the others."""
+
+
+class ArgumentTypeError(SkycacheError, TypeError):
+    """An argument of a public function is of the wrong kind (not a Scenario, Scheme, Solution, ...)."""
+
+
 class BackendUnavailableError(SkycacheError, RuntimeError):
     """The requested compute backend or device is not installed or not visible."""
 

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from skycache.errors import ParameterTypeError, ScenarioError
+from skycache.paths import read_text, write_file
 
 EULER_GAMMA = 0.5772156649015329
 """Euler-Mascheroni constant, "E" in Lemma 1."""
@@ -131,21 +132,24 @@ class Scenario:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Scenario:
-        """Read a scenario file written by :meth:`to_toml` (or by hand: every parameter, SI)."""
-        path = Path(path)
-        if not path.is_file():
-            raise ScenarioError(f"scenario file {str(path)!r} does not exist")
+        """Read a scenario file written by :meth:`to_toml` (or by hand: every parameter, SI).
+
+        Raises
+        ------
+        ScenarioError
+            the file does not exist, is a folder, empty, unreadable or not UTF-8 text
+            (:func:`skycache.paths.read_text`), is not TOML, or holds a bad parameter.
+        """
+        text = read_text(path, "scenario file", ScenarioError, expected="a scenario TOML file")
         try:
-            values = tomllib.loads(path.read_text())
+            values = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise ScenarioError(f"scenario file {str(path)!r} is not valid TOML: {exc}") from None
         return cls.from_dict(values)
 
     def to_toml(self, path: str | Path) -> Path:
-        """Write every parameter, with its unit as a comment; ``from_toml`` reads it back exactly."""
-        path = Path(path)
-        path.write_text(self.to_toml_string())
-        return path
+        """Write every parameter, with its unit as a comment (atomically); ``from_toml`` reads it back exactly."""
+        return write_file(path, self.to_toml_string(), "scenario file", ScenarioError)
 
     def to_toml_string(self) -> str:
         """The TOML text of :meth:`to_toml`."""

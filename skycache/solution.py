@@ -15,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from skycache.errors import ShapeError, SkycacheError, SolutionFileError
+from skycache.errors import ArgumentTypeError, ShapeError, SkycacheError, SolutionFileError
+from skycache.paths import as_path, check_input_dir, check_input_file, check_output_file
 from skycache.provenance import finite_json, provenance, write_atomic
 from skycache.scenario import Scenario
 from skycache.units import dbm_to_w
@@ -72,6 +73,7 @@ class Solution:
 
     def check_matches(self, scenario: Scenario, source: str = "solution") -> Solution:
         """Raise :class:`SolutionFileError` unless M and N equal the scenario's; returns self."""
+        _check_scenario(scenario, "scenario")
         if (self.M, self.N) != (scenario.M, scenario.N):
             raise SolutionFileError(
                 f"{source} has M={self.M}, N={self.N}; the scenario needs M={scenario.M}, "
@@ -87,7 +89,7 @@ class Solution:
         N+1 waypoints (the first floor(N/2) slots on the first segment); tau = 0.5, Ps = 16 dBm,
         Pu = 5 mW, then Pu <= Pu_max, Ps <= min(Ps_max, P_max - Pu).
         """
-        N, M = scenario.N, scenario.M
+        N, M = _check_scenario(scenario, "scenario").N, scenario.M
         mid = 0.5 * (np.asarray(scenario.Ws) + np.asarray(scenario.Wd))
         mid[2] = INITIAL_ALTITUDE
         mid = np.clip(mid, scenario.box_lo, scenario.box_hi)
@@ -110,11 +112,13 @@ class Solution:
         then needs no scenario options), the solver's description (when given) and the provenance of
         :func:`skycache.provenance.provenance`. Layout: ``docs/files.md``.
         """
-        path = Path(path)
+        path = as_path(path, "solution file")
         if path.suffix not in SUFFIXES:
             raise SolutionFileError(f"solution file {str(path)!r}: suffix must be .npz or .json")
         if scenario is not None:
+            _check_scenario(scenario, "scenario")
             self.check_matches(scenario, "the solution")
+        check_output_file(path, "solution file", SolutionFileError)
         meta = {
             "scenario": scenario.to_dict() if scenario is not None else None,
             "solver": solver,
@@ -130,7 +134,7 @@ class Solution:
                 **arrays,
                 **{k: np.array(finite_json(v, indent=None)) for k, v in meta.items()},
             )
-            return write_atomic(path, buf.getvalue())
+            return _write(path, buf.getvalue())
         payload = {
             "format": FORMAT,
             "M": self.M,
@@ -138,7 +142,7 @@ class Solution:
             **{k: v.tolist() for k, v in arrays.items()},
             **meta,
         }
-        return write_atomic(path, finite_json(payload, indent=None))
+        return _write(path, finite_json(payload, indent=None))
 
     @classmethod
     def load(cls, path: str | Path, scenario: Scenario | None = None) -> Solution:
@@ -158,6 +162,7 @@ ARRAYS = ("q", "tau", "Pu", "Ps")
 META = ("scenario", "solver", "provenance")
 """Optional entries: the embedded scenario (flat parameter mapping), the solver, the provenance."""
 SUFFIXES = (".npz", ".json")
+EXPECTED = "a .npz or .json solution file written by skycache, or a run folder"
 RUN_FILES = ("solution.npz", "solution.json")
 """What a run folder of ``skycache solve`` holds, in the order a folder is read."""
 _ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
@@ -189,7 +194,7 @@ class SolutionFile:
         (empty, truncated, not a zip/JSON, wrong top-level type, missing or wrong format tag, missing
         array, wrong shape, NaN, negative power, invalid embedded scenario). Pickled data is never loaded.
         """
-        path = _resolve(Path(path))
+        path = _resolve(path)
         try:
             size = path.stat().st_size
             raw = (_read_npz if path.suffix == ".npz" else _read_json)(path, size)
@@ -198,19 +203,38 @@ class SolutionFile:
         return _parse(path, raw)
 
 
+def _write(path: Path, data: bytes | str) -> Path:
+    try:
+        return write_atomic(path, data)
+    except OSError as exc:
+        raise _bad(path, f"cannot be written ({exc.strerror or exc})") from None
+
+
+def _check_scenario(scenario: object, name: str) -> Scenario:
+    """``scenario`` if it is a :class:`Scenario`, else an :class:`~skycache.errors.ArgumentTypeError` naming ``name``."""
+    if not isinstance(scenario, Scenario):
+        raise ArgumentTypeError(
+            f"{name} must be a skycache.Scenario (Scenario.preset(...), Scenario.from_toml(...)), "
+            f"got {type(scenario).__name__}"
+        )
+    return scenario
+
+
 def _bad(path: Path, what: str) -> SolutionFileError:
     return SolutionFileError(f"solution file {str(path)!r} {what}")
 
 
-def _resolve(path: Path) -> Path:
-    """The solution file of ``path``: itself, or the first of :data:`RUN_FILES` in a run folder."""
+def _resolve(path: str | Path) -> Path:
+    """The solution file of ``path``: itself, or the first of :data:`RUN_FILES` in a run folder
+    (checked by :mod:`skycache.paths`: not below a file, no link loop, readable, not empty)."""
+    path = as_path(path, "solution file")
     if path.is_dir():
+        check_input_dir(path, "run folder", SolutionFileError)
         for name in RUN_FILES:
-            if (path / name).is_file():
-                return path / name
+            if (path / name).exists() or (path / name).is_symlink():
+                return check_input_file(path / name, "solution file", SolutionFileError, empty_ok=True)
         raise SolutionFileError(f"run folder {str(path)!r} holds neither {' nor '.join(RUN_FILES)}")
-    if not path.exists():
-        raise _bad(path, "does not exist")
+    check_input_file(path, "solution file", SolutionFileError, empty_ok=True, expected=EXPECTED)
     if path.suffix not in SUFFIXES:
         raise SolutionFileError(f"solution file {str(path)!r}: suffix must be .npz or .json")
     return path

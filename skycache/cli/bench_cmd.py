@@ -183,8 +183,11 @@ def run(args: argparse.Namespace) -> int:
     from skycache.bench.experiments import build_cases, panels_of
     from skycache.bench.harness import run_experiment
     from skycache.bench.solvers import make_config
-    from skycache.bench.store import ResultStore
+    from skycache.bench.store import ResultsFileError, ResultStore
+    from skycache.paths import check_output_file
 
+    # a folder, a path below a file, a link loop, an unwritable file: refused before any work
+    check_output_file(args.results, "--results", ResultsFileError, create_parents=not args.dry_run)
     if args.seeds is not None and args.seeds < 1:  # range(seeds) would silently drop every seeded case
         raise ConfigError(f"--seeds must be an integer >= 1 (GA/DRL seeds 0..SEEDS-1), got {args.seeds}")
     if args.retries < 0:

@@ -51,9 +51,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from skycache.bench.report import write_report
+    from skycache.errors import OutputError
+    from skycache.paths import check_output_dir
 
     results = args.results or (None if args.benchmarks else DEFAULT_RESULTS)
     out = args.out or f"runs/report-{_dt.date.today().isoformat()}"
+    check_output_dir(out, "--out", OutputError, create=False)  # a file, below a file, a link loop
     report = write_report(results, out, args.mode, args.benchmarks, args.notes, args.experiments)
     print(
         f"wrote {len(report.files)} files into {report.out}: "

@@ -11,7 +11,6 @@
 
 from __future__ import annotations
 
-import os
 import secrets
 import tempfile
 import time
@@ -19,7 +18,8 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from skycache.errors import SkycacheError
+from skycache.errors import OutputError
+from skycache.paths import check_output_dir, probe_dir
 from skycache.provenance import write_atomic
 
 RUNS = Path("runs")
@@ -35,10 +35,7 @@ RUN_FILES = (
 )
 """Every file ``skycache solve`` may write into a run folder."""
 NAME_TRIES = 100
-
-
-class OutputError(SkycacheError, ValueError):
-    """An output path cannot take the results (a file, unwritable, or holding a run not to be overwritten)."""
+__all__ = ["OutputError", "RunFolder", "given_run_folder", "new_run_folder", "write_atomic_file"]
 
 
 @dataclass(frozen=True)
@@ -67,7 +64,7 @@ class RunFolder:
 
 def new_run_folder(algorithm: str, scheme: str, root: Path = RUNS) -> RunFolder:
     """A fresh folder ``root/<algorithm>-<scheme>-<time>-<suffix>``, created atomically."""
-    _check_creatable(root, str(root))
+    check_output_dir(root, "run folder root", OutputError, create=False)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     for _ in range(NAME_TRIES):
         path = root / f"{algorithm}-{scheme}-{stamp}-{secrets.token_hex(2)}"
@@ -79,7 +76,7 @@ def new_run_folder(algorithm: str, scheme: str, root: Path = RUNS) -> RunFolder:
         except OSError as exc:
             raise OutputError(f"cannot create the run folder {str(path)!r}: {exc.strerror}") from None
         folder = RunFolder(path, created=True)
-        _check_writable(folder, str(path))
+        _check_writable(folder, "run folder")
         return folder
     raise OutputError(f"no free run folder name under {str(root)!r} after {NAME_TRIES} tries")
 
@@ -90,13 +87,11 @@ def given_run_folder(out: str | Path, overwrite: bool = False) -> RunFolder:
     Raises
     ------
     OutputError
-        ``out`` is a file, lies below a file, cannot be created or written, or holds a run's files
-        (without ``overwrite``); the message names the path and what to do.
+        ``out`` is a file, lies below a file or a link loop, cannot be created or written, or holds
+        a run's files (without ``overwrite``); the message names the path and what to do
+        (:func:`skycache.paths.check_output_dir`).
     """
-    path = Path(out)
-    if path.exists() and not path.is_dir():
-        raise OutputError(f"--out {str(path)!r} is a file; give a folder for the results")
-    _check_creatable(path, f"--out {str(path)!r}")
+    path = check_output_dir(out, "--out", OutputError, create=False)
     held = [name for name in RUN_FILES if (path / name).exists()]
     if held and not overwrite:
         raise OutputError(
@@ -109,28 +104,18 @@ def given_run_folder(out: str | Path, overwrite: bool = False) -> RunFolder:
     except OSError as exc:
         raise OutputError(f"--out {str(path)!r}: cannot create the folder ({exc.strerror})") from None
     folder = RunFolder(path, created=not existed)
-    _check_writable(folder, f"--out {str(path)!r}")
+    _check_writable(folder, "--out")
     return folder
 
 
-def _check_creatable(path: Path, label: str) -> None:
-    """Refuse a path whose nearest existing ancestor is not a folder (a path below a file)."""
-    for parent in path.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise OutputError(f"{label} lies below the file {str(parent)!r}; no folder can be made there")
-            return
-
-
 def _check_writable(folder: RunFolder, label: str) -> None:
-    """Create and remove a probe file in the folder (the only honest check, whatever the permissions say)."""
+    """Create and remove a probe file in the folder (the only honest check, whatever the permissions
+    say); a folder this process made is removed again when it fails."""
     try:
-        fd, probe = tempfile.mkstemp(dir=folder.path, prefix=".skycache-probe-")
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as exc:
+        probe_dir(folder.path, label, OutputError)
+    except OutputError:
         folder.discard()
-        raise OutputError(f"{label}: the folder is not writable ({exc.strerror})") from None
+        raise
 
 
 def write_atomic_file(path: Path, write: Callable[[Path], object]) -> Path:
