@@ -27,6 +27,10 @@ from skycache.kernels.numpy_backend import evaluate as reference_evaluate
 
 SLOT_TERMS = 5
 """Per-slot values a fused kernel keeps for its row pass: flight + radio energy, harvest, tau Rd, tau Ru, worst slack."""
+KEY_TERMS = 7
+"""The same for sep-CMA-ES's ranking key: energy, harvest, tau Rd, tau Ru and the slacks of speed, box and bounds."""
+OPERATOR_SETS = ("paper", "sep-cma")
+"""The operator sets the fused kernels run (SBX and DE run on the numpy engine, docs/ga.md)."""
 SLOT_BUDGET_BYTES = {"cuda": 40 * 1024, "cpu": 192 * 1024}
 """Shared memory for the per-slot values of one chunk of offspring rows (GPU: leaves room for several
 blocks per SM; CPU: Warp's per-block stack area is 256 KiB)."""
@@ -40,9 +44,9 @@ def gene_blocks(layout: GeneLayout, starts: np.ndarray, lengths: np.ndarray) -> 
     return out
 
 
-def chunk_rows(I: int, N: int, device: str) -> int:
-    """Offspring rows whose per-slot values fit :data:`SLOT_BUDGET_BYTES` at once, balanced over the chunks."""
-    fit = max(1, SLOT_BUDGET_BYTES[device] // (N * SLOT_TERMS * 4))
+def chunk_rows(I: int, N: int, device: str, terms: int = SLOT_TERMS) -> int:
+    """Offspring rows whose ``terms`` per-slot values fit :data:`SLOT_BUDGET_BYTES` at once, balanced over the chunks."""
+    fit = max(1, SLOT_BUDGET_BYTES[device] // (N * terms * 4))
     chunks = -(-I // min(I, fit))
     return -(-I // chunks)
 
@@ -56,6 +60,8 @@ class FusedEngine(DeviceEngine):
     A subclass supplies ``backend_class`` and :meth:`launch`.
     """
 
+    operator_sets = OPERATOR_SETS
+
     def __init__(
         self,
         batch: GABatch,
@@ -66,10 +72,10 @@ class FusedEngine(DeviceEngine):
         chunk: int | None = None,
         evaluate: Evaluator = reference_evaluate,
     ) -> None:
-        if config.operators != "paper":
+        if config.operators not in OPERATOR_SETS:
             raise ConfigError(
-                f"GA option engine = 'fused' runs the paper's operators; operators = "
-                f"{config.operators!r} needs engine = 'classic'"
+                f"GA option engine = 'fused' runs operators {', '.join(map(repr, OPERATOR_SETS))}; "
+                f"operators = {config.operators!r} runs on backend 'numpy'"
             )
         if sort == "merge" and device != "cpu":
             raise ConfigError(
@@ -103,7 +109,8 @@ class FusedEngine(DeviceEngine):
         self.pop_param = self.upload(self.batch.param_row, "int32")
         self.best = self.be._alloc((self.batch.B,), "float32")
         if self.chunk is None:
-            self.chunk = chunk_rows(self.I, self.batch.N, "cpu" if self.be.device == "cpu" else "cuda")
+            terms = KEY_TERMS if self.config.operators == "sep-cma" else SLOT_TERMS
+            self.chunk = chunk_rows(self.I, self.batch.N, "cpu" if self.be.device == "cpu" else "cuda", terms)
         self.allocate()
         self.gen = 0
         self.launch(0, 0)

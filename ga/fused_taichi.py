@@ -13,11 +13,13 @@ block's threads share through the L1 cache.
 # no `from __future__ import annotations`: Taichi reads the annotations of ti.func/ti.kernel as objects
 
 import functools
+import math
 
 import taichi as ti
 
 from skycache.ga import device_data as dd
-from skycache.ga.fused_engine import SLOT_TERMS, FusedEngine
+from skycache.ga import operators_cma as cma
+from skycache.ga.fused_engine import KEY_TERMS, SLOT_TERMS, FusedEngine
 from skycache.ga.taichi_engine import below, rand_init, rand_pcg, unit
 from skycache.kernels import taichi_backend as tb
 from skycache.kernels.taichi_backend import TaichiBackend
@@ -30,6 +32,8 @@ i32_2d = ti.types.ndarray(dtype=ti.i32, ndim=2)
 vec3 = ti.math.vec3
 slot_vec = ti.types.vector(SLOT_TERMS, ti.f32)
 row_vec = ti.types.vector(6, ti.f32)
+key_vec = ti.types.vector(KEY_TERMS, ti.f32)
+key_acc = ti.types.vector(8, ti.f32)
 
 Population = ti.types.struct(
     lo=vec3,
@@ -635,6 +639,359 @@ def fused_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
     return fused_generations
 
 
+# ---------------------------------------------------------------------- sep-CMA-ES (ga.operators_cma)
+@ti.func
+def standard_normal(s: ti.u32, g: ti.i32) -> ti.f32:
+    """The N(0, 1) number of gene g of a sample's stream ``s`` (:func:`ga.fused_warp.standard_normal`)."""
+    t = rand_pcg(rand_init(ti.cast(s, ti.i32), g))
+    u1 = unit(t)
+    t = rand_pcg(t)
+    u2 = unit(t)
+    return ti.sqrt(-2.0 * ti.log(1.0 - u1)) * ti.cos(2.0 * math.pi * u2)
+
+
+@ti.func
+def box_margin_at(q: vec3, c: Population) -> ti.f32:
+    """Normalised slack of the flight box at one waypoint (:func:`ga.fused_warp.box_margin_at`)."""
+    return tb.box_margin(q, q, c.box_lo, c.box_hi)
+
+
+@ti.func
+def key_terms(q_prev: vec3, q: vec3, radio: vec3, c: Population) -> key_vec:
+    """One slot's energy, harvest, ``tau Rd``, ``tau Ru`` and slacks of speed, box and bounds
+    (:func:`ga.fused_warp.key_terms`)."""
+    t = radio[0]
+    pu = radio[1]
+    ps = radio[2]
+    d2 = tb.distances(q, c.Ws, c.Wd)
+    g_su = tb.path_gain(d2[0], c.alpha)
+    g_du = tb.path_gain(d2[1], c.alpha)
+    D = tb.step_lengths(q_prev, q)
+    return key_vec(
+        tb.flight_energy(D, c.fly) + tb.radio_energy(t, c.dt, c.Pb, pu),
+        tb.harvested_energy(t, g_su, c.harvest),
+        t * tb.sink_rate(c.B, c.theta, c.eta_w0, c.gain, ps, pu, g_su, g_du),
+        t * tb.uplink_rate(c.B, c.theta, ps, g_su),
+        tb.relaxed(D, c.step_max),
+        box_margin_at(q, c),
+        tb.bounds_margin(t, t, pu, pu, ps, ps, pu + ps, c.Pu_lim, c.Ps_lim, c.P_lim),
+    )
+
+
+@ti.func
+def decoded_key_terms(pool: ti.template(), row: ti.i32, n: ti.i32, N: ti.i32, c: Population) -> key_vec:
+    """:func:`key_terms` of slot ``n + 1`` of pool row ``row``."""
+    W = N - 1
+    q_prev = c.qI
+    if n > 0:
+        q_prev = decoded_point(pool, row, n - 1, W, c)
+    q = c.qF
+    if n < W:
+        q = decoded_point(pool, row, n, W, c)
+    return key_terms(q_prev, q, decoded_radio(pool, row, n, N, c), c)
+
+
+@ti.func
+def key_start(c: Population) -> key_acc:
+    """A row's sums before its first slot (:func:`ga.fused_warp.key_start`)."""
+    return key_acc(0.0, c.E0, 0.0, 0.0, tb.BIG, tb.BIG, box_margin_at(c.qI, c), tb.BIG)
+
+
+@ti.func
+def add_key_slot(acc: key_acc, v: key_vec) -> key_acc:
+    """The sums after one more slot, in slot order (:func:`ga.fused_warp.add_key_slot`)."""
+    spent = acc[0] + v[0]
+    gained = acc[1] + v[1]
+    return key_acc(
+        spent,
+        gained,
+        acc[2] + v[2],
+        acc[3] + v[3],
+        ti.min(acc[4], tb.relaxed(spent, gained)),
+        ti.min(acc[5], v[4]),
+        ti.min(acc[6], v[5]),
+        ti.min(acc[7], v[6]),
+    )
+
+
+@ti.func
+def row_key(acc: key_acc, c: Population) -> ti.f32:
+    """Deb's ranking key from a row's sums (:func:`ga.fused_warp.row_key`)."""
+    F = c.dt * acc[2]
+    U = c.dt * acc[3]
+    m_end = -ti.max((c.qI - c.qI_param).norm(), (c.qF - c.qF_param).norm())
+    m_29b = tb.relaxed(F, U + c.c_r * c.S)
+    hard = ti.min(ti.min(ti.min(acc[5], m_end), ti.min(acc[6], acc[7])), ti.min(acc[4], m_29b))
+    fit = 0.0
+    if hard >= -c.tol:
+        fit = F
+        if tb.relaxed(c.S, F) < -c.tol:
+            fit = c.penalty * F
+    if fit <= 0.0:
+        v = ti.max(0.0, -acc[5]) + ti.max(0.0, -m_end)
+        v = v + ti.max(0.0, -acc[6])
+        v = v + ti.max(0.0, -acc[7])
+        v = v + ti.max(0.0, -acc[4])
+        fit = -(v + ti.max(0.0, -m_29b))
+    return fit
+
+
+@ti.func
+def serial_key(pool: ti.template(), row: ti.i32, N: ti.i32, c: Population) -> ti.f32:
+    """Ranking key of pool row ``row`` by one lane walking its slots (the CPU path)."""
+    W = N - 1
+    acc = key_start(c)
+    q_prev = c.qI
+    for n in range(N):
+        q = c.qF
+        if n < W:
+            q = decoded_point(pool, row, n, W, c)
+        acc = add_key_slot(acc, key_terms(q_prev, q, decoded_radio(pool, row, n, N, c), c))
+        q_prev = q
+    return row_key(acc, c)
+
+
+@ti.func
+def buffered_key(slots: ti.template(), b: ti.i32, off: ti.i32, N: ti.i32, c: Population) -> ti.f32:
+    """Ranking key of the row whose slot terms start at ``slots[b, off]`` (the row pass of the GPU path)."""
+    acc = key_start(c)
+    for n in range(N):
+        v = key_vec(0.0)
+        for k in ti.static(range(KEY_TERMS)):
+            v[k] = slots[b, off + n, k]
+        acc = add_key_slot(acc, v)
+    return row_key(acc, c)
+
+
+@functools.cache
+def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int):
+    """The fused sep-CMA-ES kernel (:func:`ga.fused_warp.cma_kernel`) for ``lanes`` threads per population
+    (1: the CPU path; else a block per population, lanes over (sample, gene), (row, slot), candidates and
+    genes, barriers between phases, ``||p_sigma||`` reduced over the lanes' partial sums in ``red``)."""
+    mu = I // 2
+    I2 = 2 * I
+    items = chunk * N
+    chunks = -(-I // chunk)
+    serial = lanes == 1
+
+    @ti.func
+    def barrier():
+        if ti.static(not serial):
+            ti.simt.block.sync()
+
+    @ti.kernel
+    def cma_generations(
+        pool: f32_2d,
+        pool_fit: f32_1d,
+        alive: i32_2d,
+        free: i32_2d,
+        active: i32_1d,
+        seeds: i32_1d,
+        gen0: ti.i32,
+        K: ti.i32,
+        mask: i32_1d,
+        table: f32_2d,
+        tau_max: ti.f32,
+        params: f32_2d,
+        pop_param: i32_1d,
+        weights: f32_1d,
+        par: f32_1d,
+        mean: f32_2d,
+        C: f32_2d,
+        sigma: f32_1d,
+        ps: f32_2d,
+        pc: f32_2d,
+        yw: f32_2d,
+        wy2: f32_2d,
+        sd: f32_2d,
+        red: f32_2d,
+        kid: i32_2d,
+        s_alive: i32_2d,
+        s_free: i32_2d,
+        s_fit: f32_2d,
+        n_alive: i32_2d,
+        n_free: i32_2d,
+        order: i32_2d,
+        order_fit: f32_2d,
+        slots: f32_3d,
+        pk: f32_2d,
+        pi: i32_2d,
+        kk: f32_2d,
+        ki: i32_2d,
+        new_alive: i32_2d,
+        new_free: i32_2d,
+        best: f32_1d,
+    ):
+        """K sep-CMA-ES generations of every population (:func:`ga.fused_warp.cma_kernel`'s phases)."""
+        ti.loop_config(block_dim=lanes, block_dim_adaptive=False)
+        for tid in range(active.shape[0] * lanes):
+            b = tid // lanes
+            lane = tid % lanes
+            if active[b] == 0:
+                for r in range((I + lanes - 1) // lanes):
+                    s = r * lanes + lane
+                    if s < I:
+                        new_alive[b, s] = alive[b, s]
+                        new_free[b, s] = free[b, s]
+            else:
+                c = population(table, params, b, pop_param[b], tau_max)
+                base = b * 2 * I
+                cs = par[cma.K_CS]
+                cc = par[cma.K_CC]
+                c1 = par[cma.K_C1]
+                cmu = par[cma.K_CMU]
+                mueff = par[cma.K_MUEFF]
+                chin = par[cma.K_CHIN]
+                for r in range((I + lanes - 1) // lanes):
+                    s = r * lanes + lane
+                    if s < I:
+                        s_alive[b, s] = alive[b, s]
+                        s_free[b, s] = free[b, s]
+                        s_fit[b, s] = pool_fit[base + alive[b, s]]
+                sg = sigma[b] * 1.0  # a copy (a bare read may alias the element, which step 4 reassigns)
+                barrier()
+                for k in range(K):
+                    gen = gen0 + k
+                    # 1. samples x_i = clip(m + sigma sqrt(C) z_i, 0, 1) on the evolved genes into the free rows
+                    for r in range((G + lanes - 1) // lanes):
+                        g = r * lanes + lane
+                        if g < G:
+                            sd[b, g] = sg * ti.sqrt(C[b, g])
+                    barrier()
+                    for r in range((I * G + lanes - 1) // lanes):
+                        e = r * lanes + lane
+                        if e < I * G:
+                            i = e // G
+                            g = e - i * G
+                            v = mean[b, g]
+                            if mask[g] != 0:
+                                st = rand_init(seeds[b], gen * I + i)
+                                v = ti.min(ti.max(v + sd[b, g] * standard_normal(st, g), 0.0), 1.0)
+                            pool[base + s_free[b, i], g] = v
+                    barrier()
+                    # 2. the samples' ranking keys: one lane row by row, or per chunk lanes over (row, slot), then rows
+                    if ti.static(serial):
+                        for i in range(I):
+                            s_fit[b, I + i] = serial_key(pool, base + s_free[b, i], N, c)
+                    else:
+                        for ch in range(chunks):
+                            c0 = ch * chunk
+                            for r in range((items + lanes - 1) // lanes):
+                                e = r * lanes + lane
+                                i_loc = e // N
+                                child = c0 + i_loc
+                                if e < items and child < I:
+                                    v = decoded_key_terms(pool, base + s_free[b, child], e - i_loc * N, N, c)
+                                    for q in ti.static(range(KEY_TERMS)):
+                                        slots[b, e, q] = v[q]
+                            barrier()
+                            for r in range((chunk + lanes - 1) // lanes):
+                                t = r * lanes + lane
+                                child = c0 + t
+                                if t < chunk and child < I:
+                                    s_fit[b, I + child] = buffered_key(slots, b, t * N, N, c)
+                            barrier()
+                    # 3. stable descending order of the 2I candidates and of the I samples
+                    if ti.static(serial):
+                        merge_order(s_fit, order, order_fit, pk, pi, kk, ki, b, I)
+                        for j in range(I):
+                            kid[b, j] = ki[b, j] - I
+                    else:
+                        for r in range((I2 + lanes - 1) // lanes):
+                            e = r * lanes + lane
+                            if e < I2:
+                                key = s_fit[b, e]
+                                rank = 0
+                                krank = 0
+                                for cc2 in range(I2):
+                                    other = s_fit[b, cc2]
+                                    if other > key or (other == key and cc2 < e):
+                                        rank += 1
+                                        if cc2 >= I:
+                                            krank += 1
+                                order[b, rank] = e
+                                order_fit[b, rank] = key
+                                if e >= I:
+                                    kid[b, krank] = e - I
+                    barrier()
+                    # 4. the update from the mu best samples (:func:`ga.fused_warp.cma_kernel`, step 4)
+                    part = 0.0
+                    for r in range((G + lanes - 1) // lanes):
+                        g = r * lanes + lane
+                        if g < G:
+                            m = mean[b, g]
+                            acc = 0.0
+                            acc2 = 0.0
+                            for j in range(mu):
+                                yj = (pool[base + s_free[b, kid[b, j]], g] - m) / sg
+                                acc += weights[j] * yj
+                                acc2 += weights[j] * yj * yj
+                            p_s = (1.0 - cs) * ps[b, g] + ti.sqrt(cs * (2.0 - cs) * mueff) * acc / ti.sqrt(
+                                C[b, g]
+                            )
+                            ps[b, g] = p_s
+                            mean[b, g] = m + sg * acc
+                            yw[b, g] = acc
+                            wy2[b, g] = acc2
+                            part += p_s * p_s
+                    n2 = part
+                    if ti.static(
+                        not serial
+                    ):  # one lane holds the sum (Taichi 1.7.4 on the CPU reads red back as 0)
+                        red[b, lane] = part
+                        barrier()
+                        n2 = 0.0
+                        for j in range(lanes):
+                            n2 += red[b, j]
+                    norm = ti.sqrt(n2)
+                    hs = 0.0
+                    if (
+                        norm / ti.sqrt(1.0 - ti.pow(1.0 - cs, 2.0 * ti.cast(gen + 1, ti.f32)))
+                        < par[cma.K_HS_LIMIT] * chin
+                    ):
+                        hs = 1.0
+                    sg = ti.max(sg * ti.exp(cs / par[cma.K_DS] * (norm / chin - 1.0)), cma.STATE_MIN)
+                    for r in range((G + lanes - 1) // lanes):
+                        g = r * lanes + lane
+                        if g < G:
+                            p_c = (1.0 - cc) * pc[b, g] + hs * ti.sqrt(cc * (2.0 - cc) * mueff) * yw[b, g]
+                            pc[b, g] = p_c
+                            cv = C[b, g]
+                            C[b, g] = ti.max(
+                                (1.0 - c1 - cmu) * cv
+                                + c1 * (p_c * p_c + (1.0 - hs) * cc * (2.0 - cc) * cv)
+                                + cmu * wy2[b, g],
+                                cma.STATE_MIN,
+                            )
+                    # 5. elitist survivors: the I best candidates are the parents, the other rows take the next samples
+                    for r in range((I + lanes - 1) // lanes):
+                        s = r * lanes + lane
+                        if s < I:
+                            n_alive[b, s] = candidate_row(s_alive, s_free, b, order[b, s], I)
+                            n_free[b, s] = candidate_row(s_alive, s_free, b, order[b, I + s], I)
+                    barrier()
+                    for r in range((I + lanes - 1) // lanes):
+                        s = r * lanes + lane
+                        if s < I:
+                            s_alive[b, s] = n_alive[b, s]
+                            s_free[b, s] = n_free[b, s]
+                            s_fit[b, s] = order_fit[b, s]
+                    barrier()
+                for r in range((I + lanes - 1) // lanes):
+                    s = r * lanes + lane
+                    if s < I:
+                        new_alive[b, s] = s_alive[b, s]
+                        new_free[b, s] = s_free[b, s]
+                        pool_fit[base + s_alive[b, s]] = s_fit[b, s]
+                        if K > 0:
+                            pool_fit[base + s_free[b, s]] = order_fit[b, I + s]
+                if lane == 0:
+                    best[b] = s_fit[b, 0]
+                    sigma[b] = sg
+
+    return cma_generations
+
+
 # ---------------------------------------------------------------------- host side
 class FusedTaichiEngine(FusedEngine):
     """:class:`ga.fused_engine.FusedEngine` on Taichi: one kernel call per :meth:`run`."""
@@ -646,6 +1003,7 @@ class FusedTaichiEngine(FusedEngine):
         """Every population's working state: parent rows and fitness, survivors, the per-slot terms (GPU)."""
         B, I = self.batch.B, self.I
         self.lanes = 1 if self.be.device == "cpu" else self.block_dim
+        terms = KEY_TERMS if self.config.operators == "sep-cma" else SLOT_TERMS
         shapes = {
             "w_alive": ((B, I), "int32"),
             "w_free": ((B, I), "int32"),
@@ -654,16 +1012,59 @@ class FusedTaichiEngine(FusedEngine):
             "n_free": ((B, I), "int32"),
             "n_fit": ((B, I), "float32"),
             "slots": (
-                (B, self.chunk * self.batch.N, SLOT_TERMS) if self.lanes > 1 else (1, 1, SLOT_TERMS),
+                (B, self.chunk * self.batch.N, terms) if self.lanes > 1 else (1, 1, terms),
                 "float32",
             ),
         }
+        if self.config.operators == "sep-cma":
+            shapes.update(sd=((B, self.G), "float32"), red=((B, self.lanes), "float32"))
         for name, (shape, dtype) in shapes.items():
             setattr(self, name, self.be._alloc(shape, dtype))
 
     def launch(self, generations: int, src: int) -> None:
         """One kernel call of ``generations`` generations over the B populations."""
         cfg, f = self.config, self.fit_batch.fields
+        if cfg.operators == "sep-cma":
+            cma_kernel(self.I, self.batch.N, self.G, self.chunk, self.lanes)(
+                self.pool,
+                self.pool_fit,
+                self.alive[src],
+                self.free[src],
+                self.active,
+                self.seeds,
+                int(self.gen),
+                int(generations),
+                self.mask,
+                self.table,
+                float(cfg.tau_max),
+                f["params"],
+                self.pop_param,
+                self.weights,
+                self.cma_table,
+                self.mean,
+                self.C,
+                self.sigma,
+                self.ps,
+                self.pc,
+                self.yw,
+                self.wy2,
+                self.sd,
+                self.red,
+                self.kid_order,
+                self.w_alive,
+                self.w_free,
+                self.w_fit,
+                self.n_alive,
+                self.n_free,
+                self.order,
+                self.order_fit,
+                self.slots,
+                *self.scratch,
+                self.alive[1 - src],
+                self.free[1 - src],
+                self.best,
+            )
+            return
         kernel = fused_kernel(self.I, self.batch.N, self.G, self.chunk, self.lanes, self.merge)
         kernel(
             self.pool,

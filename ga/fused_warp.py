@@ -36,7 +36,8 @@ import warp as wp
 
 from skycache.errors import ConfigError
 from skycache.ga import device_data as dd
-from skycache.ga.fused_engine import SLOT_TERMS, FusedEngine
+from skycache.ga import operators_cma as cma
+from skycache.ga.fused_engine import KEY_TERMS, SLOT_TERMS, FusedEngine
 from skycache.kernels import warp_backend as wb
 from skycache.kernels.warp_backend import WarpBackend
 
@@ -44,6 +45,8 @@ wp.set_module_options({"enable_backward": False})
 
 slot_vec = wp.types.vector(length=SLOT_TERMS, dtype=float)
 row_vec = wp.types.vector(length=6, dtype=float)
+key_vec = wp.types.vector(length=KEY_TERMS, dtype=float)
+key_acc = wp.types.vector(length=8, dtype=float)
 UNROLL = 4
 """Crossover items per lane whose parent genes are loaded before any child gene is stored (GPU path)."""
 unroll_t = wp.types.vector(length=UNROLL, dtype=float)
@@ -620,6 +623,357 @@ def fused_kernel(
     return fused_generations
 
 
+# ---------------------------------------------------------------------- sep-CMA-ES (ga.operators_cma)
+@wp.func
+def standard_normal(s: wp.uint32, g: int) -> float:
+    """The N(0, 1) number of gene g of a sample's stream ``s``: ``t = rand_init(s, g)``, two ``randf`` in
+    order, ``sqrt(-2 ln(1 - u1)) cos(2 pi u2)`` (:func:`ga.operators_random.sample_normals`)."""
+    t = wp.rand_init(wp.int32(s), g)
+    u1 = wp.randf(t)
+    u2 = wp.randf(t)
+    return wp.sqrt(-2.0 * wp.log(1.0 - u1)) * wp.cos(2.0 * wp.pi * u2)
+
+
+@wp.func
+def box_margin_at(q: wp.vec3, c: Population) -> float:
+    """Normalised slack of the flight box at one waypoint, divided as :func:`kernels.warp_backend.box_margin`
+    (its minimum over the waypoints is that function's, float32 rounding being monotone)."""
+    return wb.box_margin(q, q, c.box_lo, c.box_hi)
+
+
+@wp.func
+def key_terms(q_prev: wp.vec3, q: wp.vec3, radio: wp.vec3, c: Population) -> key_vec:
+    """One slot's flight + radio energy (9), harvest (7), ``tau Rd``, ``tau Ru`` (21)-(22) and its slacks of
+    (29f), the box and the bounds (29e), (29h), each as :func:`kernels.warp_backend.fitness_kernel` divides it."""
+    t = radio[0]
+    pu = radio[1]
+    ps = radio[2]
+    d2 = wb.distances(q, c.Ws, c.Wd)
+    g_su = wb.path_gain(d2[0], c.alpha)
+    g_du = wb.path_gain(d2[1], c.alpha)
+    D = wb.step_lengths(q_prev, q)
+    return key_vec(
+        wb.flight_energy(D, c.fly) + wb.radio_energy(t, c.dt, c.Pb, pu),
+        wb.harvested_energy(t, g_su, c.harvest),
+        t * wb.sink_rate(c.B, c.theta, c.eta_w0, c.gain, ps, pu, g_su, g_du),
+        t * wb.uplink_rate(c.B, c.theta, ps, g_su),
+        wb.relaxed(D, c.step_max),
+        box_margin_at(q, c),
+        wb.bounds_margin(t, t, pu, pu, ps, ps, pu + ps, c.Pu_lim, c.Ps_lim, c.P_lim),
+    )
+
+
+@wp.func
+def decoded_key_terms(pool: wp.array2d(dtype=float), row: int, n: int, N: int, c: Population) -> key_vec:
+    """:func:`key_terms` of slot ``n + 1`` of pool row ``row``."""
+    W = N - 1
+    q_prev = c.qI
+    if n > 0:
+        q_prev = decoded_point(pool, row, n - 1, W, c)
+    q = c.qF
+    if n < W:
+        q = decoded_point(pool, row, n, W, c)
+    return key_terms(q_prev, q, decoded_radio(pool, row, n, N, c), c)
+
+
+@wp.func
+def key_start(c: Population) -> key_acc:
+    """A row's sums before its first slot: spent, gained (E0), sum tau Rd, sum tau Ru and the worst
+    slack of (29d), (29f), the box (its first waypoint qI) and the bounds."""
+    return key_acc(0.0, c.E0, 0.0, 0.0, wb.BIG, wb.BIG, box_margin_at(c.qI, c), wb.BIG)
+
+
+@wp.func
+def add_key_slot(acc: key_acc, v: key_vec) -> key_acc:
+    """The sums after one more slot, in slot order; (29d)'s slack ``relaxed(spent, gained)`` at every slot."""
+    spent = acc[0] + v[0]
+    gained = acc[1] + v[1]
+    return key_acc(
+        spent,
+        gained,
+        acc[2] + v[2],
+        acc[3] + v[3],
+        wp.min(acc[4], wb.relaxed(spent, gained)),
+        wp.min(acc[5], v[4]),
+        wp.min(acc[6], v[5]),
+        wp.min(acc[7], v[6]),
+    )
+
+
+@wp.func
+def row_key(acc: key_acc, c: Population) -> float:
+    """Deb's ranking key (:func:`ga.operators_feasibility.ranking_key`) from a row's sums: the GA fitness
+    (MODEL.md section 6) where positive, else minus the summed violation of the margins of GA_HARD
+    (speed, end points, box, bounds, energy, (29b)), as the fitness kernel's margins give them."""
+    F = c.dt * acc[2]
+    U = c.dt * acc[3]
+    m_end = -wp.max(wp.length(c.qI - c.qI_param), wp.length(c.qF - c.qF_param))
+    m_29b = wb.relaxed(F, U + c.c_r * c.S)
+    hard = wp.min(wp.min(wp.min(acc[5], m_end), wp.min(acc[6], acc[7])), wp.min(acc[4], m_29b))
+    fit = float(0.0)  # noqa: UP018
+    if hard >= -c.tol:
+        fit = F
+        if wb.relaxed(c.S, F) < -c.tol:
+            fit = c.penalty * F
+    if fit <= 0.0:
+        v = wp.max(0.0, -acc[5]) + wp.max(0.0, -m_end)
+        v = v + wp.max(0.0, -acc[6])
+        v = v + wp.max(0.0, -acc[7])
+        v = v + wp.max(0.0, -acc[4])
+        fit = -(v + wp.max(0.0, -m_29b))
+    return fit
+
+
+@wp.func
+def serial_key(pool: wp.array2d(dtype=float), row: int, N: int, c: Population) -> float:
+    """Ranking key of pool row ``row`` by one lane walking its slots (the CPU path)."""
+    W = N - 1
+    acc = key_start(c)
+    q_prev = c.qI
+    for n in range(N):
+        q = c.qF
+        if n < W:
+            q = decoded_point(pool, row, n, W, c)
+        acc = add_key_slot(acc, key_terms(q_prev, q, decoded_radio(pool, row, n, N, c), c))
+        q_prev = q
+    return row_key(acc, c)
+
+
+@wp.func
+def buffered_key(slots: Any, off: int, N: int, c: Population) -> float:
+    """Ranking key of the row whose slot terms start at ``slots[off]`` (the row pass of the GPU path)."""
+    acc = key_start(c)
+    for n in range(N):
+        acc = add_key_slot(acc, slots[off + n])
+    return row_key(acc, c)
+
+
+@functools.cache
+def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, replica: int = 0) -> wp.Kernel:
+    """The fused sep-CMA-ES kernel (:mod:`ga.operators_cma`) for I samples per generation, N slots and G genes;
+    ``serial``: one lane per population (the CPU: merge sort, slots walked row by row), else lanes over
+    (sample, gene), (row, slot) in chunks of ``chunk`` rows, candidates (rank sort) and genes, with block
+    reductions (``wp.tile_sum``) for ``||p_sigma||``. ``replica`` as :func:`fused_kernel`."""
+    mu = I // 2
+    I2 = 2 * I
+    items = chunk * N
+    chunks = -(-I // chunk)
+
+    @wp.kernel(
+        enable_backward=False, module=f"skycache_fused_cma_{I}_{N}_{G}_{chunk}_{int(serial)}_{replica}"
+    )
+    def cma_generations(
+        b0: int,
+        pool: wp.array2d(dtype=float),
+        pool_fit: wp.array(dtype=float),
+        alive: wp.array2d(dtype=wp.int32),
+        free: wp.array2d(dtype=wp.int32),
+        active: wp.array(dtype=wp.int32),
+        seeds: wp.array(dtype=wp.int32),
+        gen0: int,
+        K: int,
+        mask: wp.array(dtype=wp.int32),
+        table: wp.array2d(dtype=float),
+        tau_max: float,
+        params: wp.array2d(dtype=float),
+        pop_param: wp.array(dtype=wp.int32),
+        weights: wp.array(dtype=float),
+        par: wp.array(dtype=float),
+        # outputs
+        mean: wp.array2d(dtype=float),
+        C: wp.array2d(dtype=float),
+        sigma: wp.array(dtype=float),
+        ps: wp.array2d(dtype=float),
+        pc: wp.array2d(dtype=float),
+        new_alive: wp.array2d(dtype=wp.int32),
+        new_free: wp.array2d(dtype=wp.int32),
+        best: wp.array(dtype=float),
+    ):
+        """K sep-CMA-ES generations of population b = b0 + block (counter from gen0): sample, rate, rank,
+        update the strategy from the mu best samples, keep the I best of parents and samples (elitist)."""
+        block, lane = wp.tid()
+        b = b0 + block
+        bd = wp.block_dim()
+        if active[b] == 0:
+            for s in range(lane, I, bd):
+                new_alive[b, s] = alive[b, s]
+                new_free[b, s] = free[b, s]
+            return
+        c = population(table, params, b, pop_param[b], tau_max)
+        base = b * 2 * I
+        cs = par[cma.K_CS]
+        cc = par[cma.K_CC]
+        c1 = par[cma.K_C1]
+        cmu = par[cma.K_CMU]
+        mueff = par[cma.K_MUEFF]
+        chin = par[cma.K_CHIN]
+        s_alive = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        s_free = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        s_fit = wp.tile_zeros(shape=(I2,), dtype=float, storage="shared")
+        n_alive = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        n_free = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        order = wp.tile_zeros(shape=(I2,), dtype=wp.int32, storage="shared")
+        order_fit = wp.tile_zeros(shape=(I2,), dtype=float, storage="shared")
+        kid = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        sd = wp.tile_zeros(shape=(G,), dtype=float, storage="shared")
+        sq = wp.tile_zeros(shape=(G,), dtype=float, storage="shared")
+        yw = wp.tile_zeros(shape=(G,), dtype=float, storage="shared")
+        wy2 = wp.tile_zeros(shape=(G,), dtype=float, storage="shared")
+        if wp.static(serial):
+            pk = wp.tile_zeros(shape=(I,), dtype=float, storage="shared")
+            pi = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+            kk = wp.tile_zeros(shape=(I,), dtype=float, storage="shared")
+            ki = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        else:
+            slots = wp.tile_zeros(shape=(items,), dtype=key_vec, storage="shared")
+        rounds_I = (I + bd - 1) // bd
+        rounds_G = (G + bd - 1) // bd
+        rounds_2I = (I2 + bd - 1) // bd
+        rounds_samples = (I * G + bd - 1) // bd
+        rounds_items = (items + bd - 1) // bd
+        rounds_rows = (chunk + bd - 1) // bd
+        for r in range(rounds_I):
+            s = r * bd + lane
+            sc = wp.min(s, I - 1)
+            row = alive[b, sc]
+            wp.tile_scatter_masked(s_alive, sc, row, s < I)
+            wp.tile_scatter_masked(s_free, sc, free[b, sc], s < I)
+            wp.tile_scatter_masked(s_fit, sc, pool_fit[base + row], s < I)
+        sg = sigma[b]
+        for k in range(K):
+            gen = gen0 + k
+            # 1. samples x_i = clip(m + sigma sqrt(C) z_i, 0, 1) on the evolved genes into the free rows
+            for r in range(rounds_G):
+                g = r * bd + lane
+                gc = wp.min(g, G - 1)
+                wp.tile_scatter_masked(sd, gc, sg * wp.sqrt(C[b, gc]), g < G)
+            if wp.static(serial):
+                for i in range(I):
+                    st = wp.rand_init(seeds[b], gen * I + i)
+                    row = base + s_free[i]
+                    for g in range(G):
+                        v = mean[b, g]
+                        if mask[g] != 0:
+                            v = wp.clamp(v + sd[g] * standard_normal(st, g), 0.0, 1.0)
+                        pool[row, g] = v
+            else:
+                for r in range(rounds_samples):
+                    e = r * bd + lane
+                    if e < I * G:
+                        i = e // G
+                        g = e - i * G
+                        v = mean[b, g]
+                        if mask[g] != 0:
+                            st = wp.rand_init(seeds[b], gen * I + i)
+                            v = wp.clamp(v + sd[g] * standard_normal(st, g), 0.0, 1.0)
+                        pool[base + s_free[i], g] = v
+            wp.tile_scatter_masked(sq, 0, 0.0, False)
+            # 2. the samples' ranking keys: one lane row by row, or per chunk lanes over (row, slot), then rows
+            if wp.static(serial):
+                for i in range(I):
+                    wp.tile_scatter_masked(s_fit, I + i, serial_key(pool, base + s_free[i], N, c), True)
+            else:
+                for ch in range(chunks):
+                    c0 = ch * chunk
+                    for r in range(rounds_items):
+                        e = r * bd + lane
+                        i_loc = e // N
+                        child = c0 + i_loc
+                        ok = e < items and child < I
+                        value = key_vec()
+                        if ok:
+                            value = decoded_key_terms(pool, base + s_free[child], e - i_loc * N, N, c)
+                        wp.tile_scatter_masked(slots, wp.min(e, items - 1), value, ok)
+                    for r in range(rounds_rows):
+                        t = r * bd + lane
+                        child = c0 + t
+                        ok = t < chunk and child < I
+                        key = 0.0
+                        if ok:
+                            key = buffered_key(slots, t * N, N, c)
+                        wp.tile_scatter_masked(s_fit, I + wp.min(child, I - 1), key, ok)
+            # 3. stable descending order of the 2I candidates and of the I samples (kid: sample indices)
+            if wp.static(serial):
+                merge_order(s_fit, order, order_fit, pk, pi, kk, ki, I)
+                for j in range(I):
+                    wp.tile_scatter_masked(kid, j, ki[j] - I, True)
+            else:
+                for r in range(rounds_2I):
+                    e = r * bd + lane
+                    ec = wp.min(e, I2 - 1)
+                    key = s_fit[ec]
+                    rank = int(0)  # noqa: UP018, RUF046 (Warp: declared with its type, it changes in a loop)
+                    krank = int(0)  # noqa: UP018, RUF046
+                    for cc2 in range(I2):
+                        other = s_fit[cc2]
+                        if other > key or (other == key and cc2 < ec):
+                            rank += 1
+                            if cc2 >= I:
+                                krank += 1
+                    wp.tile_scatter_masked(order, rank, ec, e < I2)
+                    wp.tile_scatter_masked(order_fit, rank, key, e < I2)
+                    wp.tile_scatter_masked(kid, wp.min(krank, I - 1), ec - I, e < I2 and ec >= I)
+            # 4. the update from the mu best samples: y_w, sum w y^2, m', p_sigma' per gene, ||p_sigma'|| by a
+            #    block reduction, h_sigma and sigma' (every lane alike), then p_c' and C' per gene
+            for r in range(rounds_G):
+                g = r * bd + lane
+                gc = wp.min(g, G - 1)
+                m = mean[b, gc]
+                acc = float(0.0)  # noqa: UP018
+                acc2 = float(0.0)  # noqa: UP018
+                for j in range(mu):
+                    yj = (pool[base + s_free[kid[j]], gc] - m) / sg
+                    acc += weights[j] * yj
+                    acc2 += weights[j] * yj * yj
+                p_s = (1.0 - cs) * ps[b, gc] + wp.sqrt(cs * (2.0 - cs) * mueff) * acc / wp.sqrt(C[b, gc])
+                if g < G:
+                    ps[b, g] = p_s
+                    mean[b, g] = m + sg * acc
+                wp.tile_scatter_masked(sq, gc, p_s * p_s, g < G)
+                wp.tile_scatter_masked(yw, gc, acc, g < G)
+                wp.tile_scatter_masked(wy2, gc, acc2, g < G)
+            norm = wp.sqrt(wp.tile_sum(sq)[0])
+            hs = float(0.0)  # noqa: UP018
+            if norm / wp.sqrt(1.0 - wp.pow(1.0 - cs, 2.0 * float(gen + 1))) < par[cma.K_HS_LIMIT] * chin:
+                hs = 1.0
+            sg = wp.max(sg * wp.exp(cs / par[cma.K_DS] * (norm / chin - 1.0)), cma.STATE_MIN)
+            for r in range(rounds_G):
+                g = r * bd + lane
+                if g < G:
+                    p_c = (1.0 - cc) * pc[b, g] + hs * wp.sqrt(cc * (2.0 - cc) * mueff) * yw[g]
+                    pc[b, g] = p_c
+                    cv = C[b, g]
+                    C[b, g] = wp.max(
+                        (1.0 - c1 - cmu) * cv
+                        + c1 * (p_c * p_c + (1.0 - hs) * cc * (2.0 - cc) * cv)
+                        + cmu * wy2[g],
+                        cma.STATE_MIN,
+                    )
+            # 5. elitist survivors: the I best candidates are the parents, the other rows take the next samples
+            for r in range(rounds_I):
+                s = r * bd + lane
+                sc = wp.min(s, I - 1)
+                wp.tile_scatter_masked(n_alive, sc, candidate_row(s_alive, s_free, order[sc], I), s < I)
+                wp.tile_scatter_masked(n_free, sc, candidate_row(s_alive, s_free, order[I + sc], I), s < I)
+            for r in range(rounds_I):
+                s = r * bd + lane
+                sc = wp.min(s, I - 1)
+                wp.tile_scatter_masked(s_alive, sc, n_alive[sc], s < I)
+                wp.tile_scatter_masked(s_free, sc, n_free[sc], s < I)
+                wp.tile_scatter_masked(s_fit, sc, order_fit[sc], s < I)
+        for s in range(lane, I, bd):
+            new_alive[b, s] = s_alive[s]
+            new_free[b, s] = s_free[s]
+            pool_fit[base + s_alive[s]] = s_fit[s]
+            if K > 0:
+                pool_fit[base + s_free[s]] = order_fit[I + s]
+        if lane == 0:
+            best[b] = s_fit[0]
+            sigma[b] = sg
+
+    return cma_generations
+
+
 # ---------------------------------------------------------------------- host side
 class FusedWarpEngine(FusedEngine):
     """:class:`ga.fused_engine.FusedEngine` on Warp: one ``wp.launch_tiled`` per :meth:`run`; on the CPU,
@@ -672,12 +1026,41 @@ class FusedWarpEngine(FusedEngine):
             self.best,
         ]
 
+        if cfg.operators == "sep-cma":
+            args = [
+                self.pool,
+                self.pool_fit,
+                self.alive[src],
+                self.free[src],
+                self.active,
+                self.seeds,
+                int(self.gen),
+                int(generations),
+                self.mask,
+                self.table,
+                float(cfg.tau_max),
+                f["params"],
+                self.pop_param,
+                self.weights,
+                self.cma_table,
+                self.mean,
+                self.C,
+                self.sigma,
+                self.ps,
+                self.pc,
+                self.alive[1 - src],
+                self.free[1 - src],
+                self.best,
+            ]
         B, t = self.batch.B, self.threads if lanes == 1 else 1
         ranges = [(B * i // t, B * (i + 1) // t) for i in range(t)]
 
         def part(i: int) -> None:
             lo, hi = ranges[i]
-            kernel = fused_kernel(self.I, self.batch.N, self.G, self.chunk, lanes == 1, self.merge, i)
+            if cfg.operators == "sep-cma":
+                kernel = cma_kernel(self.I, self.batch.N, self.G, self.chunk, lanes == 1, i)
+            else:
+                kernel = fused_kernel(self.I, self.batch.N, self.G, self.chunk, lanes == 1, self.merge, i)
             wp.launch_tiled(
                 kernel, dim=[hi - lo], block_dim=self.block_dim, device=self.be.device, inputs=[lo, *args]
             )

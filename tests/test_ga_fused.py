@@ -20,6 +20,7 @@ from skycache.ga.config import GAConfig
 from skycache.ga.device_engine import DeviceEngine
 from skycache.ga.encoding import decode
 from skycache.ga.engine import Engine
+from skycache.ga.fused_engine import KEY_TERMS, SLOT_TERMS
 from skycache.kernels.numpy_backend import evaluate
 
 SMALL = Scenario.preset("reference", T=5.0, S=10e6)
@@ -262,6 +263,104 @@ def test_frozen_population_keeps_its_state(device):
     np.testing.assert_array_equal(eng.best_fitness(), after[1].max(axis=1))
 
 
+# ---------------------------------------------------------------------- sep-CMA-ES
+CMA = GAConfig(population=I, operators="sep-cma", engine="fused")
+
+
+def fused_cma(backend, device, seeds=(1, 4), **options):
+    """The numpy engine and a fused sep-CMA-ES engine of ``backend`` on the same batch (SMALL, com, I = 20)."""
+    batch = build_batch([SMALL], list(seeds), "com", 5.0, 1.0)
+    module, cls = FUSED_ENGINES[backend]
+    dev = getattr(importlib.import_module(module), cls)(batch, CMA, device, **options)
+    return make_engine("numpy", batch, CMA, "cpu"), dev
+
+
+@pytest.mark.parametrize("backend", DEVICE_BACKENDS)
+def test_fused_sep_cma_is_the_numpy_reference_generation_by_generation(backend, device):
+    """One launch per generation, then one launch of 4: the fused kernel draws the numpy engine's normal
+    numbers (shared PCG streams) from its initial population, so its strategy state (mean, C, sigma, both
+    paths) and its elitist population equal the float64 reference's to float32 precision."""
+    ref, dev = fused_cma(backend, device)
+    ref.initialise(), dev.initialise()
+    for steps in (1, 1, 1, 4):
+        for _ in range(steps):
+            ref.step()
+        dev.run(steps)
+        a, b = ref.cma, dev.cma_state()
+        np.testing.assert_allclose(b.mean, a.mean, rtol=0, atol=2e-6)
+        np.testing.assert_allclose(b.C, a.C, rtol=2e-5)
+        np.testing.assert_allclose(b.sigma, a.sigma, rtol=2e-6)
+        np.testing.assert_allclose(b.ps, a.ps, rtol=0, atol=2e-5)
+        np.testing.assert_allclose(b.pc, a.pc, rtol=0, atol=2e-5)
+        genes, fit = dev.population()
+        np.testing.assert_allclose(fit, ref.fitness, rtol=2e-5)
+        np.testing.assert_allclose(genes, ref.genes, rtol=0, atol=2e-6)
+        np.testing.assert_array_equal(dev.best_fitness(), fit[:, 0])
+
+
+def test_warp_sep_cma_lanes_match_one_lane_per_population(device):
+    """sep-CMA-ES's GPU code path (32 lanes over (sample, gene), (row, slot) in chunks of 7 rows, the rank
+    sorts, genes, the tile_sum of ||p_sigma||) on CPU fibers runs the one-lane path's generations (to float32
+    rounding: the block reduction adds in another order)."""
+    import warp as wp
+
+    if device != "cpu":
+        pytest.skip("CPU fibers emulate the GPU block on the CPU")
+    _, serial = fused_cma("warp", device)
+    serial.initialise()
+    serial.run(4)
+    wp.config.enable_cpu_blocks = True
+    try:
+        _, lanes = fused_cma("warp", device, sort="rank", block_dim=32, chunk=7)
+        lanes.initialise()
+        lanes.run(4)
+    finally:
+        wp.config.enable_cpu_blocks = False
+    np.testing.assert_allclose(lanes.population()[0], serial.population()[0], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(lanes.population()[1], serial.population()[1], rtol=1e-6)
+    np.testing.assert_allclose(lanes.cma_state().sigma, serial.cma_state().sigma, rtol=1e-6)
+
+
+@pytest.mark.parametrize("backend", DEVICE_BACKENDS)
+def test_fused_sep_cma_quality_matches_numpy_over_20_seeds(backend, device):
+    """Mean best total throughput over 20 seeds (60 generations of I = 20): the fused engine's mean lies
+    within one standard deviation of the seeds of the numpy engine's (the float64 reference)."""
+    cfg = GAConfig(population=I, max_generations=60, history_every=30, operators="sep-cma", engine="fused")
+    totals = {
+        b: np.array(
+            [r.total_throughput for r in run_ga_batch([SMALL], cfg, list(range(20)), backend=b, device=d)]
+        )
+        for b, d in (("numpy", "cpu"), (backend, device))
+    }
+    assert abs(totals[backend].mean() - totals["numpy"].mean()) <= totals["numpy"].std(ddof=1)
+    assert totals[backend].std() > 0
+
+
+@pytest.mark.parametrize("backend", DEVICE_BACKENDS)
+def test_fused_sep_cma_batches_reproduce_runs_and_stall(backend, device):
+    """Two seeds in one batch give their separate runs; a stall freezes a run (its history flat after)."""
+    cfg = {
+        "population": I,
+        "max_generations": 12,
+        "history_every": 4,
+        "operators": "sep-cma",
+        "engine": "fused",
+    }
+    both = run_ga_batch([SMALL], GAConfig(**cfg), [4, 7], backend=backend, device=device)
+    for got, s in zip(both, (4, 7)):
+        one = run_ga(SMALL, GAConfig(**cfg, seed=s), backend=backend, device=device)
+        np.testing.assert_array_equal(got.solution.q, one.solution.q)
+        assert got.evaluation.feasible.all() and np.all(np.diff(got.history) >= 0)
+    r = run_ga(
+        SMALL,
+        GAConfig(**{**cfg, "max_generations": 3000, "history_every": 5}, stall_generations=10),
+        backend=backend,
+        device=device,
+    )
+    assert r.status == "stall" and r.iterations < 3000 and r.history[-1] == r.history[-3]
+    assert r.evaluation.feasible.all()
+
+
 # ---------------------------------------------------------------------- selection and options
 def test_engine_option_selects_the_fused_engines(device):
     from skycache.ga.fused_taichi import FusedTaichiEngine
@@ -286,7 +385,9 @@ def test_fused_engine_refuses_other_operator_sets_and_a_gpu_merge():
     from skycache.ga.fused_warp import FusedWarpEngine
 
     batch = build_batch([SMALL], [0], "com", 5.0, 1.0)
-    with pytest.raises(ConfigError, match="engine = 'fused' runs the paper's operators; operators = 'sbx'"):
+    with pytest.raises(
+        ConfigError, match="engine = 'fused' runs operators 'paper', 'sep-cma'; operators = 'sbx'"
+    ):
         FusedWarpEngine(batch, GAConfig(population=I, engine="fused", operators="sbx"), "cpu")
     with pytest.raises(ConfigError, match="sort = 'merge' on device 'cuda'"):
         FusedWarpEngine(batch, FUSED, "cuda", sort="merge")
@@ -294,7 +395,8 @@ def test_fused_engine_refuses_other_operator_sets_and_a_gpu_merge():
         GAConfig(engine="fast")
 
 
-def test_taichi_lanes_path_compiles_on_the_cpu(device, monkeypatch):
+@pytest.mark.parametrize("ops", ["paper", "sep-cma"])
+def test_taichi_lanes_path_compiles_on_the_cpu(device, monkeypatch, ops):
     """Taichi's GPU path (lanes over genes and (row, slot), rank sort) cannot run on the CPU, whose
     threads have no block barrier; with the barrier stubbed out it must still compile (types, shapes),
     and a launch of 0 generations leaves the populations as they were."""
@@ -309,7 +411,9 @@ def test_taichi_lanes_path_compiles_on_the_cpu(device, monkeypatch):
         def allocate(self) -> None:
             super().allocate()
             self.lanes = 32
-            self.slots = self.be._alloc((self.batch.B, self.chunk * self.batch.N, 5), "float32")
+            terms = KEY_TERMS if ops == "sep-cma" else SLOT_TERMS
+            self.slots = self.be._alloc((self.batch.B, self.chunk * self.batch.N, terms), "float32")
+            self.red = self.be._alloc((self.batch.B, 32), "float32")
 
     @ti.func
     def no_barrier():
@@ -317,7 +421,7 @@ def test_taichi_lanes_path_compiles_on_the_cpu(device, monkeypatch):
 
     monkeypatch.setattr(ti.simt.block, "sync", no_barrier)
     batch = build_batch([SMALL], [1, 2], "com", 5.0, 1.0)
-    eng = LanesOnCpu(batch, FUSED, device, sort="rank", chunk=7)
+    eng = LanesOnCpu(batch, FUSED if ops == "paper" else CMA, device, sort="rank", chunk=7)
     eng.initialise()
     before = eng.population()
     eng.launch(0, eng.cur)
