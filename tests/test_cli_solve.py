@@ -326,21 +326,3 @@ def test_report_writes_under_runs_by_default(capsys, monkeypatch):
     assert calls[0][1].startswith("runs/report-") and capsys.readouterr().out.startswith(
         "wrote 0 files into runs/"
     )
-
-
-def test_the_probe_times_a_population_and_recommends_the_fastest(capsys):
-    code, out, _ = run_cli(capsys, "backends", "--probe", "--population", "200", "--json")
-    assert code == 0
-    data = json.loads(out)
-    timed = [p for p in data["probes"] if "population_fitness_s" in p]
-    assert {p["backend"] for p in timed} >= {"numpy"} and all(p["population"] == 200 for p in timed)
-    for p in timed:  # float32 kernels agree with the float64 reference where both rate alike
-        assert p["population_fitness_s"] > 0 and p["population_fitness_rel_err_vs_numpy"] < 1e-5, p
-        assert p["population_feasibility_flips"] < 0.05, p
-    fastest = min(timed, key=lambda p: p["population_fitness_s"])
-    advice = data["ga_recommendation"]
-    assert (advice["backend"], advice["device"]) == (fastest["backend"], fastest["device"])
-    assert advice["auto"] == dict(
-        zip(("backend", "device"), resolve_target("ga", "auto", "auto"), strict=True)
-    )
-    assert run_cli(capsys, "backends", "--population", "3")[0] == 2

@@ -5,8 +5,12 @@ scenario: the first ``evaluate`` of the authors' initial point (JIT compile or k
 against a second, steady-state call, with the largest relative throughput error against numpy;
 and the fitness of a GA population (``--population`` individuals of every UAV) as the GA computes
 it: the numpy reference's ``evaluate``, or the device backends' fitness kernel on a batch already
-resident on the device. The fastest population fitness is the recommendation for the GA, next to
-what ``--backend auto`` picks (:func:`skycache.cli.common.resolve_target`).
+resident on the device; and the seconds per generation of a short GA run (the whole generation, not
+the fitness alone). ``--device cpu|cuda`` probes that device only.
+
+The measurements are stored in the kernel cache (:func:`skycache.cli.recommend.probe_file`), merged
+with earlier ones, and from then on ``--backend auto`` takes the fastest measured backend per solver
+(:func:`skycache.cli.recommend.choose`); the probe prints what auto now picks for each solver.
 """
 
 from __future__ import annotations
@@ -18,10 +22,18 @@ import time
 
 import numpy as np
 
-from skycache.cli.common import resolve_target, results_only_stdout
-from skycache.errors import BackendUnavailableError, ConfigError
+from skycache.cli import recommend
+from skycache.cli.common import AUTO, SOLVER_BACKENDS, resolve_target, results_only_stdout, target_pairs
+from skycache.errors import BackendUnavailableError, ConfigError, SkycacheError
 from skycache.kernels.jit_cache import CACHE_ENV, kernel_cache_root
-from skycache.kernels.registry import BACKENDS, PACKAGES, available_backends, get_backend
+from skycache.kernels.registry import (
+    BACKENDS,
+    DEVICES,
+    PACKAGES,
+    available_backends,
+    cuda_present,
+    get_backend,
+)
 from skycache.scenario import Scenario
 from skycache.solution import Solution
 
@@ -38,7 +50,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--probe",
         action="store_true",
         help="run each backend once per device: JIT seconds, steady-state seconds, error vs numpy, "
-        "and the fitness time of a GA population (recommends the GA's backend)",
+        "the fitness time of a GA population and the seconds per GA generation; stores them, so that "
+        "--backend auto takes the fastest measured backend of each solver",
+    )
+    p.add_argument(
+        "--device",
+        default=AUTO,
+        help="auto | cpu | cuda: the device(s) --probe measures (default auto: every device each backend sees)",
     )
     p.add_argument(
         "--population",
@@ -118,7 +136,9 @@ def probe(name: str, device: str, population: int, reference: tuple[float, np.nd
     err = float(np.max(np.abs(ev.throughput - ref.throughput) / np.abs(ref.throughput)))
     seconds, fitness = reference if name == "numpy" else population_fitness(be, sc, population)
     agree, flipped = fitness_agreement(fitness, reference[1])
+    generation = ga_generation_seconds(name, device)
     return {
+        **generation,
         "backend": name,
         "device": device,
         "device_name": getattr(be, "device_name", "host"),
@@ -131,6 +151,24 @@ def probe(name: str, device: str, population: int, reference: tuple[float, np.nd
         "population_fitness_rel_err_vs_numpy": agree,
         "population_feasibility_flips": flipped,
     }
+
+
+def ga_generation_seconds(name: str, device: str) -> dict:
+    """``{"ga_generation_s": ...}``: loop seconds per generation of the default GA (population and
+    engine) run for :data:`recommend.PROBE_GENERATIONS` generations on the reference scenario, on
+    ``name``/``device``, compiling excluded; ``{"ga_error": ...}`` where the GA cannot run there."""
+    from skycache.schemes import make_scheme
+    from skycache.solvers import get_solver, solve
+
+    entry = get_solver("ga")
+    config = entry.make_config({"max_generations": recommend.PROBE_GENERATIONS})
+    try:
+        result = solve(
+            "ga", make_scheme(Scenario.preset("reference"), "com"), config, name, device, certify=False
+        )
+    except SkycacheError as exc:
+        return {"ga_error": str(exc)}
+    return {"ga_generation_s": result.timings["loop"] / max(result.iterations, 1)}
 
 
 def fitness_agreement(fitness: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
@@ -175,21 +213,38 @@ def population_fitness(be, sc: Scenario, population: int) -> tuple[float, np.nda
     return float(np.median(times)), be.to_numpy(batch, "fitness").reshape(population, sc.M)
 
 
-def recommendation(probes: list[dict]) -> dict | None:
-    """The fastest population fitness among the probes, and what ``--backend auto`` picks for the GA."""
-    timed = [p for p in probes if "population_fitness_s" in p]
-    if not timed:
-        return None
-    best = min(timed, key=lambda p: p["population_fitness_s"])
-    numpy_s = next((p["population_fitness_s"] for p in timed if p["backend"] == "numpy"), None)
-    auto = resolve_target("ga", "auto", "auto")
-    return {
-        "backend": best["backend"],
-        "device": best["device"],
-        "population_fitness_s": best["population_fitness_s"],
-        "speedup_vs_numpy": None if numpy_s is None else numpy_s / best["population_fitness_s"],
-        "auto": {"backend": auto[0], "device": auto[1]},
-    }
+def recommendations(device: str) -> dict[str, dict]:
+    """Per solver: what ``--backend auto --device DEVICE`` picks now (:func:`resolve_target`, which
+    reads the stored probe), whether a measurement decided it, and that measurement."""
+    probes = recommend.load_probes()
+    installed = set(available_backends())
+    out = {}
+    for solver, usable in SOLVER_BACKENDS.items():
+        try:
+            backend, chosen = resolve_target(solver, AUTO, device)
+        except BackendUnavailableError:
+            continue
+        pairs = target_pairs([b for b in usable if b in installed], device, cuda_present())
+        best = recommend.measured(solver, pairs, probes) if len(pairs) > 1 else None
+        out[solver] = {
+            "backend": backend,
+            "device": chosen,
+            "basis": "measured" if best is not None else "default",
+            "measure": recommend.MEASURES.get(solver),
+            "seconds": None if best is None else best["seconds"],
+            "compared": {
+                f"{b}/{d}": next(
+                    (
+                        p.get(recommend.MEASURES.get(solver, ""))
+                        for p in probes
+                        if (p["backend"], p["device"]) == (b, d)
+                    ),
+                    None,
+                )
+                for b, d in pairs
+            },
+        }
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -197,10 +252,19 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(
             f"--population must be an even integer in [2, {MAX_PROBE_POPULATION:,}], got {args.population}"
         )
+    if args.device != AUTO and args.device not in DEVICES:
+        raise BackendUnavailableError(
+            f"unknown device {args.device!r}; allowed devices: {AUTO}, {', '.join(DEVICES)}"
+        )
+    if args.device == "cuda" and not cuda_present():
+        raise BackendUnavailableError("--device cuda: no CUDA GPU is visible here (use --device cpu or auto)")
+    stored = None
     with results_only_stdout():
         rows = describe()
-        probes = _probe_all(rows, args.population) if args.probe else []
-    advice = recommendation(probes)
+        probes = _probe_all(rows, args.population, args.device) if args.probe else []
+        if probes:
+            stored = recommend.store_probes(probes)
+    advice = recommendations(args.device) if args.probe else {}
     if args.json:
         print(
             json.dumps(
@@ -208,7 +272,8 @@ def run(args: argparse.Namespace) -> int:
                     "backends": rows,
                     "kernel_cache": str(kernel_cache_root()),
                     "probes": probes,
-                    "ga_recommendation": advice,
+                    "probe_file": None if stored is None else str(stored),
+                    "recommendations": advice,
                 },
                 indent=2,
             )
@@ -233,38 +298,43 @@ def run(args: argparse.Namespace) -> int:
             f"max rel. throughput error vs numpy {p['max_rel_err_vs_numpy']:.1e}; GA population fitness "
             f"({p['population']:,} x M individuals) {p['population_fitness_s'] * 1e3:.1f} ms "
             f"(vs numpy: max rel. error {p['population_fitness_rel_err_vs_numpy']:.1e}, "
-            f"{p['population_feasibility_flips']:.2%} flip feasibility at the float32 tolerance)"
-        )
-    if advice is not None:
-        speed = "" if advice["speedup_vs_numpy"] is None else f", {advice['speedup_vs_numpy']:.1f}x numpy"
-        auto = advice["auto"]
-        same = (auto["backend"], auto["device"]) == (advice["backend"], advice["device"])
-        print(
-            f"GA: fastest population fitness here: {advice['backend']}/{advice['device']}{speed}; "
-            f"--backend auto picks {auto['backend']}/{auto['device']}"
+            f"{p['population_feasibility_flips']:.2%} flip feasibility at the float32 tolerance); "
             + (
-                ""
-                if same
-                else f" (pass --backend {advice['backend']} --device {advice['device']} for the faster)"
+                f"GA generation {p['ga_generation_s'] * 1e3:.2f} ms"
+                if "ga_generation_s" in p
+                else f"GA: {p.get('ga_error')}"
             )
         )
+    if stored is not None:
+        print(f"probe stored in {stored}: --backend auto now decides by it")
+    for solver, a in advice.items():
+        if a["basis"] == "measured":
+            times = ", ".join(f"{pair} {t * 1e3:.2f} ms" for pair, t in a["compared"].items())
+            basis = f"measured {a['measure']}: {times} (a pair other than the default must be {recommend.MARGIN:.0%} faster)"
+        elif len(a["compared"]) < 2:
+            basis = "the only candidate"
+        else:
+            basis = "the static default (not every candidate is measured: run --probe)"
+        print(f"{solver}: --backend auto picks {a['backend']}/{a['device']}, {basis}")
     return 0
 
 
-def _probe_all(rows: list[dict], population: int) -> list[dict]:
-    """:func:`probe` of every installed backend on every device it sees (Taichi on its first only)."""
+def _probe_all(rows: list[dict], population: int, only: str = AUTO) -> list[dict]:
+    """:func:`probe` of every installed backend on every device it sees, or on
+    ``only`` (Taichi on its first only)."""
     sc = Scenario.preset("reference")
     reference = population_fitness(get_backend("numpy"), sc, population)
     probes = []
     for row in rows:
-        for device in row["devices"]:
-            if row["backend"] == "taichi" and device != row["devices"][0]:
+        devices = [d for d in row["devices"] if only in (AUTO, d)]
+        for device in devices:
+            if row["backend"] == "taichi" and device != devices[0]:
                 probes.append(
                     {
                         "backend": "taichi",
                         "device": device,
                         "error": f"not probed: ti.init is process-global and this process already "
-                        f"runs Taichi on {row['devices'][0]}",
+                        f"runs Taichi on {devices[0]} (probe it with --device {device})",
                     }
                 )
                 continue

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from skycache.cli.recommend import choose
 from skycache.errors import BackendUnavailableError, ParameterTypeError, ScenarioError
 from skycache.evaluation import CONSTRAINTS, Evaluation
 from skycache.scenario import PRESETS, Scenario
@@ -25,11 +26,13 @@ SOLVER_BACKENDS: dict[str, tuple[str, ...]] = {
     "nlp": ("numpy",),
     "best": ("warp", "taichi", "numpy"),
 }
-"""The backends each solver computes with, the one ``--backend auto`` picks first.
+"""The backends each solver computes with, the one ``--backend auto`` picks first without a stored
+probe (:mod:`skycache.cli.recommend`).
 
 The GA (and the portfolio ``best``, whose GA stage runs on the call's backend) evolves whole
-populations per launch: the fused float32 engines of Warp, then Taichi, are the fastest installed
-(docs/ga.md, Performance). The BCD and the DRL evaluate one solution at a time, where the float64
+populations per launch: Warp, then Taichi, as measured on the project's 2-core CPU (``best``
+39-43 s on Warp, 56 s on Taichi; docs/ga.md, Performance), although Taichi's fitness kernel alone can
+be the faster of the two: the whole generation decides, which is what the probe measures. The BCD and the DRL evaluate one solution at a time, where the float64
 numpy reference has no launch overhead. The NLP computes with CasADi on the CPU; its backend only
 labels the result, so only numpy is honest."""
 CONSTRAINT_LABELS = {
@@ -116,9 +119,11 @@ def add_backend_options(parser: argparse.ArgumentParser, auto: bool = True) -> N
 def resolve_target(algorithm: str, backend: str, device: str) -> tuple[str, str]:
     """The (backend, device) that solver ``algorithm`` runs on, ``auto`` resolved; checked before any work.
 
-    ``--backend auto`` takes the first installed backend of :data:`SOLVER_BACKENDS` that runs on
-    the device; ``--device auto`` is "cuda" when a CUDA GPU is visible and the backend is not
-    numpy, else "cpu".
+    ``auto`` (backend, device or both) is decided by :func:`skycache.cli.recommend.choose` among
+    the installed pairs the solver may use: the fastest measured by ``skycache backends --probe``
+    where a stored probe of this installation covers them all, else the static default: the first
+    installed backend of :data:`SOLVER_BACKENDS`, on "cuda" when a CUDA GPU is visible and the
+    backend is not numpy, else on "cpu".
 
     Raises
     ------
@@ -159,16 +164,27 @@ def resolve_target(algorithm: str, backend: str, device: str) -> tuple[str, str]
         from skycache.kernels.registry import get_backend
 
         get_backend(backend)  # raises, naming the package to install
-    if device == "cuda":
-        installed_gpu = [b for b in candidates if b != "numpy"]
-        if not installed_gpu:
-            raise BackendUnavailableError(
-                f"--device cuda: none of {', '.join(on_gpu)} is installed "
-                f"(pip install {' or '.join(PACKAGES[b][1] for b in on_gpu)})"
-            )
-        return installed_gpu[0], "cuda"
-    chosen = candidates[0]
-    return chosen, "cuda" if device == AUTO and gpu and chosen != "numpy" else "cpu"
+    if device == "cuda" and not [b for b in candidates if b != "numpy"]:
+        raise BackendUnavailableError(
+            f"--device cuda: none of {', '.join(on_gpu)} is installed "
+            f"(pip install {' or '.join(PACKAGES[b][1] for b in on_gpu)})"
+        )
+    return choose(algorithm, target_pairs(candidates, device, gpu))[0]
+
+
+def target_pairs(backends: list[str], device: str, gpu: bool) -> list[tuple[str, str]]:
+    """The (backend, device) pairs a run may use, in the static order (the first is the default):
+    each backend's devices as ``device`` allows (auto: CUDA first where a GPU is visible, numpy on the CPU)."""
+    pairs = []
+    for b in backends:
+        if b == "numpy":
+            devices = [] if device == "cuda" else ["cpu"]
+        elif device == AUTO:
+            devices = ["cuda", "cpu"] if gpu else ["cpu"]
+        else:
+            devices = [device]
+        pairs.extend((b, d) for d in devices)
+    return pairs
 
 
 # ---------------------------------------------------------------------- output
