@@ -121,6 +121,7 @@ class BCDConfig:
         for name, value in values.items():
             object.__setattr__(self, name, value)  # frozen: store the coerced value
         _check_cvxpy_solvers(self.solver, self.lp_solver)
+        _check_solver_options(self.solver, self.solver_options)
 
     def stop_epsilon(self) -> float:
         """The loops' stopping tolerance: ``epsilon``, or by default :data:`PAPER_EPSILON` under paper
@@ -220,6 +221,25 @@ def _solver_options(value: Any) -> dict[str, Any]:
             f"use the options solver / lp_solver, verbose, canon_backend), got {dict(value)!r}"
         )
     return dict(value)
+
+
+def _check_solver_options(solver: str, options: dict[str, Any]) -> None:
+    """``options`` are accepted by ``solver``: checked by solving a one-variable problem with them,
+    so an unknown or mistyped setting (the solver's own ``TypeError``/``ValueError``) is a
+    :class:`ConfigError` here, naming the option, not a traceback in the first subproblem."""
+    if not options:
+        return
+    import cvxpy as cp
+
+    x = cp.Variable()
+    try:
+        cp.Problem(cp.Minimize(x), [x >= 1.0]).solve(solver=solver, **options)
+    except (TypeError, ValueError, KeyError, cp.error.SolverError) as exc:
+        text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ConfigError(
+            f"BCD option solver_options = {dict(options)!r} is refused by the cvxpy solver {solver} "
+            f"({text}); see that solver's documented settings"
+        ) from None
 
 
 def _check_cvxpy_solvers(solver: Any, lp_solver: Any) -> None:

@@ -90,7 +90,7 @@ def test_bad_bcd_option_exits_2(tmp_path, capsys):
         ]
     )
     assert rc == 2
-    assert "tau_bounds" in capsys.readouterr().err
+    assert "--bcd-tau-bounds" in capsys.readouterr().err
 
 
 def test_bad_bcd_starts_exits_2(tmp_path, capsys):
@@ -99,6 +99,6 @@ def test_bad_bcd_starts_exits_2(tmp_path, capsys):
     )
     assert rc == 2
     assert (
-        "BCD option starts must be one of initial, structured, an integer in [1, 5] or None, got 9"
+        "--bcd-starts must be one of initial, structured, an integer in [1, 5] or None, got 9"
         in capsys.readouterr().err
     )

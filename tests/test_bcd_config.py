@@ -177,6 +177,6 @@ def test_unknown_cvxpy_solver_fails_in_the_cli_before_any_work(monkeypatch, tmp_
     err = capsys.readouterr().err
     assert rc == 2 and not out.exists()
     assert err == (
-        f"skycache: error: BCD option solver = 'NOPE' is not an installed cvxpy solver; "
+        f"skycache: error: --bcd-solver 'NOPE' is not an installed cvxpy solver; "
         f"installed: {', '.join(INSTALLED)}\n"
     )

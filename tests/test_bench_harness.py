@@ -531,10 +531,10 @@ def test_bench_exits_1_when_a_case_failed(tmp_path, capsys, monkeypatch):
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
-        (["--ga-population", "7"], "GA option population = 7: must be an even integer"),
+        (["--ga-population", "7"], "--ga-population 7: must be an even integer"),
         (["--seeds", "-1"], "--seeds must be an integer >= 1 (GA/DRL seeds 0..SEEDS-1), got -1"),
         (["--seeds", "0"], "--seeds must be an integer >= 1"),
-        (["--bcd-max-outer", "0"], "max_outer must be an integer >= 1, got 0"),
+        (["--bcd-max-outer", "0"], "--bcd-max-outer must be an integer >= 1, got 0"),
         (["--T", "-5"], "parameter 'T' must be > 0"),
         (["--algorithm", "drl"], "the options select no case"),
     ],

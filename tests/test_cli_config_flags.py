@@ -181,7 +181,7 @@ def test_solve_and_bench_share_every_solver_flag():
         (["solve", "--algo", "bcd", "--generations", "5"], "--ga-max-generations is an option of solver ga"),
         (["solve", "--ga-population", "x"], "--ga-population must be an integer, got 'x'"),
         (["solve", "--ga-population", "12.5"], "--ga-population must be an integer, got '12.5'"),
-        (["solve", "--ga-population", "7"], "GA option population = 7: must be an even integer >= 6"),
+        (["solve", "--ga-population", "7"], "--ga-population 7: must be an even integer >= 6"),
         (
             ["solve", "--ga-selection", "0.5,0.5"],
             "--ga-selection must be a comma list of 3 numbers, got '0.5,0.5'",
@@ -196,9 +196,9 @@ def test_solve_and_bench_share_every_solver_flag():
         ),
         (
             ["solve", "--seed", "9223372036854775808"],
-            "GA option seed = 9223372036854775808: must be an integer in [0, 9223372036854775807]",
+            "--seed 9223372036854775808: must be an integer in [0, 9223372036854775807]",
         ),
-        (["solve", "--seed", "-1"], "GA option seed = -1: must be an integer in [0, 9223372036854775807]"),
+        (["solve", "--seed", "-1"], "--seed -1: must be an integer in [0, 9223372036854775807]"),
         (["solve", "--seed", "2**63"], "--seed must be an integer, got '2**63'"),
         (
             ["solve", "--algo", "bcd", "--seed", "3"],

@@ -207,6 +207,4 @@ def test_numpy_scalars_are_accepted_and_stored_as_plain_python_values(tmp_path):
 def test_out_of_range_option_exits_2_before_training(tmp_path, capsys):
     rc = main(["solve", "--algo", "drl", "--quiet", "--drl-gamma", "nan", "--out", str(tmp_path / "run")])
     assert rc == 2 and not (tmp_path / "run").exists()
-    assert (
-        capsys.readouterr().err == "skycache: error: DRL setting gamma must be a number in (0, 1], got nan\n"
-    )
+    assert capsys.readouterr().err == "skycache: error: --drl-gamma must be a number in (0, 1], got nan\n"

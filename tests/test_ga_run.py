@@ -150,7 +150,7 @@ def test_cli_solve_ga(tmp_path, capsys):
             == 0
         )
     assert main(["solve", "--ga-operators", "cma", "--quiet", "--out", str(out)]) == 2
-    assert "GA option operators = 'cma': must be one of" in capsys.readouterr().err
+    assert "--ga-operators 'cma': must be one of" in capsys.readouterr().err
 
 
 def test_time_budget_stops_at_the_first_sample():

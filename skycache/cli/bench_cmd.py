@@ -184,10 +184,11 @@ def run(args: argparse.Namespace) -> int:
     from skycache.bench.harness import run_experiment
     from skycache.bench.solvers import make_config
     from skycache.bench.store import ResultsFileError, ResultStore
+    from skycache.cli.config_flags import name_the_flags
     from skycache.paths import check_output_file
 
     # a folder, a path below a file, a link loop, an unwritable file: refused before any work
-    check_output_file(args.results, "--results", ResultsFileError, create_parents=not args.dry_run)
+    check_output_file(args.results, "--results", ResultsFileError, create_parents=False)
     if args.seeds is not None and args.seeds < 1:  # range(seeds) would silently drop every seeded case
         raise ConfigError(f"--seeds must be an integer >= 1 (GA/DRL seeds 0..SEEDS-1), got {args.seeds}")
     if args.retries < 0:
@@ -196,14 +197,17 @@ def run(args: argparse.Namespace) -> int:
     panels = panels_of(sweeps, tuple(args.panels or ()))
     plans = [(sweep, _options(args, sweep, panels[sweep.name])) for sweep in sweeps]
     cases = {}
-    for sweep, options in plans:
-        cases[sweep.name] = build_cases(sweep, options)  # raises when the options select no case
-        for case in cases[sweep.name]:
-            try:  # a bad scenario value or solver setting fails here, before any solve
-                case.scenario()
-                make_config(case.algorithm, case.config, case.seed)
-            except SkycacheError as exc:
-                raise type(exc)(f"case {case.label}: {exc}") from None
+    try:
+        for sweep, options in plans:
+            cases[sweep.name] = build_cases(sweep, options)  # raises when the options select no case
+            for case in cases[sweep.name]:
+                try:  # a bad scenario value or solver setting fails here, before any solve
+                    case.scenario()
+                    make_config(case.algorithm, case.config, case.seed)
+                except SkycacheError as exc:
+                    raise type(exc)(f"case {case.label}: {exc}") from None
+    except ConfigError as exc:  # the option typed where a flag set the value (a sweep file's key stays)
+        raise name_the_flags(exc, args, only_given=True) from None
     if args.dry_run:
         return _dry_run(args, plans, cases)
     failed = 0

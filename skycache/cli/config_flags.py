@@ -227,6 +227,58 @@ def settings_from_args(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     return settings
 
 
+_OPTION = re.compile(r"\b(GA|BCD|NLP|DRL|portfolio) (?:option|setting) ([a-z_][a-z0-9_]*)( = )?")
+"""How a config dataclass names its field in a message ("GA option population = 1: ...")."""
+_REWARD = re.compile(r"\breward weight (w_[a-z0-9]+)")
+"""How :class:`skycache.drl.RewardWeights` names a weight ("reward weight w_29b must be ...")."""
+_SOLVER_LABELS = {"GA": "ga", "BCD": "bcd", "NLP": "nlp", "DRL": "drl", "portfolio": "best"}
+
+
+def typed_flag(spec: ConfigFlag, argv: list[str]) -> str:
+    """The name the user typed for ``spec``: its alias (``--generations``) when that, or a prefix
+    argparse took for it, is on the command line, else the generated flag."""
+    alias = next((a for a, target in ALIASES.items() if target == spec.flag), None)
+    if alias is not None:
+        for token in argv:
+            name = token.partition("=")[0]
+            if len(name) > 2 and alias.startswith(name) and not spec.flag.startswith(name):
+                return alias
+    return spec.flag
+
+
+def name_the_flags(exc: ConfigError, args: argparse.Namespace, only_given: bool = False) -> ConfigError:
+    """``exc`` with every config field it names replaced by its option: the name the user typed
+    (``GA option population = 1: ...`` -> ``--population 1: ...``), else the generated flag (a
+    field that another one's value put out of range). In the API the message names the dataclass
+    field, on the command line the option. ``only_given``: rename only fields set by a flag (in
+    ``bench`` the others come from a sweep file, whose key is the name the user wrote).
+    ``exc`` itself when nothing changes.
+    """
+    argv = getattr(args, "argv", [])
+    specs = getattr(args, "config_flags", [])
+    given = {
+        (spec.algorithm, spec.path[-1]): typed_flag(spec, argv) if hasattr(args, spec.dest) else spec.flag
+        for spec in specs
+        if hasattr(args, spec.dest) or not only_given
+    }
+    if getattr(args, "seed", None) is not None:  # the one common --seed of `skycache solve`
+        given.update({(algorithm, "seed"): "--seed" for algorithm in SOLVERS})
+
+    def flag(match: re.Match) -> str:
+        typed = given.get((_SOLVER_LABELS[match[1]], match[2]))
+        if typed is None:
+            return match[0]
+        return f"{typed} " if match[3] else typed
+
+    text = _OPTION.sub(flag, str(exc))
+    text = _REWARD.sub(lambda m: given.get(("drl", m[1]), m[0]), text)
+    for spec in specs:
+        typed = given.get((spec.algorithm, spec.path[-1]))
+        if typed != spec.flag and typed is not None:  # an alias: name it, not the long form
+            text = re.sub(rf"{re.escape(spec.flag)}(?![\w-])", typed, text)
+    return exc if text == str(exc) else type(exc)(text)
+
+
 def given_flags(args: argparse.Namespace, algorithm: str | None = None) -> list[str]:
     """The generated flags given on the command line (of ``algorithm`` only, when named)."""
     return [
