@@ -36,7 +36,14 @@ from skycache.cli.common import (
     results_only_stdout,
     scenario_from_args,
 )
-from skycache.cli.config_flags import ALIASES, add_config_flags, given_flags, parse_value, settings_from_args
+from skycache.cli.config_flags import (
+    ALIASES,
+    add_config_flags,
+    given_flags,
+    name_the_flags,
+    parse_value,
+    settings_from_args,
+)
 from skycache.cli.limits import check_ga_size
 from skycache.cli.run_folder import RunFolder, given_run_folder, new_run_folder, write_atomic_file
 from skycache.errors import ConfigError, SolveInterrupted
@@ -117,7 +124,10 @@ def run(args: argparse.Namespace) -> int:
     scheme = make_scheme(scenario_from_args(args), args.scheme, args.altitude)
     backend, device = resolve_target(entry.name, args.backend, args.device)
     if entry.name == "ga":
-        check_ga_size(scheme, config.population)
+        try:
+            check_ga_size(scheme, config.population)
+        except ConfigError as exc:
+            raise name_the_flags(exc, args) from None
     folder = (
         given_run_folder(args.out, args.overwrite) if args.out else new_run_folder(entry.name, args.scheme)
     )
@@ -204,7 +214,10 @@ def config_from_args(entry: SolverEntry, args: argparse.Namespace):
         if "seed" not in {f.name for f in dataclasses.fields(entry.config_type())}:
             raise ConfigError(f"--seed: solver {entry.name} draws no random numbers and takes no seed")
         settings["seed"] = parse_value(int, args.seed, "--seed")
-    return entry.make_config(settings)
+    try:
+        return entry.make_config(settings)
+    except ConfigError as exc:
+        raise name_the_flags(exc, args) from None  # the option typed, not the dataclass field
 
 
 def model_file(algorithm: str, config) -> str | None:
