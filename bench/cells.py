@@ -135,6 +135,7 @@ class Agg:
             "timings_s": self.timings,
             "bound_mbit": self.bound_mbit,
             "gap": self.gap,
+            "shortfall_pct": None if self.gap is None else 100 * (1 - self.gap),
             "seeds": sorted({r["seed"] for r in self.rows}),
             "warm_seeds": sorted({r["seed"] for r in self.rows if r.ok and from_warm(r)}),
         }
@@ -275,8 +276,11 @@ def bound(agg: Agg | None) -> float | None:
 
 
 def fmt_gap(agg: Agg) -> str:
-    """Mean gap (throughput / bound) as a percentage, "—" for cases stored without a bound."""
-    return fmt_share(agg.gap, 1)
+    """Mean gap (throughput / bound) as a percentage with the shortfall below the bound beside it
+    (``96.7 % (3.3 % short)``), "—" for cases stored without a bound."""
+    if agg.gap is None:
+        return fmt_share(None)
+    return f"{fmt_share(agg.gap, 1)} ({100 * (1 - agg.gap):.1f} % short)"
 
 
 def fmt_thr(agg: Agg) -> str:

@@ -49,6 +49,7 @@ from skycache.bench.sweep_file import Sweep
 from skycache.bench.tasks import CaseOutcome, Task, TaskRunner, failed, identity_values, plan_tasks, run_task
 from skycache.bench.warm_start import WarmCase, run_warm_passes, warm_enabled
 from skycache.errors import ConfigError
+from skycache.progress import PLAIN_EVERY_S
 
 CaseHook = Callable[[Case, dict[str, Any]], None]
 """``hook(case, stored_values)``: called after each case is stored (tests use it to interrupt a run)."""
@@ -381,10 +382,38 @@ class _Bar:
             self.progress.update(self.solver, completed=done, total=steps, note=f"best {best / 1e6:.3f} Mbit")
 
 
+class _PlainBar(_Bar):
+    """The same reports as plain lines on stderr, where stderr is no terminal (a log, a pipe, CI): a
+    line per finished case, and for the solver of the serial loop at most one per
+    :data:`skycache.progress.PLAIN_EVERY_S` seconds (a rich bar there is cut to its first columns)."""
+
+    def __init__(self, experiment: str, total: int, stream) -> None:
+        super().__init__(None, experiment, total, serial=False)
+        self.experiment, self.stream = experiment, stream
+        self.started = self.printed = time.perf_counter()
+
+    def finish(self, case: Case, state: str, ran: bool) -> None:
+        super().finish(case, state, ran)
+        failed = "" if state in (OK, "skipped", "reused", "claimed") else "case failed: "
+        self._line(f"{self.done}/{self.total} cases, running {self.active}; {failed}{case.label}: {state}")
+
+    def solver_progress(self, done: int, steps: int, best: float) -> None:
+        if time.perf_counter() - self.printed >= PLAIN_EVERY_S:
+            self._line(f"solver {done}/{steps}, best {best / 1e6:.3f} Mbit")
+
+    def _line(self, text: str) -> None:
+        elapsed = time.perf_counter() - self.started
+        print(f"{self.experiment}: {text} ({elapsed:.0f} s)", file=self.stream, flush=True)
+        self.printed = time.perf_counter()
+
+
 @contextmanager
 def _progress(experiment: str, total: int, enabled: bool, serial: bool) -> Iterator[_Bar]:
     if not enabled:
         yield _Bar(None, experiment, total, serial)
+        return
+    if not sys.stderr.isatty():
+        yield _PlainBar(experiment, total, sys.stderr)
         return
     columns = (
         TextColumn("{task.description}"),

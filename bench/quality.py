@@ -351,7 +351,12 @@ def quality_section(rows: Iterable[Row]) -> str:
 
 
 def _summary_record(s: dict[str, Any]) -> dict[str, str]:
-    gap = MISSING if s["gap_min"] is None else f"{fmt_share(s['gap_min'], 1)} – {fmt_share(s['gap_max'], 1)}"
+    gap = (
+        MISSING
+        if s["gap_min"] is None
+        else f"{fmt_share(s['gap_min'], 1)} – {fmt_share(s['gap_max'], 1)} "
+        f"({100 * (1 - s['gap_max']):.1f} – {100 * (1 - s['gap_min']):.1f} % below it)"
+    )
     return {
         "experiment": s["experiment"],
         "mode, device": f"{s['mode']}, {s['backend/device']}",
@@ -363,7 +368,7 @@ def _summary_record(s: dict[str, Any]) -> dict[str, str]:
         "violations": str(s["violations"]) if s["flagged"] else MISSING,
         "median shortfall": _pct(s["shortfall_median_pct"]),
         "worst shortfall": _pct(s["shortfall_worst_pct"]),
-        "gap (throughput / bound)": gap,
+        "throughput / bound (shortfall below the bound)": gap,
     }
 
 

@@ -1,112 +1,329 @@
-"""The Warp GA engine: every generation is a fixed sequence of kernel launches on one device.
+"""The fused Warp GA engine: K generations of every population in one tiled launch, a block per population.
 
-The kernels of :mod:`ga.device_engine`'s generation, float32, one launch each:
+The lanes of population b's block (``block_dim`` threads on a GPU; one on the CPU, where Warp runs a
+block as one thread) split each phase of a generation, with a block barrier between phases (every
+``wp.tile_scatter_masked`` ends with one; a masked-off one is a plain barrier):
 
-1. :func:`plan_kernel` (a thread per population): the mutation plan, a partial Fisher-Yates shuffle
-   picking ``mutation_rate * I`` distinct offspring and, for each, one gene per evolved block;
-2. :func:`variation_kernel` (a thread per parent pair): pair, crossover, the plan's mutations, and both
-   children decoded into the slot-major fitness batch of :mod:`kernels.warp_backend`; then ``run_fitness``;
-3. the stable descending sort of each population's 2I candidates: :func:`merge_order_kernel` on the CPU
-   (insertion sorts and a merge), :func:`rank_order_kernel` on a GPU (a thread per candidate);
-4. :func:`survivor_kernel` (kept ranks -> next parents, culled ranks -> next children's rows) and
-   :func:`tick_kernel` (generation counter).
+1. lane 0: the mutation plan, a partial Fisher-Yates shuffle in a local vector (:func:`mutation_plan`,
+   the draws of :func:`ga.warp_engine.plan_kernel`), into the engine's global scratch;
+2. the pairs' draws (:func:`ga.warp_engine.variation_kernel`'s): lanes over pairs into shared tiles, then
+   lanes over (pair, gene) items, each lane loading the parent genes of :data:`UNROLL` items before it
+   stores any child gene: arithmetic crossover with the plan's mutations, into the free pool rows.
+   One lane instead walks pair by pair and applies the mutations afterwards;
+3. per chunk of offspring rows, lanes over (row, slot): decoding and the slot's physics
+   (:func:`decoded_slot`, composed of :mod:`kernels.warp_backend`'s ``@wp.func`` pieces) into a shared
+   tile; then lanes over rows (:func:`buffered_fitness`): the running sums of (29d), the objective and
+   (29b), serial over the N slots in slot order (a block-wide scan would share one float32 sum between
+   rows). One lane instead walks each row's slots (:func:`serial_fitness`, the same per-slot terms and
+   the same order of additions);
+4. lanes over the 2I candidates: each counts the better ones, a stable rank sort (one lane: insertion
+   sorts and a merge, :func:`merge_order`, the same order);
+5. lanes over the I survivor slots: kept ranks become the parents, culled ranks the next children's rows.
 
-sep-CMA-ES (``GAConfig.operators = "sep-cma"``, :mod:`ga.operators_cma`) replaces 1-2 by
-:func:`cma_sample_kernel` (a thread per sample: draw, clip, decode), adds :func:`key_kernel` (Deb's
-ranking key from the fitness kernel's margins) and :func:`kid_rank_kernel` (the samples' order) before
-the sort, keeps the I best of parents and samples (elitist), and updates the strategy after the survivors:
-:func:`cma_mean_kernel` (a thread per gene), :func:`cma_sigma_kernel` (a thread per population),
-:func:`cma_cov_kernel` (a thread per gene).
-
-Random numbers: ``wp.rand_init(seed_b, offset)``, ``seed_b`` a hash of ``(seed, uav)``, the offset from
-the generation counter and the thread's index in its population (reproducible, batch-independent); the
-normal numbers of sep-CMA-ES are :func:`ga.operators_random.sample_normals`, which the numpy engine draws too.
-Two generations (A -> B, B -> A) are captured once as graphs (CUDA graphs; APIC on the CPU) and replayed.
+The parents' rows, fitness and the sorted order live in shared tiles for the whole launch; the genes
+stay in the engine's global pool (2I rows of G genes per population, row-major: consecutive lanes read
+consecutive genes, coalesced on a GPU and sequential on the CPU).
 """
 
 from __future__ import annotations
 
+import functools
+import os
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
 import warp as wp
 
-from skycache.evaluation import GA_HARD
+from skycache.errors import ConfigError
 from skycache.ga import device_data as dd
 from skycache.ga import operators_cma as cma
-from skycache.ga.device_engine import DeviceEngine
+from skycache.ga.fused_engine import KEY_TERMS, SLOT_TERMS, FusedEngine
+from skycache.kernels import warp_backend as wb
 from skycache.kernels.warp_backend import WarpBackend
 
 wp.set_module_options({"enable_backward": False})
 
+slot_vec = wp.types.vector(length=SLOT_TERMS, dtype=float)
+row_vec = wp.types.vector(length=6, dtype=float)
+key_vec = wp.types.vector(length=KEY_TERMS, dtype=float)
+key_acc = wp.types.vector(length=8, dtype=float)
+UNROLL = 4
+"""Crossover items per lane whose parent genes are loaded before any child gene is stored (GPU path)."""
+unroll_t = wp.types.vector(length=UNROLL, dtype=float)
 
-# ---------------------------------------------------------------------- kernels
+
+@wp.struct
+class Population:
+    """Per-population constants of decoding (``ga.device_data.decode_table``) and fitness (``kernels.params``)."""
+
+    lo: wp.vec3
+    span: wp.vec3
+    qI: wp.vec3
+    qF: wp.vec3
+    Pu_max: float
+    Ps_max: float
+    P_max: float
+    Pu_fix: float
+    Ps_fix: float
+    fixed: int
+    tau_max: float
+    B: float
+    theta: float
+    alpha: float
+    eta_w0: float
+    gain: float
+    dt: float
+    Pb: float
+    harvest: float
+    fly: wb.vec6
+    Ws: wp.vec3
+    Wd: wp.vec3
+    box_lo: wp.vec3
+    box_hi: wp.vec3
+    inv_lo: wp.vec3
+    inv_hi: wp.vec3
+    qI_param: wp.vec3
+    qF_param: wp.vec3
+    step_max: float
+    inv_step: float
+    Pu_lim: float
+    Ps_lim: float
+    P_lim: float
+    inv_pu: float
+    inv_ps: float
+    inv_p: float
+    tol: float
+    E0: float
+    S: float
+    c_r: float
+    penalty: float
+
+
 @wp.func
-def decode_row(
-    genes: wp.array2d(dtype=float),
-    g: int,
-    r: int,
-    b: int,
-    table: wp.array2d(dtype=float),
-    tau_max: float,
-    x: wp.array2d(dtype=float),
-    y: wp.array2d(dtype=float),
-    z: wp.array2d(dtype=float),
-    tau: wp.array2d(dtype=float),
-    Pu: wp.array2d(dtype=float),
-    Ps: wp.array2d(dtype=float),
-):
-    """Genes of row g (population b) into column r of the slot-major batch: waypoints ``lo + g span``
-    with pinned ends (29g), ``tau = g tau_max``, ``Pu = g Pu_max``, ``Ps = g min(Ps_max, P_max - Pu)``
-    (or the scheme's fixed powers) -- :func:`ga.encoding.decode` in float32."""
-    N = tau.shape[0]
-    w = N - 1
-    x[0, r] = table[b, dd.T_QI]
-    y[0, r] = table[b, dd.T_QI + 1]
-    z[0, r] = table[b, dd.T_QI + 2]
-    x[N, r] = table[b, dd.T_QF]
-    y[N, r] = table[b, dd.T_QF + 1]
-    z[N, r] = table[b, dd.T_QF + 2]
-    for n in range(w):
-        x[n + 1, r] = table[b, dd.T_LO] + genes[g, n] * table[b, dd.T_SPAN]
-        y[n + 1, r] = table[b, dd.T_LO + 1] + genes[g, w + n] * table[b, dd.T_SPAN + 1]
-        z[n + 1, r] = table[b, dd.T_LO + 2] + genes[g, 2 * w + n] * table[b, dd.T_SPAN + 2]
-    fixed = table[b, dd.T_FIXED] > 0.5
+def inv_scale(h: float) -> float:
+    """``1 / max(1, |h|)``: the normalisation of a slack against ``h`` (MODEL.md section 5) as a factor."""
+    return 1.0 / wp.max(1.0, wp.abs(h))
+
+
+@wp.func
+def inv_scale3(h: wp.vec3) -> wp.vec3:
+    """:func:`inv_scale` per axis."""
+    return wp.vec3(inv_scale(h[0]), inv_scale(h[1]), inv_scale(h[2]))
+
+
+@wp.func
+def population(
+    table: wp.array2d(dtype=float), params: wp.array2d(dtype=float), b: int, p: int, tau_max: float
+) -> Population:
+    """The constants of population b (decoding row b, parameter row p)."""
+    c = Population()
+    c.lo = wp.vec3(table[b, dd.T_LO], table[b, dd.T_LO + 1], table[b, dd.T_LO + 2])
+    c.span = wp.vec3(table[b, dd.T_SPAN], table[b, dd.T_SPAN + 1], table[b, dd.T_SPAN + 2])
+    c.qI = wp.vec3(table[b, dd.T_QI], table[b, dd.T_QI + 1], table[b, dd.T_QI + 2])
+    c.qF = wp.vec3(table[b, dd.T_QF], table[b, dd.T_QF + 1], table[b, dd.T_QF + 2])
+    c.Pu_max = table[b, dd.T_PUMAX]
+    c.Ps_max = table[b, dd.T_PSMAX]
+    c.P_max = table[b, dd.T_PMAX]
+    c.Pu_fix = table[b, dd.T_PUFIX]
+    c.Ps_fix = table[b, dd.T_PSFIX]
+    c.fixed = 0
+    if table[b, dd.T_FIXED] > 0.5:
+        c.fixed = 1
+    c.tau_max = tau_max
+    c.B = params[p, wb.C_B]
+    c.theta = params[p, wb.C_THETA]
+    c.alpha = params[p, wb.C_ALPHA]
+    c.eta_w0 = params[p, wb.C_ETA] * params[p, wb.C_W0]
+    c.gain = params[p, wb.C_GAIN]
+    c.dt = params[p, wb.C_DT]
+    c.Pb = params[p, wb.C_PB]
+    c.harvest = params[p, wb.C_MU] * c.dt * params[p, wb.C_W0] * params[p, wb.C_PWPT]
+    c.fly = wb.flight_coefficients(
+        params[p, wb.C_FES],
+        c.dt,
+        params[p, wb.C_P0],
+        params[p, wb.C_P1],
+        params[p, wb.C_K1],
+        params[p, wb.C_K2],
+        params[p, wb.C_K3],
+    )
+    c.Ws = wb.point(params, p, wb.C_WS)
+    c.Wd = wb.point(params, p, wb.C_WD)
+    c.box_lo = wb.point(params, p, wb.C_LO)
+    c.box_hi = wb.point(params, p, wb.C_HI)
+    c.inv_lo = inv_scale3(c.box_lo)
+    c.inv_hi = inv_scale3(c.box_hi)
+    c.qI_param = wb.point(params, p, wb.C_QI)
+    c.qF_param = wb.point(params, p, wb.C_QF)
+    c.step_max = params[p, wb.C_STEP]
+    c.inv_step = inv_scale(c.step_max)
+    c.Pu_lim = params[p, wb.C_PUMAX]
+    c.Ps_lim = params[p, wb.C_PSMAX]
+    c.P_lim = params[p, wb.C_PMAX]
+    c.inv_pu = inv_scale(c.Pu_lim)
+    c.inv_ps = inv_scale(c.Ps_lim)
+    c.inv_p = inv_scale(c.P_lim)
+    c.tol = params[p, wb.C_TOL]
+    c.E0 = params[p, wb.C_E0]
+    c.S = params[p, wb.C_S]
+    c.c_r = params[p, wb.C_CR]
+    c.penalty = params[p, wb.C_PEN]
+    return c
+
+
+@wp.func
+def box_slack(q: wp.vec3, c: Population) -> float:
+    """Worst normalised slack of ``lo <= q <= hi`` (the flight box) at one waypoint."""
+    m = float(wb.BIG)
+    for i in range(3):
+        m = wp.min(m, wp.min((c.box_hi[i] - q[i]) * c.inv_hi[i], (q[i] - c.box_lo[i]) * c.inv_lo[i]))
+    return m
+
+
+@wp.func
+def decoded_point(pool: wp.array2d(dtype=float), row: int, i: int, W: int, c: Population) -> wp.vec3:
+    """Waypoint ``i + 1`` (``0 <= i < N - 1``) of pool row ``row``: ``lo + g span`` per axis."""
+    return wp.vec3(
+        c.lo[0] + pool[row, i] * c.span[0],
+        c.lo[1] + pool[row, W + i] * c.span[1],
+        c.lo[2] + pool[row, 2 * W + i] * c.span[2],
+    )
+
+
+@wp.func
+def decoded_radio(pool: wp.array2d(dtype=float), row: int, n: int, N: int, c: Population) -> wp.vec3:
+    """``(tau, Pu, Ps)`` of slot ``n + 1``: ``g tau_max``, ``g Pu_max``, ``g min(Ps_max, P_max - Pu)`` (or fixed)."""
+    W = N - 1
+    t = pool[row, 3 * W + n] * c.tau_max
+    if c.fixed == 0:
+        pu = pool[row, 3 * W + N + n] * c.Pu_max
+        return wp.vec3(t, pu, pool[row, 3 * W + 2 * N + n] * wp.min(c.Ps_max, c.P_max - pu))
+    return wp.vec3(t, c.Pu_fix, c.Ps_fix)
+
+
+@wp.func
+def slot_terms(q_prev: wp.vec3, q: wp.vec3, radio: wp.vec3, c: Population) -> slot_vec:
+    """One slot from waypoint ``q_prev`` to ``q`` with ``radio = (tau, Pu, Ps)``: its flight + radio energy (9),
+    harvested energy (7), ``tau Rd``, ``tau Ru`` (21)-(22) and the worst normalised slack of its step (29f),
+    end waypoint (box) and bounds (29e), (29h)."""
+    t = radio[0]
+    pu = radio[1]
+    ps = radio[2]
+    d2 = wb.distances(q, c.Ws, c.Wd)
+    g_su = wb.path_gain(d2[0], c.alpha)
+    g_du = wb.path_gain(d2[1], c.alpha)
+    D = wb.step_lengths(q_prev, q)
+    spent = wb.flight_energy(D, c.fly) + wb.radio_energy(t, c.dt, c.Pb, pu)
+    harvest = wb.harvested_energy(t, g_su, c.harvest)
+    tRd = t * wb.sink_rate(c.B, c.theta, c.eta_w0, c.gain, ps, pu, g_su, g_du)
+    tRu = t * wb.uplink_rate(c.B, c.theta, ps, g_su)
+    slack = wp.min((c.step_max - D) * c.inv_step, box_slack(q, c))
+    slack = wp.min(slack, wp.min(1.0 - t, t))
+    slack = wp.min(slack, wp.min((c.Pu_lim - pu) * c.inv_pu, pu))
+    slack = wp.min(slack, wp.min((c.Ps_lim - ps) * c.inv_ps, ps))
+    slack = wp.min(slack, (c.P_lim - (pu + ps)) * c.inv_p)
+    return slot_vec(spent, harvest, tRd, tRu, slack)
+
+
+@wp.func
+def decoded_slot(pool: wp.array2d(dtype=float), row: int, n: int, N: int, c: Population) -> slot_vec:
+    """:func:`slot_terms` of slot ``n + 1`` of pool row ``row``, decoded as :func:`ga.encoding.decode` (float32)."""
+    W = N - 1
+    q_prev = c.qI
+    if n > 0:
+        q_prev = decoded_point(pool, row, n - 1, W, c)
+    q = c.qF
+    if n < W:
+        q = decoded_point(pool, row, n, W, c)
+    return slot_terms(q_prev, q, decoded_radio(pool, row, n, N, c), c)
+
+
+@wp.func
+def row_start(c: Population) -> row_vec:
+    """Running sums of a row before its first slot: spent, gained (E0), sum tau Rd, sum tau Ru, worst slack, (29d) ok."""
+    return row_vec(0.0, c.E0, 0.0, 0.0, wb.BIG, 1.0)
+
+
+@wp.func
+def add_slot(acc: row_vec, v: slot_vec, c: Population) -> row_vec:
+    """The running sums after one more slot, in slot order; (29d) is checked on the energy spent and gained so far."""
+    spent = acc[0] + v[0]
+    gained = acc[1] + v[1]
+    ok = acc[5]
+    if gained - spent < -c.tol * wp.max(1.0, wp.abs(gained)):
+        ok = 0.0
+    return row_vec(spent, gained, acc[2] + v[2], acc[3] + v[3], wp.min(acc[4], v[4]), ok)
+
+
+@wp.func
+def row_fitness(acc: row_vec, c: Population) -> float:
+    """GA fitness (MODEL.md section 6) from a row's running sums: 0 unless every hard constraint holds
+    ((29d) at every slot, the worst slack of speed, box, bounds, the end points and (29b)), ``penalty F``
+    when only (29c) fails, else the objective ``F = dt sum tau Rd``."""
+    F = c.dt * acc[2]
+    U = c.dt * acc[3]
+    m_end = -wp.max(wp.length(c.qI - c.qI_param), wp.length(c.qF - c.qF_param))
+    worst = wp.min(wp.min(acc[4], m_end), wp.min(box_slack(c.qI, c), wb.relaxed(F, U + c.c_r * c.S)))
+    fit = 0.0
+    if worst >= -c.tol and acc[5] > 0.5:
+        fit = F
+        if wb.relaxed(c.S, F) < -c.tol:
+            fit = c.penalty * F
+    return fit
+
+
+@wp.func
+def serial_fitness(pool: wp.array2d(dtype=float), row: int, N: int, c: Population) -> float:
+    """Fitness of pool row ``row`` by one lane walking its slots (the CPU path)."""
+    W = N - 1
+    acc = row_start(c)
+    q_prev = c.qI
     for n in range(N):
-        tau[n, r] = genes[g, 3 * w + n] * tau_max
-        if fixed:
-            Pu[n, r] = table[b, dd.T_PUFIX]
-            Ps[n, r] = table[b, dd.T_PSFIX]
-        else:
-            pu = genes[g, 3 * w + N + n] * table[b, dd.T_PUMAX]
-            Pu[n, r] = pu
-            Ps[n, r] = genes[g, 3 * w + 2 * N + n] * wp.min(table[b, dd.T_PSMAX], table[b, dd.T_PMAX] - pu)
+        q = c.qF
+        if n < W:
+            q = decoded_point(pool, row, n, W, c)
+        acc = add_slot(acc, slot_terms(q_prev, q, decoded_radio(pool, row, n, N, c), c), c)
+        q_prev = q
+    return row_fitness(acc, c)
 
 
-@wp.kernel
-def plan_kernel(
-    seeds: wp.array(dtype=wp.int32),
-    gen: wp.array(dtype=wp.int32),
+@wp.func
+def buffered_fitness(slots: Any, off: int, N: int, c: Population) -> float:
+    """Fitness of the row whose slot terms start at ``slots[off]`` (the row pass of the GPU path)."""
+    acc = row_start(c)
+    for n in range(N):
+        acc = add_slot(acc, slots[off + n], c)
+    return row_fitness(acc, c)
+
+
+@wp.func
+def mutation_plan(
+    perm: Any,
+    seed: int,
+    offset: int,
+    b: int,
     I: int,
     n_mut: int,
     starts: wp.array(dtype=wp.int32),
     lengths: wp.array(dtype=wp.int32),
-    # outputs
-    perm: wp.array2d(dtype=wp.int32),
+    chosen: wp.array2d(dtype=wp.int32),
     mut_of: wp.array(dtype=wp.int32),
     mut_pos: wp.array2d(dtype=wp.int32),
     mut_val: wp.array2d(dtype=float),
 ):
-    """Population b's mutation plan: ``n_mut`` distinct offspring by a partial Fisher-Yates shuffle,
-    and for each one gene position per evolved block with its new U(0,1) value."""
-    b = wp.tid()
-    h = I // 2
-    state = wp.rand_init(seeds[b], gen[0] * (h + 1) + h)
+    """Population b's mutation plan (one thread): ``n_mut`` distinct offspring ``chosen[b, :n_mut]`` by a
+    partial Fisher-Yates shuffle of the local vector ``perm`` (length I), and for each one gene position per
+    evolved block with its new U(0,1) value; ``mut_of`` maps an offspring to its plan entry (-1: none)."""
+    state = wp.rand_init(seed, offset)
     for j in range(I):
-        perm[b, j] = j
+        perm[j] = j
         mut_of[b * I + j] = -1
     for j in range(n_mut):
         k = j + wp.min(int(wp.randf(state) * float(I - j)), I - j - 1)
-        o = perm[b, k]
-        perm[b, k] = perm[b, j]
-        perm[b, j] = o
+        o = perm[k]
+        perm[k] = perm[j]
+        perm[j] = o
+        chosen[b, j] = o
         mut_of[b * I + o] = b * n_mut + j
         for blk in range(starts.shape[0]):
             L = lengths[blk]
@@ -114,195 +331,296 @@ def plan_kernel(
             mut_val[b * n_mut + j, blk] = wp.randf(state)
 
 
-@wp.kernel
-def variation_kernel(
-    seeds: wp.array(dtype=wp.int32),
-    gen: wp.array(dtype=wp.int32),
-    I: int,
-    alive: wp.array2d(dtype=wp.int32),
-    free: wp.array2d(dtype=wp.int32),
-    mut_of: wp.array(dtype=wp.int32),
+@wp.func
+def mutated(
+    value: float,
+    j: int,
+    blk: int,
+    g: int,
     mut_pos: wp.array2d(dtype=wp.int32),
     mut_val: wp.array2d(dtype=float),
-    table: wp.array2d(dtype=float),
-    tau_max: float,
-    # outputs
-    pool: wp.array2d(dtype=float),
-    x: wp.array2d(dtype=float),
-    y: wp.array2d(dtype=float),
-    z: wp.array2d(dtype=float),
-    tau: wp.array2d(dtype=float),
-    Pu: wp.array2d(dtype=float),
-    Ps: wp.array2d(dtype=float),
-):
-    """Pair k of population b: distinct uniform parents f, m and one u; arithmetic crossover
-    ``c1 = u f + (1-u) m``, ``c2 = (1-u) f + u m`` into two free pool rows; the plan's mutations;
-    both children decoded into batch columns b*I + 2k, b*I + 2k + 1."""
-    tid = wp.tid()
-    h = I // 2
-    b = tid // h
-    k = tid - b * h
-    state = wp.rand_init(seeds[b], gen[0] * (h + 1) + k)
-    f = wp.min(int(wp.randf(state) * float(I)), I - 1)
-    m = (f + 1 + wp.min(int(wp.randf(state) * float(I - 1)), I - 2)) % I
-    u = wp.randf(state)
-    base = b * 2 * I
-    rf = base + alive[b, f]
-    rm = base + alive[b, m]
-    r1 = base + free[b, 2 * k]
-    r2 = base + free[b, 2 * k + 1]
-    for g in range(pool.shape[1]):
-        pf = pool[rf, g]
-        pm = pool[rm, g]
-        pool[r1, g] = u * pf + (1.0 - u) * pm
-        pool[r2, g] = (1.0 - u) * pf + u * pm
-    for c in range(2):
-        row = r1
-        if c == 1:
-            row = r2
-        col = b * I + 2 * k + c
-        j = mut_of[col]
-        if j >= 0:
-            for blk in range(mut_pos.shape[1]):
-                pool[row, mut_pos[j, blk]] = mut_val[j, blk]
-        decode_row(pool, row, col, b, table, tau_max, x, y, z, tau, Pu, Ps)
-
-
-@wp.func
-def candidate_fitness(
-    pool_fit: wp.array(dtype=float),
-    alive: wp.array2d(dtype=wp.int32),
-    kid_fit: wp.array(dtype=float),
-    b: int,
-    I: int,
-    c: int,
 ) -> float:
-    """Fitness of candidate c of population b: parents are 0..I-1, offspring I..2I-1."""
-    if c < I:
-        return pool_fit[b * 2 * I + alive[b, c]]
-    return kid_fit[b * I + c - I]
-
-
-@wp.kernel
-def rank_order_kernel(
-    pool_fit: wp.array(dtype=float),
-    alive: wp.array2d(dtype=wp.int32),
-    kid_fit: wp.array(dtype=float),
-    I: int,
-    # outputs
-    order: wp.array2d(dtype=wp.int32),
-    order_fit: wp.array2d(dtype=float),
-):
-    """Candidate e of population b finds its rank (better fitness first, ties by index) in O(2I): GPU sort."""
-    tid = wp.tid()
-    b = tid // (2 * I)
-    e = tid - b * 2 * I
-    key = candidate_fitness(pool_fit, alive, kid_fit, b, I, e)
-    rank = int(0)  # noqa: UP018, RUF046 (Warp: a variable changed in a loop is declared with its type)
-    for c in range(2 * I):
-        other = candidate_fitness(pool_fit, alive, kid_fit, b, I, c)
-        if other > key or (other == key and c < e):
-            rank += 1
-    order[b, rank] = e
-    order_fit[b, rank] = key
+    """Gene g (of evolved block blk) of an offspring with plan entry j (-1: not a mutant) after mutation."""
+    if j >= 0 and mut_pos[j, blk] == g:
+        return mut_val[j, blk]
+    return value
 
 
 @wp.func
-def insertion_sort(keys: wp.array2d(dtype=float), idx: wp.array2d(dtype=wp.int32), b: int, n: int):
-    """Stable in-place sort of ``keys[b, :n]`` (with ``idx``) by descending key."""
+def candidate_row(alive: Any, free: Any, c: int, I: int) -> int:
+    """Pool row (within the population) of candidate c: parent c's row, or the row child c - I went to."""
+    if c < I:
+        return alive[c]
+    return free[c - I]
+
+
+@wp.func
+def insertion_sort(keys: Any, idx: Any, n: int):
+    """Stable in-place sort of the tiles ``keys[:n]`` (with ``idx``) by descending key (one lane)."""
     for i in range(1, n):
-        key = keys[b, i]
-        ix = idx[b, i]
+        key = keys[i]
+        ix = idx[i]
         j = i - 1
-        while j >= 0 and keys[b, j] < key:
-            keys[b, j + 1] = keys[b, j]
-            idx[b, j + 1] = idx[b, j]
+        while j >= 0 and keys[j] < key:
+            wp.tile_scatter_masked(keys, j + 1, keys[j], True)
+            wp.tile_scatter_masked(idx, j + 1, idx[j], True)
             j -= 1
-        keys[b, j + 1] = key
-        idx[b, j + 1] = ix
+        wp.tile_scatter_masked(keys, j + 1, key, True)
+        wp.tile_scatter_masked(idx, j + 1, ix, True)
 
 
-@wp.kernel
-def merge_order_kernel(
-    pool_fit: wp.array(dtype=float),
-    alive: wp.array2d(dtype=wp.int32),
-    kid_fit: wp.array(dtype=float),
-    I: int,
-    pk: wp.array2d(dtype=float),
-    pi: wp.array2d(dtype=wp.int32),
-    kk: wp.array2d(dtype=float),
-    ki: wp.array2d(dtype=wp.int32),
-    # outputs
-    order: wp.array2d(dtype=wp.int32),
-    order_fit: wp.array2d(dtype=float),
-):
-    """Population b: insertion-sort parents (already sorted after a generation) and offspring, then
-    merge them stably (parents first on ties) -- the same order as :func:`rank_order_kernel`, CPU sort."""
-    b = wp.tid()
+@wp.func
+def merge_order(fit: Any, order: Any, order_fit: Any, pk: Any, pi: Any, kk: Any, ki: Any, I: int):
+    """Stable descending order of the 2I candidates by one lane: insertion-sort parents (already sorted
+    after a generation) and offspring, then merge them, parents first on ties (the rank sort's order)."""
     for i in range(I):
-        pk[b, i] = candidate_fitness(pool_fit, alive, kid_fit, b, I, i)
-        pi[b, i] = i
-        kk[b, i] = kid_fit[b * I + i]
-        ki[b, i] = I + i
-    insertion_sort(pk, pi, b, I)
-    insertion_sort(kk, ki, b, I)
-    a = int(0)  # noqa: UP018, RUF046 (Warp: declared with its type, it changes in a loop)
+        wp.tile_scatter_masked(pk, i, fit[i], True)
+        wp.tile_scatter_masked(pi, i, i, True)
+        wp.tile_scatter_masked(kk, i, fit[I + i], True)
+        wp.tile_scatter_masked(ki, i, I + i, True)
+    insertion_sort(pk, pi, I)
+    insertion_sort(kk, ki, I)
+    a = int(0)  # noqa: UP018, RUF046 (Warp: a variable changed in a loop is declared with its type)
     c = int(0)  # noqa: UP018, RUF046
     for pos in range(2 * I):
-        if c >= I or (a < I and pk[b, a] >= kk[b, c]):
-            order[b, pos] = pi[b, a]
-            order_fit[b, pos] = pk[b, a]
+        if c >= I or (a < I and pk[a] >= kk[c]):
+            wp.tile_scatter_masked(order, pos, pi[a], True)
+            wp.tile_scatter_masked(order_fit, pos, pk[a], True)
             a += 1
         else:
-            order[b, pos] = ki[b, c]
-            order_fit[b, pos] = kk[b, c]
+            wp.tile_scatter_masked(order, pos, ki[c], True)
+            wp.tile_scatter_masked(order_fit, pos, kk[c], True)
             c += 1
 
 
-@wp.func
-def candidate_row(
-    alive: wp.array2d(dtype=wp.int32), free: wp.array2d(dtype=wp.int32), b: int, I: int, c: int
-) -> int:
-    """Pool row (within population b) of candidate c: a parent's row or the free row its child went to."""
-    if c < I:
-        return alive[b, c]
-    return free[b, c - I]
+@functools.cache
+def fused_kernel(
+    I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, replica: int = 0
+) -> wp.Kernel:
+    """The fused generation kernel for I individuals, N slots and G genes; ``serial``: one lane per
+    population walks each offspring's slots (the CPU), else lanes over (row, slot) fill ``chunk`` rows of
+    slot terms at a time; ``merge`` (one lane) or rank sort. Tile shapes are compile-time constants.
 
+    Each ``replica`` is the same kernel in a module of its own: a CPU module keeps its tiles' storage
+    pointer in one static variable, so concurrent CPU launches need one module per thread."""
+    h = I // 2
+    I2 = 2 * I
+    perm_t = wp.types.vector(length=I, dtype=wp.int32)
+    items = chunk * N
+    chunks = -(-I // chunk)
 
-@wp.kernel
-def survivor_kernel(
-    alive: wp.array2d(dtype=wp.int32),
-    free: wp.array2d(dtype=wp.int32),
-    order: wp.array2d(dtype=wp.int32),
-    order_fit: wp.array2d(dtype=float),
-    keep: wp.array(dtype=wp.int32),
-    cull: wp.array(dtype=wp.int32),
-    active: wp.array(dtype=wp.int32),
-    I: int,
-    # outputs
-    new_alive: wp.array2d(dtype=wp.int32),
-    new_free: wp.array2d(dtype=wp.int32),
-    pool_fit: wp.array(dtype=float),
-):
-    """Slot s of population b: the candidate at sorted rank ``keep[s]`` survives (its pool row becomes
-    parent s, best first), the one at rank ``cull[s]`` dies (its row takes a child next time). No gene moves."""
-    tid = wp.tid()
-    b = tid // I
-    s = tid - b * I
-    if active[b] == 0:
-        new_alive[b, s] = alive[b, s]
-        new_free[b, s] = free[b, s]
-        return
-    row = candidate_row(alive, free, b, I, order[b, keep[s]])
-    new_alive[b, s] = row
-    pool_fit[b * 2 * I + row] = order_fit[b, keep[s]]
-    new_free[b, s] = candidate_row(alive, free, b, I, order[b, cull[s]])
+    @wp.kernel(
+        enable_backward=False,
+        module=f"skycache_fused_ga_{I}_{N}_{G}_{chunk}_{int(serial)}{int(merge)}_{replica}",
+    )
+    def fused_generations(
+        b0: int,
+        pool: wp.array2d(dtype=float),
+        pool_fit: wp.array(dtype=float),
+        alive: wp.array2d(dtype=wp.int32),
+        free: wp.array2d(dtype=wp.int32),
+        active: wp.array(dtype=wp.int32),
+        seeds: wp.array(dtype=wp.int32),
+        gen0: int,
+        K: int,
+        n_mut: int,
+        starts: wp.array(dtype=wp.int32),
+        lengths: wp.array(dtype=wp.int32),
+        gene_block: wp.array(dtype=wp.int32),
+        keep: wp.array(dtype=wp.int32),
+        cull: wp.array(dtype=wp.int32),
+        table: wp.array2d(dtype=float),
+        tau_max: float,
+        params: wp.array2d(dtype=float),
+        pop_param: wp.array(dtype=wp.int32),
+        perm: wp.array2d(dtype=wp.int32),
+        mut_of: wp.array(dtype=wp.int32),
+        mut_pos: wp.array2d(dtype=wp.int32),
+        mut_val: wp.array2d(dtype=float),
+        # outputs
+        new_alive: wp.array2d(dtype=wp.int32),
+        new_free: wp.array2d(dtype=wp.int32),
+        best: wp.array(dtype=float),
+    ):
+        """K generations of population b = b0 + block (generation counter from gen0), alive/free -> new_*."""
+        block, lane = wp.tid()
+        b = b0 + block
+        bd = wp.block_dim()
+        if active[b] == 0:
+            for s in range(lane, I, bd):
+                new_alive[b, s] = alive[b, s]
+                new_free[b, s] = free[b, s]
+            return
+        c = population(table, params, b, pop_param[b], tau_max)
+        base = b * 2 * I
+        s_alive = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        s_free = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        s_fit = wp.tile_zeros(shape=(I2,), dtype=float, storage="shared")
+        n_alive = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        n_free = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        n_fit = wp.tile_zeros(shape=(I,), dtype=float, storage="shared")
+        order = wp.tile_zeros(shape=(I2,), dtype=wp.int32, storage="shared")
+        order_fit = wp.tile_zeros(shape=(I2,), dtype=float, storage="shared")
+        if wp.static(not serial):
+            slots = wp.tile_zeros(shape=(items,), dtype=slot_vec, storage="shared")
+            pair_f = wp.tile_zeros(shape=(h,), dtype=wp.int32, storage="shared")
+            pair_m = wp.tile_zeros(shape=(h,), dtype=wp.int32, storage="shared")
+            pair_u = wp.tile_zeros(shape=(h,), dtype=float, storage="shared")
+        if wp.static(merge):
+            pk = wp.tile_zeros(shape=(I,), dtype=float, storage="shared")
+            pi = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+            kk = wp.tile_zeros(shape=(I,), dtype=float, storage="shared")
+            ki = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        rounds_I = (I + bd - 1) // bd
+        rounds_h = (h + bd - 1) // bd
+        rounds_genes = (h * G + bd * UNROLL - 1) // (bd * UNROLL)
+        rounds_2I = (2 * I + bd - 1) // bd
+        rounds_items = (items + bd - 1) // bd
+        rounds_rows = (chunk + bd - 1) // bd
+        for r in range(rounds_I):
+            s = r * bd + lane
+            sc = wp.min(s, I - 1)
+            row = alive[b, sc]
+            wp.tile_scatter_masked(s_alive, sc, row, s < I)
+            wp.tile_scatter_masked(s_free, sc, free[b, sc], s < I)
+            wp.tile_scatter_masked(s_fit, sc, pool_fit[base + row], s < I)
+        for k in range(K):
+            gen = gen0 + k
+            # 1. mutation plan (one lane), then a barrier
+            if lane == 0:
+                mutation_plan(
+                    perm_t(),
+                    seeds[b],
+                    gen * (h + 1) + h,
+                    b,
+                    I,
+                    n_mut,
+                    starts,
+                    lengths,
+                    perm,
+                    mut_of,
+                    mut_pos,
+                    mut_val,
+                )
+            wp.tile_scatter_masked(n_fit, 0, 0.0, False)
+            # 2. pairing, crossover and mutation: one lane pair by pair (mutations after), or lanes over pairs
+            #    for the draws, then over (pair, gene) items, UNROLL items' genes loaded before any is stored
+            if wp.static(serial):
+                for kp in range(h):
+                    state = wp.rand_init(seeds[b], gen * (h + 1) + kp)
+                    f = wp.min(int(wp.randf(state) * float(I)), I - 1)
+                    m = (f + 1 + wp.min(int(wp.randf(state) * float(I - 1)), I - 2)) % I
+                    u = wp.randf(state)
+                    rf = base + s_alive[f]
+                    rm = base + s_alive[m]
+                    r1 = base + s_free[2 * kp]
+                    r2 = base + s_free[2 * kp + 1]
+                    for g in range(G):
+                        pf = pool[rf, g]
+                        pm = pool[rm, g]
+                        pool[r1, g] = u * pf + (1.0 - u) * pm
+                        pool[r2, g] = (1.0 - u) * pf + u * pm
+            else:
+                for r in range(rounds_h):
+                    kp = r * bd + lane
+                    kc = wp.min(kp, h - 1)
+                    state = wp.rand_init(seeds[b], gen * (h + 1) + kc)
+                    f = wp.min(int(wp.randf(state) * float(I)), I - 1)
+                    m = (f + 1 + wp.min(int(wp.randf(state) * float(I - 1)), I - 2)) % I
+                    wp.tile_scatter_masked(pair_f, kc, base + s_alive[f], kp < h)
+                    wp.tile_scatter_masked(pair_m, kc, base + s_alive[m], kp < h)
+                    wp.tile_scatter_masked(pair_u, kc, wp.randf(state), kp < h)
+                for r in range(rounds_genes):
+                    pf = unroll_t()
+                    pm = unroll_t()
+                    for t in range(UNROLL):
+                        e = wp.min((r * UNROLL + t) * bd + lane, h * G - 1)
+                        kp = e // G
+                        pf[t] = pool[pair_f[kp], e - kp * G]
+                        pm[t] = pool[pair_m[kp], e - kp * G]
+                    for t in range(UNROLL):
+                        e = (r * UNROLL + t) * bd + lane
+                        if e < h * G:
+                            kp = e // G
+                            g = e - kp * G
+                            u = pair_u[kp]
+                            v1 = u * pf[t] + (1.0 - u) * pm[t]
+                            v2 = (1.0 - u) * pf[t] + u * pm[t]
+                            blk = gene_block[g]
+                            if blk >= 0:
+                                v1 = mutated(v1, mut_of[b * I + 2 * kp], blk, g, mut_pos, mut_val)
+                                v2 = mutated(v2, mut_of[b * I + 2 * kp + 1], blk, g, mut_pos, mut_val)
+                            pool[base + s_free[2 * kp], g] = v1
+                            pool[base + s_free[2 * kp + 1], g] = v2
+            if wp.static(serial):
+                for j in range(n_mut):
+                    row = base + s_free[perm[b, j]]
+                    for blk in range(starts.shape[0]):
+                        pool[row, mut_pos[b * n_mut + j, blk]] = mut_val[b * n_mut + j, blk]
+            wp.tile_scatter_masked(n_fit, 0, 0.0, False)
+            # 3. offspring fitness: one lane row by row, or per chunk lanes over (row, slot), then over rows
+            if wp.static(serial):
+                for i in range(I):
+                    wp.tile_scatter_masked(s_fit, I + i, serial_fitness(pool, base + s_free[i], N, c), True)
+            else:
+                for ch in range(chunks):
+                    c0 = ch * chunk
+                    for r in range(rounds_items):
+                        e = r * bd + lane
+                        i_loc = e // N
+                        child = c0 + i_loc
+                        ok = e < items and child < I
+                        value = slot_vec()
+                        if ok:
+                            value = decoded_slot(pool, base + s_free[child], e - i_loc * N, N, c)
+                        wp.tile_scatter_masked(slots, wp.min(e, items - 1), value, ok)
+                    for r in range(rounds_rows):
+                        t = r * bd + lane
+                        child = c0 + t
+                        ok = t < chunk and child < I
+                        fit = 0.0
+                        if ok:
+                            fit = buffered_fitness(slots, t * N, N, c)
+                        wp.tile_scatter_masked(s_fit, I + wp.min(child, I - 1), fit, ok)
+            # 4. stable descending order of the 2I candidates
+            if wp.static(merge):
+                merge_order(s_fit, order, order_fit, pk, pi, kk, ki, I)
+            else:
+                for r in range(rounds_2I):
+                    e = r * bd + lane
+                    ec = wp.min(e, 2 * I - 1)
+                    key = s_fit[ec]
+                    rank = int(0)  # noqa: UP018, RUF046 (Warp: declared with its type, it changes in a loop)
+                    for cc in range(2 * I):
+                        other = s_fit[cc]
+                        if other > key or (other == key and cc < ec):
+                            rank += 1
+                    wp.tile_scatter_masked(order, rank, ec, e < 2 * I)
+                    wp.tile_scatter_masked(order_fit, rank, key, e < 2 * I)
+            # 5. survivors: kept ranks -> parents (best first), culled ranks -> rows of the next children
+            for r in range(rounds_I):
+                s = r * bd + lane
+                sc = wp.min(s, I - 1)
+                kept = keep[sc]
+                wp.tile_scatter_masked(n_alive, sc, candidate_row(s_alive, s_free, order[kept], I), s < I)
+                wp.tile_scatter_masked(n_free, sc, candidate_row(s_alive, s_free, order[cull[sc]], I), s < I)
+                wp.tile_scatter_masked(n_fit, sc, order_fit[kept], s < I)
+            for r in range(rounds_I):
+                s = r * bd + lane
+                sc = wp.min(s, I - 1)
+                wp.tile_scatter_masked(s_alive, sc, n_alive[sc], s < I)
+                wp.tile_scatter_masked(s_free, sc, n_free[sc], s < I)
+                wp.tile_scatter_masked(s_fit, sc, n_fit[sc], s < I)
+        for s in range(lane, I, bd):
+            new_alive[b, s] = s_alive[s]
+            new_free[b, s] = s_free[s]
+            pool_fit[base + s_alive[s]] = s_fit[s]
+            if K > 0:
+                pool_fit[base + s_free[s]] = order_fit[cull[s]]
+        if lane == 0:
+            best[b] = s_fit[0]
 
-
-@wp.kernel
-def tick_kernel(gen: wp.array(dtype=wp.int32)):
-    """Advance the device generation counter (fresh random offsets for the next generation)."""
-    gen[0] = gen[0] + 1
+    return fused_generations
 
 
 # ---------------------------------------------------------------------- sep-CMA-ES (ga.operators_cma)
@@ -316,321 +634,439 @@ def standard_normal(s: wp.uint32, g: int) -> float:
     return wp.sqrt(-2.0 * wp.log(1.0 - u1)) * wp.cos(2.0 * wp.pi * u2)
 
 
-@wp.kernel
-def cma_sample_kernel(
-    seeds: wp.array(dtype=wp.int32),
-    gen: wp.array(dtype=wp.int32),
-    I: int,
-    free: wp.array2d(dtype=wp.int32),
-    mask: wp.array(dtype=wp.int32),
-    mean: wp.array2d(dtype=float),
-    C: wp.array2d(dtype=float),
-    sigma: wp.array(dtype=float),
-    table: wp.array2d(dtype=float),
-    tau_max: float,
-    # outputs
-    pool: wp.array2d(dtype=float),
-    x: wp.array2d(dtype=float),
-    y: wp.array2d(dtype=float),
-    z: wp.array2d(dtype=float),
-    tau: wp.array2d(dtype=float),
-    Pu: wp.array2d(dtype=float),
-    Ps: wp.array2d(dtype=float),
-):
-    """Sample i of population b: ``clip(m + sigma sqrt(C) z, 0, 1)`` on the evolved genes (the others
-    keep m) into the free pool row i, decoded into batch column b*I + i (:func:`ga.operators_cma.sample`)."""
-    tid = wp.tid()
-    b = tid // I
-    i = tid - b * I
-    s = wp.rand_init(seeds[b], gen[0] * I + i)
-    row = b * 2 * I + free[b, i]
-    for g in range(pool.shape[1]):
-        v = mean[b, g]
-        if mask[g] != 0:
-            v = wp.clamp(v + sigma[b] * wp.sqrt(C[b, g]) * standard_normal(s, g), 0.0, 1.0)
-        pool[row, g] = v
-    decode_row(pool, row, tid, b, table, tau_max, x, y, z, tau, Pu, Ps)
+@wp.func
+def box_margin_at(q: wp.vec3, c: Population) -> float:
+    """Normalised slack of the flight box at one waypoint, divided as :func:`kernels.warp_backend.box_margin`
+    (its minimum over the waypoints is that function's, float32 rounding being monotone)."""
+    return wb.box_margin(q, q, c.box_lo, c.box_hi)
 
 
-@wp.kernel
-def key_kernel(
-    fitness: wp.array(dtype=float),
-    margins: wp.array2d(dtype=float),
-    n_hard: int,
-    # outputs
-    kid_key: wp.array(dtype=float),
-):
-    """Deb's ranking key of row r (:func:`ga.operators_feasibility.ranking_key`): the fitness where positive,
-    else minus the summed violation of the first ``n_hard`` margins (the hard constraints)."""
-    r = wp.tid()
-    f = fitness[r]
-    if f > 0.0:
-        kid_key[r] = f
-        return
-    v = float(0.0)  # noqa: UP018 (Warp: declared with its type, it changes in a loop)
-    for k in range(n_hard):
-        v += wp.max(0.0, -margins[k, r])
-    kid_key[r] = -v
-
-
-@wp.kernel
-def kid_rank_kernel(
-    kid_key: wp.array(dtype=float),
-    I: int,
-    # outputs
-    kid_order: wp.array2d(dtype=wp.int32),
-):
-    """Sample e of population b finds its rank among the I samples (larger key first, ties by index)."""
-    tid = wp.tid()
-    b = tid // I
-    e = tid - b * I
-    key = kid_key[tid]
-    rank = int(0)  # noqa: UP018, RUF046 (Warp: declared with its type, it changes in a loop)
-    for c in range(I):
-        other = kid_key[b * I + c]
-        if other > key or (other == key and c < e):
-            rank += 1
-    kid_order[b, rank] = e
-
-
-@wp.kernel
-def cma_mean_kernel(
-    active: wp.array(dtype=wp.int32),
-    pool: wp.array2d(dtype=float),
-    free: wp.array2d(dtype=wp.int32),
-    kid_order: wp.array2d(dtype=wp.int32),
-    weights: wp.array(dtype=float),
-    par: wp.array(dtype=float),
-    C: wp.array2d(dtype=float),
-    sigma: wp.array(dtype=float),
-    I: int,
-    # outputs
-    mean: wp.array2d(dtype=float),
-    ps: wp.array2d(dtype=float),
-    yw: wp.array2d(dtype=float),
-    wy2: wp.array2d(dtype=float),
-):
-    """Gene g of population b: ``y_w = sum w_j y_j`` and ``sum w_j y_j^2`` over the mu best samples,
-    ``m' = m + sigma y_w`` and ``p_sigma'`` (:func:`ga.operators_cma.update`)."""
-    tid = wp.tid()
-    G = mean.shape[1]
-    b = tid // G
-    g = tid - b * G
-    if active[b] == 0:
-        return
-    m = mean[b, g]
-    sg = sigma[b]
-    acc = float(0.0)  # noqa: UP018
-    acc2 = float(0.0)  # noqa: UP018
-    for j in range(weights.shape[0]):
-        yj = (pool[b * 2 * I + free[b, kid_order[b, j]], g] - m) / sg
-        acc += weights[j] * yj
-        acc2 += weights[j] * yj * yj
-    cs = par[cma.K_CS]
-    yw[b, g] = acc
-    wy2[b, g] = acc2
-    ps[b, g] = (1.0 - cs) * ps[b, g] + wp.sqrt(cs * (2.0 - cs) * par[cma.K_MUEFF]) * acc / wp.sqrt(C[b, g])
-    mean[b, g] = m + sg * acc
-
-
-@wp.kernel
-def cma_sigma_kernel(
-    active: wp.array(dtype=wp.int32),
-    gen: wp.array(dtype=wp.int32),
-    par: wp.array(dtype=float),
-    ps: wp.array2d(dtype=float),
-    # outputs
-    hs: wp.array(dtype=float),
-    sigma: wp.array(dtype=float),
-):
-    """Population b: ``||p_sigma'||``, ``h_sigma`` and the step-size update ``sigma'`` (:func:`ga.operators_cma.update`)."""
-    b = wp.tid()
-    if active[b] == 0:
-        return
-    n2 = float(0.0)  # noqa: UP018
-    for g in range(ps.shape[1]):
-        n2 += ps[b, g] * ps[b, g]
-    norm = wp.sqrt(n2)
-    cs = par[cma.K_CS]
-    chin = par[cma.K_CHIN]
-    h = float(0.0)  # noqa: UP018
-    if norm / wp.sqrt(1.0 - wp.pow(1.0 - cs, 2.0 * float(gen[0] + 1))) < par[cma.K_HS_LIMIT] * chin:
-        h = 1.0
-    hs[b] = h
-    sigma[b] = wp.max(sigma[b] * wp.exp(cs / par[cma.K_DS] * (norm / chin - 1.0)), cma.STATE_MIN)
-
-
-@wp.kernel
-def cma_cov_kernel(
-    active: wp.array(dtype=wp.int32),
-    par: wp.array(dtype=float),
-    hs: wp.array(dtype=float),
-    yw: wp.array2d(dtype=float),
-    wy2: wp.array2d(dtype=float),
-    # outputs
-    pc: wp.array2d(dtype=float),
-    C: wp.array2d(dtype=float),
-):
-    """Gene g of population b: ``p_c'`` and the rank-one + rank-mu update of the diagonal C (:func:`ga.operators_cma.update`)."""
-    tid = wp.tid()
-    G = C.shape[1]
-    b = tid // G
-    g = tid - b * G
-    if active[b] == 0:
-        return
-    cc = par[cma.K_CC]
-    c1 = par[cma.K_C1]
-    cmu = par[cma.K_CMU]
-    h = hs[b]
-    p = (1.0 - cc) * pc[b, g] + h * wp.sqrt(cc * (2.0 - cc) * par[cma.K_MUEFF]) * yw[b, g]
-    pc[b, g] = p
-    c = C[b, g]
-    C[b, g] = wp.max(
-        (1.0 - c1 - cmu) * c + c1 * (p * p + (1.0 - h) * cc * (2.0 - cc) * c) + cmu * wy2[b, g], cma.STATE_MIN
+@wp.func
+def key_terms(q_prev: wp.vec3, q: wp.vec3, radio: wp.vec3, c: Population) -> key_vec:
+    """One slot's flight + radio energy (9), harvest (7), ``tau Rd``, ``tau Ru`` (21)-(22) and its slacks of
+    (29f), the box and the bounds (29e), (29h), each as :func:`kernels.warp_backend.fitness_kernel` divides it."""
+    t = radio[0]
+    pu = radio[1]
+    ps = radio[2]
+    d2 = wb.distances(q, c.Ws, c.Wd)
+    g_su = wb.path_gain(d2[0], c.alpha)
+    g_du = wb.path_gain(d2[1], c.alpha)
+    D = wb.step_lengths(q_prev, q)
+    return key_vec(
+        wb.flight_energy(D, c.fly) + wb.radio_energy(t, c.dt, c.Pb, pu),
+        wb.harvested_energy(t, g_su, c.harvest),
+        t * wb.sink_rate(c.B, c.theta, c.eta_w0, c.gain, ps, pu, g_su, g_du),
+        t * wb.uplink_rate(c.B, c.theta, ps, g_su),
+        wb.relaxed(D, c.step_max),
+        box_margin_at(q, c),
+        wb.bounds_margin(t, t, pu, pu, ps, ps, pu + ps, c.Pu_lim, c.Ps_lim, c.P_lim),
     )
 
 
+@wp.func
+def decoded_key_terms(pool: wp.array2d(dtype=float), row: int, n: int, N: int, c: Population) -> key_vec:
+    """:func:`key_terms` of slot ``n + 1`` of pool row ``row``."""
+    W = N - 1
+    q_prev = c.qI
+    if n > 0:
+        q_prev = decoded_point(pool, row, n - 1, W, c)
+    q = c.qF
+    if n < W:
+        q = decoded_point(pool, row, n, W, c)
+    return key_terms(q_prev, q, decoded_radio(pool, row, n, N, c), c)
+
+
+@wp.func
+def key_start(c: Population) -> key_acc:
+    """A row's sums before its first slot: spent, gained (E0), sum tau Rd, sum tau Ru and the worst
+    slack of (29d), (29f), the box (its first waypoint qI) and the bounds."""
+    return key_acc(0.0, c.E0, 0.0, 0.0, wb.BIG, wb.BIG, box_margin_at(c.qI, c), wb.BIG)
+
+
+@wp.func
+def add_key_slot(acc: key_acc, v: key_vec) -> key_acc:
+    """The sums after one more slot, in slot order; (29d)'s slack ``relaxed(spent, gained)`` at every slot."""
+    spent = acc[0] + v[0]
+    gained = acc[1] + v[1]
+    return key_acc(
+        spent,
+        gained,
+        acc[2] + v[2],
+        acc[3] + v[3],
+        wp.min(acc[4], wb.relaxed(spent, gained)),
+        wp.min(acc[5], v[4]),
+        wp.min(acc[6], v[5]),
+        wp.min(acc[7], v[6]),
+    )
+
+
+@wp.func
+def row_key(acc: key_acc, c: Population) -> float:
+    """Deb's ranking key (:func:`ga.operators_feasibility.ranking_key`) from a row's sums: the GA fitness
+    (MODEL.md section 6) where positive, else minus the summed violation of the margins of GA_HARD
+    (speed, end points, box, bounds, energy, (29b)), as the fitness kernel's margins give them."""
+    F = c.dt * acc[2]
+    U = c.dt * acc[3]
+    m_end = -wp.max(wp.length(c.qI - c.qI_param), wp.length(c.qF - c.qF_param))
+    m_29b = wb.relaxed(F, U + c.c_r * c.S)
+    hard = wp.min(wp.min(wp.min(acc[5], m_end), wp.min(acc[6], acc[7])), wp.min(acc[4], m_29b))
+    fit = float(0.0)  # noqa: UP018
+    if hard >= -c.tol:
+        fit = F
+        if wb.relaxed(c.S, F) < -c.tol:
+            fit = c.penalty * F
+    if fit <= 0.0:
+        v = wp.max(0.0, -acc[5]) + wp.max(0.0, -m_end)
+        v = v + wp.max(0.0, -acc[6])
+        v = v + wp.max(0.0, -acc[7])
+        v = v + wp.max(0.0, -acc[4])
+        fit = -(v + wp.max(0.0, -m_29b))
+    return fit
+
+
+@wp.func
+def serial_key(pool: wp.array2d(dtype=float), row: int, N: int, c: Population) -> float:
+    """Ranking key of pool row ``row`` by one lane walking its slots (the CPU path)."""
+    W = N - 1
+    acc = key_start(c)
+    q_prev = c.qI
+    for n in range(N):
+        q = c.qF
+        if n < W:
+            q = decoded_point(pool, row, n, W, c)
+        acc = add_key_slot(acc, key_terms(q_prev, q, decoded_radio(pool, row, n, N, c), c))
+        q_prev = q
+    return row_key(acc, c)
+
+
+@wp.func
+def buffered_key(slots: Any, off: int, N: int, c: Population) -> float:
+    """Ranking key of the row whose slot terms start at ``slots[off]`` (the row pass of the GPU path)."""
+    acc = key_start(c)
+    for n in range(N):
+        acc = add_key_slot(acc, slots[off + n])
+    return row_key(acc, c)
+
+
+@functools.cache
+def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, replica: int = 0) -> wp.Kernel:
+    """The fused sep-CMA-ES kernel (:mod:`ga.operators_cma`) for I samples per generation, N slots and G genes;
+    ``serial``: one lane per population (the CPU: merge sort, slots walked row by row), else lanes over
+    (sample, gene), (row, slot) in chunks of ``chunk`` rows, candidates (rank sort) and genes, with block
+    reductions (``wp.tile_sum``) for ``||p_sigma||``. ``replica`` as :func:`fused_kernel`."""
+    mu = I // 2
+    I2 = 2 * I
+    items = chunk * N
+    chunks = -(-I // chunk)
+
+    @wp.kernel(
+        enable_backward=False, module=f"skycache_fused_cma_{I}_{N}_{G}_{chunk}_{int(serial)}_{replica}"
+    )
+    def cma_generations(
+        b0: int,
+        pool: wp.array2d(dtype=float),
+        pool_fit: wp.array(dtype=float),
+        alive: wp.array2d(dtype=wp.int32),
+        free: wp.array2d(dtype=wp.int32),
+        active: wp.array(dtype=wp.int32),
+        seeds: wp.array(dtype=wp.int32),
+        gen0: int,
+        K: int,
+        mask: wp.array(dtype=wp.int32),
+        table: wp.array2d(dtype=float),
+        tau_max: float,
+        params: wp.array2d(dtype=float),
+        pop_param: wp.array(dtype=wp.int32),
+        weights: wp.array(dtype=float),
+        par: wp.array(dtype=float),
+        # outputs
+        mean: wp.array2d(dtype=float),
+        C: wp.array2d(dtype=float),
+        sigma: wp.array(dtype=float),
+        ps: wp.array2d(dtype=float),
+        pc: wp.array2d(dtype=float),
+        new_alive: wp.array2d(dtype=wp.int32),
+        new_free: wp.array2d(dtype=wp.int32),
+        best: wp.array(dtype=float),
+    ):
+        """K sep-CMA-ES generations of population b = b0 + block (counter from gen0): sample, rate, rank,
+        update the strategy from the mu best samples, keep the I best of parents and samples (elitist)."""
+        block, lane = wp.tid()
+        b = b0 + block
+        bd = wp.block_dim()
+        if active[b] == 0:
+            for s in range(lane, I, bd):
+                new_alive[b, s] = alive[b, s]
+                new_free[b, s] = free[b, s]
+            return
+        c = population(table, params, b, pop_param[b], tau_max)
+        base = b * 2 * I
+        cs = par[cma.K_CS]
+        cc = par[cma.K_CC]
+        c1 = par[cma.K_C1]
+        cmu = par[cma.K_CMU]
+        mueff = par[cma.K_MUEFF]
+        chin = par[cma.K_CHIN]
+        s_alive = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        s_free = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        s_fit = wp.tile_zeros(shape=(I2,), dtype=float, storage="shared")
+        n_alive = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        n_free = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        order = wp.tile_zeros(shape=(I2,), dtype=wp.int32, storage="shared")
+        order_fit = wp.tile_zeros(shape=(I2,), dtype=float, storage="shared")
+        kid = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        sd = wp.tile_zeros(shape=(G,), dtype=float, storage="shared")
+        sq = wp.tile_zeros(shape=(G,), dtype=float, storage="shared")
+        yw = wp.tile_zeros(shape=(G,), dtype=float, storage="shared")
+        wy2 = wp.tile_zeros(shape=(G,), dtype=float, storage="shared")
+        if wp.static(serial):
+            pk = wp.tile_zeros(shape=(I,), dtype=float, storage="shared")
+            pi = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+            kk = wp.tile_zeros(shape=(I,), dtype=float, storage="shared")
+            ki = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        else:
+            slots = wp.tile_zeros(shape=(items,), dtype=key_vec, storage="shared")
+        rounds_I = (I + bd - 1) // bd
+        rounds_G = (G + bd - 1) // bd
+        rounds_2I = (I2 + bd - 1) // bd
+        rounds_samples = (I * G + bd - 1) // bd
+        rounds_items = (items + bd - 1) // bd
+        rounds_rows = (chunk + bd - 1) // bd
+        for r in range(rounds_I):
+            s = r * bd + lane
+            sc = wp.min(s, I - 1)
+            row = alive[b, sc]
+            wp.tile_scatter_masked(s_alive, sc, row, s < I)
+            wp.tile_scatter_masked(s_free, sc, free[b, sc], s < I)
+            wp.tile_scatter_masked(s_fit, sc, pool_fit[base + row], s < I)
+        sg = sigma[b]
+        for k in range(K):
+            gen = gen0 + k
+            # 1. samples x_i = clip(m + sigma sqrt(C) z_i, 0, 1) on the evolved genes into the free rows
+            for r in range(rounds_G):
+                g = r * bd + lane
+                gc = wp.min(g, G - 1)
+                wp.tile_scatter_masked(sd, gc, sg * wp.sqrt(C[b, gc]), g < G)
+            if wp.static(serial):
+                for i in range(I):
+                    st = wp.rand_init(seeds[b], gen * I + i)
+                    row = base + s_free[i]
+                    for g in range(G):
+                        v = mean[b, g]
+                        if mask[g] != 0:
+                            v = wp.clamp(v + sd[g] * standard_normal(st, g), 0.0, 1.0)
+                        pool[row, g] = v
+            else:
+                for r in range(rounds_samples):
+                    e = r * bd + lane
+                    if e < I * G:
+                        i = e // G
+                        g = e - i * G
+                        v = mean[b, g]
+                        if mask[g] != 0:
+                            st = wp.rand_init(seeds[b], gen * I + i)
+                            v = wp.clamp(v + sd[g] * standard_normal(st, g), 0.0, 1.0)
+                        pool[base + s_free[i], g] = v
+            wp.tile_scatter_masked(sq, 0, 0.0, False)
+            # 2. the samples' ranking keys: one lane row by row, or per chunk lanes over (row, slot), then rows
+            if wp.static(serial):
+                for i in range(I):
+                    wp.tile_scatter_masked(s_fit, I + i, serial_key(pool, base + s_free[i], N, c), True)
+            else:
+                for ch in range(chunks):
+                    c0 = ch * chunk
+                    for r in range(rounds_items):
+                        e = r * bd + lane
+                        i_loc = e // N
+                        child = c0 + i_loc
+                        ok = e < items and child < I
+                        value = key_vec()
+                        if ok:
+                            value = decoded_key_terms(pool, base + s_free[child], e - i_loc * N, N, c)
+                        wp.tile_scatter_masked(slots, wp.min(e, items - 1), value, ok)
+                    for r in range(rounds_rows):
+                        t = r * bd + lane
+                        child = c0 + t
+                        ok = t < chunk and child < I
+                        key = 0.0
+                        if ok:
+                            key = buffered_key(slots, t * N, N, c)
+                        wp.tile_scatter_masked(s_fit, I + wp.min(child, I - 1), key, ok)
+            # 3. stable descending order of the 2I candidates and of the I samples (kid: sample indices)
+            if wp.static(serial):
+                merge_order(s_fit, order, order_fit, pk, pi, kk, ki, I)
+                for j in range(I):
+                    wp.tile_scatter_masked(kid, j, ki[j] - I, True)
+            else:
+                for r in range(rounds_2I):
+                    e = r * bd + lane
+                    ec = wp.min(e, I2 - 1)
+                    key = s_fit[ec]
+                    rank = int(0)  # noqa: UP018, RUF046 (Warp: declared with its type, it changes in a loop)
+                    krank = int(0)  # noqa: UP018, RUF046
+                    for cc2 in range(I2):
+                        other = s_fit[cc2]
+                        if other > key or (other == key and cc2 < ec):
+                            rank += 1
+                            if cc2 >= I:
+                                krank += 1
+                    wp.tile_scatter_masked(order, rank, ec, e < I2)
+                    wp.tile_scatter_masked(order_fit, rank, key, e < I2)
+                    wp.tile_scatter_masked(kid, wp.min(krank, I - 1), ec - I, e < I2 and ec >= I)
+            # 4. the update from the mu best samples: y_w, sum w y^2, m', p_sigma' per gene, ||p_sigma'|| by a
+            #    block reduction, h_sigma and sigma' (every lane alike), then p_c' and C' per gene
+            for r in range(rounds_G):
+                g = r * bd + lane
+                gc = wp.min(g, G - 1)
+                m = mean[b, gc]
+                acc = float(0.0)  # noqa: UP018
+                acc2 = float(0.0)  # noqa: UP018
+                for j in range(mu):
+                    yj = (pool[base + s_free[kid[j]], gc] - m) / sg
+                    acc += weights[j] * yj
+                    acc2 += weights[j] * yj * yj
+                p_s = (1.0 - cs) * ps[b, gc] + wp.sqrt(cs * (2.0 - cs) * mueff) * acc / wp.sqrt(C[b, gc])
+                if g < G:
+                    ps[b, g] = p_s
+                    mean[b, g] = m + sg * acc
+                wp.tile_scatter_masked(sq, gc, p_s * p_s, g < G)
+                wp.tile_scatter_masked(yw, gc, acc, g < G)
+                wp.tile_scatter_masked(wy2, gc, acc2, g < G)
+            norm = wp.sqrt(wp.tile_sum(sq)[0])
+            hs = float(0.0)  # noqa: UP018
+            if norm / wp.sqrt(1.0 - wp.pow(1.0 - cs, 2.0 * float(gen + 1))) < par[cma.K_HS_LIMIT] * chin:
+                hs = 1.0
+            sg = wp.max(sg * wp.exp(cs / par[cma.K_DS] * (norm / chin - 1.0)), cma.STATE_MIN)
+            for r in range(rounds_G):
+                g = r * bd + lane
+                if g < G:
+                    p_c = (1.0 - cc) * pc[b, g] + hs * wp.sqrt(cc * (2.0 - cc) * mueff) * yw[g]
+                    pc[b, g] = p_c
+                    cv = C[b, g]
+                    C[b, g] = wp.max(
+                        (1.0 - c1 - cmu) * cv
+                        + c1 * (p_c * p_c + (1.0 - hs) * cc * (2.0 - cc) * cv)
+                        + cmu * wy2[g],
+                        cma.STATE_MIN,
+                    )
+            # 5. elitist survivors: the I best candidates are the parents, the other rows take the next samples
+            for r in range(rounds_I):
+                s = r * bd + lane
+                sc = wp.min(s, I - 1)
+                wp.tile_scatter_masked(n_alive, sc, candidate_row(s_alive, s_free, order[sc], I), s < I)
+                wp.tile_scatter_masked(n_free, sc, candidate_row(s_alive, s_free, order[I + sc], I), s < I)
+            for r in range(rounds_I):
+                s = r * bd + lane
+                sc = wp.min(s, I - 1)
+                wp.tile_scatter_masked(s_alive, sc, n_alive[sc], s < I)
+                wp.tile_scatter_masked(s_free, sc, n_free[sc], s < I)
+                wp.tile_scatter_masked(s_fit, sc, order_fit[sc], s < I)
+        for s in range(lane, I, bd):
+            new_alive[b, s] = s_alive[s]
+            new_free[b, s] = s_free[s]
+            pool_fit[base + s_alive[s]] = s_fit[s]
+            if K > 0:
+                pool_fit[base + s_free[s]] = order_fit[I + s]
+        if lane == 0:
+            best[b] = s_fit[0]
+            sigma[b] = sg
+
+    return cma_generations
+
+
 # ---------------------------------------------------------------------- host side
-class WarpEngine(DeviceEngine):
-    """:class:`ga.device_engine.DeviceEngine` on Warp: a generation replays a captured graph."""
+class FusedWarpEngine(FusedEngine):
+    """:class:`ga.fused_engine.FusedEngine` on Warp: one ``wp.launch_tiled`` per :meth:`run`; on the CPU,
+    where Warp runs a launch on one thread, the populations are split over one launch per core, each
+    from its own Python thread (a launch releases the GIL) with its own kernel replica."""
 
     name = "warp"
     backend_class = WarpBackend
-    operator_sets = ("paper", "sep-cma")
 
-    def compile(self) -> None:
-        """Compile every kernel (on the zero genes), capture generations A -> B and B -> A (if Warp can)."""
-        self.gen = wp.zeros(1, dtype=wp.int32, device=self.be.device)
-        self.launch_generation(0)
-        self.gen.zero_()
-        try:
-            graphs = []
-            for src in (0, 1):
-                with wp.ScopedCapture(device=self.be.device) as cap:
-                    self.launch_generation(src)
-                graphs.append(cap.graph)
-            self.graphs: list | None = graphs
-        except RuntimeError:
-            self.graphs = None
+    def allocate(self) -> None:
+        """The CPU threads: one per core, at most one per population (1 on a GPU)."""
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+        self.threads = min(cores, self.batch.B) if self.be.device == "cpu" else 1
+        self.pool_threads = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
 
-    def launch_generation(self, src: int) -> None:
-        """The kernel sequence of one generation, index buffers ``src`` -> ``1 - src``: the operator set's
-        variation, the backend's fitness, the sort and survivor update, the generation counter."""
-        B, I, dev, cfg, f = self.batch.B, self.I, self.be.device, self.config, self.fit_batch.fields
-        alive, free = self.alive[src], self.free[src]
-        rows = [self.pool, f["x"], f["y"], f["z"], f["tau"], f["Pu"], f["Ps"]]
-        if cfg.operators == "paper":
-            wp.launch(
-                plan_kernel,
-                dim=B,
-                inputs=[self.seeds, self.gen, I, cfg.mutants, self.starts, self.lengths],
-                outputs=[self.perm, self.mut_of, self.mut_pos, self.mut_val],
-                device=dev,
+    def launch(self, generations: int, src: int) -> None:
+        """``generations`` generations of the B populations (a block each): one tiled launch, or on the CPU
+        one per thread over contiguous ranges of populations."""
+        cfg, f = self.config, self.fit_batch.fields
+        lanes = 1 if self.be.device == "cpu" and not wp.config.enable_cpu_blocks else self.block_dim
+        if self.merge and lanes > 1:
+            raise ConfigError(
+                f"fused GA engine sort = 'merge' with {lanes} lanes per population: use sort='rank'"
             )
-            wp.launch(
-                variation_kernel,
-                dim=B * I // 2,
-                inputs=[
-                    self.seeds,
-                    self.gen,
-                    I,
-                    alive,
-                    free,
-                    self.mut_of,
-                    self.mut_pos,
-                    self.mut_val,
-                    self.table,
-                    float(cfg.tau_max),
-                ],
-                outputs=rows,
-                device=dev,
-            )
-            self.be.run_fitness(self.fit_batch)
-            kid_key = self.fit_batch.fitness
-        else:
-            wp.launch(
-                cma_sample_kernel,
-                dim=B * I,
-                inputs=[
-                    self.seeds,
-                    self.gen,
-                    I,
-                    free,
-                    self.mask,
-                    self.mean,
-                    self.C,
-                    self.sigma,
-                    self.table,
-                    float(cfg.tau_max),
-                ],
-                outputs=rows,
-                device=dev,
-            )
-            self.be.run_fitness(self.fit_batch)
-            kid_key = self.kid_key
-            wp.launch(
-                key_kernel,
-                dim=B * I,
-                inputs=[self.fit_batch.fitness, self.fit_batch.margins, len(GA_HARD)],
-                outputs=[kid_key],
-                device=dev,
-            )
-            wp.launch(kid_rank_kernel, dim=B * I, inputs=[kid_key, I], outputs=[self.kid_order], device=dev)
-        if self.merge:
-            wp.launch(
-                merge_order_kernel,
-                dim=B,
-                inputs=[self.pool_fit, alive, kid_key, I, *self.scratch],
-                outputs=[self.order, self.order_fit],
-                device=dev,
-            )
-        else:
-            wp.launch(
-                rank_order_kernel,
-                dim=B * 2 * I,
-                inputs=[self.pool_fit, alive, kid_key, I],
-                outputs=[self.order, self.order_fit],
-                device=dev,
-            )
-        wp.launch(
-            survivor_kernel,
-            dim=B * I,
-            inputs=[alive, free, self.order, self.order_fit, self.keep, self.cull, self.active, I],
-            outputs=[self.alive[1 - src], self.free[1 - src], self.pool_fit],
-            device=dev,
-        )
+        args = [
+            self.pool,
+            self.pool_fit,
+            self.alive[src],
+            self.free[src],
+            self.active,
+            self.seeds,
+            int(self.gen),
+            int(generations),
+            cfg.mutants,
+            self.starts,
+            self.lengths,
+            self.gene_block,
+            self.keep,
+            self.cull,
+            self.table,
+            float(cfg.tau_max),
+            f["params"],
+            self.pop_param,
+            self.perm,
+            self.mut_of,
+            self.mut_pos,
+            self.mut_val,
+            self.alive[1 - src],
+            self.free[1 - src],
+            self.best,
+        ]
+
         if cfg.operators == "sep-cma":
-            self.launch_cma_update(free)
-        wp.launch(tick_kernel, dim=1, inputs=[self.gen], device=dev)
+            args = [
+                self.pool,
+                self.pool_fit,
+                self.alive[src],
+                self.free[src],
+                self.active,
+                self.seeds,
+                int(self.gen),
+                int(generations),
+                self.mask,
+                self.table,
+                float(cfg.tau_max),
+                f["params"],
+                self.pop_param,
+                self.weights,
+                self.cma_table,
+                self.mean,
+                self.C,
+                self.sigma,
+                self.ps,
+                self.pc,
+                self.alive[1 - src],
+                self.free[1 - src],
+                self.best,
+            ]
+        B, t = self.batch.B, self.threads if lanes == 1 else 1
+        ranges = [(B * i // t, B * (i + 1) // t) for i in range(t)]
 
-    def launch_cma_update(self, free: wp.array) -> None:
-        """The sep-CMA-ES update from this generation's samples (rows ``free``, order ``kid_order``)."""
-        B, G, dev, active, par = self.batch.B, self.G, self.be.device, self.active, self.cma_table
-        wp.launch(
-            cma_mean_kernel,
-            dim=B * G,
-            inputs=[active, self.pool, free, self.kid_order, self.weights, par, self.C, self.sigma, self.I],
-            outputs=[self.mean, self.ps, self.yw, self.wy2],
-            device=dev,
-        )
-        wp.launch(
-            cma_sigma_kernel,
-            dim=B,
-            inputs=[active, self.gen, par, self.ps],
-            outputs=[self.hs, self.sigma],
-            device=dev,
-        )
-        wp.launch(
-            cma_cov_kernel,
-            dim=B * G,
-            inputs=[active, par, self.hs, self.yw, self.wy2],
-            outputs=[self.pc, self.C],
-            device=dev,
-        )
+        def part(i: int) -> None:
+            lo, hi = ranges[i]
+            if cfg.operators == "sep-cma":
+                kernel = cma_kernel(self.I, self.batch.N, self.G, self.chunk, lanes == 1, i)
+            else:
+                kernel = fused_kernel(self.I, self.batch.N, self.G, self.chunk, lanes == 1, self.merge, i)
+            wp.launch_tiled(
+                kernel, dim=[hi - lo], block_dim=self.block_dim, device=self.be.device, inputs=[lo, *args]
+            )
 
-    def generation(self, src: int) -> None:
-        """One generation: a graph replay when captured, else the launches."""
-        if self.graphs is not None:
-            wp.capture_launch(self.graphs[src])
-        else:
-            self.launch_generation(src)
+        if t == 1:
+            part(0)
+            return
+        for done in [self.pool_threads.submit(part, i) for i in range(t)]:
+            done.result()

@@ -333,7 +333,12 @@ def test_algorithm_table_shows_the_bound_and_each_solvers_gap():
     ]  # stored without a bound: in the throughput mean, not in the gap
     main = algorithms_tables(rows)[0]
     assert main.headers[-4:] == ["bound [Mbit]", "DRL / bound", "BCD / bound", "GA / bound"]
-    assert main.cells[0][-4:] == ["350.00", "not run", "85.7 %", "94.3 %"]  # 300/350, 330/350
+    assert main.cells[0][-4:] == [
+        "350.00",
+        "not run",
+        "85.7 % (14.3 % short)",
+        "94.3 % (5.7 % short)",
+    ]  # 300/350, 330/350
     assert main.cells[0][main.headers.index("GA [Mbit]")] == "295.88 / 320.00"
     ours = main.data[0]["ours"]
     assert ours["bcd"]["bound_mbit"] == 350.0 and ours["bcd"]["gap"] == pytest.approx(300.0 / 350.0)
@@ -346,7 +351,12 @@ def test_algorithm_table_shows_the_bound_and_each_solvers_gap():
 def test_quick_algorithm_table_keeps_the_gap_and_drops_the_paper():
     rows = [bounded(row("bcd", 5.0, 40.0, 1.0, mode="quick"), [25.0, 25.0])]
     main, _, _ = algorithms_tables(rows)
-    assert QUICK_MARK in main.title and main.cells[0][-4:] == ["50.00", "not run", "80.0 %", "not run"]
+    assert QUICK_MARK in main.title and main.cells[0][-4:] == [
+        "50.00",
+        "not run",
+        "80.0 % (20.0 % short)",
+        "not run",
+    ]
 
 
 def test_gap_is_averaged_per_case_and_only_within_a_cell():
@@ -405,8 +415,8 @@ def test_solvers_table_puts_paper_mode_beside_the_improved_runs_and_spreads_seed
     by_solver = {c[1]: c for c in side.cells}
     assert list(by_solver) == ["BCD (paper)", "BCD", "GA (paper)", "GA", "DRL", "NLP", "best"]
     # both BCD rows against the published BCD 265.51 Mbit, 569.51 s; gap 280/400, 320/400
-    assert by_solver["BCD (paper)"][2:] == ["265.51", "280.00", "1.05×", "570", "3", "70.0 %"]
-    assert by_solver["BCD"][2:] == ["265.51", "320.00", "1.21×", "570", "4", "80.0 %"]
+    assert by_solver["BCD (paper)"][2:] == ["265.51", "280.00", "1.05×", "570", "3", "70.0 % (30.0 % short)"]
+    assert by_solver["BCD"][2:] == ["265.51", "320.00", "1.21×", "570", "4", "80.0 % (20.0 % short)"]
     # GA: mean 300 over 3 seeds, sample std of (300, 310, 290) = 10; not stored with a bound
     assert by_solver["GA"][3] == "300.00 ± 10.00 (3 seeds)" and by_solver["GA"][-1] == "—"
     assert by_solver["GA (paper)"][2:] == ["295.88", "—", "—", "1168", "—", "—"]  # not run: dashes

@@ -11,6 +11,7 @@ import io
 import json
 import math
 import warnings
+from types import SimpleNamespace
 
 import pytest
 
@@ -230,3 +231,21 @@ def test_warning_summaries_merge_by_category_and_message():
     assert merge([one, one[:1]])[0]["count"] == 4 and one[0]["count"] == 2  # inputs unchanged
     assert describe(one) == '3 solver warnings: 2 x UserWarning "a"; 1 x UserWarning "b"'
     assert describe([]) == ""
+
+
+def test_the_bench_progress_without_a_terminal_is_one_plain_line_per_case(monkeypatch):
+    from skycache.bench import harness
+
+    stream = io.StringIO()
+    monkeypatch.setattr(harness, "PLAIN_EVERY_S", math.inf)
+    bar = harness._PlainBar("gpu-table", 2, stream)
+    for label, state in (("ga T=20 seed 0", "ok"), ("ga T=30 seed 0", "failed")):
+        bar.running([SimpleNamespace(label=label)])
+        bar.solver_progress(5, 10, 3e8)  # within PLAIN_EVERY_S of the last line: not printed
+        bar.finish(SimpleNamespace(label=label), state, ran=True)
+    lines = stream.getvalue().splitlines()
+    assert [line.rsplit(" (", 1)[0] for line in lines] == [
+        "gpu-table: 1/2 cases, running 0; ga T=20 seed 0: ok",
+        "gpu-table: 2/2 cases, running 0; case failed: ga T=30 seed 0: failed",
+    ]
+    assert all(line.endswith(" s)") for line in lines) and "━" not in stream.getvalue()
