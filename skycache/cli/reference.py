@@ -19,10 +19,17 @@ Generated from the parser by `python -m skycache.cli.reference docs/cli.md` (do 
 prints the same text.
 
 Conventions of every command: results go to stdout, progress and messages to stderr; a bad value is
-one line `skycache: error: ...` on stderr and exit code 2; Ctrl-C ends a command with exit code 130
-and one line (`skycache solve` saves the GA's best solution so far, `skycache bench` keeps every
-finished case). `--backend auto` (the default of `solve`) takes the fastest installed backend for
-the solver, `--device auto` CUDA where a GPU is visible. The solver options of `solve` and `bench`
+one line `skycache: error: ...` on stderr and exit code 2 (an unknown option names the subcommand
+whose `--help` lists the options); Ctrl-C ends a command with exit code 130 and one line
+(`skycache solve` saves the GA's best solution so far, `skycache bench` keeps every finished case);
+`skycache solve` exits with 3 when its result has no feasible point for every UAV (the files are
+written and the last line names each failed constraint). Progress goes to stderr as one bar per
+named stage (the portfolio: GA seed, polish, NLP starts), each counted in its own unit, or as plain
+lines where stderr is no terminal; solver warnings are counted in the result (summary.json
+`warnings`) and the summary line, never printed raw. `--backend auto` (the default of `solve`) takes,
+per solver, the fastest backend and device that `skycache backends --probe` measured and stored for
+this installation, else the static default (Warp, then Taichi, for the GA and `best`; numpy for BCD,
+the NLP and DRL), CUDA where a GPU is visible. The solver options of `solve` and `bench`
 are generated from the solvers' config dataclasses: `--<solver>-<field>` (tuples as comma lists,
 `none` for a field that may be None, booleans as `--x` / `--no-x`).
 """
