@@ -3,21 +3,25 @@
 from __future__ import annotations
 
 import signal
+import sys
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 INTERRUPTED = "interrupted"
 """Status of a result whose run was stopped by Ctrl-C (:class:`skycache.errors.SolveInterrupted`)."""
+FIRST_INTERRUPT_NOTICE = "skycache: Ctrl-C: stopping after the step in flight (Ctrl-C again stops at once)"
+"""The line :func:`deferred_interrupt` writes to stderr when it records the first SIGINT."""
 
 
 @contextmanager
 def deferred_interrupt() -> Iterator[Callable[[], bool]]:
-    """Within: the first SIGINT is recorded (the callable yielded tells whether one came) instead of
-    raised, so the step in flight (a GA chunk, an IPOPT solve, a BCD outer iteration, a DRL episode)
-    finishes and the solver's state stays consistent; a second SIGINT raises ``KeyboardInterrupt`` at
-    once. Only in the main thread, and only where SIGINT has Python's default handler (elsewhere, e.g.
-    nested in another solver's deferral, nothing changes and the callable stays False)."""
+    """Within: the first SIGINT is recorded (the callable yielded tells whether one came, and
+    :data:`FIRST_INTERRUPT_NOTICE` goes to stderr) instead of raised, so the step in flight (a GA
+    chunk, an IPOPT solve, a BCD outer iteration, a DRL episode) finishes and the solver's state
+    stays consistent; a second SIGINT raises ``KeyboardInterrupt`` at once. Only in the main
+    thread, and only where SIGINT has Python's default handler (elsewhere, e.g. nested in another
+    solver's deferral, nothing changes and the callable stays False)."""
     if (
         threading.current_thread() is not threading.main_thread()
         or signal.getsignal(signal.SIGINT) is not signal.default_int_handler
@@ -30,6 +34,10 @@ def deferred_interrupt() -> Iterator[Callable[[], bool]]:
         if received:
             raise KeyboardInterrupt
         received.append(signum)
+        try:
+            print(FIRST_INTERRUPT_NOTICE, file=sys.stderr, flush=True)
+        except (OSError, RuntimeError, ValueError):  # stderr closed, or in the write this handler interrupted
+            pass
 
     signal.signal(signal.SIGINT, record)
     try:

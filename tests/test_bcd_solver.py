@@ -23,8 +23,15 @@ PAPER_T10 = 143526929.34898278
 acceptance, authors' start only): 65.9446 + 77.5823 Mbit, outer iterations [2, 2], inner [4, 5], repairs [1, 2].
 That code handed each solve to the previous solve's Clarabel object (cvxpy's warm_start)."""
 PAPER_T10_NOW = 143508616.59322965
-"""[bit] The same with a new solver object per solve (bcd/subproblems.py): 65.9436 + 77.5650 Mbit, inner
-iterations [5, 5], repairs [1, 2]; 0.013 % below :data:`PAPER_T10`."""
+"""[bit] The same with a new solver object per solve (bcd/subproblems.py), with the versions of
+``constraints.txt`` (cvxpy 1.9.3, Clarabel 0.11.1): 65.9436 + 77.5650 Mbit, inner iterations [5, 5],
+repairs [1, 2]; 0.013 % below :data:`PAPER_T10`. cvxpy 1.9.4 gives 143527556.34 bit (+0.013 %), inner
+iterations [4, 5]."""
+PAPER_AGREEMENT = 1e-3
+"""Relative agreement of the paper loop's result with :data:`PAPER_T10_NOW` that a solver release
+must keep: the loop stops when F changes by less than epsilon = 1e-4 (relative) per outer iteration,
+so a solver's rounding (Clarabel's tolerances are 1e-8) moves the stopping point by that order (cvxpy
+1.9.3 -> 1.9.4: 1.3e-4); a change of the loop itself moves it by more (monotone acceptance: +9.1 %)."""
 
 
 def check_feasible_and_reported(res):
@@ -248,12 +255,22 @@ def test_returned_point_is_the_best_admissible_point_visited(both_modes, mode):
 
 
 def test_paper_acceptance_reproduces_the_published_algorithm():
-    res = run_bcd(Scenario.preset("reference", T=10.0, S=20e6), BCDConfig(workers=1, acceptance="paper"))
-    assert res.total_throughput == pytest.approx(PAPER_T10_NOW, rel=1e-9)
-    assert res.total_throughput == pytest.approx(PAPER_T10, rel=2e-4)
-    np.testing.assert_allclose(res.evaluation.throughput, [65943602.39086312, 77565014.20236655], rtol=1e-9)
-    assert res.info["outer_iterations"] == [2, 2] and res.info["inner_iterations"] == [5, 5]
-    assert res.info["dts_repairs"] == [1, 2] and res.info["uav_start"] == ["initial", "initial"]
+    """The paper's loop from the authors' start agrees with its recorded result to the solver's
+    accuracy (:data:`PAPER_AGREEMENT`), converges within a few outer iterations and uses the LP repair
+    of a Theorem 1 tau (paper acceptance) at least once per UAV."""
+    config = BCDConfig(workers=1, acceptance="paper")
+    res = run_bcd(Scenario.preset("reference", T=10.0, S=20e6), config)
+    check_feasible_and_reported(res)
+    assert res.total_throughput == pytest.approx(PAPER_T10_NOW, rel=PAPER_AGREEMENT)
+    assert res.total_throughput == pytest.approx(PAPER_T10, rel=PAPER_AGREEMENT)
+    np.testing.assert_allclose(
+        res.evaluation.throughput, [65943602.39086312, 77565014.20236655], rtol=PAPER_AGREEMENT
+    )
+    assert res.status == "converged" and res.info["uav_start"] == ["initial", "initial"]
+    outer, inner = res.info["outer_iterations"], res.info["inner_iterations"]
+    # recorded: outer [2, 2], inner [5, 5] or [4, 5], repairs [1, 2]
+    assert all(1 <= o <= 3 and o <= i <= o * config.max_inner for o, i in zip(outer, inner))
+    assert min(res.info["dts_repairs"]) >= 1
 
 
 @pytest.mark.parametrize("mode", ["monotone", "paper"])

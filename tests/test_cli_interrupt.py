@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -23,7 +24,7 @@ from skycache.drl.agent import solve as solve_drl
 from skycache.errors import SolveInterrupted
 from skycache.ga import GAConfig
 from skycache.ga.algorithm import GAInterrupted, solve
-from skycache.interrupt import deferred_interrupt
+from skycache.interrupt import FIRST_INTERRUPT_NOTICE, deferred_interrupt
 from skycache.kernels.numpy_backend import evaluate_solution
 from skycache.nlp import NLPConfig
 from skycache.nlp.solver import solve as solve_nlp
@@ -158,25 +159,131 @@ def test_drl_stops_after_the_episode_in_flight_with_the_greedy_episode(agent):
     assert calls == [1, 2, 3, 4] and result.iterations == 4 and result.info["episodes"] == 4
 
 
-def _start(argv: list[str], ready: Path, wait_s: float) -> subprocess.Popen:
-    """Start ``skycache ARGV``; once ``ready`` exists, ``wait_s`` more seconds; then SIGINT."""
-    proc = subprocess.Popen([*SKYCACHE, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 300
-    while not ready.exists():
-        assert proc.poll() is None, f"ended before the signal: {proc.communicate()}"
-        assert time.monotonic() < deadline, "never got ready"
-        time.sleep(0.1)
-    time.sleep(wait_s)
-    assert proc.poll() is None, f"ended before the signal: {proc.communicate()}"
-    proc.send_signal(signal.SIGINT)
-    return proc
+EVENT_TIMEOUT_S = 600.0
+"""The most seconds a child process may take to report an event (generous: two suites may share 2 cores)."""
+PROGRESS = "skycache-test progress"
+"""The line prefix :data:`SHOW_PROGRESS` writes to stderr for every progress report of the solver."""
+SHOW_PROGRESS = f"""
+import sys
+
+import skycache.solvers as registry
+
+PREFIX = {PROGRESS!r}
+solve = registry.solve
 
 
-def _saved_interrupted(proc: subprocess.Popen, out: Path) -> dict:
-    """The summary of the run ``proc`` saved in ``out`` after Ctrl-C; checks exit code 130, no traceback,
+def solve_reporting(*args, **kwargs):
+    # registry.solve(algorithm, scheme, config, backend, device, progress, ...): every call of the
+    # solver's progress callback is one line on stderr, then goes on to the CLI's own display
+    args = list(args)
+    shown = args[5] if len(args) > 5 else kwargs["progress"]
+
+    def progress(done, total, best):
+        print(PREFIX, "%d/%d" % (done, total), file=sys.stderr, flush=True)
+        shown(done, total, best)
+
+    if hasattr(shown, "stage"):
+        progress.stage = shown.stage
+    if len(args) > 5:
+        args[5] = progress
+    else:
+        kwargs["progress"] = progress
+    return solve(*args, **kwargs)
+
+
+registry.solve = solve_reporting
+from skycache.cli import main, solve_cmd
+
+if solve_cmd.solve is not solve_reporting:
+    sys.exit("test_cli_interrupt: skycache solve no longer calls skycache.solvers.solve by that name")
+sys.exit(main(sys.argv[1:]))
+"""
+"""``python -c SHOW_PROGRESS ARGV`` is ``skycache ARGV`` with every progress report of the solver on
+stderr as a ``PROGRESS done/total`` line (an event the tests wait for); nothing else changes."""
+
+
+class Child:
+    """``skycache ARGV`` (with :data:`SHOW_PROGRESS`) as a child process whose stdout and stderr lines
+    are read as they come, so a test can wait for an event the solver reports before each signal."""
+
+    def __init__(self, argv: list[str]) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", SHOW_PROGRESS, *argv],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        self.lines: dict[str, list[str]] = {"stdout": [], "stderr": []}
+        self._changed = threading.Condition()
+        self._open = 2
+        self._readers = [
+            threading.Thread(target=self._read, args=(name, getattr(self.proc, name)), daemon=True)
+            for name in self.lines
+        ]
+        for reader in self._readers:
+            reader.start()
+
+    def _read(self, name: str, stream) -> None:
+        for line in stream:
+            with self._changed:
+                self.lines[name].append(line.rstrip("\n"))
+                self._changed.notify_all()
+        with self._changed:
+            self._open -= 1
+            self._changed.notify_all()
+
+    def wait_for(self, what: str, found) -> str:
+        """The first line of stderr for which ``found(line)`` is true, once the child wrote it; fails
+        if the child ends first or :data:`EVENT_TIMEOUT_S` passes."""
+        deadline = time.monotonic() + EVENT_TIMEOUT_S
+        seen = 0
+        with self._changed:
+            while True:
+                lines = self.lines["stderr"]
+                for line in lines[seen:]:
+                    if found(line):
+                        return line
+                seen = len(lines)
+                assert self._open, f"the child ended before {what}: {self.tail()}"
+                left = deadline - time.monotonic()
+                assert left > 0, f"no {what} within {EVENT_TIMEOUT_S} s: {self.tail()}"
+                self._changed.wait(left)
+
+    def tail(self, n: int = 15) -> dict[str, list[str]]:
+        """The last ``n`` lines of each stream so far (for a failure message)."""
+        return {name: lines[-n:] for name, lines in self.lines.items()}
+
+    def wait_for_progress(self, at_least: int = 1) -> None:
+        """Until the solver's progress report has counted ``at_least`` steps."""
+        self.wait_for(
+            f"progress report of step {at_least}",
+            lambda line: line.startswith(PROGRESS) and int(line.split()[-1].split("/")[0]) >= at_least,
+        )
+
+    def interrupt(self) -> None:
+        """One SIGINT, to a child still running."""
+        assert self.proc.poll() is None, f"ended before the signal: {self.tail()}"
+        self.proc.send_signal(signal.SIGINT)
+
+    def interrupt_twice(self) -> None:
+        """A SIGINT, then, once the solver's deferral has recorded it (its notice on stderr), a second."""
+        self.interrupt()
+        self.wait_for("the notice of the first Ctrl-C", lambda line: line == FIRST_INTERRUPT_NOTICE)
+        self.interrupt()
+
+    def finish(self) -> tuple[str, str]:
+        """stdout and stderr of the child, once it has ended (within 120 s of the last signal)."""
+        self.proc.wait(timeout=120)
+        for reader in self._readers:
+            reader.join(timeout=60)
+        return tuple("".join(f"{line}\n" for line in self.lines[name]) for name in ("stdout", "stderr"))
+
+
+def _saved_interrupted(child: Child, out: Path) -> dict:
+    """The summary of the run ``child`` saved in ``out`` after Ctrl-C; checks exit code 130, no traceback,
     status "interrupted" in summary and solution file, and the summary's numbers are the reference's."""
-    stdout, stderr = proc.communicate(timeout=120)
-    assert proc.returncode == 130, stderr
+    stdout, stderr = child.finish()
+    assert child.proc.returncode == 130, stderr
     assert "Traceback" not in stderr and "the best solution so far is saved in" in stderr
     summary = json.loads((out / "summary.json").read_text())
     file = SolutionFile.read(out / "solution.json")
@@ -190,47 +297,21 @@ def _saved_interrupted(proc: subprocess.Popen, out: Path) -> dict:
 
 def test_sigint_to_skycache_solve_saves_the_ga_best_so_far(tmp_path):
     out = tmp_path / "run"
-    proc = _start(
-        [
-            "solve",
-            "--backend",
-            "numpy",
-            "--set",
-            "T=5",
-            "--generations",
-            "100000000",
-            "--quiet",
-            "--out",
-            str(out),
-        ],
-        out,
-        3.0,
-    )
-    summary = _saved_interrupted(proc, out)
+    argv = ["solve", "--backend", "numpy", "--set", "T=5", "--generations", "100000000"]
+    child = Child([*argv, "--quiet", "--out", str(out)])
+    child.wait_for_progress()  # the first chunk of generations is done
+    child.interrupt()
+    summary = _saved_interrupted(child, out)
     assert 0 < summary["iterations"] < 100_000_000
 
 
 def test_sigint_to_skycache_solve_saves_the_nlp_best_so_far(tmp_path):
     out = tmp_path / "run"
-    proc = _start(
-        [
-            "solve",
-            "--algo",
-            "nlp",
-            "--set",
-            "T=10",
-            "--nlp-kinds",
-            "hover,random",
-            "--nlp-random-starts",
-            "100",
-            "--quiet",
-            "--out",
-            str(out),
-        ],
-        out,
-        2.0,
-    )
-    summary = _saved_interrupted(proc, out)
+    argv = ["solve", "--algo", "nlp", "--set", "T=10", "--nlp-kinds", "hover,random"]
+    child = Child([*argv, "--nlp-random-starts", "100", "--quiet", "--out", str(out)])
+    child.wait_for_progress()  # UAV 0's first start is solved
+    child.interrupt()
+    summary = _saved_interrupted(child, out)
     solved = summary["info"]["starts_solved"]
     assert summary["feasible"] == [True, True] and 0 < sum(solved) < 2 * 105
     assert "interrupted" in [u["stopped"] for u in summary["info"]["uav"]]
@@ -239,80 +320,35 @@ def test_sigint_to_skycache_solve_saves_the_nlp_best_so_far(tmp_path):
 @pytest.mark.parametrize("workers", [1, 2])
 def test_sigint_to_skycache_solve_saves_the_bcd_best_so_far(tmp_path, workers):
     out = tmp_path / "run"
-    proc = _start(
-        [
-            "solve",
-            "--algo",
-            "bcd",
-            "--set",
-            "T=30",
-            "--bcd-starts",
-            "structured",
-            "--bcd-workers",
-            str(workers),
-            "--bcd-max-outer",
-            "10000",
-            "--bcd-epsilon",
-            "1e-12",
-            "--quiet",
-            "--out",
-            str(out),
-        ],
-        out,
-        2.0,
-    )
-    summary = _saved_interrupted(proc, out)
+    argv = ["solve", "--algo", "bcd", "--set", "T=30", "--bcd-starts", "structured"]
+    argv += ["--bcd-workers", str(workers), "--bcd-max-outer", "10000", "--bcd-epsilon", "1e-12"]
+    child = Child([*argv, "--quiet", "--out", str(out)])
+    child.wait_for_progress()  # a first block update is done
+    child.interrupt()
+    summary = _saved_interrupted(child, out)
     assert summary["feasible"] == [True, True] and summary["info"]["workers"] == workers
     assert "interrupted" in [s["status"] for runs in summary["info"]["starts"] for s in runs]
 
 
 def test_sigint_to_skycache_solve_saves_the_drl_greedy_episode(tmp_path):
     out = tmp_path / "run"
-    proc = _start(
-        [
-            "solve",
-            "--algo",
-            "drl",
-            "--set",
-            "T=5",
-            "--drl-episodes",
-            "100000000",
-            "--quiet",
-            "--out",
-            str(out),
-        ],
-        out,
-        2.0,
-    )
-    summary = _saved_interrupted(proc, out)
+    argv = ["solve", "--algo", "drl", "--set", "T=5", "--drl-episodes", "100000000"]
+    child = Child([*argv, "--quiet", "--out", str(out)])
+    child.wait_for_progress()  # the first training episode is finished
+    child.interrupt()
+    summary = _saved_interrupted(child, out)
     assert 0 < summary["iterations"] == summary["info"]["episodes"] < 100_000_000
     assert (out / "drl_model.pt").is_file()
 
 
 def test_a_second_sigint_to_skycache_solve_saves_nothing_and_says_so(tmp_path):
     out = tmp_path / "run"  # both SIGINTs come within one outer iteration of BCD (seconds at T = 60 s)
-    proc = _start(
-        [
-            "solve",
-            "--algorithm",
-            "bcd",
-            "--set",
-            "T=60",
-            "--bcd-starts",
-            "structured",
-            "--bcd-workers",
-            "1",
-            "--quiet",
-            "--out",
-            str(out),
-        ],
-        out,
-        2.0,
-    )
-    time.sleep(0.2)
-    proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=120)
-    assert proc.returncode == 130 and stdout == "", stderr
+    argv = ["solve", "--algorithm", "bcd", "--set", "T=60", "--bcd-starts", "structured"]
+    child = Child([*argv, "--bcd-workers", "1", "--quiet", "--out", str(out)])
+    child.wait_for_progress()  # the first outer iteration is under way
+    child.interrupt_twice()
+    stdout, stderr = child.finish()
+    assert child.proc.returncode == 130 and stdout == "", stderr
     assert (
         stderr.strip()
         .splitlines()[-1]
@@ -321,16 +357,19 @@ def test_a_second_sigint_to_skycache_solve_saves_nothing_and_says_so(tmp_path):
     assert "Traceback" not in stderr and not out.exists()  # the folder it made is gone again
 
 
+def _ipopt_iteration(line: str) -> bool:
+    """A row of IPOPT's iteration log for an iteration after the first (``  12  -3.4e+02 ...``)."""
+    fields = line.split()
+    return len(fields) > 2 and fields[0].rstrip("r").isdigit() and int(fields[0].rstrip("r")) >= 1
+
+
 def test_a_second_sigint_within_an_ipopt_solve_ends_it_and_the_nlp_still_saves(tmp_path):
     out = tmp_path / "run"  # at T = 60 s one IPOPT solve takes seconds: both SIGINTs come within it
-    proc = _start(
-        ["solve", "--algo", "nlp", "--set", "T=60", "--nlp-kinds", "initial", "--quiet", "--out", str(out)],
-        out,
-        1.5,
-    )
-    time.sleep(0.3)
-    proc.send_signal(signal.SIGINT)  # CasADi catches it in IPOPT's callback: the solve ends at its iterate
-    summary = _saved_interrupted(proc, out)
+    argv = ["solve", "--algo", "nlp", "--set", "T=60", "--nlp-kinds", "initial", "--nlp-print-level", "5"]
+    child = Child([*argv, "--quiet", "--out", str(out)])
+    child.wait_for("IPOPT's first iteration of UAV 0", _ipopt_iteration)  # IPOPT's log goes to stderr
+    child.interrupt_twice()  # CasADi catches the second in IPOPT's callback: the solve ends at its iterate
+    summary = _saved_interrupted(child, out)
     (record,) = summary["info"]["uav"][0]["starts"]
     assert summary["info"]["starts_solved"] == [1, 0] and record["status"] == "NonIpopt_Exception_Thrown"
     assert record["iterations"] < 3000
@@ -357,12 +396,11 @@ def test_sigint_to_skycache_bench_keeps_every_finished_case(tmp_path):
     sweep.write_text(SWEEP)
     argv = ["bench", "sweep", str(sweep), "--results", str(results), "--quiet"]
     proc = subprocess.Popen([*SKYCACHE, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 300
-    while not _stored(results):  # the short case is stored, the long one runs
+    deadline = time.monotonic() + EVENT_TIMEOUT_S
+    while not _stored_and_claimed(results):  # the short case is stored, the long one is claimed
         assert proc.poll() is None, f"ended before the signal: {proc.communicate()}"
-        assert time.monotonic() < deadline, "the first case was never stored"
-        time.sleep(0.2)
-    time.sleep(1.0)
+        assert time.monotonic() < deadline, "the first case was never stored, or the second never claimed"
+        time.sleep(0.1)  # polling the store, the events' record; no wait for the child's timing
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130 and "Traceback" not in stderr
@@ -381,11 +419,12 @@ def test_sigint_to_skycache_bench_keeps_every_finished_case(tmp_path):
     assert plan.returncode == 0 and "1 already stored, 1 to run" in plan.stdout, plan.stdout
 
 
-def _stored(results: Path) -> bool:
+def _stored_and_claimed(results: Path) -> bool:
+    """Whether the results file holds a finished case and a claim (a case being solved)."""
     if not results.exists():
         return False
     store = ResultStore(results, create=False)
     try:
-        return len(store.rows()) > 0
+        return len(store.rows()) > 0 and len(store.claims()) > 0
     finally:
         store.close()
