@@ -11,6 +11,7 @@ from concurrent.futures import Future, ProcessPoolExecutor
 
 import numpy as np
 
+from skycache.arguments import require
 from skycache.bcd.config import BCDConfig
 from skycache.bcd.starts import start_points
 from skycache.bcd.subproblems import ProblemSet
@@ -90,6 +91,7 @@ def solve(
         (status "interrupted").
     """
     t_start = time.perf_counter()
+    require(scheme, Scheme, "scheme")
     config = config or BCDConfig()
     sc = scheme.scenario
     points, discarded = start_points(scheme, config, initial, starts)

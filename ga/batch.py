@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from skycache.arguments import require
 from skycache.errors import ConfigError, ScenarioError, ShapeError
 from skycache.ga.config import SEED_MAX, integer
 from skycache.ga.encoding import BLOCKS, Bounds, GeneLayout, bounds_for
@@ -71,6 +72,8 @@ def scheme_batch(schemes: list[Scheme], seeds: list[int], tau_max: float) -> GAB
     """Lay out ``len(schemes) * len(seeds) * M`` populations of scheme-applied scenarios that share N."""
     if not schemes:
         raise ScenarioError("a GA batch needs at least one scenario")
+    for i, scheme in enumerate(schemes):
+        require(scheme, Scheme, f"schemes[{i}]")
     if len(seeds) == 0:
         raise ConfigError("GA option seeds = []: a GA batch needs at least one seed")
     seeds = [integer(f"seeds[{i}]", s, 0, SEED_MAX) for i, s in enumerate(seeds)]

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from skycache.errors import BackendUnavailableError, ShapeError
-from skycache.evaluation import TOL, Evaluation, check_inputs
+from skycache.evaluation import TOL, Evaluation, check_bounds, check_inputs
 from skycache.kernels import layout
 from skycache.kernels.layout import Batch
 from skycache.kernels.params import COL, K
@@ -144,7 +144,7 @@ class DeviceBackendBase(ABC):
     ) -> np.ndarray:
         """:func:`kernels.numpy_backend.dts_closed_form` in float32 on the device; ``tau (..., M, N)``."""
         lead, batch = self._host_batch(sc, *check_inputs(sc, q, np.zeros(np.shape(Pu)), Pu, Ps))
-        self.run_dts(batch, bounds)
+        self.run_dts(batch, check_bounds(bounds))
         return self.to_numpy(batch, "tau").T.reshape(*lead, sc.M, sc.N)
 
     def _host_batch(self, sc: Scenario, q, tau, Pu, Ps) -> tuple[tuple[int, ...], Batch]:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from skycache.errors import BackendUnavailableError
-from skycache.evaluation import CONSTRAINTS, GA_HARD, TOL, Evaluation, check_inputs, relaxed
+from skycache.evaluation import CONSTRAINTS, GA_HARD, TOL, Evaluation, check_bounds, check_inputs, relaxed
 from skycache.scenario import Scenario
 from skycache.solution import Solution
 
@@ -174,6 +174,7 @@ def dts_closed_form(sc: Scenario, q, Pu, Ps, bounds: tuple[float, float] = (0.1,
     tau : array (..., M, N)
     """
     q, _, Pu, Ps = check_inputs(sc, q, np.zeros(np.shape(Pu)), Pu, Ps)
+    bounds = check_bounds(bounds)
     dsu, ddu = distances(sc, q[..., 1:, :])
     Ru = uplink_rate(sc, Ps, dsu)
     Rd = sink_rate(sc, Ps, Pu, dsu, ddu)

@@ -21,6 +21,10 @@ class ConfigError(SkycacheError, ValueError):
     """A solver option (GAConfig, BCDConfig, DRLConfig, ...) has a wrong type or an out-of-range value."""
 
 
+class ConfigTypeError(ConfigError, TypeError):
+    """A solver's config is an object of another class (a ``ConfigError`` and a ``TypeError``)."""
+
+
 class ParameterTypeError(SkycacheError, TypeError):
     """A scenario parameter or option has a non-numeric (or otherwise wrong-kind) value."""
 

@@ -11,10 +11,12 @@ Margins are normalised slacks: a constraint ``g <= h`` has margin ``(h - g) / ma
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from skycache.errors import ShapeError
+from skycache.arguments import require
+from skycache.errors import ParameterValueError, ShapeError
 from skycache.scenario import Scenario
 
 CONSTRAINTS = ("speed", "endpoints", "box", "bounds", "energy", "29b", "29c")
@@ -83,7 +85,7 @@ def check_inputs(sc: Scenario, q, tau, Pu, Ps) -> tuple[np.ndarray, ...]:
     ``q`` must be ``(*P, M, N+1, 3)`` and ``tau, Pu, Ps`` ``(*P, M, N)`` with the same leading ``P``
     (any number of leading axes, including none).
     """
-    M, N = sc.M, sc.N
+    M, N = require(sc, Scenario, "scenario").M, sc.N
     arrays = {}
     for name, value in (("q", q), ("tau", tau), ("Pu", Pu), ("Ps", Ps)):
         try:
@@ -107,7 +109,33 @@ def check_inputs(sc: Scenario, q, tau, Pu, Ps) -> tuple[np.ndarray, ...]:
         if not np.all(np.isfinite(arr)):
             bad = np.argwhere(~np.isfinite(arr))[0].tolist()
             raise ShapeError(f"{name} holds NaN or inf (first at index {bad}); every entry must be finite")
+    if qa.size == 0:
+        raise ShapeError(f"q has shape {qa.shape}: an empty leading axis leaves nothing to evaluate")
+    for name in ("Pu", "Ps"):
+        low = arrays[name] < -NEGATIVE_POWER_TOL
+        if np.any(low):
+            at = tuple(int(i) for i in np.argwhere(low)[0])
+            raise ParameterValueError(
+                f"{name}{list(at)} = {arrays[name][at]:g} W is negative; powers must be >= 0 (29e; the "
+                "rates (21), (22) are undefined below 0)"
+            )
     return arrays["q"], arrays["tau"], arrays["Pu"], arrays["Ps"]
+
+
+NEGATIVE_POWER_TOL = 1e-6
+"""[W] How far below 0 a power may lie (an interior-point solver's bound relaxation) before the
+model refuses it: well below that, ``log2(1 + SNR)`` of (21), (22) is NaN."""
+
+
+def check_bounds(bounds: Any, name: str = "bounds") -> tuple[float, float]:
+    """``bounds`` as ``(low, high)`` with ``0 <= low <= high <= 1`` (the safeguard of Theorem 1's tau)."""
+    try:
+        low, high = (float(b) for b in bounds)
+    except (TypeError, ValueError):
+        raise ParameterValueError(f"{name} must be two numbers (low, high), got {bounds!r}") from None
+    if not (0.0 <= low <= high <= 1.0):
+        raise ParameterValueError(f"{name} must satisfy 0 <= low <= high <= 1, got {tuple(bounds)!r}")
+    return low, high
 
 
 def relaxed(g: np.ndarray, h: np.ndarray | float) -> np.ndarray:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -112,6 +113,10 @@ class Scenario:
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> Scenario:
         """Build from a flat mapping of parameter names to values (TOML/JSON style)."""
+        if not isinstance(values, Mapping):
+            raise ParameterTypeError(
+                f"values must be a mapping of parameter names to values, got {type(values).__name__}"
+            )
         values = dict(values)
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(values) - names)
@@ -181,6 +186,8 @@ class Scenario:
 
     def uav(self, m: int) -> Scenario:
         """UAV ``m`` alone as a one-UAV scenario (UAVs are independent given their own qI, qF; MODEL.md section 1)."""
+        if isinstance(m, bool) or not isinstance(m, (int, np.integer)):
+            raise ParameterTypeError(f"UAV index m must be an integer, got {m!r}")
         if not 0 <= m < self.M:
             raise ScenarioError(f"UAV index m = {m} is out of range; allowed 0 <= m < M = {self.M}")
         return self if self.M == 1 else self.replace(M=1, qI=[self.qI[m]], qF=[self.qF[m]])
@@ -367,6 +374,19 @@ def _validate(sc: Scenario) -> None:
     lo, hi = np.asarray(sc.box_lo), np.asarray(sc.box_hi)
     if np.any(lo >= hi):
         raise ScenarioError(f"flight box: box_lo {sc.box_lo} must be below box_hi {sc.box_hi} in every axis")
+    for name in ("Ws", "Wd", "box_lo"):
+        if getattr(sc, name)[2] < 0:
+            raise ScenarioError(
+                f"parameter {name!r} has height z = {getattr(sc, name)[2]} m; heights must be >= 0 (the ground is z = 0)"
+            )
+    for name in ("Ws", "Wd"):
+        node = np.asarray(getattr(sc, name))
+        if np.all((node >= lo) & (node <= hi)):
+            raise ScenarioError(
+                f"parameter {name!r} = {list(getattr(sc, name))} lies inside the flight box "
+                f"[{lo.tolist()}, {hi.tolist()}]: a UAV could reach distance 0, where the rates (21), (22) "
+                "and the harvested energy (7) are infinite; put the ground nodes below the box floor box_lo z"
+            )
     for name in ("qI", "qF"):
         pts = np.asarray(getattr(sc, name))
         if len(pts) != sc.M:

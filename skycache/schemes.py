@@ -11,7 +11,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from skycache.errors import ScenarioError
+import numpy as np
+
+from skycache.arguments import require
+from skycache.errors import ParameterTypeError, ScenarioError
 from skycache.scenario import Scenario
 from skycache.solution import INITIAL_PS_DBM, INITIAL_PU
 from skycache.units import dbm_to_w
@@ -44,6 +47,7 @@ class Scheme:
 
 def make_scheme(scenario: Scenario, name: str = "com", H: float = DEFAULT_ALTITUDE) -> Scheme:
     """Apply scheme ``name`` (one of :data:`SCHEMES`) to ``scenario``; ``H`` is used by ``2d-2uav``."""
+    require(scenario, Scenario, "scenario")
     if name == "com":
         return Scheme(name, scenario)
     if name == "3d-op":
@@ -52,6 +56,8 @@ def make_scheme(scenario: Scenario, name: str = "com", H: float = DEFAULT_ALTITU
         )
     if name == "2d-2uav":
         lo, hi = scenario.box_lo[2], scenario.box_hi[2]
+        if isinstance(H, bool) or not isinstance(H, (int, float, np.integer, np.floating)):
+            raise ParameterTypeError(f"H (the 2d-2uav altitude) must be a number [m], got {H!r}")
         if not lo <= H <= hi:
             raise ScenarioError(
                 f"2d-2uav altitude H = {H} m must lie in the flight box's z range [{lo}, {hi}]"

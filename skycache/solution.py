@@ -15,7 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from skycache.errors import ArgumentTypeError, ShapeError, SkycacheError, SolutionFileError
+from skycache.arguments import require
+from skycache.errors import ParameterValueError, ShapeError, SkycacheError, SolutionFileError
+from skycache.evaluation import NEGATIVE_POWER_TOL
 from skycache.paths import as_path, check_input_dir, check_input_file, check_output_file
 from skycache.provenance import finite_json, provenance, write_atomic
 from skycache.scenario import Scenario
@@ -57,9 +59,20 @@ class Solution:
         if q.ndim != 3 or q.shape[2] != 3 or q.shape[1] < 2:
             raise ShapeError(f"q has shape {q.shape}; expected (M, N+1, 3) with N >= 1")
         M, N = q.shape[0], q.shape[1] - 1
+        if M < 1:
+            raise ShapeError(f"q has shape {q.shape}: M = 0 UAVs; a solution needs M >= 1")
         object.__setattr__(self, "q", check_array("q", q, (M, N + 1, 3), "(M, N+1, 3)"))
         for name in ("tau", "Pu", "Ps"):
             object.__setattr__(self, name, check_array(name, getattr(self, name), (M, N), "(M, N)"))
+        for name in ("Pu", "Ps"):
+            arr = getattr(self, name)
+            low = arr < -NEGATIVE_POWER_TOL
+            if np.any(low):
+                at = tuple(int(i) for i in np.argwhere(low)[0])
+                raise ParameterValueError(
+                    f"{name}{list(at)} = {arr[at]:g} W is negative; powers must be >= 0 (29e; the rates "
+                    "(21), (22) are undefined below 0)"
+                )
 
     @property
     def M(self) -> int:
@@ -73,7 +86,7 @@ class Solution:
 
     def check_matches(self, scenario: Scenario, source: str = "solution") -> Solution:
         """Raise :class:`SolutionFileError` unless M and N equal the scenario's; returns self."""
-        _check_scenario(scenario, "scenario")
+        require(scenario, Scenario, "scenario")
         if (self.M, self.N) != (scenario.M, scenario.N):
             raise SolutionFileError(
                 f"{source} has M={self.M}, N={self.N}; the scenario needs M={scenario.M}, "
@@ -89,7 +102,7 @@ class Solution:
         N+1 waypoints (the first floor(N/2) slots on the first segment); tau = 0.5, Ps = 16 dBm,
         Pu = 5 mW, then Pu <= Pu_max, Ps <= min(Ps_max, P_max - Pu).
         """
-        N, M = _check_scenario(scenario, "scenario").N, scenario.M
+        N, M = require(scenario, Scenario, "scenario").N, scenario.M
         mid = 0.5 * (np.asarray(scenario.Ws) + np.asarray(scenario.Wd))
         mid[2] = INITIAL_ALTITUDE
         mid = np.clip(mid, scenario.box_lo, scenario.box_hi)
@@ -116,7 +129,7 @@ class Solution:
         if path.suffix not in SUFFIXES:
             raise SolutionFileError(f"solution file {str(path)!r}: suffix must be .npz or .json")
         if scenario is not None:
-            _check_scenario(scenario, "scenario")
+            require(scenario, Scenario, "scenario")
             self.check_matches(scenario, "the solution")
         check_output_file(path, "solution file", SolutionFileError)
         meta = {
@@ -208,16 +221,6 @@ def _write(path: Path, data: bytes | str) -> Path:
         return write_atomic(path, data)
     except OSError as exc:
         raise _bad(path, f"cannot be written ({exc.strerror or exc})") from None
-
-
-def _check_scenario(scenario: object, name: str) -> Scenario:
-    """``scenario`` if it is a :class:`Scenario`, else an :class:`~skycache.errors.ArgumentTypeError` naming ``name``."""
-    if not isinstance(scenario, Scenario):
-        raise ArgumentTypeError(
-            f"{name} must be a skycache.Scenario (Scenario.preset(...), Scenario.from_toml(...)), "
-            f"got {type(scenario).__name__}"
-        )
-    return scenario
 
 
 def _bad(path: Path, what: str) -> SolutionFileError:

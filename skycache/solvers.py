@@ -28,7 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from skycache.errors import BackendUnavailableError, ConfigError, SolveInterrupted
+from skycache.arguments import require
+from skycache.errors import BackendUnavailableError, ConfigError, ConfigTypeError, SolveInterrupted
 from skycache.interrupt import INTERRUPTED
 from skycache.kernels.bound import scheme_bound
 from skycache.progress import ProgressCallback, begin_stage
@@ -153,7 +154,7 @@ SOLVERS: dict[str, SolverEntry] = {
 
 def get_solver(name: str) -> SolverEntry:
     """The entry of solver ``name``; an unknown name raises :class:`ConfigError` listing the registered ones."""
-    if name not in SOLVERS:
+    if not isinstance(name, str) or name not in SOLVERS:
         raise ConfigError(f"unknown solver {name!r}; available solvers: {', '.join(SOLVERS)}")
     return SOLVERS[name]
 
@@ -205,6 +206,9 @@ def solve(
         the solver's dependencies are not installed.
     """
     entry = get_solver(algorithm)
+    require(scheme, Scheme, "scheme")
+    for i, start in enumerate(starts):
+        require(start, Solution, f"starts[{i}]")
     if starts and not entry.takes_starts:
         takers = ", ".join(s.name for s in SOLVERS.values() if s.takes_starts)
         raise ConfigError(f"solver {algorithm!r} takes no start points; solvers that do: {takers}")
@@ -212,7 +216,9 @@ def solve(
     if config is None:
         config = cls()
     elif not isinstance(config, cls):
-        raise ConfigError(f"solver {algorithm!r} takes a {entry.config_class}, got {type(config).__name__}")
+        raise ConfigTypeError(
+            f"solver {algorithm!r} takes a {entry.config_class}, got {type(config).__name__}"
+        )
     extra = {"starts": tuple(starts)} if starts else {}
     with captured_warnings() as caught:
         result = entry.solve_function()(scheme, config, backend, device, progress, **extra)
