@@ -16,7 +16,8 @@ Phases, in order of importance, each skipped once the time budget (``--budget``,
 6. ``tests/test_ga_fused.py`` on the device (when pytest is importable), stopped in time for 7.;
 7. the fitness kernel at 1e7 individuals against the copy bandwidth (Warp IEEE and ``fast_math``, Taichi).
 
-Writes ``fused_ga.json`` (every number) and ``fused_ga.md`` (a summary) into ``--out`` (default ``$OUT``).
+Writes ``fused_ga-<operators>.json`` (every number) and ``fused_ga-<operators>.md`` (a summary) into
+``--out`` (default ``$OUT``); ``--operators`` picks the GA operator set (default the paper's).
 """
 
 import argparse
@@ -72,6 +73,7 @@ class Session:
 
     def __init__(self, args: argparse.Namespace) -> None:
         self.device, self.quick, self.out = args.device, args.quick, Path(args.out)
+        self.operators = args.operators
         self.T = 5.0 if self.quick else 20.0
         self.I = 20 if self.quick else 100
         self.generations = 200 if self.quick else 10_000
@@ -79,14 +81,24 @@ class Session:
         self.quality_seeds = 2 if self.quick else 20
         self.kernel_P = 10_000 if self.quick else 10_000_000
         self.start, self.budget = time.perf_counter(), args.budget
-        self.results: dict = {"device": self.device, "quick": self.quick, "phases": {}, "skipped": []}
+        self.results: dict = {
+            "device": self.device,
+            "quick": self.quick,
+            "operators": self.operators,
+            "phases": {},
+            "skipped": [],
+        }
 
     def scenario(self) -> Scenario:
         return Scenario.preset("reference", T=self.T)
 
     def config(self, engine: str, **changes) -> GAConfig:
         return GAConfig(
-            population=self.I, max_generations=self.generations, engine=engine, operators="paper", **changes
+            population=self.I,
+            max_generations=self.generations,
+            engine=engine,
+            operators=self.operators,
+            **changes,
         )
 
     def left(self) -> float:
@@ -245,6 +257,8 @@ def end_to_end(s: Session) -> dict:
                 "--device",
                 s.device,
                 *(["--quick"] if s.quick else []),
+                "--operators",
+                s.operators,
             ]
             proc = subprocess.run(
                 cmd, check=False, capture_output=True, text=True, timeout=max(30.0, s.left()), cwd=ROOT
@@ -548,6 +562,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", choices=("cuda", "cpu"), default="cuda")
     ap.add_argument("--quick", action="store_true", help="tiny sizes (T = 5 s, I = 20, 200 generations)")
+    ap.add_argument("--operators", default="paper", help="GA operator set measured (default: the paper's)")
     ap.add_argument("--out", default=os.environ.get("OUT", "."), help="output folder (default $OUT)")
     ap.add_argument("--budget", type=float, default=420.0, help="seconds for all phases (default 420)")
     ap.add_argument("--child-run", nargs=2, metavar=("BACKEND", "ENGINE"), help=argparse.SUPPRESS)
@@ -588,9 +603,10 @@ def main(argv: list[str] | None = None) -> int:
         s.phase("fused_tests", lambda: fused_tests(s), 60 + ROOFLINE_S)
     s.phase("kernel_roofline", lambda: kernel_roofline(s), 5 if quick else ROOFLINE_S)
     s.results["elapsed_s"] = time.perf_counter() - s.start
-    (s.out / "fused_ga.json").write_text(json.dumps(s.results, indent=1, default=str))
-    (s.out / "fused_ga.md").write_text(markdown(s.results))
-    log(f"wrote {s.out / 'fused_ga.json'} and {s.out / 'fused_ga.md'} ({s.results['elapsed_s']:.0f} s)")
+    stem = f"fused_ga-{s.operators}"
+    (s.out / f"{stem}.json").write_text(json.dumps(s.results, indent=1, default=str))
+    (s.out / f"{stem}.md").write_text(markdown(s.results))
+    log(f"wrote {s.out / stem}.json and .md ({s.results['elapsed_s']:.0f} s)")
     return 0
 
 
