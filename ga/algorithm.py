@@ -139,6 +139,7 @@ def solve_batch(
     sampled = [0]
     stopped: dict[int, tuple[str, int]] = {}
     last_gain = [0] * len(runs)
+    gain_ref = [h[0] for h in history]  # the best total at the last counted improvement (stall_rtol)
     gen = 0
     with deferred_interrupt() as interrupted:
         while gen < config.max_generations and len(stopped) < len(runs):
@@ -149,8 +150,8 @@ def solve_batch(
             sampled.append(gen)
             for i, r in enumerate(runs):
                 total = float(best[r.pops].sum())
-                if i not in stopped and total > history[i][-1]:
-                    last_gain[i] = gen
+                if i not in stopped and total > gain_ref[i] + config.stall_rtol * abs(gain_ref[i]):
+                    last_gain[i], gain_ref[i] = gen, total
                 history[i].append(total if i not in stopped else history[i][-1])
                 if (
                     i not in stopped

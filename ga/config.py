@@ -41,6 +41,9 @@ class GAConfig:
     seed : int                       random seed in [0, 2**63 - 1] (each population draws from its own stream)
     stall_generations : int | None   K: stop when the best total fitness has not improved for K
                                      generations (checked at history samples); None = off
+    stall_rtol : float               an improvement counts for ``stall_generations`` only when it raises
+                                     the best total fitness above (1 + stall_rtol) x its value at the
+                                     last counted one; 0 = any improvement counts, >= 0
     time_budget_s : float | None     stop after this wall time of the loop [s] (checked at history
                                      samples); None = off
     history_every : int              sample the best fitness every this many generations (device
@@ -61,6 +64,7 @@ class GAConfig:
     selection: tuple[float, float, float] = (0.4, 0.4, 0.2)
     seed: int = 0
     stall_generations: int | None = None
+    stall_rtol: float = 0.0
     time_budget_s: float | None = None
     history_every: int = 10
     tau_max: float = 1.0
@@ -81,6 +85,7 @@ class GAConfig:
                 "stall_generations",
                 integer("stall_generations", self.stall_generations, 1, hint=" or None (off)"),
             )
+        put(self, "stall_rtol", number("stall_rtol", self.stall_rtol, 0.0))
         if self.time_budget_s is not None:
             put(
                 self,

@@ -12,9 +12,14 @@ from skycache import options
 START_KINDS = ("initial", "line", "hover", "two-phase", "random")
 """Generated start families (``nlp.starts``); user starts are passed to ``solve`` separately."""
 SEED_MAX = 2**63 - 1
-STATUSES = ("completed", "time_budget", "max_starts", "infeasible")
-"""Why a run stopped: every start solved, the wall-time budget ran out, the start cap was hit, or
-no start gave a point feasible by the reference."""
+STATUSES = ("completed", "stalled", "time_budget", "max_starts", "infeasible")
+"""Why a run stopped: every start solved, a UAV's starts stopped paying (``stall_starts``), the
+wall-time budget ran out, the start cap was hit, or no start gave a point feasible by the reference."""
+START_POWERS = ("pu-max", "ps-only")
+"""Power splits of the generated starts (``nlp.starts.start_powers``): Pu at Pu_max, or Pu = 0 and Ps at Ps_max."""
+FORMULATIONS = ("banded", "cumulative")
+"""How (29d) enters the NLP (``nlp.model``): a battery state per slot (banded Jacobian, the default)
+or prefix sums over the slots (dense lower-triangular Jacobian; kept to check the banded one against)."""
 
 
 @dataclass(frozen=True)
@@ -26,6 +31,7 @@ class NLPConfig:
     Attributes
     ----------
     kinds : tuple of str           start families, in the order they are solved (:data:`START_KINDS`)
+    powers : tuple of str          power splits each generated path is started with, in order (:data:`START_POWERS`)
     hover_points : int             ``hover`` starts: hover points evenly spaced from Ws to Wd (moved
                                    into the flight box), >= 1
     two_phase : int                ``two-phase`` starts: BS-dwell lengths tried, >= 1
@@ -41,9 +47,15 @@ class NLPConfig:
     time_budget_s : float | None   wall-time budget of the start loop [s], shared evenly by the UAVs
                                    (what one leaves passes to the next); a UAV takes no new start after
                                    its share, but always solves one; None = off
+    stall_starts : int | None      stop a UAV's starts after this many in a row that did not raise its
+                                   incumbent F by more than ``stall_rtol`` (relative); None = off
+    stall_rtol : float             the relative gain in F that counts as an improvement, >= 0
+    formulation : str              how (29d) enters the NLP, one of :data:`FORMULATIONS`: "banded" (a battery
+                                   state per slot, linear cost in N) or "cumulative" (prefix sums; to check against)
     """
 
-    kinds: tuple[str, ...] = ("initial", "line", "hover", "two-phase")
+    kinds: tuple[str, ...] = ("two-phase", "hover", "line", "initial")
+    powers: tuple[str, ...] = ("pu-max", "ps-only")
     hover_points: int = 5
     two_phase: int = 3
     random_starts: int = 0
@@ -55,12 +67,16 @@ class NLPConfig:
     lp_tau: bool = True
     seed: int = 0
     time_budget_s: float | None = None
+    stall_starts: int | None = 5
+    stall_rtol: float = 1e-6
+    formulation: str = "banded"
 
     def __post_init__(self) -> None:
         def put(name: str, value) -> None:
             object.__setattr__(self, name, value)
 
         put("kinds", start_kinds(self.kinds))
+        put("powers", names("powers", self.powers, START_POWERS, "power splits"))
         put("hover_points", integer("hover_points", self.hover_points, 1))
         put("two_phase", integer("two_phase", self.two_phase, 1))
         put("random_starts", integer("random_starts", self.random_starts, 0))
@@ -80,10 +96,17 @@ class NLPConfig:
                 number("time_budget_s", self.time_budget_s, 0.0, open_low=True, hint=" [s] or None (off)"),
             )
 
+        if self.stall_starts is not None:
+            put("stall_starts", integer("stall_starts", self.stall_starts, 1, hint=" or None (off)"))
+        put("stall_rtol", number("stall_rtol", self.stall_rtol, 0.0))
+        if not isinstance(self.formulation, str) or self.formulation not in FORMULATIONS:
+            raise refuse("formulation", self.formulation, f"must be one of {', '.join(FORMULATIONS)}")
+
     def to_dict(self) -> dict:
         """JSON-ready settings."""
         d = asdict(self)
         d["kinds"] = list(self.kinds)
+        d["powers"] = list(self.powers)
         return d
 
 
@@ -95,9 +118,14 @@ number = functools.partial(options.number, "NLP")
 
 def start_kinds(value) -> tuple[str, ...]:
     """A non-empty sequence of distinct names from :data:`START_KINDS`."""
-    rule = f"must be a non-empty list of distinct start kinds from {', '.join(START_KINDS)}"
+    return names("kinds", value, START_KINDS, "start kinds")
+
+
+def names(option: str, value, allowed: tuple[str, ...], what: str) -> tuple[str, ...]:
+    """A non-empty sequence of distinct names from ``allowed``."""
+    rule = f"must be a non-empty list of distinct {what} from {', '.join(allowed)}"
     if isinstance(value, (str, bytes)) or not isinstance(value, (tuple, list)) or not value:
-        raise refuse("kinds", value, rule)
-    if any(not isinstance(k, str) or k not in START_KINDS for k in value) or len(set(value)) != len(value):
-        raise refuse("kinds", value, rule)
+        raise refuse(option, value, rule)
+    if any(not isinstance(k, str) or k not in allowed for k in value) or len(set(value)) != len(value):
+        raise refuse(option, value, rule)
     return tuple(value)

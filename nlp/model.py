@@ -4,13 +4,24 @@ Every scenario value enters as a CasADi parameter (:data:`PARAMS`) or as a bound
 built solver is re-solved from many starts and for every scenario and scheme with the same N.
 Units inside the NLP are scaled to O(1): powers in mW, energies in mJ, data in Mbit.
 
-Decision vector ``x = [q (N+1, 3) row by row, tau (N), Pu (N) [mW], Ps (N) [mW]]``; the end
-points (29g), the flight box, (29e) and (29h) are variable bounds, and a scheme that fixes the
-altitude or the powers sets lower = upper bound (IPOPT removes fixed variables).
+Two formulations (:data:`FORMULATIONS`) with the same feasible set and optimum:
+
+- ``banded`` (the default): decision vector ``x = [q (N+1, 3) row by row, tau (N), Pu (N) [mW],
+  Ps (N) [mW], e (N) [mJ]]`` with the battery state ``e_n = e_{n-1} + E_h,n - E_tx,n - s E_fly,n``
+  (``e_0 = E0``) and (29d) as the bound ``e_n >= 0``; every energy row touches slot n and the
+  state before it only, so the constraint Jacobian and IPOPT's KKT matrix are banded (plus the
+  two dense rows (29b), (29c)) and a sparse factorisation costs O(N);
+- ``cumulative``: ``x`` without ``e``, (29d) as the N prefix sums ``sum_{i<=n} (s E_fly + E_tx - E_h)
+  <= E0``, so energy row n depends on every slot before it (a dense lower-triangular Jacobian,
+  O(N^2) non-zeros, whose factorisation fills in). Kept to check the banded one against.
+
+The end points (29g), the flight box, (29e) and (29h) are variable bounds, and a scheme that fixes
+the altitude or the powers sets lower = upper bound (IPOPT removes fixed variables).
 Constraint vector ``g`` (:data:`G_BLOCKS`), in this order:
 
 - ``speed`` (N): ``D[n]^2 <= (Vmax dt)^2``, (29f);
-- ``energy`` (N): ``sum_{i<=n} (s E_fly + E_tx - E_h) <= E0`` for every n, (29d) [mJ];
+- ``energy`` (N): banded ``e_n - e_{n-1} - (E_h - E_tx - s E_fly)_n = 0`` (29d with the bound on
+  ``e``), cumulative ``sum_{i<=n} (s E_fly + E_tx - E_h) <= E0`` [mJ];
 - ``29b`` (1): ``sum tau dt (Rd - Ru) <= c_r S`` [Mbit];
 - ``29c`` (1): ``sum tau dt Rd >= S`` [Mbit];
 - ``power`` (N): ``Pu + Ps <= P_max``, (29e) [mW].
@@ -32,6 +43,7 @@ import casadi as ca
 import numpy as np
 
 from skycache.kernels.numpy_backend import DIST_FLOOR
+from skycache.nlp.config import FORMULATIONS
 from skycache.scenario import Scenario
 
 HOVER_EPS = 1e-4
@@ -53,6 +65,7 @@ PARAMS = (
     "k1",
     "k2",
     "k3",
+    "E0",
     "Ws_x",
     "Ws_y",
     "Ws_z",
@@ -60,21 +73,31 @@ PARAMS = (
     "Wd_y",
     "Wd_z",
 )
-"""Names of the NLP parameter vector, in order (``harvest = mu w0 P_WPT`` [W m^alpha])."""
+"""Names of the NLP parameter vector, in order (``harvest = mu w0 P_WPT`` [W m^alpha], ``E0`` [mJ])."""
 G_BLOCKS = ("speed", "energy", "29b", "29c", "power")
 """Constraint blocks of ``g``, in order (module docstring)."""
 
 
 @dataclass(frozen=True)
 class Layout:
-    """Index slices of the decision vector and of the constraint vector for N slots."""
+    """Index slices of the decision vector and of the constraint vector for N slots and a formulation."""
 
     N: int
+    form: str = "banded"
+
+    def __post_init__(self) -> None:
+        if self.form not in FORMULATIONS:
+            raise ValueError(f"NLP formulation {self.form!r}: must be one of {', '.join(FORMULATIONS)}")
+
+    @property
+    def n_core(self) -> int:
+        """Length of ``[q, tau, Pu, Ps]``, the part of ``x`` shared by both formulations."""
+        return 3 * (self.N + 1) + 3 * self.N
 
     @property
     def n_x(self) -> int:
         """Length of the decision vector."""
-        return 3 * (self.N + 1) + 3 * self.N
+        return self.n_core + (self.N if self.form == "banded" else 0)
 
     @property
     def q(self) -> slice:
@@ -95,6 +118,11 @@ class Layout:
         start = 3 * (self.N + 1) + 2 * self.N
         return slice(start, start + self.N)
 
+    @property
+    def e(self) -> slice:
+        """The battery states ``e_1..e_N`` [mJ] (``banded`` only; empty for ``cumulative``)."""
+        return slice(self.n_core, self.n_x)
+
     def g_slices(self) -> dict[str, slice]:
         """Slices of ``g`` by block name (:data:`G_BLOCKS`)."""
         sizes = {"speed": self.N, "energy": self.N, "29b": 1, "29c": 1, "power": self.N}
@@ -109,9 +137,21 @@ class Layout:
         """Length of the constraint vector."""
         return 3 * self.N + 2
 
-    def pack(self, q: np.ndarray, tau: np.ndarray, Pu: np.ndarray, Ps: np.ndarray) -> np.ndarray:
-        """One UAV's ``q (N+1, 3)`` [m], ``tau, Pu, Ps (N,)`` ([W]) -> decision vector."""
-        return np.concatenate([np.ravel(q), tau, np.asarray(Pu) * MW, np.asarray(Ps) * MW])
+    def pack(
+        self, q: np.ndarray, tau: np.ndarray, Pu: np.ndarray, Ps: np.ndarray, p: np.ndarray | None = None
+    ) -> np.ndarray:
+        """One UAV's ``q (N+1, 3)`` [m], ``tau, Pu, Ps (N,)`` ([W]) -> decision vector.
+
+        ``banded`` needs the parameter vector ``p`` (:func:`parameter_values`): the battery states
+        are those the point implies (:func:`battery_function`), so the energy rows hold exactly.
+        """
+        core = np.concatenate([np.ravel(q), tau, np.asarray(Pu) * MW, np.asarray(Ps) * MW])
+        if self.form == "cumulative":
+            return core
+        if p is None:
+            raise ValueError("Layout.pack of the banded formulation needs the parameter vector p")
+        e = np.asarray(battery_function(self.N)(core, p)).ravel()
+        return np.concatenate([core, e])
 
     def unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Decision vector -> ``q (N+1, 3)`` [m], ``tau, Pu, Ps (N,)`` ([W])."""
@@ -136,21 +176,21 @@ def parameter_values(sc: Scenario) -> np.ndarray:
         "k1": sc.k1,
         "k2": sc.k2,
         "k3": sc.k3,
+        "E0": sc.E0 * MJ,
     }
     values.update({f"Ws_{a}": v for a, v in zip("xyz", sc.Ws)})
     values.update({f"Wd_{a}": v for a, v in zip("xyz", sc.Wd)})
     return np.array([values[k] for k in PARAMS], dtype=float)
 
 
-def _p1_expressions(N: int) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
-    """Symbolic ``x, p, f, g`` of P1 for one UAV and N slots (module docstring)."""
-    lay = Layout(N)
-    x = ca.SX.sym("x", lay.n_x)
-    p = ca.SX.sym("p", len(PARAMS))
+def _slot_terms(N: int, core: ca.SX, p: ca.SX) -> dict[str, ca.SX]:
+    """Per-slot pieces of P1 at ``core = [q, tau, Pu, Ps]``: ``D2`` (29f) [m^2], ``net`` = E_h - E_tx
+    - s E_fly [mJ] (29d), ``Rd``, ``Ru`` = tau dt Rd, tau dt Ru [Mbit] (22), (21), ``power`` [mW] (29e)."""
+    lay = Layout(N, "cumulative")
     P = {name: p[i] for i, name in enumerate(PARAMS)}
     dt = P["dt"]
-    q = ca.reshape(x[lay.q], 3, N + 1).T  # (N+1, 3)
-    tau, Pu, Ps = x[lay.tau], x[lay.Pu] / MW, x[lay.Ps] / MW  # [-], [W], [W]
+    q = ca.reshape(core[lay.q], 3, N + 1).T  # (N+1, 3)
+    tau, Pu, Ps = core[lay.tau], core[lay.Pu] / MW, core[lay.Ps] / MW  # [-], [W], [W]
     Ws = ca.horzcat(P["Ws_x"], P["Ws_y"], P["Ws_z"])
     Wd = ca.horzcat(P["Wd_x"], P["Wd_y"], P["Wd_z"])
     end = q[1:, :]
@@ -173,30 +213,58 @@ def _p1_expressions(N: int) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
     )  # (9)
     E_tx = tau * dt * (P["Pb"] + Pu)
     E_h = (1 - tau) * dt * P["harvest"] / dsu_a  # (7)
-    F = ca.sum1(tau * dt * Rd) * MBIT
-    U = ca.sum1(tau * dt * Ru) * MBIT
-    balance = ca.cumsum(P["fly_scale"] * E_fly + E_tx - E_h) * MJ
-    g = ca.vertcat(D2, balance, F - U, F, (Pu + Ps) * MW)
+    return {
+        "D2": D2,
+        "net": (E_h - E_tx - P["fly_scale"] * E_fly) * MJ,
+        "Rd": tau * dt * Rd * MBIT,
+        "Ru": tau * dt * Ru * MBIT,
+        "power": (Pu + Ps) * MW,
+        "E0": P["E0"],
+    }
+
+
+def _p1_expressions(N: int, form: str = "banded") -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """Symbolic ``x, p, f, g`` of P1 for one UAV, N slots and a formulation (module docstring)."""
+    lay = Layout(N, form)
+    x = ca.SX.sym("x", lay.n_x)
+    p = ca.SX.sym("p", len(PARAMS))
+    t = _slot_terms(N, x[: lay.n_core], p)
+    F, U = ca.sum1(t["Rd"]), ca.sum1(t["Ru"])
+    if form == "banded":
+        e = x[lay.e]
+        energy = e - ca.vertcat(t["E0"], e[:-1]) - t["net"]  # (29d): e_n = e_{n-1} + net_n
+    else:
+        energy = -ca.cumsum(t["net"])
+    g = ca.vertcat(t["D2"], energy, F - U, F, t["power"])
     return x, p, -F, g
 
 
 @lru_cache(maxsize=16)
-def p1_function(N: int) -> ca.Function:
+def battery_function(N: int) -> ca.Function:
+    """``(core, p) -> e (N)`` [mJ]: the battery states ``e_n = E0 + sum_{i<=n} (E_h - E_tx - s E_fly)`` of a point."""
+    core = ca.SX.sym("core", Layout(N).n_core)
+    p = ca.SX.sym("p", len(PARAMS))
+    t = _slot_terms(N, core, p)
+    return ca.Function("battery", [core, p], [t["E0"] + ca.cumsum(t["net"])], ["core", "p"], ["e"])
+
+
+@lru_cache(maxsize=16)
+def p1_function(N: int, form: str = "banded") -> ca.Function:
     """``(x, p) -> (f, g)`` of P1 for N slots as a plain CasADi function (to check the formulation)."""
-    x, p, f, g = _p1_expressions(N)
+    x, p, f, g = _p1_expressions(N, form)
     return ca.Function("p1_fg", [x, p], [f, g], ["x", "p"], ["f", "g"])
 
 
 @lru_cache(maxsize=16)
-def build_solver(N: int, max_iter: int, tol: float, print_level: int) -> ca.Function:
-    """IPOPT solver of P1 for N slots (cached: built once per N and option set in a process).
+def build_solver(N: int, max_iter: int, tol: float, print_level: int, form: str = "banded") -> ca.Function:
+    """IPOPT solver of P1 for N slots (cached: built once per N, option set and formulation in a process).
 
     Exact first and second derivatives by CasADi's algorithmic differentiation; the returned
     :class:`casadi.Function` takes ``x0, p, lbx, ubx, lbg, ubg`` (see :func:`bounds`). IPOPT keeps
     the variable bounds exact (``bound_relax_factor = 0``), so its answer needs no projection beyond
     rounding; the monotone barrier update was measured about twice as fast here as the adaptive one.
     """
-    x, p, f, g = _p1_expressions(N)
+    x, p, f, g = _p1_expressions(N, form)
     opts = {
         "print_time": False,
         "error_on_fail": False,
@@ -214,7 +282,12 @@ def build_solver(N: int, max_iter: int, tol: float, print_level: int) -> ca.Func
 
 
 def bounds(
-    sc: Scenario, altitude: float | None, Pu_fixed: float | None, Ps_fixed: float | None, margin: float
+    sc: Scenario,
+    altitude: float | None,
+    Pu_fixed: float | None,
+    Ps_fixed: float | None,
+    margin: float,
+    form: str = "banded",
 ) -> dict[str, np.ndarray]:
     """``lbx, ubx, lbg, ubg`` of one-UAV scenario ``sc`` under a scheme's fixed altitude/powers.
 
@@ -222,7 +295,7 @@ def bounds(
     constraint violations stay inside the reference's feasibility tolerance (MODEL.md section 5).
     """
     N = sc.N
-    lay = Layout(N)
+    lay = Layout(N, form)
     lo_q = np.tile(np.asarray(sc.box_lo, dtype=float), (N + 1, 1))
     hi_q = np.tile(np.asarray(sc.box_hi, dtype=float), (N + 1, 1))
     if altitude is not None:
@@ -234,10 +307,15 @@ def bounds(
     lbx[lay.tau], ubx[lay.tau] = 0.0, 1.0
     for sl, fixed, top in ((lay.Pu, Pu_fixed, sc.Pu_max), (lay.Ps, Ps_fixed, sc.Ps_max)):
         lbx[sl], ubx[sl] = (0.0, top * MW) if fixed is None else (fixed * MW, fixed * MW)
+    energy_margin = margin * max(1.0, sc.E0) * MJ
+    lbx[lay.e], ubx[lay.e] = energy_margin, np.inf  # (29d): e_n >= 0, tightened
     G = lay.g_slices()
     lbg, ubg = np.full(lay.n_g, -np.inf), np.full(lay.n_g, np.inf)
     ubg[G["speed"]] = (sc.step_max * (1.0 - margin)) ** 2
-    ubg[G["energy"]] = sc.E0 * MJ - margin * max(1.0, sc.E0) * MJ
+    if form == "banded":
+        lbg[G["energy"]] = ubg[G["energy"]] = 0.0
+    else:
+        ubg[G["energy"]] = sc.E0 * MJ - energy_margin
     ubg[G["29b"]] = sc.c_r * sc.S * MBIT * (1.0 - margin) - margin
     lbg[G["29c"]] = sc.S * MBIT * (1.0 + margin) + margin
     ubg[G["power"]] = sc.P_max * MW * (1.0 - margin)

@@ -166,11 +166,13 @@ def fixed_by_scheme(scheme: Scheme, sol: Solution) -> Solution:
 def start_points(
     scheme: Scheme, m: int, config: NLPConfig, problem: UAVProblem, user: list[Solution]
 ) -> list[tuple[str, Point]]:
-    """UAV ``m``'s starts: the generated paths (tau from the LP) followed by the user's."""
-    Pu, Ps = start_powers(scheme, scheme.scenario.N)
+    """UAV ``m``'s starts: every generated path with every power split (kind ``"<path>/<split>"``,
+    tau from the LP at that path and powers without (29c)), path by path, then the user's."""
+    powers = start_powers(scheme, scheme.scenario.N, config.powers)
     out = [
-        (kind, Point(q, problem.start_tau(q, Pu, Ps), Pu.copy(), Ps.copy()))
+        (f"{kind}/{name}", Point(q, problem.start_tau(q, Pu, Ps), Pu.copy(), Ps.copy()))
         for kind, q in generated_paths(scheme, m, config)
+        for name, Pu, Ps in powers
     ]
     for sol in user:
         s = fixed_by_scheme(scheme, sol)
@@ -268,7 +270,7 @@ def assemble(
         if INTERRUPTED in stops
         else "infeasible"
         if not bool(np.all(evaluation.feasible))
-        else next((s for s in ("time_budget", "max_starts") if s in stops), "completed")
+        else next((s for s in ("time_budget", "max_starts", "stalled") if s in stops), "completed")
     )
     info = {
         "config": config.to_dict(),

@@ -12,7 +12,8 @@ exactly at slot N. Families (``NLPConfig.kinds``):
   near the sink, where (22) is largest; the BS dwell is varied;
 - ``random``: one hover point drawn uniformly in the box (``NLPConfig.seed``).
 
-Powers start at their bounds (or at the scheme's fixed values); tau is set by the caller.
+Each path is tried with each power split of ``NLPConfig.powers`` (:func:`start_powers`; a scheme's
+fixed powers otherwise); tau is set by the caller.
 """
 
 from __future__ import annotations
@@ -71,13 +72,24 @@ def anchor_points(scheme: Scheme) -> tuple[np.ndarray, np.ndarray]:
     return pts[0], pts[1]
 
 
-def start_powers(scheme: Scheme, N: int) -> tuple[np.ndarray, np.ndarray]:
-    """Pu, Ps (N,) [W] of a start: the scheme's fixed powers, else Pu_max and min(Ps_max, P_max - Pu)."""
+def start_powers(scheme: Scheme, N: int, names: tuple[str, ...]) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """``(name, Pu, Ps)`` (N,) [W] of each power split in ``names`` (:data:`START_POWERS`); a scheme
+    with fixed powers has one, ``("fixed", Pu, Ps)``.
+
+    ``pu-max``: ``Pu = Pu_max``, ``Ps = min(Ps_max, P_max - Pu)``; ``ps-only``: ``Pu = 0``,
+    ``Ps = min(Ps_max, P_max)``. Pu costs the UAV's battery (E_tx in (29d)) and Ps does not, so
+    where harvesting binds the optimum can have Pu = 0 (reference preset, T = 20 s), elsewhere
+    Pu_max (T = 40 s): neither split's start reaches the best optimum everywhere.
+    """
     sc = scheme.scenario
     if scheme.fixed_powers:
-        return np.full(N, scheme.Pu), np.full(N, scheme.Ps)
+        return [("fixed", np.full(N, scheme.Pu), np.full(N, scheme.Ps))]
     Pu = min(sc.Pu_max, sc.P_max)
-    return np.full(N, Pu), np.full(N, max(0.0, min(sc.Ps_max, sc.P_max - Pu)))
+    splits = {
+        "pu-max": (np.full(N, Pu), np.full(N, max(0.0, min(sc.Ps_max, sc.P_max - Pu)))),
+        "ps-only": (np.zeros(N), np.full(N, min(sc.Ps_max, sc.P_max))),
+    }
+    return [(name, *splits[name]) for name in names]
 
 
 def generated_paths(scheme: Scheme, m: int, config: NLPConfig) -> list[tuple[str, np.ndarray]]:

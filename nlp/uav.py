@@ -76,11 +76,15 @@ class UAVProblem:
 
     def __init__(self, scheme: Scheme, m: int, config: NLPConfig) -> None:
         self.sc = scheme.scenario.uav(m)
-        self.layout = Layout(self.sc.N)
+        self.layout = Layout(self.sc.N, config.formulation)
         self.config = config
-        self.solver = build_solver(self.sc.N, config.max_iter, config.tol, config.print_level)
+        self.solver = build_solver(
+            self.sc.N, config.max_iter, config.tol, config.print_level, config.formulation
+        )
         self.p = parameter_values(self.sc)
-        self.bounds = bounds(self.sc, scheme.altitude, scheme.Pu, scheme.Ps, config.margin)
+        self.bounds = bounds(
+            self.sc, scheme.altitude, scheme.Pu, scheme.Ps, config.margin, config.formulation
+        )
         self.no_29c = dict(self.bounds, lbg=self.bounds["lbg"].copy())
         self.no_29c["lbg"][self.layout.g_slices()["29c"]] = -np.inf
 
@@ -93,7 +97,9 @@ class UAVProblem:
         """IPOPT from ``start``; returns the projected answer and ``{status, iterations, objective, seconds}``."""
         t0 = time.perf_counter()
         x0 = np.clip(
-            self.layout.pack(start.q, start.tau, start.Pu, start.Ps), self.bounds["lbx"], self.bounds["ubx"]
+            self.layout.pack(start.q, start.tau, start.Pu, start.Ps, self.p),
+            self.bounds["lbx"],
+            self.bounds["ubx"],
         )
         out = self.solver(x0=x0, p=self.p, **(self.no_29c if drop_29c else self.bounds))
         stats = self.solver.stats()
@@ -136,6 +142,18 @@ class UAVProblem:
         return np.full(self.sc.N, 0.5) if tau is None else tau
 
 
+def paid(best: Point, before: Point | None, rtol: float) -> bool:
+    """Whether a start paid: it gave the first feasible point, or raised F above ``(1 + rtol)`` x the
+    incumbent's before it (an infeasible incumbent: any better GA fitness)."""
+    if before is None or best is before:
+        return before is None
+    if best.feasible != before.feasible:
+        return best.feasible
+    if best.feasible:
+        return best.F > before.F * (1.0 + rtol)
+    return best.fitness > before.fitness
+
+
 def solve_uav(
     problem: UAVProblem,
     m: int,
@@ -155,6 +173,7 @@ def solve_uav(
     records: list[dict] = []
     history: list[float] = []
     stopped, nlp_s, iterations = "completed", 0.0, 0
+    idle = 0  # starts in a row that did not raise the incumbent by more than stall_rtol
     for k, (kind, start) in enumerate(starts):
         if interrupted():
             stopped = INTERRUPTED
@@ -165,6 +184,10 @@ def solve_uav(
         if cfg.max_starts is not None and k >= cfg.max_starts:
             stopped = "max_starts"
             break
+        if cfg.stall_starts is not None and idle >= cfg.stall_starts:
+            stopped = "stalled"
+            break
+        before = best
         start.judged(sc)
         point, info = problem.nlp(start)
         if info["status"] in INFEASIBLE_STATUSES:
@@ -180,6 +203,7 @@ def solve_uav(
         for cand in (start, point):
             if cand.better_than(best):
                 best = cand
+        idle = 0 if paid(best, before, cfg.stall_rtol) else idle + 1
         info.update(
             kind=kind,
             start_mbit=start.F * 1e-6,

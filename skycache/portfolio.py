@@ -2,8 +2,11 @@
 
 Stages, in order (docs/solvers.md gives the measurements behind the defaults):
 
-1. the seed solvers (:func:`seed_solvers`), through the registry: the GA for ``ga_generations``
-   generations on the call's backend and device, the BCD with its defaults (on numpy);
+1. the seed solvers (:func:`seed_solvers`), through the registry: the GA for at most
+   ``ga_generations`` generations on the call's backend and device, stopped once it stops paying
+   (the stall rule: ``ga_stall_generations`` generations without raising the seed's best total
+   fitness by more than the relative ``ga_stall_rtol``; :class:`skycache.ga.GAConfig`'s
+   ``stall_generations``/``stall_rtol``), the BCD with its defaults (on numpy);
 2. each seed's solution polished by :func:`skycache.nlp.polish` (the exact LP for tau, then IPOPT
    from there);
 3. the multi-start NLP (:func:`skycache.nlp.solve`) from its generated starts ``nlp_kinds``, with
@@ -50,7 +53,11 @@ class PortfolioConfig:
     seeds : tuple of str | None    seed solvers run first, in order, distinct names from :data:`SEED_SOLVERS`
                                    (may be empty); None = the GA on a device backend (Warp, Taichi), the
                                    BCD on numpy (:func:`seed_solvers`)
-    ga_generations : int           generations of the GA seed run, >= 1 (the GA's own default)
+    ga_generations : int           generations of the GA seed run at most, >= 1 (the GA's own default)
+    ga_stall_generations : int | None  stop the GA seed after this many generations without a gain of more
+                                   than ``ga_stall_rtol`` (relative) in its best total fitness, >= 1;
+                                   None = run all ``ga_generations``
+    ga_stall_rtol : float          the relative gain that counts for ``ga_stall_generations``, >= 0
     nlp_kinds : tuple of str       generated start families of the NLP stage, distinct names from
                                    :data:`skycache.nlp.config.START_KINDS`; empty = no NLP stage (then ``seeds`` must not be empty)
     hover_points : int             the NLP's ``hover`` starts, >= 1
@@ -63,6 +70,8 @@ class PortfolioConfig:
 
     seeds: tuple[str, ...] | None = None
     ga_generations: int = 10_000
+    ga_stall_generations: int | None = 500
+    ga_stall_rtol: float = 1e-4
     nlp_kinds: tuple[str, ...] = ("two-phase", "hover")
     hover_points: int = 2
     two_phase: int = 3
@@ -79,6 +88,17 @@ class PortfolioConfig:
                 "portfolio options seeds and nlp_kinds are both empty: the portfolio needs a stage"
             )
         put(self, "ga_generations", _integer("ga_generations", self.ga_generations, 1))
+        if self.ga_stall_generations is not None:
+            put(self, "ga_stall_generations", _integer("ga_stall_generations", self.ga_stall_generations, 1))
+        rtol = self.ga_stall_rtol
+        if not (
+            isinstance(rtol, (int, float, np.integer, np.floating))
+            and not isinstance(rtol, (bool, np.bool_))
+            and math.isfinite(float(rtol))
+            and rtol >= 0
+        ):
+            raise ConfigError(f"portfolio option ga_stall_rtol = {rtol!r}: must be a finite number >= 0")
+        put(self, "ga_stall_rtol", float(rtol))
         put(self, "hover_points", _integer("hover_points", self.hover_points, 1))
         put(self, "two_phase", _integer("two_phase", self.two_phase, 1))
         put(self, "seed", _integer("seed", self.seed, 0, SEED_MAX))
@@ -132,6 +152,50 @@ def seed_solvers(config: PortfolioConfig, backend: str) -> tuple[str, ...]:
     return ("bcd",) if backend == "numpy" else ("ga",)
 
 
+GA_SECONDS_PER_INDIVIDUAL_SLOT = {"numpy": 7.1e-7, "warp": 4.4e-7, "taichi": 5.7e-7}
+"""Measured seconds per generation, individual, slot and UAV of the GA seed (sep-CMA-ES, classic
+engines on the 2-core CPU: 5.7, 3.48, 4.57 ms per generation at I = 100, N = 40, M = 2); a GPU is faster."""
+
+
+def estimate(scheme: Scheme, config: PortfolioConfig | None = None, backend: str = "numpy"):
+    """Estimated time (at most: the GA may stall earlier) and peak memory of :func:`solve`, as a
+    :class:`skycache.nlp.estimate.Estimate`; the BCD seed has no cost model and is named in ``detail``."""
+    from skycache.ga.config import GAConfig
+    from skycache.ga.limits import batch_bytes
+    from skycache.nlp.config import NLPConfig
+    from skycache.nlp.estimate import Estimate
+    from skycache.nlp.estimate import estimate as nlp_estimate
+
+    config = config or PortfolioConfig()
+    sc = scheme.scenario
+    seconds, peak, parts = 0.0, 0, []
+    for name in seed_solvers(config, backend):
+        polish = nlp_estimate(scheme, NLPConfig(kinds=("line",)))  # one start per UAV
+        seconds += polish.seconds
+        if name == "ga":
+            population = GAConfig().population
+            per_generation = GA_SECONDS_PER_INDIVIDUAL_SLOT.get(backend, 7.1e-7) * population * sc.N * sc.M
+            seconds += per_generation * config.ga_generations
+            peak = max(peak, batch_bytes(sc.M, population, sc.N))
+            parts.append(
+                f"GA seed <= {config.ga_generations} generations (~{per_generation * 1e3:.2g} ms each)"
+            )
+        else:
+            parts.append("BCD seed (not estimated)")
+        parts.append("polish (1 start per UAV)")
+    if config.nlp_kinds:
+        nlp = nlp_estimate(
+            scheme,
+            NLPConfig(kinds=config.nlp_kinds, hover_points=config.hover_points, two_phase=config.two_phase),
+        )
+        seconds += nlp.seconds
+        peak = max(peak, nlp.peak_bytes)
+        parts.append(f"NLP: {nlp.detail}")
+    if config.time_budget_s is not None:
+        seconds = min(seconds, config.time_budget_s)
+    return Estimate(seconds=seconds, peak_bytes=int(peak), detail="; ".join(parts))
+
+
 # ---------------------------------------------------------------------- the solver face
 def solve(
     scheme: Scheme,
@@ -165,6 +229,8 @@ def solve(
         if name == "ga":
             settings = {
                 "max_generations": config.ga_generations,
+                "stall_generations": config.ga_stall_generations,
+                "stall_rtol": config.ga_stall_rtol,
                 "seed": config.seed,
                 "time_budget_s": None if config.time_budget_s is None else config.time_budget_s / 2,
             }

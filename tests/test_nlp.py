@@ -9,9 +9,12 @@ import pytest
 from skycache.errors import BackendUnavailableError, ConfigError, SolutionFileError
 from skycache.kernels.numpy_backend import evaluate, evaluate_solution
 from skycache.nlp import NLPConfig, polish, run_nlp, solve
+from skycache.nlp.config import FORMULATIONS
 from skycache.nlp.model import HOVER_EPS, MBIT, MJ, Layout, build_solver, p1_function, parameter_values
+from skycache.nlp.solver import start_points
 from skycache.nlp.starts import generated_paths, stop_path
 from skycache.nlp.tau_lp import tau_lp
+from skycache.nlp.uav import UAVProblem
 from skycache.scenario import Scenario
 from skycache.schemes import SCHEMES, make_scheme
 from skycache.solution import Solution
@@ -38,8 +41,11 @@ def test_nlp_functions_equal_the_reference(scenario):
     N = sc.N
     q = rng.uniform(sc.box_lo, sc.box_hi, size=(N + 1, 3))
     tau, Pu, Ps = rng.uniform(0, 1, N), rng.uniform(0, sc.Pu_max, N), rng.uniform(0, sc.Ps_max, N)
-    lay = Layout(N)
-    f, g = (np.asarray(v).ravel() for v in p1_function(N)(lay.pack(q, tau, Pu, Ps), parameter_values(sc)))
+    lay = Layout(N, "cumulative")
+    f, g = (
+        np.asarray(v).ravel()
+        for v in p1_function(N, "cumulative")(lay.pack(q, tau, Pu, Ps), parameter_values(sc))
+    )
     ev = evaluate(sc, q[None], tau[None], Pu[None], Ps[None])
     G = lay.g_slices()
     assert -f[0] == pytest.approx(ev.throughput[0] * MBIT, rel=1e-12)
@@ -51,6 +57,53 @@ def test_nlp_functions_equal_the_reference(scenario):
     slack = np.cumsum(sc.flight_energy_scale * sc.k3 * ev.D[0] * HOVER_EPS**2 / (2 * sc.dt**2)) * MJ
     assert np.all(g[G["energy"]] >= spent - 1e-12) and np.all(g[G["energy"]] <= spent + slack + 1e-12)
     np.testing.assert_allclose(g[G["power"]], (Pu + Ps) * 1e3, rtol=1e-12)
+
+
+@pytest.mark.parametrize("E0", [0.0, 0.7])
+def test_banded_rows_are_the_cumulative_rows_at_the_implied_battery_states(scenario, E0):
+    """At the battery states a point implies, the banded energy rows vanish, e_n = E0 - (cumulative row n)
+    and every other row and the objective are the cumulative formulation's."""
+    rng = np.random.default_rng(5)
+    sc = scenario.uav(1).replace(E0=E0)
+    N, p = sc.N, parameter_values(sc)
+    q = rng.uniform(sc.box_lo, sc.box_hi, size=(N + 1, 3))
+    tau, Pu, Ps = rng.uniform(0, 1, N), rng.uniform(0, sc.Pu_max, N), rng.uniform(0, sc.Ps_max, N)
+    banded, cumulative = Layout(N, "banded"), Layout(N, "cumulative")
+    x = banded.pack(q, tau, Pu, Ps, p)
+    f_b, g_b = (np.asarray(v).ravel() for v in p1_function(N, "banded")(x, p))
+    f_c, g_c = (
+        np.asarray(v).ravel() for v in p1_function(N, "cumulative")(cumulative.pack(q, tau, Pu, Ps), p)
+    )
+    G = banded.g_slices()
+    assert f_b[0] == f_c[0]
+    np.testing.assert_allclose(g_b[G["energy"]], 0.0, atol=1e-9)
+    np.testing.assert_allclose(x[banded.e], E0 * MJ - g_c[G["energy"]], rtol=1e-12, atol=1e-9)
+    for name in ("speed", "29b", "29c", "power"):
+        np.testing.assert_array_equal(g_b[G[name]], g_c[G[name]])
+    for part, value in zip(banded.unpack(x), (q, tau, Pu, Ps)):
+        np.testing.assert_allclose(part, value, rtol=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("preset", "overrides"), [("reference", {"S": 20e6}), ("paper", {"E0": 20.0, "S": 5e6})]
+)
+@pytest.mark.parametrize("name", SCHEMES)
+def test_banded_and_cumulative_formulations_share_their_optimum(preset, overrides, name):
+    """IPOPT's answer in one formulation is a local optimum of the other: started there, the other
+    returns the same objective and point to IPOPT's tolerance (every preset and scheme; the paper
+    preset with E0 = 20 J, as with E0 = 0 it is infeasible in slot 1)."""
+    scheme = make_scheme(Scenario.preset(preset, T=T_SMALL, **overrides), name, 5.0)
+    problems = {form: UAVProblem(scheme, 0, NLPConfig(formulation=form)) for form in FORMULATIONS}
+    start = start_points(scheme, 0, NLPConfig(kinds=("two-phase",), two_phase=1), problems["banded"], [])[0][
+        1
+    ]
+    for form, other in (("banded", "cumulative"), ("cumulative", "banded")):
+        point, info = problems[form].nlp(start)
+        again, info_again = problems[other].nlp(point)
+        assert info["status"] == info_again["status"] == "Solve_Succeeded"
+        assert info_again["objective_mbit"] == pytest.approx(info["objective_mbit"], rel=1e-6)
+        assert point.judged(problems[form].sc).feasible and again.judged(problems[other].sc).feasible
+        assert again.F == pytest.approx(point.F, rel=1e-6)
 
 
 def test_solver_is_built_once_per_N(scenario):
@@ -115,11 +168,11 @@ def test_never_below_the_best_start_or_answer(com):
 
 def test_a_user_start_is_kept_when_ipopt_cannot_improve_on_it(scenario, com):
     """With one IPOPT iteration per start, the result still equals the (better) user start."""
-    weak = NLPConfig(kinds=("line",), max_iter=1, lp_tau=False)
+    weak = NLPConfig(kinds=("line",), powers=("pu-max",), max_iter=1, lp_tau=False)
     result = run_nlp(scenario, weak, starts=[com.solution])
     assert bool(result.evaluation.feasible.all())
     assert np.all(result.throughput >= com.throughput)
-    assert [s["kind"] for s in result.info["uav"][0]["starts"]] == ["line", "user"]
+    assert [s["kind"] for s in result.info["uav"][0]["starts"]] == ["line/pu-max", "user"]
 
 
 def test_tau_lp_never_lowers_F(scenario):
@@ -260,3 +313,68 @@ def test_result_saves_as_strict_json(com, tmp_path):
     summary = json.loads(paths["summary"].read_text())
     assert summary["algorithm"] == "nlp" and summary["solver"]["config"]["kinds"] == list(FAST.kinds)
     assert summary["total_throughput_mbit"] == pytest.approx(com.total_throughput / 1e6)
+
+
+# ---------------------------------------------------------------------- starts that stop paying, estimate
+def test_starts_stop_after_stall_starts_that_did_not_pay(scenario):
+    """With stall_starts = 1 a UAV stops at its first start that did not raise the incumbent by more
+    than stall_rtol: every earlier start paid, and the last one solved did not."""
+    config = NLPConfig(kinds=("hover",), hover_points=5, stall_starts=1)
+    result = solve(make_scheme(scenario, "com"), config)
+    for uav in result.info["uav"]:
+        best, paid = 0.0, []
+        for s in uav["starts"]:
+            F = max(
+                [best]
+                + [s[k] for k, ok in (("start_mbit", "start_feasible"), ("F_mbit", "feasible")) if s[ok]]
+            )
+            paid.append(F > best * (1 + config.stall_rtol))
+            best = F
+        assert all(paid[:-1])
+        if uav["stopped"] == "stalled":
+            assert not paid[-1] and len(paid) < 5 * len(config.powers)
+        else:
+            assert len(paid) == 5 * len(config.powers)
+    assert result.status in ("stalled", "completed") and bool(result.evaluation.feasible.all())
+
+
+def test_every_path_is_started_with_every_power_split(scenario):
+    scheme = make_scheme(scenario, "com")
+    config = NLPConfig(kinds=("line", "two-phase"), two_phase=2, stall_starts=None)
+    problem = UAVProblem(scheme, 0, config)
+    starts = start_points(scheme, 0, config, problem, [])
+    assert [k for k, _ in starts] == [
+        f"{p}/{s}" for p in ("line", "two-phase", "two-phase") for s in config.powers
+    ]
+    by_split = {k.split("/")[1]: p for k, p in starts[:2]}
+    assert np.all(by_split["pu-max"].Pu == scenario.Pu_max) and np.all(by_split["ps-only"].Pu == 0.0)
+    assert np.all(by_split["ps-only"].Ps == min(scenario.Ps_max, scenario.P_max))
+    fixed = make_scheme(scenario, "2d-2uav", 5.0)
+    assert [k for k, _ in start_points(fixed, 0, config, UAVProblem(fixed, 0, config), [])][:1] == [
+        "line/fixed"
+    ]
+
+
+def test_the_estimate_counts_every_start_and_grows_with_N(scenario):
+    from skycache.nlp.estimate import estimate, start_seconds
+
+    scheme = make_scheme(scenario, "com")
+    full = estimate(scheme, NLPConfig())
+    one = estimate(scheme, NLPConfig(max_starts=1))
+    n_paths = len(generated_paths(scheme, 0, NLPConfig()))
+    assert f"{2 * 2 * n_paths} IPOPT starts" in full.detail and "2 IPOPT starts" in one.detail
+    assert full.seconds > one.seconds > 0 and full.peak_bytes == one.peak_bytes > 0
+    longer = estimate(make_scheme(scenario.replace(T=20 * T_SMALL), "com"), NLPConfig())
+    assert longer.seconds > full.seconds and longer.peak_bytes > full.peak_bytes
+    assert start_seconds(400, "cumulative") > start_seconds(400, "banded")
+
+
+def test_solve_dry_run_prints_the_estimate_and_writes_nothing(capsys, tmp_path):
+    from skycache.cli import main
+
+    out = tmp_path / "run"
+    assert main(["solve", "--algo", "nlp", "--set", "T=200", "--dry-run", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "would run: nlp on numpy/cpu, scheme com, M = 2 UAVs, N = 400 slots" in text
+    assert "estimate: ~" in text and "IPOPT starts" in text and "MiB" in text
+    assert not out.exists()

@@ -153,8 +153,46 @@ def test_the_command_line_flags_build_the_config():
     assert config_from_args(get_solver("best"), args) == PortfolioConfig(
         seeds=("bcd", "ga"), ga_generations=50, nlp_kinds=("two-phase", "line"), seed=4, time_budget_s=30.0
     )
-    with pytest.raises(ConfigError, match="option seeds"):
+    with pytest.raises(ConfigError, match="--best-seeds"):
         config_from_args(
             get_solver("best"),
             build_parser().parse_args(["solve", "--algo", "best", "--best-seeds", "ga,nlp"]),
         )
+
+
+def test_the_ga_seed_stops_when_it_stops_paying():
+    """The GA stage stops once its best total fitness gained no more than ga_stall_rtol over
+    ga_stall_generations generations; without the rule it runs every generation."""
+    scheme = make_scheme(SMALL, "com")
+    kwargs = {"seeds": ("ga",), "ga_generations": 3000, "nlp_kinds": (), "seed": 1}
+    stalled = portfolio_solve(scheme, PortfolioConfig(ga_stall_generations=50, ga_stall_rtol=1e-2, **kwargs))
+    assert stalled.info["stages"]["ga"]["iterations"] < 3000
+    ga = solve(
+        "ga",
+        scheme,
+        get_solver("ga").make_config(
+            {"max_generations": 3000, "seed": 1, "stall_generations": 50, "stall_rtol": 1e-2}
+        ),
+        certify=False,
+    )
+    assert ga.status == "stall" and ga.iterations == stalled.info["stages"]["ga"]["iterations"]
+    history = np.asarray(ga.history)
+    gens = np.asarray(ga.info["history_generations"])
+    last = gens[-1]
+    # no gain above 1 % within the last 50 generations
+    window = history[gens >= last - 50]
+    assert window[-1] <= window[0] * (1 + 1e-2)
+    with pytest.raises(ConfigError, match="option ga_stall_rtol"):
+        PortfolioConfig(ga_stall_rtol=-1.0)
+    with pytest.raises(ConfigError, match="option ga_stall_generations"):
+        PortfolioConfig(ga_stall_generations=0)
+
+
+def test_the_estimate_names_each_stage():
+    from skycache.portfolio import estimate
+
+    est = estimate(make_scheme(SMALL, "com"), PortfolioConfig(), "warp")
+    assert "GA seed <= 10000 generations" in est.detail and "NLP:" in est.detail and est.seconds > 0
+    assert (
+        "BCD seed (not estimated)" in estimate(make_scheme(SMALL, "com"), PortfolioConfig(), "numpy").detail
+    )

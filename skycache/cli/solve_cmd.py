@@ -106,6 +106,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plot", action="store_true", help="also write trajectories.png")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="print what would run and its estimated time and memory, then stop (solves nothing, writes nothing)",
+    )
+    p.add_argument(
         "--json",
         action="store_true",
         help="print the summary as JSON on stdout (nothing else goes to stdout)",
@@ -128,6 +133,11 @@ def run(args: argparse.Namespace) -> int:
             check_ga_size(scheme, config.population)
         except ConfigError as exc:
             raise name_the_flags(exc, args) from None
+    if args.dry_run:
+        from skycache.cli.dry_run import dry_run_lines
+
+        print("\n".join(dry_run_lines(entry, scheme, config, backend, device)))
+        return 0
     folder = (
         given_run_folder(args.out, args.overwrite) if args.out else new_run_folder(entry.name, args.scheme)
     )

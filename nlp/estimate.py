@@ -1,0 +1,77 @@
+"""Cost model of the direct NLP: time and peak memory of a solve, estimated before it runs.
+
+Measured on the project's 2-core CPU (docs/nlp.md, "Where the time goes") for the ``banded``
+formulation: a start costs about ``ITERATIONS_PER_SLOT x N`` IPOPT iterations of about
+``SECONDS_PER_ITERATION_SLOT x N`` CPU seconds each (a banded KKT factorisation and the function
+evaluations are O(N) per iteration), so about ``c N^2`` per start; building the solver (CasADi's
+symbolic derivatives) costs about ``BUILD_SECONDS_PER_SLOT x N``. The ``cumulative`` formulation
+factors a dense lower-triangular Jacobian: its per-iteration cost is taken as O(N^2).
+Memory: the Python process with CasADi loaded plus an O(N) KKT system (O(N^2) for ``cumulative``).
+The figures are CPU seconds of one core without other load; a loaded machine's wall time is
+longer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from skycache.nlp.config import NLPConfig
+from skycache.nlp.starts import generated_paths, start_powers
+from skycache.schemes import Scheme
+
+ITERATIONS_PER_SLOT = 2.3
+"""IPOPT iterations of one start per slot (measured 1.0-2.4 at N = 40..400 from two starts; the upper end)."""
+SECONDS_PER_ITERATION = 2.5e-4
+SECONDS_PER_ITERATION_SLOT = 2.6e-5
+"""CPU seconds of one IPOPT iteration, ``SECONDS_PER_ITERATION + SECONDS_PER_ITERATION_SLOT x N``
+(``banded``; measured 1.34, 2.75, 5.37 ms at N = 40, 100, 200)."""
+BUILD_SECONDS_PER_SLOT = 2.2e-3
+"""CPU seconds to build the solver per slot (CasADi's exact Hessian), once per N in a process
+(measured 0.08, 0.20, 0.43 s at N = 40, 100, 200)."""
+BASE_BYTES = 100 * 2**20
+"""Resident memory of a process with skycache, numpy, scipy and CasADi loaded [bytes] (measured 107 MiB
+at N = 40)."""
+BYTES_PER_SLOT = 170 * 2**10
+"""Peak memory per slot of the ``banded`` solver (KKT factors, CasADi work arrays) [bytes] (peak
+resident 107, 116, 133 MiB at N = 40, 100, 200)."""
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """An estimated run: ``seconds`` (CPU of one core, no other load), ``peak_bytes`` and what it counts."""
+
+    seconds: float
+    peak_bytes: int
+    detail: str
+
+
+def start_seconds(N: int, formulation: str = "banded") -> float:
+    """Estimated CPU seconds of one IPOPT start for one UAV of N slots."""
+    per_iteration = SECONDS_PER_ITERATION + SECONDS_PER_ITERATION_SLOT * N
+    if formulation == "cumulative":
+        per_iteration *= max(1.0, N / 40.0)  # the dense triangle: O(N^2) per iteration
+    return ITERATIONS_PER_SLOT * N * per_iteration
+
+
+def estimate(scheme: Scheme, config: NLPConfig | None = None, extra_starts: int = 0) -> Estimate:
+    """Estimated time and peak memory of :func:`skycache.nlp.solve` on ``scheme`` (module docstring).
+
+    Every generated start of every UAV is counted (``config.max_starts`` caps them; the stall rule
+    ``stall_starts`` can only make a run shorter), plus ``extra_starts`` per UAV (user starts).
+    """
+    config = config or NLPConfig()
+    sc = scheme.scenario
+    N, M = sc.N, sc.M
+    splits = len(start_powers(scheme, N, config.powers))
+    starts = [len(generated_paths(scheme, m, config)) * splits + extra_starts for m in range(M)]
+    if config.max_starts is not None:
+        starts = [min(k, config.max_starts) for k in starts]
+    total = sum(starts)
+    seconds = BUILD_SECONDS_PER_SLOT * N + total * start_seconds(N, config.formulation)
+    per_slot = BYTES_PER_SLOT * (N if config.formulation == "cumulative" else 1)
+    peak = BASE_BYTES + per_slot * N
+    detail = (
+        f"{total} IPOPT starts ({', '.join(map(str, starts))} per UAV) of N = {N} slots, "
+        f"{config.formulation} formulation, ~{start_seconds(N, config.formulation):.2g} s each"
+    )
+    return Estimate(seconds=seconds, peak_bytes=int(peak), detail=detail)
