@@ -23,7 +23,14 @@ one line `skycache: error: ...` on stderr and exit code 2 (an unknown option nam
 whose `--help` lists the options); Ctrl-C ends a command with exit code 130 and one line
 (`skycache solve` saves the GA's best solution so far, `skycache bench` keeps every finished case);
 `skycache solve` exits with 3 when its result has no feasible point for every UAV (the files are
-written and the last line names each failed constraint). Progress goes to stderr as one bar per
+written and the last line names each failed constraint). Every file or folder argument is checked by
+one helper (`skycache.paths`) before any work: binary or empty, a folder where a file is expected or
+the reverse, a path below a regular file, a link loop, a device, unreadable or unwritable is one line
+naming the argument, exit code 2 (missing parents of an output are created). When the reader of
+stdout goes away (`| head`) a command ends silently with exit code 141 (128 + SIGPIPE, as any Unix
+tool); a full stdout (`> /dev/full`) is one line and exit code 2; a closed one (`>&-`) is refused
+before any work, exit code 2. Error messages name the option typed (`--population`, not the
+config field `population`). Progress goes to stderr as one bar per
 named stage (the portfolio: GA seed, polish, NLP starts), each counted in its own unit, or as plain
 lines where stderr is no terminal; solver warnings are counted in the result (summary.json
 `warnings`) and the summary line, never printed raw. `--backend auto` (the default of `solve`) takes,
