@@ -1,4 +1,4 @@
-"""One GPU session's measurements of the GA engines: fused against classic, Warp and Taichi (docs/ga.md).
+"""One GPU session's measurements of the device GA engines, Warp and Taichi, for each operator set (docs/ga.md).
 
 Run from the repository root; skycache need not be installed (the source tree is imported directly)::
 
@@ -8,16 +8,16 @@ Run from the repository root; skycache need not be installed (the source tree is
 Phases, in order of importance, each skipped once the time budget (``--budget``, seconds) is spent:
 
 1. environment: versions, device, device-to-device copy bandwidth (:mod:`bench.bandwidth`);
-2. agreement: fused against classic from the same initial population (identical genes on a CPU);
+2. agreement: Warp against Taichi from the same initial population (the same draws and arithmetic);
 3. per generation at paper scale (I = 100, N = 40, M = 2, B = 2): ms per generation with the driver's
    pattern (``run(history_every)``) and as one long ``run``; then B = 1000 populations and the ratio;
-4. ``run_ga`` for 10,000 generations, end to end, in a fresh process per engine (warm JIT cache);
-5. quality: best total throughput over 20 seeds at T = 20 s, 10,000 generations, fused against classic;
+4. ``run_ga`` for 10,000 generations, end to end, in a fresh process per backend and operator set (warm JIT cache);
+5. quality: best total throughput over 20 seeds at T = 20 s, 10,000 generations, per backend and set;
 6. ``tests/test_ga_fused.py`` on the device (when pytest is importable), stopped in time for 7.;
 7. the fitness kernel at 1e7 individuals against the copy bandwidth (Warp IEEE and ``fast_math``, Taichi).
 
-Writes ``fused_ga-<operators>.json`` (every number) and ``fused_ga-<operators>.md`` (a summary) into
-``--out`` (default ``$OUT``); ``--operators`` picks the GA operator set (default the paper's).
+Every phase runs each backend with each device operator set (:data:`OPERATOR_SETS`). Writes
+``device_ga.json`` (every number) and ``device_ga.md`` (a summary) into ``--out`` (default ``$OUT``).
 """
 
 import argparse
@@ -63,7 +63,8 @@ from skycache.ga.config import GAConfig
 from skycache.provenance import machine_info
 
 BACKENDS = ("warp", "taichi")
-ENGINES = ("classic", "fused")
+OPERATOR_SETS = ("paper", "sep-cma")
+"""The operator sets the device engines run (ga.device_engine)."""
 ROOFLINE_S = 40.0
 """Seconds kept for the kernel measurement after the device tests."""
 
@@ -73,7 +74,6 @@ class Session:
 
     def __init__(self, args: argparse.Namespace) -> None:
         self.device, self.quick, self.out = args.device, args.quick, Path(args.out)
-        self.operators = args.operators
         self.T = 5.0 if self.quick else 20.0
         self.I = 20 if self.quick else 100
         self.generations = 200 if self.quick else 10_000
@@ -84,7 +84,6 @@ class Session:
         self.results: dict = {
             "device": self.device,
             "quick": self.quick,
-            "operators": self.operators,
             "phases": {},
             "skipped": [],
         }
@@ -92,14 +91,8 @@ class Session:
     def scenario(self) -> Scenario:
         return Scenario.preset("reference", T=self.T)
 
-    def config(self, engine: str, **changes) -> GAConfig:
-        return GAConfig(
-            population=self.I,
-            max_generations=self.generations,
-            engine=engine,
-            operators=self.operators,
-            **changes,
-        )
+    def config(self, operators: str, **changes) -> GAConfig:
+        return GAConfig(population=self.I, max_generations=self.generations, operators=operators, **changes)
 
     def left(self) -> float:
         return self.budget - (time.perf_counter() - self.start)
@@ -166,9 +159,9 @@ def share_initial_populations() -> None:
     de.initial_population = shared
 
 
-def engine_for(s: Session, backend: str, engine: str, seeds: list[int]):
+def engine_for(s: Session, backend: str, operators: str, seeds: list[int]):
     batch = build_batch([s.scenario()], seeds, "com", 5.0, 1.0)
-    ga = make_engine(backend, batch, s.config(engine), s.device)
+    ga = make_engine(backend, batch, s.config(operators), s.device)
     ga.initialise()
     return ga
 
@@ -186,25 +179,25 @@ def each(names: list[str], measure) -> dict:
 
 
 def agreement(s: Session) -> dict:
-    """Fused and classic engines, same seed, 20 generations: share of identical genes, best fitness."""
+    """Warp and Taichi engines, same seed, 20 generations: share of identical genes, best fitness."""
 
-    def measure(backend: str) -> dict:
-        f, c = (engine_for(s, backend, engine, [0]) for engine in ("fused", "classic"))
+    def measure(operators: str) -> dict:
+        f, c = (engine_for(s, backend, operators, [0]) for backend in BACKENDS)
         f.run(20), c.run(20)
         gf, ff = f.population()
         gc_, fc = c.population()
         res = {
             "identical_genes": float(np.mean(gf == gc_)),
-            "best_fused": ff[:, 0].tolist(),
-            "best_classic": fc[:, 0].tolist(),
+            "best_warp": ff[:, 0].tolist(),
+            "best_taichi": fc[:, 0].tolist(),
             "best_rel_diff": float(np.max(np.abs(ff[:, 0] - fc[:, 0]) / np.maximum(fc[:, 0], 1.0))),
         }
         log(
-            f"   {backend}: {res['identical_genes']:.1%} identical genes, best rel diff {res['best_rel_diff']:.2e}"
+            f"   {operators}: {res['identical_genes']:.1%} identical genes, best rel diff {res['best_rel_diff']:.2e}"
         )
         return res
 
-    return each(list(BACKENDS), measure)
+    return each(list(OPERATOR_SETS), measure)
 
 
 def timed(ga, generations: int, calls: int) -> float:
@@ -223,62 +216,60 @@ def per_generation(s: Session) -> dict:
     long_run = 200 if s.quick else 2000
 
     def measure(name: str) -> dict:
-        backend, engine = name.split("-")
-        ga = engine_for(s, backend, engine, [0])
+        backend, operators = name.split("-", 1)
+        ga = engine_for(s, backend, operators, [0])
         res = {"driver_ms": timed(ga, 10, 20 if s.quick else 100), "long_run_ms": timed(ga, long_run, 1)}
         del ga
         gc.collect()
-        big = engine_for(s, backend, engine, list(range(s.big_B_seeds)))
+        big = engine_for(s, backend, operators, list(range(s.big_B_seeds)))
         res["big_B"] = B = big.batch.B
         res["big_B_ms"] = timed(big, 10, 2 if s.quick else 5)
         res["ratio_big_to_2"] = res["big_B_ms"] / res["driver_ms"]
         del big
         gc.collect()
         log(
-            f"   {backend} {engine}: {res['driver_ms']:.4f} ms/gen (run(10)), {res['long_run_ms']:.4f} "
+            f"   {backend} {operators}: {res['driver_ms']:.4f} ms/gen (run(10)), {res['long_run_ms']:.4f} "
             f"(run({long_run})), B = {B}: {res['big_B_ms']:.4f} ms/gen = {res['ratio_big_to_2']:.2f}x"
         )
         return res
 
-    return each([f"{b}-{e}" for b in BACKENDS for e in ENGINES], measure)
+    return each([f"{b}-{o}" for b in BACKENDS for o in OPERATOR_SETS], measure)
 
 
 def end_to_end(s: Session) -> dict:
-    """``run_ga`` (reference preset, the session's T and generations) in a fresh process per engine."""
+    """``run_ga`` (reference preset, the session's T and generations) in a fresh process per case."""
     out = {}
     for backend in BACKENDS:
-        for engine in ENGINES:
+        for operators in OPERATOR_SETS:
             cmd = [
                 sys.executable,
                 str(Path(__file__).resolve()),
                 "--child-run",
                 backend,
-                engine,
+                operators,
                 "--device",
                 s.device,
                 *(["--quick"] if s.quick else []),
-                "--operators",
-                s.operators,
             ]
             proc = subprocess.run(
                 cmd, check=False, capture_output=True, text=True, timeout=max(30.0, s.left()), cwd=ROOT
             )
             if proc.returncode != 0:
-                out[f"{backend}-{engine}"] = {"error": proc.stderr.strip().splitlines()[-1:] or ["failed"]}
+                out[f"{backend}-{operators}"] = {"error": proc.stderr.strip().splitlines()[-1:] or ["failed"]}
                 continue
             res = json.loads(proc.stdout.strip().splitlines()[-1])
-            out[f"{backend}-{engine}"] = res
+            out[f"{backend}-{operators}"] = res
             log(
-                f"   {backend} {engine}: loop {res['timings']['loop']:.3f} s, total {res['timings']['total']:.3f} s, "
+                f"   {backend} {operators}: loop {res['timings']['loop']:.3f} s, total {res['timings']['total']:.3f} s, "
                 f"{res['mbit']:.2f} Mbit, process {res['process_s']:.1f} s"
             )
     return out
 
 
-def child_run(backend: str, engine: str, s: Session) -> None:
-    """The end-to-end run of one engine (child process); prints its result as the last line (JSON)."""
+def child_run(backend: str, operators: str, s: Session) -> None:
+    """The end-to-end run of one case (child process); prints its result as the last line (JSON)."""
     t0 = time.perf_counter()
-    r = run_ga(s.scenario(), s.config(engine), backend=backend, device=s.device)
+    r = run_ga(s.scenario(), s.config(operators), backend=backend, device=s.device)
     print(
         json.dumps(
             {
@@ -294,13 +285,13 @@ def child_run(backend: str, engine: str, s: Session) -> None:
 
 
 def quality(s: Session) -> dict:
-    """Best total throughput [Mbit] over the session's seeds, one batch per engine."""
+    """Best total throughput [Mbit] over the session's seeds, one batch per case."""
     seeds = list(range(s.quality_seeds))
 
     def measure(name: str) -> dict:
-        backend, engine = name.split("-")
+        backend, operators = name.split("-", 1)
         t0 = time.perf_counter()
-        rs = run_ga_batch([s.scenario()], s.config(engine), seeds, backend=backend, device=s.device)
+        rs = run_ga_batch([s.scenario()], s.config(operators), seeds, backend=backend, device=s.device)
         mbit = np.array([r.total_throughput / 1e6 for r in rs])
         res = {
             "per_seed_mbit": mbit.tolist(),
@@ -309,10 +300,10 @@ def quality(s: Session) -> dict:
             "hard_ok": all(all(r.info["hard_constraints_ok"]) for r in rs),
             "seconds": time.perf_counter() - t0,
         }
-        log(f"   {backend} {engine}: {res['mean']:.2f} +- {res['std']:.2f} Mbit ({res['seconds']:.1f} s)")
+        log(f"   {backend} {operators}: {res['mean']:.2f} +- {res['std']:.2f} Mbit ({res['seconds']:.1f} s)")
         return res
 
-    return each([f"{b}-{e}" for b in BACKENDS for e in ENGINES], measure)
+    return each([f"{b}-{o}" for b in BACKENDS for o in OPERATOR_SETS], measure)
 
 
 def kernel_roofline(s: Session) -> dict:
@@ -449,7 +440,7 @@ def markdown(res: dict) -> str:
     ph = res["phases"]
     env = ph.get("environment", {})
     lines = [
-        "# Fused vs classic GA engines",
+        "# Device GA engines (Warp, Taichi) per operator set",
         "",
         f"Device: {env.get('gpu', res['device'])}; {'quick run (tiny sizes)' if res['quick'] else 'paper scale'}; "
         f"load average {env.get('load_average', '?')}; versions "
@@ -467,7 +458,7 @@ def markdown(res: dict) -> str:
         lines += [
             "## ms per generation (I, N, M as the run's sizes; B = 2 unless named)",
             "",
-            "| backend-engine | run(10) calls | one long run | big B | ms/gen at big B | big B / B = 2 |",
+            "| backend-operators | run(10) calls | one long run | big B | ms/gen at big B | big B / B = 2 |",
             "|---|---|---|---|---|---|",
         ]
         for k, v in gen.items():
@@ -483,7 +474,7 @@ def markdown(res: dict) -> str:
         lines += [
             "## run_ga end to end (fresh process, warm JIT cache)",
             "",
-            "| backend-engine | generations | loop [s] | total [s] | setup [s] | init [s] | Mbit |",
+            "| backend-operators | generations | loop [s] | total [s] | setup [s] | init [s] | Mbit |",
             "|---|---|---|---|---|---|---|",
         ]
         for k, v in e2e.items():
@@ -501,7 +492,7 @@ def markdown(res: dict) -> str:
         lines += [
             "## Quality: best total throughput over seeds [Mbit]",
             "",
-            "| backend-engine | mean | std | seeds | hard constraints met |",
+            "| backend-operators | mean | std | seeds | hard constraints met |",
             "|---|---|---|---|---|",
         ]
         lines += [
@@ -530,7 +521,7 @@ def markdown(res: dict) -> str:
         lines.append("")
     agr = ph.get("agreement", {})
     if agr and "error" not in agr:
-        lines += ["## Fused vs classic after 20 generations from the same start", ""]
+        lines += ["## Warp vs Taichi after 20 generations from the same start", ""]
         lines += [
             f"- {k}: failed: {v['error']}"
             if "error" in v
@@ -562,10 +553,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", choices=("cuda", "cpu"), default="cuda")
     ap.add_argument("--quick", action="store_true", help="tiny sizes (T = 5 s, I = 20, 200 generations)")
-    ap.add_argument("--operators", default="paper", help="GA operator set measured (default: the paper's)")
     ap.add_argument("--out", default=os.environ.get("OUT", "."), help="output folder (default $OUT)")
     ap.add_argument("--budget", type=float, default=420.0, help="seconds for all phases (default 420)")
-    ap.add_argument("--child-run", nargs=2, metavar=("BACKEND", "ENGINE"), help=argparse.SUPPRESS)
+    ap.add_argument("--child-run", nargs=2, metavar=("BACKEND", "OPERATORS"), help=argparse.SUPPRESS)
     ap.add_argument("--child-pytest", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     os.environ.setdefault("SKYCACHE_KERNEL_CACHE", str(Path("/tmp") / "skycache-gpu-measure-cache"))
@@ -591,7 +581,7 @@ def main(argv: list[str] | None = None) -> int:
     s.out.mkdir(parents=True, exist_ok=True)
     share_initial_populations()
     log(
-        f"fused GA measurements on {args.device} ({'quick' if args.quick else 'full'}), budget {args.budget:.0f} s"
+        f"device GA measurements on {args.device} ({'quick' if args.quick else 'full'}), budget {args.budget:.0f} s"
     )
     quick = s.quick
     s.phase("environment", lambda: environment(s), 5)
@@ -603,7 +593,7 @@ def main(argv: list[str] | None = None) -> int:
         s.phase("fused_tests", lambda: fused_tests(s), 60 + ROOFLINE_S)
     s.phase("kernel_roofline", lambda: kernel_roofline(s), 5 if quick else ROOFLINE_S)
     s.results["elapsed_s"] = time.perf_counter() - s.start
-    stem = f"fused_ga-{s.operators}"
+    stem = "device_ga"
     (s.out / f"{stem}.json").write_text(json.dumps(s.results, indent=1, default=str))
     (s.out / f"{stem}.md").write_text(markdown(s.results))
     log(f"wrote {s.out / stem}.json and .md ({s.results['elapsed_s']:.0f} s)")

@@ -1,19 +1,22 @@
 """GA benchmarks (group ``ga``): time per generation, a full 10,000-generation run, scaling in M and B.
 
 ``pytest bench/test_bench_ga.py --benchmark-only [--backend B] [--device cpu|cuda] [-k ...]``.
-Warp and Taichi cases run both generation engines (``GAConfig(engine="classic" | "fused")``, docs/ga.md);
-numpy has one engine and runs its classic cases only.
+Every case runs each operator set of its engine: the paper's (Section IV) and sep-CMA-ES (the default) on
+every backend (numpy: the float64 reference engine; Warp, Taichi: the device engine, K generations per
+launch, ga.device_engine). ``extra_info`` names backend, device, operators, engine, M, B and
+ms_per_generation. The retired classic device engines are compared in one process by
+``bench/ga_classic_compare.py`` (docs/ga.md); the authors' pure-Python GA is not part of this suite.
 
 * ``test_bench_ga_generation``: one generation at paper scale (I = 100, N = 40, M = 2): crossover,
   mutation, fitness of the I offspring of every UAV population, sort and selection. Timed as
-  blocks of :data:`BLOCK` generations (one ``run`` call: one launch for the fused engine) with a
+  blocks of :data:`BLOCK` generations (one ``run`` call: one launch on the device backends) with a
   synchronisation at the end; ``ms_per_generation``.
 * ``test_bench_ga_full_run``: ``run_ga`` for 10,000 generations on the reference preset, T = 20
   (setup/JIT, initialisation and loop times; best total throughput next to the published GA's
   295.88 Mbit).
 * ``test_bench_ga_uavs``: per-generation time for M = 2, 4, 6, 7, 10 (one population per UAV).
 * ``test_bench_ga_batch``: per-generation time for B = 2 ... 1000 populations (M = 2 x seeds) in the
-  same launches; B = 1000 runs on the fused engine only, in rounds of :data:`BLOCK_LARGE` generations.
+  same launches; above B = 256 in rounds of :data:`BLOCK_LARGE` generations (device backends only).
 
 Each case first checks the initial populations with the numpy float64 reference (every
 individual meets every hard constraint). Targets (reported, not asserted):
@@ -29,7 +32,7 @@ from skycache import Scenario
 from skycache.bench.common import extra_info
 from skycache.bench.published import published
 from skycache.evaluation import GA_HARD
-from skycache.ga.algorithm import make_engine, run_ga
+from skycache.ga.algorithm import ENGINES, make_engine, run_ga
 from skycache.ga.batch import build_batch
 from skycache.ga.config import GAConfig
 from skycache.ga.encoding import decode
@@ -44,19 +47,12 @@ BLOCK_LARGE = 5
 LARGE = 256
 PAPER = GAConfig(operators="paper")
 """I = 100, 10,000 generations, mutation 0.1, selection 40/40/20."""
-ENGINE = pytest.mark.parametrize("engine", ["classic", "fused"])
+OPERATORS = pytest.mark.parametrize("operators", ["paper", "sep-cma"])
 
 
-def skip_numpy_fused(backend_name: str, engine: str) -> None:
-    if backend_name == "numpy" and engine == "fused":
-        pytest.skip("numpy has one engine (its classic cases)")
-
-
-def ready_engine(
-    backend_name: str, device: str, scenario: Scenario, seeds: list[int], engine: str = "classic"
-):
+def ready_engine(backend_name: str, device: str, scenario: Scenario, seeds: list[int], operators: str):
     """An initialised engine whose initial populations pass the numpy reference check."""
-    config = GAConfig(operators="paper", engine=engine)
+    config = GAConfig(operators=operators)
     batch = build_batch([scenario], seeds, "com", 5.0, config.tau_max)
     ga = make_engine(backend_name, batch, config, device)
     ga.initialise()
@@ -88,11 +84,10 @@ def rounds_for(backend_name: str, B: int) -> int:
     return 3 if backend_name == "numpy" or B > 32 else 10
 
 
-@ENGINE
-def test_bench_ga_generation(benchmark, backend_name: str, device: str, engine: str) -> None:
-    skip_numpy_fused(backend_name, engine)
+@OPERATORS
+def test_bench_ga_generation(benchmark, backend_name: str, device: str, operators: str) -> None:
     sc = Scenario.preset("reference")
-    ga = ready_engine(backend_name, device, sc, [0], engine)
+    ga = ready_engine(backend_name, device, sc, [0], operators)
     ms = time_generations(benchmark, ga, rounds_for(backend_name, sc.M))
     benchmark.extra_info.update(
         extra_info(
@@ -103,7 +98,8 @@ def test_bench_ga_generation(benchmark, backend_name: str, device: str, engine: 
             M=sc.M,
             N=sc.N,
             B=sc.M,
-            engine=engine,
+            operators=operators,
+            engine=type(ga).__name__,
             ms_per_generation=ms,
             target_ms=0.25,
             authors_python_ms=120.0,
@@ -111,14 +107,13 @@ def test_bench_ga_generation(benchmark, backend_name: str, device: str, engine: 
     )
 
 
-@ENGINE
-def test_bench_ga_full_run(benchmark, backend_name: str, device: str, engine: str) -> None:
+@OPERATORS
+def test_bench_ga_full_run(benchmark, backend_name: str, device: str, operators: str) -> None:
     """10,000 generations, reference preset, T = 20, seed 0 (one round)."""
-    skip_numpy_fused(backend_name, engine)
     sc = Scenario.preset("reference")
     result = benchmark.pedantic(
         run_ga,
-        args=(sc, GAConfig(operators="paper", engine=engine)),
+        args=(sc, GAConfig(operators=operators)),
         kwargs={"backend": backend_name, "device": device},
         rounds=1,
         iterations=1,
@@ -133,7 +128,10 @@ def test_bench_ga_full_run(benchmark, backend_name: str, device: str, engine: st
             sc,
             I=PAPER.population,
             generations=result.iterations,
-            engine=engine,
+            operators=operators,
+            engine=ENGINES[backend_name][1],
+            M=sc.M,
+            B=sc.M,
             total_throughput_mbit=float(ev.throughput.sum() / 1e6),
             per_uav_mbit=(ev.throughput / 1e6).tolist(),
             published_ga_mbit=pub["ga_throughput"][0],
@@ -144,12 +142,11 @@ def test_bench_ga_full_run(benchmark, backend_name: str, device: str, engine: st
     )
 
 
-@ENGINE
+@OPERATORS
 @pytest.mark.parametrize("M", [2, 4, 6, 7, 10])
-def test_bench_ga_uavs(benchmark, backend_name: str, device: str, M: int, engine: str) -> None:
-    skip_numpy_fused(backend_name, engine)
+def test_bench_ga_uavs(benchmark, backend_name: str, device: str, M: int, operators: str) -> None:
     sc = Scenario.preset("reference", M=M)
-    ga = ready_engine(backend_name, device, sc, [0], engine)
+    ga = ready_engine(backend_name, device, sc, [0], operators)
     ms = time_generations(benchmark, ga, rounds_for(backend_name, M))
     benchmark.extra_info.update(
         extra_info(
@@ -160,23 +157,21 @@ def test_bench_ga_uavs(benchmark, backend_name: str, device: str, M: int, engine
             M=M,
             N=sc.N,
             B=M,
-            engine=engine,
+            operators=operators,
+            engine=type(ga).__name__,
             ms_per_generation=ms,
         )
     )
 
 
-@ENGINE
+@OPERATORS
 @pytest.mark.parametrize("seeds", [1, 4, 16, 128, 500], ids=lambda s: f"B{2 * s}")
-def test_bench_ga_batch(benchmark, backend_name: str, device: str, seeds: int, engine: str) -> None:
-    skip_numpy_fused(backend_name, engine)
+def test_bench_ga_batch(benchmark, backend_name: str, device: str, seeds: int, operators: str) -> None:
     if backend_name == "numpy" and seeds > 16:
         pytest.skip("numpy: ~5 ms per generation per UAV pair; batches above B = 32 are not timed")
     B = 2 * seeds
-    if B > LARGE and engine != "fused":
-        pytest.skip(f"B = {B} is timed on the fused engine (B = 2 ... {LARGE} on both)")
     sc = Scenario.preset("reference")
-    ga = ready_engine(backend_name, device, sc, list(range(seeds)), engine)
+    ga = ready_engine(backend_name, device, sc, list(range(seeds)), operators)
     ms = time_generations(benchmark, ga, rounds_for(backend_name, B), BLOCK if B <= LARGE else BLOCK_LARGE)
     benchmark.extra_info.update(
         extra_info(
@@ -187,7 +182,8 @@ def test_bench_ga_batch(benchmark, backend_name: str, device: str, seeds: int, e
             M=sc.M,
             N=sc.N,
             B=B,
-            engine=engine,
+            operators=operators,
+            engine=type(ga).__name__,
             ms_per_generation=ms,
             ms_per_generation_per_population=ms / B,
         )

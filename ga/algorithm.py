@@ -39,12 +39,7 @@ ENGINES: dict[str, tuple[str, str]] = {
     "warp": ("skycache.ga.warp_engine", "WarpEngine"),
     "taichi": ("skycache.ga.taichi_engine", "TaichiEngine"),
 }
-"""Backend name -> (module, engine class) of ``GAConfig(engine="classic")``; modules are imported only when asked for."""
-FUSED_ENGINES: dict[str, tuple[str, str]] = {
-    "warp": ("skycache.ga.fused_warp", "FusedWarpEngine"),
-    "taichi": ("skycache.ga.fused_taichi", "FusedTaichiEngine"),
-}
-"""The same for ``GAConfig(engine="fused")``; numpy has one engine and runs it for either setting."""
+"""Backend name -> (module, engine class); modules are imported only when asked for."""
 
 
 def solve(
@@ -204,12 +199,12 @@ class GAInterrupted(SolveInterrupted):
 def make_engine(
     backend: str, batch: GABatch, config: GAConfig, device: str, evaluate: Evaluator = reference_evaluate
 ) -> Engine:
-    """The GA engine of ``backend`` on ``device`` and ``config.engine`` (allocates and compiles; no population yet)."""
+    """The GA engine of ``backend`` on ``device`` (allocates and compiles; no population yet)."""
     if backend not in ENGINES:
         raise BackendUnavailableError(f"unknown GA backend {backend!r}; available: {', '.join(ENGINES)}")
     if device not in DEVICES:
         raise BackendUnavailableError(f"unknown device {device!r}; allowed devices: {', '.join(DEVICES)}")
-    module, cls = (FUSED_ENGINES if config.engine == "fused" else ENGINES).get(backend, ENGINES[backend])
+    module, cls = ENGINES[backend]
     return getattr(importlib.import_module(module), cls)(batch, config, device, evaluate=evaluate)
 
 
@@ -255,7 +250,6 @@ def assemble(
         seed=run.seed,
         info={
             "operators": config.operators,
-            "engine": config.engine,
             "population": config.population,
             "mutation_rate": config.mutation_rate,
             "selection": list(config.selection),

@@ -14,9 +14,6 @@ SEED_MAX = 2**63 - 1  # largest seed: seeds are stored as int64 (ga.batch)
 POPULATION_SEARCH = 2**16  # largest population searched for the smallest that a selection split admits
 OPERATOR_SETS = ("paper", "sep-cma", "sbx", "de")
 """Operator sets (docs/ga.md): the paper's GA, sep-CMA-ES, SBX + polynomial mutation, differential evolution."""
-GENERATION_ENGINES = ("classic", "fused")
-"""How the Warp and Taichi engines run a generation (docs/ga.md): a sequence of launches, or one launch of
-many generations with a thread block per population (paper operators only; numpy has one engine)."""
 
 
 @dataclass(frozen=True)
@@ -53,9 +50,6 @@ class GAConfig:
                                      declared infeasible for the GA (InfeasibleError)
     operators : str                  operator set, one of :data:`OPERATOR_SETS`: "sep-cma" (sep-CMA-ES, the
                                      default), "paper" (Section IV; uses mutation_rate and selection), "sbx", "de"
-    engine : str                     one of :data:`GENERATION_ENGINES`: "classic" (a generation is a few
-                                     launches) or "fused" (one launch per history sample, a block per
-                                     population; Warp and Taichi, paper operators)
     """
 
     population: int = 100
@@ -70,7 +64,6 @@ class GAConfig:
     tau_max: float = 1.0
     init_max_draws: int = 10_000
     operators: str = "sep-cma"
-    engine: str = "classic"
 
     def __post_init__(self) -> None:
         put = object.__setattr__
@@ -101,8 +94,6 @@ class GAConfig:
         )
         if not isinstance(self.operators, str) or self.operators not in OPERATOR_SETS:
             raise refuse("operators", self.operators, f"must be one of {', '.join(map(repr, OPERATOR_SETS))}")
-        if not isinstance(self.engine, str) or self.engine not in GENERATION_ENGINES:
-            raise refuse("engine", self.engine, f"must be one of {', '.join(map(repr, GENERATION_ENGINES))}")
 
     @property
     def mutants(self) -> int:

@@ -1,14 +1,21 @@
-"""The host side of the Warp and Taichi GA engines, written once: device buffers, upload, host views.
+"""The host side of the Warp and Taichi GA engines (:mod:`ga.warp_engine`, :mod:`ga.taichi_engine`), written once.
 
 Genes never move on the device: population ``b`` owns a pool of 2I float32 genome rows, ``alive[b]``
 lists the rows of its I parents (best first) and ``free[b]`` the I rows its children go to; selection
-rewrites only these two index lists, double-buffered (``src`` -> ``1 - src`` every generation). The
+rewrites only these two index lists, double-buffered (``src`` -> ``1 - src`` at every launch). The
 initial population is drawn and decoded on the host (:mod:`ga.initialisation`), evaluated by the
-backend's fitness kernel and copied in; afterwards only the host views below copy. Arrays are
-allocated, filled and read through the backend; a subclass holds its kernels and fills in
-``backend_class``, ``operator_sets``, :meth:`~DeviceEngine.compile` and :meth:`~DeviceEngine.generation`.
-With sep-CMA-ES the pool's parents are the elitist population (the I best points sampled so far) and the
-strategy state (:data:`CMA_STATE`, ``sigma``) lives on the device too, started from the initial population.
+backend's fitness kernel and copied in; afterwards only the host views below copy.
+
+An engine runs K whole generations in ONE kernel launch, one thread block (GPU) or one lane (CPU) per
+population, all of a generation inside it (paper: the mutation plan, pairing and crossover, mutation,
+decoding, the offspring's fitness, the stable rank sort of the 2I candidates, survivor selection;
+sep-CMA-ES: sampling, the samples' ranking keys, their order, the strategy update, the elitist archive).
+The launch reads ``alive[src]``/``free[src]`` and writes ``alive[1 - src]``/``free[1 - src]`` once at its
+end, with the fitness of every pool row of the last generation (parents and culled candidates) into
+``pool_fit``, and every population's best fitness into ``best (B,)``, the one array the driver copies at a
+history sample. With sep-CMA-ES the pool's parents are the elitist population (the I best points sampled so
+far) and the strategy state (:data:`CMA_STATE`, ``sigma``) lives on the device too, started from the
+initial population.
 """
 
 from __future__ import annotations
@@ -22,7 +29,7 @@ from skycache.ga import operators_cma as cma
 from skycache.ga.batch import GABatch
 from skycache.ga.config import GAConfig
 from skycache.ga.device_data import decode_table, device_params, population_seeds
-from skycache.ga.encoding import decode
+from skycache.ga.encoding import GeneLayout, decode
 from skycache.ga.engine import Engine
 from skycache.ga.initialisation import Evaluator, initial_population
 from skycache.ga.operators import evolved_mask, kept_ranks
@@ -30,19 +37,45 @@ from skycache.kernels.numpy_backend import evaluate as reference_evaluate
 
 CMA_STATE = ("mean", "C", "ps", "pc")
 """The (B, G) strategy arrays of sep-CMA-ES on the device (with ``sigma (B,)``, :class:`ga.operators_cma.CMAState`)."""
+OPERATOR_SETS = ("paper", "sep-cma")
+"""The operator sets the device kernels run (SBX and DE run on the numpy engine, docs/ga.md)."""
+SLOT_TERMS = 5
+"""Per-slot values the paper kernel keeps for its row pass: flight + radio energy, harvest, tau Rd, tau Ru, worst slack."""
+KEY_TERMS = 7
+"""The same for sep-CMA-ES's ranking key: energy, harvest, tau Rd, tau Ru and the slacks of speed, box and bounds."""
+SLOT_BUDGET_BYTES = {"cuda": 40 * 1024, "cpu": 192 * 1024}
+"""Shared memory for the per-slot values of one chunk of offspring rows (GPU: leaves room for several
+blocks per SM; CPU: Warp's per-block stack area is 256 KiB)."""
+
+
+def gene_blocks(layout: GeneLayout, starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """``(G,)`` int32: the evolved block (index into ``starts``) each gene belongs to, -1 for a fixed block."""
+    out = np.full(layout.size, -1, dtype=np.int32)
+    for j, (s, n) in enumerate(zip(starts, lengths)):
+        out[s : s + n] = j
+    return out
+
+
+def chunk_rows(I: int, N: int, device: str, terms: int = SLOT_TERMS) -> int:
+    """Offspring rows whose ``terms`` per-slot values fit :data:`SLOT_BUDGET_BYTES` at once, balanced over the chunks."""
+    fit = max(1, SLOT_BUDGET_BYTES[device] // (N * terms * 4))
+    chunks = -(-I // min(I, fit))
+    return -(-I // chunks)
 
 
 class DeviceEngine(Engine):
-    """Device-resident GA state of B populations; :meth:`run` only launches (no host copy, no sync).
+    """Device-resident GA state of B populations; :meth:`run` is one launch of K generations (no host copy).
 
-    ``sort`` is "merge" (insertion sorts and a merge per population, the CPU default) or "rank" (a thread
-    per candidate counts the better ones, the GPU default); ``evaluate`` draws the initial population.
-    ``operator_sets`` are the values of ``GAConfig.operators`` a subclass's kernels implement.
+    ``sort`` is "merge" (insertion sorts and a merge by one lane, the CPU default) or "rank" (a lane per
+    candidate counts the better ones, the GPU default; the CPU's one lane per population may run it too);
+    ``block_dim`` is the GPU block size (lanes per population; the CPU runs a population on one lane);
+    ``chunk`` the offspring rows per fitness pass of the lanes path (default: as many as
+    :data:`SLOT_BUDGET_BYTES` holds); ``evaluate`` draws the initial population. A subclass supplies
+    ``name``, ``backend_class`` and :meth:`launch` (and :meth:`allocate` for its own arrays).
     """
 
     name: str
     backend_class: type
-    operator_sets: tuple[str, ...] = ("paper",)
 
     def __init__(
         self,
@@ -50,17 +83,40 @@ class DeviceEngine(Engine):
         config: GAConfig,
         device: str = "cpu",
         sort: str | None = None,
+        block_dim: int | None = None,
+        chunk: int | None = None,
         evaluate: Evaluator = reference_evaluate,
     ) -> None:
+        if config.operators not in OPERATOR_SETS:
+            raise ConfigError(
+                f"GA option operators = {config.operators!r}: the {self.name} engine runs "
+                f"{', '.join(map(repr, OPERATOR_SETS))} (the numpy engine runs every set)"
+            )
         if sort not in (None, "merge", "rank"):
             raise ConfigError(
                 f"GA engine sort = {sort!r}: allowed 'merge', 'rank' or None (the device's default)"
             )
-        if config.operators not in self.operator_sets:
+        if sort == "merge" and device != "cpu":
             raise ConfigError(
-                f"GA option operators = {config.operators!r}: the {self.name} engine runs "
-                f"{', '.join(map(repr, self.operator_sets))} (the numpy engine runs every set)"
+                f"GA engine sort = 'merge' on device {device!r}: the merge runs on one lane "
+                "per population, the CPU's; use 'rank' or None"
             )
+        if block_dim is not None and (
+            isinstance(block_dim, bool)
+            or not isinstance(block_dim, int)
+            or block_dim not in (32, 64, 128, 256, 512, 1024)
+        ):
+            raise ConfigError(
+                f"GA engine block_dim = {block_dim!r}: allowed 32, 64, 128, 256, 512, 1024 or None (256)"
+            )
+        if chunk is not None and (
+            isinstance(chunk, bool) or not isinstance(chunk, int) or not 1 <= chunk <= config.population
+        ):
+            raise ConfigError(
+                f"GA engine chunk = {chunk!r}: offspring rows per fitness pass, an integer in "
+                f"[1, {config.population}] (the population) or None (as many as fit)"
+            )
+        self.block_dim = 256 if block_dim is None else block_dim
         self.be = self.backend_class(device)
         self.batch, self.config, self.device, self.evaluate = batch, config, device, evaluate
         self.I, self.G = I, G = config.population, batch.layout.size
@@ -77,6 +133,8 @@ class DeviceEngine(Engine):
             self.upload(kept, "int32"),
             self.upload(np.setdiff1d(np.arange(2 * I), kept), "int32"),
         )
+        self.gene_block = self.upload(gene_blocks(batch.layout, starts, lengths), "int32")
+        self.pop_param = self.upload(batch.param_row, "int32")
         self.active = self.upload(np.ones(B), "int32")
         n_mut, nb = max(config.mutants, 1), len(starts)
         shapes = {
@@ -88,6 +146,7 @@ class DeviceEngine(Engine):
             "mut_val": ((B * n_mut, nb), "float32"),
             "order": ((B, 2 * I), "int32"),
             "order_fit": ((B, 2 * I), "float32"),
+            "best": ((B,), "float32"),
         }
         for name, (shape, dtype) in shapes.items():
             setattr(self, name, self.be._alloc(shape, dtype))
@@ -95,16 +154,20 @@ class DeviceEngine(Engine):
         self.free = [self.be._alloc((B, I), "int32") for _ in range(2)]
         self.scratch = [self.be._alloc((B, I), t) for t in ("float32", "int32", "float32", "int32")]
         self.merge = (sort or ("merge" if self.be.device == "cpu" else "rank")) == "merge"
-        self.cur = 0
+        self.cur = self.gen = 0
         self.init_draws = np.zeros(B, dtype=np.int64)
         if config.operators == "sep-cma":
             self.allocate_cma(evolved_mask(G, starts, lengths))
-        self.compile()
+        terms = KEY_TERMS if config.operators == "sep-cma" else SLOT_TERMS
+        self.chunk = chunk or chunk_rows(I, batch.N, "cpu" if self.be.device == "cpu" else "cuda", terms)
+        self.allocate()
+        self.launch(0, 0)  # compiles the kernel (setup time), on the zero genes
+        self.be.synchronize()
 
     def allocate_cma(self, mask: np.ndarray) -> None:
         """The sep-CMA-ES buffers: strategy table and weights (:func:`ga.operators_cma.device_table`), gene
-        mask, the state :data:`CMA_STATE` and ``sigma``, ``h_sigma``, the update's per-gene sums ``yw`` and
-        ``wy2``, the offspring's ranking keys and their order."""
+        mask, the state :data:`CMA_STATE` and ``sigma``, the update's per-gene sums ``yw`` and ``wy2`` and the
+        samples' order ``kid_order`` (Taichi's working rows; Warp keeps them in shared tiles)."""
         B, I, G = self.batch.B, self.I, self.G
         p = cma.parameters(int(mask.sum()), I)
         self.cma_table, self.weights = (
@@ -114,8 +177,7 @@ class DeviceEngine(Engine):
         self.gene_mask, self.mask = mask, self.upload(mask, "int32")
         for name in (*CMA_STATE, "yw", "wy2"):
             setattr(self, name, self.be._alloc((B, G), "float32"))
-        self.sigma, self.hs = self.be._alloc((B,), "float32"), self.be._alloc((B,), "float32")
-        self.kid_key, self.kid_order = self.be._alloc((B * I,), "float32"), self.be._alloc((B, I), "int32")
+        self.sigma, self.kid_order = self.be._alloc((B,), "float32"), self.be._alloc((B, I), "int32")
 
     def upload(self, values: np.ndarray, dtype: str):
         """A new device array holding ``values`` as ``dtype`` ("int32" or "float32")."""
@@ -123,17 +185,17 @@ class DeviceEngine(Engine):
         self.be._upload(out, np.asarray(values, dtype=dtype))
         return out
 
-    @abstractmethod
-    def compile(self) -> None:
-        """Compile every kernel (setup time, on the zero genes) and record a generation graph where possible."""
+    def allocate(self) -> None:
+        """Further device arrays of a backend's kernel (called before the first launch)."""
 
     @abstractmethod
-    def generation(self, src: int) -> None:
-        """Launch one generation, index buffers ``src`` -> ``1 - src``."""
+    def launch(self, generations: int, src: int) -> None:
+        """Launch ``generations`` generations of every population, index buffers ``src`` -> ``1 - src``."""
 
     # ------------------------------------------------------------------ phases
     def initialise(self) -> None:
-        """The feasible initial population (host, float64), rated by the backend's fitness kernel, as parents."""
+        """The feasible initial population (host, float64), rated by the backend's fitness kernel, as parents;
+        every population's best initial fitness into ``best``."""
         drawn, _, self.init_draws = initial_population(self.batch, self.config, evaluate=self.evaluate)
         B, I, G = self.batch.B, self.I, self.G
         genes = drawn.astype(np.float32)
@@ -148,17 +210,25 @@ class DeviceEngine(Engine):
             (self.pool_fit, pool_fit.reshape(-1)),
             (self.alive[0], first),
             (self.free[0], first + I),
+            (self.best, pool_fit[:, :I].max(axis=1)),
         ):
             self.be._upload(array, values)
         if self.config.operators == "sep-cma":
             state = cma.initial_state(drawn, self.gene_mask)
             for name in (*CMA_STATE, "sigma"):
                 self.be._upload(getattr(self, name), getattr(state, name).astype(np.float32))
-        self.cur = 0
+        self.cur = self.gen = 0
 
     def step(self) -> None:
-        """One generation."""
-        self.generation(self.cur)
+        """One generation (one launch)."""
+        self.run(1)
+
+    def run(self, generations: int) -> None:
+        """``generations`` generations in one launch (no host copy)."""
+        if generations <= 0:
+            return
+        self.launch(generations, self.cur)
+        self.gen += generations
         self.cur = 1 - self.cur
 
     # ------------------------------------------------------------------ host views
@@ -175,8 +245,8 @@ class DeviceEngine(Engine):
         return self.be._download(self.pool_fit)[self.parent_rows()].astype(np.float64)
 
     def best_fitness(self) -> np.ndarray:
-        """Best fitness [bit] of every population, ``(B,)`` (copies the pool's fitness; history samples only)."""
-        return self.population_fitness().max(axis=1)
+        """Best fitness [bit] of every population, ``(B,)``: one copy of ``best``."""
+        return self.be._download(self.best).astype(np.float64)
 
     def freeze(self, pops: range | np.ndarray) -> None:
         """Stop evolving populations ``pops``: their parents stay as they are."""

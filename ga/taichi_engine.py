@@ -1,6 +1,6 @@
-"""The fused Taichi GA engine: K generations of every population in one kernel call, a block per population.
+"""The Taichi GA engine: K generations of every population in one kernel call, a block per population.
 
-It mirrors :mod:`ga.fused_warp` function for function (same phases, draws and arithmetic, float32; on a
+It mirrors :mod:`ga.warp_engine` function for function (same phases, draws and arithmetic, float32; on a
 GPU the crossover runs lanes over the genes of :data:`UNROLL` pairs at a time and the plan permutes the
 population's scratch row instead of a local vector). The kernel's parallel loop runs ``B * block_dim`` lanes, ``block_dim`` per population: on a GPU one CUDA
 block (``ti.loop_config(block_dim=...)``, a barrier ``ti.simt.block.sync()`` between phases), on the CPU
@@ -19,8 +19,7 @@ import taichi as ti
 
 from skycache.ga import device_data as dd
 from skycache.ga import operators_cma as cma
-from skycache.ga.fused_engine import KEY_TERMS, SLOT_TERMS, FusedEngine
-from skycache.ga.taichi_engine import below, rand_init, rand_pcg, unit
+from skycache.ga.device_engine import KEY_TERMS, SLOT_TERMS, DeviceEngine
 from skycache.kernels import taichi_backend as tb
 from skycache.kernels.taichi_backend import TaichiBackend
 
@@ -34,6 +33,34 @@ slot_vec = ti.types.vector(SLOT_TERMS, ti.f32)
 row_vec = ti.types.vector(6, ti.f32)
 key_vec = ti.types.vector(KEY_TERMS, ti.f32)
 key_acc = ti.types.vector(8, ti.f32)
+
+
+# ---------------------------------------------------------------------- random numbers (wp.rand_init / wp.randf)
+@ti.func
+def rand_pcg(state: ti.u32) -> ti.u32:
+    """PCG hash of a 32-bit state (the same function as Warp's ``rand_pcg``)."""
+    b = state * ti.u32(747796405) + ti.u32(2891336453)
+    c = ((b >> ((b >> ti.u32(28)) + ti.u32(4))) ^ b) * ti.u32(277803737)
+    return (c >> ti.u32(22)) ^ c
+
+
+@ti.func
+def rand_init(seed: ti.i32, offset: ti.i32) -> ti.u32:
+    """Stream start of ``(seed, offset)``, as ``wp.rand_init(seed, offset)``."""
+    return rand_pcg(ti.cast(seed, ti.u32) + rand_pcg(ti.cast(offset, ti.u32)))
+
+
+@ti.func
+def unit(state: ti.u32) -> ti.f32:
+    """The U[0, 1) number of an advanced state, as ``wp.randf``: ``(state >> 8) / 2^24``."""
+    return ti.cast(state >> ti.u32(8), ti.f32) * (1.0 / 16777216.0)
+
+
+@ti.func
+def below(u: ti.f32, n: ti.i32) -> ti.i32:
+    """``min(floor(u n), n - 1)``: a uniform index in [0, n)."""
+    return ti.min(ti.cast(u * ti.cast(n, ti.f32), ti.i32), n - 1)
+
 
 Population = ti.types.struct(
     lo=vec3,
@@ -342,7 +369,7 @@ def pair_parents(
     seeds: ti.template(), alive: ti.template(), b: ti.i32, base: ti.i32, offset: ti.i32, I: ti.i32
 ) -> Pair:
     """The pool rows of a pair's two distinct uniform parents and its crossover weight, from the stream
-    ``(seeds[b], offset)`` (the draws of :func:`ga.taichi_engine.variation_kernel`)."""
+    ``(seeds[b], offset)`` (:func:`ga.warp_engine.paper_kernel`'s pair draws)."""
     state = rand_pcg(rand_init(seeds[b], offset))
     f = below(unit(state), I)
     state = rand_pcg(state)
@@ -424,8 +451,8 @@ def merge_order(
 
 
 @functools.cache
-def fused_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
-    """The fused generation kernel for I individuals, N slots, G genes and ``lanes`` threads per population
+def paper_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
+    """The paper's generation kernel for I individuals, N slots, G genes and ``lanes`` threads per population
     (1: the CPU path, one lane walks each offspring's slots; else lanes over (row, slot) fill ``chunk`` rows
     of slot terms at a time and a block barrier separates the phases); ``merge`` (one lane) or rank sort."""
     h = I // 2
@@ -642,7 +669,7 @@ def fused_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
 # ---------------------------------------------------------------------- sep-CMA-ES (ga.operators_cma)
 @ti.func
 def standard_normal(s: ti.u32, g: ti.i32) -> ti.f32:
-    """The N(0, 1) number of gene g of a sample's stream ``s`` (:func:`ga.fused_warp.standard_normal`)."""
+    """The N(0, 1) number of gene g of a sample's stream ``s`` (:func:`ga.warp_engine.standard_normal`)."""
     t = rand_pcg(rand_init(ti.cast(s, ti.i32), g))
     u1 = unit(t)
     t = rand_pcg(t)
@@ -652,14 +679,14 @@ def standard_normal(s: ti.u32, g: ti.i32) -> ti.f32:
 
 @ti.func
 def box_margin_at(q: vec3, c: Population) -> ti.f32:
-    """Normalised slack of the flight box at one waypoint (:func:`ga.fused_warp.box_margin_at`)."""
+    """Normalised slack of the flight box at one waypoint (:func:`ga.warp_engine.box_margin_at`)."""
     return tb.box_margin(q, q, c.box_lo, c.box_hi)
 
 
 @ti.func
 def key_terms(q_prev: vec3, q: vec3, radio: vec3, c: Population) -> key_vec:
     """One slot's energy, harvest, ``tau Rd``, ``tau Ru`` and slacks of speed, box and bounds
-    (:func:`ga.fused_warp.key_terms`)."""
+    (:func:`ga.warp_engine.key_terms`)."""
     t = radio[0]
     pu = radio[1]
     ps = radio[2]
@@ -693,13 +720,13 @@ def decoded_key_terms(pool: ti.template(), row: ti.i32, n: ti.i32, N: ti.i32, c:
 
 @ti.func
 def key_start(c: Population) -> key_acc:
-    """A row's sums before its first slot (:func:`ga.fused_warp.key_start`)."""
+    """A row's sums before its first slot (:func:`ga.warp_engine.key_start`)."""
     return key_acc(0.0, c.E0, 0.0, 0.0, tb.BIG, tb.BIG, box_margin_at(c.qI, c), tb.BIG)
 
 
 @ti.func
 def add_key_slot(acc: key_acc, v: key_vec) -> key_acc:
-    """The sums after one more slot, in slot order (:func:`ga.fused_warp.add_key_slot`)."""
+    """The sums after one more slot, in slot order (:func:`ga.warp_engine.add_key_slot`)."""
     spent = acc[0] + v[0]
     gained = acc[1] + v[1]
     return key_acc(
@@ -716,7 +743,7 @@ def add_key_slot(acc: key_acc, v: key_vec) -> key_acc:
 
 @ti.func
 def row_key(acc: key_acc, c: Population) -> ti.f32:
-    """Deb's ranking key from a row's sums (:func:`ga.fused_warp.row_key`)."""
+    """Deb's ranking key from a row's sums (:func:`ga.warp_engine.row_key`)."""
     F = c.dt * acc[2]
     U = c.dt * acc[3]
     m_end = -ti.max((c.qI - c.qI_param).norm(), (c.qF - c.qF_param).norm())
@@ -765,7 +792,7 @@ def buffered_key(slots: ti.template(), b: ti.i32, off: ti.i32, N: ti.i32, c: Pop
 
 @functools.cache
 def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int):
-    """The fused sep-CMA-ES kernel (:func:`ga.fused_warp.cma_kernel`) for ``lanes`` threads per population
+    """The sep-CMA-ES kernel (:func:`ga.warp_engine.cma_kernel`) for ``lanes`` threads per population
     (1: the CPU path; else a block per population, lanes over (sample, gene), (row, slot), candidates and
     genes, barriers between phases, ``||p_sigma||`` reduced over the lanes' partial sums in ``red``)."""
     mu = I // 2
@@ -822,7 +849,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int):
         new_free: i32_2d,
         best: f32_1d,
     ):
-        """K sep-CMA-ES generations of every population (:func:`ga.fused_warp.cma_kernel`'s phases)."""
+        """K sep-CMA-ES generations of every population (:func:`ga.warp_engine.cma_kernel`'s phases)."""
         ti.loop_config(block_dim=lanes, block_dim_adaptive=False)
         for tid in range(active.shape[0] * lanes):
             b = tid // lanes
@@ -914,7 +941,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int):
                                 if e >= I:
                                     kid[b, krank] = e - I
                     barrier()
-                    # 4. the update from the mu best samples (:func:`ga.fused_warp.cma_kernel`, step 4)
+                    # 4. the update from the mu best samples (:func:`ga.warp_engine.cma_kernel`, step 4)
                     part = 0.0
                     for r in range((G + lanes - 1) // lanes):
                         g = r * lanes + lane
@@ -993,8 +1020,8 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int):
 
 
 # ---------------------------------------------------------------------- host side
-class FusedTaichiEngine(FusedEngine):
-    """:class:`ga.fused_engine.FusedEngine` on Taichi: one kernel call per :meth:`run`."""
+class TaichiEngine(DeviceEngine):
+    """:class:`ga.device_engine.DeviceEngine` on Taichi: one kernel call per :meth:`run`."""
 
     name = "taichi"
     backend_class = TaichiBackend
@@ -1065,7 +1092,7 @@ class FusedTaichiEngine(FusedEngine):
                 self.best,
             )
             return
-        kernel = fused_kernel(self.I, self.batch.N, self.G, self.chunk, self.lanes, self.merge)
+        kernel = paper_kernel(self.I, self.batch.N, self.G, self.chunk, self.lanes, self.merge)
         kernel(
             self.pool,
             self.pool_fit,

@@ -1,15 +1,16 @@
-"""The fused Warp GA engine: K generations of every population in one tiled launch, a block per population.
+"""The Warp GA engine: K generations of every population in one tiled launch, a block per population.
 
 The lanes of population b's block (``block_dim`` threads on a GPU; one on the CPU, where Warp runs a
 block as one thread) split each phase of a generation, with a block barrier between phases (every
-``wp.tile_scatter_masked`` ends with one; a masked-off one is a plain barrier):
+``wp.tile_scatter_masked`` ends with one; a masked-off one is a plain barrier). The paper's operators
+(:func:`paper_kernel`, Section IV):
 
-1. lane 0: the mutation plan, a partial Fisher-Yates shuffle in a local vector (:func:`mutation_plan`,
-   the draws of :func:`ga.warp_engine.plan_kernel`), into the engine's global scratch;
-2. the pairs' draws (:func:`ga.warp_engine.variation_kernel`'s): lanes over pairs into shared tiles, then
-   lanes over (pair, gene) items, each lane loading the parent genes of :data:`UNROLL` items before it
-   stores any child gene: arithmetic crossover with the plan's mutations, into the free pool rows.
-   One lane instead walks pair by pair and applies the mutations afterwards;
+1. lane 0: the mutation plan, a partial Fisher-Yates shuffle in a local vector (:func:`mutation_plan`:
+   ``mutation_rate * I`` distinct offspring and one gene per evolved block each), into global scratch;
+2. the pairs' draws (stream ``gen (I/2 + 1) + k`` of pair k: father, mother, weight u): lanes over pairs
+   into shared tiles, then lanes over (pair, gene) items, each lane loading the parent genes of
+   :data:`UNROLL` items before it stores any child gene: arithmetic crossover with the plan's mutations,
+   into the free pool rows. One lane instead walks pair by pair and applies the mutations afterwards;
 3. per chunk of offspring rows, lanes over (row, slot): decoding and the slot's physics
    (:func:`decoded_slot`, composed of :mod:`kernels.warp_backend`'s ``@wp.func`` pieces) into a shared
    tile; then lanes over rows (:func:`buffered_fitness`): the running sums of (29d), the objective and
@@ -19,6 +20,12 @@ block as one thread) split each phase of a generation, with a block barrier betw
 4. lanes over the 2I candidates: each counts the better ones, a stable rank sort (one lane: insertion
    sorts and a merge, :func:`merge_order`, the same order);
 5. lanes over the I survivor slots: kept ranks become the parents, culled ranks the next children's rows.
+
+sep-CMA-ES (:func:`cma_kernel`, :mod:`ga.operators_cma`): the samples (lanes over (sample, gene); the
+normal numbers of :func:`ga.operators_random.sample_normals`, which the numpy engine draws too), their
+ranking keys (Deb's rules, :func:`row_key`: the fitness kernel's margins, per chunk lanes over (row, slot)),
+the order of the 2I candidates and of the I samples, the update of the mean, both paths, C (lanes over
+genes) and sigma (``||p_sigma||`` by ``wp.tile_sum``), and the I best candidates as the elitist parents.
 
 The parents' rows, fitness and the sorted order live in shared tiles for the whole launch; the genes
 stay in the engine's global pool (2I rows of G genes per population, row-major: consecutive lanes read
@@ -37,7 +44,7 @@ import warp as wp
 from skycache.errors import ConfigError
 from skycache.ga import device_data as dd
 from skycache.ga import operators_cma as cma
-from skycache.ga.fused_engine import KEY_TERMS, SLOT_TERMS, FusedEngine
+from skycache.ga.device_engine import KEY_TERMS, SLOT_TERMS, DeviceEngine
 from skycache.kernels import warp_backend as wb
 from skycache.kernels.warp_backend import WarpBackend
 
@@ -394,10 +401,10 @@ def merge_order(fit: Any, order: Any, order_fit: Any, pk: Any, pi: Any, kk: Any,
 
 
 @functools.cache
-def fused_kernel(
+def paper_kernel(
     I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, replica: int = 0
 ) -> wp.Kernel:
-    """The fused generation kernel for I individuals, N slots and G genes; ``serial``: one lane per
+    """The paper's generation kernel for I individuals, N slots and G genes; ``serial``: one lane per
     population walks each offspring's slots (the CPU), else lanes over (row, slot) fill ``chunk`` rows of
     slot terms at a time; ``merge`` (one lane) or rank sort. Tile shapes are compile-time constants.
 
@@ -750,10 +757,10 @@ def buffered_key(slots: Any, off: int, N: int, c: Population) -> float:
 
 @functools.cache
 def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, replica: int = 0) -> wp.Kernel:
-    """The fused sep-CMA-ES kernel (:mod:`ga.operators_cma`) for I samples per generation, N slots and G genes;
+    """The sep-CMA-ES kernel (:mod:`ga.operators_cma`) for I samples per generation, N slots and G genes;
     ``serial``: one lane per population (the CPU: merge sort, slots walked row by row), else lanes over
     (sample, gene), (row, slot) in chunks of ``chunk`` rows, candidates (rank sort) and genes, with block
-    reductions (``wp.tile_sum``) for ``||p_sigma||``. ``replica`` as :func:`fused_kernel`."""
+    reductions (``wp.tile_sum``) for ``||p_sigma||``. ``replica`` as :func:`paper_kernel`."""
     mu = I // 2
     I2 = 2 * I
     items = chunk * N
@@ -975,8 +982,8 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, replica: int = 
 
 
 # ---------------------------------------------------------------------- host side
-class FusedWarpEngine(FusedEngine):
-    """:class:`ga.fused_engine.FusedEngine` on Warp: one ``wp.launch_tiled`` per :meth:`run`; on the CPU,
+class WarpEngine(DeviceEngine):
+    """:class:`ga.device_engine.DeviceEngine` on Warp: one ``wp.launch_tiled`` per :meth:`run`; on the CPU,
     where Warp runs a launch on one thread, the populations are split over one launch per core, each
     from its own Python thread (a launch releases the GIL) with its own kernel replica."""
 
@@ -995,9 +1002,7 @@ class FusedWarpEngine(FusedEngine):
         cfg, f = self.config, self.fit_batch.fields
         lanes = 1 if self.be.device == "cpu" and not wp.config.enable_cpu_blocks else self.block_dim
         if self.merge and lanes > 1:
-            raise ConfigError(
-                f"fused GA engine sort = 'merge' with {lanes} lanes per population: use sort='rank'"
-            )
+            raise ConfigError(f"GA engine sort = 'merge' with {lanes} lanes per population: use sort='rank'")
         args = [
             self.pool,
             self.pool_fit,
@@ -1060,7 +1065,7 @@ class FusedWarpEngine(FusedEngine):
             if cfg.operators == "sep-cma":
                 kernel = cma_kernel(self.I, self.batch.N, self.G, self.chunk, lanes == 1, i)
             else:
-                kernel = fused_kernel(self.I, self.batch.N, self.G, self.chunk, lanes == 1, self.merge, i)
+                kernel = paper_kernel(self.I, self.batch.N, self.G, self.chunk, lanes == 1, self.merge, i)
             wp.launch_tiled(
                 kernel, dim=[hi - lo], block_dim=self.block_dim, device=self.be.device, inputs=[lo, *args]
             )

@@ -1,9 +1,9 @@
-"""The fused GA engines (``GAConfig(engine="fused")``: ga.fused_warp, ga.fused_taichi) against the numpy
-operators on the device's own random draws, the float64 reference, and the classic engines.
+"""The device GA engines (ga.warp_engine, ga.taichi_engine: K generations per launch, a block per
+population) against the numpy operators on the device's own random draws and the float64 reference.
 
 The draws are rebuilt on the host: the PCG hash of ``wp.rand_init`` / ``wp.randf`` keyed by the
 population's seed and ``gen * (I/2 + 1) + k`` (pair k; the mutation plan at k = I/2), as
-ga.warp_engine documents. Runs on ``--device`` (root conftest; cuda cases skip without a GPU).
+ga.warp_engine documents; sep-CMA-ES draws the numpy engine's normal numbers. Runs on ``--device`` (root conftest; cuda cases skip without a GPU).
 """
 
 import importlib
@@ -14,19 +14,17 @@ import pytest
 from skycache import Scenario
 from skycache.errors import ConfigError
 from skycache.ga import operators as op
-from skycache.ga.algorithm import FUSED_ENGINES, make_engine, run_ga, run_ga_batch
+from skycache.ga.algorithm import ENGINES, make_engine, run_ga, run_ga_batch
 from skycache.ga.batch import build_batch
 from skycache.ga.config import GAConfig
-from skycache.ga.device_engine import DeviceEngine
+from skycache.ga.device_engine import KEY_TERMS, SLOT_TERMS, DeviceEngine
 from skycache.ga.encoding import decode
 from skycache.ga.engine import Engine
-from skycache.ga.fused_engine import KEY_TERMS, SLOT_TERMS
 from skycache.kernels.numpy_backend import evaluate
 
 SMALL = Scenario.preset("reference", T=5.0, S=10e6)
 I = 20
-FUSED = GAConfig(operators="paper", population=I, engine="fused")
-CLASSIC = GAConfig(operators="paper", population=I)
+FUSED = GAConfig(operators="paper", population=I)
 CLEAR = 1e-3
 """Rows whose margins of (29f), (29d), (29b), (29c) lie farther than this from 0 are unaffected by float32
 rounding and by the device engines' guard bands (ga.device_data: ~4e-6 of a bound of each right-hand side);
@@ -77,7 +75,7 @@ def device_draws(seed: int, gen: int, n_mut: int, lengths: np.ndarray):
 def fused(backend, device, seeds=(1, 2), **options):
     """A fused engine of ``backend`` for SMALL (scheme com, I = 20) and its batch; ``options`` go to the class."""
     batch = build_batch([SMALL], list(seeds), "com", 5.0, 1.0)
-    module, cls = FUSED_ENGINES[backend]
+    module, cls = ENGINES[backend]
     return batch, getattr(importlib.import_module(module), cls)(batch, FUSED, device, **options)
 
 
@@ -133,23 +131,6 @@ def test_fused_generation_is_the_numpy_operators_on_the_device_draws(backend, de
     assert clear_rows >= 0.5 * 2 * batch.B * I, "too few offspring away from every constraint boundary"
 
 
-@pytest.mark.parametrize("scheme", ["com", "2d-2uav"])
-@pytest.mark.parametrize("backend", DEVICE_BACKENDS)
-def test_fused_equals_the_classic_engine_bit_for_bit_on_the_cpu(backend, device, scheme):
-    """Same draws, same float32 arithmetic per slot and the same summation order: on the CPU the fused and
-    the classic engines keep identical genes and fitness (on a GPU compilers may contract differently)."""
-    if device != "cpu":
-        pytest.skip("bit-identical fused/classic generations are a CPU property")
-    batch = build_batch([SMALL], [1, 2], scheme, 5.0, 1.0)
-    f, c = make_engine(backend, batch, FUSED, device), make_engine(backend, batch, CLASSIC, device)
-    f.initialise(), c.initialise()
-    for steps in (1, 1, 5):
-        f.run(steps), c.run(steps)
-        np.testing.assert_array_equal(f.population()[0], c.population()[0])
-        np.testing.assert_array_equal(f.population()[1], c.population()[1])
-    np.testing.assert_array_equal(f.best_fitness(), c.best_fitness())
-
-
 def test_warp_lanes_over_slots_match_one_lane_per_population(device):
     """The GPU code path (32 lanes: lanes over genes and over (row, slot) in chunks of 7 rows, the rank
     sort, block barriers) run on CPU fibers gives the genes and fitness of the one-lane CPU path."""
@@ -172,47 +153,40 @@ def test_warp_lanes_over_slots_match_one_lane_per_population(device):
 
 
 # ---------------------------------------------------------------------- runs
+@pytest.mark.parametrize("scheme", ["com", "2d-2uav"])
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
-def test_fused_quality_matches_classic_over_20_seeds(backend, device):
-    """Mean best total throughput over 20 seeds (40 generations of I = 20): the fused engine's mean lies
-    within two standard errors of the classic engine's."""
-    cfg = {"population": I, "max_generations": 40, "history_every": 20}
+def test_paper_quality_matches_numpy_over_20_seeds(backend, device, scheme):
+    """Mean best total throughput over 20 seeds (40 generations of I = 20): the device engine's mean lies
+    within two standard errors of the numpy engine's (its own random streams, the float64 reference)."""
+    cfg = GAConfig(operators="paper", population=I, max_generations=40, history_every=20)
     totals = {
-        eng: np.array(
+        b: np.array(
             [
                 r.total_throughput
                 for r in run_ga_batch(
-                    [SMALL],
-                    GAConfig(operators="paper", engine=eng, **cfg),
-                    list(range(20)),
-                    backend=backend,
-                    device=device,
+                    [SMALL], cfg, list(range(20)), backend=b, device=d, scheme=scheme, H=5.0
                 )
             ]
         )
-        for eng in ("classic", "fused")
+        for b, d in (("numpy", "cpu"), (backend, device))
     }
-    spread = totals["classic"].std(ddof=1) / np.sqrt(20)
-    assert (
-        abs(totals["fused"].mean() - totals["classic"].mean()) <= 2 * spread + 1e-9 * totals["classic"].mean()
-    )
-    assert totals["fused"].std() > 0
+    spread = np.hypot(totals["numpy"].std(ddof=1), totals[backend].std(ddof=1)) / np.sqrt(20)
+    assert abs(totals[backend].mean() - totals["numpy"].mean()) <= 2 * spread
+    assert totals[backend].std() > 0
 
 
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
 def test_fused_batch_of_hundreds_in_one_launch(backend, device):
     """B = 300 populations (150 seeds x 2 UAVs) evolve in one launch per history sample: each run equals
     its separate run, every returned point meets every hard constraint, and the history never decreases."""
-    cfg = GAConfig(operators="paper", population=I, max_generations=6, history_every=3, engine="fused")
+    cfg = GAConfig(operators="paper", population=I, max_generations=6, history_every=3)
     seeds = list(range(150))
     results = run_ga_batch([SMALL], cfg, seeds, backend=backend, device=device)
     assert results[0].info["batch_populations"] == 300
     for s in (0, 149):
         one = run_ga(
             SMALL,
-            GAConfig(
-                operators="paper", population=I, max_generations=6, history_every=3, engine="fused", seed=s
-            ),
+            GAConfig(operators="paper", population=I, max_generations=6, history_every=3, seed=s),
             backend=backend,
             device=device,
         )
@@ -231,7 +205,6 @@ def test_fused_stall_freezes_and_2d_scheme_keeps_its_fixed_genes(backend, device
             max_generations=3000,
             history_every=5,
             stall_generations=10,
-            engine="fused",
         ),
         backend=backend,
         device=device,
@@ -240,7 +213,7 @@ def test_fused_stall_freezes_and_2d_scheme_keeps_its_fixed_genes(backend, device
     assert r.evaluation.feasible.all()
     r2 = run_ga(
         SMALL,
-        GAConfig(operators="paper", population=I, max_generations=10, engine="fused"),
+        GAConfig(operators="paper", population=I, max_generations=10),
         backend=backend,
         device=device,
         scheme="2d-2uav",
@@ -264,13 +237,13 @@ def test_frozen_population_keeps_its_state(device):
 
 
 # ---------------------------------------------------------------------- sep-CMA-ES
-CMA = GAConfig(population=I, operators="sep-cma", engine="fused")
+CMA = GAConfig(population=I, operators="sep-cma")
 
 
 def fused_cma(backend, device, seeds=(1, 4), **options):
     """The numpy engine and a fused sep-CMA-ES engine of ``backend`` on the same batch (SMALL, com, I = 20)."""
     batch = build_batch([SMALL], list(seeds), "com", 5.0, 1.0)
-    module, cls = FUSED_ENGINES[backend]
+    module, cls = ENGINES[backend]
     dev = getattr(importlib.import_module(module), cls)(batch, CMA, device, **options)
     return make_engine("numpy", batch, CMA, "cpu"), dev
 
@@ -325,7 +298,7 @@ def test_warp_sep_cma_lanes_match_one_lane_per_population(device):
 def test_fused_sep_cma_quality_matches_numpy_over_20_seeds(backend, device):
     """Mean best total throughput over 20 seeds (60 generations of I = 20): the fused engine's mean lies
     within one standard deviation of the seeds of the numpy engine's (the float64 reference)."""
-    cfg = GAConfig(population=I, max_generations=60, history_every=30, operators="sep-cma", engine="fused")
+    cfg = GAConfig(population=I, max_generations=60, history_every=30, operators="sep-cma")
     totals = {
         b: np.array(
             [r.total_throughput for r in run_ga_batch([SMALL], cfg, list(range(20)), backend=b, device=d)]
@@ -344,7 +317,6 @@ def test_fused_sep_cma_batches_reproduce_runs_and_stall(backend, device):
         "max_generations": 12,
         "history_every": 4,
         "operators": "sep-cma",
-        "engine": "fused",
     }
     both = run_ga_batch([SMALL], GAConfig(**cfg), [4, 7], backend=backend, device=device)
     for got, s in zip(both, (4, 7)):
@@ -362,37 +334,34 @@ def test_fused_sep_cma_batches_reproduce_runs_and_stall(backend, device):
 
 
 # ---------------------------------------------------------------------- selection and options
-def test_engine_option_selects_the_fused_engines(device):
-    from skycache.ga.fused_taichi import FusedTaichiEngine
-    from skycache.ga.fused_warp import FusedWarpEngine
+def test_backend_selects_its_engine(device):
+    from skycache.ga.taichi_engine import TaichiEngine
+    from skycache.ga.warp_engine import WarpEngine
 
     batch = build_batch([SMALL], [0], "com", 5.0, 1.0)
-    for backend, cls in (("warp", FusedWarpEngine), ("taichi", FusedTaichiEngine)):
+    for backend, cls in (("warp", WarpEngine), ("taichi", TaichiEngine)):
         eng = make_engine(backend, batch, FUSED, device)
         assert type(eng) is cls and isinstance(eng, Engine) and isinstance(eng, DeviceEngine)
         assert eng.name == backend
-    assert make_engine("numpy", batch, FUSED, "cpu").name == "numpy"  # numpy has one engine
-    assert GAConfig().engine == "classic"
+    assert make_engine("numpy", batch, FUSED, "cpu").name == "numpy"
+    with pytest.raises(TypeError, match="engine"):  # one device engine: the option is gone
+        GAConfig(engine="fused")
 
 
 @pytest.mark.parametrize("bad", [{"block_dim": 100}, {"block_dim": True}, {"chunk": 0}, {"chunk": I + 1}])
 def test_fused_engine_options_are_checked(bad, device):
-    with pytest.raises(ConfigError, match=f"fused GA engine {next(iter(bad))} = "):
+    with pytest.raises(ConfigError, match=f"^GA engine {next(iter(bad))} = "):
         fused("warp", device, **bad)
 
 
-def test_fused_engine_refuses_other_operator_sets_and_a_gpu_merge():
-    from skycache.ga.fused_warp import FusedWarpEngine
+def test_device_engine_refuses_other_operator_sets_and_a_gpu_merge():
+    from skycache.ga.warp_engine import WarpEngine
 
     batch = build_batch([SMALL], [0], "com", 5.0, 1.0)
-    with pytest.raises(
-        ConfigError, match="engine = 'fused' runs operators 'paper', 'sep-cma'; operators = 'sbx'"
-    ):
-        FusedWarpEngine(batch, GAConfig(population=I, engine="fused", operators="sbx"), "cpu")
+    with pytest.raises(ConfigError, match="the warp engine runs 'paper', 'sep-cma'"):
+        WarpEngine(batch, GAConfig(population=I, operators="sbx"), "cpu")
     with pytest.raises(ConfigError, match="sort = 'merge' on device 'cuda'"):
-        FusedWarpEngine(batch, FUSED, "cuda", sort="merge")
-    with pytest.raises(ConfigError, match=r"GA option engine = 'fast': must be one of 'classic', 'fused'"):
-        GAConfig(engine="fast")
+        WarpEngine(batch, FUSED, "cuda", sort="merge")
 
 
 @pytest.mark.parametrize("ops", ["paper", "sep-cma"])
@@ -402,12 +371,12 @@ def test_taichi_lanes_path_compiles_on_the_cpu(device, monkeypatch, ops):
     and a launch of 0 generations leaves the populations as they were."""
     import taichi as ti
 
-    from skycache.ga.fused_taichi import FusedTaichiEngine
+    from skycache.ga.taichi_engine import TaichiEngine
 
     if device != "cpu":
         pytest.skip("the lanes path runs for real on a GPU (the other tests)")
 
-    class LanesOnCpu(FusedTaichiEngine):
+    class LanesOnCpu(TaichiEngine):
         def allocate(self) -> None:
             super().allocate()
             self.lanes = 32
