@@ -53,6 +53,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from skycache.errors import ConfigError
 from skycache.kernels.numpy_backend import DIST_FLOOR
 from skycache.scenario import Scenario
 from skycache.schemes import Scheme
@@ -300,6 +301,30 @@ def relaxation_bound(scenario: Scenario, reach: bool = False, rtol: float = 1e-7
     return float(uav_bounds(scenario, reach, rtol=rtol).sum())
 
 
-def scheme_bound(scheme: Scheme, reach: bool = False, rtol: float = 1e-7) -> np.ndarray:
-    """Per-UAV bounds [bit] (M,) of a scheme's scenario with its fixed altitude and powers."""
-    return uav_bounds(scheme.scenario, reach, scheme.altitude, scheme.Pu, scheme.Ps, rtol)
+METHODS = ("dp", "box")
+"""``dp``: :mod:`skycache.kernels.bound_dp` (speed, end points and flight energy kept; the default);
+``box``: this module's relaxation (every slot at the box's best point, or ``reach``)."""
+
+
+def scheme_bound(scheme: Scheme, reach: bool = False, rtol: float = 1e-7, method: str = "dp") -> np.ndarray:
+    """Per-UAV bounds [bit] (M,) of a scheme's scenario with its fixed altitude and powers.
+
+    ``method="dp"`` (default) returns, per UAV, the smaller of :func:`skycache.kernels.bound_dp.uav_bound_dp`
+    and this module's plain bound (both are upper bounds, so their minimum is one); UAVs with the same
+    start and end points share one computation. ``reach`` applies to ``method="box"`` only.
+    """
+    if method not in METHODS:
+        raise ConfigError(f"bound method {method!r} is unknown; available: {', '.join(METHODS)}")
+    box = uav_bounds(scheme.scenario, reach and method == "box", scheme.altitude, scheme.Pu, scheme.Ps, rtol)
+    if method == "box":
+        return box
+    from skycache.kernels.bound_dp import uav_bound_dp
+
+    sc, done = scheme.scenario, {}
+    out = np.empty(sc.M)
+    for m in range(sc.M):
+        key = (tuple(sc.qI[m]), tuple(sc.qF[m]))
+        if key not in done:
+            done[key] = uav_bound_dp(sc, m, scheme.altitude, scheme.Pu, scheme.Ps)["bound"]
+        out[m] = min(done[key], box[m])
+    return out

@@ -19,6 +19,7 @@ from skycache import __version__
 from skycache.cli import (
     backends_cmd,
     bench_cmd,
+    bound_cmd,
     cluster_cmd,
     evaluate_cmd,
     report_cmd,
@@ -27,7 +28,16 @@ from skycache.cli import (
 )
 from skycache.errors import OutputStreamError, SkycacheError
 
-COMMANDS = [scenario_cmd, evaluate_cmd, solve_cmd, backends_cmd, bench_cmd, report_cmd, cluster_cmd]
+COMMANDS = [
+    scenario_cmd,
+    evaluate_cmd,
+    solve_cmd,
+    bound_cmd,
+    backends_cmd,
+    bench_cmd,
+    report_cmd,
+    cluster_cmd,
+]
 """Subcommand modules, in the order ``skycache --help`` lists them."""
 ERROR_EXIT = 2
 INTERRUPTED_EXIT = solve_cmd.INTERRUPTED_EXIT

@@ -1,0 +1,392 @@
+r"""A tighter upper bound on P1's optimum: speed limit and end points kept by a dynamic programme
+over cells of the flight box, (29b) and (29d) dualised.
+
+Derivation, per UAV (MODEL.md section 5; docs/bound.md). Keep the speed limit (29f), the end
+points (29g), the box and the bounds (29e), (29h); drop (29c) (a lower bound on F: it removes only
+points with F < S, so it cannot change the maximum of F unless P1 is infeasible) and the coupling
+``Pu + Ps <= P_max`` of (29e) (a relaxation). Dualise (29b) with ``lambda >= 0`` and the last
+running sum of (29d), ``sum_n (s E_fly[n] + E_tx[n] - E_h[n]) <= E0`` (``s`` the scenario's
+``flight_energy_scale``; the other n are dropped) with ``nu >= 0``. Weak duality: for every feasible
+point and every ``lambda, nu >= 0``,
+
+    F <= F + lambda (c_r S + U - F) + nu (E0 - sum_n (s E_fly + E_tx - E_h))
+      =  lambda c_r S + nu E0 + sum_n [ tau_n A_n + (1 - tau_n) H_n - nu s E_fly(D_n) ],
+    A_n = dt [ (1 - lambda) Rd_n + lambda Ru_n - nu (Pb + Pu_n) ],   H_n = nu E_h1(dsu_n),
+
+with ``E_h1 = mu dt w0 P_WPT / dsu^alpha`` the harvest of a slot at ``tau = 0``, eq. (7), and
+``E_tx = tau dt (Pb + Pu)``. The term in brackets is linear in ``tau``, so it is at most
+``max(A_n, H_n)``; with ``lambda <= 1`` both rate weights are >= 0, so the best ``Ps`` is
+``Ps_max`` and the best ``Pu`` maximises the concave ``(1 - lambda) Rd(Pu) - nu Pu``:
+``1 + a + b Pu* = (1 - lambda) B b / (nu ln 2)`` with ``Rd = B log2(1 + a + b Pu)`` (22),
+clipped to ``[0, Pu_max]``. Hence
+
+    F <= g(lambda, nu) = lambda c_r S + nu E0
+                         + max over paths sum_n [ phi(q_n) - nu s E_fly(||q_n - q_{n-1}||) ],
+    phi(q) = max( max_Pu A(q, Pu), nu E_h1(q) ),
+
+where the max runs over the waypoint sequences with ``q_0 = qI``, ``q_N = qF`` (29g) and steps
+``<= Vmax dt`` (29f) inside the box. ``phi`` is a function of ``(dsu, ddu)``, non-increasing in
+both (each rate falls with both distances and E_h1 with dsu; a maximum of non-increasing functions
+is non-increasing). So on an axis-aligned cell C, ``phi <= phi(dist(Ws, C), dist(Wd, C))``
+exactly, as in :mod:`skycache.kernels.bound`. Partition the box into cells; a path of waypoints
+visits a path of cells whose consecutive members are at most ``Vmax dt`` apart (the minimum
+distance of two boxes is the norm of their per-axis gaps), and a step between cells C' and C has
+a length in ``[dmin(C', C), min(dmax(C', C), Vmax dt)]``, over which E_fly (9) is bounded below
+by its growing part (``P0`` and ``k3`` terms) at the short end plus its falling induced part at
+the long end (:func:`flight_energy_lower`). So the path maximum is at most the maximum over cell
+paths with that transition rule, each slot scoring its cell's upper bound less ``nu s`` times the
+step's energy lower bound: a longest-path dynamic programme over ``N`` slots (:func:`cell_path`).
+Every ``(lambda, nu)`` in ``[0, 1] x [0, inf)`` gives a valid bound; g is convex in
+``(lambda, nu)`` for a fixed partition (a maximum of affine functions), and a cutting-plane search
+(Kelley's method, :func:`kelley`) looks for its minimum. Splitting a cell can only raise its
+children's distances, narrow their step-length ranges and remove transitions, so refining the
+partition never raises g at any multipliers; the cells with the best paths through them (forward
+plus backward DP) are split, each across the axis that lowers its children's bound most, until
+the bound stops moving (:func:`uav_bound_dp`). The reported bound is the smallest g evaluated.
+
+Tolerance: the reference admits points that break constraints by its float64 tolerance
+(``g <= h + tol max(1, |h|)``, ``tol = 1e-9``, MODEL.md section 5). The bound covers them: the box
+is widened by ``tol max(1, |bound|)``, the step by ``tol max(1, Vmax dt)``, the end points become
+cells of half-width ``tol``, powers may exceed their bounds by ``tol`` W (``Pu < 0`` saves at most
+``nu dt tol`` per slot, which is added), ``tau`` lies in ``[-tol, 1 + tol]`` (adds
+``tol |A - H|``), and the right-hand sides of (29b) and (29d) grow by ``tol`` times a bound of
+their size. :data:`~skycache.kernels.bound.ADMITTED_SLACK` multiplies the result for the float64
+rounding of the computation, and the cell-distance test keeps a transition when the computed gap
+is within ``1e-12`` (relative) of the step, so rounding can only keep more transitions.
+
+Schemes fixing the altitude or the powers (2d-2uav) are bounded with those values: a flat box at
+z = H and the fixed Pu, Ps (no power choice; the same argument holds).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linprog
+
+from skycache.evaluation import TOL
+from skycache.kernels.bound import ADMITTED_SLACK
+from skycache.kernels.numpy_backend import DIST_FLOOR
+from skycache.scenario import Scenario
+
+FTOL = TOL["float64"]
+"""The reference's float64 feasibility tolerance (MODEL.md section 5), admitted by the bound."""
+ROUND = 1e-12
+"""Relative allowance for rounding in the cell-distance (transition) test: keeps more transitions."""
+INITIAL_CELL = 0.25
+"""Initial cells are at most this share of ``Vmax dt`` wide along each axis."""
+MAX_CELLS = 700
+"""Cells a partition may hold; past it refinement stops (the bound stays valid, only looser)."""
+BATCH = 32
+"""Cells split per refinement: those with the best paths through them."""
+ROUND_SPLITS = 6
+"""Refinements between two multiplier searches."""
+ROUNDS = 6
+"""Rounds of refinement and multiplier search at most."""
+MIN_WIDTH = 1e-6
+"""Cells no wider than this [m] along every axis are not split further."""
+
+
+@dataclass(frozen=True)
+class SlotProblem:
+    """One UAV's relaxed problem: geometry widened by the tolerance, powers, constants (module docstring)."""
+
+    sc: Scenario
+    lo: np.ndarray
+    hi: np.ndarray
+    qI: np.ndarray
+    qF: np.ndarray
+    step: float
+    Ps: float
+    Pu_hi: float
+    Pu_fixed: bool
+    rhs_29b: float
+    rhs_29d: float
+    nu_scale: float
+
+
+def flight_energy_lower(sc: Scenario, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """A certified lower bound [J] on E_fly(D) (9) (unscaled) over each interval ``D in [a, b]``.
+
+    ``P0 (dt + k1 D^2/dt) + k3 D^3/dt^2`` grows with D and the induced term
+    ``P1 dt^2 / sqrt(sqrt(dt^4 + k2^2 D^4) + k2 D^2)`` falls, so E_fly >= grow(a) + fall(b),
+    less a relative 1e-12 for rounding.
+    """
+    dt = sc.dt
+    grow = sc.P0 * (dt + sc.k1 * a * a / dt) + sc.k3 * a * a * a / (dt * dt)
+    b2 = b * b
+    fall = sc.P1 * dt * dt / np.sqrt(np.sqrt(dt**4 + (sc.k2 * b2) ** 2) + sc.k2 * b2)
+    return (grow + fall) * (1.0 - 1e-12)
+
+
+def slot_problem(
+    sc: Scenario, m: int, altitude: float | None = None, Pu: float | None = None, Ps: float | None = None
+) -> SlotProblem:
+    """The relaxed problem of UAV ``m`` (a scheme's fixed ``altitude``, ``Pu``, ``Ps`` if given)."""
+    lo, hi = np.asarray(sc.box_lo, dtype=float).copy(), np.asarray(sc.box_hi, dtype=float).copy()
+    qI, qF = sc.qI_array[m].copy(), sc.qF_array[m].copy()
+    if altitude is not None:
+        lo[2] = hi[2] = qI[2] = qF[2] = altitude
+    lo -= FTOL * np.maximum(1.0, np.abs(lo))
+    hi += FTOL * np.maximum(1.0, np.abs(hi))
+    step = sc.step_max + FTOL * max(1.0, sc.step_max)
+    Ps_v = sc.Ps_max + FTOL if Ps is None else Ps
+    Pu_v = sc.Pu_max + FTOL if Pu is None else Pu
+    d_min = max(_box_distance(np.asarray(sc.Ws, float), lo, hi), DIST_FLOOR)
+    Ru_top = sc.B * math.log2(1.0 + sc.theta * Ps_v / d_min**sc.alpha)
+    Eh_top = sc.mu * sc.dt * sc.w0 * sc.P_WPT / d_min**sc.alpha
+    rhs_29b = sc.c_r * sc.S + FTOL * max(1.0, sc.c_r * sc.S + sc.N * sc.dt * Ru_top * (1 + FTOL))
+    rhs_29d = sc.E0 + FTOL * max(1.0, abs(sc.E0) + sc.N * Eh_top * (1 + FTOL))
+    rate_top = sc.B * math.log2(
+        1.0
+        + sc.theta * (sc.eta * sc.w0 * Ps_v / d_min**sc.alpha + sc.cache_gain * Pu_v) / DIST_FLOOR**sc.alpha
+    )
+    nu_scale = max(rate_top, Ru_top) / (sc.Pb + Pu_v)
+    return SlotProblem(sc, lo, hi, qI, qF, step, Ps_v, Pu_v, Pu is not None, rhs_29b, rhs_29d, nu_scale)
+
+
+def _box_distance(W: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Distance from the point ``W`` to each box ``[lo, hi]`` (broadcast over leading axes)."""
+    return np.linalg.norm(np.clip(W, lo, hi) - W, axis=-1)
+
+
+def slot_scores(p: SlotProblem, lam: float, nu: float, ds: np.ndarray, dd: np.ndarray):
+    """``(phi, d phi/d lambda, d phi/d nu)`` at distances ``ds, dd`` [m] (module docstring).
+
+    ``phi`` is the per-slot bound [bit] (including the tolerance terms); the two derivatives are
+    those of the affine piece attaining it (a subgradient, used only to steer the search).
+    """
+    sc = p.sc
+    dt = sc.dt
+    ds_a = np.maximum(ds, DIST_FLOOR) ** sc.alpha
+    dd_a = np.maximum(dd, DIST_FLOOR) ** sc.alpha
+    a = sc.theta * sc.eta * sc.w0 * p.Ps / (ds_a * dd_a)
+    b = sc.theta * sc.cache_gain / dd_a
+    if p.Pu_fixed or nu <= 0.0:
+        Pu = np.full_like(a, p.Pu_hi)
+    else:
+        Pu = np.clip((1.0 - lam) * sc.B / (nu * math.log(2.0)) - (1.0 + a) / b, 0.0, p.Pu_hi)
+    Rd = sc.B * np.log2(1.0 + a + b * Pu)
+    Ru = sc.B * np.log2(1.0 + sc.theta * p.Ps / ds_a)
+    A = dt * ((1.0 - lam) * Rd + lam * Ru - nu * (sc.Pb + Pu)) + nu * dt * FTOL
+    Eh = sc.mu * dt * sc.w0 * sc.P_WPT / ds_a
+    H = nu * Eh
+    transmit = A >= H
+    phi = np.maximum(A, H) + FTOL * np.abs(A - H)
+    d_lam = np.where(transmit, dt * (Ru - Rd), 0.0)
+    d_nu = np.where(transmit, -dt * (sc.Pb + Pu), Eh)
+    return phi, d_lam, d_nu
+
+
+def _cell_scores(p: SlotProblem, lam: float, nu: float, lo: np.ndarray, hi: np.ndarray):
+    Ws, Wd = np.asarray(p.sc.Ws, float), np.asarray(p.sc.Wd, float)
+    return slot_scores(p, lam, nu, _box_distance(Ws, lo, hi), _box_distance(Wd, lo, hi))
+
+
+def _gaps(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray) -> np.ndarray:
+    """Minimum distances between boxes a (K, 3) and b (L, 3): (K, L)."""
+    g = np.maximum(0.0, np.maximum(lo_a[:, None, :] - hi_b[None, :, :], lo_b[None, :, :] - hi_a[:, None, :]))
+    return np.sqrt(np.sum(g * g, axis=-1))
+
+
+def _spans(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray) -> np.ndarray:
+    """Maximum distances between boxes a (K, 3) and b (L, 3): (K, L)."""
+    g = np.maximum(hi_a[:, None, :] - lo_b[None, :, :], hi_b[None, :, :] - lo_a[:, None, :])
+    return np.sqrt(np.sum(g * g, axis=-1))
+
+
+def _link(p: SlotProblem, lo_a, hi_a, lo_b, hi_b) -> tuple[np.ndarray, np.ndarray]:
+    """``(allowed, E_fly lower bound [J])`` of the steps from boxes a to boxes b, (K, L) each:
+    allowed when the boxes' minimum distance is within the step (with the rounding allowance),
+    energy bounded over the distances the step can take (module docstring)."""
+    near = _gaps(lo_a, hi_a, lo_b, hi_b)
+    allowed = near <= p.step * (1.0 + ROUND)
+    far = np.minimum(_spans(lo_a, hi_a, lo_b, hi_b) * (1.0 + ROUND), p.step)
+    return allowed, flight_energy_lower(p.sc, np.minimum(near, far), far)
+
+
+class Partition:
+    """Cells of the (widened) flight box with their transition rule and end-point links."""
+
+    def __init__(self, p: SlotProblem, lo: np.ndarray, hi: np.ndarray) -> None:
+        self.p, self.lo, self.hi = p, lo, hi
+        self.adj, self.E_fly = _link(p, lo, hi, lo, hi)  # [c', c]: the step from c' to c
+        e_lo, e_hi = p.qI[None] - FTOL, p.qI[None] + FTOL
+        f_lo, f_hi = p.qF[None] - FTOL, p.qF[None] + FTOL
+        ok, e = _link(p, e_lo, e_hi, lo, hi)
+        self.from_start, self.E_start = ok[0], e[0]
+        ok, e = _link(p, lo, hi, f_lo, f_hi)
+        self.to_end, self.E_end = ok[:, 0], e[:, 0]
+        ok, e = _link(p, e_lo, e_hi, f_lo, f_hi)
+        self.start_to_end, self.E_direct = bool(ok[0, 0]), float(e[0, 0])
+        self.end_lo, self.end_hi = f_lo, f_hi
+
+    @classmethod
+    def grid(cls, p: SlotProblem, width: float) -> Partition:
+        """A uniform grid of cells at most ``width`` [m] wide per axis."""
+        counts = [max(1, math.ceil((h - l) / width)) for l, h in zip(p.lo, p.hi)]
+        edges = [np.linspace(l, h, k + 1) for l, h, k in zip(p.lo, p.hi, counts)]
+        idx = np.stack(np.meshgrid(*[np.arange(k) for k in counts], indexing="ij"), -1).reshape(-1, 3)
+        lo = np.stack([edges[i][idx[:, i]] for i in range(3)], -1)
+        hi = np.stack([edges[i][idx[:, i] + 1] for i in range(3)], -1)
+        return cls(p, lo, hi)
+
+    def __len__(self) -> int:
+        return len(self.lo)
+
+
+def _dp_step(costm: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """``max over c' of V[c'] - costm[c', c]`` for every cell c; ``costm`` is ``+inf`` between cells
+    too far apart, so those give ``-inf``."""
+    return np.max(V[:, None] - costm, axis=0)
+
+
+def cell_path(part: Partition, lam: float, nu: float, through: bool = False):
+    """``(g, grad, path[, through])``: the bound g(lambda, nu) [bit] of this partition, a subgradient,
+    the best cell path (cell index per slot 1..N-1; module docstring); with ``through``, also each
+    cell's best value of a path through it (forward plus backward DP), used to choose cells to refine."""
+    p = part.p
+    sc = p.sc
+    N = sc.N
+    w = nu * sc.flight_energy_scale  # [bit/J] on the flight energy of a step
+    phi, dl, dn = _cell_scores(p, lam, nu, part.lo, part.hi)
+    phi_F, dl_F, dn_F = _cell_scores(p, lam, nu, part.end_lo, part.end_hi)
+    const = lam * p.rhs_29b + nu * p.rhs_29d + phi_F[0]
+    grad = np.array([p.rhs_29b + dl_F[0], p.rhs_29d + dn_F[0]])
+    if N == 1:
+        g = const - w * part.E_direct if part.start_to_end else -np.inf
+        grad[1] -= sc.flight_energy_scale * part.E_direct
+        return (g, grad, np.zeros(0, dtype=np.int64)) + ((np.full(len(part), -np.inf),) if through else ())
+    costm = np.where(part.adj, w * part.E_fly, np.inf)
+    V = np.where(part.from_start, phi - w * part.E_start, -np.inf)
+    values = [V]
+    for _ in range(N - 2):
+        V = phi + _dp_step(costm, V)
+        values.append(V)
+    end = np.where(part.to_end, V - w * part.E_end, -np.inf)
+    path = np.empty(N - 1, dtype=np.int64)
+    path[-1] = int(end.argmax())
+    g = float(const + end[path[-1]])
+    for n in range(N - 3, -1, -1):  # back along the best predecessors
+        path[n] = int(np.argmax(values[n] - costm[:, path[n + 1]]))
+    energy = part.E_start[path[0]] + part.E_fly[path[:-1], path[1:]].sum() + part.E_end[path[-1]]
+    grad = grad + [dl[path].sum(), dn[path].sum() - sc.flight_energy_scale * energy]
+    if not through:
+        return g, grad, path
+    B = np.where(part.to_end, phi - w * part.E_end, -np.inf)  # best from slot N-1 at c to the end
+    best_through = values[-1] + B - phi
+    for n in range(N - 3, -1, -1):
+        B = phi + _dp_step(costm, B)
+        best_through = np.maximum(best_through, values[n] + B - phi)
+    return g, grad, path, const + best_through
+
+
+def refine(part: Partition, lam: float, nu: float, cells: np.ndarray) -> Partition:
+    """``part`` with each of ``cells`` halved across the axis that lowers its children's bound most
+    (the longest axis when no split lowers it); degenerate cells are kept."""
+    p = part.p
+    lo, hi = part.lo[cells], part.hi[cells]
+    extent = hi - lo
+    worst = np.empty_like(lo)
+    for i in range(3):
+        mid = 0.5 * (lo[:, i] + hi[:, i])
+        a_hi, b_lo = hi.copy(), lo.copy()
+        a_hi[:, i] = mid
+        b_lo[:, i] = mid
+        worst[:, i] = np.maximum(_cell_scores(p, lam, nu, lo, a_hi)[0], _cell_scores(p, lam, nu, b_lo, hi)[0])
+    worst[extent <= 1e-7] = np.inf
+    gain = _cell_scores(p, lam, nu, lo, hi)[0][:, None] - worst
+    axis = np.where(
+        gain.max(axis=1) > 0, gain.argmax(axis=1), np.where(extent <= 1e-7, -1, extent).argmax(axis=1)
+    )
+    ok = extent[np.arange(len(cells)), axis] > 1e-7
+    cells, lo, hi, axis = cells[ok], lo[ok], hi[ok], axis[ok]
+    rows = np.arange(len(cells))
+    mid = 0.5 * (lo[rows, axis] + hi[rows, axis])
+    a_hi, b_lo = hi.copy(), lo.copy()
+    a_hi[rows, axis] = mid
+    b_lo[rows, axis] = mid
+    keep = np.ones(len(part), dtype=bool)
+    keep[cells] = False
+    return Partition(p, np.concatenate([part.lo[keep], lo, b_lo]), np.concatenate([part.hi[keep], a_hi, hi]))
+
+
+def kelley(part: Partition, x0: tuple[float, float], nu_top: float, iters: int, rtol: float, log: list):
+    """Cutting-plane search of min g over ``lambda in [0, 1], nu in [0, nu_top]`` from ``x0``;
+    every evaluation is appended to ``log`` as ``(g, lambda, nu, path)``. Returns the best entry."""
+    s = part.p.nu_scale
+    cuts_A, cuts_b = [], []
+    x = np.array([x0[0], x0[1] / s])
+    best = None
+    for _ in range(iters):
+        g, grad, path = cell_path(part, float(x[0]), float(x[1] * s))
+        entry = (g, float(x[0]), float(x[1] * s), path)
+        log.append(entry)
+        if best is None or g < best[0]:
+            best = entry
+        gs = np.array([grad[0], grad[1] * s])
+        cuts_A.append([gs[0], gs[1], -1.0])
+        cuts_b.append(float(gs @ x - g))
+        lp = linprog(
+            [0.0, 0.0, 1.0],
+            A_ub=cuts_A,
+            b_ub=cuts_b,
+            bounds=[(0.0, 1.0), (0.0, nu_top / s), (None, None)],
+            method="highs",
+        )
+        if lp.status != 0 or best[0] - lp.x[2] <= rtol * abs(best[0]):
+            break
+        x = lp.x[:2]
+    return best
+
+
+def uav_bound_dp(
+    sc: Scenario,
+    m: int = 0,
+    altitude: float | None = None,
+    Pu: float | None = None,
+    Ps: float | None = None,
+    rtol: float = 1e-5,
+    max_cells: int = MAX_CELLS,
+    batch: int = BATCH,
+    rounds: int = ROUNDS,
+) -> dict:
+    """The DP bound of UAV ``m``: ``{"bound" [bit], "lambda", "nu", "cells", "evaluations", "history"}``.
+
+    Kelley's search of the multipliers on the initial grid, then ``rounds`` times: ``ROUND_SPLITS``
+    refinements (the ``batch`` cells with the best paths through them are split) at the best
+    multipliers, and Kelley's search again from them. Stops early when a round lowers the bound by
+    less than ``rtol`` (relative) or the partition reaches ``max_cells``. ``bound`` is the smallest g
+    evaluated, times :data:`ADMITTED_SLACK`; ``history`` the bound after each round (non-increasing).
+    """
+    p = slot_problem(sc, m, altitude, Pu, Ps)
+    part = Partition.grid(p, INITIAL_CELL * sc.step_max)
+    log: list = []
+    nu_top = 10.0 * p.nu_scale
+    best = kelley(part, (0.5, 0.0), nu_top, 40, rtol, log)
+    history = [best[0]]
+    for _ in range(rounds):
+        for _ in range(ROUND_SPLITS):
+            if len(part) + batch > max_cells:
+                break
+            g, _, path, through = cell_path(part, best[1], best[2], through=True)
+            log.append((g, best[1], best[2], path))
+            small = np.max(part.hi - part.lo, axis=1) <= MIN_WIDTH
+            order = np.argsort(np.where(small, -np.inf, -through), kind="stable")
+            part = refine(part, best[1], best[2], order[: min(batch, int((~small).sum()))])
+        new = kelley(part, (best[1], best[2]), nu_top, 20, rtol, log)
+        best = min(new, (min(e[0] for e in log), best[1], best[2], best[3]), key=lambda e: e[0])
+        history.append(best[0])
+        if history[-1] > history[-2] - rtol * abs(history[-2]) or len(part) + batch > max_cells:
+            break
+    g_min = min(e[0] for e in log) * ADMITTED_SLACK
+    return {
+        "bound": g_min,
+        "lambda": best[1],
+        "nu": best[2],
+        "cells": len(part),
+        "evaluations": len(log),
+        "history": [h * ADMITTED_SLACK for h in history],
+    }
