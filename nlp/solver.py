@@ -13,6 +13,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from skycache.arguments import require
 from skycache.errors import BackendUnavailableError, SolveInterrupted
 from skycache.interrupt import INTERRUPTED, deferred_interrupt
 from skycache.kernels.numpy_backend import evaluate_solution
@@ -77,10 +78,12 @@ def solve(
         (status "interrupted"; :func:`run_starts`).
     """
     t0 = time.perf_counter()
-    config = config or NLPConfig()
+    config = checked_config(scheme, config)
     check_backend(backend, device)
     sc = scheme.scenario
-    user = [s.check_matches(sc, f"start {i}") for i, s in enumerate(starts)]
+    user = [
+        require(s, Solution, f"starts[{i}]").check_matches(sc, f"start {i}") for i, s in enumerate(starts)
+    ]
     with deferred_interrupt() as interrupted:
         problems = [UAVProblem(scheme, m, config) for m in range(sc.M)]
         setup_s = time.perf_counter() - t0
@@ -116,10 +119,12 @@ def polish(
     the reference admits is kept, so a feasible ``solution`` is never made worse.
     """
     t0 = time.perf_counter()
-    config = config or NLPConfig()
+    config = checked_config(scheme, config)
     check_backend(backend, device)
     sc = scheme.scenario
-    given = fixed_by_scheme(scheme, solution.check_matches(sc, "solution to polish"))
+    given = fixed_by_scheme(
+        scheme, require(solution, Solution, "solution").check_matches(sc, "solution to polish")
+    )
     with deferred_interrupt() as interrupted:
         problems = [UAVProblem(scheme, m, config) for m in range(sc.M)]
         plan = []
@@ -143,6 +148,13 @@ def polish(
 
 
 # ---------------------------------------------------------------------- pieces
+def checked_config(scheme: Scheme, config: NLPConfig | None) -> NLPConfig:
+    """``config`` (default ``NLPConfig()``) after checking that ``scheme`` is a :class:`Scheme` and
+    ``config`` an :class:`NLPConfig`: an :class:`~skycache.errors.ArgumentTypeError` naming the parameter."""
+    require(scheme, Scheme, "scheme")
+    return NLPConfig() if config is None else require(config, NLPConfig, "config")
+
+
 def check_backend(backend: str, device: str) -> None:
     """Refuse an unknown backend or device name (the backend only labels the result here)."""
     if backend not in BACKENDS:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skycache.errors import BackendUnavailableError, ConfigError, SolutionFileError
+from skycache.errors import ArgumentTypeError, BackendUnavailableError, ConfigError, SolutionFileError
 from skycache.kernels.numpy_backend import evaluate, evaluate_solution
 from skycache.nlp import NLPConfig, polish, run_nlp, solve
 from skycache.nlp.config import FORMULATIONS
@@ -265,6 +265,24 @@ def test_bad_backend_and_mismatched_start_are_refused(scenario):
     other = Solution.initial(scenario.replace(T=2 * T_SMALL))
     with pytest.raises(SolutionFileError, match="start 0"):
         solve(scheme, FAST, starts=[other])
+
+
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (lambda sch, sol: polish("x", sol), "scheme must be a skycache.Scheme"),
+        (lambda sch, sol: polish(sch, "sol"), "solution must be a skycache.Solution"),
+        (lambda sch, sol: polish(sch, sol, {"tol": 1e-6}), "config must be a skycache.NLPConfig"),
+        (lambda sch, sol: solve("x"), "scheme must be a skycache.Scheme"),
+        (lambda sch, sol: solve(sch, starts=[sol.q]), r"starts\[0\] must be a skycache.Solution"),
+    ],
+    ids=["polish(str)", "polish(scheme, str)", "polish(config=dict)", "solve(str)", "solve(starts=[array])"],
+)
+def test_arguments_of_the_wrong_kind_are_a_type_error_naming_the_parameter(scenario, call, match):
+    scheme = make_scheme(scenario, "com")
+    with pytest.raises(ArgumentTypeError, match=match) as caught:
+        call(scheme, Solution.initial(scenario))
+    assert isinstance(caught.value, TypeError)
 
 
 def test_out_of_reach_demand_reports_infeasible_with_the_best_penalised_point(scenario):
