@@ -306,12 +306,19 @@ METHODS = ("dp", "box")
 ``box``: this module's relaxation (every slot at the box's best point, or ``reach``)."""
 
 
-def scheme_bound(scheme: Scheme, reach: bool = False, rtol: float = 1e-7, method: str = "dp") -> np.ndarray:
+def scheme_bound(
+    scheme: Scheme,
+    reach: bool = False,
+    rtol: float = 1e-7,
+    method: str = "dp",
+    dp_options: dict | None = None,
+) -> np.ndarray:
     """Per-UAV bounds [bit] (M,) of a scheme's scenario with its fixed altitude and powers.
 
     ``method="dp"`` (default) returns, per UAV, the smaller of :func:`skycache.kernels.bound_dp.uav_bound_dp`
     and this module's plain bound (both are upper bounds, so their minimum is one); UAVs with the same
-    start and end points share one computation. ``reach`` applies to ``method="box"`` only.
+    start and end points share one computation. ``reach`` applies to ``method="box"`` only;
+    ``dp_options`` are passed to ``uav_bound_dp`` (``rounds``, ``max_cells``, ...).
     """
     if method not in METHODS:
         raise ConfigError(f"bound method {method!r} is unknown; available: {', '.join(METHODS)}")
@@ -325,6 +332,8 @@ def scheme_bound(scheme: Scheme, reach: bool = False, rtol: float = 1e-7, method
     for m in range(sc.M):
         key = (tuple(sc.qI[m]), tuple(sc.qF[m]))
         if key not in done:
-            done[key] = uav_bound_dp(sc, m, scheme.altitude, scheme.Pu, scheme.Ps)["bound"]
+            done[key] = uav_bound_dp(sc, m, scheme.altitude, scheme.Pu, scheme.Ps, **(dp_options or {}))[
+                "bound"
+            ]
         out[m] = min(done[key], box[m])
     return out

@@ -92,8 +92,11 @@ def test_certify_off_leaves_no_bound_and_reach_tightens_it():
     assert fast.solution is bare.solution and fast.bound == pytest.approx(
         scheme_bound(scheme).sum(), rel=1e-12
     )
-    assert bare.total_throughput <= tight.bound < fast.bound
+    assert bare.total_throughput <= tight.bound <= fast.bound  # the default DP bound ignores reach
     assert tight.info["certificate"]["reach"] is True
+    box, box_reach = scheme_bound(scheme, method="box"), scheme_bound(scheme, reach=True, method="box")
+    assert bare.total_throughput <= box_reach.sum() < box.sum()
+    assert fast.bound <= box.sum()  # the DP bound is never looser than the box relaxation
 
 
 # ---------------------------------------------------------------------- polish
