@@ -20,6 +20,14 @@ Projection of the move (:func:`project_waypoint`)
     ``qF`` until ``qF`` stays reachable in the remaining slots (``||q[n] - qF|| <= (N - n) Vmax dt``);
     the last waypoint is set to ``qF`` exactly (29g). The step never exceeds ``Vmax dt``.
 
+Safety layer (``safety=True``, the default; :mod:`drl.safety` derives each clip)
+    The projected waypoint is pulled back further towards the backup step (straight to ``qF`` in
+    equal steps, harvesting) until the flight still left can keep the battery non-negative, and
+    ``tau`` is clipped so that (29d) holds with that reserve and the (29b) excess stays within
+    ``c_r S``. Hence (29b) and (29d) hold for *every* action wherever the backup from ``qI`` is
+    itself feasible (``info["guaranteed"]``); only (29c) can fail, and ``repair=True`` solves the
+    exact tau LP of the visited path at the end of the episode (:func:`drl.safety.repair_tau`).
+
 Observation (``6 M + 1`` float32 values; 13 for M = 2), in this order
     ``q_norm`` (3 M)    waypoint ``q[m, n]`` scaled linearly from the flight box to [-1, 1], UAV-major
     ``n / N`` (1)       slots done
@@ -47,6 +55,7 @@ import gymnasium as gym
 import numpy as np
 
 from skycache.drl.config import RewardWeights
+from skycache.drl.safety import SafetyLayer, repair_tau
 from skycache.drl.slot import Point, SlotPhysics
 from skycache.kernels import get_backend
 from skycache.scenario import Scenario
@@ -109,12 +118,18 @@ class UavCacheEnv(gym.Env):
     scheme : Scheme or Scenario   what to solve (a Scenario means scheme ``com``)
     weights : RewardWeights       penalty weights of the shaped reward
     backend, device : str         kernels backend that re-evaluates the final Solution
+    safety : bool                 apply the safety layer (module docstring; False: projection only)
+    repair : bool                 end each episode with the exact tau LP (:func:`drl.safety.repair_tau`)
 
     After the last slot, ``info`` holds ``solution`` (Solution), ``evaluation`` (the backend's
     Evaluation of it), ``throughput`` (its total F [bit]), ``feasible`` (bool), and the
     environment's own running sums ``delivered``, ``uplink``, ``energy_margin_min`` and the 1-based
     slot ``first_violation_29d`` where its cumulative energy margin first went negative (-1: never),
-    per UAV.
+    per UAV, and ``guaranteed`` (per UAV: the safety layer's backup from ``qI`` meets (29d), so
+    (29b) and (29d) hold by construction). With ``repair``, ``solution``, ``evaluation`` (then the
+    numpy float64 reference's), ``throughput`` and ``feasible`` are those of the repaired episode,
+    ``raw_throughput`` and ``raw_feasible`` those of the flown one, ``repaired`` says per UAV
+    whether the LP's tau was taken.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
@@ -125,6 +140,8 @@ class UavCacheEnv(gym.Env):
         weights: RewardWeights | None = None,
         backend: str = "numpy",
         device: str = "cpu",
+        safety: bool = True,
+        repair: bool = False,
     ) -> None:
         super().__init__()
         self.scheme = make_scheme(scheme, "com") if isinstance(scheme, Scenario) else scheme
@@ -132,6 +149,8 @@ class UavCacheEnv(gym.Env):
         self.weights = weights or RewardWeights()
         self.backend = get_backend(backend, device)
         self.physics = SlotPhysics.of(sc)
+        self.safety, self.repair = safety, repair
+        self.layer = SafetyLayer(self.physics, sc)
         self.M, self.N = sc.M, sc.N
         self.lo, self.hi = np.asarray(sc.box_lo, dtype=float), np.asarray(sc.box_hi, dtype=float)
         self.E_unit = max(sc.dt * (sc.Pb + sc.Pu_max), E_UNIT_FLOOR)
@@ -182,9 +201,20 @@ class UavCacheEnv(gym.Env):
         n, physics = self.n, self.physics
         a = np.asarray(action, dtype=float).ravel().tolist()
         gained = deepened = 0.0
+        layer, remaining = self.layer, self.N - n - 1
         for m in range(self.M):
             q_next, tau, Pu, Ps = self.decode(m, a[ACTION_PER_UAV * m : ACTION_PER_UAV * (m + 1)])
-            delivered, uplink, d_energy = physics.slot(self._pos[m], q_next, tau, Pu, Ps)
+            q_prev = self._pos[m]
+            if self.safety:
+                e = self._energy[m]
+                q_next, gain, res = layer.safe_move(q_prev, q_next, self._qF[m], e, remaining)
+                Rd, Ru, h = physics.channel(q_next, Pu, Ps)
+                tau = min(
+                    tau, layer.tau_cap(e, gain, res, h, Pu, Rd, Ru, self._delivered[m] - self._uplink[m])
+                )
+            else:
+                Rd, Ru, h = physics.channel(q_next, Pu, Ps)
+            delivered, uplink, d_energy = physics.totals(q_prev, q_next, tau, Pu, Rd, Ru, h)
             self._pos[m] = q_next
             self.q[m, n + 1], self.tau[m, n], self.Pu[m, n], self.Ps[m, n] = q_next, tau, Pu, Ps
             self._delivered[m] += delivered
@@ -220,7 +250,7 @@ class UavCacheEnv(gym.Env):
     def _final_info(self) -> dict[str, Any]:
         sol = self.solution()
         ev = self.backend.evaluate(self.sc, sol.q, sol.tau, sol.Pu, sol.Ps)
-        return {
+        info = {
             "solution": sol,
             "evaluation": ev,
             "throughput": float(np.sum(ev.throughput)),
@@ -229,7 +259,20 @@ class UavCacheEnv(gym.Env):
             "uplink": np.array(self._uplink),
             "energy_margin_min": np.array(self._energy_min),
             "first_violation_29d": np.array(self._first_29d),
+            "guaranteed": np.array(self._guaranteed),
         }
+        if self.repair:
+            fixed, ev_fixed, taken = repair_tau(self.sc, sol)
+            info.update(
+                raw_throughput=info["throughput"],
+                raw_feasible=info["feasible"],
+                solution=fixed,
+                evaluation=ev_fixed,
+                throughput=float(np.sum(ev_fixed.throughput)),
+                feasible=bool(np.all(ev_fixed.feasible)),
+                repaired=np.array(taken),
+            )
+        return info
 
     def _reset_state(self) -> None:
         sc, M = self.sc, self.M
@@ -243,6 +286,10 @@ class UavCacheEnv(gym.Env):
         self._energy_min = list(self._energy)
         self._deficit = [max(0.0, -e) for e in self._energy]
         self._first_29d = [-1] * M
+        self._guaranteed = [
+            self.safety and e >= self.layer.reserve(p, qF, self.N)
+            for p, qF, e in zip(self._pos, self._qF, self._energy)
+        ]
 
     def _observation(self) -> np.ndarray:
         sc = self.sc

@@ -68,12 +68,9 @@ class SlotPhysics:
         induced = dt * dt / math.sqrt(math.sqrt(dt**4 + (self.k2 * D2) ** 2) + self.k2 * D2)
         return self.P0 * (dt + self.k1 * D2 / dt) + self.P1 * induced + self.k3 * D2 * D / (dt * dt)
 
-    def slot(self, q_prev: Point, q: Point, tau: float, Pu: float, Ps: float) -> tuple[float, float, float]:
-        """One UAV's slot ending at ``q``: ``(tau dt Rd, tau dt Ru, E_h - s E_fly - E_tx)``.
-
-        Delivered [bit] by (22), uplink [bit] by (21), and the change [J] of the (29d) energy
-        margin by (7), (9) and ``E_tx = tau dt (Pb + Pu)``.
-        """
+    def channel(self, q: Point, Pu: float, Ps: float) -> tuple[float, float, float]:
+        """At the slot end point ``q``: ``(Rd, Ru, h)``, the rates (22), (21) [bit/s] and the harvest
+        ``h = mu dt w0 P_WPT / dsu^alpha`` [J] of a slot with ``tau = 0`` (eq. 7: ``E_h = (1 - tau) h``)."""
         dsu = max(math.dist(q, self.Ws), DIST_FLOOR)
         ddu = max(math.dist(q, self.Wd), DIST_FLOOR)
         dsu_a, ddu_a = dsu**self.alpha, ddu**self.alpha
@@ -81,7 +78,20 @@ class SlotPhysics:
         Rd = self.B * math.log2(
             1.0 + self.theta * (self.eta_w0 * Ps / (dsu_a * ddu_a) + self.cache_gain * Pu / ddu_a)
         )
+        return Rd, Ru, self.harvest / dsu_a
+
+    def totals(
+        self, q_prev: Point, q: Point, tau: float, Pu: float, Rd: float, Ru: float, h: float
+    ) -> tuple[float, float, float]:
+        """``(tau dt Rd, tau dt Ru, E_h - s E_fly - E_tx)`` of a slot whose :meth:`channel` is ``Rd, Ru, h``."""
         t_dt = tau * self.dt
-        E_h = self.harvest * (1.0 - tau) / dsu_a
         E_fly = self.flight_energy(math.dist(q, q_prev))
-        return t_dt * Rd, t_dt * Ru, E_h - self.flight_scale * E_fly - t_dt * (self.Pb + Pu)
+        return t_dt * Rd, t_dt * Ru, h * (1.0 - tau) - self.flight_scale * E_fly - t_dt * (self.Pb + Pu)
+
+    def slot(self, q_prev: Point, q: Point, tau: float, Pu: float, Ps: float) -> tuple[float, float, float]:
+        """One UAV's slot ending at ``q``: ``(tau dt Rd, tau dt Ru, E_h - s E_fly - E_tx)``.
+
+        Delivered [bit] by (22), uplink [bit] by (21), and the change [J] of the (29d) energy
+        margin by (7), (9) and ``E_tx = tau dt (Pb + Pu)``.
+        """
+        return self.totals(q_prev, q, tau, Pu, *self.channel(q, Pu, Ps))

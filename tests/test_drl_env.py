@@ -73,10 +73,13 @@ def fixed_actions(N: int, M: int, tau_level: float, speed: float) -> np.ndarray:
     return a.reshape(N, 6 * M)
 
 
-@pytest.mark.parametrize("tau_level, speed, energy_ok", [(-0.6, 0.05, True), (0.9, 1.0, False)])
-def test_fixed_actions_reproduce_the_numpy_reference(tau_level, speed, energy_ok):
+@pytest.mark.parametrize(
+    "tau_level, speed, safety, energy_ok",
+    [(-0.6, 0.05, True, True), (0.9, 1.0, False, False), (0.9, 1.0, True, True)],
+)
+def test_fixed_actions_reproduce_the_numpy_reference(tau_level, speed, safety, energy_ok):
     sc = Scenario.preset("reference", T=10.0, S=8e6)
-    env = UavCacheEnv(sc)
+    env = UavCacheEnv(sc, safety=safety)  # without the safety layer, fast flight breaks (29d)
     info, total, _ = run_episode(env, fixed_actions(sc.N, sc.M, tau_level, speed))
     sol = info["solution"]
     ev = evaluate(sc, sol.q, sol.tau, sol.Pu, sol.Ps)
