@@ -12,6 +12,7 @@ trained actor, including its final re-evaluation by the kernels.
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -23,7 +24,8 @@ import torch
 from skycache.drl import ddpg
 from skycache.drl.config import DRLConfig, DrlUnavailableError
 from skycache.drl.env import UavCacheEnv
-from skycache.drl.history import TrainingLog
+from skycache.drl.history import Candidate, TrainingLog
+from skycache.drl.safety import repair_tau
 from skycache.errors import SolveInterrupted
 from skycache.interrupt import INTERRUPTED, deferred_interrupt
 from skycache.kernels.numpy_backend import evaluate_solution
@@ -52,26 +54,84 @@ def greedy_episode(model: Policy, env: UavCacheEnv) -> tuple[dict[str, Any], flo
     return info, total
 
 
+def snapshot(model: Any) -> Any:
+    """A copy of the actor's weights of the lean or the SB3 agent (what :func:`restore` puts back)."""
+    if isinstance(model, ddpg.LeanDDPG):
+        return model.actor.theta.clone()
+    return copy.deepcopy(model.actor.state_dict())
+
+
+def restore(model: Any, weights: Any) -> None:
+    """Put the actor weights of :func:`snapshot` back into ``model`` (its greedy episode is then that policy's)."""
+    if isinstance(model, ddpg.LeanDDPG):
+        model.actor.theta.copy_(weights)
+    else:
+        model.actor.load_state_dict(weights)
+
+
+def evaluation_hook(eval_env: UavCacheEnv, log: TrainingLog) -> Callable[[Any, int], None]:
+    """``hook(model, episodes_done)``: one greedy episode on ``eval_env`` (tau repaired), offered to ``log``.
+
+    The greedy episode and its reference evaluation run with denormals kept (training flushes them,
+    :func:`drl.ddpg.flush_denormals`); a new best keeps a snapshot of the actor.
+    """
+
+    def hook(model: Any, done: int) -> None:
+        flushed = torch.set_flush_denormal(False)
+        try:
+            info, _ = greedy_episode(model, eval_env)
+        finally:
+            torch.set_flush_denormal(flushed)
+        better = info["feasible"] and info["throughput"] > log.policy_bits
+        log.record_evaluation(done, info, snapshot(model) if better else None)
+
+    return hook
+
+
 def train(
-    env: UavCacheEnv, config: DRLConfig, log: TrainingLog, interrupted: Callable[[], bool] = lambda: False
+    env: UavCacheEnv,
+    config: DRLConfig,
+    log: TrainingLog,
+    interrupted: Callable[[], bool] = lambda: False,
+    eval_env: UavCacheEnv | None = None,
 ) -> tuple[Policy, int, int]:
     """Train the agent ``config.agent`` names for ``config.episodes`` episodes, or until ``interrupted()``
-    (Ctrl-C) is true after an episode.
+    (Ctrl-C) is true after an episode; with ``eval_env``, a greedy evaluation every ``config.eval_every``
+    episodes (:func:`evaluation_hook`).
 
     Returns (trained agent, environment steps, gradient steps).
 
-    Training runs in :func:`drl.ddpg.flush_denormals` mode; the greedy episode and its reference
-    evaluation afterwards do not.
+    Training runs in :func:`drl.ddpg.flush_denormals` mode; the greedy episodes and their reference
+    evaluations do not.
     """
+    hook = None if eval_env is None else evaluation_hook(eval_env, log)
     with ddpg.flush_denormals():
         if config.agent == "sb3":
             from skycache.drl import sb3_agent
 
-            return sb3_agent.train(env, config, log, interrupted)
+            return sb3_agent.train(env, config, log, interrupted, hook)
         capacity = min(config.buffer_size, config.episodes * env.N)
         agent = ddpg.LeanDDPG(env.observation_space.shape[0], env.action_space.shape[0], config, capacity)
-        steps = ddpg.learn(env, agent, config.episodes, log.record, interrupted)
+        evaluate = None if hook is None else (lambda done: hook(agent, done))
+        steps = ddpg.learn(env, agent, config.episodes, log.record, interrupted, evaluate)
         return agent, steps, agent.updates
+
+
+def choose(sc: Scenario, policy: Candidate, best: Candidate | None) -> Candidate:
+    """What :func:`solve` reports: the kept policy's greedy episode, or the best feasible episode seen if better.
+
+    A training episode (flown with noise, its tau not yet repaired) gets the exact tau LP first
+    (:func:`drl.safety.repair_tau`, never worse than its own feasible tau); every candidate is
+    judged by the float64 reference, so the result is never below the best feasible episode seen.
+    """
+    if best is None or best is policy or best.policy is not None or best.source == policy.source:
+        return policy
+    fixed, ev, _ = repair_tau(sc, best.solution)
+    if not bool(np.all(ev.feasible)):
+        return policy
+    candidate = Candidate(float(np.sum(ev.throughput)), fixed, best.source)
+    feasible = bool(np.all(evaluate_solution(sc, policy.solution).feasible))
+    return candidate if not feasible or candidate.throughput > policy.throughput else policy
 
 
 def run_drl(
@@ -132,32 +192,42 @@ def solve(
     torch.set_num_threads(config.torch_threads)
     try:
         env = UavCacheEnv(scheme, config.reward, backend, device)
+        eval_env = UavCacheEnv(scheme, config.reward, backend, device, repair=True)
         log = TrainingLog(config.episodes, progress)
         t_train, cpu_train = time.perf_counter(), time.process_time()
         with deferred_interrupt() as interrupted:
-            model, steps, gradient_steps = train(env, config, log, interrupted)
+            model, steps, gradient_steps = train(env, config, log, interrupted, eval_env)
         train_s, train_cpu_s = time.perf_counter() - t_train, time.process_time() - cpu_train
         t_inf = time.perf_counter()
-        info, greedy_return = greedy_episode(model, UavCacheEnv(scheme, config.reward, backend, device))
+        info, greedy_return = greedy_episode(model, eval_env)
         inference_s = time.perf_counter() - t_inf
     finally:
         torch.set_num_threads(threads)
+    kept = log.best_policy
+    if kept is not None and (not info["feasible"] or kept.throughput > info["throughput"]):
+        restore(model, kept.policy)  # the saved model is the best evaluated policy
+        policy = kept
+    else:
+        policy = Candidate(info["throughput"], info["solution"], "final policy")
+    log.offer(info, "final policy")
+    chosen = choose(scheme.scenario, policy, log.best)
     if config.model_path is not None:
         Path(config.model_path).parent.mkdir(parents=True, exist_ok=True)
         model.save(config.model_path)
-    ev = evaluate_solution(scheme.scenario, info["solution"])
+    ev = evaluate_solution(scheme.scenario, chosen.solution)
+    feasible = bool(np.all(ev.feasible))
     cut = len(log.throughput) < config.episodes
     result = SolveResult(
         algorithm="drl",
         scheme=scheme.name,
         scenario=scheme.scenario,
-        solution=info["solution"],
+        solution=chosen.solution,
         evaluation=ev,
         history=np.asarray(log.best_history, dtype=float),
         iterations=len(log.throughput),
-        evaluations=len(log.throughput) + 1,
+        evaluations=len(log.throughput) + len(log.evaluations) + 1,
         timings={"train": train_s, "inference": inference_s, "total": time.perf_counter() - t0},
-        status=INTERRUPTED if cut else "episodes",
+        status=INTERRUPTED if cut else ("episodes" if feasible else "infeasible"),
         backend=backend,
         device=device,
         seed=config.seed,
@@ -169,11 +239,18 @@ def solve(
             "train_cpu_s": train_cpu_s,
             "agent": config.agent,
             "model_path": config.model_path,
+            "source": chosen.source,
+            "policy_source": policy.source,
+            "policy_throughput_mbit": float(policy.throughput / 1e6),
             "greedy_return": greedy_return,
-            "greedy_feasible": bool(np.all(ev.feasible)),
-            "greedy_throughput_mbit": float(np.sum(ev.throughput) / 1e6),
+            "greedy_feasible": bool(info["feasible"]),
+            "greedy_throughput_mbit": float(info["throughput"] / 1e6),
+            "greedy_raw_feasible": bool(info["raw_feasible"]),
+            "evaluations": [
+                {"episodes": k, "throughput_mbit": f / 1e6, "feasible": ok} for k, f, ok in log.evaluations
+            ],
             "feasible_training_episodes": int(np.sum(log.feasible)),
-            "best_feasible_training_mbit": float(max(log.best_history, default=0.0) / 1e6),
+            "best_feasible_mbit": float(log.best_bits / 1e6),
             "last_training_return": log.returns[-1] if log.returns else None,
             "config": config.to_dict(),
             "torch": torch.__version__,

@@ -87,7 +87,13 @@ class DRLConfig:
     gamma : float in (0, 1]   discount factor (SB3 default 0.99)
     polyak : float in (0, 1]  soft target update coefficient (SB3's ``tau``, renamed: tau is the DTS ratio)
     net_arch : tuple[int]     hidden layers of actor and critic, widths >= 1 (SB3's DDPG default 400, 300)
-    noise_sigma : float >= 0  std of the Gaussian exploration noise, in action units ([-1, 1])
+    noise_sigma : float >= 0  std of the Gaussian exploration noise, in action units ([-1, 1]), at the first episode
+    noise_final : float >= 0  exploration noise of the last episode as a fraction of noise_sigma; linear in
+                              between (0.2 with noise_sigma 0.1: 0.1 -> 0.02, exploitation late in training)
+    lr_final : float in (0, 1]  learning rates of the last episode as a fraction of actor_lr and critic_lr;
+                              linear in between (1: the paper's constant rates)
+    eval_every : int >= 1     a noise-free greedy episode (tau repaired by the exact LP) every this many
+                              episodes; the best feasible one is kept with its policy (docs/drl.md)
     learning_starts : int >= 0  environment steps collected before the first gradient step
     buffer_size : int >= 1    replay capacity [transitions]
     seed : int in [0, 2^32-1] seeds torch, numpy, the action space and the noise
@@ -107,6 +113,9 @@ class DRLConfig:
     polyak: float = 0.005
     net_arch: tuple[int, ...] = (400, 300)
     noise_sigma: float = 0.1
+    noise_final: float = 0.2
+    lr_final: float = 1.0
+    eval_every: int = 50
     learning_starts: int = 100
     buffer_size: int = 1_000_000
     seed: int = 0
@@ -129,6 +138,11 @@ class DRLConfig:
             "noise_sigma": _real(
                 "DRL setting noise_sigma", self.noise_sigma, "a finite number >= 0", lambda x: x >= 0.0
             ),
+            "noise_final": _real(
+                "DRL setting noise_final", self.noise_final, "a finite number >= 0", lambda x: x >= 0.0
+            ),
+            "lr_final": _real("DRL setting lr_final", self.lr_final, unit, _unit_interval),
+            "eval_every": _integer("eval_every", self.eval_every, 1),
             "learning_starts": _integer("learning_starts", self.learning_starts, 0),
             "buffer_size": _integer("buffer_size", self.buffer_size, 1),
             "seed": _integer("seed", self.seed, 0, MAX_SEED),
@@ -140,6 +154,18 @@ class DRLConfig:
         }
         for name, value in values.items():
             object.__setattr__(self, name, value)  # frozen: store the coerced value
+
+    def schedule(self, episode: int) -> tuple[float, float]:
+        """``(noise std, learning-rate factor)`` of training episode ``episode`` (0-based).
+
+        Both move linearly from the first episode's ``noise_sigma`` and 1 to the last episode's
+        ``noise_sigma * noise_final`` and ``lr_final``; a one-episode training uses the first values.
+        """
+        x = episode / (self.episodes - 1) if self.episodes > 1 else 0.0
+        return (
+            self.noise_sigma * (1.0 + (self.noise_final - 1.0) * x),
+            1.0 + (self.lr_final - 1.0) * x,
+        )
 
     def to_dict(self) -> dict:
         """JSON-ready settings."""

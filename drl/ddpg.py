@@ -46,6 +46,8 @@ NETWORKS = ("actor", "critic", "actor_target", "critic_target")
 
 EpisodeHook = Callable[[dict[str, Any], float], None]
 """``hook(final_info, episode_return)``, called after every training episode (and its gradient steps)."""
+EvaluationHook = Callable[[int], None]
+"""``evaluate(episodes_done)``, called every ``config.eval_every`` episodes (after the episode's hook)."""
 
 
 class FlatAdam:
@@ -179,13 +181,18 @@ def learn(
     episodes: int,
     hook: EpisodeHook | None = None,
     interrupted: Callable[[], bool] = lambda: False,
+    evaluate: EvaluationHook | None = None,
 ) -> int:
     """Train ``agent`` for ``episodes`` episodes of ``env`` (schedule in the module docstring); returns the steps.
 
     Training ends early, between two episodes, once ``interrupted()`` (Ctrl-C) is true.
 
     The first ``learning_starts`` steps take uniform random actions, later ones ``clip(mu(s) + noise, -1, 1)``
-    with ``noise ~ N(0, noise_sigma^2)`` per component; numpy draws them from ``seed``.
+    with ``noise ~ N(0, sigma_k^2)`` per component; numpy draws them from ``seed``. Episode ``k``'s
+    ``sigma_k`` and learning-rate factor are :meth:`DRLConfig.schedule` ``(k)`` (linear from
+    ``noise_sigma`` and 1 to ``noise_sigma noise_final`` and ``lr_final``); the factor scales both
+    Adam rates for the gradient steps after episode ``k``. ``evaluate(k + 1)`` runs after every
+    ``eval_every``-th episode.
     """
     config, N, act_dim = agent.config, env.N, agent.act_dim
     rng = np.random.default_rng(config.seed)
@@ -193,11 +200,14 @@ def learn(
     actions = np.empty((N, act_dim), dtype=np.float32)
     rewards = np.empty(N, dtype=np.float32)
     steps = 0
-    for _ in range(episodes):
+    for episode in range(episodes):
         if interrupted():
             break
+        sigma, lr_factor = config.schedule(episode)
+        agent.actor_optimizer.lr = config.actor_lr * lr_factor
+        agent.critic_optimizer.lr = config.critic_lr * lr_factor
         obs_log[0], _ = env.reset()
-        noise = rng.normal(0.0, config.noise_sigma, (N, act_dim)).astype(np.float32)
+        noise = rng.normal(0.0, sigma, (N, act_dim)).astype(np.float32)
         total, first_step, n, done, info = 0.0, steps, 0, False, {}
         while not done:
             if steps < config.learning_starts:
@@ -217,4 +227,6 @@ def learn(
                 agent.update(index[k])
         if hook is not None:
             hook(info, total)
+        if evaluate is not None and (episode + 1) % config.eval_every == 0:
+            evaluate(episode + 1)
     return steps

@@ -35,24 +35,36 @@ class TwoRateDDPG(DDPG):
 
     def __init__(self, *args: Any, critic_learning_rate: float = 1e-3, **kwargs: Any) -> None:
         self.critic_learning_rate = critic_learning_rate
+        self.lr_factor = 1.0
+        """Factor on both rates: :meth:`DRLConfig.schedule`, set by :class:`EpisodeCallback` after each episode."""
         super().__init__(*args, **kwargs)
 
     def _update_learning_rate(self, optimizers: list[torch.optim.Optimizer] | torch.optim.Optimizer) -> None:
-        """Actor optimiser: the ``learning_rate`` schedule; critic optimiser: ``critic_learning_rate``."""
-        actor_lr = self.lr_schedule(self._current_progress_remaining)
+        """Actor optimiser: ``lr_factor`` times the ``learning_rate`` schedule; critic optimiser:
+        ``lr_factor`` times ``critic_learning_rate``."""
+        actor_lr = self.lr_factor * self.lr_schedule(self._current_progress_remaining)
+        critic_lr = self.lr_factor * self.critic_learning_rate
         self.logger.record("train/learning_rate", actor_lr)
-        self.logger.record("train/critic_learning_rate", self.critic_learning_rate)
+        self.logger.record("train/critic_learning_rate", critic_lr)
         update_learning_rate(self.actor.optimizer, actor_lr)
-        update_learning_rate(self.critic.optimizer, self.critic_learning_rate)
+        update_learning_rate(self.critic.optimizer, critic_lr)
 
 
 class EpisodeCallback(BaseCallback):
     """Adds up each training episode's reward and hands the finished episode to a :class:`TrainingLog`;
-    ends training after an episode once ``interrupted()`` (Ctrl-C) is true."""
+    sets the next episode's noise and learning-rate factor (:meth:`DRLConfig.schedule`), runs
+    ``evaluate(episodes_done)`` every ``config.eval_every`` episodes, and ends training after an
+    episode once ``interrupted()`` (Ctrl-C) is true."""
 
-    def __init__(self, log: TrainingLog, interrupted: Callable[[], bool] = lambda: False) -> None:
+    def __init__(
+        self,
+        log: TrainingLog,
+        config: DRLConfig,
+        interrupted: Callable[[], bool] = lambda: False,
+        evaluate: Callable[[int], None] | None = None,
+    ) -> None:
         super().__init__()
-        self.log, self.interrupted = log, interrupted
+        self.log, self.config, self.interrupted, self.evaluate = log, config, interrupted, evaluate
         self._return = 0.0
 
     def _on_step(self) -> bool:
@@ -60,6 +72,11 @@ class EpisodeCallback(BaseCallback):
         if self.locals["dones"][0]:
             self.log.record(self.locals["infos"][0], self._return)
             self._return = 0.0
+            done = len(self.log.throughput)
+            sigma, self.model.lr_factor = self.config.schedule(min(done, self.config.episodes - 1))
+            self.model.action_noise._sigma = np.full_like(self.model.action_noise._sigma, sigma)
+            if self.evaluate is not None and done % self.config.eval_every == 0:
+                self.evaluate(done)
             return not self.interrupted()
         return True
 
@@ -89,10 +106,18 @@ def build_model(env: UavCacheEnv, config: DRLConfig) -> TwoRateDDPG:
 
 
 def train(
-    env: UavCacheEnv, config: DRLConfig, log: TrainingLog, interrupted: Callable[[], bool] = lambda: False
+    env: UavCacheEnv,
+    config: DRLConfig,
+    log: TrainingLog,
+    interrupted: Callable[[], bool] = lambda: False,
+    evaluate: Callable[[TwoRateDDPG, int], None] | None = None,
 ) -> tuple[TwoRateDDPG, int, int]:
     """Build the SB3 agent and train it for ``config.episodes`` episodes (fewer after Ctrl-C, see
-    :class:`EpisodeCallback`); returns (model, steps, gradient steps)."""
+    :class:`EpisodeCallback`); ``evaluate(model, episodes_done)`` every ``eval_every`` episodes;
+    returns (model, steps, gradient steps)."""
     model = build_model(env, config)
-    model.learn(total_timesteps=config.episodes * env.N, callback=EpisodeCallback(log, interrupted))
+    hook = None if evaluate is None else (lambda done: evaluate(model, done))
+    model.learn(
+        total_timesteps=config.episodes * env.N, callback=EpisodeCallback(log, config, interrupted, hook)
+    )
     return model, int(model.num_timesteps), int(model._n_updates)

@@ -10,10 +10,11 @@ import pytest
 pytest.importorskip("stable_baselines3", reason="the drl extra is not installed: pip install 'skycache[drl]'")
 
 from skycache import Scenario
-from skycache.drl.agent import greedy_episode, run_drl
+from skycache.drl.agent import choose, greedy_episode, run_drl
 from skycache.drl.config import DRLConfig, DrlConfigError
 from skycache.drl.ddpg import LeanDDPG
 from skycache.drl.env import UavCacheEnv
+from skycache.drl.history import Candidate
 from skycache.drl.sb3_agent import TwoRateDDPG
 from skycache.kernels.numpy_backend import evaluate
 
@@ -54,8 +55,12 @@ def test_result_is_the_reference_evaluation_of_the_greedy_episode(trained):
     sol = result.solution
     ev = evaluate(result.scenario, sol.q, sol.tau, sol.Pu, sol.Ps)
     assert result.total_throughput == pytest.approx(float(ev.throughput.sum()), rel=1e-12)
-    assert result.info["greedy_throughput_mbit"] == pytest.approx(float(ev.throughput.sum()) / 1e6, rel=1e-12)
-    assert result.info["greedy_feasible"] == bool(np.all(ev.feasible))
+    assert result.status == ("episodes" if bool(np.all(ev.feasible)) else "infeasible")
+    if result.info["source"] == "final policy":
+        assert result.info["greedy_throughput_mbit"] == pytest.approx(
+            float(ev.throughput.sum()) / 1e6, rel=1e-12
+        )
+        assert result.info["greedy_feasible"] == bool(np.all(ev.feasible))
     assert set(result.timings) == {"train", "inference", "total"}
     assert result.timings["total"] >= result.timings["train"] + result.timings["inference"]
     assert result.info["episodes"] == result.iterations == EPISODES
@@ -69,10 +74,52 @@ def test_result_is_the_reference_evaluation_of_the_greedy_episode(trained):
 
 
 def test_saved_model_replays_the_greedy_episode(trained):
+    """The saved model is the kept policy (the final actor or the best evaluated one): its greedy episode,
+    tau repaired, is the one reported as the policy's, and the result when the result came from it."""
     result, _, path = trained
-    info, _ = greedy_episode(LeanDDPG.load(path), UavCacheEnv(EASY))
-    np.testing.assert_array_equal(info["solution"].q, result.solution.q)
-    np.testing.assert_array_equal(info["solution"].tau, result.solution.tau)
+    info, _ = greedy_episode(LeanDDPG.load(path), UavCacheEnv(EASY, repair=True))
+    assert info["throughput"] / 1e6 == result.info["policy_throughput_mbit"]
+    if result.info["source"] == result.info["policy_source"]:
+        np.testing.assert_array_equal(info["solution"].q, result.solution.q)
+        np.testing.assert_array_equal(info["solution"].tau, result.solution.tau)
+
+
+def test_result_is_never_below_the_best_feasible_episode_seen():
+    config = dataclasses.replace(TINY, episodes=40, eval_every=5)
+    result = run_drl(EASY, config)
+    seen = result.history[-1]
+    assert seen > 0.0  # some training episode or evaluation was feasible
+    best_evaluation = max(
+        (e["throughput_mbit"] for e in result.info["evaluations"] if e["feasible"]), default=0
+    )
+    assert [e["episodes"] for e in result.info["evaluations"]] == list(range(5, 41, 5))
+    assert seen >= best_evaluation * 1e6
+    assert result.status == "episodes" and bool(result.evaluation.feasible.all())
+    assert result.total_throughput >= seen * (1 - 1e-9)
+    assert result.info["best_feasible_mbit"] * 1e6 >= seen
+
+
+def test_choose_prefers_a_feasible_training_episode_to_an_infeasible_policy():
+    """choose(): an infeasible greedy episode loses to the best feasible training episode, repaired by the LP."""
+    sc = EASY
+    env = UavCacheEnv(sc)
+    rng = np.random.default_rng(0)
+    infos = []
+    for _ in range(30):
+        env.reset()
+        done = False
+        while not done:
+            _, _, done, _, info = env.step(rng.uniform(-1, 1, env.action_space.shape))
+        infos.append(info)
+    feasible = [i for i in infos if i["feasible"]]
+    short = [i for i in infos if not i["feasible"]]
+    assert feasible and short
+    best = max(feasible, key=lambda i: i["throughput"])
+    policy = Candidate(short[0]["throughput"], short[0]["solution"], "final policy")
+    chosen = choose(sc, policy, Candidate(best["throughput"], best["solution"], "training episode 3"))
+    assert chosen.source == "training episode 3"
+    ev = evaluate(sc, chosen.solution.q, chosen.solution.tau, chosen.solution.Pu, chosen.solution.Ps)
+    assert bool(ev.feasible.all()) and float(ev.throughput.sum()) >= best["throughput"]
 
 
 def test_same_seed_same_result():
@@ -106,8 +153,10 @@ def test_sb3_agent_reports_the_reference_evaluation_and_the_papers_learning_rate
     assert model._n_updates == result.info["gradient_steps"] == 3 * EASY.N
     assert [g["lr"] for g in model.actor.optimizer.param_groups] == [TINY.actor_lr]
     assert [g["lr"] for g in model.critic.optimizer.param_groups] == [TINY.critic_lr]
-    info, _ = greedy_episode(model, UavCacheEnv(EASY))
-    np.testing.assert_array_equal(info["solution"].q, sol.q)
+    info, _ = greedy_episode(model, UavCacheEnv(EASY, repair=True))
+    assert info["throughput"] / 1e6 == result.info["policy_throughput_mbit"]
+    if result.info["source"] == result.info["policy_source"]:
+        np.testing.assert_array_equal(info["solution"].q, sol.q)
     # the defaults are the paper's; SB3 alone would give the critic the actor's rate
     model = TwoRateDDPG(
         "MlpPolicy",

@@ -79,9 +79,10 @@ def test_solve_writes_solution_summary_and_model(tmp_path, capsys, agent, model)
             str(out),
         ]
     )
-    assert rc == 0
     assert (out / model).is_file()
     summary = json.loads((out / "summary.json").read_text())
+    # T = 2 s cannot deliver S = 70 Mbit (29c): the result says so, and the CLI exits 3 for it
+    assert (summary["status"], rc) in {("episodes", 0), ("infeasible", 3)}
     assert summary["algorithm"] == "drl" and summary["info"]["episodes"] == 3
     assert summary["info"]["model_path"] == str(out / model)
     assert summary["info"]["agent"] == agent
@@ -125,6 +126,9 @@ BAD = {
         (None, "hidden-layer widths"),
     ],
     "noise_sigma": [(-0.1, "a finite number >= 0"), (NAN, ">= 0"), (INF, ">= 0"), ("0.1", ">= 0")],
+    "noise_final": [(-0.5, "a finite number >= 0"), (NAN, ">= 0"), ("0.2", ">= 0")],
+    "lr_final": [(0.0, "a number in (0, 1]"), (1.5, "(0, 1]"), (INF, "(0, 1]")],
+    "eval_every": [(0, "an integer >= 1"), (2.5, "an integer"), (None, "an integer")],
     "learning_starts": [(-1, "an integer >= 0"), (1.5, "an integer >= 0"), (None, "an integer")],
     "buffer_size": [(0, "an integer >= 1"), (1e6, "an integer >= 1")],
     "seed": [
