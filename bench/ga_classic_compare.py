@@ -7,9 +7,11 @@ their own and times them beside today's engines, interleaved, on the same scenar
     python bench/ga_classic_compare.py [--generations 2000] [--backends warp,taichi] [--operators sep-cma,paper]
 
 Reference preset (T = 20 s, N = 40, M = 2), I = 100, ``history_every = 100``; each line is
-``SolveResult.info["ms_per_generation"]`` (the loop time over the generations) and the best total
-throughput, with the 1-minute load average after the run (timings on a shared machine are noisy:
-compare lines of the same run only).
+``SolveResult.info["ms_per_generation"]`` of a ``run_ga`` (the loop's wall time over the generations), the
+best total throughput, and then, on an engine of the same case, the medians over :data:`ROUNDS` rounds of
+``run(100)`` of the wall time and of the process's CPU time per generation (all threads: the work, which
+a loaded machine does not inflate as it does the wall time), with the 1-minute load average after the
+case (timings on a shared machine are noisy: compare lines of the same run only).
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ ROOT = Path(__file__).resolve().parents[1]
 CLASSIC_COMMIT = "b564289"
 """The last commit with ``ga/warp_engine.py`` and ``ga/taichi_engine.py`` as classic engines."""
 CLASSES = {"warp": "WarpEngine", "taichi": "TaichiEngine"}
+ROUNDS = 7
+"""Timed rounds of ``run(100)`` per case (after one warm-up round)."""
 
 
 def load(name: str, path: Path):
@@ -62,6 +66,29 @@ def classic_engines(backends: list[str], folder: Path) -> dict[str, tuple[str, s
     return {b: (f"classic_{b}_engine", CLASSES[b]) for b in backends}
 
 
+def engine_times(backend: str, config, scenario) -> tuple[float, float]:
+    """Median wall and CPU milliseconds per generation of :data:`ROUNDS` rounds of ``run(100)``."""
+    import time
+
+    import numpy as np
+
+    from skycache.ga.algorithm import make_engine
+    from skycache.ga.batch import build_batch
+
+    engine = make_engine(backend, build_batch([scenario], [0], "com", 5.0, config.tau_max), config, "cpu")
+    engine.initialise()
+    engine.run(100)
+    engine.synchronize()
+    wall, cpu = [], []
+    for _ in range(ROUNDS):
+        w0, c0 = time.perf_counter(), time.process_time()
+        engine.run(100)
+        engine.synchronize()
+        wall.append(10.0 * (time.perf_counter() - w0))
+        cpu.append(10.0 * (time.process_time() - c0))
+    return float(np.median(wall)), float(np.median(cpu))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--generations", type=int, default=2000)
@@ -82,9 +109,11 @@ def main(argv: list[str] | None = None) -> int:
                     algorithm.ENGINES[backend] = entry
                     cfg = GAConfig(operators=ops, max_generations=args.generations, history_every=100)
                     r = algorithm.run_ga(sc, cfg, backend=backend)
+                    wall, cpu = engine_times(backend, cfg, sc)
                     print(
                         f"{backend:7s} {ops:8s} {name:8s} {r.info['ms_per_generation']:8.3f} ms/gen  "
-                        f"{r.total_throughput / 1e6:.4f} Mbit  load {os.getloadavg()[0]:.1f}",
+                        f"{r.total_throughput / 1e6:.4f} Mbit  run(100): wall {wall:.3f} cpu {cpu:.3f} ms/gen  "
+                        f"load {os.getloadavg()[0]:.1f}",
                         flush=True,
                     )
     algorithm.ENGINES.update(today)

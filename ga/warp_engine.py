@@ -1070,8 +1070,11 @@ class WarpEngine(DeviceEngine):
                 kernel, dim=[hi - lo], block_dim=self.block_dim, device=self.be.device, inputs=[lo, *args]
             )
 
-        if t == 1:
-            part(0)
+        # the compiling launch (0 generations) runs every replica on this thread: building kernels parses
+        # Python ASTs, which is not thread-safe (CPython 3.11: "AST constructor recursion depth mismatch")
+        if t == 1 or generations == 0:
+            for i in range(t):
+                part(i)
             return
         for done in [self.pool_threads.submit(part, i) for i in range(t)]:
             done.result()
