@@ -12,6 +12,9 @@ The paper's experiments are sweep files shipped with skycache (``skycache/bench/
                 ``tau_bounds = (0, 1)`` and the GA with ``tau_max = 0.9``
 ``figures``     the series of the paper's figures: throughput vs T, S, P_WPT and c_r for the
                 schemes Com / 3D+OP / 2D+2UAV (solved by BCD) and for BCD vs GA
+``scaling``     not the paper's (:data:`EXTRA_EXPERIMENTS`): NLP, BCD, GA and ``best`` at T = 20,
+                50, 100, 200 (M = 2) and M = 2, 4, 8 (T = 20): time, CPU, peak memory, throughput,
+                shortfall to the bound, and the fitted exponent of time against N
 ==============  ==========================================================================
 
 A user's sweep file expands by the same rules (:func:`build_cases`). ``--quick`` keeps the
@@ -38,6 +41,9 @@ from skycache.solvers import get_solver
 
 EXPERIMENTS = ("gpu-table", "uav-table", "algorithms", "figures")
 """The paper's experiments, in the order ``skycache bench all`` runs them (each a shipped sweep file)."""
+EXTRA_EXPERIMENTS = ("scaling",)
+"""Shipped sweeps beyond the paper's, run by name (``skycache bench scaling``) but not by ``all``:
+``scaling`` (issue 24) takes hours at T = 200 s on a 2-core CPU."""
 QUICK_T = (5.0, 6.0)
 """Horizons [s] that replace the published ones in ``--quick`` (position by position)."""
 QUICK_POINTS = 2
@@ -213,9 +219,11 @@ class Case:
 
 
 def paper_sweep(experiment: str) -> Sweep:
-    """The shipped sweep of one of the paper's :data:`EXPERIMENTS`."""
-    if experiment not in EXPERIMENTS:
-        raise ExperimentError(f"unknown experiment {experiment!r}; available: {', '.join(EXPERIMENTS)}")
+    """The shipped sweep of one of the paper's :data:`EXPERIMENTS` or of :data:`EXTRA_EXPERIMENTS`."""
+    if experiment not in (*EXPERIMENTS, *EXTRA_EXPERIMENTS):
+        raise ExperimentError(
+            f"unknown experiment {experiment!r}; available: {', '.join((*EXPERIMENTS, *EXTRA_EXPERIMENTS))}"
+        )
     return shipped_sweep(experiment)
 
 

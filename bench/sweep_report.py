@@ -25,10 +25,12 @@ from pathlib import Path
 from typing import Any
 
 from skycache.bench.cells import Agg, Cells, case_x, cell, describe, marks
-from skycache.bench.experiments import SCHEME_LABELS
+from skycache.bench.experiments import EXTRA_EXPERIMENTS, SCHEME_LABELS
 from skycache.bench.plots import plot_series
+from skycache.bench.scaling_report import EXPERIMENT as SCALING
+from skycache.bench.scaling_report import scaling_section
 from skycache.bench.store import Row
-from skycache.bench.sweep_file import Sweep, SweepError, load_sweep
+from skycache.bench.sweep_file import Sweep, SweepError, load_sweep, shipped_sweep
 from skycache.bench.table import MISSING, Table, fmt, fmt_s
 from skycache.bench.warm_start import harness_rows
 
@@ -79,16 +81,24 @@ def sweep_section(name: str, rows: list[Row], runs: list[dict[str, Any]], out: P
             png = plot_series(series, out / f"{stem}.png", table.title, x_label, "total throughput [Mbit]")
             section.files.append(png)
             md.append(f"![{stem}]({png.name})\n")
+    if name == SCALING:
+        scaling = scaling_section(rows, out, quick)
+        section.tables += scaling.tables
+        section.files += scaling.files
+        md.append(scaling.markdown)
     section.markdown = "\n".join(md) + "\n"
     return section
 
 
 def logged_sweep(name: str, runs: list[dict[str, Any]]) -> Sweep | None:
     """The sweep file named on the command line of ``name``'s latest logged run (``skycache bench
-    sweep FILE.toml``), when it still exists and still names ``name``; None otherwise."""
+    sweep FILE.toml``), when it still exists and still names ``name``; the shipped sweep of one of
+    :data:`~skycache.bench.experiments.EXTRA_EXPERIMENTS` run by name; None otherwise."""
     for run in reversed([r for r in runs if r["experiment"] == name]):
         command = [str(a) for a in run["options"].get("command") or []]
         if "sweep" not in command:
+            if name in EXTRA_EXPERIMENTS:
+                return shipped_sweep(name)
             continue
         for arg in command[command.index("sweep") + 1 :]:
             if not arg.endswith(".toml") or not Path(arg).is_file():

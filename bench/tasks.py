@@ -27,6 +27,7 @@ from typing import Any
 
 from skycache.bench.common import device_name, package_versions
 from skycache.bench.experiments import Case
+from skycache.bench.peak_memory import PeakMemory
 from skycache.bench.solvers import make_config, solve_case, source_fingerprint
 from skycache.bench.store import OK
 from skycache.bench.warm_start import WarmCase, solve_warm
@@ -68,7 +69,7 @@ def solve_one(case: Case, progress: ProgressCallback | None = None) -> CaseOutco
     refused = _pool_in_a_daemon(case)
     if refused is not None:
         return failed(case, started, refused, {"warnings": []})
-    with warnings.catch_warnings(record=True) as caught:
+    with warnings.catch_warnings(record=True) as caught, PeakMemory() as peak:
         warnings.simplefilter("always")
         try:
             result = solve_warm(case, progress) if isinstance(case, WarmCase) else solve_case(case, progress)
@@ -79,7 +80,9 @@ def solve_one(case: Case, progress: ProgressCallback | None = None) -> CaseOutco
                 f"{type(exc).__name__}: {exc}",
                 {"traceback": traceback.format_exc(limit=8), "warnings": _distinct(caught)},
             )
-    return _outcome(case, started, result, caught)
+    outcome = _outcome(case, started, result, caught)
+    outcome.values["info"] = {**outcome.values["info"], "resources": peak.record()}  # bench/peak_memory.py
+    return outcome
 
 
 def solve_ga_batch(task: Task, progress: ProgressCallback | None = None) -> list[CaseOutcome]:

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from skycache.bench.experiments import EXPERIMENTS, Options, build_cases
+from skycache.bench.experiments import EXPERIMENTS, EXTRA_EXPERIMENTS, Options, build_cases
 from skycache.bench.harness import run_experiment
 from skycache.bench.store import ResultStore
 from skycache.bench.sweep_file import load_sweep, shipped_names, shipped_sweep
@@ -109,7 +109,7 @@ def test_a_shipped_experiment_run_as_a_sweep_file_is_the_same_experiment(tmp_pat
     assert [c.key for c in build_cases(load_sweep(copy), options)] == [
         c.key for c in build_cases("figures", options)
     ]
-    assert set(shipped_names()) == set(EXPERIMENTS)
+    assert set(shipped_names()) == set(EXPERIMENTS) | set(EXTRA_EXPERIMENTS)
     package_data = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
     assert "sweeps/*.toml" in package_data["skycache.bench"]
     assert shipped_sweep("uav-table").panels[0].grid[0].quick == (2, 3)

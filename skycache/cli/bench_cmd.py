@@ -28,7 +28,7 @@ FAILED_EXIT = 1
 
 def register(sub: argparse._SubParsersAction) -> None:
     from skycache.bench.executors import CLUSTER_ENV
-    from skycache.bench.experiments import EXPERIMENTS
+    from skycache.bench.experiments import EXPERIMENTS, EXTRA_EXPERIMENTS
     from skycache.bench.harness import DEFAULT_RETRIES
 
     p = sub.add_parser(
@@ -36,8 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "experiment",
-        choices=(*EXPERIMENTS, ALL, SWEEP),
-        help="a paper experiment, all of them in turn, or 'sweep FILE' (a sweep file of your own)",
+        choices=(*EXPERIMENTS, *EXTRA_EXPERIMENTS, ALL, SWEEP),
+        help="a paper experiment, all of them in turn, a shipped sweep beyond the paper (scaling: not in "
+        "'all'), or 'sweep FILE' (a sweep file of your own)",
     )
     p.add_argument("sweep_file", nargs="?", metavar="FILE", help="with 'sweep': the sweep file (TOML)")
     add_scenario_options(p)
