@@ -791,10 +791,11 @@ def buffered_key(slots: ti.template(), b: ti.i32, off: ti.i32, N: ti.i32, c: Pop
 
 
 @functools.cache
-def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int):
+def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
     """The sep-CMA-ES kernel (:func:`ga.warp_engine.cma_kernel`) for ``lanes`` threads per population
     (1: the CPU path; else a block per population, lanes over (sample, gene), (row, slot), candidates and
-    genes, barriers between phases, ``||p_sigma||`` reduced over the lanes' partial sums in ``red``)."""
+    genes, barriers between phases, ``||p_sigma||`` reduced over the lanes' partial sums in ``red``);
+    ``merge`` (one lane) or rank sort."""
     mu = I // 2
     I2 = 2 * I
     items = chunk * N
@@ -919,7 +920,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int):
                                     s_fit[b, I + child] = buffered_key(slots, b, t * N, N, c)
                             barrier()
                     # 3. stable descending order of the 2I candidates and of the I samples
-                    if ti.static(serial):
+                    if ti.static(merge):
                         merge_order(s_fit, order, order_fit, pk, pi, kk, ki, b, I)
                         for j in range(I):
                             kid[b, j] = ki[b, j] - I
@@ -1052,7 +1053,7 @@ class TaichiEngine(DeviceEngine):
         """One kernel call of ``generations`` generations over the B populations."""
         cfg, f = self.config, self.fit_batch.fields
         if cfg.operators == "sep-cma":
-            cma_kernel(self.I, self.batch.N, self.G, self.chunk, self.lanes)(
+            cma_kernel(self.I, self.batch.N, self.G, self.chunk, self.lanes, self.merge)(
                 self.pool,
                 self.pool_fit,
                 self.alive[src],

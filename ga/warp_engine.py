@@ -756,18 +756,19 @@ def buffered_key(slots: Any, off: int, N: int, c: Population) -> float:
 
 
 @functools.cache
-def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, replica: int = 0) -> wp.Kernel:
+def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, replica: int = 0) -> wp.Kernel:
     """The sep-CMA-ES kernel (:mod:`ga.operators_cma`) for I samples per generation, N slots and G genes;
-    ``serial``: one lane per population (the CPU: merge sort, slots walked row by row), else lanes over
-    (sample, gene), (row, slot) in chunks of ``chunk`` rows, candidates (rank sort) and genes, with block
-    reductions (``wp.tile_sum``) for ``||p_sigma||``. ``replica`` as :func:`paper_kernel`."""
+    ``serial``: one lane per population (the CPU: samples and slots walked row by row), else lanes over
+    (sample, gene), (row, slot) in chunks of ``chunk`` rows, candidates and genes, with block reductions
+    (``wp.tile_sum``) for ``||p_sigma||``; ``merge`` (one lane) or rank sort. ``replica`` as :func:`paper_kernel`."""
     mu = I // 2
     I2 = 2 * I
     items = chunk * N
     chunks = -(-I // chunk)
 
     @wp.kernel(
-        enable_backward=False, module=f"skycache_fused_cma_{I}_{N}_{G}_{chunk}_{int(serial)}_{replica}"
+        enable_backward=False,
+        module=f"skycache_fused_cma_{I}_{N}_{G}_{chunk}_{int(serial)}{int(merge)}_{replica}",
     )
     def cma_generations(
         b0: int,
@@ -826,12 +827,12 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, replica: int = 
         sq = wp.tile_zeros(shape=(G,), dtype=float, storage="shared")
         yw = wp.tile_zeros(shape=(G,), dtype=float, storage="shared")
         wy2 = wp.tile_zeros(shape=(G,), dtype=float, storage="shared")
-        if wp.static(serial):
+        if wp.static(merge):
             pk = wp.tile_zeros(shape=(I,), dtype=float, storage="shared")
             pi = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
             kk = wp.tile_zeros(shape=(I,), dtype=float, storage="shared")
             ki = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
-        else:
+        if wp.static(not serial):
             slots = wp.tile_zeros(shape=(items,), dtype=key_vec, storage="shared")
         rounds_I = (I + bd - 1) // bd
         rounds_G = (G + bd - 1) // bd
@@ -900,7 +901,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, replica: int = 
                             key = buffered_key(slots, t * N, N, c)
                         wp.tile_scatter_masked(s_fit, I + wp.min(child, I - 1), key, ok)
             # 3. stable descending order of the 2I candidates and of the I samples (kid: sample indices)
-            if wp.static(serial):
+            if wp.static(merge):
                 merge_order(s_fit, order, order_fit, pk, pi, kk, ki, I)
                 for j in range(I):
                     wp.tile_scatter_masked(kid, j, ki[j] - I, True)
@@ -1063,7 +1064,7 @@ class WarpEngine(DeviceEngine):
         def part(i: int) -> None:
             lo, hi = ranges[i]
             if cfg.operators == "sep-cma":
-                kernel = cma_kernel(self.I, self.batch.N, self.G, self.chunk, lanes == 1, i)
+                kernel = cma_kernel(self.I, self.batch.N, self.G, self.chunk, lanes == 1, self.merge, i)
             else:
                 kernel = paper_kernel(self.I, self.batch.N, self.G, self.chunk, lanes == 1, self.merge, i)
             wp.launch_tiled(
