@@ -52,6 +52,9 @@ class NLPConfig:
     stall_rtol : float             the relative gain in F that counts as an improvement, >= 0
     formulation : str              how (29d) enters the NLP, one of :data:`FORMULATIONS`: "banded" (a battery
                                    state per slot, linear cost in N) or "cumulative" (prefix sums; to check against)
+    mu_init : float                IPOPT's initial barrier parameter, in (0, 1]: small keeps the iterates
+                                   near the (informed) start; IPOPT's own default 0.1 re-centres them
+                                   (docs/nlp.md, "The barrier's start")
     """
 
     kinds: tuple[str, ...] = ("two-phase", "hover", "line", "initial")
@@ -70,6 +73,7 @@ class NLPConfig:
     stall_starts: int | None = 5
     stall_rtol: float = 1e-6
     formulation: str = "banded"
+    mu_init: float = 1e-3
 
     def __post_init__(self) -> None:
         def put(name: str, value) -> None:
@@ -101,6 +105,7 @@ class NLPConfig:
         put("stall_rtol", number("stall_rtol", self.stall_rtol, 0.0))
         if not isinstance(self.formulation, str) or self.formulation not in FORMULATIONS:
             raise refuse("formulation", self.formulation, f"must be one of {', '.join(FORMULATIONS)}")
+        put("mu_init", number("mu_init", self.mu_init, 0.0, 1.0, open_low=True))
 
     def to_dict(self) -> dict:
         """JSON-ready settings."""

@@ -256,13 +256,17 @@ def p1_function(N: int, form: str = "banded") -> ca.Function:
 
 
 @lru_cache(maxsize=16)
-def build_solver(N: int, max_iter: int, tol: float, print_level: int, form: str = "banded") -> ca.Function:
+def build_solver(
+    N: int, max_iter: int, tol: float, print_level: int, form: str = "banded", mu_init: float = 1e-3
+) -> ca.Function:
     """IPOPT solver of P1 for N slots (cached: built once per N, option set and formulation in a process).
 
     Exact first and second derivatives by CasADi's algorithmic differentiation; the returned
     :class:`casadi.Function` takes ``x0, p, lbx, ubx, lbg, ubg`` (see :func:`bounds`). IPOPT keeps
     the variable bounds exact (``bound_relax_factor = 0``), so its answer needs no projection beyond
     rounding; the monotone barrier update was measured about twice as fast here as the adaptive one.
+    The barrier starts at ``mu_init`` (IPOPT's default 0.1 moves an informed start towards the
+    analytic centre and loses it: docs/nlp.md, "The barrier's start").
     """
     x, p, f, g = _p1_expressions(N, form)
     opts = {
@@ -276,6 +280,7 @@ def build_solver(N: int, max_iter: int, tol: float, print_level: int, form: str 
             "print_level": int(print_level),
             "sb": "yes",
             "bound_relax_factor": 0.0,
+            "mu_init": float(mu_init),
         },
     }
     return ca.nlpsol("p1_uav", "ipopt", {"x": x, "p": p, "f": f, "g": g}, opts)

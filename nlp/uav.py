@@ -79,7 +79,7 @@ class UAVProblem:
         self.layout = Layout(self.sc.N, config.formulation)
         self.config = config
         self.solver = build_solver(
-            self.sc.N, config.max_iter, config.tol, config.print_level, config.formulation
+            self.sc.N, config.max_iter, config.tol, config.print_level, config.formulation, config.mu_init
         )
         self.p = parameter_values(self.sc)
         self.bounds = bounds(

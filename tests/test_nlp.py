@@ -238,6 +238,9 @@ def test_progress_reports_every_start(scenario):
         ({"seed": -1}, "seed"),
         ({"time_budget_s": 0}, "time_budget_s"),
         ({"max_starts": 0}, "max_starts"),
+        ({"mu_init": 0.0}, "mu_init"),
+        ({"mu_init": 2.0}, "mu_init"),
+        ({"mu_init": "small"}, "mu_init"),
     ],
 )
 def test_config_errors_name_the_option(kwargs, match):
@@ -354,6 +357,24 @@ def test_starts_stop_after_stall_starts_that_did_not_pay(scenario):
         else:
             assert len(paid) == 5 * len(config.powers)
     assert result.status in ("stalled", "completed") and bool(result.evaluation.feasible.all())
+
+
+def test_the_barrier_start_keeps_the_start_that_reaches_the_t40_optimum():
+    """Reference preset, T = 40 s, UAV 1: IPOPT from the 15 %-dwell two-phase start with Pu = Pu_max
+    reaches the stored 2026-12-15 optimum 331.2968 Mbit (reports/cpu-2026-12-15) with mu_init 1e-3,
+    the default; IPOPT's own mu_init 0.1 moves the iterates away from that start and ends in a lower
+    local optimum (docs/nlp.md, "The barrier's start")."""
+    scheme = make_scheme(Scenario.preset("reference", T=40.0), "com")
+    found = {}
+    for mu_init in (NLPConfig().mu_init, 0.1):
+        config = NLPConfig(kinds=("two-phase",), two_phase=2, powers=("pu-max",), mu_init=mu_init)
+        problem = UAVProblem(scheme, 0, config)
+        kind, start = start_points(scheme, 0, config, problem, [])[1]
+        point, _ = problem.repaired(problem.nlp(start)[0])
+        assert kind == "two-phase/pu-max" and point.feasible
+        found[mu_init] = point.F * 1e-6
+    assert found[NLPConfig().mu_init] >= 331.2968 * (1 - 1e-6)
+    assert found[0.1] < found[NLPConfig().mu_init] - 0.1
 
 
 def test_every_path_is_started_with_every_power_split(scenario):
