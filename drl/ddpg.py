@@ -106,7 +106,11 @@ class LeanDDPG:
         self.critic_optimizer = FlatAdam(self.critic, config.critic_lr)
         self.buffer = ReplayBuffer(capacity, obs_dim, act_dim)
         self.updates = 0
-        self._d_actor_loss = torch.full((config.batch_size, 1), -1.0 / config.batch_size)
+        B, width = config.batch_size, obs_dim + act_dim
+        self._d_actor_loss = torch.full((B, 1), -1.0 / B)
+        # preallocated per-update tensors: critic inputs [s' | mu'(s')] and [s | mu(s)], target, dLoss/dQ
+        self._sa_next, self._s_pi = torch.empty(B, width), torch.empty(B, width)
+        self._y, self._dq = torch.empty(B, 1), torch.empty(B, 1)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """The actor's action ``mu(obs)`` (float32, in [-1, 1]) for one observation."""
@@ -118,19 +122,40 @@ class LeanDDPG:
 
     def update(self, index: torch.Tensor) -> None:
         """One gradient step of critic, actor and targets on the minibatch of buffer rows ``index`` (module docstring)."""
-        config, obs_dim = self.config, self.obs_dim
-        s, _, r, done, s_next, s_a = self.buffer.sample(index)
-        a_next = self.actor_target.forward(s_next)[-1]
-        q_next = self.critic_target.forward(torch.cat([s_next, a_next], 1))[-1]
-        y = torch.addcmul(r, 1.0 - done, q_next, value=config.gamma)
+        self.update_rows(self.discounted(self.buffer.gather(index)))
+
+    def discounted(self, rows: torch.Tensor) -> torch.Tensor:
+        """``rows`` (gathered buffer rows, a copy) with the ``done`` column turned into ``gamma (1 - done)``, in place."""
+        col = rows[..., self.obs_dim + self.act_dim + 1]
+        col.mul_(-self.config.gamma).add_(self.config.gamma)
+        return rows
+
+    def update_rows(self, rows: torch.Tensor) -> None:
+        """One gradient step on the minibatch ``rows`` of :meth:`discounted` (``batch_size`` rows).
+
+        The critic inputs are written into preallocated tensors (no ``torch.cat``), the target
+        ``y = r + gamma (1 - done) Q'`` is one ``addcmul`` into its own buffer.
+        """
+        config, o = self.config, self.obs_dim
+        s, _, r, disc, s_next, s_a = self.buffer.split(rows)
+        sa_next, s_pi = self._sa_next, self._s_pi
+        sa_next[:, :o].copy_(s_next)
+        sa_next[:, o:].copy_(self.actor_target.forward(s_next)[-1])
+        q_next = self.critic_target.forward(sa_next)[-1]
+        y = torch.addcmul(r, disc, q_next, out=self._y)
         acts = self.critic.forward(s_a)
-        self.critic.backward(acts, (acts[-1] - y).mul_(2.0 / len(index)))  # d mean((Q - y)^2) / dQ
+        dq = torch.sub(acts[-1], y, out=self._dq).mul_(2.0 / len(rows))  # d mean((Q - y)^2) / dQ
+        self.critic.backward(acts, dq)
         self.critic_optimizer.step()
         self.critic_target.theta.lerp_(self.critic.theta, config.polyak)  # while theta is in cache
-        pi = self.actor.forward(s)
-        acts = self.critic.forward(torch.cat([s, pi[-1]], 1))
-        d_s_a = self.critic.backward(acts, self._d_actor_loss, weight_grads=False, input_grad=True)
-        self.actor.backward(pi, d_s_a[:, obs_dim:])  # d -mean(Q(s, mu(s))) / d theta_mu
+        s_pi[:, :o].copy_(s)
+        pi = self.actor.forward(s_pi[:, :o])
+        s_pi[:, o:].copy_(pi[-1])
+        acts = self.critic.forward(s_pi)
+        d_a = self.critic.backward(
+            acts, self._d_actor_loss, weight_grads=False, input_grad=True, input_from=o
+        )
+        self.actor.backward(pi, d_a)  # d -mean(Q(s, mu(s))) / d theta_mu
         self.actor_optimizer.step()
         self.actor_target.theta.lerp_(self.actor.theta, config.polyak)
         self.updates += 1
@@ -223,8 +248,11 @@ def learn(
         gradient_steps = steps - max(first_step, config.learning_starts)
         if gradient_steps > 0:
             index = torch.from_numpy(rng.integers(0, agent.buffer.size, (gradient_steps, config.batch_size)))
+            block = agent.discounted(
+                agent.buffer.gather(index.view(-1))
+            )  # every minibatch of the episode at once
             for k in range(gradient_steps):
-                agent.update(index[k])
+                agent.update_rows(block[k * config.batch_size : (k + 1) * config.batch_size])
         if hook is not None:
             hook(info, total)
         if evaluate is not None and (episode + 1) % config.eval_every == 0:

@@ -9,11 +9,15 @@ At the end of an episode the visited trajectory and radio variables form a
 evaluation, never the sum of shaped rewards, is the throughput the environment reports.
 
 Action, per UAV ``m`` and slot (``6 M`` values in [-1, 1], UAV-major: ``a[6m : 6m+6]``)
-    ``(vx, vy, vz, a_tau, a_Pu, a_Ps)``. The move is ``Vmax dt * v / max(1, ||v||)`` (29f);
-    ``tau = (a_tau + 1)/2`` (29h); ``Pu = (a_Pu + 1)/2 * Pu_max``;
-    ``Ps = (a_Ps + 1)/2 * min(Ps_max, P_max - Pu)`` (29e). For M = 2 this is the paper's
-    12-dimensional action. A scheme that fixes the altitude ignores ``vz``; one that fixes the
-    powers ignores ``a_Pu, a_Ps``.
+    ``(vx, vy, vz, a_tau, a_Pu, a_Ps)``. The move is relative to the *straight step*
+    ``f = q[n-1] + (qF - q[n-1]) / r`` (``r`` slots left, this one included: the pace that reaches
+    ``qF`` on time): the proposal ``f + Vmax dt * v / max(1, ||v||)`` is pulled into the ``Vmax dt``
+    ball around ``q[n-1]`` (29f) and clipped into the box (which moves it no farther from ``q[n-1]``,
+    a point of the box); ``v = 0`` flies the straight line to ``qF``.
+    ``tau = (a_tau + 1)/2`` (29h); ``Pu = min(1, 1 + a_Pu) * Pu_max``;
+    ``Ps = min(1, 1 + a_Ps) * min(Ps_max, P_max - Pu)`` (29e): full power for ``a >= 0``, as both
+    rates (21), (22) grow with it. For M = 2 this is the paper's 12-dimensional action. A scheme
+    that fixes the altitude ignores ``vz``; one that fixes the powers ignores ``a_Pu, a_Ps``.
 
 Projection of the move (:func:`project_waypoint`)
     The target point is clipped into the flight box, then pulled back towards the straight step to
@@ -173,18 +177,18 @@ class UavCacheEnv(gym.Env):
         if self.scheme.altitude is not None:
             vz = 0.0
         norm = max(1.0, math.sqrt(vx * vx + vy * vy + vz * vz))
-        q_prev = self._pos[m]
-        target = tuple(
-            min(max(p + step_max * (v / norm), lo), hi)
-            for p, v, (lo, hi) in zip(q_prev, (vx, vy, vz), self._box)
-        )
-        q_next = project_waypoint(q_prev, target, self._qF[m], step_max, self.N - self.n - 1)
+        q_prev, qF, left = self._pos[m], self._qF[m], self.N - self.n
+        d = [(e - p) / left + step_max * (v / norm) for p, e, v in zip(q_prev, qF, (vx, vy, vz))]
+        length = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        k = step_max / length if length > step_max else 1.0  # into the Vmax dt ball (29f)
+        target = tuple(min(max(p + k * x, lo), hi) for p, x, (lo, hi) in zip(q_prev, d, self._box))
+        q_next = project_waypoint(q_prev, target, qF, step_max, left - 1)
         tau = 0.5 * (a_tau + 1.0)
         if self._powers is not None:
             Pu, Ps = self._powers
         else:
-            Pu = 0.5 * (a_pu + 1.0) * sc.Pu_max
-            Ps = 0.5 * (a_ps + 1.0) * max(0.0, min(sc.Ps_max, sc.P_max - Pu))
+            Pu = min(1.0, 1.0 + a_pu) * sc.Pu_max
+            Ps = min(1.0, 1.0 + a_ps) * max(0.0, min(sc.Ps_max, sc.P_max - Pu))
         return q_next, tau, Pu, Ps
 
     # ------------------------------------------------------------------ gymnasium API

@@ -19,6 +19,8 @@ from collections.abc import Sequence
 
 import torch
 
+_tanh_backward = torch.ops.aten.tanh_backward.grad_input
+"""``tanh_backward(grad, y, grad_input=out)``: ``grad (1 - y^2)`` written into ``out``."""
 _relu_backward = torch.ops.aten.threshold_backward.grad_input
 """``threshold_backward(grad, h, 0, grad_input=out)``: ``grad`` where ``h > 0``, else 0, written into ``out``
 (the derivative autograd uses for ReLU)."""
@@ -46,6 +48,7 @@ class FlatMlp:
         self.grad = torch.zeros_like(self.theta)
         self.W, self.b, self.gW, self.gb = [], [], [], []
         self._work: dict[int, tuple[list[torch.Tensor], list[torch.Tensor]]] = {}
+        self._more: dict[tuple[str, int, int], torch.Tensor] = {}
         start = 0
         for out, inp in shapes:
             for params, grads, shape in ((self.W, self.gW, (out, inp)), (self.b, self.gb, (out,))):
@@ -71,6 +74,12 @@ class FlatMlp:
             )
         return self._work[batch]
 
+    def _extra(self, key: tuple[str, int, int], width: int) -> torch.Tensor:
+        """A ``(key[1], width)`` buffer kept under ``key`` (the tanh layer's ``dLoss/dz``, a part of ``dLoss/dx``)."""
+        if key not in self._more:
+            self._more[key] = torch.empty(key[1], width)
+        return self._more[key]
+
     def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
         """Activations ``[x, h_1, ..., h_{L-1}, y]`` for a batch ``x (B, sizes[0])``; ``y`` is the output.
 
@@ -84,16 +93,25 @@ class FlatMlp:
         return out
 
     def backward(
-        self, acts: list[torch.Tensor], dy: torch.Tensor, weight_grads: bool = True, input_grad: bool = False
+        self,
+        acts: list[torch.Tensor],
+        dy: torch.Tensor,
+        weight_grads: bool = True,
+        input_grad: bool = False,
+        input_from: int = 0,
     ) -> torch.Tensor | None:
         """Back-propagate ``dy = dLoss/dy (B, sizes[-1])`` through the activations ``acts`` of :meth:`forward`.
 
         With ``weight_grads``, ``grad`` is overwritten with ``dLoss/dtheta``; without, ``grad`` is left
         alone (the actor's loss is differentiated through the critic, whose weights stay). With
-        ``input_grad``, returns ``dLoss/dx (B, sizes[0])`` (a buffer, like the activations), else None.
+        ``input_grad``, returns ``dLoss/dx[:, input_from:]`` (a buffer, like the activations; the actor
+        loss needs only the action columns of the critic's input), else None.
         """
-        dz = dy * (1.0 - acts[-1] * acts[-1]) if self.tanh_output else dy
         dh = self._buffers(len(dy))[1]
+        if self.tanh_output:  # d tanh = 1 - y^2, into the output's gradient buffer
+            dz = _tanh_backward(dy, acts[-1], grad_input=self._extra(("dz", len(dy), 0), self.sizes[-1]))
+        else:
+            dz = dy
         for l in range(len(self.W) - 1, -1, -1):
             if weight_grads:
                 torch.mm(dz.t(), acts[l], out=self.gW[l])
@@ -101,7 +119,12 @@ class FlatMlp:
             if l > 0:
                 torch.mm(dz, self.W[l], out=dh[l])
                 dz = _relu_backward(dh[l], acts[l], 0, grad_input=dh[l])
-        return torch.mm(dz, self.W[0], out=dh[0]) if input_grad else None
+        if not input_grad:
+            return None
+        if input_from == 0:
+            return torch.mm(dz, self.W[0], out=dh[0])
+        out = self._extra(("dx", len(dy), input_from), self.sizes[0] - input_from)
+        return torch.mm(dz, self.W[0][:, input_from:], out=out)
 
     def state(self) -> dict[str, object]:
         """What :meth:`from_state` needs to rebuild this network."""

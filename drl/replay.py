@@ -47,9 +47,16 @@ class ReplayBuffer:
         self.pos = int((self.pos + n) % self.capacity)
         self.size = min(self.size + n, self.capacity)
 
+    def gather(self, index: torch.Tensor) -> torch.Tensor:
+        """A copy of the rows ``index`` (one ``index_select``; the lean agent gathers an episode's minibatches at once)."""
+        return self.table.index_select(0, index)
+
     def sample(self, index: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """The minibatch of rows ``index`` as views ``(s, a, r, done, s', s_a)``; ``s_a = [s | a]`` is the critic's input."""
-        batch = self.table.index_select(0, index)
+        return self.split(self.gather(index))
+
+    def split(self, batch: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """Gathered rows as column views ``(s, a, r, done, s', s_a)``."""
         o, a = self.obs_dim, self.act_dim
         return (
             batch[:, :o],

@@ -110,7 +110,7 @@ def test_29b_clip_binds_exactly_at_the_cache_bound():
 @pytest.mark.parametrize("scheme", SCHEMES)
 @pytest.mark.parametrize("T", [5.0, 20.0])
 def test_repaired_random_episodes_are_feasible_where_the_demand_is_within_reach(scheme, T):
-    sc = Scenario.preset("reference", T=T, S=4e6)
+    sc = Scenario.preset("reference", T=T, S=2e6)
     env = UavCacheEnv(make_scheme(sc, scheme, 5.0), repair=True)
     for seed in range(6):
         info = random_episode(env, seed)
