@@ -16,8 +16,9 @@ Phases, in order of importance, each skipped once the time budget (``--budget``,
 6. ``tests/test_ga_fused.py`` on the device (when pytest is importable), stopped in time for 7.;
 7. the fitness kernel at 1e7 individuals against the copy bandwidth (Warp IEEE and ``fast_math``, Taichi).
 
-Every phase runs each backend with each device operator set (:data:`OPERATOR_SETS`). Writes
-``device_ga.json`` (every number) and ``device_ga.md`` (a summary) into ``--out`` (default ``$OUT``).
+Every phase runs each backend with each device operator set (:data:`OPERATOR_SETS`, or the one
+``--operators`` names). Writes ``device_ga.json`` (every number) and ``device_ga.md`` (a summary) into
+``--out`` (default ``$OUT``), ``device_ga-<operators>.*`` for one set.
 """
 
 import argparse
@@ -74,6 +75,7 @@ class Session:
 
     def __init__(self, args: argparse.Namespace) -> None:
         self.device, self.quick, self.out = args.device, args.quick, Path(args.out)
+        self.operator_sets = OPERATOR_SETS if args.operators == "all" else (args.operators,)
         self.T = 5.0 if self.quick else 20.0
         self.I = 20 if self.quick else 100
         self.generations = 200 if self.quick else 10_000
@@ -197,7 +199,7 @@ def agreement(s: Session) -> dict:
         )
         return res
 
-    return each(list(OPERATOR_SETS), measure)
+    return each(list(s.operator_sets), measure)
 
 
 def timed(ga, generations: int, calls: int) -> float:
@@ -233,14 +235,14 @@ def per_generation(s: Session) -> dict:
         )
         return res
 
-    return each([f"{b}-{o}" for b in BACKENDS for o in OPERATOR_SETS], measure)
+    return each([f"{b}-{o}" for b in BACKENDS for o in s.operator_sets], measure)
 
 
 def end_to_end(s: Session) -> dict:
     """``run_ga`` (reference preset, the session's T and generations) in a fresh process per case."""
     out = {}
     for backend in BACKENDS:
-        for operators in OPERATOR_SETS:
+        for operators in s.operator_sets:
             cmd = [
                 sys.executable,
                 str(Path(__file__).resolve()),
@@ -303,7 +305,7 @@ def quality(s: Session) -> dict:
         log(f"   {backend} {operators}: {res['mean']:.2f} +- {res['std']:.2f} Mbit ({res['seconds']:.1f} s)")
         return res
 
-    return each([f"{b}-{o}" for b in BACKENDS for o in OPERATOR_SETS], measure)
+    return each([f"{b}-{o}" for b in BACKENDS for o in s.operator_sets], measure)
 
 
 def kernel_roofline(s: Session) -> dict:
@@ -553,6 +555,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", choices=("cuda", "cpu"), default="cuda")
     ap.add_argument("--quick", action="store_true", help="tiny sizes (T = 5 s, I = 20, 200 generations)")
+    ap.add_argument(
+        "--operators",
+        choices=(*OPERATOR_SETS, "all"),
+        default="all",
+        help="GA operator set measured (default: all the device engines run)",
+    )
     ap.add_argument("--out", default=os.environ.get("OUT", "."), help="output folder (default $OUT)")
     ap.add_argument("--budget", type=float, default=420.0, help="seconds for all phases (default 420)")
     ap.add_argument("--child-run", nargs=2, metavar=("BACKEND", "OPERATORS"), help=argparse.SUPPRESS)
@@ -593,7 +601,7 @@ def main(argv: list[str] | None = None) -> int:
         s.phase("fused_tests", lambda: fused_tests(s), 60 + ROOFLINE_S)
     s.phase("kernel_roofline", lambda: kernel_roofline(s), 5 if quick else ROOFLINE_S)
     s.results["elapsed_s"] = time.perf_counter() - s.start
-    stem = "device_ga"
+    stem = "device_ga" if args.operators == "all" else f"device_ga-{args.operators}"
     (s.out / f"{stem}.json").write_text(json.dumps(s.results, indent=1, default=str))
     (s.out / f"{stem}.md").write_text(markdown(s.results))
     log(f"wrote {s.out / stem}.json and .md ({s.results['elapsed_s']:.0f} s)")
