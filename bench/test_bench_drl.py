@@ -4,7 +4,8 @@
 on the reference preset (scheme com, seed 0) with the paper's settings (400-300 networks, actor /
 critic learning rates 1e-4 / 1e-3, batch 64, Gaussian noise 0.1, one gradient step per environment
 step past ``learning_starts``) and ``torch_threads = 1``, checks that the reported throughput is the
-numpy float64 reference evaluation of the greedy episode, and records in ``extra_info``
+numpy float64 reference evaluation of the reported episode and that its status says whether it is
+feasible, and records in ``extra_info``
 ``steps_per_s`` (steps / training wall time), ``steps_per_cpu_s`` (steps / training CPU time: the
 same on an idle core, the honest figure on a shared one), steps, gradient steps and timings.
 
@@ -45,6 +46,7 @@ def test_bench_drl_training(benchmark, agent: str, case: str) -> None:
     result = benchmark.pedantic(solve, args=(scheme, config), rounds=1, iterations=1)
     reference = evaluate_solution(scheme.scenario, result.solution)
     assert result.total_throughput == float(np.sum(reference.throughput))
+    assert result.status == ("episodes" if bool(np.all(reference.feasible)) else "infeasible")
     steps = result.info["steps"]
     assert steps == episodes * scheme.scenario.N
     benchmark.extra_info.update(
@@ -64,6 +66,10 @@ def test_bench_drl_training(benchmark, agent: str, case: str) -> None:
             timings_s=result.timings,
             greedy_throughput_mbit=result.info["greedy_throughput_mbit"],
             greedy_feasible=result.info["greedy_feasible"],
+            throughput_mbit=result.total_throughput / 1e6,
+            feasible=bool(np.all(reference.feasible)),
+            status=result.status,
+            source=result.info["source"],
             target_steps_per_s=500,
         )
     )

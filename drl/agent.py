@@ -191,8 +191,10 @@ def solve(
     threads = torch.get_num_threads()
     torch.set_num_threads(config.torch_threads)
     try:
-        env = UavCacheEnv(scheme, config.reward, backend, device)
-        eval_env = UavCacheEnv(scheme, config.reward, backend, device, repair=True)
+        env = UavCacheEnv(scheme, config.reward, backend, device, base_path=config.base_path)
+        eval_env = UavCacheEnv(
+            scheme, config.reward, backend, device, repair=True, base_path=config.base_path
+        )
         log = TrainingLog(config.episodes, progress)
         t_train, cpu_train = time.perf_counter(), time.process_time()
         with deferred_interrupt() as interrupted:

@@ -19,6 +19,8 @@ from skycache.errors import BackendUnavailableError, ConfigError
 
 INSTALL_HINT = "pip install 'skycache[drl]'"
 TORCH_DEVICES = ("cpu", "cuda")
+BASE_PATHS = ("initial", "straight")
+"""What the moves of the environment are relative to (drl.env): the authors' initial trajectory or the straight line."""
 AGENTS = ("lean", "sb3")
 """DDPG implementations: the lean one of drl.ddpg (CPU) and Stable-Baselines3's."""
 MAX_SEED = 2**32 - 1
@@ -101,6 +103,8 @@ class DRLConfig:
     torch_device : str        where the networks live ("cpu" or "cuda"; cuda needs agent "sb3");
                               kernels have their own device
     agent : str               DDPG implementation: "lean" (drl.ddpg, default) or "sb3" (Stable-Baselines3)
+    base_path : str           what an action's move is relative to: "initial" (the authors' initial
+                              trajectory, MODEL.md section 8) or "straight" (the straight line to qF)
     model_path : str | None   where to save the trained model (.zip); None: not saved
     reward : RewardWeights    penalty weights of the shaped reward (a mapping of them is converted)
     """
@@ -122,6 +126,7 @@ class DRLConfig:
     torch_threads: int = 1
     torch_device: str = "cpu"
     agent: str = "lean"
+    base_path: str = "initial"
     model_path: str | None = None
     reward: RewardWeights = field(default_factory=RewardWeights)
 
@@ -149,6 +154,7 @@ class DRLConfig:
             "torch_threads": _integer("torch_threads", self.torch_threads, 1),
             "torch_device": _torch_device(self.torch_device),
             "agent": _agent(self.agent, self.torch_device),
+            "base_path": base_path(self.base_path),
             "model_path": _model_path(self.model_path),
             "reward": _reward(self.reward),
         }
@@ -213,6 +219,13 @@ def _widths(value: Any) -> tuple[int, ...]:
 def _torch_device(value: Any) -> str:
     if not isinstance(value, str) or value not in TORCH_DEVICES:
         raise _bad("DRL setting torch_device", f"one of {', '.join(TORCH_DEVICES)}", value)
+    return value
+
+
+def base_path(value: Any) -> str:
+    """``value`` if it names a base path of the environment's moves (:data:`BASE_PATHS`), else DrlConfigError."""
+    if not isinstance(value, str) or value not in BASE_PATHS:
+        raise _bad("DRL setting base_path", f"one of {', '.join(BASE_PATHS)}", value)
     return value
 
 

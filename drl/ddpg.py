@@ -216,8 +216,8 @@ def learn(
     with ``noise ~ N(0, sigma_k^2)`` per component; numpy draws them from ``seed``. Episode ``k``'s
     ``sigma_k`` and learning-rate factor are :meth:`DRLConfig.schedule` ``(k)`` (linear from
     ``noise_sigma`` and 1 to ``noise_sigma noise_final`` and ``lr_final``); the factor scales both
-    Adam rates for the gradient steps after episode ``k``. ``evaluate(k + 1)`` runs after every
-    ``eval_every``-th episode.
+    Adam rates for the gradient steps after episode ``k``. ``evaluate(0)`` runs before the first
+    episode, ``evaluate(k + 1)`` after every ``eval_every``-th episode.
     """
     config, N, act_dim = agent.config, env.N, agent.act_dim
     rng = np.random.default_rng(config.seed)
@@ -225,6 +225,8 @@ def learn(
     actions = np.empty((N, act_dim), dtype=np.float32)
     rewards = np.empty(N, dtype=np.float32)
     steps = 0
+    if evaluate is not None:
+        evaluate(0)  # the untrained actor (its moves follow the environment's base path)
     for episode in range(episodes):
         if interrupted():
             break

@@ -9,11 +9,14 @@ At the end of an episode the visited trajectory and radio variables form a
 evaluation, never the sum of shaped rewards, is the throughput the environment reports.
 
 Action, per UAV ``m`` and slot (``6 M`` values in [-1, 1], UAV-major: ``a[6m : 6m+6]``)
-    ``(vx, vy, vz, a_tau, a_Pu, a_Ps)``. The move is relative to the *straight step*
-    ``f = q[n-1] + (qF - q[n-1]) / r`` (``r`` slots left, this one included: the pace that reaches
-    ``qF`` on time): the proposal ``f + Vmax dt * v / max(1, ||v||)`` is pulled into the ``Vmax dt``
-    ball around ``q[n-1]`` (29f) and clipped into the box (which moves it no farther from ``q[n-1]``,
-    a point of the box); ``v = 0`` flies the straight line to ``qF``.
+    ``(vx, vy, vz, a_tau, a_Pu, a_Ps)``. The move is relative to a *base path*: the proposal
+    ``b[n] + Vmax dt * v / max(1, ||v||)`` is pulled into the ``Vmax dt`` ball around ``q[n-1]`` (29f)
+    and clipped into the box (which moves it no farther from ``q[n-1]``, a point of the box). With
+    ``base_path="initial"`` (default) ``b[n]`` is waypoint n of the authors' initial trajectory
+    (MODEL.md section 8: start -> midpoint of Ws and Wd at 5 m -> end, the BCD start; at the scheme's
+    altitude where it fixes one); with ``"straight"``, ``b[n] = q[n-1] + (qF - q[n-1]) / r`` (``r``
+    slots left, this one included: the straight line to ``qF`` at the pace that arrives on time).
+    ``v = 0`` follows the base path.
     ``tau = (a_tau + 1)/2`` (29h); ``Pu = min(1, 1 + a_Pu) * Pu_max``;
     ``Ps = min(1, 1 + a_Ps) * min(Ps_max, P_max - Pu)`` (29e): full power for ``a >= 0``, as both
     rates (21), (22) grow with it. For M = 2 this is the paper's 12-dimensional action. A scheme
@@ -59,6 +62,7 @@ import gymnasium as gym
 import numpy as np
 
 from skycache.drl.config import RewardWeights
+from skycache.drl.config import base_path as check_base_path
 from skycache.drl.safety import SafetyLayer, repair_tau
 from skycache.drl.slot import Point, SlotPhysics
 from skycache.kernels import get_backend
@@ -124,6 +128,8 @@ class UavCacheEnv(gym.Env):
     backend, device : str         kernels backend that re-evaluates the final Solution
     safety : bool                 apply the safety layer (module docstring; False: projection only)
     repair : bool                 end each episode with the exact tau LP (:func:`drl.safety.repair_tau`)
+    base_path : str               what ``v = 0`` follows: "initial" (the authors' initial trajectory) or
+                                  "straight" (the straight line to qF); module docstring
 
     After the last slot, ``info`` holds ``solution`` (Solution), ``evaluation`` (the backend's
     Evaluation of it), ``throughput`` (its total F [bit]), ``feasible`` (bool), and the
@@ -146,6 +152,7 @@ class UavCacheEnv(gym.Env):
         device: str = "cpu",
         safety: bool = True,
         repair: bool = False,
+        base_path: str = "initial",
     ) -> None:
         super().__init__()
         self.scheme = make_scheme(scheme, "com") if isinstance(scheme, Scenario) else scheme
@@ -162,6 +169,8 @@ class UavCacheEnv(gym.Env):
         self._step_max = float(sc.step_max)
         self._qF = [tuple(map(float, p)) for p in sc.qF]
         self._powers = (self.scheme.Pu, self.scheme.Ps) if self.scheme.fixed_powers else None
+        self.base_path = check_base_path(base_path)
+        self._base = None if base_path == "straight" else self._initial_path()
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_PER_UAV * self.M,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(-OBS_CLIP, OBS_CLIP, (6 * self.M + 1,), dtype=np.float32)
         self._reset_state()
@@ -178,7 +187,11 @@ class UavCacheEnv(gym.Env):
             vz = 0.0
         norm = max(1.0, math.sqrt(vx * vx + vy * vy + vz * vz))
         q_prev, qF, left = self._pos[m], self._qF[m], self.N - self.n
-        d = [(e - p) / left + step_max * (v / norm) for p, e, v in zip(q_prev, qF, (vx, vy, vz))]
+        if self._base is None:  # the straight step to qF
+            d = [(e - p) / left + step_max * (v / norm) for p, e, v in zip(q_prev, qF, (vx, vy, vz))]
+        else:  # the step to the base path's next waypoint
+            b = self._base[m][self.n + 1]
+            d = [g - p + step_max * (v / norm) for p, g, v in zip(q_prev, b, (vx, vy, vz))]
         length = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
         k = step_max / length if length > step_max else 1.0  # into the Vmax dt ball (29f)
         target = tuple(min(max(p + k * x, lo), hi) for p, x, (lo, hi) in zip(q_prev, d, self._box))
@@ -277,6 +290,14 @@ class UavCacheEnv(gym.Env):
                 repaired=np.array(taken),
             )
         return info
+
+    def _initial_path(self) -> list[list[Point]]:
+        """The authors' initial trajectory (MODEL.md section 8, :meth:`Solution.initial`) per UAV, at the
+        scheme's altitude where it fixes one: the ``initial`` base path of the moves."""
+        q = Solution.initial(self.sc).q
+        if self.scheme.altitude is not None:
+            q[..., 2] = self.scheme.altitude
+        return [[tuple(map(float, p)) for p in q_m] for q_m in q]
 
     def _reset_state(self) -> None:
         sc, M = self.sc, self.M

@@ -53,7 +53,7 @@ class TwoRateDDPG(DDPG):
 class EpisodeCallback(BaseCallback):
     """Adds up each training episode's reward and hands the finished episode to a :class:`TrainingLog`;
     sets the next episode's noise and learning-rate factor (:meth:`DRLConfig.schedule`), runs
-    ``evaluate(episodes_done)`` every ``config.eval_every`` episodes, and ends training after an
+    ``evaluate(episodes_done)`` before the first and after every ``config.eval_every``-th episode, and ends training after an
     episode once ``interrupted()`` (Ctrl-C) is true."""
 
     def __init__(
@@ -66,6 +66,10 @@ class EpisodeCallback(BaseCallback):
         super().__init__()
         self.log, self.config, self.interrupted, self.evaluate = log, config, interrupted, evaluate
         self._return = 0.0
+
+    def _on_training_start(self) -> None:
+        if self.evaluate is not None:
+            self.evaluate(0)  # the untrained actor
 
     def _on_step(self) -> bool:
         self._return += float(self.locals["rewards"][0])

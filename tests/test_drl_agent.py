@@ -92,7 +92,7 @@ def test_result_is_never_below_the_best_feasible_episode_seen():
     best_evaluation = max(
         (e["throughput_mbit"] for e in result.info["evaluations"] if e["feasible"]), default=0
     )
-    assert [e["episodes"] for e in result.info["evaluations"]] == list(range(5, 41, 5))
+    assert [e["episodes"] for e in result.info["evaluations"]] == list(range(0, 41, 5))
     assert seen >= best_evaluation * 1e6
     assert result.status == "episodes" and bool(result.evaluation.feasible.all())
     assert result.total_throughput >= seen * (1 - 1e-9)

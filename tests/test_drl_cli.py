@@ -141,6 +141,7 @@ BAD = {
     "torch_threads": [(0, "an integer >= 1"), ("1", "an integer")],
     "torch_device": [("tpu", "one of cpu, cuda"), (None, "one of cpu, cuda"), ("cuda:0", "one of cpu, cuda")],
     "agent": [("torch", "one of lean, sb3"), (None, "one of lean, sb3"), ("SB3", "one of lean, sb3")],
+    "base_path": [("line", "one of initial, straight"), (None, "one of initial, straight")],
     "model_path": [(3, "a file path (str or Path) or None"), ("", "a file path")],
     "reward": [
         (3, "RewardWeights or a mapping of w_29d, w_29b, w_29c"),

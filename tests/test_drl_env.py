@@ -137,3 +137,23 @@ def test_step_after_the_end_and_bad_weights_are_errors():
         env.step(np.zeros(12, dtype=np.float32))
     with pytest.raises(DrlConfigError, match="w_29b"):
         RewardWeights(w_29b=-1.0)
+
+
+@pytest.mark.parametrize("base_path", ["initial", "straight"])
+def test_zero_moves_follow_the_base_path(base_path):
+    """v = 0: the authors' initial trajectory (MODEL.md section 8) or the straight line to qF, at full power."""
+    from skycache.solution import Solution
+
+    sc = Scenario.preset("reference", T=10.0)
+    env = UavCacheEnv(sc, base_path=base_path)
+    info, _, _ = run_episode(env, np.zeros((sc.N, 12)))
+    q = info["solution"].q
+    expected = (
+        Solution.initial(sc).q
+        if base_path == "initial"
+        else np.stack([np.linspace(sc.qI_array[m], sc.qF_array[m], sc.N + 1) for m in range(sc.M)])
+    )
+    np.testing.assert_allclose(q, expected, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(info["solution"].Pu, sc.Pu_max)
+    with pytest.raises(DrlConfigError, match="base_path"):
+        UavCacheEnv(sc, base_path="line")
