@@ -13,7 +13,7 @@ Phases, in order of importance, each skipped once the time budget (``--budget``,
    pattern (``run(history_every)``) and as one long ``run``; then B = 1000 populations and the ratio;
 4. ``run_ga`` for 10,000 generations, end to end, in a fresh process per backend and operator set (warm JIT cache);
 5. quality: best total throughput over 20 seeds at T = 20 s, 10,000 generations, per backend and set;
-6. ``tests/test_ga_fused.py`` on the device (when pytest is importable), stopped in time for 7.;
+6. ``tests/test_ga_device.py`` on the device (when pytest is importable), stopped in time for 7.;
 7. the fitness kernel at 1e7 individuals against the copy bandwidth (Warp IEEE and ``fast_math``, Taichi).
 
 Every phase runs each backend with each device operator set (:data:`OPERATOR_SETS`, or the one
@@ -416,7 +416,7 @@ def tile_rows_taichi():
 
 
 def fused_tests(s: Session) -> dict:
-    """``pytest tests/test_ga_fused.py --device <device>`` in a child process (if pytest is importable)."""
+    """``pytest tests/test_ga_device.py --device <device>`` in a child process (if pytest is importable)."""
     try:
         import pytest  # noqa: F401
     except ImportError:
@@ -534,7 +534,7 @@ def markdown(res: dict) -> str:
     tests = ph.get("fused_tests", {})
     if tests:
         lines += [
-            "## tests/test_ga_fused.py on the device",
+            "## tests/test_ga_device.py on the device",
             "",
             "```",
             *tests.get("tail", [str(tests)]),
@@ -576,7 +576,7 @@ def main(argv: list[str] | None = None) -> int:
 
         return pytest.main(
             [
-                str(ROOT / "tests" / "test_ga_fused.py"),
+                str(ROOT / "tests" / "test_ga_device.py"),
                 "--device",
                 args.device,
                 "-q",

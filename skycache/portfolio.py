@@ -153,8 +153,10 @@ def seed_solvers(config: PortfolioConfig, backend: str) -> tuple[str, ...]:
 
 
 GA_SECONDS_PER_INDIVIDUAL_SLOT = {"numpy": 7.1e-7, "warp": 4.4e-7, "taichi": 5.7e-7}
-"""Measured seconds per generation, individual, slot and UAV of the GA seed (sep-CMA-ES, classic
-engines on the 2-core CPU: 5.7, 3.48, 4.57 ms per generation at I = 100, N = 40, M = 2); a GPU is faster."""
+"""Measured seconds per generation, individual, slot and UAV of the GA seed (sep-CMA-ES on the 2-core CPU,
+5.7, 3.48, 4.57 ms per generation at I = 100, N = 40, M = 2: numpy and the Warp and Taichi engines retired
+on 2026-12-22); today's one device engine per backend needs less (docs/ga.md), so the Warp and Taichi
+entries bound its time from above; a GPU is faster."""
 
 
 def estimate(scheme: Scheme, config: PortfolioConfig | None = None, backend: str = "numpy"):

@@ -175,7 +175,7 @@ def test_cli_options_make_the_config():
         history_every=2,
     )
     assert config() == GAConfig()
-    with pytest.raises(ConfigError, match="population = 5"):
+    with pytest.raises(ConfigError, match=r"^--ga-population 5: must be an even integer >= 6"):
         config("--population", "5")
 
 

@@ -141,6 +141,8 @@ def test_cli_solve_ga(tmp_path, capsys):
                     "--quiet",
                     "--set",
                     "T=5",
+                    "--set",
+                    "S=1e7",
                     "--ga-operators",
                     ops,
                     "--out",

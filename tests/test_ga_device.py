@@ -24,7 +24,7 @@ from skycache.kernels.numpy_backend import evaluate
 
 SMALL = Scenario.preset("reference", T=5.0, S=10e6)
 I = 20
-FUSED = GAConfig(operators="paper", population=I)
+PAPER = GAConfig(operators="paper", population=I)
 CLEAR = 1e-3
 """Rows whose margins of (29f), (29d), (29b), (29c) lie farther than this from 0 are unaffected by float32
 rounding and by the device engines' guard bands (ga.device_data: ~4e-6 of a bound of each right-hand side);
@@ -72,28 +72,28 @@ def device_draws(seed: int, gen: int, n_mut: int, lengths: np.ndarray):
     return pairs, np.array(which), u_pos, u_val
 
 
-def fused(backend, device, seeds=(1, 2), **options):
-    """A fused engine of ``backend`` for SMALL (scheme com, I = 20) and its batch; ``options`` go to the class."""
+def device_engine(backend, device, seeds=(1, 2), **options):
+    """A device engine of ``backend`` for SMALL (scheme com, I = 20) and its batch; ``options`` go to the class."""
     batch = build_batch([SMALL], list(seeds), "com", 5.0, 1.0)
     module, cls = ENGINES[backend]
-    return batch, getattr(importlib.import_module(module), cls)(batch, FUSED, device, **options)
+    return batch, getattr(importlib.import_module(module), cls)(batch, PAPER, device, **options)
 
 
 # ---------------------------------------------------------------------- operators on fixed draws
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
-def test_fused_generation_is_the_numpy_operators_on_the_device_draws(backend, device):
+def test_device_generation_is_the_numpy_operators_on_the_device_draws(backend, device):
     """Two generations: the offspring are op.crossover + op.mutate of the parents on the rebuilt draws, their
     fitness is the float64 reference's to rel 1e-4 away from constraint boundaries, and the new parents are
     op.select of parents + offspring (stable rank sort, 40/40/20 ranks)."""
-    batch, eng = fused(backend, device)
+    batch, eng = device_engine(backend, device)
     eng.initialise()
     starts, lengths = batch.evolved_starts_lengths()
-    ranks = op.survivor_ranks(I, FUSED.selection)
+    ranks = op.survivor_ranks(I, PAPER.selection)
     clear_rows = 0
     for gen in range(2):
         genes, fit = eng.population()
         free = eng.be._download(eng.free[eng.cur])
-        draws = [device_draws(int(s), gen, FUSED.mutants, lengths) for s in eng.be._download(eng.seeds)]
+        draws = [device_draws(int(s), gen, PAPER.mutants, lengths) for s in eng.be._download(eng.seeds)]
         pairs = np.stack([d[0] for d in draws])
         father, mother = op.draw_pairs(pairs[..., 0], pairs[..., 1], I)
         kids = op.crossover(genes, father, mother, pairs[..., 2])
@@ -138,12 +138,12 @@ def test_warp_lanes_over_slots_match_one_lane_per_population(device):
 
     if device != "cpu":
         pytest.skip("CPU fibers emulate the GPU block on the CPU")
-    _, serial = fused("warp", device)
+    _, serial = device_engine("warp", device)
     serial.initialise()
     serial.run(4)
     wp.config.enable_cpu_blocks = True
     try:
-        _, lanes = fused("warp", device, sort="rank", block_dim=32, chunk=7)
+        _, lanes = device_engine("warp", device, sort="rank", block_dim=32, chunk=7)
         lanes.initialise()
         lanes.run(4)
     finally:
@@ -176,7 +176,7 @@ def test_paper_quality_matches_numpy_over_20_seeds(backend, device, scheme):
 
 
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
-def test_fused_batch_of_hundreds_in_one_launch(backend, device):
+def test_device_batch_of_hundreds_in_one_launch(backend, device):
     """B = 300 populations (150 seeds x 2 UAVs) evolve in one launch per history sample: each run equals
     its separate run, every returned point meets every hard constraint, and the history never decreases."""
     cfg = GAConfig(operators="paper", population=I, max_generations=6, history_every=3)
@@ -196,7 +196,7 @@ def test_fused_batch_of_hundreds_in_one_launch(backend, device):
 
 
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
-def test_fused_stall_freezes_and_2d_scheme_keeps_its_fixed_genes(backend, device):
+def test_device_stall_freezes_and_2d_scheme_keeps_its_fixed_genes(backend, device):
     r = run_ga(
         SMALL,
         GAConfig(
@@ -223,7 +223,7 @@ def test_fused_stall_freezes_and_2d_scheme_keeps_its_fixed_genes(backend, device
 
 
 def test_frozen_population_keeps_its_state(device):
-    _, eng = fused("taichi", device)
+    _, eng = device_engine("taichi", device)
     eng.initialise()
     eng.run(2)
     before = eng.population()
@@ -240,8 +240,8 @@ def test_frozen_population_keeps_its_state(device):
 CMA = GAConfig(population=I, operators="sep-cma")
 
 
-def fused_cma(backend, device, seeds=(1, 4), **options):
-    """The numpy engine and a fused sep-CMA-ES engine of ``backend`` on the same batch (SMALL, com, I = 20)."""
+def device_cma(backend, device, seeds=(1, 4), **options):
+    """The numpy engine and a device sep-CMA-ES engine of ``backend`` on the same batch (SMALL, com, I = 20)."""
     batch = build_batch([SMALL], list(seeds), "com", 5.0, 1.0)
     module, cls = ENGINES[backend]
     dev = getattr(importlib.import_module(module), cls)(batch, CMA, device, **options)
@@ -249,11 +249,11 @@ def fused_cma(backend, device, seeds=(1, 4), **options):
 
 
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
-def test_fused_sep_cma_is_the_numpy_reference_generation_by_generation(backend, device):
-    """One launch per generation, then one launch of 4: the fused kernel draws the numpy engine's normal
+def test_device_sep_cma_is_the_numpy_reference_generation_by_generation(backend, device):
+    """One launch per generation, then one launch of 4: the device kernel draws the numpy engine's normal
     numbers (shared PCG streams) from its initial population, so its strategy state (mean, C, sigma, both
     paths) and its elitist population equal the float64 reference's to float32 precision."""
-    ref, dev = fused_cma(backend, device)
+    ref, dev = device_cma(backend, device)
     ref.initialise(), dev.initialise()
     for steps in (1, 1, 1, 4):
         for _ in range(steps):
@@ -279,12 +279,12 @@ def test_warp_sep_cma_lanes_match_one_lane_per_population(device):
 
     if device != "cpu":
         pytest.skip("CPU fibers emulate the GPU block on the CPU")
-    _, serial = fused_cma("warp", device)
+    _, serial = device_cma("warp", device)
     serial.initialise()
     serial.run(4)
     wp.config.enable_cpu_blocks = True
     try:
-        _, lanes = fused_cma("warp", device, sort="rank", block_dim=32, chunk=7)
+        _, lanes = device_cma("warp", device, sort="rank", block_dim=32, chunk=7)
         lanes.initialise()
         lanes.run(4)
     finally:
@@ -295,8 +295,8 @@ def test_warp_sep_cma_lanes_match_one_lane_per_population(device):
 
 
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
-def test_fused_sep_cma_quality_matches_numpy_over_20_seeds(backend, device):
-    """Mean best total throughput over 20 seeds (60 generations of I = 20): the fused engine's mean lies
+def test_device_sep_cma_quality_matches_numpy_over_20_seeds(backend, device):
+    """Mean best total throughput over 20 seeds (60 generations of I = 20): the device engine's mean lies
     within one standard deviation of the seeds of the numpy engine's (the float64 reference)."""
     cfg = GAConfig(population=I, max_generations=60, history_every=30, operators="sep-cma")
     totals = {
@@ -310,7 +310,7 @@ def test_fused_sep_cma_quality_matches_numpy_over_20_seeds(backend, device):
 
 
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
-def test_fused_sep_cma_batches_reproduce_runs_and_stall(backend, device):
+def test_device_sep_cma_batches_reproduce_runs_and_stall(backend, device):
     """Two seeds in one batch give their separate runs; a stall freezes a run (its history flat after)."""
     cfg = {
         "population": I,
@@ -340,18 +340,18 @@ def test_backend_selects_its_engine(device):
 
     batch = build_batch([SMALL], [0], "com", 5.0, 1.0)
     for backend, cls in (("warp", WarpEngine), ("taichi", TaichiEngine)):
-        eng = make_engine(backend, batch, FUSED, device)
+        eng = make_engine(backend, batch, PAPER, device)
         assert type(eng) is cls and isinstance(eng, Engine) and isinstance(eng, DeviceEngine)
         assert eng.name == backend
-    assert make_engine("numpy", batch, FUSED, "cpu").name == "numpy"
+    assert make_engine("numpy", batch, PAPER, "cpu").name == "numpy"
     with pytest.raises(TypeError, match="engine"):  # one device engine: the option is gone
         GAConfig(engine="fused")
 
 
 @pytest.mark.parametrize("bad", [{"block_dim": 100}, {"block_dim": True}, {"chunk": 0}, {"chunk": I + 1}])
-def test_fused_engine_options_are_checked(bad, device):
+def test_device_engine_options_are_checked(bad, device):
     with pytest.raises(ConfigError, match=f"^GA engine {next(iter(bad))} = "):
-        fused("warp", device, **bad)
+        device_engine("warp", device, **bad)
 
 
 def test_device_engine_refuses_other_operator_sets_and_a_gpu_merge():
@@ -361,7 +361,7 @@ def test_device_engine_refuses_other_operator_sets_and_a_gpu_merge():
     with pytest.raises(ConfigError, match="the warp engine runs 'paper', 'sep-cma'"):
         WarpEngine(batch, GAConfig(population=I, operators="sbx"), "cpu")
     with pytest.raises(ConfigError, match="sort = 'merge' on device 'cuda'"):
-        WarpEngine(batch, FUSED, "cuda", sort="merge")
+        WarpEngine(batch, PAPER, "cuda", sort="merge")
 
 
 @pytest.mark.parametrize("ops", ["paper", "sep-cma"])
@@ -390,7 +390,7 @@ def test_taichi_lanes_path_compiles_on_the_cpu(device, monkeypatch, ops):
 
     monkeypatch.setattr(ti.simt.block, "sync", no_barrier)
     batch = build_batch([SMALL], [1, 2], "com", 5.0, 1.0)
-    eng = LanesOnCpu(batch, FUSED if ops == "paper" else CMA, device, sort="rank", chunk=7)
+    eng = LanesOnCpu(batch, PAPER if ops == "paper" else CMA, device, sort="rank", chunk=7)
     eng.initialise()
     before = eng.population()
     eng.launch(0, eng.cur)
