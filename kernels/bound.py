@@ -48,12 +48,20 @@ z = H and the fixed Pu, Ps in place of the maxima (still monotone, so the same a
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import importlib
+import json
 import math
+import os
+import tempfile
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
 from skycache.errors import ConfigError
+from skycache.kernels.jit_cache import kernel_cache_root
 from skycache.kernels.numpy_backend import DIST_FLOOR
 from skycache.scenario import Scenario
 from skycache.schemes import Scheme
@@ -249,10 +257,12 @@ def uav_bound(
     Pu: float | None = None,
     Ps: float | None = None,
     rtol: float = 1e-7,
+    lambda_tol: float = LAMBDA_TOL,
 ) -> dict:
     """The relaxation bound of UAV ``m``: ``{"bound": min g [bit], "lambda": its multiplier, "g0", "g1"}``.
 
-    Golden-section search of g over [0, 1]; the smallest g evaluated is returned (each is a valid bound).
+    Golden-section search of g over [0, 1] until the bracket is ``lambda_tol`` wide; the smallest g
+    evaluated is returned (each is a valid bound).
     """
     tight = reach_rates(sc, m, altitude, Pu, Ps) if reach else None
 
@@ -264,7 +274,7 @@ def uav_bound(
     x1, x2 = b - GOLDEN * (b - a), a + GOLDEN * (b - a)
     f1, f2 = g(x1), g(x2)
     evaluated.update({x1: f1, x2: f2})
-    while b - a > LAMBDA_TOL:
+    while b - a > lambda_tol:
         if f1 <= f2:
             b, x2, f2 = x2, x1, f1
             x1 = b - GOLDEN * (b - a)
@@ -289,11 +299,14 @@ def uav_bounds(
     Pu: float | None = None,
     Ps: float | None = None,
     rtol: float = 1e-7,
+    lambda_tol: float = LAMBDA_TOL,
 ) -> np.ndarray:
     """Per-UAV relaxation bounds [bit], shape (M,). Without ``reach`` they are equal (end points are dropped)."""
     if not reach:
-        return np.full(sc.M, uav_bound(sc, 0, False, altitude, Pu, Ps, rtol)["bound"])
-    return np.array([uav_bound(sc, m, True, altitude, Pu, Ps, rtol)["bound"] for m in range(sc.M)])
+        return np.full(sc.M, uav_bound(sc, 0, False, altitude, Pu, Ps, rtol, lambda_tol)["bound"])
+    return np.array(
+        [uav_bound(sc, m, True, altitude, Pu, Ps, rtol, lambda_tol)["bound"] for m in range(sc.M)]
+    )
 
 
 def relaxation_bound(scenario: Scenario, reach: bool = False, rtol: float = 1e-7) -> float:
@@ -301,9 +314,91 @@ def relaxation_bound(scenario: Scenario, reach: bool = False, rtol: float = 1e-7
     return float(uav_bounds(scenario, reach, rtol=rtol).sum())
 
 
+FALLBACK_RTOL = 1e-5
+"""``rtol`` of the box bound :func:`scheme_bound` takes the minimum with in ``method="dp"`` (a looser
+search is still a bound; the DP bound lies 1-3 % below it, so its last digits do not matter)."""
+FALLBACK_LAMBDA_TOL = 1e-3
+"""Golden-section bracket of that box bound."""
+
 METHODS = ("dp", "box")
 """``dp``: :mod:`skycache.kernels.bound_dp` (speed, end points and flight energy kept; the default);
 ``box``: this module's relaxation (every slot at the box's best point, or ``reach``)."""
+
+
+CACHE_DIR = "bounds"
+"""Sub-directory of the kernel cache (:func:`skycache.kernels.jit_cache.kernel_cache_root`) holding computed bounds."""
+CODE_MODULES = (
+    "skycache.kernels.bound",
+    "skycache.kernels.bound_dp",
+    "skycache.scenario",
+    "skycache.evaluation",
+)
+"""Modules whose source text is part of a cached bound's key (any edit recomputes it)."""
+
+
+@functools.lru_cache(maxsize=1)
+def code_version() -> str:
+    """SHA-256 of the sources the bound is computed by (:data:`CODE_MODULES`): part of the cache key."""
+    digest = hashlib.sha256()
+    for name in CODE_MODULES:
+        digest.update(
+            name.encode() + b"\0" + Path(importlib.import_module(name).__file__).read_bytes() + b"\0"
+        )
+    return digest.hexdigest()
+
+
+def bound_cache_key(scheme: Scheme, reach: bool, rtol: float, method: str, dp_options: dict | None) -> str:
+    """The hex SHA-256 of (scenario, scheme, bound options, :func:`code_version`): a cached bound's name."""
+    payload = {
+        "scenario": scheme.scenario.to_dict(),
+        "scheme": [scheme.name, scheme.altitude, scheme.Pu, scheme.Ps],
+        "options": {"reach": reach, "rtol": rtol, "method": method, "dp": dp_options or {}},
+        "code": code_version(),
+    }
+    text = json.dumps(
+        payload, sort_keys=True, default=lambda v: v.tolist() if hasattr(v, "tolist") else repr(v)
+    )
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def cache_path(key: str) -> Path:
+    """Where the bound with cache key ``key`` is stored: ``<kernel cache>/bounds/<key>.json``."""
+    return kernel_cache_root() / CACHE_DIR / f"{key}.json"
+
+
+def load_cached(key: str, M: int) -> np.ndarray | None:
+    """The cached per-UAV bounds [bit] of ``key``, or None when absent, unreadable or damaged (a file
+    that is not the JSON :func:`store_cached` writes, names another key, or holds other than M
+    finite positive numbers is ignored: the bound is computed again and the file replaced)."""
+    try:
+        record = json.loads(cache_path(key).read_text())
+        values = np.array(record["uav_bound_bit"], dtype=float)
+        ok = (
+            record["key"] == key and values.shape == (M,) and bool(np.all(np.isfinite(values) & (values > 0)))
+        )
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
+    return values if ok else None
+
+
+def store_cached(key: str, values: np.ndarray) -> bool:
+    """Write ``values`` under ``key`` atomically (a temporary file in the same folder, then renamed
+    over the target: a reader sees the old file or the new one, never a part). Returns False,
+    writing nothing, where the cache folder cannot be created or written (the bound is still valid)."""
+    path = cache_path(key)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{key[:16]}-", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w") as f:
+                json.dump({"key": key, "uav_bound_bit": [float(v) for v in values]}, f)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    except OSError:
+        return False
+    return True
 
 
 def scheme_bound(
@@ -312,19 +407,31 @@ def scheme_bound(
     rtol: float = 1e-7,
     method: str = "dp",
     dp_options: dict | None = None,
+    cache: bool = True,
 ) -> np.ndarray:
     """Per-UAV bounds [bit] (M,) of a scheme's scenario with its fixed altitude and powers.
 
     ``method="dp"`` (default) returns, per UAV, the smaller of :func:`skycache.kernels.bound_dp.uav_bound_dp`
     and this module's plain bound (both are upper bounds, so their minimum is one); UAVs with the same
     start and end points share one computation. ``reach`` applies to ``method="box"`` only;
-    ``dp_options`` are passed to ``uav_bound_dp`` (``rounds``, ``max_cells``, ...).
+    ``dp_options`` are passed to ``uav_bound_dp`` (``rounds``, ``max_cells``, ...). With ``cache``
+    the result is kept on disk under :func:`bound_cache_key` (:func:`cache_path`) and read back
+    on the next call with the same scenario, scheme, options and code (:func:`load_cached`).
     """
     if method not in METHODS:
         raise ConfigError(f"bound method {method!r} is unknown; available: {', '.join(METHODS)}")
-    box = uav_bounds(scheme.scenario, reach and method == "box", scheme.altitude, scheme.Pu, scheme.Ps, rtol)
+    if cache:
+        key = bound_cache_key(scheme, reach, rtol, method, dp_options)
+        cached = load_cached(key, scheme.scenario.M)
+        if cached is None:
+            cached = scheme_bound(scheme, reach, rtol, method, dp_options, cache=False)
+            store_cached(key, cached)
+        return cached
     if method == "box":
-        return box
+        return uav_bounds(scheme.scenario, reach, scheme.altitude, scheme.Pu, scheme.Ps, rtol)
+    box = uav_bounds(
+        scheme.scenario, False, scheme.altitude, scheme.Pu, scheme.Ps, FALLBACK_RTOL, FALLBACK_LAMBDA_TOL
+    )
     from skycache.kernels.bound_dp import uav_bound_dp
 
     sc, done = scheme.scenario, {}

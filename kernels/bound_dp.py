@@ -4,10 +4,12 @@ over cells of the flight box, (29b) and (29d) dualised.
 Derivation, per UAV (MODEL.md section 5; docs/bound.md). Keep the speed limit (29f), the end
 points (29g), the box and the bounds (29e), (29h); drop (29c) (a lower bound on F: it removes only
 points with F < S, so it cannot change the maximum of F unless P1 is infeasible) and the coupling
-``Pu + Ps <= P_max`` of (29e) (a relaxation). Dualise (29b) with ``lambda >= 0`` and the last
-running sum of (29d), ``sum_n (s E_fly[n] + E_tx[n] - E_h[n]) <= E0`` (``s`` the scenario's
-``flight_energy_scale``; the other n are dropped) with ``nu >= 0``. Weak duality: for every feasible
-point and every ``lambda, nu >= 0``,
+``Pu + Ps <= P_max`` of (29e) (a relaxation). Dualise (29b) with ``lambda >= 0`` and the running
+sums of (29d) at checkpoints ``n_1 < ... < n_K = N``, ``sum_{n <= n_k} (s E_fly[n] + E_tx[n] -
+E_h[n]) <= E0`` (``s`` the scenario's ``flight_energy_scale``; the other n are dropped) with
+``nu_k >= 0``; slot n then carries ``nu = sum_{k: n_k >= n} nu_k`` (by default K = 1, the total
+balance: more checkpoints measured no tighter, docs/bound.md). Weak duality: for every feasible
+point and every ``lambda, nu_k >= 0`` (written below for K = 1; with more, nu is the slot's),
 
     F <= F + lambda (c_r S + U - F) + nu (E0 - sum_n (s E_fly + E_tx - E_h))
       =  lambda c_r S + nu E0 + sum_n [ tau_n A_n + (1 - tau_n) H_n - nu s E_fly(D_n) ],
@@ -30,19 +32,22 @@ both (each rate falls with both distances and E_h1 with dsu; a maximum of non-in
 is non-increasing). So on an axis-aligned cell C, ``phi <= phi(dist(Ws, C), dist(Wd, C))``
 exactly, as in :mod:`skycache.kernels.bound`. Partition the box into cells; a path of waypoints
 visits a path of cells whose consecutive members are at most ``Vmax dt`` apart (the minimum
-distance of two boxes is the norm of their per-axis gaps), and a step between cells C' and C has
-a length in ``[dmin(C', C), min(dmax(C', C), Vmax dt)]``, over which E_fly (9) is bounded below
-by its growing part (``P0`` and ``k3`` terms) at the short end plus its falling induced part at
-the long end (:func:`flight_energy_lower`). So the path maximum is at most the maximum over cell
-paths with that transition rule, each slot scoring its cell's upper bound less ``nu s`` times the
-step's energy lower bound: a longest-path dynamic programme over ``N`` slots (:func:`cell_path`).
-Every ``(lambda, nu)`` in ``[0, 1] x [0, inf)`` gives a valid bound; g is convex in
-``(lambda, nu)`` for a fixed partition (a maximum of affine functions), and a cutting-plane search
-(Kelley's method, :func:`kelley`) looks for its minimum. Splitting a cell can only raise its
-children's distances, narrow their step-length ranges and remove transitions, so refining the
-partition never raises g at any multipliers; the cells with the best paths through them (forward
-plus backward DP) are split, each across the axis that lowers its children's bound most, until
-the bound stops moving (:func:`uav_bound_dp`). The reported bound is the smallest g evaluated.
+distance of two boxes is the norm of their per-axis gaps), and a step between cells C' and C has a
+length in ``[dmin(C', C), min(dmax(C', C), Vmax dt)]``, over which E_fly (9) is bounded below by
+its growing part (``P0`` and ``k3`` terms) at the short end plus its falling induced part at the
+long end, piece by piece over a fixed cut of ``[0, Vmax dt]`` (:func:`flight_energy_lower`). So the
+path maximum is at most the maximum over cell paths with that transition rule, each slot scoring
+its cell's upper bound less ``nu s`` times the step's energy lower bound: a longest-path dynamic
+programme over ``N`` slots (:func:`cell_path`); past the first steps the best paths settle (hover
+or a short cycle) and the remaining steps are replaced by a certified extrapolation from above
+(:func:`_propagate`). Every ``(lambda, nu)`` in ``[0, 1] x [0, inf)`` gives a valid bound; g is
+convex in ``(lambda, nu)`` for a fixed partition (a maximum of affine functions), and a
+cutting-plane search (Kelley's method, :func:`kelley`) looks for its minimum. Splitting a cell can
+only raise its children's distances, narrow their step-length ranges and remove transitions, so
+refining the partition never raises g at any multipliers; the cells with the best paths through
+them (forward plus backward DP) are split, each across the axis that lowers its children's bound
+most, until a round lowers it by less than ``1e-4`` (relative) or the partition is full
+(:func:`uav_bound_dp`). The reported bound is the smallest g evaluated.
 
 Tolerance: the reference admits points that break constraints by its float64 tolerance
 (``g <= h + tol max(1, |h|)``, ``tol = 1e-9``, MODEL.md section 5). The bound covers them: the box
@@ -77,7 +82,7 @@ ROUND = 1e-12
 """Relative allowance for rounding in the cell-distance (transition) test: keeps more transitions."""
 INITIAL_CELL = 0.25
 """Initial cells are at most this share of ``Vmax dt`` wide along each axis."""
-MAX_CELLS = 700
+MAX_CELLS = 500
 """Cells a partition may hold; past it refinement stops (the bound stays valid, only looser)."""
 BATCH = 32
 """Cells split per refinement: those with the best paths through them."""
@@ -87,6 +92,18 @@ ROUNDS = 6
 """Rounds of refinement and multiplier search at most."""
 MIN_WIDTH = 1e-6
 """Cells no wider than this [m] along every axis are not split further."""
+STOP_RTOL = 1e-4
+"""Refinement stops when a round lowers the bound by less than this (relative)."""
+KELLEY_RTOL = 1e-5
+"""A multiplier search stops when its cutting-plane model proves g within this (relative) of its minimum."""
+STATIONARY = 1e-12
+"""The DP's stationary shortcut applies when one step's differences agree to this (relative; :func:`_propagate`)."""
+ENERGY_PIECES = 256
+"""Pieces of ``[0, Vmax dt]`` the flight-energy lower bound of a step range is taken over (:func:`flight_energy_lower`)."""
+PERIODS = 4
+"""Cycle lengths the stationary shortcut looks for (:func:`_propagate`)."""
+CHECKPOINTS = (1.0,)
+"""Running sums of (29d) dualised, as shares of the horizon N (rounded up to a slot; 1.0: the total)."""
 
 
 @dataclass(frozen=True)
@@ -105,26 +122,66 @@ class SlotProblem:
     rhs_29b: float
     rhs_29d: float
     nu_scale: float
+    checkpoints: tuple[int, ...] = ()
 
 
-def flight_energy_lower(sc: Scenario, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def _grow(sc: Scenario, x: np.ndarray) -> np.ndarray:
+    """The growing part of E_fly (9) at step length x [m]: ``P0 (dt + k1 x^2/dt) + k3 x^3/dt^2``."""
+    return sc.P0 * (sc.dt + sc.k1 * x * x / sc.dt) + sc.k3 * x * x * x / (sc.dt * sc.dt)
+
+
+def _fall(sc: Scenario, y: np.ndarray) -> np.ndarray:
+    """The falling (induced) part of E_fly (9): ``P1 dt^2 / sqrt(sqrt(dt^4 + k2^2 y^4) + k2 y^2)``."""
+    y2 = y * y
+    return sc.P1 * sc.dt * sc.dt / np.sqrt(np.sqrt(sc.dt**4 + (sc.k2 * y2) ** 2) + sc.k2 * y2)
+
+
+def flight_energy_lower(
+    sc: Scenario, a: np.ndarray, b: np.ndarray, pieces: int = ENERGY_PIECES
+) -> np.ndarray:
     """A certified lower bound [J] on E_fly(D) (9) (unscaled) over each interval ``D in [a, b]``.
 
-    ``P0 (dt + k1 D^2/dt) + k3 D^3/dt^2`` grows with D and the induced term
-    ``P1 dt^2 / sqrt(sqrt(dt^4 + k2^2 D^4) + k2 D^2)`` falls, so E_fly >= grow(a) + fall(b),
-    less a relative 1e-12 for rounding.
+    E_fly = grow + fall with grow rising and fall falling in D (:func:`_grow`, :func:`_fall`), so
+    on any piece ``[x, y]``, E_fly >= grow(x) + fall(y). ``[0, Vmax dt]`` is cut into ``pieces``
+    pieces (edges ``Vmax dt (i / pieces)^2``: fine where the induced term falls fast); ``[a, b]``
+    is covered by its part of the piece holding a, the pieces inside it (their smallest bound by a
+    range-minimum table) and its part of the piece holding b; the smallest of these bounds it,
+    less a relative 1e-12 for rounding. ``pieces = 1``: ``grow(a) + fall(b)``.
     """
-    dt = sc.dt
-    grow = sc.P0 * (dt + sc.k1 * a * a / dt) + sc.k3 * a * a * a / (dt * dt)
-    b2 = b * b
-    fall = sc.P1 * dt * dt / np.sqrt(np.sqrt(dt**4 + (sc.k2 * b2) ** 2) + sc.k2 * b2)
-    return (grow + fall) * (1.0 - 1e-12)
+    a, b = np.broadcast_arrays(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+    edges = sc.step_max * np.linspace(0.0, 1.0, pieces + 1) ** 2
+    ka = np.clip(np.searchsorted(edges, a, side="right") - 1, 0, pieces - 1)
+    kb = np.clip(np.searchsorted(edges, b, side="left") - 1, 0, pieces - 1)
+    single = ka >= kb
+    low = np.where(single, _grow(sc, a) + _fall(sc, b), np.inf)
+    first = _grow(sc, a) + _fall(sc, edges[np.minimum(ka + 1, pieces)])
+    last = _grow(sc, edges[kb]) + _fall(sc, b)
+    low = np.where(single, low, np.minimum(first, last))
+    table = [_grow(sc, edges[:-1]) + _fall(sc, edges[1:])]  # table[l][k]: min over pieces k..k+2^l-1
+    while 2 ** len(table) <= pieces:
+        prev, half = table[-1], 2 ** (len(table) - 1)
+        table.append(np.minimum(prev, np.concatenate([prev[half:], np.full(half, np.inf)])))
+    lo, hi = ka + 1, kb - 1  # the pieces inside [a, b]
+    inner = hi >= lo
+    if inner.any():
+        lo_i, hi_i = lo[inner], hi[inner]
+        level = np.floor(np.log2(hi_i - lo_i + 1)).astype(int)
+        stack = np.stack(table)
+        mins = np.minimum(stack[level, lo_i], stack[level, hi_i - 2**level + 1])
+        low[inner] = np.minimum(low[inner], mins)
+    return low * (1.0 - 1e-12)
 
 
 def slot_problem(
-    sc: Scenario, m: int, altitude: float | None = None, Pu: float | None = None, Ps: float | None = None
+    sc: Scenario,
+    m: int,
+    altitude: float | None = None,
+    Pu: float | None = None,
+    Ps: float | None = None,
+    checkpoints: tuple[float, ...] = CHECKPOINTS,
 ) -> SlotProblem:
-    """The relaxed problem of UAV ``m`` (a scheme's fixed ``altitude``, ``Pu``, ``Ps`` if given)."""
+    """The relaxed problem of UAV ``m`` (a scheme's fixed ``altitude``, ``Pu``, ``Ps`` if given), with
+    the running sums of (29d) at ``checkpoints`` (shares of N; the total is always one) dualised."""
     lo, hi = np.asarray(sc.box_lo, dtype=float).copy(), np.asarray(sc.box_hi, dtype=float).copy()
     qI, qF = sc.qI_array[m].copy(), sc.qF_array[m].copy()
     if altitude is not None:
@@ -144,7 +201,10 @@ def slot_problem(
         + sc.theta * (sc.eta * sc.w0 * Ps_v / d_min**sc.alpha + sc.cache_gain * Pu_v) / DIST_FLOOR**sc.alpha
     )
     nu_scale = max(rate_top, Ru_top) / (sc.Pb + Pu_v)
-    return SlotProblem(sc, lo, hi, qI, qF, step, Ps_v, Pu_v, Pu is not None, rhs_29b, rhs_29d, nu_scale)
+    slots = sorted({min(sc.N, max(1, math.ceil(f * sc.N - 1e-9))) for f in checkpoints} | {sc.N})
+    return SlotProblem(
+        sc, lo, hi, qI, qF, step, Ps_v, Pu_v, Pu is not None, rhs_29b, rhs_29d, nu_scale, tuple(slots)
+    )
 
 
 def _box_distance(W: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -208,11 +268,26 @@ def _link(p: SlotProblem, lo_a, hi_a, lo_b, hi_b) -> tuple[np.ndarray, np.ndarra
 
 
 class Partition:
-    """Cells of the (widened) flight box with their transition rule and end-point links."""
+    """Cells of the (widened) flight box with their transition rule and end-point links.
 
-    def __init__(self, p: SlotProblem, lo: np.ndarray, hi: np.ndarray) -> None:
+    ``adj``/``E_fly`` are symmetric (the minimum and maximum distances of two boxes are), so a
+    refinement computes only the links of the new cells (:func:`refine`); ``cost`` is ``E_fly``
+    with ``+inf`` where a step is not allowed.
+    """
+
+    def __init__(
+        self,
+        p: SlotProblem,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        adj: np.ndarray | None = None,
+        E_fly: np.ndarray | None = None,
+    ) -> None:
         self.p, self.lo, self.hi = p, lo, hi
-        self.adj, self.E_fly = _link(p, lo, hi, lo, hi)  # [c', c]: the step from c' to c
+        if adj is None:
+            adj, E_fly = _link(p, lo, hi, lo, hi)  # [c', c]: the step from c' to c
+        self.adj, self.E_fly = adj, E_fly
+        self.cost = np.where(adj, E_fly, np.inf)
         e_lo, e_hi = p.qI[None] - FTOL, p.qI[None] + FTOL
         f_lo, f_hi = p.qF[None] - FTOL, p.qF[None] + FTOL
         ok, e = _link(p, e_lo, e_hi, lo, hi)
@@ -237,56 +312,128 @@ class Partition:
         return len(self.lo)
 
 
-def _dp_step(costm: np.ndarray, V: np.ndarray) -> np.ndarray:
-    """``max over c' of V[c'] - costm[c', c]`` for every cell c; ``costm`` is ``+inf`` between cells
-    too far apart, so those give ``-inf``."""
-    return np.max(V[:, None] - costm, axis=0)
+def _propagate(V: np.ndarray, phi: np.ndarray, costm: np.ndarray, steps: int) -> tuple[np.ndarray, list]:
+    """``steps`` DP steps ``V <- phi + max over c' of (V[c'] - costm[c', c])`` (``costm`` is ``+inf``
+    between cells too far apart); returns the last V and every V on the way.
+
+    Stationary shortcut (long horizons): the step map F is monotone and commutes with adding a
+    constant. If ``W_t <= W_{t-r} + u`` componentwise for a period r (``u`` the largest finite
+    difference, the same cells unreachable in both), then ``W_{t+i} <= W_{t+i-r} + u`` for every
+    i >= 1, so ``W_{t+i} <= W_{t+i-kr} + k u`` with k the least making ``t+i-kr <= t``. Once the
+    differences agree to rounding (the best paths hover, or cycle between r cells: the flight
+    energy bound of a step between two neighbouring cells can be below a hover's), the remaining
+    steps take these upper bounds: the DP value can only grow, so the bound stays one.
+    """
+    out = [V]
+    buf = np.empty_like(costm)
+    while len(out) <= steps:
+        np.subtract(out[-1][:, None], costm, out=buf)
+        W = phi + buf.max(axis=0)
+        out.append(W)
+        t = len(out) - 1
+        fin = np.isfinite(W)
+        for r in range(1, min(PERIODS, t) + 1):
+            if t >= steps or not fin.any() or not np.array_equal(fin, np.isfinite(out[t - r])):
+                break
+            D = W[fin] - out[t - r][fin]
+            u = float(D.max())
+            if u - float(D.min()) <= STATIONARY * max(1.0, float(np.abs(W[fin]).max())):
+                for i in range(1, steps - t + 1):
+                    k = -(-i // r)
+                    out.append(out[t + i - k * r] + k * u)
+                return out[-1], out[1:]
+    return out[-1], out[1:]
 
 
-def cell_path(part: Partition, lam: float, nu: float, through: bool = False):
-    """``(g, grad, path[, through])``: the bound g(lambda, nu) [bit] of this partition, a subgradient,
-    the best cell path (cell index per slot 1..N-1; module docstring); with ``through``, also each
-    cell's best value of a path through it (forward plus backward DP), used to choose cells to refine."""
+def _slot_weights(p: SlotProblem, nus: np.ndarray) -> np.ndarray:
+    """The multiplier of (29d) each slot 1..N carries, ``sum_{k: n_k >= n} nu_k`` (module docstring)."""
+    nu_slot = np.zeros(p.sc.N + 1)
+    for n_k, nu in zip(p.checkpoints, nus):
+        nu_slot[1 : n_k + 1] += nu
+    return nu_slot
+
+
+def cell_path(part: Partition, lam: float, nu, through: bool = False):
+    """``(g, grad, path[, through])``: the bound g(lambda, nu) [bit] of this partition, a subgradient
+    ``(d lambda, d nu_1, ..., d nu_K)``, the best cell path (cell index per slot 1..N-1; module
+    docstring); with ``through``, also each cell's best value of a path through it (forward plus
+    backward DP), used to choose cells to refine. ``nu`` holds one multiplier per checkpoint of
+    ``part.p`` (a number when there is one)."""
     p = part.p
     sc = p.sc
     N = sc.N
-    w = nu * sc.flight_energy_scale  # [bit/J] on the flight energy of a step
-    phi, dl, dn = _cell_scores(p, lam, nu, part.lo, part.hi)
-    phi_F, dl_F, dn_F = _cell_scores(p, lam, nu, part.end_lo, part.end_hi)
-    const = lam * p.rhs_29b + nu * p.rhs_29d + phi_F[0]
-    grad = np.array([p.rhs_29b + dl_F[0], p.rhs_29d + dn_F[0]])
+    nus = np.atleast_1d(np.asarray(nu, dtype=float))
+    nu_slot = _slot_weights(p, nus)
+    w_slot = nu_slot * sc.flight_energy_scale  # [bit/J] on the flight energy of each slot's step
+    levels = {}  # per distinct slot multiplier: (phi, d lambda, d nu, costm)
+    for v in np.unique(nu_slot[1:]):
+        w = v * sc.flight_energy_scale
+        costm = np.where(part.adj, w * part.E_fly, np.inf) if w > 0 else np.where(part.adj, 0.0, np.inf)
+        levels[float(v)] = (*_cell_scores(p, lam, float(v), part.lo, part.hi), costm)
+    phi_F, dl_F, dn_F = _cell_scores(p, lam, float(nu_slot[N]), part.end_lo, part.end_hi)
+    const = lam * p.rhs_29b + float(nus.sum()) * p.rhs_29d + phi_F[0]
+    in_k = np.array([[n <= n_k for n in range(N + 1)] for n_k in p.checkpoints], dtype=float)  # (K, N+1)
+    step_E = np.zeros(N + 1)  # flight energy of each slot's step along the best path
+    d_nu_slot = np.zeros(N + 1)
+    d_nu_slot[N] = dn_F[0]
     if N == 1:
-        g = const - w * part.E_direct if part.start_to_end else -np.inf
-        grad[1] -= sc.flight_energy_scale * part.E_direct
+        g = const - w_slot[1] * part.E_direct if part.start_to_end else -np.inf
+        step_E[1] = part.E_direct
+        grad_nu = p.rhs_29d + in_k @ (d_nu_slot - sc.flight_energy_scale * step_E)
+        grad = np.concatenate([[p.rhs_29b + dl_F[0]], grad_nu])
         return (g, grad, np.zeros(0, dtype=np.int64)) + ((np.full(len(part), -np.inf),) if through else ())
-    costm = np.where(part.adj, w * part.E_fly, np.inf)
-    V = np.where(part.from_start, phi - w * part.E_start, -np.inf)
+    lev = [None] + [levels[float(nu_slot[n])] for n in range(1, N)]  # lev[n]: slot n's scores (n = 1..N-1)
+    V = np.where(part.from_start, lev[1][0] - w_slot[1] * part.E_start, -np.inf)
     values = [V]
-    for _ in range(N - 2):
-        V = phi + _dp_step(costm, V)
-        values.append(V)
-    end = np.where(part.to_end, V - w * part.E_end, -np.inf)
-    path = np.empty(N - 1, dtype=np.int64)
+    n = 2
+    while n <= N - 1:  # runs of slots with the same multiplier share one step map
+        m = n
+        while m + 1 <= N - 1 and nu_slot[m + 1] == nu_slot[n]:
+            m += 1
+        V, run = _propagate(V, lev[n][0], lev[n][3], m - n + 1)
+        values.extend(run)
+        n = m + 1
+    end = np.where(part.to_end, V - w_slot[N] * part.E_end, -np.inf)
+    path = np.empty(N - 1, dtype=np.int64)  # path[i]: the cell of slot i + 1
     path[-1] = int(end.argmax())
     g = float(const + end[path[-1]])
-    for n in range(N - 3, -1, -1):  # back along the best predecessors
-        path[n] = int(np.argmax(values[n] - costm[:, path[n + 1]]))
-    energy = part.E_start[path[0]] + part.E_fly[path[:-1], path[1:]].sum() + part.E_end[path[-1]]
-    grad = grad + [dl[path].sum(), dn[path].sum() - sc.flight_energy_scale * energy]
+    for i in range(N - 3, -1, -1):  # back along the best predecessors
+        path[i] = int(np.argmax(values[i] - lev[i + 2][3][:, path[i + 1]]))
+    step_E[1] = part.E_start[path[0]]
+    step_E[2:N] = part.E_fly[path[:-1], path[1:]]
+    step_E[N] = part.E_end[path[-1]]
+    slots = np.arange(1, N)
+    d_lam = sum(lev[s][1][c] for s, c in zip(slots, path)) + dl_F[0]
+    d_nu_slot[1:N] = [lev[s][2][c] for s, c in zip(slots, path)]
+    grad_nu = p.rhs_29d + in_k @ (d_nu_slot - sc.flight_energy_scale * step_E)
+    grad = np.concatenate([[p.rhs_29b + d_lam], grad_nu])
     if not through:
         return g, grad, path
-    B = np.where(part.to_end, phi - w * part.E_end, -np.inf)  # best from slot N-1 at c to the end
-    best_through = values[-1] + B - phi
-    for n in range(N - 3, -1, -1):
-        B = phi + _dp_step(costm, B)
-        best_through = np.maximum(best_through, values[n] + B - phi)
+    phi_last = lev[N - 1][0]
+    B = np.where(
+        part.to_end, phi_last - w_slot[N] * part.E_end, -np.inf
+    )  # best from slot N-1 at c to the end
+    best_through = values[-1] + B - phi_last
+    s = N - 2
+    while s >= 1:  # backward; a run of slots whose scores and steps share one multiplier shares one map
+        m = s
+        if nu_slot[s] == nu_slot[s + 1]:
+            while m - 1 >= 1 and nu_slot[m - 1] == nu_slot[s]:
+                m -= 1
+        _, run = _propagate(B, lev[s][0], lev[s + 1][3], s - m + 1)  # the step cost is symmetric
+        for t, Bt in zip(range(s, m - 1, -1), run):
+            best_through = np.maximum(best_through, values[t - 1] + Bt - lev[t][0])
+        B = run[-1]
+        s = m - 1
     return g, grad, path, const + best_through
 
 
-def refine(part: Partition, lam: float, nu: float, cells: np.ndarray) -> Partition:
+def refine(part: Partition, lam: float, nu, cells: np.ndarray) -> Partition:
     """``part`` with each of ``cells`` halved across the axis that lowers its children's bound most
-    (the longest axis when no split lowers it); degenerate cells are kept."""
+    at slot multiplier ``nu`` (the total when a sequence; the longest axis when no split lowers it);
+    degenerate cells are kept. Only the new cells' links are computed (they are symmetric)."""
     p = part.p
+    nu = float(np.sum(nu))
     lo, hi = part.lo[cells], part.hi[cells]
     extent = hi - lo
     worst = np.empty_like(lo)
@@ -310,35 +457,45 @@ def refine(part: Partition, lam: float, nu: float, cells: np.ndarray) -> Partiti
     b_lo[rows, axis] = mid
     keep = np.ones(len(part), dtype=bool)
     keep[cells] = False
-    return Partition(p, np.concatenate([part.lo[keep], lo, b_lo]), np.concatenate([part.hi[keep], a_hi, hi]))
+    new_lo, new_hi = np.concatenate([lo, b_lo]), np.concatenate([a_hi, hi])
+    all_lo, all_hi = np.concatenate([part.lo[keep], new_lo]), np.concatenate([part.hi[keep], new_hi])
+    k0, k = int(keep.sum()), len(all_lo)
+    adj, E_fly = np.empty((k, k), dtype=bool), np.empty((k, k))
+    adj[:k0, :k0] = part.adj[np.ix_(keep, keep)]
+    E_fly[:k0, :k0] = part.E_fly[np.ix_(keep, keep)]
+    ok_new, e_new = _link(p, new_lo, new_hi, all_lo, all_hi)
+    adj[k0:], adj[:, k0:] = ok_new, ok_new.T
+    E_fly[k0:], E_fly[:, k0:] = e_new, e_new.T
+    return Partition(p, all_lo, all_hi, adj, E_fly)
 
 
-def kelley(part: Partition, x0: tuple[float, float], nu_top: float, iters: int, rtol: float, log: list):
-    """Cutting-plane search of min g over ``lambda in [0, 1], nu in [0, nu_top]`` from ``x0``;
-    every evaluation is appended to ``log`` as ``(g, lambda, nu, path)``. Returns the best entry."""
+def kelley(part: Partition, x0: tuple[float, np.ndarray], nu_top: float, iters: int, rtol: float, log: list):
+    """Cutting-plane search of min g over ``lambda in [0, 1]``, each ``nu_k in [0, nu_top]`` from
+    ``x0``; every evaluation is appended to ``log`` as ``(g, lambda, nu, path)``. Returns the best entry."""
     s = part.p.nu_scale
+    K = len(part.p.checkpoints)
     cuts_A, cuts_b = [], []
-    x = np.array([x0[0], x0[1] / s])
+    x = np.concatenate([[x0[0]], np.broadcast_to(np.asarray(x0[1], dtype=float), (K,)) / s])
     best = None
     for _ in range(iters):
-        g, grad, path = cell_path(part, float(x[0]), float(x[1] * s))
-        entry = (g, float(x[0]), float(x[1] * s), path)
+        g, grad, path = cell_path(part, float(x[0]), x[1:] * s)
+        entry = (g, float(x[0]), x[1:] * s, path)
         log.append(entry)
         if best is None or g < best[0]:
             best = entry
-        gs = np.array([grad[0], grad[1] * s])
-        cuts_A.append([gs[0], gs[1], -1.0])
+        gs = np.concatenate([[grad[0]], grad[1:] * s])
+        cuts_A.append([*gs, -1.0])
         cuts_b.append(float(gs @ x - g))
         lp = linprog(
-            [0.0, 0.0, 1.0],
+            [0.0] * (K + 1) + [1.0],
             A_ub=cuts_A,
             b_ub=cuts_b,
-            bounds=[(0.0, 1.0), (0.0, nu_top / s), (None, None)],
+            bounds=[(0.0, 1.0)] + [(0.0, nu_top / s)] * K + [(None, None)],
             method="highs",
         )
-        if lp.status != 0 or best[0] - lp.x[2] <= rtol * abs(best[0]):
+        if lp.status != 0 or best[0] - lp.x[-1] <= rtol * abs(best[0]):
             break
-        x = lp.x[:2]
+        x = lp.x[:-1]
     return best
 
 
@@ -348,10 +505,11 @@ def uav_bound_dp(
     altitude: float | None = None,
     Pu: float | None = None,
     Ps: float | None = None,
-    rtol: float = 1e-5,
+    rtol: float = STOP_RTOL,
     max_cells: int = MAX_CELLS,
     batch: int = BATCH,
     rounds: int = ROUNDS,
+    checkpoints: tuple[float, ...] = CHECKPOINTS,
 ) -> dict:
     """The DP bound of UAV ``m``: ``{"bound" [bit], "lambda", "nu", "cells", "evaluations", "history"}``.
 
@@ -359,13 +517,14 @@ def uav_bound_dp(
     refinements (the ``batch`` cells with the best paths through them are split) at the best
     multipliers, and Kelley's search again from them. Stops early when a round lowers the bound by
     less than ``rtol`` (relative) or the partition reaches ``max_cells``. ``bound`` is the smallest g
-    evaluated, times :data:`ADMITTED_SLACK`; ``history`` the bound after each round (non-increasing).
+    evaluated, times :data:`ADMITTED_SLACK`; ``history`` the bound after each round (non-increasing);
+    ``nu`` one multiplier per checkpoint (:func:`slot_problem`).
     """
-    p = slot_problem(sc, m, altitude, Pu, Ps)
+    p = slot_problem(sc, m, altitude, Pu, Ps, checkpoints)
     part = Partition.grid(p, INITIAL_CELL * sc.step_max)
     log: list = []
     nu_top = 10.0 * p.nu_scale
-    best = kelley(part, (0.5, 0.0), nu_top, 40, rtol, log)
+    best = kelley(part, (0.5, np.zeros(len(p.checkpoints))), nu_top, 40, KELLEY_RTOL, log)
     history = [best[0]]
     for _ in range(rounds):
         for _ in range(ROUND_SPLITS):
@@ -376,7 +535,7 @@ def uav_bound_dp(
             small = np.max(part.hi - part.lo, axis=1) <= MIN_WIDTH
             order = np.argsort(np.where(small, -np.inf, -through), kind="stable")
             part = refine(part, best[1], best[2], order[: min(batch, int((~small).sum()))])
-        new = kelley(part, (best[1], best[2]), nu_top, 20, rtol, log)
+        new = kelley(part, (best[1], best[2]), nu_top, 20, KELLEY_RTOL, log)
         best = min(new, (min(e[0] for e in log), best[1], best[2], best[3]), key=lambda e: e[0])
         history.append(best[0])
         if history[-1] > history[-2] - rtol * abs(history[-2]) or len(part) + batch > max_cells:
@@ -385,7 +544,7 @@ def uav_bound_dp(
     return {
         "bound": g_min,
         "lambda": best[1],
-        "nu": best[2],
+        "nu": [float(v) for v in best[2]],
         "cells": len(part),
         "evaluations": len(log),
         "history": [h * ADMITTED_SLACK for h in history],

@@ -13,7 +13,14 @@ import pytest
 
 from skycache.cli import main
 from skycache.kernels import bound_dp
-from skycache.kernels.bound import scheme_bound, uav_bounds
+from skycache.kernels.bound import (
+    bound_cache_key,
+    cache_path,
+    load_cached,
+    scheme_bound,
+    store_cached,
+    uav_bounds,
+)
 from skycache.kernels.numpy_backend import evaluate, evaluate_solution, flight_energy
 from skycache.nlp import NLPConfig, solve
 from skycache.scenario import Scenario
@@ -156,20 +163,38 @@ def figures_points() -> list[tuple[str, dict, str, float, float]]:
     return [(k[0], json.loads(k[1]), k[2], k[3], v) for k, v in sorted(best.items())]
 
 
-def test_the_bound_is_above_the_best_stored_result_of_every_figures_point():
-    """With a short refinement (one round; the default refines further, which only lowers it)."""
+def test_the_coarse_dp_bound_is_above_the_best_stored_result_of_every_figures_point():
+    """The DP alone (no box minimum) on the initial grid, multipliers searched, no refinement: a
+    bound in its own right (refining only lowers it, so the default lies below it), and cheap."""
     points = figures_points()
     assert len(points) >= 60
-    for preset, overrides, scheme, H, best_mbit in points:
-        sc = Scenario.preset(preset, **overrides)
-        bound = scheme_bound(make_scheme(sc, scheme, H), dp_options={"rounds": 1, "max_cells": 300}).sum()
-        assert best_mbit * 1e6 <= bound, (preset, overrides, scheme, H)
+    for preset, overrides, scheme_name, H, best_mbit in points:
+        scheme = make_scheme(Scenario.preset(preset, **overrides), scheme_name, H)
+        sc = scheme.scenario
+        bound = sum(
+            bound_dp.uav_bound_dp(sc, m, scheme.altitude, scheme.Pu, scheme.Ps, rounds=0)["bound"]
+            for m in range(sc.M)
+        )
+        assert best_mbit * 1e6 <= bound <= best_mbit * 1e6 * 1.2, (preset, overrides, scheme_name, H)
 
 
-def test_the_default_bound_is_above_the_best_result_at_t20():
-    best = max(b for _, o, s, _, b in figures_points() if s == "com" and o.get("T") == 20.0 and len(o) == 3)
-    bound = scheme_bound(make_scheme(Scenario.preset("reference", T=20.0), "com")).sum()
-    assert best * 1e6 <= bound <= best * 1e6 * 1.05
+@pytest.mark.parametrize(
+    ("overrides", "scheme_name", "H"),
+    [
+        ({"P_WPT": 10000.0, "S": 70000000.0, "T": 20.0}, "com", 5.0),  # the reference point
+        ({"P_WPT": 1000.0, "S": 20000000.0, "T": 30.0}, "com", 5.0),  # the loosest: low power
+        (
+            {"P_WPT": 10000.0, "P_max": 0.06, "S": 70000000.0, "T": 40.0},
+            "2d-2uav",
+            10.0,
+        ),  # fixed plane, powers
+    ],
+)
+def test_the_default_bound_is_above_the_best_stored_result_and_close_to_it(overrides, scheme_name, H):
+    best = {(json.dumps(o, sort_keys=True), s, h): b for _, o, s, h, b in figures_points()}
+    best_mbit = best[json.dumps(overrides, sort_keys=True), scheme_name, H]
+    bound = scheme_bound(make_scheme(Scenario.preset("reference", **overrides), scheme_name, H)).sum()
+    assert best_mbit * 1e6 <= bound <= best_mbit * 1e6 * 1.03
 
 
 def test_bound_command_prints_json_and_rejects_a_bad_altitude(capsys):
@@ -182,3 +207,132 @@ def test_bound_command_prints_json_and_rejects_a_bad_altitude(capsys):
     assert main(["bound", "--scheme", "2d-2uav", "--altitude", "99"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "altitude H = 99.0 m" in err
+
+
+def test_piecewise_flight_energy_bound_is_tighter_than_one_piece_and_close_to_the_minimum():
+    rng = np.random.default_rng(5)
+    a = rng.uniform(0, SMALL.step_max, 300)
+    b = np.minimum(a + rng.uniform(0, 6, 300), SMALL.step_max)
+    one, many = bound_dp.flight_energy_lower(SMALL, a, b, pieces=1), bound_dp.flight_energy_lower(SMALL, a, b)
+    D = a[:, None] + np.linspace(0, 1, 2001)[None] * (b - a)[:, None]
+    true_min = flight_energy(SMALL, D).min(axis=1)
+    assert np.all(one <= many) and np.all(many <= true_min)
+    assert np.all(true_min - many <= 0.02 * true_min)  # 256 pieces: within 2 % of the minimum
+
+
+def test_refine_links_only_the_new_cells_and_matches_a_fresh_partition(problem):
+    part = bound_dp.Partition.grid(problem, 4.0)
+    refined = bound_dp.refine(part, 0.3, 1e7, np.arange(0, len(part), 3))
+    fresh = bound_dp.Partition(problem, refined.lo, refined.hi)
+    np.testing.assert_array_equal(refined.adj, fresh.adj)
+    np.testing.assert_array_equal(refined.E_fly, fresh.E_fly)
+    np.testing.assert_array_equal(refined.cost, fresh.cost)
+
+
+def test_the_stationary_shortcut_bounds_the_full_dp_from_above_and_is_tight():
+    """Plain N-step recursion against :func:`bound_dp._propagate` on the T = 20 s problem, where the
+    best paths settle after a few steps (hover or a two-cell cycle) and the rest is extrapolated."""
+    sc = Scenario.preset("reference", T=20.0)
+    p = bound_dp.slot_problem(sc, 0)
+    part = bound_dp.Partition.grid(p, 2.5)
+    part = bound_dp.refine(part, 0.24, 1.1e7, np.arange(0, len(part), 2))
+    lam, nu = 0.24, 1.1e7
+    phi = bound_dp._cell_scores(p, lam, nu, part.lo, part.hi)[0]
+    costm = np.where(part.adj, nu * sc.flight_energy_scale * part.E_fly, np.inf)
+    V0 = np.where(part.from_start, phi - nu * sc.flight_energy_scale * part.E_start, -np.inf)
+    V, plain = V0, []
+    for _ in range(sc.N - 2):
+        V = phi + np.max(V[:, None] - costm, axis=0)
+        plain.append(V)
+    last, fast = bound_dp._propagate(V0, phi, costm, sc.N - 2)
+    assert len(fast) == sc.N - 2 and np.array_equal(last, fast[-1])
+    for exact, short in zip(plain, fast):
+        fin = np.isfinite(exact)
+        np.testing.assert_array_equal(fin, np.isfinite(short))
+        assert np.all(short[fin] >= exact[fin] - 1e-12 * np.abs(exact[fin]))
+        assert np.all(short[fin] <= exact[fin] + 1e-9 * np.abs(exact[fin]))
+
+
+def test_checkpoint_multipliers_give_subgradients_and_reduce_to_the_total_balance():
+    """g is convex in (lambda, nu_1..nu_K) on a fixed partition and cell_path's grad is a
+    subgradient; with the early multipliers at 0, g is the single (29d)-sum bound's."""
+    p1 = bound_dp.slot_problem(SMALL, 0)
+    pk = bound_dp.slot_problem(SMALL, 0, checkpoints=(0.3, 0.6, 1.0))
+    assert pk.checkpoints == (3, 6, 10)
+    part1, partk = bound_dp.Partition.grid(p1, 3.0), bound_dp.Partition.grid(pk, 3.0)
+    g1 = bound_dp.cell_path(part1, 0.4, 2e7)[0]
+    assert bound_dp.cell_path(partk, 0.4, [0.0, 0.0, 2e7])[0] == pytest.approx(g1, rel=1e-12)
+    rng = np.random.default_rng(6)
+    points = [(rng.uniform(0, 1), rng.uniform(0, 5e7, 3)) for _ in range(8)]
+    evaluated = [bound_dp.cell_path(partk, lam, nu)[:2] for lam, nu in points]
+    for (lam_x, nu_x), (g_x, grad) in zip(points, evaluated):
+        for (lam_y, nu_y), (g_y, _) in zip(points, evaluated):
+            step = np.concatenate([[lam_y - lam_x], nu_y - nu_x])
+            assert g_y >= g_x + grad @ step - 1e-7 * abs(g_x)
+
+
+def test_the_checkpointed_bound_is_above_feasible_points():
+    out = bound_dp.uav_bound_dp(SMALL, 0, checkpoints=(0.25, 0.5, 1.0), rounds=1)
+    assert len(out["nu"]) == 3 and all(v >= 0 for v in out["nu"])
+    feasible = random_feasible(SMALL, np.random.default_rng(7), 1000)
+    assert len(feasible) >= 20 and np.all(feasible[:, 0] <= out["bound"])
+
+
+# ---------------------------------------------------------------------- disk cache
+CHEAP = {"rounds": 0}
+
+
+def test_a_repeated_bound_is_read_from_the_disk_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("SKYCACHE_KERNEL_CACHE", str(tmp_path))
+    scheme = make_scheme(SMALL, "com")
+    first = scheme_bound(scheme, dp_options=CHEAP)
+    files = list((tmp_path / "bounds").iterdir())
+    assert [f.suffix for f in files] == [".json"]  # one file, no temporary left behind
+    np.testing.assert_array_equal(first, scheme_bound(scheme, dp_options=CHEAP, cache=False))
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("computed again")
+
+    monkeypatch.setattr(bound_dp, "uav_bound_dp", refuse)
+    np.testing.assert_array_equal(scheme_bound(scheme, dp_options=CHEAP), first)
+    with pytest.raises(AssertionError, match="computed again"):  # other options: another key
+        scheme_bound(scheme, dp_options={"rounds": 0, "max_cells": 200})
+    with pytest.raises(AssertionError, match="computed again"):  # another scenario
+        scheme_bound(make_scheme(SMALL.replace(S=6e6), "com"), dp_options=CHEAP)
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [
+        b"",
+        b"{not json",
+        b'{"key": "another", "uav_bound_bit": [1.0, 1.0]}',
+        b'{"key": "KEY", "uav_bound_bit": [1.0]}',
+        b'{"key": "KEY", "uav_bound_bit": [NaN, 1.0]}',
+        b'{"key": "KEY", "uav_bound_bit": ["a", 1.0]}',
+        b'{"key": "KEY"}',
+        b"[1, 2]",
+        b"\xff\xfe\x00",
+    ],
+)
+def test_a_damaged_cache_file_is_ignored_and_recomputed(tmp_path, monkeypatch, damage):
+    monkeypatch.setenv("SKYCACHE_KERNEL_CACHE", str(tmp_path))
+    scheme = make_scheme(SMALL, "com")
+    key = bound_cache_key(scheme, False, 1e-7, "dp", CHEAP)
+    path = cache_path(key)
+    path.parent.mkdir(parents=True)
+    path.write_bytes(damage.replace(b"KEY", key.encode()))
+    expected = scheme_bound(scheme, dp_options=CHEAP, cache=False)
+    np.testing.assert_array_equal(scheme_bound(scheme, dp_options=CHEAP), expected)
+    np.testing.assert_array_equal(load_cached(key, SMALL.M), expected)  # and the file is repaired
+
+
+def test_an_unwritable_cache_still_gives_the_bound(tmp_path, monkeypatch):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    monkeypatch.setenv("SKYCACHE_KERNEL_CACHE", str(blocker))  # a file where the folder should be
+    scheme = make_scheme(SMALL, "com")
+    np.testing.assert_array_equal(
+        scheme_bound(scheme, dp_options=CHEAP), scheme_bound(scheme, dp_options=CHEAP, cache=False)
+    )
+    assert not store_cached("0" * 64, np.ones(2))
