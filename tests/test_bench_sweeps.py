@@ -110,8 +110,9 @@ def test_a_shipped_experiment_run_as_a_sweep_file_is_the_same_experiment(tmp_pat
         c.key for c in build_cases("figures", options)
     ]
     assert set(shipped_names()) == set(EXPERIMENTS) | set(EXTRA_EXPERIMENTS)
-    package_data = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
-    assert "sweeps/*.toml" in package_data["skycache.bench"]
+    setuptools = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    assert "skycache.bench.sweeps" in setuptools["packages"]  # shipped in the wheel
+    assert "*.toml" in setuptools["package-data"]["skycache.bench.sweeps"]
     assert shipped_sweep("uav-table").panels[0].grid[0].quick == (2, 3)
 
 
