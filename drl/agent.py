@@ -191,7 +191,9 @@ def solve(
     threads = torch.get_num_threads()
     torch.set_num_threads(config.torch_threads)
     try:
-        env = UavCacheEnv(scheme, config.reward, backend, device, base_path=config.base_path)
+        env = UavCacheEnv(
+            scheme, config.reward, backend, device, repair=config.repair_training, base_path=config.base_path
+        )
         eval_env = UavCacheEnv(
             scheme, config.reward, backend, device, repair=True, base_path=config.base_path
         )

@@ -94,6 +94,10 @@ class DRLConfig:
                               between (0.2 with noise_sigma 0.1: 0.1 -> 0.02, exploitation late in training)
     lr_final : float in (0, 1]  learning rates of the last episode as a fraction of actor_lr and critic_lr;
                               linear in between (1: the paper's constant rates)
+    action_l2 : float >= 0    weight of ``mean(mu(s)^2)`` in the actor loss (lean agent only; 0: SB3's DDPG loss)
+    repair_training : bool    end every training episode with the exact tau LP too (drl.safety.repair_tau):
+                              its last reward is the repaired episode's (docs/drl.md); costs one LP per UAV
+                              and episode
     eval_every : int >= 1     a noise-free greedy episode (tau repaired by the exact LP) every this many
                               episodes; the best feasible one is kept with its policy (docs/drl.md)
     learning_starts : int >= 0  environment steps collected before the first gradient step
@@ -120,6 +124,8 @@ class DRLConfig:
     noise_final: float = 0.2
     lr_final: float = 1.0
     eval_every: int = 50
+    repair_training: bool = False
+    action_l2: float = 0.0
     learning_starts: int = 100
     buffer_size: int = 1_000_000
     seed: int = 0
@@ -148,12 +154,16 @@ class DRLConfig:
             ),
             "lr_final": _real("DRL setting lr_final", self.lr_final, unit, _unit_interval),
             "eval_every": _integer("eval_every", self.eval_every, 1),
+            "repair_training": _flag("repair_training", self.repair_training),
+            "action_l2": _real(
+                "DRL setting action_l2", self.action_l2, "a finite number >= 0", lambda x: x >= 0.0
+            ),
             "learning_starts": _integer("learning_starts", self.learning_starts, 0),
             "buffer_size": _integer("buffer_size", self.buffer_size, 1),
             "seed": _integer("seed", self.seed, 0, MAX_SEED),
             "torch_threads": _integer("torch_threads", self.torch_threads, 1),
             "torch_device": _torch_device(self.torch_device),
-            "agent": _agent(self.agent, self.torch_device),
+            "agent": _agent(self.agent, self.torch_device, self.action_l2),
             "base_path": base_path(self.base_path),
             "model_path": _model_path(self.model_path),
             "reward": _reward(self.reward),
@@ -182,6 +192,13 @@ class DRLConfig:
 
 def _bad(name: str, rule: str, value: Any) -> DrlConfigError:
     return DrlConfigError(f"{name} must be {rule}, got {value!r}")
+
+
+def _flag(name: str, value: Any) -> bool:
+    """DRL setting ``name`` as a ``bool`` (Python or numpy bool only)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise _bad(f"DRL setting {name}", "true or false", value)
+    return bool(value)
 
 
 def _unit_interval(x: float) -> bool:
@@ -229,9 +246,13 @@ def base_path(value: Any) -> str:
     return value
 
 
-def _agent(value: Any, torch_device: Any) -> str:
+def _agent(value: Any, torch_device: Any, action_l2: Any = 0.0) -> str:
     if not isinstance(value, str) or value not in AGENTS:
         raise _bad("DRL setting agent", f"one of {', '.join(AGENTS)}", value)
+    if value == "sb3" and action_l2 != 0.0:
+        raise DrlConfigError(
+            "DRL setting action_l2 is an option of agent 'lean'; agent 'sb3' needs action_l2 0"
+        )
     if value == "lean" and torch_device == "cuda":
         raise DrlConfigError(
             "DRL setting agent 'lean' runs on the CPU; torch_device 'cuda' needs agent 'sb3'"

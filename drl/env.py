@@ -127,7 +127,8 @@ class UavCacheEnv(gym.Env):
     weights : RewardWeights       penalty weights of the shaped reward
     backend, device : str         kernels backend that re-evaluates the final Solution
     safety : bool                 apply the safety layer (module docstring; False: projection only)
-    repair : bool                 end each episode with the exact tau LP (:func:`drl.safety.repair_tau`)
+    repair : bool                 end each episode with the exact tau LP (:func:`drl.safety.repair_tau`); the
+                                  last reward then adds the LP's gain and charges (29b)/(29c) of the repaired tau
     base_path : str               what ``v = 0`` follows: "initial" (the authors' initial trajectory) or
                                   "straight" (the straight line to qF); module docstring
 
@@ -255,6 +256,15 @@ class UavCacheEnv(gym.Env):
             short_29c = sum(max(0.0, sc.S - d) for d in self._delivered)
             reward -= (w.w_29b * excess_29b + w.w_29c * short_29c) / 1e6
             info = self._final_info()
+            if (
+                self.repair
+            ):  # the episode is judged as repaired: its LP gain, and (29b)/(29c) of the repaired tau
+                ev = info["evaluation"]
+                F, U = ev.throughput, ev.uplink
+                reward += (info["throughput"] - info["raw_throughput"]) / 1e6 + (
+                    w.w_29b * (excess_29b - float(np.maximum(0.0, F - U - sc.c_r * sc.S).sum()))
+                    + w.w_29c * (short_29c - float(np.maximum(0.0, sc.S - F).sum()))
+                ) / 1e6
         return self._observation(), float(reward), terminated, False, info
 
     # ------------------------------------------------------------------ helpers

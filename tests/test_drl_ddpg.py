@@ -12,7 +12,7 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from skycache import Scenario
-from skycache.drl.config import DRLConfig
+from skycache.drl.config import DRLConfig, DrlConfigError
 from skycache.drl.ddpg import FlatAdam, LeanDDPG, learn
 from skycache.drl.env import UavCacheEnv
 from skycache.drl.mlp import FlatMlp
@@ -184,3 +184,30 @@ def test_replay_buffer_overwrites_the_oldest_transitions():
     np.testing.assert_array_equal(s_a.numpy(), [[209, 209, 2], [5, 5, 0]])
     np.testing.assert_array_equal(r.numpy().ravel(), [9, 5])
     assert a.shape == (2, 1)
+
+
+def test_action_l2_adds_its_gradient_to_the_actor_loss():
+    """action_l2: the actor gradient of an update is autograd's of -mean(Q(s, mu(s))) + action_l2 mean(mu(s)^2)."""
+    config = DRLConfig(net_arch=(24, 16), batch_size=B, action_l2=0.7)
+    agent = LeanDDPG(OBS, ACT, config, capacity=40)
+    rng = np.random.default_rng(1)
+    for _ in range(4):
+        agent.buffer.add_episode(
+            rng.normal(size=(11, OBS)).astype(np.float32),
+            rng.uniform(-1, 1, (10, ACT)).astype(np.float32),
+            rng.normal(size=10).astype(np.float32),
+            terminated=True,
+        )
+    actor, actor_linears = autograd_copy(agent.actor)
+    index = torch.from_numpy(rng.integers(0, 40, B))
+    agent.update(index)
+    critic, _ = autograd_copy(agent.critic)  # the actor loss uses the critic just updated
+    s = agent.buffer.sample(index)[0].clone()
+    mu = actor(s)
+    loss = -critic(torch.cat([s, mu], 1)).mean() + config.action_l2 * (mu * mu).mean()
+    loss.backward()
+    for lin, gW, gb in zip(actor_linears, agent.actor.gW, agent.actor.gb):
+        torch.testing.assert_close(gW, lin.weight.grad, rtol=1e-4, atol=1e-6)
+        torch.testing.assert_close(gb, lin.bias.grad, rtol=1e-4, atol=1e-6)
+    with pytest.raises(DrlConfigError, match="action_l2"):
+        DRLConfig(agent="sb3", action_l2=0.1)

@@ -137,3 +137,25 @@ def test_repair_keeps_a_better_feasible_tau_and_improves_a_short_one():
     assert all(taken) and bool(ev.feasible.all())
     np.testing.assert_array_equal(fixed.q, info["solution"].q)
     assert float(ev.throughput.sum()) > float(before.throughput.sum())
+
+
+def test_repaired_episode_reward_is_that_of_the_repaired_tau():
+    """repair=True: the same actions earn the raw return plus the LP's gain and the (29c) shortfall it removes."""
+    sc = Scenario.preset("reference", T=20.0, S=30e6)
+    action = np.zeros(12, dtype=np.float32)
+    action[3::6] = -0.8  # tau = 0.1: short of S, which the LP repairs
+    returns, infos = [], []
+    for repair in (False, True):
+        env = UavCacheEnv(sc, repair=repair)
+        env.reset()
+        total, done, info = 0.0, False, {}
+        while not done:
+            _, reward, done, _, info = env.step(action)
+            total += reward
+        returns.append(total)
+        infos.append(info)
+    raw, fixed = infos
+    assert fixed["feasible"] and not raw["feasible"] and fixed["raw_throughput"] == raw["throughput"]
+    short_raw = float(np.maximum(0.0, sc.S - raw["evaluation"].throughput).sum())
+    gain = (fixed["throughput"] - raw["throughput"] + 2.0 * short_raw) / 1e6  # w_29c = 2; no shortfall left
+    assert returns[1] == pytest.approx(returns[0] + gain, rel=1e-12)
