@@ -7,8 +7,8 @@ points with F < S, so it cannot change the maximum of F unless P1 is infeasible)
 ``Pu + Ps <= P_max`` of (29e) (a relaxation). Dualise (29b) with ``lambda >= 0`` and the running
 sums of (29d) at checkpoints ``n_1 < ... < n_K = N``, ``sum_{n <= n_k} (s E_fly[n] + E_tx[n] -
 E_h[n]) <= E0`` (``s`` the scenario's ``flight_energy_scale``; the other n are dropped) with
-``nu_k >= 0``; slot n then carries ``nu = sum_{k: n_k >= n} nu_k`` (by default K = 1, the total
-balance: more checkpoints measured no tighter, docs/bound.md). Weak duality: for every feasible
+``nu_k >= 0``; slot n then carries ``nu = sum_{k: n_k >= n} nu_k`` (by default slots 1, 2, 4 and
+N: with ``E0 = 0`` causality binds at the start, docs/bound.md). Weak duality: for every feasible
 point and every ``lambda, nu_k >= 0`` (written below for K = 1; with more, nu is the slot's),
 
     F <= F + lambda (c_r S + U - F) + nu (E0 - sum_n (s E_fly + E_tx - E_h))
@@ -102,8 +102,11 @@ ENERGY_PIECES = 256
 """Pieces of ``[0, Vmax dt]`` the flight-energy lower bound of a step range is taken over (:func:`flight_energy_lower`)."""
 PERIODS = 4
 """Cycle lengths the stationary shortcut looks for (:func:`_propagate`)."""
-CHECKPOINTS = (1.0,)
-"""Running sums of (29d) dualised, as shares of the horizon N (rounded up to a slot; 1.0: the total)."""
+ITERATIONS = (40, 20)
+"""Evaluations of Kelley's search at most: on the initial grid, and after each round of refinement."""
+CHECKPOINTS = (1, 2, 4)
+"""Slots whose running sum of (29d) is dualised besides the total (slot N): with ``E0 = 0`` energy
+causality binds at the start, where the UAV must harvest before it can spend (docs/bound.md)."""
 
 
 @dataclass(frozen=True)
@@ -178,10 +181,10 @@ def slot_problem(
     altitude: float | None = None,
     Pu: float | None = None,
     Ps: float | None = None,
-    checkpoints: tuple[float, ...] = CHECKPOINTS,
+    checkpoints: tuple[int, ...] = CHECKPOINTS,
 ) -> SlotProblem:
     """The relaxed problem of UAV ``m`` (a scheme's fixed ``altitude``, ``Pu``, ``Ps`` if given), with
-    the running sums of (29d) at ``checkpoints`` (shares of N; the total is always one) dualised."""
+    the running sums of (29d) at slots ``checkpoints`` (those below N; the total, slot N, always) dualised."""
     lo, hi = np.asarray(sc.box_lo, dtype=float).copy(), np.asarray(sc.box_hi, dtype=float).copy()
     qI, qF = sc.qI_array[m].copy(), sc.qF_array[m].copy()
     if altitude is not None:
@@ -201,7 +204,7 @@ def slot_problem(
         + sc.theta * (sc.eta * sc.w0 * Ps_v / d_min**sc.alpha + sc.cache_gain * Pu_v) / DIST_FLOOR**sc.alpha
     )
     nu_scale = max(rate_top, Ru_top) / (sc.Pb + Pu_v)
-    slots = sorted({min(sc.N, max(1, math.ceil(f * sc.N - 1e-9))) for f in checkpoints} | {sc.N})
+    slots = sorted({int(n) for n in checkpoints if 1 <= n < sc.N} | {sc.N})
     return SlotProblem(
         sc, lo, hi, qI, qF, step, Ps_v, Pu_v, Pu is not None, rhs_29b, rhs_29d, nu_scale, tuple(slots)
     )
@@ -358,11 +361,13 @@ def cell_path(part: Partition, lam: float, nu, through: bool = False):
     ``(d lambda, d nu_1, ..., d nu_K)``, the best cell path (cell index per slot 1..N-1; module
     docstring); with ``through``, also each cell's best value of a path through it (forward plus
     backward DP), used to choose cells to refine. ``nu`` holds one multiplier per checkpoint of
-    ``part.p`` (a number when there is one)."""
+    ``part.p``; a number is the total balance's (slot N), the earlier ones at 0."""
     p = part.p
     sc = p.sc
     N = sc.N
-    nus = np.atleast_1d(np.asarray(nu, dtype=float))
+    nus = np.asarray(nu, dtype=float)
+    if nus.ndim == 0:  # the total balance's multiplier, the earlier checkpoints' at 0
+        nus = np.concatenate([np.zeros(len(p.checkpoints) - 1), [float(nu)]])
     nu_slot = _slot_weights(p, nus)
     w_slot = nu_slot * sc.flight_energy_scale  # [bit/J] on the flight energy of each slot's step
     levels = {}  # per distinct slot multiplier: (phi, d lambda, d nu, costm)
@@ -430,10 +435,11 @@ def cell_path(part: Partition, lam: float, nu, through: bool = False):
 
 def refine(part: Partition, lam: float, nu, cells: np.ndarray) -> Partition:
     """``part`` with each of ``cells`` halved across the axis that lowers its children's bound most
-    at slot multiplier ``nu`` (the total when a sequence; the longest axis when no split lowers it);
+    at slot multiplier ``nu`` (of a sequence, the total's, which most slots carry; the longest axis
+    when no split lowers it);
     degenerate cells are kept. Only the new cells' links are computed (they are symmetric)."""
     p = part.p
-    nu = float(np.sum(nu))
+    nu = float(np.atleast_1d(nu)[-1])
     lo, hi = part.lo[cells], part.hi[cells]
     extent = hi - lo
     worst = np.empty_like(lo)
@@ -509,7 +515,8 @@ def uav_bound_dp(
     max_cells: int = MAX_CELLS,
     batch: int = BATCH,
     rounds: int = ROUNDS,
-    checkpoints: tuple[float, ...] = CHECKPOINTS,
+    checkpoints: tuple[int, ...] = CHECKPOINTS,
+    iterations: tuple[int, int] = ITERATIONS,
 ) -> dict:
     """The DP bound of UAV ``m``: ``{"bound" [bit], "lambda", "nu", "cells", "evaluations", "history"}``.
 
@@ -524,7 +531,7 @@ def uav_bound_dp(
     part = Partition.grid(p, INITIAL_CELL * sc.step_max)
     log: list = []
     nu_top = 10.0 * p.nu_scale
-    best = kelley(part, (0.5, np.zeros(len(p.checkpoints))), nu_top, 40, KELLEY_RTOL, log)
+    best = kelley(part, (0.5, np.zeros(len(p.checkpoints))), nu_top, iterations[0], KELLEY_RTOL, log)
     history = [best[0]]
     for _ in range(rounds):
         for _ in range(ROUND_SPLITS):
@@ -535,7 +542,7 @@ def uav_bound_dp(
             small = np.max(part.hi - part.lo, axis=1) <= MIN_WIDTH
             order = np.argsort(np.where(small, -np.inf, -through), kind="stable")
             part = refine(part, best[1], best[2], order[: min(batch, int((~small).sum()))])
-        new = kelley(part, (best[1], best[2]), nu_top, 20, KELLEY_RTOL, log)
+        new = kelley(part, (best[1], best[2]), nu_top, iterations[1], KELLEY_RTOL, log)
         best = min(new, (min(e[0] for e in log), best[1], best[2], best[3]), key=lambda e: e[0])
         history.append(best[0])
         if history[-1] > history[-2] - rtol * abs(history[-2]) or len(part) + batch > max_cells:

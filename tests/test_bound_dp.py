@@ -256,8 +256,8 @@ def test_the_stationary_shortcut_bounds_the_full_dp_from_above_and_is_tight():
 def test_checkpoint_multipliers_give_subgradients_and_reduce_to_the_total_balance():
     """g is convex in (lambda, nu_1..nu_K) on a fixed partition and cell_path's grad is a
     subgradient; with the early multipliers at 0, g is the single (29d)-sum bound's."""
-    p1 = bound_dp.slot_problem(SMALL, 0)
-    pk = bound_dp.slot_problem(SMALL, 0, checkpoints=(0.3, 0.6, 1.0))
+    p1 = bound_dp.slot_problem(SMALL, 0, checkpoints=())
+    pk = bound_dp.slot_problem(SMALL, 0, checkpoints=(3, 6, 10, 12))
     assert pk.checkpoints == (3, 6, 10)
     part1, partk = bound_dp.Partition.grid(p1, 3.0), bound_dp.Partition.grid(pk, 3.0)
     g1 = bound_dp.cell_path(part1, 0.4, 2e7)[0]
@@ -272,7 +272,7 @@ def test_checkpoint_multipliers_give_subgradients_and_reduce_to_the_total_balanc
 
 
 def test_the_checkpointed_bound_is_above_feasible_points():
-    out = bound_dp.uav_bound_dp(SMALL, 0, checkpoints=(0.25, 0.5, 1.0), rounds=1)
+    out = bound_dp.uav_bound_dp(SMALL, 0, checkpoints=(2, 5), rounds=1)
     assert len(out["nu"]) == 3 and all(v >= 0 for v in out["nu"])
     feasible = random_feasible(SMALL, np.random.default_rng(7), 1000)
     assert len(feasible) >= 20 and np.all(feasible[:, 0] <= out["bound"])
