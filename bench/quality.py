@@ -17,6 +17,12 @@ of every point (the GA by its mean over seeds). A point where a default run lies
 or where none of its seeds is feasible, is a violation; paper-mode and other runs are shown, never
 flagged. The relaxation gap (throughput / bound, ``info["certificate"]``) of each run is
 summarised as its range over the feasible cases stored with a bound.
+
+A point's *bound* is the smallest upper bound on its optimum stored with any of its cases (each
+case's certificate bounds the same problem; :func:`point_bound`), and the best-known value's
+*certified shortfall* ``100 (1 - best / bound)`` says how far from optimal it can be at most
+("within 0.86 % of optimal"); the point table shows both, and the section's head their median
+and worst over the points of each experiment.
 """
 
 from __future__ import annotations
@@ -200,6 +206,8 @@ class Quality:
                     "backend/device": p.group[1],
                     "best_mbit": p.best,
                     "best_by": _by(p, self.names),
+                    "bound_mbit": point_bound(p),
+                    "certified_shortfall_pct": certified_shortfall(p),
                     "runs": [
                         Checked(p, o, p.best).to_json(self.names)
                         if p.best is not None
@@ -210,7 +218,42 @@ class Quality:
                 for p, runs in zip(self.points, self.outcomes, strict=True)
             ],
             "summary": _summary(self),
+            "certified": certified_summary(self),
         }
+
+
+def point_bound(point: Point) -> float | None:
+    """The smallest bound [Mbit] stored with ``point``'s cases (feasible or not: every one bounds
+    the point's optimum, so the smallest is the tightest proof); None when none has one."""
+    return min((b for r in point.rows if (b := case_bound(r))), default=None)
+
+
+def certified_shortfall(point: Point) -> float | None:
+    """``100 (1 - best-known / bound)`` [%]: no feasible point of the problem lies further above
+    the best-known value (:func:`point_bound`); None without a best-known value or a bound."""
+    bound = point_bound(point)
+    if point.best is None or not bound:
+        return None
+    return 100.0 * (1.0 - point.best / bound)
+
+
+def certified_text(pct: float | None) -> str:
+    """``within 0.86 % of optimal`` (``-`` without one; a negative one says the bound is broken)."""
+    if pct is None:
+        return MISSING
+    return f"within {pct:.2f} % of optimal" if pct >= 0 else f"{-pct:.2f} % above the bound (check the bound)"
+
+
+def certified_summary(q: Quality) -> dict[str, Any]:
+    """Per experiment: how many points have a best-known value and a bound, and the median and
+    worst certified shortfall of their best-known values."""
+    pcts = [s for p in q.points if (s := certified_shortfall(p)) is not None]
+    return {
+        "points_with_bound": len(pcts),
+        "points": sum(p.best is not None for p in q.points),
+        "certified_shortfall_median_pct": statistics.median(pcts) if pcts else None,
+        "certified_shortfall_worst_pct": max(pcts, default=None),
+    }
 
 
 def _feasible(row: Row) -> bool:
@@ -334,6 +377,15 @@ def quality_section(rows: Iterable[Row]) -> str:
     ]
     for q in results:
         flagged = [s for s in _summary(q) if s["flagged"]]
+        certified = certified_summary(q)
+        if certified["points_with_bound"]:
+            md.append(
+                f"- `{q.experiment}`: the best-known values are within "
+                f"{certified['certified_shortfall_median_pct']:.2f} % of optimal at the median, "
+                f"{certified['certified_shortfall_worst_pct']:.2f} % at worst, over the "
+                f"{certified['points_with_bound']} of {certified['points']} points with a bound "
+                "(certified: 100 (1 - best-known / bound))"
+            )
         if not flagged:
             md.append(f"- `{q.experiment}`: no default BCD or GA run")
             continue
@@ -401,6 +453,8 @@ def _point_table(q: Quality) -> Table:
                 "point": p.where(),
                 "mode, device": f"{p.group[0]}, {p.group[1]}",
                 "best-known [Mbit] (by)": f"{fmt(p.best)} ({_by(p, q.names)})",
+                "bound [Mbit]": fmt(bound) if (bound := point_bound(p)) else MISSING,
+                "best-known: certified": certified_text(certified_shortfall(p)),
                 **{q.names[run]: _shortfall_cell(checked.get(run)) for run in runs},
             }
         )
@@ -408,6 +462,8 @@ def _point_table(q: Quality) -> Table:
             {
                 "where": p.where(),
                 "best_mbit": p.best,
+                "bound_mbit": bound,
+                "certified_shortfall_pct": certified_shortfall(p),
                 **{q.names[r]: c.to_json(q.names) for r, c in checked.items()},
             }
         )
@@ -417,7 +473,9 @@ def _point_table(q: Quality) -> Table:
         data,
         [
             (
-                "Each cell: the run's shortfall below the point's best-known value (mean over seeds; with "
+                "bound: the smallest upper bound on the point's optimum stored with its cases; certified: "
+                "the best-known value is at most this far below the optimum, 100 (1 - best-known / bound). "
+                "Each run's cell: its shortfall below the point's best-known value (mean over seeds; with "
                 f"several seeds the worst one in brackets); ✗: a default run more than {TARGET_PCT:g} % "
                 f"below; {MISSING}: not run there."
             )

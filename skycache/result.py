@@ -81,6 +81,18 @@ class SolveResult:
         gap of 0.967: "within 3.3 % of the bound"); None without a bound."""
         return None if self.bound is None else 100.0 * (1.0 - self.total_throughput / self.bound)
 
+    @property
+    def certified(self) -> str | None:
+        """What the bound proves, in words: ``"within 0.86 % of optimal"`` (no feasible point of the
+        scheme is more than :attr:`shortfall_pct` above this one), or ``"0.3 % above the bound (not
+        feasible)"``; None without a bound. The CLI's summary line and summary.json say this."""
+        short = self.shortfall_pct
+        if short is None:
+            return None
+        if short >= 0:
+            return f"within {_pct_text(short)} % of optimal"
+        return f"{_pct_text(-short)} % above the bound (not feasible)"
+
     def summary(self) -> dict:
         """JSON-ready summary: reference throughput and feasibility, the bound, the gap (``gap`` =
         ``bound_ratio`` = throughput / bound) and ``shortfall_pct`` (percent below the bound), time
@@ -100,6 +112,7 @@ class SolveResult:
             "gap": self.gap,
             "bound_ratio": self.gap,
             "shortfall_pct": self.shortfall_pct,
+            "certified": self.certified,
             "warnings": self.warnings,
             "constraints": {k: v.tolist() for k, v in ev.constraints.items()},
             "M": self.scenario.M,
@@ -154,3 +167,8 @@ class SolveResult:
         }
         paths["summary"] = write_atomic(out / "summary.json", finite_json(summary))
         return paths
+
+
+def _pct_text(x: float) -> str:
+    """A percentage for text: two decimals (``0.86``), two significant digits below 0.1 (``0.043``)."""
+    return f"{x:.2f}" if x >= 0.1 else f"{x:.2g}"

@@ -187,3 +187,33 @@ def test_a_harness_case_is_stored_with_its_bound():
     agg = aggregate([row])
     assert agg.bound_mbit == pytest.approx(result.bound / 1e6, rel=1e-12)
     assert agg.gap == pytest.approx(result.gap, rel=1e-12)
+
+
+# ---------------------------------------------------------------------- the report's certified shortfall
+def test_the_quality_section_gives_each_points_best_its_certified_shortfall():
+    """The point's bound is the smallest stored with any of its cases (an infeasible one's too);
+    the best-known value's certified shortfall is 100 (1 - best / bound); points without a stored
+    bound are counted, not certified."""
+    from skycache.bench.quality import certified_shortfall, check_quality, quality_json, quality_section
+    from tests.test_bench_quality import run
+
+    rows = [run("nlp", 100.0), run("ga", 99.0), run("bcd", 120.0, feasible=0)]
+    rows += [run("nlp", 200.0, T=6.0), run("ga", 199.0, T=6.0)]
+    rows[0].values["info"] = {"certificate": {"bound_mbit": [51.0, 51.0]}}
+    rows[2].values["info"] = {"certificate": {"bound_mbit": [50.5, 50.5]}}  # tighter: 101
+    q = check_quality("algorithms", rows)
+    assert [certified_shortfall(p) for p in q.points] == [pytest.approx(100 * (1 - 100 / 101)), None]
+    data = quality_json(rows)["algorithms"]
+    point = next(p for p in data["points"] if p["best_mbit"] == 100.0)
+    assert point["bound_mbit"] == 101.0 and point["certified_shortfall_pct"] == pytest.approx(
+        0.990099, rel=1e-5
+    )
+    assert data["certified"] == {
+        "points_with_bound": 1,
+        "points": 2,
+        "certified_shortfall_median_pct": pytest.approx(0.990099, rel=1e-5),
+        "certified_shortfall_worst_pct": pytest.approx(0.990099, rel=1e-5),
+    }
+    text = quality_section(rows)
+    assert "the best-known values are within 0.99 % of optimal at the median, 0.99 % at worst" in text
+    assert "| 101.00 | within 0.99 % of optimal |" in text

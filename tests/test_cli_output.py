@@ -96,10 +96,10 @@ def test_the_gap_is_reported_as_the_shortfall_beside_the_ratio(capsys, tmp_path)
     assert summary["shortfall_pct"] == pytest.approx(100 * (1 - ratio), rel=1e-12)
     assert 0 <= summary["shortfall_pct"] < 100
     line = out.splitlines()[0]
-    assert (
-        f"bound {summary['bound_mbit']:.4f} Mbit: within {summary['shortfall_pct']:.1f} % of the bound"
-        in line
-    )
+    short = summary["shortfall_pct"]
+    expected = f"{short:.2f}" if short >= 0.1 else f"{short:.2g}"
+    assert summary["certified"] == f"within {expected} % of optimal"
+    assert f"bound {summary['bound_mbit']:.4f} Mbit: {summary['certified']}" in line
     assert f"(throughput / bound {ratio:.3f})" in line and "(gap" not in line
     starts = summary["evaluations"]
     assert f", {starts} starts, {summary['iterations']} IPOPT iterations, status " in line

@@ -295,20 +295,11 @@ def report(
 
 
 def bound_text(result: SolveResult) -> str:
-    """``, bound 353.8618 Mbit: within 3.3 % of the bound (throughput / bound 0.967)``; "" without a bound."""
+    """``, bound 345.1740 Mbit: within 0.86 % of optimal (throughput / bound 0.991)``
+    (:attr:`SolveResult.certified`); "" without a bound."""
     if result.bound is None:
         return ""
-    short = result.shortfall_pct
-    where = (
-        f"within {_pct(short)} % of the bound"
-        if short >= 0
-        else f"{_pct(-short)} % above the bound (the point is not feasible)"
-    )
-    return f", bound {result.bound / 1e6:.4f} Mbit: {where} (throughput / bound {result.gap:.3f})"
-
-
-def _pct(x: float) -> str:
-    return f"{x:.1f}" if x >= 0.1 else f"{x:.2g}"
+    return f", bound {result.bound / 1e6:.4f} Mbit: {result.certified} (throughput / bound {result.gap:.3f})"
 
 
 def work_text(result: SolveResult) -> str:
