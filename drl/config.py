@@ -23,6 +23,9 @@ BASE_PATHS = ("initial", "straight")
 """What the moves of the environment are relative to (drl.env): the authors' initial trajectory or the straight line."""
 AGENTS = ("lean", "sb3")
 """DDPG implementations: the lean one of drl.ddpg (CPU) and Stable-Baselines3's."""
+DEFAULT_ACTION_L2 = 100.0
+"""The lean agent's default weight of ``mean(mu(s)^2)`` in the actor loss (docs/drl.md: with it the greedy
+evaluations of a 120-episode run at T = 20 s stayed feasible, without it they collapsed)."""
 MAX_SEED = 2**32 - 1
 """Largest seed numpy's and torch's generators both accept."""
 REQUIRED_MODULES = {"torch": "torch", "stable_baselines3": "stable-baselines3", "gymnasium": "gymnasium"}
@@ -94,7 +97,9 @@ class DRLConfig:
                               between (0.2 with noise_sigma 0.1: 0.1 -> 0.02, exploitation late in training)
     lr_final : float in (0, 1]  learning rates of the last episode as a fraction of actor_lr and critic_lr;
                               linear in between (1: the paper's constant rates)
-    action_l2 : float >= 0    weight of ``mean(mu(s)^2)`` in the actor loss (lean agent only; 0: SB3's DDPG loss)
+    action_l2 : float >= 0 | None  weight of ``mean(mu(s)^2)`` in the actor loss (the lean agent's; 0 is SB3's
+                              DDPG loss); None: 100 for agent lean (keeps the actor off tanh saturation,
+                              docs/drl.md), 0 for sb3 (which takes no other value)
     repair_training : bool    end every training episode with the exact tau LP too (drl.safety.repair_tau):
                               its last reward is the repaired episode's (docs/drl.md); costs one LP per UAV
                               and episode
@@ -124,8 +129,8 @@ class DRLConfig:
     noise_final: float = 0.2
     lr_final: float = 1.0
     eval_every: int = 50
-    repair_training: bool = False
-    action_l2: float = 0.0
+    repair_training: bool = True
+    action_l2: float | None = None
     learning_starts: int = 100
     buffer_size: int = 1_000_000
     seed: int = 0
@@ -155,8 +160,10 @@ class DRLConfig:
             "lr_final": _real("DRL setting lr_final", self.lr_final, unit, _unit_interval),
             "eval_every": _integer("eval_every", self.eval_every, 1),
             "repair_training": _flag("repair_training", self.repair_training),
-            "action_l2": _real(
-                "DRL setting action_l2", self.action_l2, "a finite number >= 0", lambda x: x >= 0.0
+            "action_l2": None
+            if self.action_l2 is None
+            else _real(
+                "DRL setting action_l2", self.action_l2, "a finite number >= 0 or None", lambda x: x >= 0.0
             ),
             "learning_starts": _integer("learning_starts", self.learning_starts, 0),
             "buffer_size": _integer("buffer_size", self.buffer_size, 1),
@@ -170,6 +177,13 @@ class DRLConfig:
         }
         for name, value in values.items():
             object.__setattr__(self, name, value)  # frozen: store the coerced value
+
+    @property
+    def actor_penalty(self) -> float:
+        """The ``action_l2`` in effect: the setting, or the agent's default where it is None."""
+        if self.action_l2 is not None:
+            return self.action_l2
+        return DEFAULT_ACTION_L2 if self.agent == "lean" else 0.0
 
     def schedule(self, episode: int) -> tuple[float, float]:
         """``(noise std, learning-rate factor)`` of training episode ``episode`` (0-based).
@@ -249,7 +263,7 @@ def base_path(value: Any) -> str:
 def _agent(value: Any, torch_device: Any, action_l2: Any = 0.0) -> str:
     if not isinstance(value, str) or value not in AGENTS:
         raise _bad("DRL setting agent", f"one of {', '.join(AGENTS)}", value)
-    if value == "sb3" and action_l2 != 0.0:
+    if value == "sb3" and action_l2 is not None and action_l2 != 0.0:
         raise DrlConfigError(
             "DRL setting action_l2 is an option of agent 'lean'; agent 'sb3' needs action_l2 0"
         )

@@ -6,7 +6,8 @@ noise. One gradient step on a minibatch ``(s, a, r, done, s')`` of ``batch_size`
 1. critic: ``y = r + gamma (1 - done) Q'(s', mu'(s'))`` with the target networks, then one Adam step
    (learning rate ``critic_lr``) on ``mean((Q(s, a) - y)^2)``;
 2. actor: one Adam step (``actor_lr``) on ``-mean(Q(s, mu(s))) + action_l2 mean(mu(s)^2)`` with the
-   critic just updated (``action_l2 = 0``, SB3's loss, unless set: the penalty of OpenAI's HER DDPG);
+   critic just updated (``DRLConfig.actor_penalty``, default 100: the action penalty of OpenAI's HER
+   DDPG; with ``action_l2 = 0`` this is SB3's loss);
 3. targets: ``theta' <- (1 - polyak) theta' + polyak theta`` for actor and critic.
 
 :class:`LeanDDPG` does exactly these steps with hand-written gradients (:class:`drl.mlp.FlatMlp`),
@@ -111,6 +112,7 @@ class LeanDDPG:
         self._d_actor_loss = torch.full((B, 1), -1.0 / B)
         # preallocated per-update tensors: critic inputs [s' | mu'(s')] and [s | mu(s)], target, dLoss/dQ
         self._sa_next, self._s_pi = torch.empty(B, width), torch.empty(B, width)
+        self._l2 = config.actor_penalty
         self._y, self._dq = torch.empty(B, 1), torch.empty(B, 1)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -156,8 +158,8 @@ class LeanDDPG:
         d_a = self.critic.backward(
             acts, self._d_actor_loss, weight_grads=False, input_grad=True, input_from=o
         )
-        if config.action_l2 > 0.0:  # + action_l2 mean(mu(s)^2): keeps the tanh outputs off saturation
-            d_a.add_(pi[-1], alpha=2.0 * config.action_l2 / pi[-1].numel())
+        if self._l2 > 0.0:  # + action_l2 mean(mu(s)^2): keeps the tanh outputs off saturation
+            d_a.add_(pi[-1], alpha=2.0 * self._l2 / pi[-1].numel())
         self.actor.backward(pi, d_a)  # d -mean(Q(s, mu(s))) / d theta_mu
         self.actor_optimizer.step()
         self.actor_target.theta.lerp_(self.actor.theta, config.polyak)

@@ -130,7 +130,7 @@ BAD = {
     "lr_final": [(0.0, "a number in (0, 1]"), (1.5, "(0, 1]"), (INF, "(0, 1]")],
     "eval_every": [(0, "an integer >= 1"), (2.5, "an integer"), (None, "an integer")],
     "repair_training": [(1, "true or false"), ("yes", "true or false"), (None, "true or false")],
-    "action_l2": [(-1.0, "a finite number >= 0"), (NAN, ">= 0"), ("1", ">= 0")],
+    "action_l2": [(-1.0, "a finite number >= 0 or None"), (NAN, ">= 0"), ("1", ">= 0")],
     "learning_starts": [(-1, "an integer >= 0"), (1.5, "an integer >= 0"), (None, "an integer")],
     "buffer_size": [(0, "an integer >= 1"), (1e6, "an integer >= 1")],
     "seed": [

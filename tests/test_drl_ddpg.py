@@ -112,7 +112,9 @@ def sb3_parameters(model: TwoRateDDPG) -> list[torch.Tensor]:
 
 def test_lean_update_is_sb3s_ddpg_train_step():
     env = UavCacheEnv(Scenario.preset("reference", T=5.0))
-    config = DRLConfig(net_arch=(24, 16), batch_size=B, actor_lr=1e-3, critic_lr=1e-2, polyak=0.1, gamma=0.9)
+    config = DRLConfig(
+        net_arch=(24, 16), batch_size=B, actor_lr=1e-3, critic_lr=1e-2, polyak=0.1, gamma=0.9, action_l2=0.0
+    )  # action_l2 0: SB3's actor loss
     agent = LeanDDPG(OBS, ACT, config, capacity=40)
     rng = np.random.default_rng(0)
     for _ in range(4):
@@ -211,3 +213,4 @@ def test_action_l2_adds_its_gradient_to_the_actor_loss():
         torch.testing.assert_close(gb, lin.bias.grad, rtol=1e-4, atol=1e-6)
     with pytest.raises(DrlConfigError, match="action_l2"):
         DRLConfig(agent="sb3", action_l2=0.1)
+    assert DRLConfig().actor_penalty == 100.0 and DRLConfig(agent="sb3").actor_penalty == 0.0
