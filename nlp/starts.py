@@ -30,8 +30,11 @@ from skycache.solution import Solution
 
 SPEED_FRACTION = 1.0 - 1e-6
 """Generated paths fly at this fraction of Vmax, strictly inside (29f)."""
-TWO_PHASE_DWELL = (0.05, 0.15, 0.3, 0.45, 0.6)
-"""Fractions of the horizon spent over the BS by the ``two-phase`` starts (the first ``two_phase`` of them)."""
+TWO_PHASE_DWELL = (0.15, 0.05, 0.3, 0.45, 0.6)
+"""Fractions of the horizon spent over the BS by the ``two-phase`` starts (the first ``two_phase`` of them,
+in this order: 15 % gave the best point most often, docs/nlp.md "Start order")."""
+HOVER_FIRST = 0.25
+"""The ``hover`` starts run nearest this fraction of the way from Ws to Wd first (docs/nlp.md "Start order")."""
 
 
 def stop_path(sc: Scenario, stops: list[np.ndarray], dwell: list[int]) -> np.ndarray | None:
@@ -93,42 +96,50 @@ def start_powers(scheme: Scheme, N: int, names: tuple[str, ...]) -> list[tuple[s
 
 
 def generated_paths(scheme: Scheme, m: int, config: NLPConfig) -> list[tuple[str, np.ndarray]]:
-    """``(kind, q (N+1, 3))`` of UAV ``m``'s generated starts, in the order of ``config.kinds``."""
+    """``(kind, q (N+1, 3))`` of UAV ``m``'s generated starts, the families taking turns: the first path
+    of each kind in the order of ``config.kinds``, then the second of each, and so on (so that the
+    stall rule reaches every family early; docs/nlp.md "Start order")."""
+    families = [[p for p in _family(scheme, m, config, kind) if p[1] is not None] for kind in config.kinds]
+    turns = itertools.zip_longest(*families)
+    return [path for turn in turns for path in turn if path is not None]
+
+
+def _family(scheme: Scheme, m: int, config: NLPConfig, kind: str) -> list[tuple[str, np.ndarray | None]]:
+    """The paths of one start ``kind`` of UAV ``m`` (None where the horizon cannot reach a stop)."""
     sc, one = scheme.scenario, scheme.scenario.uav(m)
     N = sc.N
     Ws, Wd = anchor_points(scheme)
     rng = np.random.default_rng([config.seed, m])
     out: list[tuple[str, np.ndarray | None]] = []
-    for kind in config.kinds:
-        if kind == "initial":
-            q = Solution.initial(sc).q[m]
-            if scheme.altitude is not None:
-                q = q.copy()
-                q[:, 2] = scheme.altitude
-            out.append((kind, q))
-        elif kind == "line":
-            out.append(
-                (
-                    kind,
-                    one.qI_array[0]
-                    + np.linspace(0.0, 1.0, N + 1)[:, None] * (one.qF_array[0] - one.qI_array[0]),
-                )
+    if kind == "initial":
+        q = Solution.initial(sc).q[m]
+        if scheme.altitude is not None:
+            q = q.copy()
+            q[:, 2] = scheme.altitude
+        out.append((kind, q))
+    elif kind == "line":
+        out.append(
+            (
+                kind,
+                one.qI_array[0] + np.linspace(0.0, 1.0, N + 1)[:, None] * (one.qF_array[0] - one.qI_array[0]),
             )
-        elif kind == "hover":
-            for f in np.linspace(0.0, 1.0, config.hover_points) if config.hover_points > 1 else [1.0]:
-                out.append((kind, stop_path(one, [Ws + f * (Wd - Ws)], [])))
-        elif kind == "two-phase":
-            for frac in (
-                TWO_PHASE_DWELL[: config.two_phase]
-                if config.two_phase <= len(TWO_PHASE_DWELL)
-                else np.linspace(0.05, 0.6, config.two_phase)
-            ):
-                out.append((kind, stop_path(one, [Ws, Wd], [max(1, round(frac * N))])))
-        elif kind == "random":
-            lo, hi = np.asarray(sc.box_lo, dtype=float), np.asarray(sc.box_hi, dtype=float)
-            for _ in range(config.random_starts):
-                p = rng.uniform(lo, hi)
-                if scheme.altitude is not None:
-                    p[2] = scheme.altitude
-                out.append((kind, stop_path(one, [p], [])))
-    return [(kind, q) for kind, q in out if q is not None]
+        )
+    elif kind == "hover":
+        fractions = np.linspace(0.0, 1.0, config.hover_points) if config.hover_points > 1 else np.array([1.0])
+        for f in sorted(fractions, key=lambda f: (abs(f - HOVER_FIRST), f)):
+            out.append((kind, stop_path(one, [Ws + f * (Wd - Ws)], [])))
+    elif kind == "two-phase":
+        for frac in (
+            TWO_PHASE_DWELL[: config.two_phase]
+            if config.two_phase <= len(TWO_PHASE_DWELL)
+            else np.linspace(0.05, 0.6, config.two_phase)
+        ):
+            out.append((kind, stop_path(one, [Ws, Wd], [max(1, round(frac * N))])))
+    elif kind == "random":
+        lo, hi = np.asarray(sc.box_lo, dtype=float), np.asarray(sc.box_hi, dtype=float)
+        for _ in range(config.random_starts):
+            p = rng.uniform(lo, hi)
+            if scheme.altitude is not None:
+                p[2] = scheme.altitude
+            out.append((kind, stop_path(one, [p], [])))
+    return out

@@ -12,7 +12,7 @@ from skycache.nlp import NLPConfig, polish, run_nlp, solve
 from skycache.nlp.config import FORMULATIONS
 from skycache.nlp.model import HOVER_EPS, MBIT, MJ, Layout, build_solver, p1_function, parameter_values
 from skycache.nlp.solver import start_points
-from skycache.nlp.starts import generated_paths, stop_path
+from skycache.nlp.starts import anchor_points, generated_paths, stop_path
 from skycache.nlp.tau_lp import tau_lp
 from skycache.nlp.uav import UAVProblem
 from skycache.scenario import Scenario
@@ -367,14 +367,38 @@ def test_the_barrier_start_keeps_the_start_that_reaches_the_t40_optimum():
     scheme = make_scheme(Scenario.preset("reference", T=40.0), "com")
     found = {}
     for mu_init in (NLPConfig().mu_init, 0.1):
-        config = NLPConfig(kinds=("two-phase",), two_phase=2, powers=("pu-max",), mu_init=mu_init)
+        config = NLPConfig(kinds=("two-phase",), two_phase=1, powers=("pu-max",), mu_init=mu_init)
         problem = UAVProblem(scheme, 0, config)
-        kind, start = start_points(scheme, 0, config, problem, [])[1]
+        kind, start = start_points(scheme, 0, config, problem, [])[0]
         point, _ = problem.repaired(problem.nlp(start)[0])
         assert kind == "two-phase/pu-max" and point.feasible
         found[mu_init] = point.F * 1e-6
     assert found[NLPConfig().mu_init] >= 331.2968 * (1 - 1e-6)
     assert found[0.1] < found[NLPConfig().mu_init] - 0.1
+
+
+def test_the_start_families_take_turns_and_the_best_ones_come_first(scenario):
+    """Paths in turns over the kinds (each family reaches the stall rule early), the 15 %-dwell
+    two-phase path and the hover point a quarter of the way from Ws to Wd first (docs/nlp.md)."""
+    scheme = make_scheme(scenario, "com")
+    config = NLPConfig(kinds=("two-phase", "hover", "line"), two_phase=2, hover_points=5)
+    paths = generated_paths(scheme, 0, config)
+    assert [k for k, _ in paths] == ["two-phase", "hover", "line", "two-phase", "hover", *["hover"] * 3]
+    for kind in config.kinds:  # each family keeps its own order
+        alone = generated_paths(scheme, 0, NLPConfig(kinds=(kind,), two_phase=2, hover_points=5))
+        mine = [q for k, q in paths if k == kind]
+        assert len(mine) == len(alone) and all(
+            np.array_equal(a, q) for a, (_, q) in zip(mine, alone, strict=True)
+        )
+    Ws, Wd = anchor_points(scheme)
+    N = scenario.N
+    first_tp, second_tp = (q for k, q in paths if k == "two-phase")
+    assert [int(np.all(np.isclose(q, Ws), axis=1).sum()) for q in (first_tp, second_tp)] == [
+        max(1, round(0.15 * N)) + 1,  # the slot that reaches Ws, then the dwell
+        max(1, round(0.05 * N)) + 1,
+    ]
+    hover = next(q for k, q in paths if k == "hover")
+    assert np.all(np.isclose(hover, Ws + 0.25 * (Wd - Ws)), axis=1).sum() > N // 2
 
 
 def test_every_path_is_started_with_every_power_split(scenario):
