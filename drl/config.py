@@ -97,7 +97,7 @@ class DRLConfig:
                               between (0.2 with noise_sigma 0.1: 0.1 -> 0.02, exploitation late in training)
     lr_final : float in (0, 1]  learning rates of the last episode as a fraction of actor_lr and critic_lr;
                               linear in between (1: the paper's constant rates)
-    action_l2 : float >= 0 | None  weight of ``mean(mu(s)^2)`` in the actor loss (the lean agent's; 0 is SB3's
+    action_l2 : float | None >= 0  weight of ``mean(mu(s)^2)`` in the actor loss (the lean agent's; 0 is SB3's
                               DDPG loss); None: 100 for agent lean (keeps the actor off tanh saturation,
                               docs/drl.md), 0 for sb3 (which takes no other value)
     repair_training : bool    end every training episode with the exact tau LP too (drl.safety.repair_tau):
