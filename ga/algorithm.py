@@ -147,7 +147,8 @@ def solve_batch(
                 total = float(best[r.pops].sum())
                 if i not in stopped and total > gain_ref[i] + config.stall_rtol * abs(gain_ref[i]):
                     last_gain[i], gain_ref[i] = gen, total
-                history[i].append(total if i not in stopped else history[i][-1])
+                if i not in stopped:  # a frozen run's history ends where it stopped, as its separate run's
+                    history[i].append(total)
                 if (
                     i not in stopped
                     and config.stall_generations is not None

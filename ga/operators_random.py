@@ -34,12 +34,18 @@ def unit(state: np.ndarray) -> np.ndarray:
 def sample_normals(seeds: np.ndarray, generation: int, I: int, G: int) -> np.ndarray:
     """Standard normal numbers ``z (B, I, G)`` of one generation, as the device engines draw them.
 
-    Sample i of population b has the stream ``s = rand_init(seed_b, generation I + i)``; gene g hashes
-    ``t = rand_init(s, g)`` and advances it twice, ``u1 = randf``, ``u2 = randf``; Box-Muller in a fixed
-    order, ``z = sqrt(-2 ln(1 - u1)) cos(2 pi u2)`` (``1 - u1`` lies in (0, 1], so the log is finite).
+    Sample i of population b has the stream ``s = rand_init(seed_b, generation I + i)``; the gene pair
+    k (genes 2k and 2k + 1) hashes ``t = rand_init(s, k)`` and advances it twice, ``u1 = randf``,
+    ``u2 = randf``; Box-Muller with both outputs, ``r = sqrt(-2 ln(1 - u1))`` (``1 - u1`` lies in (0, 1],
+    so the log is finite), ``z_2k = r cos(2 pi u2)``, ``z_2k+1 = r sin(2 pi u2)`` (independent standard
+    normals; an odd G drops the last sine). One log, one square root, one hash chain and one angle per
+    two genes.
     """
+    P = (G + 1) // 2
     s = rand_init(np.asarray(seeds, dtype=np.int64)[:, None], generation * I + np.arange(I)[None, :])
-    t = rand_init(s.astype(np.int64)[..., None], np.arange(G)[None, None, :])
+    t = rand_init(s.astype(np.int64)[..., None], np.arange(P)[None, None, :])
     a = rand_pcg(t)
     u1, u2 = unit(a), unit(rand_pcg(a))
-    return np.sqrt(-2.0 * np.log(1.0 - u1)) * np.cos(TWO_PI * u2)
+    r, angle = np.sqrt(-2.0 * np.log(1.0 - u1)), TWO_PI * u2
+    z = np.stack([r * np.cos(angle), r * np.sin(angle)], axis=-1)
+    return z.reshape(*z.shape[:-2], 2 * P)[..., :G]

@@ -28,6 +28,7 @@ f32_2d = ti.types.ndarray(dtype=ti.f32, ndim=2)
 f32_3d = ti.types.ndarray(dtype=ti.f32, ndim=3)
 i32_1d = ti.types.ndarray(dtype=ti.i32, ndim=1)
 i32_2d = ti.types.ndarray(dtype=ti.i32, ndim=2)
+vec2 = ti.math.vec2
 vec3 = ti.math.vec3
 slot_vec = ti.types.vector(SLOT_TERMS, ti.f32)
 row_vec = ti.types.vector(6, ti.f32)
@@ -668,13 +669,24 @@ def paper_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
 
 # ---------------------------------------------------------------------- sep-CMA-ES (ga.operators_cma)
 @ti.func
-def standard_normal(s: ti.u32, g: ti.i32) -> ti.f32:
-    """The N(0, 1) number of gene g of a sample's stream ``s`` (:func:`ga.warp_engine.standard_normal`)."""
-    t = rand_pcg(rand_init(ti.cast(s, ti.i32), g))
+def normal_pair(s: ti.u32, k: ti.i32) -> vec2:
+    """The N(0, 1) numbers of genes 2k and 2k + 1 of a sample's stream ``s`` (Box-Muller with both
+    outputs, :func:`ga.warp_engine.normal_pair`)."""
+    t = rand_pcg(rand_init(ti.cast(s, ti.i32), k))
     u1 = unit(t)
     t = rand_pcg(t)
     u2 = unit(t)
-    return ti.sqrt(-2.0 * ti.log(1.0 - u1)) * ti.cos(2.0 * math.pi * u2)
+    a = 2.0 * math.pi * u2
+    return ti.sqrt(-2.0 * ti.log(1.0 - u1)) * vec2(ti.cos(a), ti.sin(a))
+
+
+@ti.func
+def sampled_gene(m: ti.f32, sd: ti.f32, evolved: ti.i32, z: ti.f32) -> ti.f32:
+    """``clip(m + sd z, 0, 1)`` for an evolved gene, else ``m`` (:func:`ga.operators_cma.sample`)."""
+    v = m
+    if evolved != 0:
+        v = ti.min(ti.max(m + sd * z, 0.0), 1.0)
+    return v
 
 
 @ti.func
@@ -793,11 +805,12 @@ def buffered_key(slots: ti.template(), b: ti.i32, off: ti.i32, N: ti.i32, c: Pop
 @functools.cache
 def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
     """The sep-CMA-ES kernel (:func:`ga.warp_engine.cma_kernel`) for ``lanes`` threads per population
-    (1: the CPU path; else a block per population, lanes over (sample, gene), (row, slot), candidates and
+    (1: the CPU path; else a block per population, lanes over (sample, gene pair), (row, slot), candidates and
     genes, barriers between phases, ``||p_sigma||`` reduced over the lanes' partial sums in ``red``);
     ``merge`` (one lane) or rank sort."""
     mu = I // 2
     I2 = 2 * I
+    P = (G + 1) // 2
     items = chunk * N
     chunks = -(-I // chunk)
     serial = lanes == 1
@@ -886,16 +899,19 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
                         if g < G:
                             sd[b, g] = sg * ti.sqrt(C[b, g])
                     barrier()
-                    for r in range((I * G + lanes - 1) // lanes):
+                    for r in range((I * P + lanes - 1) // lanes):  # lanes over (sample, gene pair)
                         e = r * lanes + lane
-                        if e < I * G:
-                            i = e // G
-                            g = e - i * G
-                            v = mean[b, g]
-                            if mask[g] != 0:
-                                st = rand_init(seeds[b], gen * I + i)
-                                v = ti.min(ti.max(v + sd[b, g] * standard_normal(st, g), 0.0), 1.0)
-                            pool[base + s_free[b, i], g] = v
+                        if e < I * P:
+                            i = e // P
+                            g = 2 * (e - i * P)
+                            g1 = ti.min(g + 1, G - 1)
+                            z = vec2(0.0, 0.0)
+                            if mask[g] != 0 or mask[g1] != 0:
+                                z = normal_pair(rand_init(seeds[b], gen * I + i), g // 2)
+                            row = base + s_free[b, i]
+                            pool[row, g] = sampled_gene(mean[b, g], sd[b, g], mask[g], z[0])
+                            if g + 1 < G:
+                                pool[row, g1] = sampled_gene(mean[b, g1], sd[b, g1], mask[g1], z[1])
                     barrier()
                     # 2. the samples' ranking keys: one lane row by row, or per chunk lanes over (row, slot), then rows
                     if ti.static(serial):
@@ -944,6 +960,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
                     barrier()
                     # 4. the update from the mu best samples (:func:`ga.warp_engine.cma_kernel`, step 4)
                     part = 0.0
+                    inv_sg = 1.0 / sg
                     for r in range((G + lanes - 1) // lanes):
                         g = r * lanes + lane
                         if g < G:
@@ -951,7 +968,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
                             acc = 0.0
                             acc2 = 0.0
                             for j in range(mu):
-                                yj = (pool[base + s_free[b, kid[b, j]], g] - m) / sg
+                                yj = (pool[base + s_free[b, kid[b, j]], g] - m) * inv_sg
                                 acc += weights[j] * yj
                                 acc2 += weights[j] * yj * yj
                             p_s = (1.0 - cs) * ps[b, g] + ti.sqrt(cs * (2.0 - cs) * mueff) * acc / ti.sqrt(

@@ -21,8 +21,8 @@ block as one thread) split each phase of a generation, with a block barrier betw
    sorts and a merge, :func:`merge_order`, the same order);
 5. lanes over the I survivor slots: kept ranks become the parents, culled ranks the next children's rows.
 
-sep-CMA-ES (:func:`cma_kernel`, :mod:`ga.operators_cma`): the samples (lanes over (sample, gene); the
-normal numbers of :func:`ga.operators_random.sample_normals`, which the numpy engine draws too), their
+sep-CMA-ES (:func:`cma_kernel`, :mod:`ga.operators_cma`): the samples (lanes over (sample, gene pair);
+the normal numbers of :func:`ga.operators_random.sample_normals`, which the numpy engine draws too), their
 ranking keys (Deb's rules, :func:`row_key`: the fitness kernel's margins, per chunk lanes over (row, slot)),
 the order of the 2I candidates and of the I samples, the update of the mean, both paths, C (lanes over
 genes) and sigma (``||p_sigma||`` by ``wp.tile_sum``), and the I best candidates as the elitist parents.
@@ -632,13 +632,48 @@ def paper_kernel(
 
 # ---------------------------------------------------------------------- sep-CMA-ES (ga.operators_cma)
 @wp.func
-def standard_normal(s: wp.uint32, g: int) -> float:
-    """The N(0, 1) number of gene g of a sample's stream ``s``: ``t = rand_init(s, g)``, two ``randf`` in
-    order, ``sqrt(-2 ln(1 - u1)) cos(2 pi u2)`` (:func:`ga.operators_random.sample_normals`)."""
-    t = wp.rand_init(wp.int32(s), g)
+def normal_pair(s: wp.uint32, k: int) -> wp.vec2:
+    """The N(0, 1) numbers of genes 2k and 2k + 1 of a sample's stream ``s``: ``t = rand_init(s, k)``, two
+    ``randf`` in order, ``r = sqrt(-2 ln(1 - u1))``, ``r (cos 2 pi u2, sin 2 pi u2)`` (Box-Muller with
+    both outputs, :func:`ga.operators_random.sample_normals`; the compiler makes the two one ``sincosf``)."""
+    t = wp.rand_init(wp.int32(s), k)
     u1 = wp.randf(t)
     u2 = wp.randf(t)
-    return wp.sqrt(-2.0 * wp.log(1.0 - u1)) * wp.cos(2.0 * wp.pi * u2)
+    a = 2.0 * wp.pi * u2
+    return wp.sqrt(-2.0 * wp.log(1.0 - u1)) * wp.vec2(wp.cos(a), wp.sin(a))
+
+
+@wp.func
+def sampled_gene(m: float, sd: float, evolved: int, z: float) -> float:
+    """``clip(m + sd z, 0, 1)`` for an evolved gene, else ``m`` (:func:`ga.operators_cma.sample`)."""
+    v = m
+    if evolved != 0:
+        v = wp.clamp(m + sd * z, 0.0, 1.0)
+    return v
+
+
+@wp.func
+def sample_pair(
+    pool: wp.array2d(dtype=float),
+    row: int,
+    s: wp.uint32,
+    k: int,
+    m0: float,
+    m1: float,
+    sd: Any,
+    G: int,
+    mask: wp.array(dtype=wp.int32),
+):
+    """Genes 2k and 2k + 1 (the latter where ``2k + 1 < G``) of the sample in pool row ``row``, from the
+    means ``m0``, ``m1``; one normal pair drawn where either gene is evolved."""
+    g = 2 * k
+    g1 = wp.min(g + 1, G - 1)
+    z = wp.vec2(0.0, 0.0)
+    if mask[g] != 0 or mask[g1] != 0:
+        z = normal_pair(s, k)
+    pool[row, g] = sampled_gene(m0, sd[g], mask[g], z[0])
+    if g + 1 < G:
+        pool[row, g1] = sampled_gene(m1, sd[g1], mask[g1], z[1])
 
 
 @wp.func
@@ -759,10 +794,11 @@ def buffered_key(slots: Any, off: int, N: int, c: Population) -> float:
 def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, replica: int = 0) -> wp.Kernel:
     """The sep-CMA-ES kernel (:mod:`ga.operators_cma`) for I samples per generation, N slots and G genes;
     ``serial``: one lane per population (the CPU: samples and slots walked row by row), else lanes over
-    (sample, gene), (row, slot) in chunks of ``chunk`` rows, candidates and genes, with block reductions
+    (sample, gene pair), (row, slot) in chunks of ``chunk`` rows, candidates and genes, with block reductions
     (``wp.tile_sum``) for ``||p_sigma||``; ``merge`` (one lane) or rank sort. ``replica`` as :func:`paper_kernel`."""
     mu = I // 2
     I2 = 2 * I
+    P = (G + 1) // 2
     items = chunk * N
     chunks = -(-I // chunk)
 
@@ -837,7 +873,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
         rounds_I = (I + bd - 1) // bd
         rounds_G = (G + bd - 1) // bd
         rounds_2I = (I2 + bd - 1) // bd
-        rounds_samples = (I * G + bd - 1) // bd
+        rounds_samples = (I * P + bd - 1) // bd
         rounds_items = (items + bd - 1) // bd
         rounds_rows = (chunk + bd - 1) // bd
         for r in range(rounds_I):
@@ -859,22 +895,18 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
                 for i in range(I):
                     st = wp.rand_init(seeds[b], gen * I + i)
                     row = base + s_free[i]
-                    for g in range(G):
-                        v = mean[b, g]
-                        if mask[g] != 0:
-                            v = wp.clamp(v + sd[g] * standard_normal(st, g), 0.0, 1.0)
-                        pool[row, g] = v
+                    for k2 in range(P):
+                        g1 = wp.min(2 * k2 + 1, G - 1)
+                        sample_pair(pool, row, st, k2, mean[b, 2 * k2], mean[b, g1], sd, G, mask)
             else:
                 for r in range(rounds_samples):
                     e = r * bd + lane
-                    if e < I * G:
-                        i = e // G
-                        g = e - i * G
-                        v = mean[b, g]
-                        if mask[g] != 0:
-                            st = wp.rand_init(seeds[b], gen * I + i)
-                            v = wp.clamp(v + sd[g] * standard_normal(st, g), 0.0, 1.0)
-                        pool[base + s_free[i], g] = v
+                    if e < I * P:
+                        i = e // P
+                        k2 = e - i * P
+                        g1 = wp.min(2 * k2 + 1, G - 1)
+                        st = wp.rand_init(seeds[b], gen * I + i)
+                        sample_pair(pool, base + s_free[i], st, k2, mean[b, 2 * k2], mean[b, g1], sd, G, mask)
             wp.tile_scatter_masked(sq, 0, 0.0, False)
             # 2. the samples' ranking keys: one lane row by row, or per chunk lanes over (row, slot), then rows
             if wp.static(serial):
@@ -923,6 +955,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
                     wp.tile_scatter_masked(kid, wp.min(krank, I - 1), ec - I, e < I2 and ec >= I)
             # 4. the update from the mu best samples: y_w, sum w y^2, m', p_sigma' per gene, ||p_sigma'|| by a
             #    block reduction, h_sigma and sigma' (every lane alike), then p_c' and C' per gene
+            inv_sg = 1.0 / sg
             for r in range(rounds_G):
                 g = r * bd + lane
                 gc = wp.min(g, G - 1)
@@ -930,7 +963,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
                 acc = float(0.0)  # noqa: UP018
                 acc2 = float(0.0)  # noqa: UP018
                 for j in range(mu):
-                    yj = (pool[base + s_free[kid[j]], gc] - m) / sg
+                    yj = (pool[base + s_free[kid[j]], gc] - m) * inv_sg
                     acc += weights[j] * yj
                     acc2 += weights[j] * yj * yj
                 p_s = (1.0 - cs) * ps[b, gc] + wp.sqrt(cs * (2.0 - cs) * mueff) * acc / wp.sqrt(C[b, gc])

@@ -272,7 +272,7 @@ def test_device_sep_cma_is_the_numpy_reference_generation_by_generation(backend,
 
 
 def test_warp_sep_cma_lanes_match_one_lane_per_population(device):
-    """sep-CMA-ES's GPU code path (32 lanes over (sample, gene), (row, slot) in chunks of 7 rows, the rank
+    """sep-CMA-ES's GPU code path (32 lanes over (sample, gene pair), (row, slot) in chunks of 7 rows, the rank
     sorts, genes, the tile_sum of ||p_sigma||) on CPU fibers runs the one-lane path's generations (to float32
     rounding: the block reduction adds in another order)."""
     import warp as wp

@@ -120,6 +120,17 @@ def test_sample_normals_are_standard_normal_and_keyed_by_population_generation_s
     assert abs(np.corrcoef(z[0, :-1].ravel(), z[0, 1:].ravel())[0, 1]) < 0.02
 
 
+def test_sample_normals_use_both_box_muller_outputs():
+    """Genes 2k and 2k + 1 are ``r cos``, ``r sin`` of one draw: independent normals (uncorrelated, and so
+    are their squares), ``r^2`` exponential with mean 2; an odd G drops the last sine only."""
+    z = sample_normals(np.array([3, 9]), 5, 50, 400)
+    a, b = z[..., 0::2].ravel(), z[..., 1::2].ravel()
+    assert abs(np.corrcoef(a, b)[0, 1]) < 0.02 and abs(np.corrcoef(a**2, b**2)[0, 1]) < 0.02
+    r2 = a**2 + b**2
+    assert abs(r2.mean() - 2) < 0.05 and abs(np.mean(r2 > 2 * np.log(2)) - 0.5) < 0.01
+    np.testing.assert_array_equal(sample_normals(np.array([3, 9]), 5, 50, 401)[..., :400], z)
+
+
 # ---------------------------------------------------------------------- sep-CMA-ES
 def test_cma_parameters_match_the_tutorials_defaults():
     """n = 10, lambda = 10 (Hansen 2016 defaults): mu = 5, mueff = 3.1672, cs = 0.2844, chi_n = 3.0847,
