@@ -5,7 +5,9 @@ Every case runs each operator set of its engine: the paper's (Section IV) and se
 every backend (numpy: the float64 reference engine; Warp, Taichi: the device engine, K generations per
 launch, ga.device_engine). ``extra_info`` names backend, device, operators, engine, M, B and
 ms_per_generation. The retired classic device engines are compared in one process by
-``bench/ga_classic_compare.py`` (docs/ga.md); the authors' pure-Python GA is not part of this suite.
+``bench/ga_classic_compare.py`` (docs/ga.md); the authors' pure-Python GA, whose code is not in this
+repository, by ``bench/authors_ga.py --authors PATH`` (and ``test_bench_authors_ga`` below, skipped
+unless ``SKYCACHE_AUTHORS_GA`` names a checkout of it).
 
 * ``test_bench_ga_generation``: one generation at paper scale (I = 100, N = 40, M = 2): crossover,
   mutation, fitness of the I offspring of every UAV population, sort and selection. Timed as
@@ -189,3 +191,32 @@ def test_bench_ga_batch(benchmark, backend_name: str, device: str, seeds: int, o
         )
     )
     assert np.isfinite(ms)
+
+
+AUTHORS_GENERATIONS = 10
+"""Generations of the authors' GA timed by :func:`test_bench_authors_ga` (about 0.2 s each on an idle core)."""
+
+
+def test_bench_authors_ga(benchmark) -> None:
+    """The authors' pure-Python GA (``GA/Genetic_Algorithm.py``, plots removed, ``bench/authors_ga.py``) for
+    :data:`AUTHORS_GENERATIONS` generations at its own sizes (N = 60, I = 100, M = 2): wall and CPU ms
+    per generation in ``extra_info``. Their code is not in this repository: the case skips unless
+    ``SKYCACHE_AUTHORS_GA`` names a checkout of it; ``python bench/authors_ga.py --authors PATH`` times our
+    engines beside it in the same run."""
+    import os
+    from pathlib import Path
+
+    from bench.authors_ga import SCRIPT, authors_generations
+
+    path = os.environ.get("SKYCACHE_AUTHORS_GA")
+    if not path or not (Path(path) / SCRIPT).is_file():
+        pytest.skip(
+            f"SKYCACHE_AUTHORS_GA does not name a checkout of the authors' repository (with {SCRIPT})"
+        )
+    got = benchmark.pedantic(
+        authors_generations, args=(Path(path), AUTHORS_GENERATIONS, 0), rounds=1, iterations=1
+    )
+    benchmark.extra_info.update(
+        implementation="authors' pure Python", I=100, M=2, N=60, operators="paper", **got
+    )
+    assert got["wall_ms"] > 0 and got["cpu_ms"] > 0
