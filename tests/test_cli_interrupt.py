@@ -176,11 +176,12 @@ def solve_reporting(*args, **kwargs):
     # registry.solve(algorithm, scheme, config, backend, device, progress, ...): every call of the
     # solver's progress callback is one line on stderr, then goes on to the CLI's own display
     args = list(args)
-    shown = args[5] if len(args) > 5 else kwargs["progress"]
+    shown = args[5] if len(args) > 5 else kwargs.get("progress")
 
     def progress(done, total, best):
         print(PREFIX, "%d/%d" % (done, total), file=sys.stderr, flush=True)
-        shown(done, total, best)
+        if shown is not None:
+            shown(done, total, best)
 
     if hasattr(shown, "stage"):
         progress.stage = shown.stage
