@@ -102,6 +102,10 @@ ENERGY_PIECES = 256
 """Pieces of ``[0, Vmax dt]`` the flight-energy lower bound of a step range is taken over (:func:`flight_energy_lower`)."""
 PERIODS = 4
 """Cycle lengths the stationary shortcut looks for (:func:`_propagate`)."""
+WIDE = 0.2
+"""Every other refinement halves the chosen cells wider than this share of ``Vmax dt`` across their
+longest axis (compact cells: narrower step ranges; measured tighter at 65 of the 76 ``figures``
+points than always splitting where the score falls most; :func:`uav_bound_dp`)."""
 ITERATIONS = (40, 20)
 """Evaluations of Kelley's search at most: on the initial grid, and after each round of refinement."""
 CHECKPOINTS = (1, 2, 4)
@@ -433,10 +437,10 @@ def cell_path(part: Partition, lam: float, nu, through: bool = False):
     return g, grad, path, const + best_through
 
 
-def refine(part: Partition, lam: float, nu, cells: np.ndarray) -> Partition:
+def refine(part: Partition, lam: float, nu, cells: np.ndarray, wide: float = np.inf) -> Partition:
     """``part`` with each of ``cells`` halved across the axis that lowers its children's bound most
     at slot multiplier ``nu`` (of a sequence, the total's, which most slots carry; the longest axis
-    when no split lowers it);
+    when no split lowers it, or when the cell is wider than ``wide`` [m] along it);
     degenerate cells are kept. Only the new cells' links are computed (they are symmetric)."""
     p = part.p
     nu = float(np.atleast_1d(nu)[-1])
@@ -451,9 +455,8 @@ def refine(part: Partition, lam: float, nu, cells: np.ndarray) -> Partition:
         worst[:, i] = np.maximum(_cell_scores(p, lam, nu, lo, a_hi)[0], _cell_scores(p, lam, nu, b_lo, hi)[0])
     worst[extent <= 1e-7] = np.inf
     gain = _cell_scores(p, lam, nu, lo, hi)[0][:, None] - worst
-    axis = np.where(
-        gain.max(axis=1) > 0, gain.argmax(axis=1), np.where(extent <= 1e-7, -1, extent).argmax(axis=1)
-    )
+    longest = np.where(extent <= 1e-7, -1, extent).argmax(axis=1)
+    axis = np.where((gain.max(axis=1) > 0) & (extent.max(axis=1) <= wide), gain.argmax(axis=1), longest)
     ok = extent[np.arange(len(cells)), axis] > 1e-7
     cells, lo, hi, axis = cells[ok], lo[ok], hi[ok], axis[ok]
     rows = np.arange(len(cells))
@@ -521,8 +524,9 @@ def uav_bound_dp(
     """The DP bound of UAV ``m``: ``{"bound" [bit], "lambda", "nu", "cells", "evaluations", "history"}``.
 
     Kelley's search of the multipliers on the initial grid, then ``rounds`` times: ``ROUND_SPLITS``
-    refinements (the ``batch`` cells with the best paths through them are split) at the best
-    multipliers, and Kelley's search again from them. Stops early when a round lowers the bound by
+    refinements (the ``batch`` cells with the best paths through them are split; every other time
+    those wider than ``WIDE Vmax dt`` across their longest axis) at the best multipliers, and
+    Kelley's search again from them. Stops early when a round lowers the bound by
     less than ``rtol`` (relative) or the partition reaches ``max_cells``. ``bound`` is the smallest g
     evaluated, times :data:`ADMITTED_SLACK`; ``history`` the bound after each round (non-increasing);
     ``nu`` one multiplier per checkpoint (:func:`slot_problem`).
@@ -533,6 +537,7 @@ def uav_bound_dp(
     nu_top = 10.0 * p.nu_scale
     best = kelley(part, (0.5, np.zeros(len(p.checkpoints))), nu_top, iterations[0], KELLEY_RTOL, log)
     history = [best[0]]
+    splits = 0
     for _ in range(rounds):
         for _ in range(ROUND_SPLITS):
             if len(part) + batch > max_cells:
@@ -541,7 +546,9 @@ def uav_bound_dp(
             log.append((g, best[1], best[2], path))
             small = np.max(part.hi - part.lo, axis=1) <= MIN_WIDTH
             order = np.argsort(np.where(small, -np.inf, -through), kind="stable")
-            part = refine(part, best[1], best[2], order[: min(batch, int((~small).sum()))])
+            wide = WIDE * sc.step_max if splits % 2 == 0 else np.inf
+            part = refine(part, best[1], best[2], order[: min(batch, int((~small).sum()))], wide)
+            splits += 1
         new = kelley(part, (best[1], best[2]), nu_top, iterations[1], KELLEY_RTOL, log)
         best = min(new, (min(e[0] for e in log), best[1], best[2], best[3]), key=lambda e: e[0])
         history.append(best[0])

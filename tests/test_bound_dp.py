@@ -336,3 +336,15 @@ def test_an_unwritable_cache_still_gives_the_bound(tmp_path, monkeypatch):
         scheme_bound(scheme, dp_options=CHEAP), scheme_bound(scheme, dp_options=CHEAP, cache=False)
     )
     assert not store_cached("0" * 64, np.ones(2))
+
+
+def test_wide_cells_are_halved_across_their_longest_axis(problem):
+    part = bound_dp.Partition.grid(problem, 8.0)  # cells up to 8 m wide
+    cells = np.arange(len(part))
+    extent = (part.hi - part.lo)[cells]
+    compact = bound_dp.refine(part, 0.3, 1e7, cells, wide=0.0)
+    children = compact.hi[-2 * len(cells) :] - compact.lo[-2 * len(cells) :]
+    longest = extent.argmax(axis=1)
+    halved = np.concatenate([extent, extent])
+    halved[np.arange(2 * len(cells)), np.concatenate([longest, longest])] /= 2
+    np.testing.assert_allclose(children, halved, rtol=1e-12)
