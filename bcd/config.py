@@ -23,6 +23,14 @@ DEFAULT_STARTS = 4
 """Starts per UAV under monotone acceptance when ``starts`` is None: the initial point, ``mid``,
 ``bs-sink`` and ``bs``; three (without ``bs``) missed the best-known result by more than 1 % at two
 points of the ``figures`` experiment, 3D+OP at low P_WPT and 2D+2UAV at T = 30 s (docs/bcd.md)."""
+RUN_ORDER = ("mid", "bs-sink", "bs", "initial", "sink")
+"""The order in which a UAV's structured starts run when ``stall_starts`` is on (user starts after them):
+the start that was best most often first. Over the 74 BCD points of the stored ``figures`` and
+``algorithms`` runs (reports/cpu-2026-12-15) this order with ``stall_starts = 2`` keeps every point's
+result and skips 15 % of the runs; the order ``initial`` first would stop before a better ``bs-sink`` or
+``bs`` (up to 1.2 % lower with ``stall_starts = 1``) or skip nothing (2)."""
+DEFAULT_STALL_STARTS = 2
+"""Default of ``stall_starts``: a UAV takes no further start after two in a row that did not raise its best."""
 PAPER_EPSILON = 1e-4
 """The paper's stopping tolerance of Algorithm 1 (``published.toml``): the default under paper acceptance."""
 MONOTONE_EPSILON = 1e-5
@@ -82,6 +90,11 @@ class BCDConfig:
                                SCA minoriser of ln(1+z) (see docs/bcd.md).
     workers : int | None       >= 1 worker processes over the runs (UAV and start pairs); None = min(runs, cores).
     verbose : int              0 silent, 1 one line per block update, 2 also the solver's log.
+    stall_starts : int | None  >= 1: under monotone acceptance a UAV's starts run in :data:`RUN_ORDER`
+                               and stop after this many in a row that did not raise its best run
+                               (feasible first, then F by more than 1e-6 relative); None = every start,
+                               in the listed order (the authors' initial point first), as under paper
+                               acceptance always. Default :data:`DEFAULT_STALL_STARTS`.
     """
 
     tau_bounds: tuple[float, float] = (0.1, 0.9)
@@ -98,6 +111,7 @@ class BCDConfig:
     power_surrogate: str = "exact"
     workers: int | None = None
     verbose: int = 0
+    stall_starts: int | None = DEFAULT_STALL_STARTS
 
     def __post_init__(self) -> None:
         values = {
@@ -117,6 +131,9 @@ class BCDConfig:
             "power_surrogate": _choice("power_surrogate", self.power_surrogate, POWER_SURROGATES),
             "workers": None if self.workers is None else _integer("workers", self.workers, 1, or_none=True),
             "verbose": _integer("verbose", self.verbose, 0, high=2),
+            "stall_starts": None
+            if self.stall_starts is None
+            else _integer("stall_starts", self.stall_starts, 1, or_none=True),
         }
         for name, value in values.items():
             object.__setattr__(self, name, value)  # frozen: store the coerced value
@@ -138,6 +155,19 @@ class BCDConfig:
         if starts == "structured":
             return STRUCTURED_STARTS
         return STRUCTURED_STARTS[: 1 if starts == "initial" else starts]
+
+    def stall(self) -> int | None:
+        """``stall_starts`` under monotone acceptance; None (every start, as listed) under paper acceptance."""
+        return self.stall_starts if self.acceptance == "monotone" else None
+
+    def run_order(self, names: list[str]) -> list[str]:
+        """The order in which one UAV's starts ``names`` run: as listed without the stall rule
+        (:meth:`stall`), else the structured ones in :data:`RUN_ORDER` and the others (user starts)
+        after them, as listed."""
+        if self.stall() is None:
+            return list(names)
+        rank = {name: k for k, name in enumerate(RUN_ORDER)}
+        return sorted(names, key=lambda n: (rank.get(n, len(RUN_ORDER)), names.index(n)))
 
     def n_workers(self, runs: int) -> int:
         """Worker processes for ``runs`` runs (UAV and start pairs): ``workers`` if given, never above ``runs``.

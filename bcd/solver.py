@@ -2,19 +2,21 @@
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing as mp
 import queue
 import signal
 import time
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 
 import numpy as np
 
 from skycache.arguments import require
 from skycache.bcd.config import BCDConfig
 from skycache.bcd.starts import start_points
-from skycache.bcd.subproblems import ProblemSet
+from skycache.bcd.subproblems import BUILDS, ProblemSet
 from skycache.bcd.uav import UAVOutcome, UAVTask, solve_uav
 from skycache.errors import SolveInterrupted
 from skycache.interrupt import INTERRUPTED, deferred_interrupt
@@ -29,8 +31,14 @@ from skycache.solver_warnings import captured_warnings, merge, summarise
 SUMMED_TIMINGS = ("build_summed", "compile_summed", "solve_summed", "evaluate_summed")
 """Timing keys [s] summed over every run (UAV and start), each timed in the process that ran it: with
 several worker processes their sum exceeds the wall-clock ``loop`` (``docs/files.md``)."""
+STALL_RTOL = 1e-6
+"""The relative gain in F by which a run raises its UAV's best (``BCDConfig.stall_starts``)."""
+CACHE_SIZE = 4
+"""Built problem sets a process keeps (:func:`problem_set`; the least recently used is dropped)."""
 _QUEUE = None  # progress queue of a worker process (set by _init_worker)
-_PROBLEMS: dict[tuple, ProblemSet] = {}  # subproblems of a worker process (its pool lives for one run)
+_PROBLEMS: OrderedDict[tuple, ProblemSet] = OrderedDict()
+"""This process's built and compiled subproblems by :meth:`UAVTask.problem_key`, kept across solves
+(starts, UAVs, sweep points); worker processes forked from this one inherit them."""
 
 
 def run_bcd(
@@ -95,14 +103,17 @@ def solve(
     config = config or BCDConfig()
     sc = scheme.scenario
     points, discarded = start_points(scheme, config, initial, starts)
-    tasks = [
-        UAVTask(scheme, m, *point, config, backend, device, start=name)
-        for m in range(sc.M)
-        for name, point in points[m]
+    runs = [
+        [
+            UAVTask(scheme, m, *point, config, backend, device, start=name)
+            for name, point in _ordered(config, mine)
+        ]
+        for m, mine in enumerate(points)
     ]
-    workers = config.n_workers(len(tasks))
+    n_runs = sum(len(r) for r in runs)
+    workers = config.n_workers(n_runs)
     per_run = config.max_outer * (2 * config.max_inner + 1)  # most block updates of one run
-    total = len(tasks) * per_run
+    total = n_runs * per_run
     best = np.zeros(sc.M)
     done = [0]
 
@@ -114,13 +125,21 @@ def solve(
 
     t_loop = time.perf_counter()
     with deferred_interrupt() as interrupted:
+        problems = problem_set(runs[0][0])
         if workers == 1:
-            problems = tasks[0].problem_set()
-            outcomes = [_solve_uav(task, on_update, problems, interrupted) for task in tasks]
+            warm: dict = {}
+            outcomes = _sequential(runs, config.stall(), on_update, problems, interrupted)
         else:
-            outcomes = _parallel(tasks, workers, on_update, interrupted)
+            warm = _warm_up(runs[0][0], problems) if start_method(device) == "fork" else {}
+            outcomes = _parallel(runs, workers, config.stall(), on_update, interrupted)
     loop_s = time.perf_counter() - t_loop
-    result = _assemble(scheme, outcomes, config, backend, device, workers, discarded)
+    skipped = [
+        {"uav": task.m, "start": task.start}
+        for r in runs
+        for task in r
+        if not any(o.m == task.m and o.start == task.start for o in outcomes)
+    ]
+    result = _assemble(scheme, outcomes, config, backend, device, workers, discarded, warm, skipped)
     result.timings.update(loop=loop_s, total=time.perf_counter() - t_start)
     if result.status == INTERRUPTED:
         raise SolveInterrupted(f"BCD interrupted after {result.iterations} outer iterations", [result])
@@ -129,18 +148,102 @@ def solve(
     return result
 
 
+def problem_set(task: UAVTask) -> ProblemSet:
+    """This process's :class:`ProblemSet` for ``task``'s key (:meth:`UAVTask.problem_key`): built and
+    compiled once, re-used by every later run with that key (other starts, UAVs, scenarios that differ
+    only in Parameter values); the :data:`CACHE_SIZE` most recently used are kept."""
+    key = task.problem_key()
+    if key in _PROBLEMS:
+        _PROBLEMS.move_to_end(key)
+    else:
+        _PROBLEMS[key] = task.problem_set()
+        while len(_PROBLEMS) > CACHE_SIZE:
+            _PROBLEMS.popitem(last=False)
+    return _PROBLEMS[key]
+
+
+def _ordered(config: BCDConfig, points: list[tuple[str, tuple]]) -> list[tuple[str, tuple]]:
+    """One UAV's named starts in the order they run (:meth:`BCDConfig.run_order`)."""
+    by_name = dict(points)
+    return [(name, by_name[name]) for name in config.run_order([n for n, _ in points])]
+
+
+def _pays(run: UAVOutcome, best: UAVOutcome | None) -> bool:
+    """Whether ``run`` raises its UAV's best so far: the first run, feasible over infeasible, else F
+    above ``(1 + STALL_RTOL)`` times the best's."""
+    if best is None:
+        return True
+    if run.feasible != best.feasible:
+        return run.feasible
+    return run.F > best.F * (1.0 + STALL_RTOL) if best.F > 0 else run.F > best.F
+
+
+def counted(done: list[UAVOutcome | None], stall: int | None) -> int | None:
+    """How many of one UAV's runs (in run order; None: not finished) count under the stall rule: the
+    position after which ``stall`` runs in a row did not pay (:func:`_pays`), every run without the
+    rule; None while that depends on a run not finished. A run past that position is not part of the
+    result, so the result is the same whatever the process layout."""
+    best, idle = None, 0
+    for k, run in enumerate(done):
+        if stall is not None and idle >= stall:
+            return k
+        if run is None:
+            return None
+        if _pays(run, best):
+            best, idle = run, 0
+        else:
+            idle += 1
+    return len(done)
+
+
+def _sequential(
+    runs: list[list[UAVTask]],
+    stall: int | None,
+    on_update: Callable[[int, float], None],
+    problems: ProblemSet,
+    interrupted: Callable[[], bool],
+) -> list[UAVOutcome]:
+    """Each UAV's runs one after the other in this process until the stall rule stops them (after
+    Ctrl-C only a UAV's first run, which then returns its start point)."""
+    outcomes = []
+    for tasks in runs:
+        done: list[UAVOutcome | None] = [None] * len(tasks)
+        for k, task in enumerate(tasks):
+            if counted(done, stall) is not None or (k and interrupted()):
+                break
+            done[k] = _solve_uav(task, on_update, problems, interrupted)
+        outcomes += [o for o in done if o is not None][: counted(done, stall) or None]
+    return outcomes
+
+
+def _warm_up(task: UAVTask, problems: ProblemSet) -> dict:
+    """Build and compile ``task``'s subproblems in this process before the worker processes fork from
+    it (they inherit them, so none compiles its own): one outer iteration of one inner iteration from
+    the task's start, whose result is not used. Returns the builds and the build and compile seconds
+    it took, ``{}`` when the set was compiled already (by an earlier solve in this process)."""
+    trajectory = problems.built.get("trajectory")
+    if trajectory is not None and trajectory.solves:
+        return {}
+    builds0, timing0 = dict(BUILDS), problems.timing()
+    once = dataclasses.replace(
+        task, config=dataclasses.replace(task.config, max_outer=1, max_inner=1, verbose=0)
+    )
+    solve_uav(once, None, problems)
+    timing = {
+        kind: {k: t[k] - timing0.get(kind, {}).get(k, 0.0) for k in ("build_s", "compile_s")}
+        for kind, t in problems.timing().items()
+    }
+    return {"builds": {k: BUILDS[k] - builds0.get(k, 0) for k in BUILDS}, "timings": timing}
+
+
 def _init_worker(q: mp.Queue) -> None:
     global _QUEUE
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's: it ends the workers
     _QUEUE = q
-    _PROBLEMS.clear()
 
 
 def _worker(task: UAVTask) -> UAVOutcome:
-    key = task.problem_key()
-    if key not in _PROBLEMS:
-        _PROBLEMS[key] = task.problem_set()
-    return _solve_uav(task, lambda m, F: _QUEUE.put((m, F)), _PROBLEMS[key])
+    return _solve_uav(task, lambda m, F: _QUEUE.put((m, F)), problem_set(task))
 
 
 def _solve_uav(
@@ -164,49 +267,91 @@ def start_method(device: str) -> str:
 
 
 def _parallel(
-    tasks: list[UAVTask],
+    runs: list[list[UAVTask]],
     workers: int,
+    stall: int | None,
     on_update: Callable[[int, float], None],
     interrupted: Callable[[], bool],
 ) -> list[UAVOutcome]:
-    """Run :func:`solve_uav` per UAV in ``workers`` processes, relaying progress through a queue.
+    """Run :func:`solve_uav` over ``workers`` processes, relaying progress through a queue.
 
-    After Ctrl-C (``interrupted()``) the workers are terminated; the finished tasks keep their
-    outcomes, the others their start point (:func:`solve_uav` stopped before its first iteration).
+    A free worker takes the next start of the UAV with the fewest runs in flight whose stall rule
+    (:func:`counted`) is still open, so the workers stay busy while every UAV's runs are decided in
+    run order; a run submitted past its UAV's stop is cancelled, or its result left out. After
+    Ctrl-C (``interrupted()``) the workers are terminated; the finished runs keep their outcomes,
+    those in flight (and a UAV's first run) their start point.
     """
-    ctx = mp.get_context(start_method(tasks[0].device))
+    ctx = mp.get_context(start_method(runs[0][0].device))
     q: mp.Queue = ctx.Queue()
+    done: list[list[UAVOutcome | None]] = [[None] * len(tasks) for tasks in runs]
+    nxt = [0] * len(runs)
+    futures: dict[Future, tuple[int, int]] = {}
+
+    def relay() -> None:
+        while True:
+            try:
+                on_update(*q.get_nowait())
+            except queue.Empty:
+                return
+
     with ProcessPoolExecutor(
         max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(q,)
     ) as pool:
-        futures = [pool.submit(_worker, task) for task in tasks]
-        while not all(f.done() for f in futures) and not interrupted():
-            try:
-                on_update(*q.get(timeout=0.05))
-            except queue.Empty:
-                pass
+
+        def submit() -> None:
+            while len(futures) < workers:
+                open_ = [
+                    m
+                    for m, tasks in enumerate(runs)
+                    if nxt[m] < len(tasks) and counted(done[m], stall) is None
+                ]
+                if not open_:
+                    return
+                flying = [m for m, _ in futures.values()]
+                m = min(open_, key=lambda m: (flying.count(m), nxt[m], m))
+                futures[pool.submit(_worker, runs[m][nxt[m]])] = (m, nxt[m])
+                nxt[m] += 1
+
+        submit()
+        while futures and not interrupted():
+            finished, _ = wait(list(futures), timeout=0.05, return_when=FIRST_COMPLETED)
+            relay()
+            for f in finished:
+                m, k = futures.pop(f)
+                done[m][k] = f.result()
+            for f, (m, k) in list(futures.items()):
+                stop = counted(done[m], stall)
+                if stop is not None and k >= stop and f.cancel():
+                    del futures[f]
+            submit()
         if interrupted():
-            return _cut(pool, tasks, futures)
-        outcomes = [f.result() for f in futures]
-    while True:
-        try:
-            on_update(*q.get_nowait())
-        except queue.Empty:
-            break
-    return outcomes
+            return _cut(pool, runs, done, futures)
+    relay()
+    return [o for d in done for o in d[: counted(d, stall)]]
 
 
-def _cut(pool: ProcessPoolExecutor, tasks: list[UAVTask], futures: list[Future]) -> list[UAVOutcome]:
-    """The outcomes after Ctrl-C: the finished futures' and, for the others, the start point; the
-    workers are terminated (what ``ProcessPoolExecutor.terminate_workers`` of Python 3.14 does; the
-    pool then marks the other futures broken: cancelling them first races with that on Python 3.11)."""
-    outcomes = [f.result() if f.done() else None for f in futures]
+def _cut(
+    pool: ProcessPoolExecutor,
+    runs: list[list[UAVTask]],
+    done: list[list[UAVOutcome | None]],
+    futures: dict[Future, tuple[int, int]],
+) -> list[UAVOutcome]:
+    """The outcomes after Ctrl-C: the finished runs' and, for the runs in flight and a UAV's first run,
+    the start point; the workers are terminated (what ``ProcessPoolExecutor.terminate_workers`` of
+    Python 3.14 does; the pool then marks the other futures broken: cancelling them first races with
+    that on Python 3.11)."""
+    for f, (m, k) in futures.items():
+        if f.done() and not f.cancelled() and f.exception() is None:
+            done[m][k] = f.result()
     for process in list(pool._processes.values()):
         process.terminate()
-    problems = tasks[0].problem_set()
+    problems = problem_set(runs[0][0])
+    pending = set(futures.values())
     return [
         o if o is not None else solve_uav(task, None, problems, lambda: True)
-        for o, task in zip(outcomes, tasks)
+        for m, tasks in enumerate(runs)
+        for k, (task, o) in enumerate(zip(tasks, done[m]))
+        if o is not None or (m, k) in pending or k == 0
     ]
 
 
@@ -229,8 +374,14 @@ def _assemble(
     device: str,
     workers: int,
     discarded: list[dict],
+    warm: dict | None = None,
+    skipped: list[dict] | None = None,
 ) -> SolveResult:
-    """Keep the best run per UAV and stack the UAVs' incumbents into one :class:`SolveResult`."""
+    """Keep the best run per UAV and stack the UAVs' incumbents into one :class:`SolveResult`.
+
+    ``warm`` (:func:`_warm_up`) adds the builds and the build and compile seconds of the warm-up;
+    ``skipped`` lists the starts the stall rule left out (``info["starts_skipped"]``)."""
+    warm = warm or {}
     M = scheme.scenario.M
     runs = [[o for o in outcomes if o.m == m] for m in range(M)]
     chosen = [best_run(r) for r in runs]
@@ -245,6 +396,11 @@ def _assemble(
     history = np.sum([np.concatenate([h, np.full(K - len(h), h[-1])]) for h in histories], axis=0)
     timings: dict[str, float] = dict.fromkeys(SUMMED_TIMINGS, 0.0)
     subproblems: dict[str, dict[str, float]] = {}
+    for kind, t in warm.get("timings", {}).items():
+        agg = subproblems.setdefault(kind, {"build_s": 0.0, "compile_s": 0.0, "solve_s": 0.0, "solves": 0})
+        for k, v in t.items():
+            agg[k] += v
+            timings[f"{k.removesuffix('_s')}_summed"] += v
     for o in outcomes:
         for kind, t in o.timings.items():
             agg = subproblems.setdefault(
@@ -266,7 +422,7 @@ def _assemble(
             (s for s in ("solver_failed", "infeasible", "max_iterations") if s in statuses), "converged"
         )
     )
-    builds: dict[str, int] = {}
+    builds: dict[str, int] = dict(warm.get("builds", {}))
     for o in outcomes:
         for k, v in o.builds.items():
             builds[k] = builds.get(k, 0) + v
@@ -295,6 +451,7 @@ def _assemble(
             for r in runs
         ],
         "starts_discarded": discarded,
+        "starts_skipped": skipped or [],
         "failures": [f for o in outcomes for f in o.failures],
         "builds": builds,
         "subproblems": subproblems,

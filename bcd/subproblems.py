@@ -285,6 +285,37 @@ def build_tau_lp(sc: Scenario) -> Subproblem:
     return _finish("tau_lp", t0, cp.Problem(cp.Maximize(Rd_dt @ tau), cons), {"tau": tau})
 
 
+BUILT_FROM = (
+    "N",
+    "dt",
+    "Vmax",
+    "E0",
+    "P0",
+    "P1",
+    "k1",
+    "k2",
+    "k3",
+    "flight_energy_scale",
+    "alpha",
+    "Ws",
+    "Wd",
+    "box_lo",
+    "box_hi",
+    "P_max",
+    "Pu_max",
+    "Ps_max",
+)
+"""The scenario values the three builders write into the problems as constants (everything else, S,
+c_r, P_WPT, the channel and the end points among them, enters as Parameter values): scenarios equal
+in these share one built and compiled :class:`ProblemSet` (tested against the builders' source)."""
+
+
+def problem_key(sc: Scenario, altitude: float | None, surrogate: str) -> tuple:
+    """What the built subproblems of scenario ``sc`` depend on: its :data:`BUILT_FROM` values, the
+    scheme's fixed altitude and the power surrogate."""
+    return (tuple((name, getattr(sc, name)) for name in BUILT_FROM), altitude, surrogate)
+
+
 class ProblemSet:
     """The subproblems of one run, each built on first use and then shared by every UAV solved in this process.
 

@@ -37,7 +37,7 @@ import numpy as np
 from skycache.bcd.coefficients import MW, power_values, trajectory_values
 from skycache.bcd.config import BCDConfig
 from skycache.bcd.dts import dts_closed_form, solve_tau_lp
-from skycache.bcd.subproblems import BUILDS, RATE_MARGIN, ProblemSet
+from skycache.bcd.subproblems import BUILDS, RATE_MARGIN, ProblemSet, problem_key
 from skycache.errors import SolverFailedError
 from skycache.evaluation import GA_HARD
 from skycache.interrupt import INTERRUPTED
@@ -203,8 +203,9 @@ class UAVTask:
         return self.scheme.altitude
 
     def problem_key(self) -> tuple:
-        """What the subproblems depend on: tasks with equal keys share one :class:`ProblemSet`."""
-        return (self.scheme.scenario, self.altitude, self.config.power_surrogate)
+        """What the subproblems depend on (:func:`~skycache.bcd.subproblems.problem_key`): tasks with
+        equal keys share one :class:`ProblemSet`, across UAVs, starts and scenarios (sweep points)."""
+        return problem_key(self.scheme.scenario, self.altitude, self.config.power_surrogate)
 
     def problem_set(self) -> ProblemSet:
         """A new, empty :class:`ProblemSet` for this task's subproblems."""

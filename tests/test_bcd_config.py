@@ -87,6 +87,11 @@ BAD = {
         (1.5, "an integer"),
         ("2", "an integer"),
     ],
+    "stall_starts": [
+        (0, "an integer >= 1 or None"),
+        (True, "an integer >= 1 or None"),
+        (2.0, "an integer"),
+    ],
     "verbose": [
         (3, "an integer in [0, 2]"),
         (-1, "an integer in [0, 2]"),

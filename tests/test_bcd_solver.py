@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import pickle
 
 import cvxpy as cp
@@ -73,8 +74,43 @@ def test_timings_split(short_run):
     t = res.timings
     summed = ("build_summed", "compile_summed", "solve_summed", "evaluate_summed")
     assert all(t[k] >= 0 for k in (*summed, "loop", "total"))
-    assert t["compile_summed"] > 0 and res.info["subproblems"]["trajectory"]["compile_s"] > 0
     assert t["total"] >= t["loop"]  # wall clock; the summed ones may exceed it with worker processes
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_subproblems_are_compiled_once_per_process_and_reused_across_sweep_points(workers):
+    """The first solve of a key compiles (in this process, before workers fork from it); a second
+    scenario that differs only in Parameter values (S, P_WPT, c_r) re-uses the compiled problems and
+    gives bit for bit the result of a solve with freshly built ones."""
+    from skycache.bcd import solver
+
+    config = BCDConfig(workers=workers, max_outer=2, max_inner=3)
+    sc = Scenario.preset("reference", T=5.0, S=10e6, Vmax=18.25 + 0.5 * workers)  # a key no other test builds
+    first = run_bcd(sc, config)
+    assert first.info["builds"]["trajectory"] == 1 and first.timings["compile_summed"] > 0
+    assert first.info["subproblems"]["trajectory"]["compile_s"] > 0
+    point = sc.replace(S=12e6, P_WPT=5e3, c_r=0.5)
+    reused = run_bcd(point, config)
+    assert sum(reused.info["builds"].values()) == 0 and reused.timings["compile_summed"] == 0.0
+    solver._PROBLEMS.clear()
+    fresh = run_bcd(point, config)
+    assert fresh.info["builds"]["trajectory"] == 1
+    np.testing.assert_array_equal(reused.solution.q, fresh.solution.q)
+    np.testing.assert_array_equal(reused.history, fresh.history)
+    assert reused.total_throughput == fresh.total_throughput
+
+
+def test_the_builders_read_only_the_scenario_values_of_the_problem_key():
+    """Every scenario value the builders write into the problems is part of the key
+    (``BUILT_FROM``); ``step_max`` is ``Vmax dt``."""
+    import inspect
+    import re
+
+    from skycache.bcd import subproblems
+
+    source = inspect.getsource(subproblems)
+    read = set(re.findall(r"\bsc\.([A-Za-z_][A-Za-z_0-9]*)", source))
+    assert read <= {*subproblems.BUILT_FROM, "step_max"}, read - set(subproblems.BUILT_FROM)
 
 
 def test_reference_T20_default_is_within_1_percent_of_the_best_known():
@@ -130,8 +166,11 @@ def test_parallel_workers_give_the_same_result():
 
 def test_starts_share_the_worker_pool():
     """2 UAVs x 4 starts = 8 runs on 2 worker processes; each worker builds its subproblems once."""
-    res = run_bcd(Scenario.preset("reference", T=5.0, S=10e6), BCDConfig(workers=2, max_outer=3, max_inner=4))
-    assert res.info["workers"] == 2 and res.info["builds"]["trajectory"] <= 2
+    res = run_bcd(
+        Scenario.preset("reference", T=5.0, S=10e6),
+        BCDConfig(workers=2, max_outer=3, max_inner=4, stall_starts=None),
+    )
+    assert res.info["workers"] == 2 and res.info["builds"].get("trajectory", 0) <= 1
     assert [[r["start"] for r in runs] for runs in res.info["starts"]] == [
         ["initial", "mid", "bs-sink", "bs"]
     ] * 2
@@ -301,7 +340,10 @@ def test_monotone_dts_block_keeps_the_better_of_theorem1_and_the_lp(both_modes):
 # ---------------------------------------------------------------- multi-start
 @pytest.fixture(scope="module")
 def structured_run():
-    return run_bcd(Scenario.preset("reference", T=10.0, S=20e6), BCDConfig(workers=1, starts="structured"))
+    return run_bcd(
+        Scenario.preset("reference", T=10.0, S=20e6),
+        BCDConfig(workers=1, starts="structured", stall_starts=None),
+    )
 
 
 def test_multi_start_keeps_the_best_start_per_uav(structured_run):
@@ -333,6 +375,50 @@ def test_multi_start_is_at_least_every_single_start(structured_run, both_modes):
     assert np.all(structured_run.evaluation.throughput >= one.evaluation.throughput)
     bs = [next(r["F_mbit"] for r in runs[m] if r["start"] == "bs") for m in range(2)]
     np.testing.assert_array_equal(one.evaluation.throughput / 1e6, bs)
+
+
+def test_starts_stop_when_they_stop_paying(structured_run):
+    """With the stall rule each UAV's starts run in RUN_ORDER and stop after stall_starts runs in a
+    row without a gain; each kept run equals the same start's run without the rule (a run depends on
+    its own inputs only), the result is the best kept run, sequential and parallel agree bit for bit."""
+    from skycache.bcd.config import RUN_ORDER
+
+    sc = structured_run.scenario
+    config = BCDConfig(workers=1, starts="structured", stall_starts=1)
+    res = run_bcd(sc, config)
+    every = {(m, r["start"]): r for m, runs in enumerate(structured_run.info["starts"]) for r in runs}
+    for m, runs in enumerate(res.info["starts"]):
+        names = [r["start"] for r in runs]
+        assert names == list(RUN_ORDER[: len(names)])
+        F = [r["F_mbit"] for r in runs]
+        assert all(b > a for a, b in itertools.pairwise(F[:-1]))  # every run but the last paid
+        if len(runs) < len(RUN_ORDER):
+            assert F[-1] <= max(F[:-1]) * (1 + 1e-6)  # the last did not: the UAV stopped
+        assert all(r["F_mbit"] == every[(m, r["start"])]["F_mbit"] for r in runs)
+        assert res.evaluation.throughput[m] / 1e6 == pytest.approx(max(F), rel=1e-12)
+    skipped = {(s["uav"], s["start"]) for s in res.info["starts_skipped"]}
+    assert skipped == {(m, n) for m in range(2) for n in RUN_ORDER} - {
+        (m, r["start"]) for m, runs in enumerate(res.info["starts"]) for r in runs
+    }
+    parallel = run_bcd(sc, dataclasses.replace(config, workers=2))
+    np.testing.assert_array_equal(parallel.solution.q, res.solution.q)
+    assert parallel.info["starts"] == res.info["starts"]
+
+
+def test_counted_is_the_stall_rule():
+    from skycache.bcd.solver import counted
+    from skycache.bcd.uav import UAVOutcome
+
+    def run(F, feasible=True):
+        z = np.zeros(1)
+        return UAVOutcome(0, "x", z, z, z, z, F, feasible, "converged")
+
+    a, b, c = run(1.0), run(2.0), run(1.5)
+    assert counted([a, b, c, None], 1) == 3  # c did not pay: stop after it
+    assert counted([a, c, None], 2) is None  # undecided until the third run is in
+    assert counted([a, run(0.5), run(0.9), b], 2) == 3
+    assert counted([run(5.0, False), a, c], 1) == 3  # feasible over infeasible pays
+    assert counted([a, None, c], None) is None and counted([a, b, c], None) == 3
 
 
 def _structured_solution(sc: Scenario, name: str) -> Solution:

@@ -48,13 +48,15 @@ def test_resolve_does_not_rebuild(one_uav):
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_run_builds_each_problem_once_per_process(workers):
-    """Each kind is built once per run and process (never per iteration, at most once per UAV)."""
+    """Each kind is built once per process and problem key (never per iteration, UAV or start): with
+    worker processes in the parent, before they fork from it."""
     res = run_bcd(
-        Scenario.preset("reference", T=5.0, S=10e6, M=3), BCDConfig(workers=workers, max_outer=3, max_inner=3)
+        Scenario.preset("reference", T=5.0, S=10e6, M=3, Vmax=17.0 + workers),  # keys no other test builds
+        BCDConfig(workers=workers, max_outer=3, max_inner=3),
     )
     b = res.info["builds"]
-    assert b["trajectory"] == workers and b["power"] == workers
-    assert b.get("tau_lp", 0) <= workers
+    assert b["trajectory"] == 1 and b["power"] == 1
+    assert b.get("tau_lp", 0) <= 1
     solves = res.info["subproblems"]["trajectory"]["solves"]
     assert solves >= 2 * 3 and solves == sum(
         1 for t in res.info["trace"] for x in t if x["block"] == "trajectory"
