@@ -30,6 +30,7 @@ i32_1d = ti.types.ndarray(dtype=ti.i32, ndim=1)
 i32_2d = ti.types.ndarray(dtype=ti.i32, ndim=2)
 vec2 = ti.math.vec2
 vec3 = ti.math.vec3
+vec4 = ti.math.vec4
 slot_vec = ti.types.vector(SLOT_TERMS, ti.f32)
 row_vec = ti.types.vector(6, ti.f32)
 key_vec = ti.types.vector(KEY_TERMS, ti.f32)
@@ -696,22 +697,35 @@ def box_margin_at(q: vec3, c: Population) -> ti.f32:
 
 
 @ti.func
-def key_terms(q_prev: vec3, q: vec3, radio: vec3, c: Population) -> key_vec:
-    """One slot's energy, harvest, ``tau Rd``, ``tau Ru`` and slacks of speed, box and bounds
-    (:func:`ga.warp_engine.key_terms`)."""
+def key_physics(q_prev: vec3, q: vec3, radio: vec3, c: Population) -> vec4:
+    """One slot's energy, harvest, ``tau Rd`` and ``tau Ru`` (:func:`ga.warp_engine.key_physics`)."""
     t = radio[0]
     pu = radio[1]
     ps = radio[2]
     d2 = tb.distances(q, c.Ws, c.Wd)
     g_su = tb.path_gain(d2[0], c.alpha)
     g_du = tb.path_gain(d2[1], c.alpha)
-    D = tb.step_lengths(q_prev, q)
-    return key_vec(
-        tb.flight_energy(D, c.fly) + tb.radio_energy(t, c.dt, c.Pb, pu),
+    return vec4(
+        tb.flight_energy(tb.step_lengths(q_prev, q), c.fly) + tb.radio_energy(t, c.dt, c.Pb, pu),
         tb.harvested_energy(t, g_su, c.harvest),
         t * tb.sink_rate(c.B, c.theta, c.eta_w0, c.gain, ps, pu, g_su, g_du),
         t * tb.uplink_rate(c.B, c.theta, ps, g_su),
-        tb.relaxed(D, c.step_max),
+    )
+
+
+@ti.func
+def key_terms(q_prev: vec3, q: vec3, radio: vec3, c: Population) -> key_vec:
+    """One slot's :func:`key_physics` and slacks of speed, box and bounds (:func:`ga.warp_engine.key_terms`)."""
+    t = radio[0]
+    pu = radio[1]
+    ps = radio[2]
+    e = key_physics(q_prev, q, radio, c)
+    return key_vec(
+        e[0],
+        e[1],
+        e[2],
+        e[3],
+        tb.relaxed(tb.step_lengths(q_prev, q), c.step_max),
         box_margin_at(q, c),
         tb.bounds_margin(t, t, pu, pu, ps, ps, pu + ps, c.Pu_lim, c.Ps_lim, c.P_lim),
     )
@@ -777,17 +791,45 @@ def row_key(acc: key_acc, c: Population) -> ti.f32:
 
 @ti.func
 def serial_key(pool: ti.template(), row: ti.i32, N: ti.i32, c: Population) -> ti.f32:
-    """Ranking key of pool row ``row`` by one lane walking its slots (the CPU path)."""
+    """Ranking key of pool row ``row`` by one lane walking its slots (the CPU path): the sums in slot order,
+    the slacks of speed, box and bounds once per row from the row's extremes (:func:`ga.warp_engine.serial_key`:
+    the per-slot slacks' minimum bit for bit)."""
     W = N - 1
-    acc = key_start(c)
+    spent = 0.0
+    gained = c.E0
+    rd = 0.0
+    ru = 0.0
+    m_energy = tb.BIG
+    D_max = 0.0
+    q_min = c.qI
+    q_max = c.qI
+    r_min = vec3(tb.BIG)  # tau, Pu, Ps
+    r_max = vec3(-tb.BIG)
+    sum_max = -tb.BIG
     q_prev = c.qI
     for n in range(N):
         q = c.qF
         if n < W:
             q = decoded_point(pool, row, n, W, c)
-        acc = add_key_slot(acc, key_terms(q_prev, q, decoded_radio(pool, row, n, N, c), c))
+        radio = decoded_radio(pool, row, n, N, c)
+        e = key_physics(q_prev, q, radio, c)
+        spent = spent + e[0]
+        gained = gained + e[1]
+        rd = rd + e[2]
+        ru = ru + e[3]
+        m_energy = ti.min(m_energy, tb.relaxed(spent, gained))
+        D_max = ti.max(D_max, tb.step_lengths(q_prev, q))
+        q_min = ti.min(q_min, q)
+        q_max = ti.max(q_max, q)
+        r_min = ti.min(r_min, radio)
+        r_max = ti.max(r_max, radio)
+        sum_max = ti.max(sum_max, radio[1] + radio[2])
         q_prev = q
-    return row_key(acc, c)
+    bounds = tb.bounds_margin(
+        r_min[0], r_max[0], r_min[1], r_max[1], r_min[2], r_max[2], sum_max, c.Pu_lim, c.Ps_lim, c.P_lim
+    )
+    box = tb.box_margin(q_min, q_max, c.box_lo, c.box_hi)
+    return row_key(key_acc(spent, gained, rd, ru, m_energy, tb.relaxed(D_max, c.step_max), box, bounds), c)
 
 
 @ti.func

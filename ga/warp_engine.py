@@ -684,22 +684,36 @@ def box_margin_at(q: wp.vec3, c: Population) -> float:
 
 
 @wp.func
-def key_terms(q_prev: wp.vec3, q: wp.vec3, radio: wp.vec3, c: Population) -> key_vec:
-    """One slot's flight + radio energy (9), harvest (7), ``tau Rd``, ``tau Ru`` (21)-(22) and its slacks of
-    (29f), the box and the bounds (29e), (29h), each as :func:`kernels.warp_backend.fitness_kernel` divides it."""
+def key_physics(q_prev: wp.vec3, q: wp.vec3, radio: wp.vec3, c: Population) -> wp.vec4:
+    """One slot's flight + radio energy (9), harvest (7), ``tau Rd`` and ``tau Ru`` (21)-(22)."""
     t = radio[0]
     pu = radio[1]
     ps = radio[2]
     d2 = wb.distances(q, c.Ws, c.Wd)
     g_su = wb.path_gain(d2[0], c.alpha)
     g_du = wb.path_gain(d2[1], c.alpha)
-    D = wb.step_lengths(q_prev, q)
-    return key_vec(
-        wb.flight_energy(D, c.fly) + wb.radio_energy(t, c.dt, c.Pb, pu),
+    return wp.vec4(
+        wb.flight_energy(wb.step_lengths(q_prev, q), c.fly) + wb.radio_energy(t, c.dt, c.Pb, pu),
         wb.harvested_energy(t, g_su, c.harvest),
         t * wb.sink_rate(c.B, c.theta, c.eta_w0, c.gain, ps, pu, g_su, g_du),
         t * wb.uplink_rate(c.B, c.theta, ps, g_su),
-        wb.relaxed(D, c.step_max),
+    )
+
+
+@wp.func
+def key_terms(q_prev: wp.vec3, q: wp.vec3, radio: wp.vec3, c: Population) -> key_vec:
+    """One slot's :func:`key_physics` and its slacks of (29f), the box and the bounds (29e), (29h), each as
+    :func:`kernels.warp_backend.fitness_kernel` divides it."""
+    t = radio[0]
+    pu = radio[1]
+    ps = radio[2]
+    e = key_physics(q_prev, q, radio, c)
+    return key_vec(
+        e[0],
+        e[1],
+        e[2],
+        e[3],
+        wb.relaxed(wb.step_lengths(q_prev, q), c.step_max),
         box_margin_at(q, c),
         wb.bounds_margin(t, t, pu, pu, ps, ps, pu + ps, c.Pu_lim, c.Ps_lim, c.P_lim),
     )
@@ -768,17 +782,47 @@ def row_key(acc: key_acc, c: Population) -> float:
 
 @wp.func
 def serial_key(pool: wp.array2d(dtype=float), row: int, N: int, c: Population) -> float:
-    """Ranking key of pool row ``row`` by one lane walking its slots (the CPU path)."""
+    """Ranking key of pool row ``row`` by one lane walking its slots (the CPU path): the sums of
+    :func:`add_key_slot` in slot order, and the slacks of (29f), the box and the bounds once per row from the
+    row's extremes (step length; waypoints, qI and qF included; tau, Pu, Ps, Pu + Ps), as the fitness kernel
+    takes them. Each slack is a monotone rounded function of its quantity, so this is the minimum of
+    :func:`key_terms`' per-slot slacks bit for bit, without their 11 divisions per slot."""
     W = N - 1
-    acc = key_start(c)
+    spent = float(0.0)  # noqa: UP018 (Warp: declared with its type, it changes in a loop)
+    gained = c.E0
+    rd = float(0.0)  # noqa: UP018
+    ru = float(0.0)  # noqa: UP018
+    m_energy = float(wb.BIG)
+    D_max = float(0.0)  # noqa: UP018
+    q_min = c.qI
+    q_max = c.qI
+    r_min = wp.vec3(wb.BIG, wb.BIG, wb.BIG)  # tau, Pu, Ps
+    r_max = wp.vec3(-wb.BIG, -wb.BIG, -wb.BIG)
+    sum_max = float(-wb.BIG)
     q_prev = c.qI
     for n in range(N):
         q = c.qF
         if n < W:
             q = decoded_point(pool, row, n, W, c)
-        acc = add_key_slot(acc, key_terms(q_prev, q, decoded_radio(pool, row, n, N, c), c))
+        radio = decoded_radio(pool, row, n, N, c)
+        e = key_physics(q_prev, q, radio, c)
+        spent = spent + e[0]
+        gained = gained + e[1]
+        rd = rd + e[2]
+        ru = ru + e[3]
+        m_energy = wp.min(m_energy, wb.relaxed(spent, gained))
+        D_max = wp.max(D_max, wb.step_lengths(q_prev, q))
+        q_min = wp.min(q_min, q)
+        q_max = wp.max(q_max, q)
+        r_min = wp.min(r_min, radio)
+        r_max = wp.max(r_max, radio)
+        sum_max = wp.max(sum_max, radio[1] + radio[2])
         q_prev = q
-    return row_key(acc, c)
+    bounds = wb.bounds_margin(
+        r_min[0], r_max[0], r_min[1], r_max[1], r_min[2], r_max[2], sum_max, c.Pu_lim, c.Ps_lim, c.P_lim
+    )
+    box = wb.box_margin(q_min, q_max, c.box_lo, c.box_hi)
+    return row_key(key_acc(spent, gained, rd, ru, m_energy, wb.relaxed(D_max, c.step_max), box, bounds), c)
 
 
 @wp.func
