@@ -5,9 +5,14 @@ Two implementations of the same algorithm and settings (``DRLConfig.agent``): ``
 the same schedule, docs/drl.md) and ``"sb3"`` (:mod:`drl.sb3_agent`: Stable-Baselines3's DDPG). Both train after every episode, one gradient step
 per environment step on average, and both are asked for their greedy action through ``predict``.
 
+Feasibility (issue 27): the environment's safety layer (:mod:`drl.safety`) keeps (29b) and (29d) for
+every action where its backup is feasible; every greedy evaluation (before training and every
+``eval_every`` episodes) and, with ``repair_training``, every training episode ends with the exact tau
+LP; the solver keeps the best feasible episode it sees and never reports less (:func:`choose`).
+
 Timing: ``train`` is the training loop for all episodes (environment steps, re-evaluation of each
-finished episode, gradient steps); ``inference`` is one greedy (noise-free) episode with the
-trained actor, including its final re-evaluation by the kernels.
+finished episode, the greedy evaluations, gradient steps); ``inference`` is one greedy (noise-free)
+episode with the trained actor, including its tau repair and its re-evaluation by the kernels.
 """
 
 from __future__ import annotations
@@ -169,8 +174,10 @@ def solve(
 
     Returns
     -------
-    SolveResult with the greedy episode's Solution, ``history`` = best feasible training-episode
-    throughput [bit] after each episode, ``timings`` {"train", "inference", "total"} [s] and ``info``
+    SolveResult with the reported episode's Solution (:func:`choose`: the kept policy's greedy episode,
+    tau repaired by the exact LP, or a better feasible training episode), status "episodes" if the
+    float64 reference finds it feasible, else "infeasible"; ``history`` = best feasible throughput
+    [bit] seen (training episodes and greedy evaluations) after each episode, ``timings`` {"train", "inference", "total"} [s] and ``info``
     (episodes, steps, gradient_steps, ``steps_per_s`` = steps / train time, ``train_cpu_s`` = CPU time of the training
     process, model_path, greedy return/feasibility, training statistics, settings).
 
