@@ -84,6 +84,10 @@ INITIAL_CELL = 0.25
 """Initial cells are at most this share of ``Vmax dt`` wide along each axis."""
 MAX_CELLS = 500
 """Cells a partition may hold; past it refinement stops (the bound stays valid, only looser)."""
+EXTEND_CELLS = 900
+"""... unless the last round still lowered the bound by :data:`EXTEND_RTOL`: then up to this many."""
+EXTEND_RTOL = 5e-3
+"""A round that lowers the bound by at least this (relative) at :data:`MAX_CELLS` extends the partition."""
 BATCH = 32
 """Cells split per refinement: those with the best paths through them."""
 ROUND_SPLITS = 6
@@ -520,6 +524,7 @@ def uav_bound_dp(
     rounds: int = ROUNDS,
     checkpoints: tuple[int, ...] = CHECKPOINTS,
     iterations: tuple[int, int] = ITERATIONS,
+    extend_cells: int = EXTEND_CELLS,
 ) -> dict:
     """The DP bound of UAV ``m``: ``{"bound" [bit], "lambda", "nu", "cells", "evaluations", "history"}``.
 
@@ -527,7 +532,8 @@ def uav_bound_dp(
     refinements (the ``batch`` cells with the best paths through them are split; every other time
     those wider than ``WIDE Vmax dt`` across their longest axis) at the best multipliers, and
     Kelley's search again from them. Stops early when a round lowers the bound by
-    less than ``rtol`` (relative) or the partition reaches ``max_cells``. ``bound`` is the smallest g
+    less than ``rtol`` (relative) or the partition reaches ``max_cells``; there, if the round
+    lowered it by at least :data:`EXTEND_RTOL`, refinement goes on up to ``extend_cells``. ``bound`` is the smallest g
     evaluated, times :data:`ADMITTED_SLACK`; ``history`` the bound after each round (non-increasing);
     ``nu`` one multiplier per checkpoint (:func:`slot_problem`).
     """
@@ -537,10 +543,10 @@ def uav_bound_dp(
     nu_top = 10.0 * p.nu_scale
     best = kelley(part, (0.5, np.zeros(len(p.checkpoints))), nu_top, iterations[0], KELLEY_RTOL, log)
     history = [best[0]]
-    splits = 0
+    splits, cap = 0, max_cells
     for _ in range(rounds):
         for _ in range(ROUND_SPLITS):
-            if len(part) + batch > max_cells:
+            if len(part) + batch > cap:
                 break
             g, _, path, through = cell_path(part, best[1], best[2], through=True)
             log.append((g, best[1], best[2], path))
@@ -552,8 +558,13 @@ def uav_bound_dp(
         new = kelley(part, (best[1], best[2]), nu_top, iterations[1], KELLEY_RTOL, log)
         best = min(new, (min(e[0] for e in log), best[1], best[2], best[3]), key=lambda e: e[0])
         history.append(best[0])
-        if history[-1] > history[-2] - rtol * abs(history[-2]) or len(part) + batch > max_cells:
+        moved = (history[-2] - history[-1]) / abs(history[-2])
+        if moved < rtol:
             break
+        if len(part) + batch > cap:
+            if cap >= extend_cells or moved < EXTEND_RTOL:
+                break
+            cap = extend_cells
     g_min = min(e[0] for e in log) * ADMITTED_SLACK
     return {
         "bound": g_min,

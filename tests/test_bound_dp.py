@@ -348,3 +348,14 @@ def test_wide_cells_are_halved_across_their_longest_axis(problem):
     halved = np.concatenate([extent, extent])
     halved[np.arange(2 * len(cells)), np.concatenate([longest, longest])] /= 2
     np.testing.assert_allclose(children, halved, rtol=1e-12)
+
+
+def test_a_partition_still_paying_off_at_its_cap_is_extended_and_only_tightens():
+    sc = Scenario.preset("reference", T=10.0)
+    capped = bound_dp.uav_bound_dp(sc, 0, max_cells=200, extend_cells=200)
+    extended = bound_dp.uav_bound_dp(sc, 0, max_cells=200, extend_cells=400)
+    moved = (capped["history"][-2] - capped["history"][-1]) / capped["history"][-2]
+    assert moved >= bound_dp.EXTEND_RTOL  # still paying off at 200 cells
+    assert capped["cells"] <= 200 < extended["cells"] <= 400
+    assert extended["history"][: len(capped["history"])] == capped["history"]  # the same run up to the cap
+    assert extended["bound"] < capped["bound"]
