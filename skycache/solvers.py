@@ -235,8 +235,8 @@ def attach_bound(result: SolveResult, scheme: Scheme, reach: bool = False) -> So
     The bound is :func:`skycache.kernels.bound.scheme_bound` of ``scheme`` (the scheme ``result``
     solved): the cell-DP bound, computed once per scheme and ``reach`` in this process and kept in
     the on-disk bound cache, so a repeated solve of the same scenario reads it back (milliseconds;
-    computing it takes 0.3-1.4 s of CPU per ``figures`` point, 1.2-1.6 s for the reference preset
-    at T = 20 s, M = 2; docs/bound.md). ``info["certificate"]`` =
+    computing it takes 0.2-4.3 s of CPU per ``figures`` point, about 0.7-1.4 s for the reference
+    preset at T = 20 s, M = 2; docs/bound.md). ``info["certificate"]`` =
     ``{"bound_mbit": per-UAV list, "reach", "seconds"}`` keeps it with the result's JSON record
     (the harness stores ``info``).
     """
