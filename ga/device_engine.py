@@ -33,6 +33,7 @@ from skycache.ga.encoding import GeneLayout, decode
 from skycache.ga.engine import Engine
 from skycache.ga.initialisation import Evaluator, initial_population
 from skycache.ga.operators import evolved_mask, kept_ranks
+from skycache.ga.operators_random import turn_table
 from skycache.kernels.numpy_backend import evaluate as reference_evaluate
 
 CMA_STATE = ("mean", "C", "ps", "pc")
@@ -165,14 +166,16 @@ class DeviceEngine(Engine):
         self.be.synchronize()
 
     def allocate_cma(self, mask: np.ndarray) -> None:
-        """The sep-CMA-ES buffers: strategy table and weights (:func:`ga.operators_cma.device_table`), gene
+        """The sep-CMA-ES buffers: strategy table and weights (:func:`ga.operators_cma.device_table`), the
+        angle table of the normal numbers (:func:`ga.operators_random.turn_table`), gene
         mask, the state :data:`CMA_STATE` and ``sigma``, the update's per-gene sums ``yw`` and ``wy2`` and the
         samples' order ``kid_order`` (Taichi's working rows; Warp keeps them in shared tiles)."""
         B, I, G = self.batch.B, self.I, self.G
         p = cma.parameters(int(mask.sum()), I)
-        self.cma_table, self.weights = (
+        self.cma_table, self.weights, self.turn = (
             self.upload(cma.device_table(p), "float32"),
             self.upload(p.weights, "float32"),
+            self.upload(turn_table(), "float32"),
         )
         self.gene_mask, self.mask = mask, self.upload(mask, "int32")
         for name in (*CMA_STATE, "yw", "wy2"):

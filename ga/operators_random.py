@@ -10,6 +10,20 @@ from __future__ import annotations
 import numpy as np
 
 TWO_PI = 2.0 * np.pi
+TURN_BITS = 8
+"""The device kernels take ``cos``, ``sin`` of ``2 pi u`` from a table of ``2^TURN_BITS`` angles (:func:`turn_table`)."""
+
+
+def turn_table() -> np.ndarray:
+    """``(2^TURN_BITS, 2)``: ``cos``, ``sin`` of ``2 pi j / 2^TURN_BITS``, the device kernels' coarse angles.
+
+    A device kernel splits ``u = (state >> 8) / 2^24`` into its top :data:`TURN_BITS` bits (a row of this
+    table) and the remaining 16 bits, a small angle ``d < 2 pi / 256`` (Taylor polynomials of degree 4 and
+    5), and rotates: ``cos 2 pi u`` and ``sin 2 pi u`` within 1.2e-7 of the exact values, no libm call. This
+    module's :func:`sample_normals` takes the exact values (float64), the reference of both.
+    """
+    angle = TWO_PI * np.arange(2**TURN_BITS) / 2**TURN_BITS
+    return np.stack([np.cos(angle), np.sin(angle)], axis=1)
 
 
 def rand_pcg(state: np.ndarray) -> np.ndarray:

@@ -13,12 +13,12 @@ block's threads share through the L1 cache.
 # no `from __future__ import annotations`: Taichi reads the annotations of ti.func/ti.kernel as objects
 
 import functools
-import math
 
 import taichi as ti
 
 from skycache.ga import device_data as dd
 from skycache.ga import operators_cma as cma
+from skycache.ga import operators_random as opr
 from skycache.ga.device_engine import KEY_TERMS, SLOT_TERMS, DeviceEngine
 from skycache.kernels import taichi_backend as tb
 from skycache.kernels.taichi_backend import TaichiBackend
@@ -31,6 +31,10 @@ i32_2d = ti.types.ndarray(dtype=ti.i32, ndim=2)
 vec2 = ti.math.vec2
 vec3 = ti.math.vec3
 vec4 = ti.math.vec4
+TURN_LOW = 2 ** (24 - opr.TURN_BITS) - 1
+"""Mask of the bits of ``u * 2^24`` below the turn table's (:func:`turn_cos_sin`)."""
+TURN_STEP = opr.TWO_PI / 2**24
+"""The angle of one unit of ``u * 2^24``."""
 slot_vec = ti.types.vector(SLOT_TERMS, ti.f32)
 row_vec = ti.types.vector(6, ti.f32)
 key_vec = ti.types.vector(KEY_TERMS, ti.f32)
@@ -670,15 +674,27 @@ def paper_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
 
 # ---------------------------------------------------------------------- sep-CMA-ES (ga.operators_cma)
 @ti.func
-def normal_pair(s: ti.u32, k: ti.i32) -> vec2:
+def turn_cos_sin(bits: ti.u32, turn: ti.template()) -> vec2:
+    """``(cos 2 pi u, sin 2 pi u)`` of ``u = (bits >> 8) / 2^24`` from the angle table and a small rotation
+    (:func:`ga.warp_engine.turn_cos_sin`)."""
+    j = ti.cast(bits >> ti.u32(32 - opr.TURN_BITS), ti.i32)
+    d = ti.cast(ti.cast((bits >> ti.u32(8)) & ti.u32(TURN_LOW), ti.i32), ti.f32) * TURN_STEP
+    d2 = d * d
+    cd = 1.0 + d2 * (-0.5 + d2 * (1.0 / 24.0))
+    sd = d + d * d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0))
+    c = turn[j, 0]
+    s = turn[j, 1]
+    return vec2(c * cd - s * sd, s * cd + c * sd)
+
+
+@ti.func
+def normal_pair(s: ti.u32, k: ti.i32, turn: ti.template()) -> vec2:
     """The N(0, 1) numbers of genes 2k and 2k + 1 of a sample's stream ``s`` (Box-Muller with both
     outputs, :func:`ga.warp_engine.normal_pair`)."""
     t = rand_pcg(rand_init(ti.cast(s, ti.i32), k))
     u1 = unit(t)
     t = rand_pcg(t)
-    u2 = unit(t)
-    a = 2.0 * math.pi * u2
-    return ti.sqrt(-2.0 * ti.log(1.0 - u1)) * vec2(ti.cos(a), ti.sin(a))
+    return ti.sqrt(-2.0 * ti.log(1.0 - u1)) * turn_cos_sin(t, turn)
 
 
 @ti.func
@@ -879,6 +895,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
         pop_param: i32_1d,
         weights: f32_1d,
         par: f32_1d,
+        turn: f32_2d,
         mean: f32_2d,
         C: f32_2d,
         sigma: f32_1d,
@@ -949,7 +966,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
                             g1 = ti.min(g + 1, G - 1)
                             z = vec2(0.0, 0.0)
                             if mask[g] != 0 or mask[g1] != 0:
-                                z = normal_pair(rand_init(seeds[b], gen * I + i), g // 2)
+                                z = normal_pair(rand_init(seeds[b], gen * I + i), g // 2, turn)
                             row = base + s_free[b, i]
                             pool[row, g] = sampled_gene(mean[b, g], sd[b, g], mask[g], z[0])
                             if g + 1 < G:
@@ -1128,6 +1145,7 @@ class TaichiEngine(DeviceEngine):
                 self.pop_param,
                 self.weights,
                 self.cma_table,
+                self.turn,
                 self.mean,
                 self.C,
                 self.sigma,

@@ -44,6 +44,7 @@ import warp as wp
 from skycache.errors import ConfigError
 from skycache.ga import device_data as dd
 from skycache.ga import operators_cma as cma
+from skycache.ga import operators_random as opr
 from skycache.ga.device_engine import KEY_TERMS, SLOT_TERMS, DeviceEngine
 from skycache.kernels import warp_backend as wb
 from skycache.kernels.warp_backend import WarpBackend
@@ -57,6 +58,10 @@ key_acc = wp.types.vector(length=8, dtype=float)
 UNROLL = 4
 """Crossover items per lane whose parent genes are loaded before any child gene is stored (GPU path)."""
 unroll_t = wp.types.vector(length=UNROLL, dtype=float)
+TURN_LOW = wp.constant(2 ** (24 - opr.TURN_BITS) - 1)
+"""Mask of the bits of ``u * 2^24`` below the turn table's (:func:`turn_cos_sin`)."""
+TURN_STEP = wp.constant(opr.TWO_PI / 2**24)
+"""The angle of one unit of ``u * 2^24``."""
 
 
 @wp.struct
@@ -632,15 +637,31 @@ def paper_kernel(
 
 # ---------------------------------------------------------------------- sep-CMA-ES (ga.operators_cma)
 @wp.func
-def normal_pair(s: wp.uint32, k: int) -> wp.vec2:
+def turn_cos_sin(bits: wp.uint32, turn: wp.array2d(dtype=float)) -> wp.vec2:
+    """``(cos 2 pi u, sin 2 pi u)`` of ``u = (bits >> 8) / 2^24`` (``wp.randf`` of the PCG state ``bits``):
+    the top 8 bits pick a row of ``turn`` (:func:`ga.operators_random.turn_table`), the next 16 a small angle
+    ``d`` (cos, sin by Taylor polynomials of degree 4, 5), then one rotation: within 1.2e-7 of the exact
+    values, no libm call (half the time of ``sincosf`` on the CPU)."""
+    j = wp.int32(bits >> wp.uint32(32 - opr.TURN_BITS))
+    d = float(wp.int32((bits >> wp.uint32(8)) & wp.uint32(TURN_LOW))) * TURN_STEP
+    d2 = d * d
+    cd = 1.0 + d2 * (-0.5 + d2 * (1.0 / 24.0))
+    sd = d + d * d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0))
+    c = turn[j, 0]
+    s = turn[j, 1]
+    return wp.vec2(c * cd - s * sd, s * cd + c * sd)
+
+
+@wp.func
+def normal_pair(s: wp.uint32, k: int, turn: wp.array2d(dtype=float)) -> wp.vec2:
     """The N(0, 1) numbers of genes 2k and 2k + 1 of a sample's stream ``s``: ``t = rand_init(s, k)``, two
-    ``randf`` in order, ``r = sqrt(-2 ln(1 - u1))``, ``r (cos 2 pi u2, sin 2 pi u2)`` (Box-Muller with
-    both outputs, :func:`ga.operators_random.sample_normals`; the compiler makes the two one ``sincosf``)."""
+    draws in order (``u1 = randf``; ``randi``, whose state gives ``u2``), ``r = sqrt(-2 ln(1 - u1))``,
+    ``r (cos 2 pi u2, sin 2 pi u2)`` (Box-Muller with both outputs, :func:`ga.operators_random.sample_normals`;
+    the angle by :func:`turn_cos_sin`)."""
     t = wp.rand_init(wp.int32(s), k)
     u1 = wp.randf(t)
-    u2 = wp.randf(t)
-    a = 2.0 * wp.pi * u2
-    return wp.sqrt(-2.0 * wp.log(1.0 - u1)) * wp.vec2(wp.cos(a), wp.sin(a))
+    bits = wp.uint32(wp.randi(t))
+    return wp.sqrt(-2.0 * wp.log(1.0 - u1)) * turn_cos_sin(bits, turn)
 
 
 @wp.func
@@ -663,6 +684,7 @@ def sample_pair(
     sd: Any,
     G: int,
     mask: wp.array(dtype=wp.int32),
+    turn: wp.array2d(dtype=float),
 ):
     """Genes 2k and 2k + 1 (the latter where ``2k + 1 < G``) of the sample in pool row ``row``, from the
     means ``m0``, ``m1``; one normal pair drawn where either gene is evolved."""
@@ -670,7 +692,7 @@ def sample_pair(
     g1 = wp.min(g + 1, G - 1)
     z = wp.vec2(0.0, 0.0)
     if mask[g] != 0 or mask[g1] != 0:
-        z = normal_pair(s, k)
+        z = normal_pair(s, k, turn)
     pool[row, g] = sampled_gene(m0, sd[g], mask[g], z[0])
     if g + 1 < G:
         pool[row, g1] = sampled_gene(m1, sd[g1], mask[g1], z[1])
@@ -867,6 +889,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
         pop_param: wp.array(dtype=wp.int32),
         weights: wp.array(dtype=float),
         par: wp.array(dtype=float),
+        turn: wp.array2d(dtype=float),
         # outputs
         mean: wp.array2d(dtype=float),
         C: wp.array2d(dtype=float),
@@ -941,7 +964,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
                     row = base + s_free[i]
                     for k2 in range(P):
                         g1 = wp.min(2 * k2 + 1, G - 1)
-                        sample_pair(pool, row, st, k2, mean[b, 2 * k2], mean[b, g1], sd, G, mask)
+                        sample_pair(pool, row, st, k2, mean[b, 2 * k2], mean[b, g1], sd, G, mask, turn)
             else:
                 for r in range(rounds_samples):
                     e = r * bd + lane
@@ -950,7 +973,9 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
                         k2 = e - i * P
                         g1 = wp.min(2 * k2 + 1, G - 1)
                         st = wp.rand_init(seeds[b], gen * I + i)
-                        sample_pair(pool, base + s_free[i], st, k2, mean[b, 2 * k2], mean[b, g1], sd, G, mask)
+                        sample_pair(
+                            pool, base + s_free[i], st, k2, mean[b, 2 * k2], mean[b, g1], sd, G, mask, turn
+                        )
             wp.tile_scatter_masked(sq, 0, 0.0, False)
             # 2. the samples' ranking keys: one lane row by row, or per chunk lanes over (row, slot), then rows
             if wp.static(serial):
@@ -1126,6 +1151,7 @@ class WarpEngine(DeviceEngine):
                 self.pop_param,
                 self.weights,
                 self.cma_table,
+                self.turn,
                 self.mean,
                 self.C,
                 self.sigma,

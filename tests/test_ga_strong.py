@@ -110,6 +110,36 @@ def test_pcg_port_is_warps_randf_bit_for_bit():
     np.testing.assert_array_equal(out.numpy(), np.stack(ours, axis=1).astype(np.float32))
 
 
+def test_warp_angles_are_cos_and_sin_to_float32_precision():
+    """The device kernels' ``cos 2 pi u``, ``sin 2 pi u`` (turn table + small rotation) lie within 2e-7 of
+    the exact values for every 7th of the 2^24 values of ``u`` (with random low bits of the state)."""
+    wp = pytest.importorskip("warp")
+    from skycache.ga import warp_engine as we
+    from skycache.ga.operators_random import turn_table
+    from skycache.kernels import get_backend
+
+    get_backend("warp", "cpu")
+
+    @wp.kernel
+    def angles(bits: wp.array(dtype=wp.uint32), turn: wp.array2d(dtype=float), out: wp.array(dtype=wp.vec2)):
+        i = wp.tid()
+        out[i] = we.turn_cos_sin(bits[i], turn)
+
+    k = np.arange(0, 2**24, 7, dtype=np.uint64)
+    bits = ((k << 8) | RNG.integers(0, 256, k.size).astype(np.uint64)).astype(np.uint32)
+    out = wp.zeros(k.size, dtype=wp.vec2, device="cpu")
+    table = wp.array(turn_table().astype(np.float32), dtype=float, device="cpu")
+    wp.launch(
+        angles,
+        dim=k.size,
+        inputs=[wp.array(bits, dtype=wp.uint32, device="cpu"), table],
+        outputs=[out],
+        device="cpu",
+    )
+    angle = 2 * np.pi * k / 2**24
+    np.testing.assert_allclose(out.numpy(), np.stack([np.cos(angle), np.sin(angle)], -1), rtol=0, atol=2e-7)
+
+
 def test_sample_normals_are_standard_normal_and_keyed_by_population_generation_sample():
     z = sample_normals(np.array([3, 9]), 5, 50, 400)
     assert z.shape == (2, 50, 400) and np.all(np.isfinite(z))
