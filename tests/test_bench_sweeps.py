@@ -238,8 +238,9 @@ def test_ga_batches_join_cases_sharing_N_and_settings_and_store_the_same_results
     b = {r["case_key"]: r for r in batched.rows(with_solution=True)}
     assert a.keys() == b.keys() == {c.key for c in cases}
     for key in a:
-        assert b[key]["throughput_mbit"] == a[key]["throughput_mbit"]
-        # batched numpy arithmetic may round differently in the last bits (array shapes differ)
+        # the same GA runs; batched numpy arithmetic may round differently in the last bits (array
+        # shapes differ; 7.854415391521835 against ...834 Mbit seen), another run differs by far more
+        assert b[key]["throughput_mbit"] == pytest.approx(a[key]["throughput_mbit"], rel=1e-12, abs=0)
         np.testing.assert_allclose(b[key]["solution"].tau, a[key]["solution"].tau, rtol=0, atol=1e-12)
         assert b[key]["info"]["ga_batch"]["cases"] == 4 and "ga_batch" not in a[key]["info"]
     one.close()
