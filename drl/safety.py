@@ -41,7 +41,7 @@ to the (29b) excess ``X[n] = sum_{i<=n} tau dt (Rd - Ru)``, which (29b) bounds b
 (29c): the tau repair
     ``F >= S`` depends on slots still to come and is not guaranteed slot by slot; the layer keeps
     the shaped (29c) penalty. At the end of an episode :func:`repair_tau` solves the exact LP of
-    :func:`nlp.tau_lp.tau_lp` per UAV (maximise ``F`` over tau with (29b)-(29d), (29h) and ``F >= S``,
+    :func:`kernels.tau_lp.tau_lp` per UAV (maximise ``F`` over tau with (29b)-(29d), (29h) and ``F >= S``,
     trajectory and powers fixed) and keeps the LP's tau where the float64 reference finds it feasible
     and no worse; the LP optimum is at least the throughput of every feasible tau of that path.
 """
@@ -56,7 +56,7 @@ import numpy as np
 from skycache.drl.slot import Point, SlotPhysics
 from skycache.evaluation import Evaluation
 from skycache.kernels.numpy_backend import DIST_FLOOR, evaluate
-from skycache.nlp.tau_lp import tau_lp
+from skycache.kernels.tau_lp import tau_lp
 from skycache.scenario import Scenario
 from skycache.solution import Solution
 
@@ -170,7 +170,7 @@ class SafetyLayer:
 
 
 def repair_tau(sc: Scenario, sol: Solution) -> tuple[Solution, Evaluation, list[bool]]:
-    """Per UAV, the exact tau LP of :func:`nlp.tau_lp.tau_lp` on ``sol``'s path and powers, kept where it is better.
+    """Per UAV, the exact tau LP of :func:`kernels.tau_lp.tau_lp` on ``sol``'s path and powers, kept where it is better.
 
     For UAV ``m`` the LP's tau (with ``F >= S``) replaces ``sol.tau[m]`` when the float64 reference finds
     it feasible and either the old tau was infeasible or the LP's throughput is at least the old one.
