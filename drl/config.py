@@ -113,7 +113,8 @@ class DRLConfig:
                               kernels have their own device
     agent : str               DDPG implementation: "lean" (drl.ddpg, default) or "sb3" (Stable-Baselines3)
     base_path : str           what an action's move is relative to: "initial" (the authors' initial
-                              trajectory, MODEL.md section 8) or "straight" (the straight line to qF)
+                              trajectory, docs/model.md section 8) or "straight" (the straight line
+                              to qF)
     model_path : str | None   where to save the trained model (.zip); None: not saved
     reward : RewardWeights    penalty weights of the shaped reward (a mapping of them is converted)
     """
