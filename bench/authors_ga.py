@@ -153,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
         loop = r.info["ms_per_generation"]
         line = f"{backend:7s}  paper  run_ga {loop:8.3f} ms/gen wall ({theirs['wall_ms'] / loop:6.0f}x)"
         if backend != "numpy":
-            wall, cpu = engine_times(backend, cfg, sc)
+            wall, cpu, _ = engine_times(backend, cfg, sc)
             line += (
                 f"  run(100): wall {wall:.3f} ({theirs['wall_ms'] / wall:.0f}x) "
                 f"cpu {cpu:.3f} ms/gen ({theirs['cpu_ms'] / cpu:.0f}x)"

@@ -8,10 +8,11 @@ their own and times them beside today's engines, interleaved, on the same scenar
 
 Reference preset (T = 20 s, N = 40, M = 2), I = 100, ``history_every = 100``; each line is
 ``SolveResult.info["ms_per_generation"]`` of a ``run_ga`` (the loop's wall time over the generations), the
-best total throughput, and then, on an engine of the same case, the medians over :data:`ROUNDS` rounds of
+best total throughput, and then, on an engine of the same case, the medians over ``--rounds`` rounds of
 ``run(100)`` of the wall time and of the process's CPU time per generation (all threads: the work, which
-a loaded machine does not inflate as it does the wall time), with the 1-minute load average after the
-case (timings on a shared machine are noisy: compare lines of the same run only).
+a loaded machine does not inflate as it does the wall time) and the least wall time of a round, with the
+1-minute load average after the case (timings on a shared machine are noisy: compare lines of the same
+run only).
 """
 
 from __future__ import annotations
@@ -66,8 +67,9 @@ def classic_engines(backends: list[str], folder: Path) -> dict[str, tuple[str, s
     return {b: (f"classic_{b}_engine", CLASSES[b]) for b in backends}
 
 
-def engine_times(backend: str, config, scenario) -> tuple[float, float]:
-    """Median wall and CPU milliseconds per generation of :data:`ROUNDS` rounds of ``run(100)``."""
+def engine_times(backend: str, config, scenario, rounds: int = ROUNDS) -> tuple[float, float, float]:
+    """Median wall, median CPU and least wall milliseconds per generation of ``rounds`` rounds of
+    ``run(100)`` (the least wall: the round that found the most free cores on a shared machine)."""
     import time
 
     import numpy as np
@@ -80,13 +82,13 @@ def engine_times(backend: str, config, scenario) -> tuple[float, float]:
     engine.run(100)
     engine.synchronize()
     wall, cpu = [], []
-    for _ in range(ROUNDS):
+    for _ in range(rounds):
         w0, c0 = time.perf_counter(), time.process_time()
         engine.run(100)
         engine.synchronize()
         wall.append(10.0 * (time.perf_counter() - w0))
         cpu.append(10.0 * (time.process_time() - c0))
-    return float(np.median(wall)), float(np.median(cpu))
+    return float(np.median(wall)), float(np.median(cpu)), float(np.min(wall))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -94,6 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--generations", type=int, default=2000)
     ap.add_argument("--backends", default="warp,taichi")
     ap.add_argument("--operators", default="sep-cma,paper")
+    ap.add_argument("--rounds", type=int, default=ROUNDS, help=f"rounds of run(100) per case ({ROUNDS})")
     args = ap.parse_args(argv)
     from skycache import Scenario
     from skycache.ga import algorithm
@@ -109,11 +112,11 @@ def main(argv: list[str] | None = None) -> int:
                     algorithm.ENGINES[backend] = entry
                     cfg = GAConfig(operators=ops, max_generations=args.generations, history_every=100)
                     r = algorithm.run_ga(sc, cfg, backend=backend)
-                    wall, cpu = engine_times(backend, cfg, sc)
+                    wall, cpu, least = engine_times(backend, cfg, sc, args.rounds)
                     print(
                         f"{backend:7s} {ops:8s} {name:8s} {r.info['ms_per_generation']:8.3f} ms/gen  "
-                        f"{r.total_throughput / 1e6:.4f} Mbit  run(100): wall {wall:.3f} cpu {cpu:.3f} ms/gen  "
-                        f"load {os.getloadavg()[0]:.1f}",
+                        f"{r.total_throughput / 1e6:.4f} Mbit  run(100): wall {wall:.3f} (least {least:.3f}) "
+                        f"cpu {cpu:.3f} ms/gen  load {os.getloadavg()[0]:.1f}",
                         flush=True,
                     )
     algorithm.ENGINES.update(today)
