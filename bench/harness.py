@@ -28,7 +28,6 @@
 from __future__ import annotations
 
 import dataclasses
-import datetime as _dt
 import sys
 import time
 from collections import deque
@@ -50,6 +49,7 @@ from skycache.bench.tasks import CaseOutcome, Task, TaskRunner, failed, identity
 from skycache.bench.warm_start import WarmCase, run_warm_passes, warm_enabled
 from skycache.errors import ConfigError
 from skycache.progress import PLAIN_EVERY_S
+from skycache.provenance import utc_now
 
 CaseHook = Callable[[Case, dict[str, Any]], None]
 """``hook(case, stored_values)``: called after each case is stored (tests use it to interrupt a run)."""
@@ -111,7 +111,7 @@ def run_experiment(
     since = store.last_id()
     done = store.finished_keys(name, not retry_failed, sources if rerun_stale else None)
     log = RunLog(name, len(cases))
-    started, start = _now(), time.perf_counter()
+    started, start = utc_now(), time.perf_counter()
     try:
         with _progress(name, len(cases), show_progress, executor is None) as bar:
             for case in cases:
@@ -138,7 +138,7 @@ def run_experiment(
             "warm_start": warm_start,
         },
         started,
-        _now(),
+        utc_now(),
         log.seconds,
         {k: len(getattr(log, k)) for k in ("solved", "reused", "skipped", "claimed", "failed", "warm")},
     )
@@ -193,7 +193,9 @@ class _Driver:
             outcomes = future.result()
         except Exception as exc:  # noqa: BLE001 - a worker's error becomes its cases' stored failure
             if not lost_worker(exc):  # the task function itself raised on the worker (e.g. an import)
-                outcomes = [failed(c, _now(), f"{type(exc).__name__}: {exc}", {"warnings": []}) for c in task]
+                outcomes = [
+                    failed(c, utc_now(), f"{type(exc).__name__}: {exc}", {"warnings": []}) for c in task
+                ]
             else:
                 keys = tuple(c.key for c in task)
                 self.losses[keys] = self.losses.get(keys, 0) + 1
@@ -308,7 +310,7 @@ def _warm_passes(
 def _lost(case: Case, times: int, exc: BaseException) -> CaseOutcome:
     return failed(
         case,
-        _now(),
+        utc_now(),
         f"WorkerLost: the worker running this case died {times} times, the last "
         f"time alone ({type(exc).__name__}: {exc}); not retried further",
         {"warnings": []},
@@ -323,10 +325,6 @@ def _reused(case: Case, store: ResultStore) -> tuple[dict[str, Any] | None, Any]
     values = {k: v for k, v in source.values.items() if k != "solution"}
     values.update(identity_values(case), reused_from=source.id)
     return values, store.solution(source.id)
-
-
-def _now() -> str:
-    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
 class _Bar:

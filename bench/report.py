@@ -13,7 +13,6 @@ and ``results.json`` cover every reported experiment.
 
 from __future__ import annotations
 
-import datetime as _dt
 import json
 import statistics
 from collections import Counter
@@ -47,6 +46,7 @@ from skycache.errors import SkycacheError
 from skycache.kernels.numpy_backend import evaluate
 from skycache.paths import check_input_file, check_output_dir, read_text
 from skycache.plotting import plot_trajectories
+from skycache.provenance import utc_now
 from skycache.scenario import Scenario
 
 MODES = ("auto", "full", "quick")
@@ -132,7 +132,7 @@ def write_report(
     check_output_dir(out, "report folder", ReportError)
 
     md = [
-        f"# skycache benchmark report\n\nGenerated {_now()} from `{results}`"
+        f"# skycache benchmark report\n\nGenerated {utc_now(readable=True)} from `{results}`"
         + (f" and {len(bench_data)} pytest-benchmark file(s)" if bench_data else "")
         + ".\n"
     ]
@@ -451,7 +451,7 @@ def _trajectory_cases(experiment: str, rows: list[Row]) -> list[Row]:
 # ---------------------------------------------------------------------- results.json
 def _write_json(path: Path, results: Any, by_exp: dict[str, tuple[list[Row], str]], report: Report) -> Path:
     payload: dict[str, Any] = {
-        "generated_at": _now(),
+        "generated_at": utc_now(readable=True),
         "results_file": str(results) if results else None,
         "experiments": {},
         "tables": {},
@@ -499,7 +499,3 @@ def _distinct(items: Any) -> list[dict[str, Any]]:
             seen.add(key)
             out.append(item)
     return out
-
-
-def _now() -> str:
-    return _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")

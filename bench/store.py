@@ -20,7 +20,6 @@ is); adding results to it needs the plain file (``xz -dk FILE.xz``).
 
 from __future__ import annotations
 
-import datetime as _dt
 import functools
 import io
 import json
@@ -39,6 +38,7 @@ import numpy as np
 
 from skycache.errors import SkycacheError
 from skycache.paths import check_input_file, check_output_file
+from skycache.provenance import utc_now
 from skycache.solution import Solution
 
 SCHEMA_VERSION = 2
@@ -406,7 +406,7 @@ class ResultStore:
             o = self.owner
             self.db.execute(
                 "INSERT OR REPLACE INTO claims VALUES (?, ?, ?, ?, ?, ?, ?)",
-                (experiment, case_key, o.host, o.pid, o.started, o.token, _now()),
+                (experiment, case_key, o.host, o.pid, o.started, o.token, utc_now()),
             )
         return CLAIMED
 
@@ -585,7 +585,3 @@ def decode_solution(blob: bytes) -> Solution:
     """Inverse of :func:`encode_solution`."""
     with np.load(io.BytesIO(blob)) as data:
         return Solution(q=data["q"], tau=data["tau"], Pu=data["Pu"], Ps=data["Ps"])
-
-
-def _now() -> str:
-    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")

@@ -13,7 +13,6 @@ them; its ``info`` records the cases they came from (``warm_of``, ``warm_from``)
 
 from __future__ import annotations
 
-import datetime as _dt
 import json
 import math
 import multiprocessing
@@ -32,7 +31,7 @@ from skycache.bench.solvers import make_config, solve_case, source_fingerprint
 from skycache.bench.store import OK
 from skycache.bench.warm_start import WarmCase, solve_warm
 from skycache.progress import ProgressCallback
-from skycache.provenance import machine_info
+from skycache.provenance import machine_info, utc_now
 from skycache.result import SolveResult
 from skycache.schemes import make_scheme
 from skycache.solution import Solution
@@ -65,7 +64,7 @@ def run_task(task: Task, progress: ProgressCallback | None = None) -> list[CaseO
 
 def solve_one(case: Case, progress: ProgressCallback | None = None) -> CaseOutcome:
     """Run one case; any exception becomes a failed outcome (an interrupt is re-raised)."""
-    started = _now()
+    started = utc_now()
     refused = _pool_in_a_daemon(case)
     if refused is not None:
         return failed(case, started, refused, {"warnings": []})
@@ -99,7 +98,7 @@ def solve_ga_batch(task: Task, progress: ProgressCallback | None = None) -> list
         groups.setdefault(tuple(c.seed for c in cases), []).append(cases)
     outcomes: dict[str, CaseOutcome] = {}
     for seeds, points in groups.items():
-        started = _now()
+        started = utc_now()
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             try:
@@ -227,7 +226,7 @@ def base_values(case: Case, started: str) -> dict[str, Any]:
         "versions": package_versions(),
         "machine": {**machine_info(), "load_avg_1min": _load()},
         "started_at": started,
-        "finished_at": _now(),
+        "finished_at": utc_now(),
         "source": source_fingerprint(case.algorithm, case.backend),
         "reused_from": None,
     }
@@ -275,7 +274,3 @@ def _load() -> float | None:
         return round(os.getloadavg()[0], 2)
     except OSError:
         return None
-
-
-def _now() -> str:
-    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")

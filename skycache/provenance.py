@@ -51,8 +51,16 @@ def provenance() -> dict[str, Any]:
         "versions": versions(),
         "machine": machine_info(),
         "command": list(sys.argv),
-        "created_at": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "created_at": utc_now(),
     }
+
+
+def utc_now(readable: bool = False) -> str:
+    """The time now in UTC: ISO 8601 to the second (``2026-12-22T04:15:23+00:00``), the form every
+    stored row and provenance record uses; ``readable`` gives ``2026-12-22 04:15 UTC`` for report headers.
+    """
+    now = _dt.datetime.now(_dt.UTC)
+    return now.strftime("%Y-%m-%d %H:%M UTC") if readable else now.isoformat(timespec="seconds")
 
 
 def versions() -> dict[str, str]:

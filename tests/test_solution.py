@@ -15,7 +15,7 @@ import pytest
 from skycache import Scenario, Solution
 from skycache.errors import ShapeError, SolutionFileError
 from skycache.kernels.numpy_backend import evaluate_solution
-from skycache.provenance import finite_json, versions, write_atomic
+from skycache.provenance import finite_json, utc_now, versions, write_atomic
 from skycache.result import SolveResult
 from skycache.solution import ARRAYS, SolutionFile
 from skycache.units import dbm_to_w
@@ -212,3 +212,14 @@ def test_versions_name_the_compute_packages_only_once_imported(monkeypatch):
     except importlib.metadata.PackageNotFoundError:
         expected = "9.9"
     assert versions()["taichi"] == expected
+
+
+def test_utc_now_is_iso_to_the_second_or_readable_to_the_minute():
+    import datetime as dt
+
+    before = dt.datetime.now(dt.UTC).replace(microsecond=0)
+    stamp = dt.datetime.fromisoformat(utc_now())
+    after = dt.datetime.now(dt.UTC)
+    assert stamp.utcoffset() == dt.timedelta(0) and stamp.microsecond == 0 and before <= stamp <= after
+    readable = dt.datetime.strptime(utc_now(readable=True), "%Y-%m-%d %H:%M UTC").replace(tzinfo=dt.UTC)
+    assert before.replace(second=0) <= readable <= after
