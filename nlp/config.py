@@ -57,7 +57,7 @@ class NLPConfig:
                                    (docs/nlp.md, "The barrier's start")
     """
 
-    kinds: tuple[str, ...] = ("two-phase", "hover", "line", "initial")
+    kinds: tuple[str, ...] = ("line", "hover", "two-phase", "initial")
     powers: tuple[str, ...] = ("pu-max", "ps-only")
     hover_points: int = 5
     two_phase: int = 3
@@ -70,7 +70,7 @@ class NLPConfig:
     lp_tau: bool = True
     seed: int = 0
     time_budget_s: float | None = None
-    stall_starts: int | None = 5
+    stall_starts: int | None = 7
     stall_rtol: float = 1e-6
     formulation: str = "banded"
     mu_init: float = 1e-3

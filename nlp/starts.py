@@ -97,11 +97,11 @@ def start_powers(scheme: Scheme, N: int, names: tuple[str, ...]) -> list[tuple[s
 
 def generated_paths(scheme: Scheme, m: int, config: NLPConfig) -> list[tuple[str, np.ndarray]]:
     """``(kind, q (N+1, 3))`` of UAV ``m``'s generated starts, the families taking turns: the first path
-    of each kind in the order of ``config.kinds``, then the second of each, and so on (so that the
-    stall rule reaches every family early; docs/nlp.md "Start order")."""
+    of each kind in the order of ``config.kinds``, then the second of each, and so on, each family's
+    most productive path first (so that the stall rule reaches every family early; docs/nlp.md
+    "Start order")."""
     families = [[p for p in _family(scheme, m, config, kind) if p[1] is not None] for kind in config.kinds]
-    turns = itertools.zip_longest(*families)
-    return [path for turn in turns for path in turn if path is not None]
+    return [path for turn in itertools.zip_longest(*families) for path in turn if path is not None]
 
 
 def _family(scheme: Scheme, m: int, config: NLPConfig, kind: str) -> list[tuple[str, np.ndarray | None]]:

@@ -377,13 +377,15 @@ def test_the_barrier_start_keeps_the_start_that_reaches_the_t40_optimum():
     assert found[0.1] < found[NLPConfig().mu_init] - 0.1
 
 
-def test_the_start_families_take_turns_and_the_best_ones_come_first(scenario):
-    """Paths in turns over the kinds (each family reaches the stall rule early), the 15 %-dwell
-    two-phase path and the hover point a quarter of the way from Ws to Wd first (docs/nlp.md)."""
+def test_the_start_families_take_turns_each_most_productive_path_first(scenario):
+    """The families take turns in the order of kinds (each reaches the stall rule early), each
+    keeping its own order: the 15 %-dwell two-phase path and the hover point a quarter of the way
+    from Ws to Wd first (docs/nlp.md, "Start order")."""
     scheme = make_scheme(scenario, "com")
+    assert NLPConfig().kinds == ("line", "hover", "two-phase", "initial")
     config = NLPConfig(kinds=("two-phase", "hover", "line"), two_phase=2, hover_points=5)
     paths = generated_paths(scheme, 0, config)
-    assert [k for k, _ in paths] == ["two-phase", "hover", "line", "two-phase", "hover", *["hover"] * 3]
+    assert [k for k, _ in paths] == ["two-phase", "hover", "line", "two-phase", *["hover"] * 4]
     for kind in config.kinds:  # each family keeps its own order
         alone = generated_paths(scheme, 0, NLPConfig(kinds=(kind,), two_phase=2, hover_points=5))
         mine = [q for k, q in paths if k == kind]
@@ -397,8 +399,10 @@ def test_the_start_families_take_turns_and_the_best_ones_come_first(scenario):
         max(1, round(0.15 * N)) + 1,  # the slot that reaches Ws, then the dwell
         max(1, round(0.05 * N)) + 1,
     ]
-    hover = next(q for k, q in paths if k == "hover")
-    assert np.all(np.isclose(hover, Ws + 0.25 * (Wd - Ws)), axis=1).sum() > N // 2
+    stops = [Ws + f * (Wd - Ws) for f in (0.25, 0.0, 0.5, 0.75, 1.0)]
+    hovers = [q for k, q in paths if k == "hover"]
+    for q, stop in zip(hovers, stops, strict=True):
+        assert np.all(np.isclose(q, stop), axis=1).sum() > N // 2
 
 
 def test_every_path_is_started_with_every_power_split(scenario):
