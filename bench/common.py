@@ -11,42 +11,20 @@ harness's results file (``bench/store.py``), so a number can always be traced to
 from __future__ import annotations
 
 import functools
-import importlib.metadata
-import platform
 from typing import Any
 
-from skycache.provenance import cpu_model, git_commit, machine_info
+from skycache.provenance import cpu_model, installed_versions, machine_info
 from skycache.scenario import Scenario
 
-PACKAGES = (
-    "skycache",
-    "numpy",
-    "cvxpy",
-    "clarabel",
-    "highspy",
-    "warp-lang",
-    "taichi",
-    "matplotlib",
-    "pytest-benchmark",
-    "stable-baselines3",
-    "torch",
-)
-"""Distributions whose versions are recorded (absent ones are left out)."""
+TOOLS = ("matplotlib", "pytest-benchmark")
+"""Measurement tools recorded next to the compute packages of :data:`skycache.provenance.IMPORTED_PACKAGES`."""
 
 
 @functools.cache
 def package_versions() -> dict[str, str]:
-    """Installed versions of :data:`PACKAGES`, plus Python and the git commit of the working tree."""
-    versions = {"python": platform.python_version()}
-    for name in PACKAGES:
-        try:
-            versions[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            continue
-    commit = git_commit()
-    if commit:
-        versions["git"] = commit
-    return versions
+    """Installed versions of the compute packages (:func:`skycache.provenance.installed_versions`) and of
+    :data:`TOOLS`, plus Python and the git commit of the working tree."""
+    return installed_versions(*TOOLS)
 
 
 @functools.cache

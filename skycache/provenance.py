@@ -2,6 +2,8 @@
 
 - :func:`provenance`: versions (Python, skycache, numpy and the compute/solver packages this process
   imported, plus the git commit of a source checkout), the machine, the command line and the time.
+- :func:`installed_versions`: what a benchmark records, every installed package of the same list.
+- :func:`utc_now`: the one clock of stored rows, records and report headers.
 - :func:`write_atomic`: a file appears complete or not at all (temporary file, then ``os.replace``).
 - :func:`finite_json`: strict JSON text; NaN and infinity become ``null`` and are listed explicitly.
 
@@ -73,6 +75,24 @@ def versions() -> dict[str, str]:
     for module, dist in IMPORTED_PACKAGES.items():
         if module in sys.modules:
             out[dist] = _distribution_version(dist, sys.modules[module])
+    commit = git_commit()
+    if commit:
+        out["git"] = commit
+    return out
+
+
+def installed_versions(*extra: str) -> dict[str, str]:
+    """Python, skycache, numpy, the installed version of every distribution of :data:`IMPORTED_PACKAGES`
+    whether imported or not (absent ones are left out), of the distributions ``extra`` (a measurement's
+    tools, e.g. ``pytest-benchmark``), and git: what a benchmark records, so that a number can be traced
+    to the packages it could have used.
+    """
+    out = {"python": platform.python_version()}
+    for dist in ("skycache", "numpy", *IMPORTED_PACKAGES.values(), *extra):
+        try:
+            out[dist] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            continue
     commit = git_commit()
     if commit:
         out["git"] = commit

@@ -15,7 +15,14 @@ import pytest
 from skycache import Scenario, Solution
 from skycache.errors import ShapeError, SolutionFileError
 from skycache.kernels.numpy_backend import evaluate_solution
-from skycache.provenance import finite_json, utc_now, versions, write_atomic
+from skycache.provenance import (
+    IMPORTED_PACKAGES,
+    finite_json,
+    installed_versions,
+    utc_now,
+    versions,
+    write_atomic,
+)
 from skycache.result import SolveResult
 from skycache.solution import ARRAYS, SolutionFile
 from skycache.units import dbm_to_w
@@ -223,3 +230,23 @@ def test_utc_now_is_iso_to_the_second_or_readable_to_the_minute():
     assert stamp.utcoffset() == dt.timedelta(0) and stamp.microsecond == 0 and before <= stamp <= after
     readable = dt.datetime.strptime(utc_now(readable=True), "%Y-%m-%d %H:%M UTC").replace(tzinfo=dt.UTC)
     assert before.replace(second=0) <= readable <= after
+
+
+def test_benchmarks_record_every_installed_compute_package_from_the_one_list():
+    from skycache.bench.common import TOOLS, package_versions
+
+    def installed(dist):
+        try:
+            return importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            return None
+
+    recorded = package_versions()
+    for dist in ("skycache", "numpy", *IMPORTED_PACKAGES.values(), *TOOLS):
+        assert recorded.get(dist) == installed(dist), dist
+    assert {"casadi", "clarabel", "highspy", "cvxpy", "warp-lang", "taichi", "torch"} <= set(
+        IMPORTED_PACKAGES.values()
+    )
+    assert recorded["python"] == platform.python_version() and installed_versions() == {
+        k: v for k, v in recorded.items() if k not in TOOLS
+    }
