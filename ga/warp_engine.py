@@ -1025,16 +1025,31 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
             # 4. the update from the mu best samples: y_w, sum w y^2, m', p_sigma' per gene, ||p_sigma'|| by a
             #    block reduction, h_sigma and sigma' (every lane alike), then p_c' and C' per gene
             inv_sg = 1.0 / sg
+            if wp.static(serial):  # one lane: the mu best rows walked row by row (contiguous genes)
+                for g in range(G):
+                    yw[g] = 0.0
+                    wy2[g] = 0.0
+                for j in range(mu):
+                    row = base + s_free[kid[j]]
+                    wj = weights[j]
+                    for g in range(G):
+                        yj = (pool[row, g] - mean[b, g]) * inv_sg
+                        yw[g] += wj * yj
+                        wy2[g] += wj * yj * yj
             for r in range(rounds_G):
                 g = r * bd + lane
                 gc = wp.min(g, G - 1)
                 m = mean[b, gc]
                 acc = float(0.0)  # noqa: UP018
                 acc2 = float(0.0)  # noqa: UP018
-                for j in range(mu):
-                    yj = (pool[base + s_free[kid[j]], gc] - m) * inv_sg
-                    acc += weights[j] * yj
-                    acc2 += weights[j] * yj * yj
+                if wp.static(serial):
+                    acc = yw[gc]
+                    acc2 = wy2[gc]
+                else:
+                    for j in range(mu):
+                        yj = (pool[base + s_free[kid[j]], gc] - m) * inv_sg
+                        acc += weights[j] * yj
+                        acc2 += weights[j] * yj * yj
                 p_s = (1.0 - cs) * ps[b, gc] + wp.sqrt(cs * (2.0 - cs) * mueff) * acc / wp.sqrt(C[b, gc])
                 if g < G:
                     ps[b, g] = p_s
