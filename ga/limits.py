@@ -35,8 +35,12 @@ def batch_bytes(populations: int, population: int, N: int) -> int:
     return GA_BYTES_PER_INDIVIDUAL_SLOT * populations * population * N
 
 
-def check_batch_memory(populations: int, population: int, N: int, available: int | None = None) -> None:
+def check_batch_memory(
+    populations: int, population: int, N: int, available: int | None = None, subject: str = "GA batch of"
+) -> None:
     """Refuse a GA batch whose estimated peak memory exceeds the memory available now.
+
+    ``subject`` opens the message (the CLI names its flag, ``--ga-population 1000:``).
 
     Raises
     ------
@@ -47,7 +51,7 @@ def check_batch_memory(populations: int, population: int, N: int, available: int
     need = batch_bytes(populations, population, N)
     if available is not None and need > available:
         raise ConfigError(
-            f"GA batch of B = {populations} populations x I = {population} individuals x N = {N} slots needs "
+            f"{subject} B = {populations} populations x I = {population} individuals x N = {N} slots need "
             f"about {need / 2**30:.3g} GiB (~{GA_BYTES_PER_INDIVIDUAL_SLOT} B per individual and slot), more "
-            f"than the {available / 2**30:.3g} GiB available; lower the population, the batch, M or N"
+            f"than the {available / 2**30:.3g} GiB available; lower the population, B or N"
         )

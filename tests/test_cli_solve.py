@@ -18,9 +18,9 @@ import pytest
 from skycache.cli import main, solve_cmd
 from skycache.cli import run_folder as rf
 from skycache.cli.common import SOLVER_BACKENDS, feasibility_line, resolve_target
-from skycache.cli.limits import GA_BYTES_PER_INDIVIDUAL_SLOT, check_ga_size
 from skycache.errors import BackendUnavailableError, ConfigError
 from skycache.evaluation import CONSTRAINTS
+from skycache.ga.limits import GA_BYTES_PER_INDIVIDUAL_SLOT, check_batch_memory
 from skycache.kernels.numpy_backend import evaluate_solution
 from skycache.kernels.registry import available_backends
 from skycache.scenario import Scenario
@@ -298,13 +298,17 @@ def test_cuda_without_a_gpu_is_refused(monkeypatch):
 def test_ga_populations_beyond_the_available_memory_are_refused():
     scheme = make_scheme(Scenario.preset("reference"), "com")  # M = 2, N = 40
     need = GA_BYTES_PER_INDIVIDUAL_SLOT * 2 * 1000 * 40
-    check_ga_size(scheme, 1000, available=need)
+    check_batch_memory(
+        scheme.scenario.M, 1000, scheme.scenario.N, available=need, subject="--ga-population 1000:"
+    )
     with pytest.raises(
         ConfigError,
         match=r"^--ga-population 1000: B = 2 populations x I = 1000 individuals x "
         r"N = 40 slots need about 0\.0522 GiB .*more than the 0\.0522 GiB",
     ):
-        check_ga_size(scheme, 1000, available=need - 1)
+        check_batch_memory(
+            scheme.scenario.M, 1000, scheme.scenario.N, available=need - 1, subject="--ga-population 1000:"
+        )
 
 
 def test_a_huge_population_is_a_one_line_error_not_an_allocation(capsys, no_solving):

@@ -44,9 +44,9 @@ from skycache.cli.config_flags import (
     parse_value,
     settings_from_args,
 )
-from skycache.cli.limits import check_ga_size
 from skycache.cli.run_folder import RunFolder, given_run_folder, new_run_folder, write_atomic_file
 from skycache.errors import ConfigError, SolveInterrupted
+from skycache.ga.limits import check_batch_memory
 from skycache.progress import ITERATION_UNITS, PROGRESS_UNITS, StageProgress, progress_bar
 from skycache.provenance import finite_json
 from skycache.result import SolveResult
@@ -130,7 +130,12 @@ def run(args: argparse.Namespace) -> int:
     backend, device = resolve_target(entry.name, args.backend, args.device)
     if entry.name == "ga":
         try:
-            check_ga_size(scheme, config.population)
+            check_batch_memory(  # B = M populations, one per UAV
+                scheme.scenario.M,
+                config.population,
+                scheme.scenario.N,
+                subject=f"--ga-population {config.population}:",
+            )
         except ConfigError as exc:
             raise name_the_flags(exc, args) from None
     if args.dry_run:
