@@ -1,6 +1,6 @@
 """Harness benchmarks (group ``harness``): the cost per case of running a sweep, serially and on executors.
 
-``pytest bench/test_bench_harness.py --benchmark-only``. The sweep is :data:`CASES` trivial GA cases
+``pytest bench/test_bench_harness_speed.py --benchmark-only``. The sweep is :data:`CASES` trivial GA cases
 (T = 2 s, 6 individuals, 1 generation: a few milliseconds of solving each), so what a run takes is
 the harness itself: claiming, submitting, shipping the case and its result, recording it in the
 results file. ``extra_info["overhead_ms_per_case"]`` is (wall time - solve time / workers) / cases,
@@ -60,6 +60,8 @@ def test_bench_harness_overhead_per_case(benchmark, tmp_path, where: str) -> Non
         run()  # warm-up: worker imports, source fingerprints
         benchmark.pedantic(run, rounds=3, iterations=1)
         workers = slots(executor)
+    if benchmark.disabled:  # --benchmark-disable (the CI smoke run): the sweeps ran, untimed
+        return
     solve_s = sum(r["time_total_s"] for r in stored)
     wall_s = benchmark.stats.stats.mean
     benchmark.extra_info.update(
