@@ -707,6 +707,31 @@ def sampled_gene(m: ti.f32, sd: ti.f32, evolved: ti.i32, z: ti.f32) -> ti.f32:
 
 
 @ti.func
+def sample_pair(
+    pool: ti.template(),
+    row: ti.i32,
+    s: ti.u32,
+    k: ti.i32,
+    mean: ti.template(),
+    sd: ti.template(),
+    b: ti.i32,
+    G: ti.i32,
+    mask: ti.template(),
+    turn: ti.template(),
+):
+    """Genes 2k and 2k + 1 (where ``2k + 1 < G``) of the sample in pool row ``row`` of population ``b``
+    (:func:`ga.warp_engine.sample_pair`)."""
+    g = 2 * k
+    g1 = ti.min(g + 1, G - 1)
+    z = vec2(0.0, 0.0)
+    if mask[g] != 0 or mask[g1] != 0:
+        z = normal_pair(s, k, turn)
+    pool[row, g] = sampled_gene(mean[b, g], sd[b, g], mask[g], z[0])
+    if g + 1 < G:
+        pool[row, g1] = sampled_gene(mean[b, g1], sd[b, g1], mask[g1], z[1])
+
+
+@ti.func
 def box_margin_at(q: vec3, c: Population) -> ti.f32:
     """Normalised slack of the flight box at one waypoint (:func:`ga.warp_engine.box_margin_at`)."""
     return tb.box_margin(q, q, c.box_lo, c.box_hi)
@@ -958,19 +983,20 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
                         if g < G:
                             sd[b, g] = sg * ti.sqrt(C[b, g])
                     barrier()
-                    for r in range((I * P + lanes - 1) // lanes):  # lanes over (sample, gene pair)
-                        e = r * lanes + lane
-                        if e < I * P:
-                            i = e // P
-                            g = 2 * (e - i * P)
-                            g1 = ti.min(g + 1, G - 1)
-                            z = vec2(0.0, 0.0)
-                            if mask[g] != 0 or mask[g1] != 0:
-                                z = normal_pair(rand_init(seeds[b], gen * I + i), g // 2, turn)
-                            row = base + s_free[b, i]
-                            pool[row, g] = sampled_gene(mean[b, g], sd[b, g], mask[g], z[0])
-                            if g + 1 < G:
-                                pool[row, g1] = sampled_gene(mean[b, g1], sd[b, g1], mask[g1], z[1])
+                    if ti.static(serial):  # one lane: sample by sample, the sample's stream hashed once
+                        for i in range(I):
+                            st = rand_init(seeds[b], gen * I + i)
+                            for k2 in range(P):
+                                sample_pair(pool, base + s_free[b, i], st, k2, mean, sd, b, G, mask, turn)
+                    else:
+                        for r in range((I * P + lanes - 1) // lanes):  # lanes over (sample, gene pair)
+                            e = r * lanes + lane
+                            if e < I * P:
+                                i = e // P
+                                st = rand_init(seeds[b], gen * I + i)
+                                sample_pair(
+                                    pool, base + s_free[b, i], st, e - i * P, mean, sd, b, G, mask, turn
+                                )
                     barrier()
                     # 2. the samples' ranking keys: one lane row by row, or per chunk lanes over (row, slot), then rows
                     if ti.static(serial):
