@@ -25,7 +25,6 @@ from skycache.cli import main
 from skycache.errors import ConfigError
 from skycache.kernels.numpy_backend import evaluate_solution
 from skycache.nlp.solver import fixed_by_scheme
-from skycache.scenario import Scenario
 from skycache.schemes import make_scheme
 from skycache.solution import Solution
 from skycache.solvers import solve
@@ -193,8 +192,8 @@ def test_a_bad_warm_start_value_is_a_one_line_error(tmp_path):
     )
 
 
-def test_starts_for_a_solver_without_them_name_those_that_take_them():
-    scheme = make_scheme(Scenario.preset("reference", T=5.0), "com")
+def test_starts_for_a_solver_without_them_name_those_that_take_them(short_scenario):
+    scheme = make_scheme(short_scenario, "com")
     with pytest.raises(ConfigError, match="solver 'ga' takes no start points; solvers that do: bcd, nlp"):
         solve("ga", scheme, starts=[Solution.initial(scheme.scenario)])
 

@@ -103,8 +103,8 @@ def test_29c_failing_alone_gives_penalty_times_F():
     np.testing.assert_allclose(ev.margins["29c"], (ev.throughput - 70e6) / ev.throughput)
 
 
-def test_batch_shapes_are_consistent():
-    sc = Scenario.preset("reference", T=5.0)
+def test_batch_shapes_are_consistent(short_scenario):
+    sc = short_scenario
     s = Solution.initial(sc)
     rng = np.random.default_rng(0)
     P = 3

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skycache import Scenario
 from skycache.cli import build_parser
 from skycache.cli.solve_cmd import config_from_args
 from skycache.errors import ConfigError
@@ -15,15 +14,14 @@ from skycache.portfolio import solve as portfolio_solve
 from skycache.schemes import make_scheme
 from skycache.solvers import get_solver, solve
 
-SMALL = Scenario.preset("reference", T=5.0, S=10e6)
 CONFIG = PortfolioConfig(
     seeds=("ga", "bcd"), ga_generations=20, nlp_kinds=("two-phase",), two_phase=1, seed=2
 )
 
 
 @pytest.fixture(scope="module")
-def run():
-    scheme = make_scheme(SMALL, "com")
+def run(small_scenario):
+    scheme = make_scheme(small_scenario, "com")
     return scheme, solve("best", scheme, CONFIG)
 
 
@@ -64,8 +62,8 @@ def test_the_portfolio_result_is_the_reference_evaluation_of_its_solution(run):
     assert best.bound >= best.total_throughput and 0.0 < best.gap <= 1.0
 
 
-def test_seeds_only_and_nlp_only_portfolios():
-    scheme = make_scheme(SMALL, "2d-2uav", 10.0)
+def test_seeds_only_and_nlp_only_portfolios(small_scenario):
+    scheme = make_scheme(small_scenario, "2d-2uav", 10.0)
     seeds_only = portfolio_solve(scheme, PortfolioConfig(seeds=("ga",), ga_generations=10, nlp_kinds=()))
     assert list(seeds_only.info["stages"]) == ["ga", "ga+polish"] and seeds_only.status == "seeds"
     nlp_only = portfolio_solve(scheme, PortfolioConfig(seeds=(), nlp_kinds=("two-phase",), two_phase=1))
@@ -75,19 +73,19 @@ def test_seeds_only_and_nlp_only_portfolios():
         assert np.all(result.solution.q[:, :, 2] == 10.0)  # the scheme's plane is kept
 
 
-def test_the_default_seed_is_the_bcd_on_numpy_and_the_ga_on_a_device_backend():
+def test_the_default_seed_is_the_bcd_on_numpy_and_the_ga_on_a_device_backend(small_scenario):
     assert seed_solvers(PortfolioConfig(), "numpy") == ("bcd",)
     assert seed_solvers(PortfolioConfig(), "warp") == seed_solvers(PortfolioConfig(), "taichi") == ("ga",)
     assert seed_solvers(PortfolioConfig(seeds=("ga", "bcd")), "numpy") == ("ga", "bcd")
     assert seed_solvers(PortfolioConfig(seeds=()), "warp") == ()
-    result = portfolio_solve(make_scheme(SMALL, "3d-op"), PortfolioConfig(nlp_kinds=("line",)))
+    result = portfolio_solve(make_scheme(small_scenario, "3d-op"), PortfolioConfig(nlp_kinds=("line",)))
     assert (
         list(result.info["stages"]) == ["bcd", "bcd+polish", "nlp"] and result.info["config"]["seeds"] is None
     )
 
 
-def test_a_spent_time_budget_still_solves_one_start_per_uav():
-    scheme = make_scheme(SMALL, "com")
+def test_a_spent_time_budget_still_solves_one_start_per_uav(small_scenario):
+    scheme = make_scheme(small_scenario, "com")
     result = portfolio_solve(
         scheme, PortfolioConfig(seeds=(), nlp_kinds=("two-phase",), two_phase=3, time_budget_s=1e-6)
     )
@@ -160,10 +158,10 @@ def test_the_command_line_flags_build_the_config():
         )
 
 
-def test_the_ga_seed_stops_when_it_stops_paying():
+def test_the_ga_seed_stops_when_it_stops_paying(small_scenario):
     """The GA stage stops once its best total fitness gained no more than ga_stall_rtol over
     ga_stall_generations generations; without the rule it runs every generation."""
-    scheme = make_scheme(SMALL, "com")
+    scheme = make_scheme(small_scenario, "com")
     kwargs = {"seeds": ("ga",), "ga_generations": 3000, "nlp_kinds": (), "seed": 1}
     stalled = portfolio_solve(scheme, PortfolioConfig(ga_stall_generations=50, ga_stall_rtol=1e-2, **kwargs))
     assert stalled.info["stages"]["ga"]["iterations"] < 3000
@@ -188,11 +186,12 @@ def test_the_ga_seed_stops_when_it_stops_paying():
         PortfolioConfig(ga_stall_generations=0)
 
 
-def test_the_estimate_names_each_stage():
+def test_the_estimate_names_each_stage(small_scenario):
     from skycache.portfolio import estimate
 
-    est = estimate(make_scheme(SMALL, "com"), PortfolioConfig(), "warp")
+    est = estimate(make_scheme(small_scenario, "com"), PortfolioConfig(), "warp")
     assert "GA seed <= 10000 generations" in est.detail and "NLP:" in est.detail and est.seconds > 0
     assert (
-        "BCD seed (not estimated)" in estimate(make_scheme(SMALL, "com"), PortfolioConfig(), "numpy").detail
+        "BCD seed (not estimated)"
+        in estimate(make_scheme(small_scenario, "com"), PortfolioConfig(), "numpy").detail
     )

@@ -118,8 +118,8 @@ def test_file_embeds_scenario_solver_and_provenance(tmp_path, suffix, monkeypatc
     assert Solution.load(tmp_path / f"s{suffix}").N == 12  # checked against the embedded scenario
 
 
-def test_run_folder_reads_its_npz_first_then_its_json(tmp_path):
-    sc = Scenario.preset("reference", T=5.0)
+def test_run_folder_reads_its_npz_first_then_its_json(tmp_path, short_scenario):
+    sc = short_scenario
     sol = _random_solution(sc)
     sol.save(tmp_path / "solution.json", sc)
     assert SolutionFile.read(tmp_path).path == tmp_path / "solution.json"

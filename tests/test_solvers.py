@@ -91,10 +91,10 @@ def test_settings_with_an_unknown_option_list_the_options():
     assert get_solver("bcd").make_config({"tau_bounds": [0.0, 1.0]}).tau_bounds == (0.0, 1.0)
 
 
-def test_a_config_of_another_solver_is_refused():
+def test_a_config_of_another_solver_is_refused(short_scenario):
     ga_config = get_solver("ga").make_config()
     with pytest.raises(ConfigError, match=r"^solver 'bcd' takes a BCDConfig, got GAConfig$"):
-        solve("bcd", make_scheme(Scenario.preset("reference", T=5.0)), ga_config)
+        solve("bcd", make_scheme(short_scenario), ga_config)
 
 
 def test_available_solvers_import_each_solver_and_drop_what_cannot(monkeypatch):
