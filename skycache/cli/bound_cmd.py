@@ -6,8 +6,7 @@ import argparse
 import json
 import time
 
-from skycache.cli.common import add_scenario_options, scenario_from_args
-from skycache.schemes import DEFAULT_ALTITUDE, SCHEMES, make_scheme
+from skycache.cli.common import add_scenario_options, add_scheme_options, scheme_from_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -18,16 +17,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="the certified upper bound on P1's optimum for a scenario and scheme (docs/bound.md)",
     )
     add_scenario_options(p)
-    p.add_argument(
-        "--scheme", choices=SCHEMES, default="com", help="scheme of docs/model.md section 8 (default com)"
-    )
-    p.add_argument(
-        "--altitude",
-        type=float,
-        default=DEFAULT_ALTITUDE,
-        metavar="H",
-        help=f"flight altitude H [m] of the 2d-2uav scheme (default {DEFAULT_ALTITUDE:g})",
-    )
+    add_scheme_options(p)
     p.add_argument(
         "--method",
         choices=METHODS,
@@ -42,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from skycache.kernels.bound import scheme_bound
 
-    scheme = make_scheme(scenario_from_args(args), args.scheme, args.altitude)
+    scheme = scheme_from_args(args)
     t0 = time.perf_counter()
     per_uav = scheme_bound(scheme, method=args.method)
     seconds = time.perf_counter() - t0

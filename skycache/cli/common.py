@@ -17,6 +17,7 @@ from skycache.cli.recommend import choose
 from skycache.errors import BackendUnavailableError, ParameterTypeError, ScenarioError
 from skycache.evaluation import CONSTRAINTS, Evaluation
 from skycache.scenario import PRESETS, Scenario
+from skycache.schemes import DEFAULT_ALTITUDE, SCHEMES, Scheme, make_scheme
 
 AUTO = "auto"
 SOLVER_BACKENDS: dict[str, tuple[str, ...]] = {
@@ -87,6 +88,25 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         base = Scenario.from_toml(args.scenario)
         return base.replace(**overrides) if overrides else base
     return Scenario.preset(args.preset, **overrides)
+
+
+def add_scheme_options(parser: argparse.ArgumentParser) -> None:
+    """``--scheme`` (docs/model.md section 8) and ``--altitude H`` (the 2d-2uav scheme's height)."""
+    parser.add_argument(
+        "--scheme", choices=SCHEMES, default="com", help="scheme of docs/model.md section 8 (default com)"
+    )
+    parser.add_argument(
+        "--altitude",
+        type=float,
+        default=DEFAULT_ALTITUDE,
+        metavar="H",
+        help=f"flight altitude H [m] of the 2d-2uav scheme (default {DEFAULT_ALTITUDE:g})",
+    )
+
+
+def scheme_from_args(args: argparse.Namespace) -> Scheme:
+    """The ``--scheme`` (at ``--altitude``) on the scenario of the scenario options."""
+    return make_scheme(scenario_from_args(args), args.scheme, args.altitude)
 
 
 # ---------------------------------------------------------------------- backend and device

@@ -31,10 +31,11 @@ import numpy as np
 from skycache.cli.common import (
     add_backend_options,
     add_scenario_options,
+    add_scheme_options,
     feasibility_line,
     resolve_target,
     results_only_stdout,
-    scenario_from_args,
+    scheme_from_args,
 )
 from skycache.cli.config_flags import (
     ALIASES,
@@ -50,7 +51,7 @@ from skycache.ga.limits import check_batch_memory
 from skycache.progress import ITERATION_UNITS, PROGRESS_UNITS, StageProgress, progress_bar
 from skycache.provenance import finite_json
 from skycache.result import SolveResult
-from skycache.schemes import DEFAULT_ALTITUDE, SCHEMES, Scheme, make_scheme
+from skycache.schemes import Scheme
 from skycache.solver_warnings import describe
 from skycache.solvers import SOLVERS, SolverEntry, attach_bound, get_solver, solve
 
@@ -75,16 +76,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         default="ga",
         help="solver (default ga): " + "; ".join(f"{e.name}: {e.description}" for e in SOLVERS.values()),
     )
-    p.add_argument(
-        "--scheme", choices=SCHEMES, default="com", help="scheme of docs/model.md section 8 (default com)"
-    )
-    p.add_argument(
-        "--altitude",
-        type=float,
-        default=DEFAULT_ALTITUDE,
-        metavar="H",
-        help=f"flight altitude H [m] of the 2d-2uav scheme (default {DEFAULT_ALTITUDE:g})",
-    )
+    add_scheme_options(p)
     p.add_argument(
         "--seed",
         metavar="INT",
@@ -126,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
     """Options -> config, scheme, backend, folder (every bad value fails here, before any work) -> solve -> files."""
     entry = get_solver(args.algorithm)
     config = config_from_args(entry, args)
-    scheme = make_scheme(scenario_from_args(args), args.scheme, args.altitude)
+    scheme = scheme_from_args(args)
     backend, device = resolve_target(entry.name, args.backend, args.device)
     if entry.name == "ga":
         try:
