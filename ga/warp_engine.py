@@ -641,7 +641,7 @@ def turn_cos_sin(bits: wp.uint32, turn: wp.array2d(dtype=float)) -> wp.vec2:
     """``(cos 2 pi u, sin 2 pi u)`` of ``u = (bits >> 8) / 2^24`` (``wp.randf`` of the PCG state ``bits``):
     the top 8 bits pick a row of ``turn`` (:func:`ga.operators_random.turn_table`), the next 16 a small angle
     ``d`` (cos, sin by Taylor polynomials of degree 4, 5), then one rotation: within 1.2e-7 of the exact
-    values, no libm call (half the time of ``sincosf`` on the CPU)."""
+    values, no libm call (on the CPU a normal pair takes about half the time it takes with ``sincosf``)."""
     j = wp.int32(bits >> wp.uint32(32 - opr.TURN_BITS))
     d = float(wp.int32((bits >> wp.uint32(8)) & wp.uint32(TURN_LOW))) * TURN_STEP
     d2 = d * d
