@@ -22,7 +22,8 @@ unless ``SKYCACHE_AUTHORS_GA`` names a checkout of it).
 
 Each case first checks the initial populations with the numpy float64 reference (every
 individual meets every hard constraint). Targets (reported, not asserted):
-<= 0.25 ms per generation with the best backend; the authors' pure Python needs ~120 ms.
+<= 0.25 ms per generation with the best backend; the authors' pure Python needs 100-125 ms of CPU per
+generation at its own sizes (N = 60; ``bench/authors_ga.py``, docs/ga.md).
 """
 
 from __future__ import annotations
