@@ -24,7 +24,7 @@ DEFAULT_STARTS = 4
 ``bs-sink`` and ``bs``; three (without ``bs``) missed the best-known result by more than 1 % at two
 points of the ``figures`` experiment, 3D+OP at low P_WPT and 2D+2UAV at T = 30 s (docs/bcd.md)."""
 RUN_ORDER = ("mid", "bs-sink", "bs", "initial", "sink")
-"""The order in which a UAV's structured starts run when ``stall_starts`` is on (user starts after them):
+"""The order in which a UAV's structured starts run when ``stall_starts`` is on (user starts before them):
 the start that was best most often first. Over the 74 BCD points of the stored ``figures`` and
 ``algorithms`` runs (reports/cpu-2026-12-15) this order with ``stall_starts = 2`` keeps every point's
 result and skips 15 % of the runs; the order ``initial`` first would stop before a better ``bs-sink`` or
@@ -90,8 +90,9 @@ class BCDConfig:
                                SCA minoriser of ln(1+z) (see docs/bcd.md).
     workers : int | None       >= 1 worker processes over the runs (UAV and start pairs); None = min(runs, cores).
     verbose : int              0 silent, 1 one line per block update, 2 also the solver's log.
-    stall_starts : int | None  >= 1: under monotone acceptance a UAV's starts run in :data:`RUN_ORDER`
-                               and stop after this many in a row that did not raise its best run
+    stall_starts : int | None  >= 1: under monotone acceptance a UAV's user starts run first (always),
+                               then its structured ones in :data:`RUN_ORDER`, which stop after this
+                               many in a row that did not raise its best run
                                (feasible first, then F by more than 1e-6 relative); None = every start,
                                in the listed order (the authors' initial point first), as under paper
                                acceptance always. Default :data:`DEFAULT_STALL_STARTS`.
@@ -162,12 +163,12 @@ class BCDConfig:
 
     def run_order(self, names: list[str]) -> list[str]:
         """The order in which one UAV's starts ``names`` run: as listed without the stall rule
-        (:meth:`stall`), else the structured ones in :data:`RUN_ORDER` and the others (user starts)
-        after them, as listed."""
+        (:meth:`stall`), else the user starts first, as listed (they always run: the stall rule
+        counts from after them), then the structured ones in :data:`RUN_ORDER`."""
         if self.stall() is None:
             return list(names)
         rank = {name: k for k, name in enumerate(RUN_ORDER)}
-        return sorted(names, key=lambda n: (rank.get(n, len(RUN_ORDER)), names.index(n)))
+        return sorted(names, key=lambda n: (rank.get(n, -1), names.index(n)))
 
     def n_workers(self, runs: int) -> int:
         """Worker processes for ``runs`` runs (UAV and start pairs): ``workers`` if given, never above ``runs``.

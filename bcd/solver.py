@@ -178,14 +178,15 @@ def _pays(run: UAVOutcome, best: UAVOutcome | None) -> bool:
     return run.F > best.F * (1.0 + STALL_RTOL) if best.F > 0 else run.F > best.F
 
 
-def counted(done: list[UAVOutcome | None], stall: int | None) -> int | None:
+def counted(done: list[UAVOutcome | None], stall: int | None, always: int = 0) -> int | None:
     """How many of one UAV's runs (in run order; None: not finished) count under the stall rule: the
-    position after which ``stall`` runs in a row did not pay (:func:`_pays`), every run without the
-    rule; None while that depends on a run not finished. A run past that position is not part of the
-    result, so the result is the same whatever the process layout."""
+    position after which ``stall`` runs in a row did not pay (:func:`_pays`), never before the first
+    ``always`` (the user starts), every run without the rule; None while that depends on a run not
+    finished. A run past that position is not part of the result, so the result is the same
+    whatever the process layout."""
     best, idle = None, 0
     for k, run in enumerate(done):
-        if stall is not None and idle >= stall:
+        if stall is not None and idle >= stall and k >= always:
             return k
         if run is None:
             return None
@@ -209,11 +210,16 @@ def _sequential(
     for tasks in runs:
         done: list[UAVOutcome | None] = [None] * len(tasks)
         for k, task in enumerate(tasks):
-            if counted(done, stall) is not None or (k and interrupted()):
+            if counted(done, stall, _users(tasks)) is not None or (k and interrupted()):
                 break
             done[k] = _solve_uav(task, on_update, problems, interrupted)
-        outcomes += [o for o in done if o is not None][: counted(done, stall) or None]
+        outcomes += [o for o in done if o is not None][: counted(done, stall, _users(tasks)) or None]
     return outcomes
+
+
+def _users(tasks: list[UAVTask]) -> int:
+    """The user starts among one UAV's runs (they come first under the stall rule and always run)."""
+    return sum(task.start.startswith("user-") for task in tasks)
 
 
 def _warm_up(task: UAVTask, problems: ProblemSet) -> dict:
@@ -303,7 +309,7 @@ def _parallel(
                 open_ = [
                     m
                     for m, tasks in enumerate(runs)
-                    if nxt[m] < len(tasks) and counted(done[m], stall) is None
+                    if nxt[m] < len(tasks) and counted(done[m], stall, _users(tasks)) is None
                 ]
                 if not open_:
                     return
@@ -320,14 +326,14 @@ def _parallel(
                 m, k = futures.pop(f)
                 done[m][k] = f.result()
             for f, (m, k) in list(futures.items()):
-                stop = counted(done[m], stall)
+                stop = counted(done[m], stall, _users(runs[m]))
                 if stop is not None and k >= stop and f.cancel():
                     del futures[f]
             submit()
         if interrupted():
             return _cut(pool, runs, done, futures)
     relay()
-    return [o for d in done for o in d[: counted(d, stall)]]
+    return [o for m, d in enumerate(done) for o in d[: counted(d, stall, _users(runs[m]))]]
 
 
 def _cut(

@@ -405,6 +405,25 @@ def test_starts_stop_when_they_stop_paying(structured_run):
     assert parallel.info["starts"] == res.info["starts"]
 
 
+def test_user_starts_run_first_and_always_under_the_stall_rule():
+    """A user start (a warm start, another solver's point) runs before the structured starts and
+    the stall rule never skips it: with stall_starts = 1 and three equal user starts all three run
+    (the second did not pay), then the rule stops before the structured ones."""
+    sc = Scenario.preset("reference", T=5.0, S=10e6)
+    config = BCDConfig(workers=1, max_outer=2, max_inner=2, stall_starts=1)
+    init = Solution.initial(sc)
+    res = run_bcd(sc, config, starts=[init, init, init])
+    for runs in res.info["starts"]:
+        assert [r["start"] for r in runs] == ["user-0", "user-1", "user-2"]
+        assert runs[0]["F_mbit"] == runs[1]["F_mbit"] == runs[2]["F_mbit"]
+    assert BCDConfig().run_order(["initial", "mid", "user-0", "bs"]) == ["user-0", "mid", "bs", "initial"]
+    assert BCDConfig(stall_starts=None).run_order(["initial", "mid", "user-0"]) == [
+        "initial",
+        "mid",
+        "user-0",
+    ]
+
+
 def test_counted_is_the_stall_rule():
     from skycache.bcd.solver import counted
     from skycache.bcd.uav import UAVOutcome
@@ -419,6 +438,8 @@ def test_counted_is_the_stall_rule():
     assert counted([a, run(0.5), run(0.9), b], 2) == 3
     assert counted([run(5.0, False), a, c], 1) == 3  # feasible over infeasible pays
     assert counted([a, None, c], None) is None and counted([a, b, c], None) == 3
+    low = [a, run(0.5), run(0.5), b]
+    assert counted(low, 1) == 2 and counted(low, 1, always=3) == 3  # the first three (user starts) always run
 
 
 def _structured_solution(sc: Scenario, name: str) -> Solution:
@@ -442,7 +463,9 @@ def test_a_user_start_is_used_and_a_bad_one_discarded(structured_run):
     bad = Solution(q=bad_q, tau=good.tau, Pu=good.Pu, Ps=good.Ps)
     res = run_bcd(sc, BCDConfig(workers=1, starts="initial"), starts=[bad, good])
     assert [d["start"] for d in res.info["starts_discarded"]] == ["user-0", "user-0"]
-    assert [[r["start"] for r in runs] for runs in res.info["starts"]] == [["initial", "user-1"]] * 2
+    assert [[r["start"] for r in runs] for runs in res.info["starts"]] == [
+        ["user-1", "initial"]
+    ] * 2  # user first
     # from the multi-start optimum BCD cannot lose anything (monotone), so the user start wins where it is better
     assert np.all(res.evaluation.throughput >= structured_run.evaluation.throughput)
     for m, start in enumerate(structured_run.info["uav_start"]):
