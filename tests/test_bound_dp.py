@@ -197,6 +197,17 @@ def test_the_default_bound_is_above_the_best_stored_result_and_close_to_it(overr
     assert best_mbit * 1e6 <= bound <= best_mbit * 1e6 * 1.03
 
 
+def test_the_default_bound_is_above_the_best_stored_result_of_every_figures_point():
+    """The bound every result carries (refined DP, box minimum), not only the coarse one: at every stored
+    point no solver's feasible result exceeds it (~80 s on a quiet 2-core CPU)."""
+    below = []
+    for preset, overrides, scheme_name, H, best_mbit in figures_points():
+        bound = scheme_bound(make_scheme(Scenario.preset(preset, **overrides), scheme_name, H)).sum()
+        if bound < best_mbit * 1e6:
+            below.append((preset, overrides, scheme_name, H, best_mbit, bound / 1e6))
+    assert not below
+
+
 def test_bound_command_prints_json_and_rejects_a_bad_altitude(capsys):
     assert main(["bound", "--set", "T=5", "--set", "S=5e6", "--json"]) == 0
     record = json.loads(capsys.readouterr().out)
