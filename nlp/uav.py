@@ -16,9 +16,9 @@ import numpy as np
 
 from skycache.interrupt import INTERRUPTED
 from skycache.kernels.numpy_backend import evaluate
+from skycache.kernels.tau_lp import shrink_tau, tau_lp
 from skycache.nlp.config import NLPConfig
 from skycache.nlp.model import Layout, bounds, build_solver, parameter_values
-from skycache.kernels.tau_lp import shrink_tau, tau_lp
 from skycache.scenario import Scenario
 from skycache.schemes import Scheme
 

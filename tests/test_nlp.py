@@ -8,12 +8,12 @@ import pytest
 
 from skycache.errors import ArgumentTypeError, BackendUnavailableError, ConfigError, SolutionFileError
 from skycache.kernels.numpy_backend import evaluate, evaluate_solution
+from skycache.kernels.tau_lp import tau_lp
 from skycache.nlp import NLPConfig, polish, run_nlp, solve
 from skycache.nlp.config import FORMULATIONS
 from skycache.nlp.model import HOVER_EPS, MBIT, MJ, Layout, build_solver, p1_function, parameter_values
 from skycache.nlp.solver import start_points
 from skycache.nlp.starts import anchor_points, generated_paths, stop_path
-from skycache.kernels.tau_lp import tau_lp
 from skycache.nlp.uav import UAVProblem
 from skycache.scenario import Scenario
 from skycache.schemes import SCHEMES, make_scheme
