@@ -131,23 +131,30 @@ def test_device_generation_is_the_numpy_operators_on_the_device_draws(backend, d
     assert clear_rows >= 0.5 * 2 * batch.B * I, "too few offspring away from every constraint boundary"
 
 
-def test_warp_lanes_over_slots_match_one_lane_per_population(device):
-    """The GPU code path (32 lanes: lanes over genes and over (row, slot) in chunks of 7 rows, the rank
-    sort, block barriers) run on CPU fibers gives the genes and fitness of the one-lane CPU path."""
+def serial_and_lanes(make, device):
+    """Warp engines from ``make`` (:func:`device_engine` or :func:`device_cma`) after 4 generations: the
+    one-lane CPU path, and the GPU code path (32 lanes, rank sort, chunks of 7 rows) on CPU fibers."""
     import warp as wp
 
     if device != "cpu":
         pytest.skip("CPU fibers emulate the GPU block on the CPU")
-    _, serial = device_engine("warp", device)
+    _, serial = make("warp", device)
     serial.initialise()
     serial.run(4)
     wp.config.enable_cpu_blocks = True
     try:
-        _, lanes = device_engine("warp", device, sort="rank", block_dim=32, chunk=7)
+        _, lanes = make("warp", device, sort="rank", block_dim=32, chunk=7)
         lanes.initialise()
         lanes.run(4)
     finally:
         wp.config.enable_cpu_blocks = False
+    return serial, lanes
+
+
+def test_warp_lanes_over_slots_match_one_lane_per_population(device):
+    """The GPU code path (32 lanes: lanes over genes and over (row, slot) in chunks of 7 rows, the rank
+    sort, block barriers) run on CPU fibers gives the genes and fitness of the one-lane CPU path."""
+    serial, lanes = serial_and_lanes(device_engine, device)
     np.testing.assert_array_equal(lanes.population()[0], serial.population()[0])
     np.testing.assert_array_equal(lanes.population()[1], serial.population()[1])
 
@@ -249,7 +256,7 @@ def device_cma(backend, device, seeds=(1, 4), **options):
 
 
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
-def test_device_sep_cma_is_the_numpy_reference_generation_by_generation(backend, device):
+def test_device_sep_cma_is_the_numpy_reference_generation_by_generation(backend, device, assert_cma_matches):
     """One launch per generation, then one launch of 4: the device kernel draws the numpy engine's normal
     numbers (shared PCG streams) from its initial population, so its strategy state (mean, C, sigma, both
     paths) and its elitist population equal the float64 reference's to float32 precision."""
@@ -259,36 +266,15 @@ def test_device_sep_cma_is_the_numpy_reference_generation_by_generation(backend,
         for _ in range(steps):
             ref.step()
         dev.run(steps)
-        a, b = ref.cma, dev.cma_state()
-        np.testing.assert_allclose(b.mean, a.mean, rtol=0, atol=2e-6)
-        np.testing.assert_allclose(b.C, a.C, rtol=2e-5)
-        np.testing.assert_allclose(b.sigma, a.sigma, rtol=2e-6)
-        np.testing.assert_allclose(b.ps, a.ps, rtol=0, atol=2e-5)
-        np.testing.assert_allclose(b.pc, a.pc, rtol=0, atol=2e-5)
-        genes, fit = dev.population()
-        np.testing.assert_allclose(fit, ref.fitness, rtol=2e-5)
-        np.testing.assert_allclose(genes, ref.genes, rtol=0, atol=2e-6)
-        np.testing.assert_array_equal(dev.best_fitness(), fit[:, 0])
+        assert_cma_matches(ref, dev)
+        np.testing.assert_array_equal(dev.best_fitness(), dev.population()[1][:, 0])
 
 
 def test_warp_sep_cma_lanes_match_one_lane_per_population(device):
     """sep-CMA-ES's GPU code path (32 lanes over (sample, gene pair), (row, slot) in chunks of 7 rows, the rank
     sorts, genes, the tile_sum of ||p_sigma||) on CPU fibers runs the one-lane path's generations (to float32
     rounding: the block reduction adds in another order)."""
-    import warp as wp
-
-    if device != "cpu":
-        pytest.skip("CPU fibers emulate the GPU block on the CPU")
-    _, serial = device_cma("warp", device)
-    serial.initialise()
-    serial.run(4)
-    wp.config.enable_cpu_blocks = True
-    try:
-        _, lanes = device_cma("warp", device, sort="rank", block_dim=32, chunk=7)
-        lanes.initialise()
-        lanes.run(4)
-    finally:
-        wp.config.enable_cpu_blocks = False
+    serial, lanes = serial_and_lanes(device_cma, device)
     np.testing.assert_allclose(lanes.population()[0], serial.population()[0], rtol=0, atol=1e-6)
     np.testing.assert_allclose(lanes.population()[1], serial.population()[1], rtol=1e-6)
     np.testing.assert_allclose(lanes.cma_state().sigma, serial.cma_state().sigma, rtol=1e-6)

@@ -337,7 +337,7 @@ def device_pair(backend, device, seeds=(1, 4), I=20, sort=None):
 
 
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
-def test_device_sep_cma_is_the_numpy_reference_on_the_same_draws(backend, device):
+def test_device_sep_cma_is_the_numpy_reference_on_the_same_draws(backend, device, assert_cma_matches):
     """The device kernels draw the numpy engine's normal numbers (shared PCG streams) and start from its
     initial population, so generation after generation their strategy state and elitist population equal
     the float64 reference's to float32 precision (as long as no float32 fitness flips a ranking)."""
@@ -345,15 +345,7 @@ def test_device_sep_cma_is_the_numpy_reference_on_the_same_draws(backend, device
     ref.initialise(), dev.initialise()
     for _ in range(5):
         ref.step(), dev.step()
-        a, b = ref.cma, dev.cma_state()
-        np.testing.assert_allclose(b.mean, a.mean, rtol=0, atol=2e-6)
-        np.testing.assert_allclose(b.C, a.C, rtol=2e-5)
-        np.testing.assert_allclose(b.sigma, a.sigma, rtol=2e-6)
-        np.testing.assert_allclose(b.ps, a.ps, rtol=0, atol=2e-5)
-        np.testing.assert_allclose(b.pc, a.pc, rtol=0, atol=2e-5)
-        genes, fit = dev.population()
-        np.testing.assert_allclose(fit, ref.fitness, rtol=2e-5)
-        np.testing.assert_allclose(genes, ref.genes, rtol=0, atol=2e-6)
+        assert_cma_matches(ref, dev)
 
 
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
