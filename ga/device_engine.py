@@ -150,10 +150,10 @@ class DeviceEngine(Engine):
             "best": ((B,), "float32"),
         }
         for name, (shape, dtype) in shapes.items():
-            setattr(self, name, self.be._alloc(shape, dtype))
-        self.alive = [self.be._alloc((B, I), "int32") for _ in range(2)]
-        self.free = [self.be._alloc((B, I), "int32") for _ in range(2)]
-        self.scratch = [self.be._alloc((B, I), t) for t in ("float32", "int32", "float32", "int32")]
+            setattr(self, name, self.be.allocate(shape, dtype))
+        self.alive = [self.be.allocate((B, I), "int32") for _ in range(2)]
+        self.free = [self.be.allocate((B, I), "int32") for _ in range(2)]
+        self.scratch = [self.be.allocate((B, I), t) for t in ("float32", "int32", "float32", "int32")]
         self.merge = (sort or ("merge" if self.be.device == "cpu" else "rank")) == "merge"
         self.cur = self.gen = 0
         self.init_draws = np.zeros(B, dtype=np.int64)
@@ -179,13 +179,13 @@ class DeviceEngine(Engine):
         )
         self.gene_mask, self.mask = mask, self.upload(mask, "int32")
         for name in (*CMA_STATE, "yw", "wy2"):
-            setattr(self, name, self.be._alloc((B, G), "float32"))
-        self.sigma, self.kid_order = self.be._alloc((B,), "float32"), self.be._alloc((B, I), "int32")
+            setattr(self, name, self.be.allocate((B, G), "float32"))
+        self.sigma, self.kid_order = self.be.allocate((B,), "float32"), self.be.allocate((B, I), "int32")
 
     def upload(self, values: np.ndarray, dtype: str):
         """A new device array holding ``values`` as ``dtype`` ("int32" or "float32")."""
-        out = self.be._alloc(np.shape(values), dtype)
-        self.be._upload(out, np.asarray(values, dtype=dtype))
+        out = self.be.allocate(np.shape(values), dtype)
+        self.be.upload(out, np.asarray(values, dtype=dtype))
         return out
 
     def allocate(self) -> None:
@@ -215,11 +215,11 @@ class DeviceEngine(Engine):
             (self.free[0], first + I),
             (self.best, pool_fit[:, :I].max(axis=1)),
         ):
-            self.be._upload(array, values)
+            self.be.upload(array, values)
         if self.config.operators == "sep-cma":
             state = cma.initial_state(drawn, self.gene_mask)
             for name in (*CMA_STATE, "sigma"):
-                self.be._upload(getattr(self, name), getattr(state, name).astype(np.float32))
+                self.be.upload(getattr(self, name), getattr(state, name).astype(np.float32))
         self.cur = self.gen = 0
 
     def step(self) -> None:
@@ -241,28 +241,28 @@ class DeviceEngine(Engine):
 
     def parent_rows(self) -> np.ndarray:
         """Pool rows ``(B, I)`` of the current parents, best first."""
-        return self.be._download(self.alive[self.cur]) + (2 * self.I * np.arange(self.batch.B))[:, None]
+        return self.be.download(self.alive[self.cur]) + (2 * self.I * np.arange(self.batch.B))[:, None]
 
     def population_fitness(self) -> np.ndarray:
         """float32 fitness ``(B, I)`` [bit] of the current parents, best first, as float64."""
-        return self.be._download(self.pool_fit)[self.parent_rows()].astype(np.float64)
+        return self.be.download(self.pool_fit)[self.parent_rows()].astype(np.float64)
 
     def best_fitness(self) -> np.ndarray:
         """Best fitness [bit] of every population, ``(B,)``: one copy of ``best``."""
-        return self.be._download(self.best).astype(np.float64)
+        return self.be.download(self.best).astype(np.float64)
 
     def freeze(self, pops: range | np.ndarray) -> None:
         """Stop evolving populations ``pops``: their parents stay as they are."""
-        flags = self.be._download(self.active)
+        flags = self.be.download(self.active)
         flags[np.asarray(pops)] = 0
-        self.be._upload(self.active, flags)
+        self.be.upload(self.active, flags)
 
     def population(self) -> tuple[np.ndarray, np.ndarray]:
         """The current populations on the host: genes ``(B, I, G)`` float64 in [0, 1] and float32 fitness ``(B, I)``."""
-        genes = self.be._download(self.pool)[self.parent_rows()].astype(np.float64)
+        genes = self.be.download(self.pool)[self.parent_rows()].astype(np.float64)
         return np.clip(genes, 0.0, 1.0), self.population_fitness()
 
     def cma_state(self) -> cma.CMAState:
         """The sep-CMA-ES strategy state on the host, float64 (diagnostics and the tests against numpy)."""
-        get = lambda name: self.be._download(getattr(self, name)).astype(np.float64)
+        get = lambda name: self.be.download(getattr(self, name)).astype(np.float64)
         return cma.CMAState(**{name: get(name) for name in (*CMA_STATE, "sigma")})

@@ -1149,7 +1149,7 @@ class TaichiEngine(DeviceEngine):
         if self.config.operators == "sep-cma":
             shapes.update(sd=((B, self.G), "float32"), red=((B, self.lanes), "float32"))
         for name, (shape, dtype) in shapes.items():
-            setattr(self, name, self.be._alloc(shape, dtype))
+            setattr(self, name, self.be.allocate(shape, dtype))
 
     def launch(self, generations: int, src: int) -> None:
         """One kernel call of ``generations`` generations over the B populations."""

@@ -2,10 +2,10 @@
 
 :class:`DeviceBackendBase` implements :class:`~kernels.protocol.DeviceBackend` over the batch layout of
 :mod:`kernels.layout`. A backend module keeps its kernels and its runtime start-up, and supplies
-``kernels`` (``{"fitness", "slots", "dts"}`` -> kernel), ``available_devices()`` and five hooks:
-``_alloc(shape, dtype)`` (zeroed device array, "float32" or "int32"), ``_upload(arr, values)``,
-``_download(arr)`` (a host copy, never a view), ``_launch(kernel, batch, inputs, outputs)`` (over the
-``batch.R`` rows) and ``synchronize()``.
+``kernels`` (``{"fitness", "slots", "dts"}`` -> kernel), ``available_devices()``, ``_launch(kernel,
+batch, inputs, outputs)`` (over the ``batch.R`` rows), ``synchronize()`` and the public device-array
+layer that the GA engines use too: ``allocate(shape, dtype)`` (zeroed device array, "float32" or
+"int32"), ``upload(arr, values)`` and ``download(arr)`` (a host copy, never a view).
 """
 
 from __future__ import annotations
@@ -54,11 +54,17 @@ class DeviceBackendBase(ABC):
     @abstractmethod
     def available_devices() -> list[str]: ...
     @abstractmethod
-    def _alloc(self, shape: tuple[int, ...], dtype: str) -> Any: ...
+    def allocate(self, shape: tuple[int, ...], dtype: str) -> Any:
+        """A zeroed device array of ``shape``; ``dtype`` is "float32" or "int32"."""
+
     @abstractmethod
-    def _upload(self, arr: Any, values: np.ndarray) -> None: ...
+    def upload(self, arr: Any, values: np.ndarray) -> None:
+        """Copy host ``values`` (same shape and dtype) into the device array ``arr``."""
+
     @abstractmethod
-    def _download(self, arr: Any) -> np.ndarray: ...
+    def download(self, arr: Any) -> np.ndarray:
+        """A host copy of the device array ``arr`` (synchronises); never a view that later launches overwrite."""
+
     @abstractmethod
     def _launch(self, kernel: Any, batch: Batch, inputs: list, outputs: list) -> None: ...
     @abstractmethod
@@ -70,23 +76,24 @@ class DeviceBackendBase(ABC):
         backend object compiles (or loads from the kernel cache) the kernels first."""
         if self.jit_seconds is None:
             self._warm_up()
-        return self._allocate(params, row_param, N, per_slot)
+        return self._batch(params, row_param, N, per_slot)
 
-    def _allocate(self, params: np.ndarray, row_param: np.ndarray, N: int, per_slot: bool) -> Batch:
+    def _batch(self, params: np.ndarray, row_param: np.ndarray, N: int, per_slot: bool) -> Batch:
+        """:meth:`new_batch` without the warm-up."""
         params32, row_param32 = layout.check_batch_spec(params, row_param, N)
         R, N = row_param32.size, int(N)
         fields = {
-            name: self._alloc(shape, dtype)
+            name: self.allocate(shape, dtype)
             for name, (shape, dtype) in layout.field_shapes(R, N, params32.shape[0], per_slot).items()
         }
-        self._upload(fields["params"], params32)
-        self._upload(fields["row_param"], row_param32)
+        self.upload(fields["params"], params32)
+        self.upload(fields["row_param"], row_param32)
         return Batch(R, N, fields)
 
     def load(self, batch: Batch, q, tau, Pu, Ps) -> None:
         """Copy host ``q (R, N+1, 3)`` [m] and ``tau, Pu, Ps (R, N)`` into the batch (slot-major)."""
         for name, arr in layout.slot_major(batch.R, batch.N, q, tau, Pu, Ps).items():
-            self._upload(batch.fields[name], arr)
+            self.upload(batch.fields[name], arr)
 
     def run_fitness(self, batch: Batch) -> None:
         """Launch ``fitness_kernel`` (asynchronous on CUDA; call :meth:`synchronize` before timing)."""
@@ -115,14 +122,14 @@ class DeviceBackendBase(ABC):
         """Host copy of one batch field (synchronises); never a view of device memory."""
         if field_name not in batch.fields:
             raise ShapeError(f"batch has no field {field_name!r}; fields: {', '.join(batch.fields)}")
-        return self._download(batch.fields[field_name])
+        return self.download(batch.fields[field_name])
 
     def _warm_up(self) -> None:
         """Compile (or load from the kernel cache) the kernels on a 1-row batch, timed into ``jit_seconds``;
         both DSLs specialise a kernel on array dtype and ndim, not shape, so later batches reuse them."""
         params = np.zeros((1, K), dtype=np.float32)
         params[0, COL["dt"]] = 1.0
-        tiny = self._allocate(params, np.zeros(1, dtype=np.int32), 1, per_slot=True)
+        tiny = self._batch(params, np.zeros(1, dtype=np.int32), 1, per_slot=True)
         start = time.perf_counter()
         self.run_fitness(tiny)
         self.run_slots(tiny)
@@ -155,8 +162,8 @@ class DeviceBackendBase(ABC):
         if b is None or b.R != row_param.size or b.N != sc.N or b.params.shape[0] != params.shape[0]:
             b = self._eval_batch = self.new_batch(params, row_param, sc.N, per_slot=True)
         else:
-            self._upload(b.params, params.astype(np.float32))
-            self._upload(b.row_param, row_param)
+            self.upload(b.params, params.astype(np.float32))
+            self.upload(b.row_param, row_param)
         self.load(b, *rows)
         return lead, b
 

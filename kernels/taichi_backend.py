@@ -521,13 +521,16 @@ class TaichiBackend(DeviceBackendBase):
         version = ti.__version__ if isinstance(ti.__version__, str) else ".".join(map(str, ti.__version__))
         super().__init__(device, ti.lang.impl.current_cfg().arch.name, version)
 
-    def _alloc(self, shape: tuple[int, ...], dtype: str) -> ti.Ndarray:
+    def allocate(self, shape: tuple[int, ...], dtype: str) -> ti.Ndarray:
+        """A zeroed device array (``dtype`` "float32" or "int32")."""
         return ti.ndarray(ti.i32 if dtype == "int32" else ti.f32, shape)
 
-    def _upload(self, arr: ti.Ndarray, values: np.ndarray) -> None:
+    def upload(self, arr: ti.Ndarray, values: np.ndarray) -> None:
+        """Copy host ``values`` into ``arr``."""
         arr.from_numpy(values)
 
-    def _download(self, arr: ti.Ndarray) -> np.ndarray:
+    def download(self, arr: ti.Ndarray) -> np.ndarray:
+        """A host copy of ``arr``, never a view."""
         return arr.to_numpy()
 
     def _launch(self, kernel, batch: Batch, inputs: list, outputs: list) -> None:

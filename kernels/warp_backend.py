@@ -472,13 +472,16 @@ class WarpBackend(DeviceBackendBase):
         device = "cuda:0" if device == "cuda" else device
         super().__init__(device, wp.get_device(device).name, wp.config.version)
 
-    def _alloc(self, shape: tuple[int, ...], dtype: str) -> wp.array:
+    def allocate(self, shape: tuple[int, ...], dtype: str) -> wp.array:
+        """A zeroed device array (``dtype`` "float32" or "int32")."""
         return wp.zeros(shape, dtype=wp.int32 if dtype == "int32" else wp.float32, device=self.device)
 
-    def _upload(self, arr: wp.array, values: np.ndarray) -> None:
+    def upload(self, arr: wp.array, values: np.ndarray) -> None:
+        """Copy host ``values`` into ``arr``."""
         arr.assign(values)
 
-    def _download(self, arr: wp.array) -> np.ndarray:
+    def download(self, arr: wp.array) -> np.ndarray:
+        """A host copy of ``arr``, never a view."""
         # on the CPU wp.array.numpy() is a zero-copy view, which later launches would overwrite
         return arr.numpy().copy() if arr.device.is_cpu else arr.numpy()
 

@@ -92,8 +92,8 @@ def test_device_generation_is_the_numpy_operators_on_the_device_draws(backend, d
     clear_rows = 0
     for gen in range(2):
         genes, fit = eng.population()
-        free = eng.be._download(eng.free[eng.cur])
-        draws = [device_draws(int(s), gen, PAPER.mutants, lengths) for s in eng.be._download(eng.seeds)]
+        free = eng.be.download(eng.free[eng.cur])
+        draws = [device_draws(int(s), gen, PAPER.mutants, lengths) for s in eng.be.download(eng.seeds)]
         pairs = np.stack([d[0] for d in draws])
         father, mother = op.draw_pairs(pairs[..., 0], pairs[..., 1], I)
         kids = op.crossover(genes, father, mother, pairs[..., 2])
@@ -106,8 +106,8 @@ def test_device_generation_is_the_numpy_operators_on_the_device_draws(backend, d
             lengths,
         )
         eng.run(1)
-        pool = eng.be._download(eng.pool).reshape(batch.B, 2 * I, -1)
-        pool_fit = eng.be._download(eng.pool_fit).reshape(batch.B, 2 * I)
+        pool = eng.be.download(eng.pool).reshape(batch.B, 2 * I, -1)
+        pool_fit = eng.be.download(eng.pool_fit).reshape(batch.B, 2 * I)
         rows = np.arange(batch.B)[:, None]
         dev_kids, kid_fit = pool[rows, free].astype(np.float64), pool_fit[rows, free].astype(np.float64)
         np.testing.assert_allclose(dev_kids, kids, rtol=0, atol=2e-7)
@@ -367,8 +367,8 @@ def test_taichi_lanes_path_compiles_on_the_cpu(device, monkeypatch, ops):
             super().allocate()
             self.lanes = 32
             terms = KEY_TERMS if ops == "sep-cma" else SLOT_TERMS
-            self.slots = self.be._alloc((self.batch.B, self.chunk * self.batch.N, terms), "float32")
-            self.red = self.be._alloc((self.batch.B, 32), "float32")
+            self.slots = self.be.allocate((self.batch.B, self.chunk * self.batch.N, terms), "float32")
+            self.red = self.be.allocate((self.batch.B, 32), "float32")
 
     @ti.func
     def no_barrier():
