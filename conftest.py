@@ -1,4 +1,4 @@
-"""Root pytest configuration shared by ``tests/`` and ``bench/``: the backend switch and JIT caches.
+"""Root pytest configuration shared by ``tests/`` and ``bench/suites/``: the backend switch and JIT caches.
 
 Options
 -------
@@ -26,24 +26,26 @@ BACKEND_CHOICES = ("numpy", "warp", "taichi")
 DEVICE_CHOICES = ("cpu", "cuda")
 _CACHE_VARS = ("SKYCACHE_KERNEL_CACHE", "WARP_CACHE_PATH", "TI_OFFLINE_CACHE_FILE_PATH")
 _BENCH = Path(__file__).parent / "bench"
+_SUITES = _BENCH / "suites"
 
 
 class _InstalledModule(pytest.Module):
-    """A benchmark suite imported under its installed name, ``skycache.bench.<file>``, and no other."""
+    """A benchmark suite imported under its installed name, ``skycache.bench.suites.<file>``, and no other."""
 
     def _getobj(self):
-        return importlib.import_module(f"skycache.bench.{self.path.stem}")
+        return importlib.import_module(f"skycache.bench.suites.{self.path.stem}")
 
 
 def pytest_collect_directory(path: Path, parent: pytest.Collector) -> pytest.Collector | None:
-    """``bench/`` is collected as a plain folder: pytest's Package would import its ``__init__`` as ``bench``."""
-    if path == _BENCH:
+    """``bench/`` and its sub-packages are collected as plain folders: pytest's Package would import
+    their ``__init__`` under the folder's name (``bench``, ``suites``), not the installed one."""
+    if path == _BENCH or path.parent == _BENCH:
         return pytest.Dir.from_parent(parent, path=path)
     return None
 
 
 def pytest_pycollect_makemodule(module_path: Path, parent: pytest.Collector) -> pytest.Module | None:
-    if module_path.parent == _BENCH:
+    if module_path.parent == _SUITES:
         return _InstalledModule.from_parent(parent, path=module_path)
     return None
 

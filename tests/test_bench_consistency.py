@@ -10,7 +10,8 @@ import json
 
 import pytest
 
-from skycache.bench.consistency import (
+from skycache.bench.harness.store import ResultStore, Row
+from skycache.bench.report.consistency import (
     PER_SOLVER,
     PER_UAV,
     RELAXATIONS,
@@ -21,8 +22,7 @@ from skycache.bench.consistency import (
     contains,
     points,
 )
-from skycache.bench.report import write_report
-from skycache.bench.store import ResultStore, Row
+from skycache.bench.report.document import write_report
 from skycache.errors import ScenarioError
 from skycache.kernels.numpy_backend import evaluate_solution
 from skycache.scenario import Scenario

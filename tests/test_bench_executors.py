@@ -1,4 +1,4 @@
-"""Sweeps beyond one process (bench/executors.py, bench/harness.py): a real two-worker Dask LocalCluster,
+"""Sweeps beyond one process (bench/harness/executors.py, bench/harness/runner.py): a real two-worker Dask LocalCluster,
 ``--jobs`` process pools, workers killed mid-case, BCD's own pool inside a worker, GPU resources.
 
 Every solve is real (quick sizes). A helper module (written to a temporary folder on ``sys.path``
@@ -19,12 +19,12 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
-from skycache.bench.executors import DaskExecutor, ExecutorError, lost_worker, make_executor, slots
-from skycache.bench.experiments import Options, build_cases
-from skycache.bench.harness import run_experiment
-from skycache.bench.store import ResultStore
-from skycache.bench.sweep_file import load_sweep
-from skycache.bench.tasks import CaseOutcome, run_task
+from skycache.bench.harness.executors import DaskExecutor, ExecutorError, lost_worker, make_executor, slots
+from skycache.bench.harness.experiments import Options, build_cases
+from skycache.bench.harness.runner import run_experiment
+from skycache.bench.harness.store import ResultStore
+from skycache.bench.harness.sweep_file import load_sweep
+from skycache.bench.harness.tasks import CaseOutcome, run_task
 from skycache.cli import main
 
 pytest.importorskip("distributed")
@@ -51,7 +51,7 @@ import os
 import signal
 from pathlib import Path
 
-from skycache.bench.tasks import run_task
+from skycache.bench.harness.tasks import run_task
 
 MARKER = Path({marker!r})
 

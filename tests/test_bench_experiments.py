@@ -1,4 +1,4 @@
-"""The harness's case lists (bench/experiments.py from the shipped sweep files): sizes, settings from
+"""The harness's case lists (bench/harness/experiments.py from the shipped sweep files): sizes, settings from
 published.toml, identities, and the case keys of the stores written before the experiments were sweep files."""
 
 import hashlib
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from skycache.bench.experiments import (
+from skycache.bench.harness.experiments import (
     ABLATION,
     EXPERIMENTS,
     FIGURES,
@@ -16,8 +16,8 @@ from skycache.bench.experiments import (
     Options,
     build_cases,
 )
-from skycache.bench.published import published, series
-from skycache.bench.store import ResultStore
+from skycache.bench.harness.published import published, series
+from skycache.bench.harness.store import ResultStore
 from skycache.scenario import extended_endpoints
 
 REPORTS = Path(__file__).parents[1] / "reports"

@@ -10,7 +10,7 @@ import json
 
 import pytest
 
-from skycache.bench.quality import (
+from skycache.bench.report.quality import (
     FAILED,
     INFEASIBLE,
     TARGET_PCT,

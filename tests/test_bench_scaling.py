@@ -6,10 +6,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skycache.bench.experiments import EXPERIMENTS, EXTRA_EXPERIMENTS, ExperimentError, Options, build_cases
-from skycache.bench.peak_memory import PeakMemory
-from skycache.bench.scaling_report import T_PANEL, fit_exponent, scaling_section
-from skycache.bench.store import OK, Row
+from skycache.bench.harness.experiments import (
+    EXPERIMENTS,
+    EXTRA_EXPERIMENTS,
+    ExperimentError,
+    Options,
+    build_cases,
+)
+from skycache.bench.harness.peak_memory import PeakMemory
+from skycache.bench.harness.store import OK, Row
+from skycache.bench.report.scaling import T_PANEL, fit_exponent, scaling_section
 
 
 def test_the_scaling_sweep_has_the_horizons_and_fleet_sizes_of_issue_24():

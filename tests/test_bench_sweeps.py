@@ -1,4 +1,4 @@
-"""Sweep files (bench/sweep_file.py, bench/experiments.py, ``skycache bench sweep FILE``): the format, the
+"""Sweep files (bench/harness/sweep_file.py, bench/harness/experiments.py, ``skycache bench sweep FILE``): the format, the
 cases a grid expands into, scenario options on top of a sweep, one-line errors, dry runs, GA batches."""
 
 from __future__ import annotations
@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from skycache.bench.experiments import EXPERIMENTS, EXTRA_EXPERIMENTS, Options, build_cases
-from skycache.bench.harness import run_experiment
-from skycache.bench.store import ResultStore
-from skycache.bench.sweep_file import load_sweep, shipped_names, shipped_sweep
-from skycache.bench.tasks import plan_tasks
+from skycache.bench.harness.experiments import EXPERIMENTS, EXTRA_EXPERIMENTS, Options, build_cases
+from skycache.bench.harness.runner import run_experiment
+from skycache.bench.harness.store import ResultStore
+from skycache.bench.harness.sweep_file import load_sweep, shipped_names, shipped_sweep
+from skycache.bench.harness.tasks import plan_tasks
 from skycache.cli import main
 from skycache.scenario import Scenario
 

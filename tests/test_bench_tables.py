@@ -7,14 +7,14 @@ cases are marked and kept out of the paper's columns.
 
 import pytest
 
-from skycache.bench.ablation import ablation_table, ablation_verdict
-from skycache.bench.algorithm_tables import algorithms_tables
-from skycache.bench.cells import Cells, aggregate, by_mode, describe, settings, target
-from skycache.bench.figure_series import figure_series, runtime_series, series_table
-from skycache.bench.published import lookup, published
-from skycache.bench.runtime_tables import gpu_table, uav_table
-from skycache.bench.store import Row
-from skycache.bench.table import QUICK_MARK, QUICK_NOTE, gap_pct
+from skycache.bench.harness.published import lookup, published
+from skycache.bench.harness.store import Row
+from skycache.bench.report.ablation import ablation_table, ablation_verdict
+from skycache.bench.report.algorithm_tables import algorithms_tables
+from skycache.bench.report.cells import Cells, aggregate, by_mode, describe, settings, target
+from skycache.bench.report.figure_series import figure_series, runtime_series, series_table
+from skycache.bench.report.runtime_tables import gpu_table, uav_table
+from skycache.bench.report.table import QUICK_MARK, QUICK_NOTE, gap_pct
 
 
 def row(

@@ -1,5 +1,5 @@
 """The report's cells show the harness's result along a sweep: per seed the better of a cold case and
-its warm cases (bench/warm_start.py ``harness_rows``), marked ʷ where a warm case won, its time that of
+its warm cases (bench/harness/warm_start.py ``harness_rows``), marked ʷ where a warm case won, its time that of
 both solves; a warm case is never a column, row or curve of its own.
 
 Hand-made stored rows (the fields the tables read): a cold case keyed ``case_key``, its warm cases
@@ -10,13 +10,13 @@ import statistics
 
 import pytest
 
-from skycache.bench.cells import WARM_MARK, WARM_NOTE, Cells, fmt_thr
-from skycache.bench.figure_series import figure_series, series_table
-from skycache.bench.runtime_tables import gpu_table
-from skycache.bench.store import Row
-from skycache.bench.sweep_report import sweep_section
-from skycache.bench.table import INFEASIBLE_MARK
-from skycache.bench.warm_start import from_warm, harness_rows, orphan_warm_rows
+from skycache.bench.harness.store import Row
+from skycache.bench.harness.warm_start import from_warm, harness_rows, orphan_warm_rows
+from skycache.bench.report.cells import WARM_MARK, WARM_NOTE, Cells, fmt_thr
+from skycache.bench.report.figure_series import figure_series, series_table
+from skycache.bench.report.runtime_tables import gpu_table
+from skycache.bench.report.sweeps import sweep_section
+from skycache.bench.report.table import INFEASIBLE_MARK
 
 PANELS = {"fig_cache": ("figures", "c_r"), "by-S": ("mine", "S_Mbit"), "table_gpu": ("gpu-table", "T")}
 

@@ -1,4 +1,4 @@
-"""Warm starts along a sweep (bench/warm_start.py): a grid point solved again from a neighbour's better
+"""Warm starts along a sweep (bench/harness/warm_start.py): a grid point solved again from a neighbour's better
 solution, decided after the cold cases, stored once, switched by the sweep file and the command line.
 
 Every solve is a real BCD at T = 5 s with two outer and two inner iterations. Under the paper's
@@ -15,12 +15,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from skycache.bench.executors import make_executor
-from skycache.bench.experiments import Options, build_cases
-from skycache.bench.harness import run_experiment
-from skycache.bench.store import ResultStore
-from skycache.bench.sweep_file import SweepError, load_sweep
-from skycache.bench.warm_start import RTOL, WarmCase, warm_cases, warm_enabled
+from skycache.bench.harness.executors import make_executor
+from skycache.bench.harness.experiments import Options, build_cases
+from skycache.bench.harness.runner import run_experiment
+from skycache.bench.harness.store import ResultStore
+from skycache.bench.harness.sweep_file import SweepError, load_sweep
+from skycache.bench.harness.warm_start import RTOL, WarmCase, warm_cases, warm_enabled
 from skycache.cli import main
 from skycache.errors import ConfigError
 from skycache.kernels.numpy_backend import evaluate_solution

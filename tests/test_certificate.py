@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 from skycache import Scenario
-from skycache.bench import solvers as bench_solvers
-from skycache.bench.cells import aggregate, case_bound
-from skycache.bench.experiments import Case
-from skycache.bench.store import Row
-from skycache.bench.tasks import result_values
+from skycache.bench.harness import solve_case as bench_solvers
+from skycache.bench.harness.experiments import Case
+from skycache.bench.harness.store import Row
+from skycache.bench.harness.tasks import result_values
+from skycache.bench.report.cells import aggregate, case_bound
 from skycache.drl import config as drl_config
 from skycache.kernels.bound import scheme_bound
 from skycache.kernels.numpy_backend import evaluate_solution
@@ -194,7 +194,12 @@ def test_the_quality_section_gives_each_points_best_its_certified_shortfall():
     """The point's bound is the smallest stored with any of its cases (an infeasible one's too);
     the best-known value's certified shortfall is 100 (1 - best / bound); points without a stored
     bound are counted, not certified."""
-    from skycache.bench.quality import certified_shortfall, check_quality, quality_json, quality_section
+    from skycache.bench.report.quality import (
+        certified_shortfall,
+        check_quality,
+        quality_json,
+        quality_section,
+    )
     from tests.test_bench_quality import run
 
     rows = [run("nlp", 100.0), run("ga", 99.0), run("bcd", 120.0, feasible=0)]

@@ -18,7 +18,7 @@ import pytest
 
 from skycache.bcd import BCDConfig
 from skycache.bcd.solver import solve as solve_bcd
-from skycache.bench.store import ResultStore
+from skycache.bench.harness.store import ResultStore
 from skycache.drl import DRLConfig
 from skycache.drl.agent import solve as solve_drl
 from skycache.errors import SolveInterrupted

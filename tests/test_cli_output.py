@@ -234,7 +234,7 @@ def test_warning_summaries_merge_by_category_and_message():
 
 
 def test_the_bench_progress_without_a_terminal_is_one_plain_line_per_case(monkeypatch):
-    from skycache.bench import harness
+    from skycache.bench.harness import runner as harness
 
     stream = io.StringIO()
     monkeypatch.setattr(harness, "PLAIN_EVERY_S", math.inf)

@@ -320,7 +320,7 @@ def test_a_huge_population_is_a_one_line_error_not_an_allocation(capsys, no_solv
 
 
 def test_report_writes_under_runs_by_default(capsys, monkeypatch):
-    from skycache.bench import report
+    from skycache.bench.report import document as report
 
     calls = []
     monkeypatch.setattr(

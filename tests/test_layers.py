@@ -119,14 +119,14 @@ def test_an_upward_import_is_reported(tmp_path):
         tmp_path,
         {
             "skycache/result.py": "from skycache.kernels.numpy_backend import evaluate\n",
-            "kernels/layout.py": "def f():\n    import skycache.bench.store\n",
+            "kernels/layout.py": "def f():\n    import skycache.bench.harness.store\n",
             "ga/encoding.py": "from skycache.scenario import Scenario\n",
         },
     )
     found = violations(root)
     assert len(found) == 2
     assert found[0].startswith(
-        "kernels/layout.py:2: skycache.kernels.layout (kernels) imports skycache.bench.store"
+        "kernels/layout.py:2: skycache.kernels.layout (kernels) imports skycache.bench.harness.store"
     )
     assert found[1].startswith("skycache/result.py:1: skycache.result (ground) imports skycache.kernels")
 
@@ -142,6 +142,10 @@ def test_solver_peers_lazy_strings_and_relative_imports_are_checked(tmp_path):
         },
     )
     found = violations(root)
-    assert [f.split(":")[0] for f in found] == ["bcd/solver.py", "bench/report.py", "ga/algorithm.py"]
+    assert [f.split(":")[0] for f in found] == [
+        "bcd/solver.py",
+        "bench/report.py",
+        "ga/algorithm.py",
+    ]
     assert "imports skycache.drl.agent (solvers)" in found[0]
     assert "imports skycache.bcd.solver (solvers)" in found[2]

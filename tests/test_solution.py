@@ -233,7 +233,7 @@ def test_utc_now_is_iso_to_the_second_or_readable_to_the_minute():
 
 
 def test_benchmarks_record_every_installed_compute_package_from_the_one_list():
-    from skycache.bench.common import TOOLS, package_versions
+    from skycache.bench.harness.measured_on import TOOLS, package_versions
 
     def installed(dist):
         try:

@@ -1,5 +1,5 @@
 """The solver registry (skycache/solvers.py): entries, errors, one table for ``skycache solve`` and the harness;
-and the harness's source fingerprint (bench/solvers.py), which must cover each solver's own code and the kernels."""
+and the harness's source fingerprint (bench/harness/fingerprint.py), which must cover each solver's own code and the kernels."""
 
 from __future__ import annotations
 
@@ -16,8 +16,9 @@ import numpy as np
 import pytest
 
 from skycache import Scenario
-from skycache.bench import solvers as bench_solvers
-from skycache.bench.experiments import Case
+from skycache.bench.harness import fingerprint
+from skycache.bench.harness import solve_case as bench_solvers
+from skycache.bench.harness.experiments import Case
 from skycache.cli import build_parser, main
 from skycache.cli.solve_cmd import config_from_args
 from skycache.drl import config as drl_config
@@ -245,14 +246,14 @@ def test_skycache_solve_and_the_harness_give_the_same_bcd_solution(tmp_path):
     assert result.info["config"]["max_outer"] == 2 and result.evaluation.feasible.all()
 
 
-# ---------------------------------------------------------------- source fingerprint (bench/solvers.py)
+# ---------------------------------------------------------------- source fingerprint (bench/harness/fingerprint.py)
 
 
 def test_fingerprinted_files_are_the_solvers_own_the_kernels_and_the_ground():
-    names = [name for name, _ in bench_solvers.source_files("bcd", "numpy")]
+    names = [name for name, _ in fingerprint.source_files("bcd", "numpy")]
     packages = {name.split("/")[0] for name in names}
     assert packages == {"skycache.bcd", "skycache.kernels", "skycache"}
-    bcd_dir = bench_solvers.source_roots("bcd")["skycache.bcd"]
+    bcd_dir = fingerprint.source_roots("bcd")["skycache.bcd"]
     assert {f"skycache.bcd/{p.name}" for p in bcd_dir.glob("*.py") if p.name != "cli.py"} <= set(names)
     assert {
         "skycache.kernels/numpy_backend.py",
@@ -271,27 +272,27 @@ def test_fingerprinted_files_are_the_solvers_own_the_kernels_and_the_ground():
         )
     )
     assert not any(n.startswith("skycache/cli/") for n in names)
-    warp = {name for name, _ in bench_solvers.source_files("ga", "warp")}
+    warp = {name for name, _ in fingerprint.source_files("ga", "warp")}
     assert {"skycache.ga/warp_engine.py", "skycache.kernels/warp_backend.py"} <= warp
     assert not any("taichi_" in n for n in warp) and not any(n.startswith("skycache.bcd/") for n in warp)
-    assert len({bench_solvers.source_fingerprint(a, "numpy") for a in ("bcd", "ga")}) == 2
+    assert len({fingerprint.source_fingerprint(a, "numpy") for a in ("bcd", "ga")}) == 2
 
 
 @pytest.fixture()
 def copied_sources(tmp_path, monkeypatch):
     """The fingerprinted folders of ``bcd`` copied to tmp_path, and source_roots pointed at the copies."""
-    roots = bench_solvers.source_roots("bcd")
-    original = bench_solvers.digest_files(bench_solvers.source_files("bcd", "numpy"))
+    roots = fingerprint.source_roots("bcd")
+    original = fingerprint.digest_files(fingerprint.source_files("bcd", "numpy"))
     copies = {}
     for package, root in roots.items():
         copies[package] = tmp_path / package
         shutil.copytree(root, copies[package], ignore=shutil.ignore_patterns("__pycache__"))
-    monkeypatch.setattr(bench_solvers, "source_roots", lambda algorithm: copies)
+    monkeypatch.setattr(fingerprint, "source_roots", lambda algorithm: copies)
     return copies, original
 
 
 def _digest() -> str:
-    return bench_solvers.digest_files(bench_solvers.source_files("bcd", "numpy"))
+    return fingerprint.digest_files(fingerprint.source_files("bcd", "numpy"))
 
 
 def _append(path: Path, text: str) -> None:

@@ -27,9 +27,9 @@ FAILED_EXIT = 1
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from skycache.bench.executors import CLUSTER_ENV
-    from skycache.bench.experiments import EXPERIMENTS, EXTRA_EXPERIMENTS
-    from skycache.bench.harness import DEFAULT_RETRIES
+    from skycache.bench.harness.executors import CLUSTER_ENV
+    from skycache.bench.harness.experiments import EXPERIMENTS, EXTRA_EXPERIMENTS
+    from skycache.bench.harness.runner import DEFAULT_RETRIES
 
     p = sub.add_parser(
         "bench", help="run the paper's tables and figures, or a sweep file, into a results file"
@@ -180,11 +180,11 @@ def solver_settings(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from skycache.bench.executors import make_executor
-    from skycache.bench.experiments import build_cases, panels_of
-    from skycache.bench.harness import run_experiment
-    from skycache.bench.solvers import make_config
-    from skycache.bench.store import ResultsFileError, ResultStore
+    from skycache.bench.harness.executors import make_executor
+    from skycache.bench.harness.experiments import build_cases, panels_of
+    from skycache.bench.harness.runner import run_experiment
+    from skycache.bench.harness.solve_case import make_config
+    from skycache.bench.harness.store import ResultsFileError, ResultStore
     from skycache.cli.config_flags import name_the_flags
     from skycache.paths import check_output_file
 
@@ -250,8 +250,8 @@ def run(args: argparse.Namespace) -> int:
 
 def _sweeps(args: argparse.Namespace) -> list:
     """The sweeps this command runs: the paper's (one or all) or the sweep file's."""
-    from skycache.bench.experiments import EXPERIMENTS, paper_sweep
-    from skycache.bench.sweep_file import load_sweep
+    from skycache.bench.harness.experiments import EXPERIMENTS, paper_sweep
+    from skycache.bench.harness.sweep_file import load_sweep
 
     if args.experiment == SWEEP:
         if not args.sweep_file:
@@ -263,9 +263,9 @@ def _sweeps(args: argparse.Namespace) -> list:
 
 
 def _options(args: argparse.Namespace, sweep, panels: tuple[str, ...]):
-    """The harness :class:`~bench.experiments.Options` for one sweep of this command."""
-    from skycache.bench.experiments import Options
-    from skycache.bench.solvers import available_algorithms
+    """The harness :class:`~bench.harness.experiments.Options` for one sweep of this command."""
+    from skycache.bench.harness.experiments import Options
+    from skycache.bench.harness.solve_case import available_algorithms
     from skycache.scenario import Scenario
     from skycache.solvers import get_solver
 
@@ -299,7 +299,7 @@ def _options(args: argparse.Namespace, sweep, panels: tuple[str, ...]):
 
 def _targets(args: argparse.Namespace, sweep) -> list[tuple[str, str]]:
     """(backend, device) pairs: the ones asked for (checked), else the sweep's default."""
-    from skycache.bench.solvers import available_targets
+    from skycache.bench.harness.solve_case import available_targets
     from skycache.kernels.registry import get_backend
 
     backends = _split(args.backend)
@@ -329,10 +329,10 @@ def _targets(args: argparse.Namespace, sweep) -> list[tuple[str, str]]:
 
 def _dry_run(args: argparse.Namespace, plans: list, cases: dict) -> int:
     """Print the cases of every sweep, which are stored, and the estimate; write nothing."""
-    from skycache.bench.dry_run import plan_lines, stored_timings
-    from skycache.bench.solvers import source_fingerprint
-    from skycache.bench.store import ResultStore
-    from skycache.bench.warm_start import warm_enabled
+    from skycache.bench.harness.dry_run import plan_lines, stored_timings
+    from skycache.bench.harness.fingerprint import source_fingerprint
+    from skycache.bench.harness.store import ResultStore
+    from skycache.bench.harness.warm_start import warm_enabled
 
     store = ResultStore(args.results, create=False) if Path(args.results).is_file() else None
     try:

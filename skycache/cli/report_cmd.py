@@ -50,7 +50,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from skycache.bench.report import write_report
+    from skycache.bench.report.document import write_report
     from skycache.errors import OutputError
     from skycache.paths import check_output_dir
 

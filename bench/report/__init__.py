@@ -1,0 +1,1 @@
+"""The report: the stored rows rendered as the paper's tables and figures, quality and consistency checks."""
