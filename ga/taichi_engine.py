@@ -30,7 +30,6 @@ i32_1d = ti.types.ndarray(dtype=ti.i32, ndim=1)
 i32_2d = ti.types.ndarray(dtype=ti.i32, ndim=2)
 vec2 = ti.math.vec2
 vec3 = ti.math.vec3
-vec4 = ti.math.vec4
 TURN_LOW = 2 ** (24 - opr.TURN_BITS) - 1
 """Mask of the bits of ``u * 2^24`` below the turn table's (:func:`turn_cos_sin`)."""
 TURN_STEP = opr.TWO_PI / 2**24
@@ -39,6 +38,8 @@ slot_vec = ti.types.vector(SLOT_TERMS, ti.f32)
 row_vec = ti.types.vector(6, ti.f32)
 key_vec = ti.types.vector(KEY_TERMS, ti.f32)
 key_acc = ti.types.vector(8, ti.f32)
+tmpl = ti.template()
+"""Annotation of a ``ti.func`` argument bound at compile time: a device array, a Python constant or flag."""
 
 
 # ---------------------------------------------------------------------- random numbers (wp.rand_init / wp.randf)
@@ -80,38 +81,19 @@ Population = ti.types.struct(
     Ps_fix=ti.f32,
     fixed=ti.i32,
     tau_max=ti.f32,
-    B=ti.f32,
-    theta=ti.f32,
-    alpha=ti.f32,
-    eta_w0=ti.f32,
-    gain=ti.f32,
-    dt=ti.f32,
-    Pb=ti.f32,
-    harvest=ti.f32,
-    fly=tb.vec6,
-    Ws=vec3,
-    Wd=vec3,
-    box_lo=vec3,
-    box_hi=vec3,
+    m=tb.Model,
     inv_lo=vec3,
     inv_hi=vec3,
-    qI_param=vec3,
-    qF_param=vec3,
-    step_max=ti.f32,
     inv_step=ti.f32,
-    Pu_lim=ti.f32,
-    Ps_lim=ti.f32,
-    P_lim=ti.f32,
     inv_pu=ti.f32,
     inv_ps=ti.f32,
     inv_p=ti.f32,
-    tol=ti.f32,
-    E0=ti.f32,
-    S=ti.f32,
-    c_r=ti.f32,
-    penalty=ti.f32,
 )
-"""Per-population constants of decoding (``ga.device_data.decode_table``) and fitness (``kernels.params``)."""
+"""Per-population constants: decoding (``ga.device_data.decode_table``: gene -> waypoint and radio values),
+the model ``m`` (:data:`kernels.taichi_backend.Model` of the population's parameter row) and the slacks'
+normalisations of its flight box, speed and power limits as factors."""
+Step = ti.types.struct(q_prev=vec3, q=vec3, radio=vec3)
+"""One decoded slot: its start and end waypoint [m] and ``(tau, Pu, Ps)``."""
 Pair = ti.types.struct(rf=ti.i32, rm=ti.i32, u=ti.f32)
 """A parent pair: the pool rows of father and mother and the crossover weight u."""
 UNROLL = 4
@@ -131,23 +113,15 @@ def inv_scale3(h: vec3) -> vec3:
 
 
 @ti.func
-def table_point(table: ti.template(), b: ti.i32, col: ti.template()) -> vec3:
+def table_point(table: tmpl, b: ti.i32, col: tmpl) -> vec3:
     """The 3-vector in columns ``col .. col + 2`` of decoding row b."""
     return vec3(table[b, col], table[b, col + 1], table[b, col + 2])
 
 
 @ti.func
-def population(
-    table: ti.template(), params: ti.template(), b: ti.i32, p: ti.i32, tau_max: ti.f32
-) -> Population:
+def population(table: tmpl, params: tmpl, b: ti.i32, p: ti.i32, tau_max: ti.f32) -> Population:
     """The constants of population b (decoding row b, parameter row p)."""
-    dt = params[p, tb.C_DT]
-    box_lo = tb.point(params, p, tb.C_LO)
-    box_hi = tb.point(params, p, tb.C_HI)
-    step_max = params[p, tb.C_STEP]
-    Pu_lim = params[p, tb.C_PUMAX]
-    Ps_lim = params[p, tb.C_PSMAX]
-    P_lim = params[p, tb.C_PMAX]
+    m = tb.model(params, p, True)
     return Population(
         lo=table_point(table, b, dd.T_LO),
         span=table_point(table, b, dd.T_SPAN),
@@ -160,44 +134,13 @@ def population(
         Ps_fix=table[b, dd.T_PSFIX],
         fixed=1 if table[b, dd.T_FIXED] > 0.5 else 0,
         tau_max=tau_max,
-        B=params[p, tb.C_B],
-        theta=params[p, tb.C_THETA],
-        alpha=params[p, tb.C_ALPHA],
-        eta_w0=params[p, tb.C_ETA] * params[p, tb.C_W0],
-        gain=params[p, tb.C_GAIN],
-        dt=dt,
-        Pb=params[p, tb.C_PB],
-        harvest=params[p, tb.C_MU] * dt * params[p, tb.C_W0] * params[p, tb.C_PWPT],
-        fly=tb.flight_coefficients(
-            params[p, tb.C_FES],
-            dt,
-            params[p, tb.C_P0],
-            params[p, tb.C_P1],
-            params[p, tb.C_K1],
-            params[p, tb.C_K2],
-            params[p, tb.C_K3],
-        ),
-        Ws=tb.point(params, p, tb.C_WS),
-        Wd=tb.point(params, p, tb.C_WD),
-        box_lo=box_lo,
-        box_hi=box_hi,
-        inv_lo=inv_scale3(box_lo),
-        inv_hi=inv_scale3(box_hi),
-        qI_param=tb.point(params, p, tb.C_QI),
-        qF_param=tb.point(params, p, tb.C_QF),
-        step_max=step_max,
-        inv_step=inv_scale(step_max),
-        Pu_lim=Pu_lim,
-        Ps_lim=Ps_lim,
-        P_lim=P_lim,
-        inv_pu=inv_scale(Pu_lim),
-        inv_ps=inv_scale(Ps_lim),
-        inv_p=inv_scale(P_lim),
-        tol=params[p, tb.C_TOL],
-        E0=params[p, tb.C_E0],
-        S=params[p, tb.C_S],
-        c_r=params[p, tb.C_CR],
-        penalty=params[p, tb.C_PEN],
+        m=m,
+        inv_lo=inv_scale3(m.lo),
+        inv_hi=inv_scale3(m.hi),
+        inv_step=inv_scale(m.step_max),
+        inv_pu=inv_scale(m.Pu_max),
+        inv_ps=inv_scale(m.Ps_max),
+        inv_p=inv_scale(m.P_max),
     )
 
 
@@ -206,12 +149,12 @@ def box_slack(q: vec3, c: Population) -> ti.f32:
     """Worst normalised slack of ``lo <= q <= hi`` (the flight box) at one waypoint."""
     m = tb.BIG
     for i in ti.static(range(3)):
-        m = ti.min(m, (c.box_hi[i] - q[i]) * c.inv_hi[i], (q[i] - c.box_lo[i]) * c.inv_lo[i])
+        m = ti.min(m, (c.m.hi[i] - q[i]) * c.inv_hi[i], (q[i] - c.m.lo[i]) * c.inv_lo[i])
     return m
 
 
 @ti.func
-def decoded_point(pool: ti.template(), row: ti.i32, i: ti.i32, W: ti.i32, c: Population) -> vec3:
+def decoded_point(pool: tmpl, row: ti.i32, i: ti.i32, W: ti.i32, c: Population) -> vec3:
     """Waypoint ``i + 1`` (``0 <= i < N - 1``) of pool row ``row``: ``lo + g span`` per axis."""
     return vec3(
         c.lo[0] + pool[row, i] * c.span[0],
@@ -221,7 +164,7 @@ def decoded_point(pool: ti.template(), row: ti.i32, i: ti.i32, W: ti.i32, c: Pop
 
 
 @ti.func
-def decoded_radio(pool: ti.template(), row: ti.i32, n: ti.i32, N: ti.i32, c: Population) -> vec3:
+def decoded_radio(pool: tmpl, row: ti.i32, n: ti.i32, N: ti.i32, c: Population) -> vec3:
     """``(tau, Pu, Ps)`` of slot ``n + 1``: ``g tau_max``, ``g Pu_max``, ``g min(Ps_max, P_max - Pu)`` (or fixed)."""
     W = N - 1
     out = vec3(pool[row, 3 * W + n] * c.tau_max, c.Pu_fix, c.Ps_fix)
@@ -233,38 +176,30 @@ def decoded_radio(pool: ti.template(), row: ti.i32, n: ti.i32, N: ti.i32, c: Pop
 
 
 @ti.func
-def slot_terms(q_prev: vec3, q: vec3, radio: vec3, c: Population) -> slot_vec:
-    """One slot from waypoint ``q_prev`` to ``q`` with ``radio = (tau, Pu, Ps)``: its flight + radio energy (9),
-    harvested energy (7), ``tau Rd``, ``tau Ru`` (21)-(22) and the worst normalised slack of its step (29f),
-    end waypoint (box) and bounds (29e), (29h)."""
-    t = radio[0]
-    pu = radio[1]
-    ps = radio[2]
-    d2 = tb.distances(q, c.Ws, c.Wd)
-    g_su = tb.path_gain(d2[0], c.alpha)
-    g_du = tb.path_gain(d2[1], c.alpha)
-    D = tb.step_lengths(q_prev, q)
-    spent = tb.flight_energy(D, c.fly) + tb.radio_energy(t, c.dt, c.Pb, pu)
-    harvest = tb.harvested_energy(t, g_su, c.harvest)
-    tRd = t * tb.sink_rate(c.B, c.theta, c.eta_w0, c.gain, ps, pu, g_su, g_du)
-    tRu = t * tb.uplink_rate(c.B, c.theta, ps, g_su)
+def slot_terms(st: Step, c: Population) -> slot_vec:
+    """One slot: its flight + radio energy (9), harvested energy (7), ``tau Rd``, ``tau Ru`` (21)-(22) and the
+    worst normalised slack of its step (29f), end waypoint (box) and bounds (29e), (29h)."""
+    t = st.radio[0]
+    pu = st.radio[1]
+    ps = st.radio[2]
+    s = tb.slot(c.m, st.q_prev, st.q, t, pu, ps)
     slack = ti.min(
-        (c.step_max - D) * c.inv_step,
-        box_slack(q, c),
+        (c.m.step_max - s.D) * c.inv_step,
+        box_slack(st.q, c),
         1.0 - t,
         t,
-        (c.Pu_lim - pu) * c.inv_pu,
+        (c.m.Pu_max - pu) * c.inv_pu,
         pu,
-        (c.Ps_lim - ps) * c.inv_ps,
+        (c.m.Ps_max - ps) * c.inv_ps,
         ps,
-        (c.P_lim - (pu + ps)) * c.inv_p,
+        (c.m.P_max - (pu + ps)) * c.inv_p,
     )
-    return slot_vec(spent, harvest, tRd, tRu, slack)
+    return slot_vec(s.E_fly + s.E_tx, s.E_h, t * s.Rd, t * s.Ru, slack)
 
 
 @ti.func
-def decoded_slot(pool: ti.template(), row: ti.i32, n: ti.i32, N: ti.i32, c: Population) -> slot_vec:
-    """:func:`slot_terms` of slot ``n + 1`` of pool row ``row``, decoded as :func:`ga.encoding.decode` (float32)."""
+def decoded_step(pool: tmpl, row: ti.i32, n: ti.i32, N: ti.i32, c: Population) -> Step:
+    """Slot ``n + 1`` of pool row ``row``, decoded as :func:`ga.encoding.decode` (float32)."""
     W = N - 1
     q_prev = c.qI
     if n > 0:
@@ -272,13 +207,13 @@ def decoded_slot(pool: ti.template(), row: ti.i32, n: ti.i32, N: ti.i32, c: Popu
     q = c.qF
     if n < W:
         q = decoded_point(pool, row, n, W, c)
-    return slot_terms(q_prev, q, decoded_radio(pool, row, n, N, c), c)
+    return Step(q_prev=q_prev, q=q, radio=decoded_radio(pool, row, n, N, c))
 
 
 @ti.func
 def row_start(c: Population) -> row_vec:
     """Running sums of a row before its first slot: spent, gained (E0), sum tau Rd, sum tau Ru, worst slack, (29d) ok."""
-    return row_vec(0.0, c.E0, 0.0, 0.0, tb.BIG, 1.0)
+    return row_vec(0.0, c.m.E0, 0.0, 0.0, tb.BIG, 1.0)
 
 
 @ti.func
@@ -287,7 +222,7 @@ def add_slot(acc: row_vec, v: slot_vec, c: Population) -> row_vec:
     spent = acc[0] + v[0]
     gained = acc[1] + v[1]
     ok = acc[5]
-    if gained - spent < -c.tol * ti.max(1.0, ti.abs(gained)):
+    if gained - spent < -c.m.tol * ti.max(1.0, ti.abs(gained)):
         ok = 0.0
     return row_vec(spent, gained, acc[2] + v[2], acc[3] + v[3], ti.min(acc[4], v[4]), ok)
 
@@ -296,21 +231,18 @@ def add_slot(acc: row_vec, v: slot_vec, c: Population) -> row_vec:
 def row_fitness(acc: row_vec, c: Population) -> ti.f32:
     """GA fitness (MODEL.md section 6) from a row's running sums: 0 unless every hard constraint holds
     ((29d) at every slot, the worst slack of speed, box, bounds, the end points and (29b)), ``penalty F``
-    when only (29c) fails, else the objective ``F = dt sum tau Rd``."""
-    F = c.dt * acc[2]
-    U = c.dt * acc[3]
-    m_end = -ti.max((c.qI - c.qI_param).norm(), (c.qF - c.qF_param).norm())
-    worst = ti.min(acc[4], m_end, box_slack(c.qI, c), tb.relaxed(F, U + c.c_r * c.S))
-    fit = 0.0
-    if worst >= -c.tol and acc[5] > 0.5:
-        fit = F
-        if tb.relaxed(c.S, F) < -c.tol:
-            fit = c.penalty * F
-    return fit
+    when only (29c) fails, else the objective ``F = dt sum tau Rd`` (:func:`kernels.taichi_backend.ga_fitness`)."""
+    F = c.m.dt * acc[2]
+    worst = -tb.BIG  # (29d) failed at some slot
+    if acc[5] > 0.5:
+        worst = ti.min(
+            acc[4], tb.end_margin(c.qI, c.qF, c.m), box_slack(c.qI, c), tb.margin_29b(F, c.m.dt * acc[3], c.m)
+        )
+    return tb.ga_fitness(worst, F, c.m)
 
 
 @ti.func
-def serial_fitness(pool: ti.template(), row: ti.i32, N: ti.i32, c: Population) -> ti.f32:
+def serial_fitness(pool: tmpl, row: ti.i32, N: ti.i32, c: Population) -> ti.f32:
     """Fitness of pool row ``row`` by one lane walking its slots (the CPU path)."""
     W = N - 1
     acc = row_start(c)
@@ -319,13 +251,15 @@ def serial_fitness(pool: ti.template(), row: ti.i32, N: ti.i32, c: Population) -
         q = c.qF
         if n < W:
             q = decoded_point(pool, row, n, W, c)
-        acc = add_slot(acc, slot_terms(q_prev, q, decoded_radio(pool, row, n, N, c), c), c)
+        acc = add_slot(
+            acc, slot_terms(Step(q_prev=q_prev, q=q, radio=decoded_radio(pool, row, n, N, c)), c), c
+        )
         q_prev = q
     return row_fitness(acc, c)
 
 
 @ti.func
-def buffered_fitness(slots: ti.template(), b: ti.i32, off: ti.i32, N: ti.i32, c: Population) -> ti.f32:
+def buffered_fitness(slots: tmpl, b: ti.i32, off: ti.i32, N: ti.i32, c: Population) -> ti.f32:
     """Fitness of the row whose slot terms start at ``slots[b, off]`` (the row pass of the GPU path)."""
     acc = row_start(c)
     for n in range(N):
@@ -343,12 +277,12 @@ def mutation_plan(
     b: ti.i32,
     I: ti.i32,
     n_mut: ti.i32,
-    starts: ti.template(),
-    lengths: ti.template(),
-    perm: ti.template(),
-    mut_of: ti.template(),
-    mut_pos: ti.template(),
-    mut_val: ti.template(),
+    starts: tmpl,
+    lengths: tmpl,
+    perm: tmpl,
+    mut_of: tmpl,
+    mut_pos: tmpl,
+    mut_val: tmpl,
 ):
     """Population b's mutation plan: ``n_mut`` distinct offspring by a partial Fisher-Yates shuffle and,
     for each, one gene position per evolved block with its new U(0,1) value (one thread)."""
@@ -371,9 +305,7 @@ def mutation_plan(
 
 
 @ti.func
-def pair_parents(
-    seeds: ti.template(), alive: ti.template(), b: ti.i32, base: ti.i32, offset: ti.i32, I: ti.i32
-) -> Pair:
+def pair_parents(seeds: tmpl, alive: tmpl, b: ti.i32, base: ti.i32, offset: ti.i32, I: ti.i32) -> Pair:
     """The pool rows of a pair's two distinct uniform parents and its crossover weight, from the stream
     ``(seeds[b], offset)`` (:func:`ga.warp_engine.paper_kernel`'s pair draws)."""
     state = rand_pcg(rand_init(seeds[b], offset))
@@ -385,9 +317,7 @@ def pair_parents(
 
 
 @ti.func
-def mutated(
-    value: ti.f32, j: ti.i32, blk: ti.i32, g: ti.i32, mut_pos: ti.template(), mut_val: ti.template()
-) -> ti.f32:
+def mutated(value: ti.f32, j: ti.i32, blk: ti.i32, g: ti.i32, mut_pos: tmpl, mut_val: tmpl) -> ti.f32:
     """Gene g (of evolved block blk) of an offspring with plan entry j (-1: not a mutant) after mutation."""
     out = value
     if j >= 0:  # noqa: SIM102 (Taichi's `and` evaluates both sides: mut_pos[-1] must not be read)
@@ -397,7 +327,7 @@ def mutated(
 
 
 @ti.func
-def candidate_row(alive: ti.template(), free: ti.template(), b: ti.i32, c: ti.i32, I: ti.i32) -> ti.i32:
+def candidate_row(alive: tmpl, free: tmpl, b: ti.i32, c: ti.i32, I: ti.i32) -> ti.i32:
     """Pool row (within population b) of candidate c: parent c's row, or the row child c - I went to."""
     row = 0
     if c < I:
@@ -408,7 +338,7 @@ def candidate_row(alive: ti.template(), free: ti.template(), b: ti.i32, c: ti.i3
 
 
 @ti.func
-def insertion_sort(keys: ti.template(), idx: ti.template(), b: ti.i32, n: ti.i32):
+def insertion_sort(keys: tmpl, idx: tmpl, b: ti.i32, n: ti.i32):
     """Stable in-place sort of ``keys[b, :n]`` (with ``idx``) by descending key (one lane)."""
     for i in range(1, n):
         key = keys[b, i]
@@ -424,15 +354,7 @@ def insertion_sort(keys: ti.template(), idx: ti.template(), b: ti.i32, n: ti.i32
 
 @ti.func
 def merge_order(
-    fit: ti.template(),
-    order: ti.template(),
-    order_fit: ti.template(),
-    pk: ti.template(),
-    pi: ti.template(),
-    kk: ti.template(),
-    ki: ti.template(),
-    b: ti.i32,
-    I: ti.i32,
+    fit: tmpl, order: tmpl, order_fit: tmpl, pk: tmpl, pi: tmpl, kk: tmpl, ki: tmpl, b: ti.i32, I: ti.i32
 ):
     """Stable descending order of the 2I candidates by one lane: insertion-sort parents (already sorted
     after a generation) and offspring, then merge them, parents first on ties (the rank sort's order)."""
@@ -456,20 +378,222 @@ def merge_order(
             c += 1
 
 
+# ---------------------------------------------------------------------- phases of both kernels
+@ti.func
+def barrier(serial: tmpl):
+    """The block barrier between two phases of a population's lanes; none for one lane (the CPU path)."""
+    if ti.static(not serial):
+        ti.simt.block.sync()
+
+
+@ti.func
+def copy_lists(
+    alive: tmpl, free: tmpl, new_alive: tmpl, new_free: tmpl, b: ti.i32, lane: ti.i32, lanes: tmpl, I: tmpl
+):
+    """Population b's index lists ``alive``/``free`` unchanged into ``new_alive``/``new_free`` (a frozen population)."""
+    for r in range((I + lanes - 1) // lanes):
+        s = r * lanes + lane
+        if s < I:
+            new_alive[b, s] = alive[b, s]
+            new_free[b, s] = free[b, s]
+
+
+@ti.func
+def load_parents(
+    alive: tmpl,
+    free: tmpl,
+    pool_fit: tmpl,
+    s_alive: tmpl,
+    s_free: tmpl,
+    s_fit: tmpl,
+    b: ti.i32,
+    base: ti.i32,
+    lane: ti.i32,
+    lanes: tmpl,
+    I: tmpl,
+):
+    """Population b's index lists and its parents' fitness into its working rows."""
+    for r in range((I + lanes - 1) // lanes):
+        s = r * lanes + lane
+        if s < I:
+            s_alive[b, s] = alive[b, s]
+            s_free[b, s] = free[b, s]
+            s_fit[b, s] = pool_fit[base + alive[b, s]]
+
+
+@ti.func
+def rate_offspring(
+    pool: tmpl,
+    s_free: tmpl,
+    s_fit: tmpl,
+    slots: tmpl,
+    b: ti.i32,
+    base: ti.i32,
+    lane: ti.i32,
+    lanes: tmpl,
+    chunk: tmpl,
+    N: tmpl,
+    I: tmpl,
+    c: Population,
+    key: tmpl,
+):
+    """The fitness (paper) or ranking key (``key``: sep-CMA-ES) of the I rows ``s_free`` into ``s_fit[b, I:]``:
+    one lane row by row, or per chunk of rows lanes over (row, slot) into ``slots``, then lanes over rows."""
+    if ti.static(lanes == 1):
+        for i in range(I):
+            if ti.static(key):
+                s_fit[b, I + i] = serial_key(pool, base + s_free[b, i], N, c)
+            else:
+                s_fit[b, I + i] = serial_fitness(pool, base + s_free[b, i], N, c)
+    else:
+        for ch in range(-(-I // chunk)):
+            c0 = ch * chunk
+            for r in range((chunk * N + lanes - 1) // lanes):
+                e = r * lanes + lane
+                i_loc = e // N
+                child = c0 + i_loc
+                if e < chunk * N and child < I:
+                    st = decoded_step(pool, base + s_free[b, child], e - i_loc * N, N, c)
+                    if ti.static(key):
+                        v = key_terms(st, c)
+                        for k in ti.static(range(KEY_TERMS)):
+                            slots[b, e, k] = v[k]
+                    else:
+                        v = slot_terms(st, c)
+                        for k in ti.static(range(SLOT_TERMS)):
+                            slots[b, e, k] = v[k]
+            barrier(False)
+            for r in range((chunk + lanes - 1) // lanes):
+                t = r * lanes + lane
+                child = c0 + t
+                if t < chunk and child < I:
+                    if ti.static(key):
+                        s_fit[b, I + child] = buffered_key(slots, b, t * N, N, c)
+                    else:
+                        s_fit[b, I + child] = buffered_fitness(slots, b, t * N, N, c)
+            barrier(False)
+
+
+@ti.func
+def sort_candidates(
+    s_fit: tmpl,
+    order: tmpl,
+    order_fit: tmpl,
+    kid: tmpl,
+    pk: tmpl,
+    pi: tmpl,
+    kk: tmpl,
+    ki: tmpl,
+    b: ti.i32,
+    lane: ti.i32,
+    lanes: tmpl,
+    I: tmpl,
+    merge: tmpl,
+    samples: tmpl,
+):
+    """Stable descending order of the 2I candidates into ``order``/``order_fit``: :func:`merge_order` by one
+    lane, or a lane per candidate counting the better ones; with ``samples`` (sep-CMA-ES) also the order of the
+    I samples (candidates I..2I-1) into ``kid``."""
+    if ti.static(merge):
+        merge_order(s_fit, order, order_fit, pk, pi, kk, ki, b, I)
+        if ti.static(samples):
+            for j in range(I):
+                kid[b, j] = ki[b, j] - I
+    else:
+        for r in range((2 * I + lanes - 1) // lanes):
+            e = r * lanes + lane
+            if e < 2 * I:
+                key = s_fit[b, e]
+                rank = 0
+                krank = 0
+                for cc in range(2 * I):
+                    other = s_fit[b, cc]
+                    if other > key or (other == key and cc < e):
+                        rank += 1
+                        if cc >= I:
+                            krank += 1
+                order[b, rank] = e
+                order_fit[b, rank] = key
+                if ti.static(samples):  # noqa: SIM102 (a compile-time branch around a run-time one)
+                    if e >= I:
+                        kid[b, krank] = e - I
+
+
+@ti.func
+def survivors(
+    order: tmpl,
+    order_fit: tmpl,
+    keep: tmpl,
+    cull: tmpl,
+    s_alive: tmpl,
+    s_free: tmpl,
+    s_fit: tmpl,
+    n_alive: tmpl,
+    n_free: tmpl,
+    n_fit: tmpl,
+    b: ti.i32,
+    lane: ti.i32,
+    lanes: tmpl,
+    I: tmpl,
+):
+    """Survivor selection: the candidates at the kept ranks become the parents (best first), those at the
+    culled ranks give their rows to the next children (sep-CMA-ES keeps ranks 0..I-1: the elitist archive)."""
+    for r in range((I + lanes - 1) // lanes):
+        s = r * lanes + lane
+        if s < I:
+            kept = keep[s]
+            n_alive[b, s] = candidate_row(s_alive, s_free, b, order[b, kept], I)
+            n_free[b, s] = candidate_row(s_alive, s_free, b, order[b, cull[s]], I)
+            n_fit[b, s] = order_fit[b, kept]
+    barrier(lanes == 1)
+    for r in range((I + lanes - 1) // lanes):
+        s = r * lanes + lane
+        if s < I:
+            s_alive[b, s] = n_alive[b, s]
+            s_free[b, s] = n_free[b, s]
+            s_fit[b, s] = n_fit[b, s]
+    barrier(lanes == 1)
+
+
+@ti.func
+def store_parents(
+    s_alive: tmpl,
+    s_free: tmpl,
+    s_fit: tmpl,
+    order_fit: tmpl,
+    cull: tmpl,
+    new_alive: tmpl,
+    new_free: tmpl,
+    pool_fit: tmpl,
+    best: tmpl,
+    b: ti.i32,
+    base: ti.i32,
+    lane: ti.i32,
+    lanes: tmpl,
+    I: tmpl,
+    K: ti.i32,
+):
+    """After the K generations: the index lists into ``new_alive``/``new_free``, the fitness of every pool row of
+    the last generation (parents, and the culled candidates when K > 0) into ``pool_fit``, the best into ``best[b]``."""
+    for r in range((I + lanes - 1) // lanes):
+        s = r * lanes + lane
+        if s < I:
+            new_alive[b, s] = s_alive[b, s]
+            new_free[b, s] = s_free[b, s]
+            pool_fit[base + s_alive[b, s]] = s_fit[b, s]
+            if K > 0:
+                pool_fit[base + s_free[b, s]] = order_fit[b, cull[s]]
+    if lane == 0:
+        best[b] = s_fit[b, 0]
+
+
 @functools.cache
 def paper_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
     """The paper's generation kernel for I individuals, N slots, G genes and ``lanes`` threads per population
     (1: the CPU path, one lane walks each offspring's slots; else lanes over (row, slot) fill ``chunk`` rows
     of slot terms at a time and a block barrier separates the phases); ``merge`` (one lane) or rank sort."""
     h = I // 2
-    items = chunk * N
-    chunks = -(-I // chunk)
     serial = lanes == 1
-
-    @ti.func
-    def barrier():
-        if ti.static(not serial):
-            ti.simt.block.sync()
 
     @ti.kernel
     def fused_generations(
@@ -518,21 +642,12 @@ def paper_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
             b = tid // lanes
             lane = tid % lanes
             if active[b] == 0:
-                for r in range((I + lanes - 1) // lanes):
-                    s = r * lanes + lane
-                    if s < I:
-                        new_alive[b, s] = alive[b, s]
-                        new_free[b, s] = free[b, s]
+                copy_lists(alive, free, new_alive, new_free, b, lane, lanes, I)
             else:
                 c = population(table, params, b, pop_param[b], tau_max)
                 base = b * 2 * I
-                for r in range((I + lanes - 1) // lanes):
-                    s = r * lanes + lane
-                    if s < I:
-                        s_alive[b, s] = alive[b, s]
-                        s_free[b, s] = free[b, s]
-                        s_fit[b, s] = pool_fit[base + alive[b, s]]
-                barrier()
+                load_parents(alive, free, pool_fit, s_alive, s_free, s_fit, b, base, lane, lanes, I)
+                barrier(serial)
                 for k in range(K):
                     gen = gen0 + k
                     # 1. mutation plan (one lane), then a barrier
@@ -550,7 +665,7 @@ def paper_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
                             mut_pos,
                             mut_val,
                         )
-                    barrier()
+                    barrier(serial)
                     # 2. pairing, crossover and mutation: one lane pair by pair (mutations after), or lanes over
                     #    the genes of UNROLL pairs at a time, their parent genes loaded before any child gene is stored
                     if ti.static(serial):
@@ -603,78 +718,55 @@ def paper_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
                             row = base + s_free[b, perm[b, j]]
                             for blk in range(starts.shape[0]):
                                 pool[row, mut_pos[b * n_mut + j, blk]] = mut_val[b * n_mut + j, blk]
-                    barrier()
-                    # 3. offspring fitness: one lane row by row, or per chunk lanes over (row, slot), then over rows
-                    if ti.static(serial):
-                        for i in range(I):
-                            s_fit[b, I + i] = serial_fitness(pool, base + s_free[b, i], N, c)
-                    else:
-                        for ch in range(chunks):
-                            c0 = ch * chunk
-                            for r in range((items + lanes - 1) // lanes):
-                                e = r * lanes + lane
-                                i_loc = e // N
-                                child = c0 + i_loc
-                                if e < items and child < I:
-                                    v = decoded_slot(pool, base + s_free[b, child], e - i_loc * N, N, c)
-                                    for q in ti.static(range(SLOT_TERMS)):
-                                        slots[b, e, q] = v[q]
-                            barrier()
-                            for r in range((chunk + lanes - 1) // lanes):
-                                t = r * lanes + lane
-                                child = c0 + t
-                                if t < chunk and child < I:
-                                    s_fit[b, I + child] = buffered_fitness(slots, b, t * N, N, c)
-                            barrier()
-                    # 4. stable descending order of the 2I candidates
-                    if ti.static(merge):
-                        merge_order(s_fit, order, order_fit, pk, pi, kk, ki, b, I)
-                    else:
-                        for r in range((2 * I + lanes - 1) // lanes):
-                            e = r * lanes + lane
-                            if e < 2 * I:
-                                key = s_fit[b, e]
-                                rank = 0
-                                for cc in range(2 * I):
-                                    other = s_fit[b, cc]
-                                    if other > key or (other == key and cc < e):
-                                        rank += 1
-                                order[b, rank] = e
-                                order_fit[b, rank] = key
-                    barrier()
+                    barrier(serial)
+                    # 3. offspring fitness
+                    rate_offspring(pool, s_free, s_fit, slots, b, base, lane, lanes, chunk, N, I, c, False)
+                    # 4. stable descending order of the 2I candidates (no sample order: ``order`` stands in for it)
+                    sort_candidates(
+                        s_fit, order, order_fit, order, pk, pi, kk, ki, b, lane, lanes, I, merge, False
+                    )
+                    barrier(serial)
                     # 5. survivors: kept ranks -> parents (best first), culled ranks -> rows of the next children
-                    for r in range((I + lanes - 1) // lanes):
-                        s = r * lanes + lane
-                        if s < I:
-                            kept = keep[s]
-                            n_alive[b, s] = candidate_row(s_alive, s_free, b, order[b, kept], I)
-                            n_free[b, s] = candidate_row(s_alive, s_free, b, order[b, cull[s]], I)
-                            n_fit[b, s] = order_fit[b, kept]
-                    barrier()
-                    for r in range((I + lanes - 1) // lanes):
-                        s = r * lanes + lane
-                        if s < I:
-                            s_alive[b, s] = n_alive[b, s]
-                            s_free[b, s] = n_free[b, s]
-                            s_fit[b, s] = n_fit[b, s]
-                    barrier()
-                for r in range((I + lanes - 1) // lanes):
-                    s = r * lanes + lane
-                    if s < I:
-                        new_alive[b, s] = s_alive[b, s]
-                        new_free[b, s] = s_free[b, s]
-                        pool_fit[base + s_alive[b, s]] = s_fit[b, s]
-                        if K > 0:
-                            pool_fit[base + s_free[b, s]] = order_fit[b, cull[s]]
-                if lane == 0:
-                    best[b] = s_fit[b, 0]
+                    survivors(
+                        order,
+                        order_fit,
+                        keep,
+                        cull,
+                        s_alive,
+                        s_free,
+                        s_fit,
+                        n_alive,
+                        n_free,
+                        n_fit,
+                        b,
+                        lane,
+                        lanes,
+                        I,
+                    )
+                store_parents(
+                    s_alive,
+                    s_free,
+                    s_fit,
+                    order_fit,
+                    cull,
+                    new_alive,
+                    new_free,
+                    pool_fit,
+                    best,
+                    b,
+                    base,
+                    lane,
+                    lanes,
+                    I,
+                    K,
+                )
 
     return fused_generations
 
 
 # ---------------------------------------------------------------------- sep-CMA-ES (ga.operators_cma)
 @ti.func
-def turn_cos_sin(bits: ti.u32, turn: ti.template()) -> vec2:
+def turn_cos_sin(bits: ti.u32, turn: tmpl) -> vec2:
     """``(cos 2 pi u, sin 2 pi u)`` of ``u = (bits >> 8) / 2^24`` from the angle table and a small rotation
     (:func:`ga.warp_engine.turn_cos_sin`)."""
     j = ti.cast(bits >> ti.u32(32 - opr.TURN_BITS), ti.i32)
@@ -688,7 +780,7 @@ def turn_cos_sin(bits: ti.u32, turn: ti.template()) -> vec2:
 
 
 @ti.func
-def normal_pair(s: ti.u32, k: ti.i32, turn: ti.template()) -> vec2:
+def normal_pair(s: ti.u32, k: ti.i32, turn: tmpl) -> vec2:
     """The N(0, 1) numbers of genes 2k and 2k + 1 of a sample's stream ``s`` (Box-Muller with both
     outputs, :func:`ga.warp_engine.normal_pair`)."""
     t = rand_pcg(rand_init(ti.cast(s, ti.i32), k))
@@ -708,16 +800,16 @@ def sampled_gene(m: ti.f32, sd: ti.f32, evolved: ti.i32, z: ti.f32) -> ti.f32:
 
 @ti.func
 def sample_pair(
-    pool: ti.template(),
+    pool: tmpl,
     row: ti.i32,
     s: ti.u32,
     k: ti.i32,
-    mean: ti.template(),
-    sd: ti.template(),
+    mean: tmpl,
+    sd: tmpl,
     b: ti.i32,
     G: ti.i32,
-    mask: ti.template(),
-    turn: ti.template(),
+    mask: tmpl,
+    turn: tmpl,
 ):
     """Genes 2k and 2k + 1 (where ``2k + 1 < G``) of the sample in pool row ``row`` of population ``b``
     (:func:`ga.warp_engine.sample_pair`)."""
@@ -734,61 +826,32 @@ def sample_pair(
 @ti.func
 def box_margin_at(q: vec3, c: Population) -> ti.f32:
     """Normalised slack of the flight box at one waypoint (:func:`ga.warp_engine.box_margin_at`)."""
-    return tb.box_margin(q, q, c.box_lo, c.box_hi)
+    return tb.box_margin(q, q, c.m.lo, c.m.hi)
 
 
 @ti.func
-def key_physics(q_prev: vec3, q: vec3, radio: vec3, c: Population) -> vec4:
-    """One slot's energy, harvest, ``tau Rd`` and ``tau Ru`` (:func:`ga.warp_engine.key_physics`)."""
-    t = radio[0]
-    pu = radio[1]
-    ps = radio[2]
-    d2 = tb.distances(q, c.Ws, c.Wd)
-    g_su = tb.path_gain(d2[0], c.alpha)
-    g_du = tb.path_gain(d2[1], c.alpha)
-    return vec4(
-        tb.flight_energy(tb.step_lengths(q_prev, q), c.fly) + tb.radio_energy(t, c.dt, c.Pb, pu),
-        tb.harvested_energy(t, g_su, c.harvest),
-        t * tb.sink_rate(c.B, c.theta, c.eta_w0, c.gain, ps, pu, g_su, g_du),
-        t * tb.uplink_rate(c.B, c.theta, ps, g_su),
-    )
-
-
-@ti.func
-def key_terms(q_prev: vec3, q: vec3, radio: vec3, c: Population) -> key_vec:
-    """One slot's :func:`key_physics` and slacks of speed, box and bounds (:func:`ga.warp_engine.key_terms`)."""
-    t = radio[0]
-    pu = radio[1]
-    ps = radio[2]
-    e = key_physics(q_prev, q, radio, c)
+def key_terms(st: Step, c: Population) -> key_vec:
+    """One slot's energy, harvest, ``tau Rd``, ``tau Ru`` and slacks of speed, box and bounds
+    (:func:`ga.warp_engine.key_terms`)."""
+    t = st.radio[0]
+    pu = st.radio[1]
+    ps = st.radio[2]
+    s = tb.slot(c.m, st.q_prev, st.q, t, pu, ps)
     return key_vec(
-        e[0],
-        e[1],
-        e[2],
-        e[3],
-        tb.relaxed(tb.step_lengths(q_prev, q), c.step_max),
-        box_margin_at(q, c),
-        tb.bounds_margin(t, t, pu, pu, ps, ps, pu + ps, c.Pu_lim, c.Ps_lim, c.P_lim),
+        s.E_fly + s.E_tx,
+        s.E_h,
+        t * s.Rd,
+        t * s.Ru,
+        tb.relaxed(s.D, c.m.step_max),
+        box_margin_at(st.q, c),
+        tb.bounds_margin(t, t, pu, pu, ps, ps, pu + ps, c.m.Pu_max, c.m.Ps_max, c.m.P_max),
     )
-
-
-@ti.func
-def decoded_key_terms(pool: ti.template(), row: ti.i32, n: ti.i32, N: ti.i32, c: Population) -> key_vec:
-    """:func:`key_terms` of slot ``n + 1`` of pool row ``row``."""
-    W = N - 1
-    q_prev = c.qI
-    if n > 0:
-        q_prev = decoded_point(pool, row, n - 1, W, c)
-    q = c.qF
-    if n < W:
-        q = decoded_point(pool, row, n, W, c)
-    return key_terms(q_prev, q, decoded_radio(pool, row, n, N, c), c)
 
 
 @ti.func
 def key_start(c: Population) -> key_acc:
     """A row's sums before its first slot (:func:`ga.warp_engine.key_start`)."""
-    return key_acc(0.0, c.E0, 0.0, 0.0, tb.BIG, tb.BIG, box_margin_at(c.qI, c), tb.BIG)
+    return key_acc(0.0, c.m.E0, 0.0, 0.0, tb.BIG, tb.BIG, box_margin_at(c.qI, c), tb.BIG)
 
 
 @ti.func
@@ -810,17 +873,13 @@ def add_key_slot(acc: key_acc, v: key_vec) -> key_acc:
 
 @ti.func
 def row_key(acc: key_acc, c: Population) -> ti.f32:
-    """Deb's ranking key from a row's sums (:func:`ga.warp_engine.row_key`)."""
-    F = c.dt * acc[2]
-    U = c.dt * acc[3]
-    m_end = -ti.max((c.qI - c.qI_param).norm(), (c.qF - c.qF_param).norm())
-    m_29b = tb.relaxed(F, U + c.c_r * c.S)
+    """Deb's ranking key from a row's sums (:func:`ga.warp_engine.row_key`): the GA fitness, or minus the
+    summed violation of the hard constraints where it is 0."""
+    F = c.m.dt * acc[2]
+    m_end = tb.end_margin(c.qI, c.qF, c.m)
+    m_29b = tb.margin_29b(F, c.m.dt * acc[3], c.m)
     hard = ti.min(ti.min(ti.min(acc[5], m_end), ti.min(acc[6], acc[7])), ti.min(acc[4], m_29b))
-    fit = 0.0
-    if hard >= -c.tol:
-        fit = F
-        if tb.relaxed(c.S, F) < -c.tol:
-            fit = c.penalty * F
+    fit = tb.ga_fitness(hard, F, c.m)
     if fit <= 0.0:
         v = ti.max(0.0, -acc[5]) + ti.max(0.0, -m_end)
         v = v + ti.max(0.0, -acc[6])
@@ -831,13 +890,13 @@ def row_key(acc: key_acc, c: Population) -> ti.f32:
 
 
 @ti.func
-def serial_key(pool: ti.template(), row: ti.i32, N: ti.i32, c: Population) -> ti.f32:
+def serial_key(pool: tmpl, row: ti.i32, N: ti.i32, c: Population) -> ti.f32:
     """Ranking key of pool row ``row`` by one lane walking its slots (the CPU path): the sums in slot order,
     the slacks of speed, box and bounds once per row from the row's extremes (:func:`ga.warp_engine.serial_key`:
     the per-slot slacks' minimum bit for bit)."""
     W = N - 1
     spent = 0.0
-    gained = c.E0
+    gained = c.m.E0
     rd = 0.0
     ru = 0.0
     m_energy = tb.BIG
@@ -853,13 +912,13 @@ def serial_key(pool: ti.template(), row: ti.i32, N: ti.i32, c: Population) -> ti
         if n < W:
             q = decoded_point(pool, row, n, W, c)
         radio = decoded_radio(pool, row, n, N, c)
-        e = key_physics(q_prev, q, radio, c)
-        spent = spent + e[0]
-        gained = gained + e[1]
-        rd = rd + e[2]
-        ru = ru + e[3]
+        s = tb.slot(c.m, q_prev, q, radio[0], radio[1], radio[2])
+        spent = spent + (s.E_fly + s.E_tx)
+        gained = gained + s.E_h
+        rd = rd + radio[0] * s.Rd
+        ru = ru + radio[0] * s.Ru
         m_energy = ti.min(m_energy, tb.relaxed(spent, gained))
-        D_max = ti.max(D_max, tb.step_lengths(q_prev, q))
+        D_max = ti.max(D_max, s.D)
         q_min = ti.min(q_min, q)
         q_max = ti.max(q_max, q)
         r_min = ti.min(r_min, radio)
@@ -867,14 +926,14 @@ def serial_key(pool: ti.template(), row: ti.i32, N: ti.i32, c: Population) -> ti
         sum_max = ti.max(sum_max, radio[1] + radio[2])
         q_prev = q
     bounds = tb.bounds_margin(
-        r_min[0], r_max[0], r_min[1], r_max[1], r_min[2], r_max[2], sum_max, c.Pu_lim, c.Ps_lim, c.P_lim
+        r_min[0], r_max[0], r_min[1], r_max[1], r_min[2], r_max[2], sum_max, c.m.Pu_max, c.m.Ps_max, c.m.P_max
     )
-    box = tb.box_margin(q_min, q_max, c.box_lo, c.box_hi)
-    return row_key(key_acc(spent, gained, rd, ru, m_energy, tb.relaxed(D_max, c.step_max), box, bounds), c)
+    box = tb.box_margin(q_min, q_max, c.m.lo, c.m.hi)
+    return row_key(key_acc(spent, gained, rd, ru, m_energy, tb.relaxed(D_max, c.m.step_max), box, bounds), c)
 
 
 @ti.func
-def buffered_key(slots: ti.template(), b: ti.i32, off: ti.i32, N: ti.i32, c: Population) -> ti.f32:
+def buffered_key(slots: tmpl, b: ti.i32, off: ti.i32, N: ti.i32, c: Population) -> ti.f32:
     """Ranking key of the row whose slot terms start at ``slots[b, off]`` (the row pass of the GPU path)."""
     acc = key_start(c)
     for n in range(N):
@@ -892,16 +951,8 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
     genes, barriers between phases, ``||p_sigma||`` reduced over the lanes' partial sums in ``red``);
     ``merge`` (one lane) or rank sort."""
     mu = I // 2
-    I2 = 2 * I
     P = (G + 1) // 2
-    items = chunk * N
-    chunks = -(-I // chunk)
     serial = lanes == 1
-
-    @ti.func
-    def barrier():
-        if ti.static(not serial):
-            ti.simt.block.sync()
 
     @ti.kernel
     def cma_generations(
@@ -914,6 +965,8 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
         gen0: ti.i32,
         K: ti.i32,
         mask: i32_1d,
+        keep: i32_1d,
+        cull: i32_1d,
         table: f32_2d,
         tau_max: ti.f32,
         params: f32_2d,
@@ -936,6 +989,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
         s_fit: f32_2d,
         n_alive: i32_2d,
         n_free: i32_2d,
+        n_fit: f32_2d,
         order: i32_2d,
         order_fit: f32_2d,
         slots: f32_3d,
@@ -953,11 +1007,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
             b = tid // lanes
             lane = tid % lanes
             if active[b] == 0:
-                for r in range((I + lanes - 1) // lanes):
-                    s = r * lanes + lane
-                    if s < I:
-                        new_alive[b, s] = alive[b, s]
-                        new_free[b, s] = free[b, s]
+                copy_lists(alive, free, new_alive, new_free, b, lane, lanes, I)
             else:
                 c = population(table, params, b, pop_param[b], tau_max)
                 base = b * 2 * I
@@ -967,14 +1017,9 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
                 cmu = par[cma.K_CMU]
                 mueff = par[cma.K_MUEFF]
                 chin = par[cma.K_CHIN]
-                for r in range((I + lanes - 1) // lanes):
-                    s = r * lanes + lane
-                    if s < I:
-                        s_alive[b, s] = alive[b, s]
-                        s_free[b, s] = free[b, s]
-                        s_fit[b, s] = pool_fit[base + alive[b, s]]
+                load_parents(alive, free, pool_fit, s_alive, s_free, s_fit, b, base, lane, lanes, I)
                 sg = sigma[b] * 1.0  # a copy (a bare read may alias the element, which step 4 reassigns)
-                barrier()
+                barrier(serial)
                 for k in range(K):
                     gen = gen0 + k
                     # 1. samples x_i = clip(m + sigma sqrt(C) z_i, 0, 1) on the evolved genes into the free rows
@@ -982,7 +1027,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
                         g = r * lanes + lane
                         if g < G:
                             sd[b, g] = sg * ti.sqrt(C[b, g])
-                    barrier()
+                    barrier(serial)
                     if ti.static(serial):  # one lane: sample by sample, the sample's stream hashed once
                         for i in range(I):
                             st = rand_init(seeds[b], gen * I + i)
@@ -997,52 +1042,14 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
                                 sample_pair(
                                     pool, base + s_free[b, i], st, e - i * P, mean, sd, b, G, mask, turn
                                 )
-                    barrier()
-                    # 2. the samples' ranking keys: one lane row by row, or per chunk lanes over (row, slot), then rows
-                    if ti.static(serial):
-                        for i in range(I):
-                            s_fit[b, I + i] = serial_key(pool, base + s_free[b, i], N, c)
-                    else:
-                        for ch in range(chunks):
-                            c0 = ch * chunk
-                            for r in range((items + lanes - 1) // lanes):
-                                e = r * lanes + lane
-                                i_loc = e // N
-                                child = c0 + i_loc
-                                if e < items and child < I:
-                                    v = decoded_key_terms(pool, base + s_free[b, child], e - i_loc * N, N, c)
-                                    for q in ti.static(range(KEY_TERMS)):
-                                        slots[b, e, q] = v[q]
-                            barrier()
-                            for r in range((chunk + lanes - 1) // lanes):
-                                t = r * lanes + lane
-                                child = c0 + t
-                                if t < chunk and child < I:
-                                    s_fit[b, I + child] = buffered_key(slots, b, t * N, N, c)
-                            barrier()
+                    barrier(serial)
+                    # 2. the samples' ranking keys
+                    rate_offspring(pool, s_free, s_fit, slots, b, base, lane, lanes, chunk, N, I, c, True)
                     # 3. stable descending order of the 2I candidates and of the I samples
-                    if ti.static(merge):
-                        merge_order(s_fit, order, order_fit, pk, pi, kk, ki, b, I)
-                        for j in range(I):
-                            kid[b, j] = ki[b, j] - I
-                    else:
-                        for r in range((I2 + lanes - 1) // lanes):
-                            e = r * lanes + lane
-                            if e < I2:
-                                key = s_fit[b, e]
-                                rank = 0
-                                krank = 0
-                                for cc2 in range(I2):
-                                    other = s_fit[b, cc2]
-                                    if other > key or (other == key and cc2 < e):
-                                        rank += 1
-                                        if cc2 >= I:
-                                            krank += 1
-                                order[b, rank] = e
-                                order_fit[b, rank] = key
-                                if e >= I:
-                                    kid[b, krank] = e - I
-                    barrier()
+                    sort_candidates(
+                        s_fit, order, order_fit, kid, pk, pi, kk, ki, b, lane, lanes, I, merge, True
+                    )
+                    barrier(serial)
                     # 4. the update from the mu best samples (:func:`ga.warp_engine.cma_kernel`, step 4)
                     part = 0.0
                     inv_sg = 1.0 / sg
@@ -1069,7 +1076,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
                         not serial
                     ):  # one lane holds the sum (Taichi 1.7.4 on the CPU reads red back as 0)
                         red[b, lane] = part
-                        barrier()
+                        barrier(serial)
                         n2 = 0.0
                         for j in range(lanes):
                             n2 += red[b, j]
@@ -1094,29 +1101,40 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
                                 cma.STATE_MIN,
                             )
                     # 5. elitist survivors: the I best candidates are the parents, the other rows take the next samples
-                    for r in range((I + lanes - 1) // lanes):
-                        s = r * lanes + lane
-                        if s < I:
-                            n_alive[b, s] = candidate_row(s_alive, s_free, b, order[b, s], I)
-                            n_free[b, s] = candidate_row(s_alive, s_free, b, order[b, I + s], I)
-                    barrier()
-                    for r in range((I + lanes - 1) // lanes):
-                        s = r * lanes + lane
-                        if s < I:
-                            s_alive[b, s] = n_alive[b, s]
-                            s_free[b, s] = n_free[b, s]
-                            s_fit[b, s] = order_fit[b, s]
-                    barrier()
-                for r in range((I + lanes - 1) // lanes):
-                    s = r * lanes + lane
-                    if s < I:
-                        new_alive[b, s] = s_alive[b, s]
-                        new_free[b, s] = s_free[b, s]
-                        pool_fit[base + s_alive[b, s]] = s_fit[b, s]
-                        if K > 0:
-                            pool_fit[base + s_free[b, s]] = order_fit[b, I + s]
+                    survivors(
+                        order,
+                        order_fit,
+                        keep,
+                        cull,
+                        s_alive,
+                        s_free,
+                        s_fit,
+                        n_alive,
+                        n_free,
+                        n_fit,
+                        b,
+                        lane,
+                        lanes,
+                        I,
+                    )
+                store_parents(
+                    s_alive,
+                    s_free,
+                    s_fit,
+                    order_fit,
+                    cull,
+                    new_alive,
+                    new_free,
+                    pool_fit,
+                    best,
+                    b,
+                    base,
+                    lane,
+                    lanes,
+                    I,
+                    K,
+                )
                 if lane == 0:
-                    best[b] = s_fit[b, 0]
                     sigma[b] = sg
 
     return cma_generations
@@ -1165,6 +1183,8 @@ class TaichiEngine(DeviceEngine):
                 int(self.gen),
                 int(generations),
                 self.mask,
+                self.keep,
+                self.cull,
                 self.table,
                 float(cfg.tau_max),
                 f["params"],
@@ -1187,6 +1207,7 @@ class TaichiEngine(DeviceEngine):
                 self.w_fit,
                 self.n_alive,
                 self.n_free,
+                self.n_fit,
                 self.order,
                 self.order_fit,
                 self.slots,

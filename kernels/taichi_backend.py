@@ -1,8 +1,11 @@
 r"""Taichi backend (float32, CPU or CUDA): the model of MODEL.md as Taichi kernels.
 
-It mirrors :mod:`kernels.warp_backend` line for line (docs/kernels.md): one ``@ti.func`` per formula,
-composed by ``fitness_kernel``, ``slots_kernel`` and ``dts_kernel``, whose outermost loop (over rows) runs in
-parallel while each row walks its slots serially. The host side is :class:`kernels.device.DeviceBackendBase`.
+It mirrors :mod:`kernels.warp_backend` (docs/kernels.md): one ``@ti.func`` per formula, a parameter row
+read once into a :data:`Model` by :func:`model`, and every per-slot quantity of MODEL.md section 4 from
+:func:`slot`. ``fitness_kernel``, ``slots_kernel`` and ``dts_kernel`` here and both kernels of
+:mod:`ga.taichi_engine` compose these, so a new model parameter is a column of :mod:`kernels.params`, a
+field of :data:`Model` and its formula here. The kernels' outermost loop (over rows) runs in parallel while
+each row walks its slots serially. The host side is :class:`kernels.device.DeviceBackendBase`.
 
 ``ti.init`` is process-global: the first :class:`TaichiBackend` initialises Taichi for its arch
 (with the offline kernel cache of :func:`kernels.jit_cache.kernel_cache_dir`); asking for a
@@ -110,18 +113,8 @@ def sink_rate(
 
 
 @ti.func
-def flight_coefficients(
-    scale: ti.f32, dt: ti.f32, P0: ti.f32, P1: ti.f32, k1: ti.f32, k2: ti.f32, k3: ti.f32
-) -> vec6:
-    """Per-row constants of eq. (9), the energy ones times ``scale``:
-    ``(s P0 dt, s P0 k1 / dt, s P1 dt^2, s k3 / dt^2, dt^4, k2)`` (the divisions leave the slot loop)."""
-    dt2 = dt * dt
-    return vec6(scale * P0 * dt, scale * P0 * k1 / dt, scale * P1 * dt2, scale * k3 / dt2, dt2 * dt2, k2)
-
-
-@ti.func
 def flight_energy(D: ti.f32, c: vec6) -> ti.f32:
-    """Rotary-wing flight energy of a step ``D`` [m], eq. (9) [J], from :func:`flight_coefficients` ``c``:
+    """Rotary-wing flight energy of a step ``D`` [m], eq. (9) [J], from the coefficients ``c`` of :func:`model`:
     ``P0 (dt + k1 D^2/dt) + P1 dt^2 / sqrt(sqrt(dt^4 + k2^2 D^4) + k2 D^2) + k3 D^3/dt^2``
     (stable induced term; times the ``scale`` of ``c``)."""
     D2 = D * D
@@ -186,6 +179,131 @@ def bounds_margin(
     )
 
 
+# ---------------------------------------------------------------------- the parameter row, read once
+Model = ti.types.struct(
+    B=ti.f32,
+    theta=ti.f32,
+    alpha=ti.f32,
+    eta_w0=ti.f32,
+    gain=ti.f32,
+    dt=ti.f32,
+    Pb=ti.f32,
+    harvest=ti.f32,
+    fly=vec6,
+    Ws=vec3,
+    Wd=vec3,
+    lo=vec3,
+    hi=vec3,
+    qI=vec3,
+    qF=vec3,
+    step_max=ti.f32,
+    Pu_max=ti.f32,
+    Ps_max=ti.f32,
+    P_max=ti.f32,
+    S=ti.f32,
+    c_r=ti.f32,
+    E0=ti.f32,
+    penalty=ti.f32,
+    tol=ti.f32,
+)
+"""One parameter row (:mod:`kernels.params`) as every Taichi kernel reads it: the scalars of (7), (9), (21),
+(22) and (29b)-(29h) with the per-row products folded (``eta_w0 = eta w0``, ``harvest = mu dt w0 P_WPT``,
+``fly``: the constants of eq. (9), the divisions out of the slot loop), the flight box ``lo``/``hi`` and the UAV's end points ``qI``/``qF``."""
+
+
+@ti.func
+def model(params: ti.template(), p: ti.i32, scaled: ti.template()) -> Model:
+    """Parameter row ``p`` of ``params`` as a :data:`Model`; ``scaled``: ``fly`` carries ``flight_energy_scale``
+    ((29d)'s energy) or not (the unscaled E_fly of eq. (9) that ``Evaluation`` reports)."""
+    dt = params[p, C_DT]
+    dt2 = dt * dt
+    s = 1.0
+    if ti.static(scaled):
+        s = params[p, C_FES]
+    return Model(
+        B=params[p, C_B],
+        theta=params[p, C_THETA],
+        alpha=params[p, C_ALPHA],
+        eta_w0=params[p, C_ETA] * params[p, C_W0],
+        gain=params[p, C_GAIN],
+        dt=dt,
+        Pb=params[p, C_PB],
+        harvest=params[p, C_MU] * dt * params[p, C_W0] * params[p, C_PWPT],
+        # eq. (9)'s constants, the energy ones times s: (s P0 dt, s P0 k1 / dt, s P1 dt^2, s k3 / dt^2, dt^4, k2)
+        fly=vec6(
+            s * params[p, C_P0] * dt,
+            s * params[p, C_P0] * params[p, C_K1] / dt,
+            s * params[p, C_P1] * dt2,
+            s * params[p, C_K3] / dt2,
+            dt2 * dt2,
+            params[p, C_K2],
+        ),
+        Ws=point(params, p, C_WS),
+        Wd=point(params, p, C_WD),
+        lo=point(params, p, C_LO),
+        hi=point(params, p, C_HI),
+        qI=point(params, p, C_QI),
+        qF=point(params, p, C_QF),
+        step_max=params[p, C_STEP],
+        Pu_max=params[p, C_PUMAX],
+        Ps_max=params[p, C_PSMAX],
+        P_max=params[p, C_PMAX],
+        S=params[p, C_S],
+        c_r=params[p, C_CR],
+        E0=params[p, C_E0],
+        penalty=params[p, C_PEN],
+        tol=params[p, C_TOL],
+    )
+
+
+Slot = ti.types.struct(D=ti.f32, Ru=ti.f32, Rd=ti.f32, E_fly=ti.f32, E_tx=ti.f32, E_h=ti.f32)
+"""The per-slot quantities of MODEL.md section 4: step [m], rates [bit/s], energies [J]."""
+
+
+@ti.func
+def slot(m: Model, q_prev: vec3, q: vec3, tau: ti.f32, Pu: ti.f32, Ps: ti.f32) -> Slot:
+    """The slot from waypoint ``q_prev`` to ``q`` with ``(tau, Pu, Ps)``: ``D``, ``Ru`` (21), ``Rd`` (22),
+    ``E_fly`` (9) (scaled as ``m.fly``), ``E_tx`` and ``E_h`` (7). Transcendentals: a log and an exp per
+    path gain (``d^-alpha`` from the squared distance, no sqrt), a log per rate, and the three square
+    roots of D and the induced power; the slot's loads and the row's constants stay in registers."""
+    d2 = distances(q, m.Ws, m.Wd)
+    g_su = path_gain(d2[0], m.alpha)
+    g_du = path_gain(d2[1], m.alpha)
+    D = step_lengths(q_prev, q)
+    return Slot(
+        D=D,
+        Ru=uplink_rate(m.B, m.theta, Ps, g_su),
+        Rd=sink_rate(m.B, m.theta, m.eta_w0, m.gain, Ps, Pu, g_su, g_du),
+        E_fly=flight_energy(D, m.fly),
+        E_tx=radio_energy(tau, m.dt, m.Pb, Pu),
+        E_h=harvested_energy(tau, g_su, m.harvest),
+    )
+
+
+@ti.func
+def end_margin(q0: vec3, qN: vec3, m: Model) -> ti.f32:
+    """Slack of (29g): ``-max(||q[0] - qI||, ||q[N] - qF||)`` [m]."""
+    return -ti.max((q0 - m.qI).norm(), (qN - m.qF).norm())
+
+
+@ti.func
+def margin_29b(F: ti.f32, U: ti.f32, m: Model) -> ti.f32:
+    """Normalised slack of (29b) ``F <= U + c_r S`` from ``F = dt sum tau Rd`` and ``U = dt sum tau Ru`` [bit]."""
+    return relaxed(F, U + m.c_r * m.S)
+
+
+@ti.func
+def ga_fitness(hard: ti.f32, F: ti.f32, m: Model) -> ti.f32:
+    """GA fitness (MODEL.md section 6) from the worst normalised slack ``hard`` of the hard constraints:
+    0 unless ``hard >= -tol``; else ``F``, or ``penalty F`` when (29c) ``F >= S`` fails."""
+    fit = 0.0
+    if hard >= -m.tol:
+        fit = F
+        if relaxed(m.S, F) < -m.tol:
+            fit = m.penalty * F
+    return fit
+
+
 # ---------------------------------------------------------------------- sections 5-6
 @ti.kernel
 def fitness_kernel(
@@ -206,40 +324,10 @@ def fitness_kernel(
 ):
     """Objective, uplink sum, the 7 constraint margins, first (29d) violation and GA fitness of every row."""
     for r in range(row_param.shape[0]):
-        p = row_param[r]
+        m = model(params, row_param[r], True)
         N = tau.shape[0]
-        B = params[p, C_B]
-        theta = params[p, C_THETA]
-        alpha = params[p, C_ALPHA]
-        eta_w0 = params[p, C_ETA] * params[p, C_W0]
-        gain = params[p, C_GAIN]
-        dt = params[p, C_DT]
-        Pb = params[p, C_PB]
-        harvest = params[p, C_MU] * dt * params[p, C_W0] * params[p, C_PWPT]
-        fly = flight_coefficients(
-            params[p, C_FES],
-            dt,
-            params[p, C_P0],
-            params[p, C_P1],
-            params[p, C_K1],
-            params[p, C_K2],
-            params[p, C_K3],
-        )
-        step_max = params[p, C_STEP]
-        Pu_max = params[p, C_PUMAX]
-        Ps_max = params[p, C_PSMAX]
-        P_max = params[p, C_PMAX]
-        tol = params[p, C_TOL]
-        Ws = point(params, p, C_WS)
-        Wd = point(params, p, C_WD)
-        lo = point(params, p, C_LO)
-        hi = point(params, p, C_HI)
-
         q_prev = waypoint(x, y, z, 0, r)
-        m_end = -ti.max(
-            (q_prev - point(params, p, C_QI)).norm(),
-            (waypoint(x, y, z, N, r) - point(params, p, C_QF)).norm(),
-        )
+        m_end = end_margin(q_prev, waypoint(x, y, z, N, r), m)
         q_min = q_prev
         q_max = q_prev
         D_max = 0.0
@@ -255,25 +343,22 @@ def fitness_kernel(
         sum_tau_Rd = 0.0  # F / dt
         sum_tau_Ru = 0.0  # U / dt
         spent = 0.0
-        gained = params[p, C_E0]
+        gained = m.E0
         for n in range(N):
             q = waypoint(x, y, z, n + 1, r)
             t = tau[n, r]
             pu = Pu[n, r]
             ps = Ps[n, r]
-            d2 = distances(q, Ws, Wd)
-            g_su = path_gain(d2[0], alpha)
-            g_du = path_gain(d2[1], alpha)
-            D = step_lengths(q_prev, q)
-            sum_tau_Rd += t * sink_rate(B, theta, eta_w0, gain, ps, pu, g_su, g_du)
-            sum_tau_Ru += t * uplink_rate(B, theta, ps, g_su)
-            spent += flight_energy(D, fly) + radio_energy(t, dt, Pb, pu)
-            gained += harvested_energy(t, g_su, harvest)
+            s = slot(m, q_prev, q, t, pu, ps)
+            sum_tau_Rd += t * s.Rd
+            sum_tau_Ru += t * s.Ru
+            spent += s.E_fly + s.E_tx
+            gained += s.E_h
             slack = relaxed(spent, gained)
-            if slack < -tol and first < 0:
+            if slack < -m.tol and first < 0:
                 first = n + 1
             m_energy = ti.min(m_energy, slack)
-            D_max = ti.max(D_max, D)
+            D_max = ti.max(D_max, s.D)
             tau_min = ti.min(tau_min, t)
             tau_max = ti.max(tau_max, t)
             Pu_min = ti.min(Pu_min, pu)
@@ -285,33 +370,24 @@ def fitness_kernel(
             q_max = ti.max(q_max, q)
             q_prev = q
 
-        F = dt * sum_tau_Rd
-        U = dt * sum_tau_Ru
-        m_speed = relaxed(D_max, step_max)
-        m_box = box_margin(q_min, q_max, lo, hi)
+        F = m.dt * sum_tau_Rd
+        U = m.dt * sum_tau_Ru
+        m_speed = relaxed(D_max, m.step_max)
+        m_box = box_margin(q_min, q_max, m.lo, m.hi)
         m_bounds = bounds_margin(
-            tau_min, tau_max, Pu_min, Pu_top, Ps_min, Ps_top, PuPs_top, Pu_max, Ps_max, P_max
+            tau_min, tau_max, Pu_min, Pu_top, Ps_min, Ps_top, PuPs_top, m.Pu_max, m.Ps_max, m.P_max
         )
-
-        S = params[p, C_S]
-        m_29b = relaxed(F, U + params[p, C_CR] * S)
-        m_29c = relaxed(S, F)
-        hard = ti.min(m_speed, m_end, m_box, m_bounds, m_energy, m_29b)
-        fit = 0.0
-        if hard >= -tol:
-            fit = F
-            if m_29c < -tol:
-                fit = params[p, C_PEN] * F
+        m_29b = margin_29b(F, U, m)
         margins[0, r] = m_speed
         margins[1, r] = m_end
         margins[2, r] = m_box
         margins[3, r] = m_bounds
         margins[4, r] = m_energy
         margins[5, r] = m_29b
-        margins[6, r] = m_29c
+        margins[6, r] = relaxed(m.S, F)
         throughput[r] = F
         uplink[r] = U
-        fitness[r] = fit
+        fitness[r] = ga_fitness(ti.min(m_speed, m_end, m_box, m_bounds, m_energy, m_29b), F, m)
         first_violation[r] = first
 
 
@@ -335,37 +411,17 @@ def slots_kernel(
 ):
     """Per-slot D, Ru, Rd, E_fly (unscaled), E_tx, E_h of every row (what ``Evaluation`` reports)."""
     for r in range(row_param.shape[0]):
-        p = row_param[r]
-        alpha = params[p, C_ALPHA]
-        dt = params[p, C_DT]
-        harvest = params[p, C_MU] * dt * params[p, C_W0] * params[p, C_PWPT]
-        fly = flight_coefficients(
-            1.0, dt, params[p, C_P0], params[p, C_P1], params[p, C_K1], params[p, C_K2], params[p, C_K3]
-        )
-        Ws = point(params, p, C_WS)
-        Wd = point(params, p, C_WD)
+        m = model(params, row_param[r], False)
         q_prev = waypoint(x, y, z, 0, r)
         for n in range(tau.shape[0]):
             q = waypoint(x, y, z, n + 1, r)
-            d2 = distances(q, Ws, Wd)
-            g_su = path_gain(d2[0], alpha)
-            g_du = path_gain(d2[1], alpha)
-            D = step_lengths(q_prev, q)
-            D_out[n, r] = D
-            Ru_out[n, r] = uplink_rate(params[p, C_B], params[p, C_THETA], Ps[n, r], g_su)
-            Rd_out[n, r] = sink_rate(
-                params[p, C_B],
-                params[p, C_THETA],
-                params[p, C_ETA] * params[p, C_W0],
-                params[p, C_GAIN],
-                Ps[n, r],
-                Pu[n, r],
-                g_su,
-                g_du,
-            )
-            E_fly_out[n, r] = flight_energy(D, fly)
-            E_tx_out[n, r] = radio_energy(tau[n, r], dt, params[p, C_PB], Pu[n, r])
-            E_h_out[n, r] = harvested_energy(tau[n, r], g_su, harvest)
+            s = slot(m, q_prev, q, tau[n, r], Pu[n, r], Ps[n, r])
+            D_out[n, r] = s.D
+            Ru_out[n, r] = s.Ru
+            Rd_out[n, r] = s.Rd
+            E_fly_out[n, r] = s.E_fly
+            E_tx_out[n, r] = s.E_tx
+            E_h_out[n, r] = s.E_h
             q_prev = q
 
 
@@ -420,45 +476,15 @@ def dts_kernel(
 ):
     """Closed-form DTS ratio of every slot of every row, with the safeguard, written into ``tau``."""
     for r in range(row_param.shape[0]):
-        p = row_param[r]
+        m = model(params, row_param[r], True)
         N = tau.shape[0]
-        B = params[p, C_B]
-        theta = params[p, C_THETA]
-        alpha = params[p, C_ALPHA]
-        dt = params[p, C_DT]
-        harvest = params[p, C_MU] * dt * params[p, C_W0] * params[p, C_PWPT]
-        c_r_S = params[p, C_CR] * params[p, C_S]
-        N_dt = ti.cast(N, ti.f32) * dt
-        fly = flight_coefficients(
-            params[p, C_FES],
-            dt,
-            params[p, C_P0],
-            params[p, C_P1],
-            params[p, C_K1],
-            params[p, C_K2],
-            params[p, C_K3],
-        )
-        Ws = point(params, p, C_WS)
-        Wd = point(params, p, C_WD)
+        c_r_S = m.c_r * m.S
+        N_dt = ti.cast(N, ti.f32) * m.dt
         q_prev = waypoint(x, y, z, 0, r)
         for n in range(N):
             q = waypoint(x, y, z, n + 1, r)
-            d2 = distances(q, Ws, Wd)
-            g_su = path_gain(d2[0], alpha)
-            g_du = path_gain(d2[1], alpha)
-            Ru = uplink_rate(B, theta, Ps[n, r], g_su)
-            Rd = sink_rate(
-                B,
-                theta,
-                params[p, C_ETA] * params[p, C_W0],
-                params[p, C_GAIN],
-                Ps[n, r],
-                Pu[n, r],
-                g_su,
-                g_du,
-            )
-            E_fly = flight_energy(step_lengths(q_prev, q), fly)
-            value = dts_closed_form(Ru, Rd, harvest * g_su, E_fly, c_r_S, N_dt, dt, params[p, C_PB], Pu[n, r])
+            s = slot(m, q_prev, q, 0.0, Pu[n, r], Ps[n, r])  # at tau = 0, E_h is X1
+            value = dts_closed_form(s.Ru, s.Rd, s.E_h, s.E_fly, c_r_S, N_dt, m.dt, m.Pb, Pu[n, r])
             tau[n, r] = safeguard(value, low, high)
             q_prev = q
 
