@@ -21,6 +21,7 @@ initial population.
 from __future__ import annotations
 
 from abc import abstractmethod
+from typing import ClassVar
 
 import numpy as np
 
@@ -77,6 +78,8 @@ class DeviceEngine(Engine):
 
     name: str
     backend_class: type
+    slot_terms: ClassVar[dict[str, int]] = {"paper": SLOT_TERMS, "sep-cma": KEY_TERMS}
+    """Per-slot values of the lanes path's row pass, per operator set (they size ``chunk``)."""
 
     def __init__(
         self,
@@ -159,7 +162,7 @@ class DeviceEngine(Engine):
         self.init_draws = np.zeros(B, dtype=np.int64)
         if config.operators == "sep-cma":
             self.allocate_cma(evolved_mask(G, starts, lengths))
-        terms = KEY_TERMS if config.operators == "sep-cma" else SLOT_TERMS
+        terms = self.slot_terms[config.operators]
         self.chunk = chunk or chunk_rows(I, batch.N, "cpu" if self.be.device == "cpu" else "cuda", terms)
         self.allocate()
         self.launch(0, 0)  # compiles the kernel (setup time), on the zero genes

@@ -37,24 +37,22 @@ from __future__ import annotations
 import functools
 import os
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any
+from typing import Any, ClassVar
 
+import numpy as np
 import warp as wp
 
 from skycache.errors import ConfigError
 from skycache.ga import device_data as dd
 from skycache.ga import operators_cma as cma
 from skycache.ga import operators_random as opr
-from skycache.ga.device_engine import KEY_TERMS, SLOT_TERMS, DeviceEngine
+from skycache.ga.device_engine import KEY_TERMS, DeviceEngine
 from skycache.kernels import warp_backend as wb
 from skycache.kernels.warp_backend import WarpBackend
 
 wp.set_module_options({"enable_backward": False})
 
-slot_vec = wp.types.vector(length=SLOT_TERMS, dtype=float)
-row_vec = wp.types.vector(length=6, dtype=float)
 key_vec = wp.types.vector(length=KEY_TERMS, dtype=float)
-key_acc = wp.types.vector(length=8, dtype=float)
 UNROLL = 4
 """Crossover items per lane whose parent genes are loaded before any child gene is stored (GPU path)."""
 unroll_t = wp.types.vector(length=UNROLL, dtype=float)
@@ -66,8 +64,9 @@ TURN_STEP = wp.constant(opr.TWO_PI / 2**24)
 
 @wp.struct
 class Population:
-    """Per-population constants of decoding (``ga.device_data.decode_table``) and fitness (``kernels.params``)."""
+    """Population b's decoding constants (``ga.device_data.decode_table``) and the model of its parameter row."""
 
+    m: wb.Model
     lo: wp.vec3
     span: wp.vec3
     qI: wp.vec3
@@ -79,48 +78,6 @@ class Population:
     Ps_fix: float
     fixed: int
     tau_max: float
-    B: float
-    theta: float
-    alpha: float
-    eta_w0: float
-    gain: float
-    dt: float
-    Pb: float
-    harvest: float
-    fly: wb.vec6
-    Ws: wp.vec3
-    Wd: wp.vec3
-    box_lo: wp.vec3
-    box_hi: wp.vec3
-    inv_lo: wp.vec3
-    inv_hi: wp.vec3
-    qI_param: wp.vec3
-    qF_param: wp.vec3
-    step_max: float
-    inv_step: float
-    Pu_lim: float
-    Ps_lim: float
-    P_lim: float
-    inv_pu: float
-    inv_ps: float
-    inv_p: float
-    tol: float
-    E0: float
-    S: float
-    c_r: float
-    penalty: float
-
-
-@wp.func
-def inv_scale(h: float) -> float:
-    """``1 / max(1, |h|)``: the normalisation of a slack against ``h`` (MODEL.md section 5) as a factor."""
-    return 1.0 / wp.max(1.0, wp.abs(h))
-
-
-@wp.func
-def inv_scale3(h: wp.vec3) -> wp.vec3:
-    """:func:`inv_scale` per axis."""
-    return wp.vec3(inv_scale(h[0]), inv_scale(h[1]), inv_scale(h[2]))
 
 
 @wp.func
@@ -129,6 +86,7 @@ def population(
 ) -> Population:
     """The constants of population b (decoding row b, parameter row p)."""
     c = Population()
+    c.m = wb.model(params, p, params[p, wb.C_FES])
     c.lo = wp.vec3(table[b, dd.T_LO], table[b, dd.T_LO + 1], table[b, dd.T_LO + 2])
     c.span = wp.vec3(table[b, dd.T_SPAN], table[b, dd.T_SPAN + 1], table[b, dd.T_SPAN + 2])
     c.qI = wp.vec3(table[b, dd.T_QI], table[b, dd.T_QI + 1], table[b, dd.T_QI + 2])
@@ -142,54 +100,7 @@ def population(
     if table[b, dd.T_FIXED] > 0.5:
         c.fixed = 1
     c.tau_max = tau_max
-    c.B = params[p, wb.C_B]
-    c.theta = params[p, wb.C_THETA]
-    c.alpha = params[p, wb.C_ALPHA]
-    c.eta_w0 = params[p, wb.C_ETA] * params[p, wb.C_W0]
-    c.gain = params[p, wb.C_GAIN]
-    c.dt = params[p, wb.C_DT]
-    c.Pb = params[p, wb.C_PB]
-    c.harvest = params[p, wb.C_MU] * c.dt * params[p, wb.C_W0] * params[p, wb.C_PWPT]
-    c.fly = wb.flight_coefficients(
-        params[p, wb.C_FES],
-        c.dt,
-        params[p, wb.C_P0],
-        params[p, wb.C_P1],
-        params[p, wb.C_K1],
-        params[p, wb.C_K2],
-        params[p, wb.C_K3],
-    )
-    c.Ws = wb.point(params, p, wb.C_WS)
-    c.Wd = wb.point(params, p, wb.C_WD)
-    c.box_lo = wb.point(params, p, wb.C_LO)
-    c.box_hi = wb.point(params, p, wb.C_HI)
-    c.inv_lo = inv_scale3(c.box_lo)
-    c.inv_hi = inv_scale3(c.box_hi)
-    c.qI_param = wb.point(params, p, wb.C_QI)
-    c.qF_param = wb.point(params, p, wb.C_QF)
-    c.step_max = params[p, wb.C_STEP]
-    c.inv_step = inv_scale(c.step_max)
-    c.Pu_lim = params[p, wb.C_PUMAX]
-    c.Ps_lim = params[p, wb.C_PSMAX]
-    c.P_lim = params[p, wb.C_PMAX]
-    c.inv_pu = inv_scale(c.Pu_lim)
-    c.inv_ps = inv_scale(c.Ps_lim)
-    c.inv_p = inv_scale(c.P_lim)
-    c.tol = params[p, wb.C_TOL]
-    c.E0 = params[p, wb.C_E0]
-    c.S = params[p, wb.C_S]
-    c.c_r = params[p, wb.C_CR]
-    c.penalty = params[p, wb.C_PEN]
     return c
-
-
-@wp.func
-def box_slack(q: wp.vec3, c: Population) -> float:
-    """Worst normalised slack of ``lo <= q <= hi`` (the flight box) at one waypoint."""
-    m = float(wb.BIG)
-    for i in range(3):
-        m = wp.min(m, wp.min((c.box_hi[i] - q[i]) * c.inv_hi[i], (q[i] - c.box_lo[i]) * c.inv_lo[i]))
-    return m
 
 
 @wp.func
@@ -214,32 +125,35 @@ def decoded_radio(pool: wp.array2d(dtype=float), row: int, n: int, N: int, c: Po
 
 
 @wp.func
-def slot_terms(q_prev: wp.vec3, q: wp.vec3, radio: wp.vec3, c: Population) -> slot_vec:
-    """One slot from waypoint ``q_prev`` to ``q`` with ``radio = (tau, Pu, Ps)``: its flight + radio energy (9),
-    harvested energy (7), ``tau Rd``, ``tau Ru`` (21)-(22) and the worst normalised slack of its step (29f),
-    end waypoint (box) and bounds (29e), (29h)."""
-    t = radio[0]
-    pu = radio[1]
-    ps = radio[2]
-    d2 = wb.distances(q, c.Ws, c.Wd)
-    g_su = wb.path_gain(d2[0], c.alpha)
-    g_du = wb.path_gain(d2[1], c.alpha)
-    D = wb.step_lengths(q_prev, q)
-    spent = wb.flight_energy(D, c.fly) + wb.radio_energy(t, c.dt, c.Pb, pu)
-    harvest = wb.harvested_energy(t, g_su, c.harvest)
-    tRd = t * wb.sink_rate(c.B, c.theta, c.eta_w0, c.gain, ps, pu, g_su, g_du)
-    tRu = t * wb.uplink_rate(c.B, c.theta, ps, g_su)
-    slack = wp.min((c.step_max - D) * c.inv_step, box_slack(q, c))
-    slack = wp.min(slack, wp.min(1.0 - t, t))
-    slack = wp.min(slack, wp.min((c.Pu_lim - pu) * c.inv_pu, pu))
-    slack = wp.min(slack, wp.min((c.Ps_lim - ps) * c.inv_ps, ps))
-    slack = wp.min(slack, (c.P_lim - (pu + ps)) * c.inv_p)
-    return slot_vec(spent, harvest, tRd, tRu, slack)
+def serial_margins(pool: wp.array2d(dtype=float), row: int, N: int, c: Population) -> wb.Margins:
+    """The margins of pool row ``row`` (decoded as :func:`ga.encoding.decode`, float32) by one lane walking
+    its slots (the CPU path): :func:`kernels.warp_backend.row_add` per slot, the fitness kernel's arithmetic."""
+    W = N - 1
+    acc = wb.row_start(c.m, c.qI)
+    q_prev = c.qI
+    for n in range(N):
+        q = c.qF
+        if n < W:
+            q = decoded_point(pool, row, n, W, c)
+        radio = decoded_radio(pool, row, n, N, c)
+        acc = wb.row_add(acc, c.m, n, q_prev, q, radio[0], radio[1], radio[2])
+        q_prev = q
+    return wb.row_margins(acc, c.m, c.qI, c.qF)
 
 
 @wp.func
-def decoded_slot(pool: wp.array2d(dtype=float), row: int, n: int, N: int, c: Population) -> slot_vec:
-    """:func:`slot_terms` of slot ``n + 1`` of pool row ``row``, decoded as :func:`ga.encoding.decode` (float32)."""
+def box_margin_at(q: wp.vec3, m: wb.Model) -> float:
+    """Normalised slack of the flight box at one waypoint, divided as :func:`kernels.warp_backend.box_margin`
+    (its minimum over the waypoints is that function's, float32 rounding being monotone)."""
+    return wb.box_margin(q, q, m.lo, m.hi)
+
+
+@wp.func
+def decoded_terms(pool: wp.array2d(dtype=float), row: int, n: int, N: int, c: Population) -> key_vec:
+    """Slot ``n + 1`` of pool row ``row`` for the row pass of the GPU path: its flight + radio energy (9),
+    harvest (7), ``tau Rd``, ``tau Ru`` (21)-(22) and its slacks of (29f), the box and the bounds (29e), (29h),
+    each a monotone function of its quantity as :func:`kernels.warp_backend.row_margins` takes it, so their
+    minimum over the slots is that function's bit for bit."""
     W = N - 1
     q_prev = c.qI
     if n > 0:
@@ -247,65 +161,238 @@ def decoded_slot(pool: wp.array2d(dtype=float), row: int, n: int, N: int, c: Pop
     q = c.qF
     if n < W:
         q = decoded_point(pool, row, n, W, c)
-    return slot_terms(q_prev, q, decoded_radio(pool, row, n, N, c), c)
+    r = decoded_radio(pool, row, n, N, c)
+    s = wb.slot(c.m, q_prev, q, r[0], r[1], r[2])
+    return key_vec(
+        s.E_fly + s.E_tx,
+        s.E_h,
+        r[0] * s.Rd,
+        r[0] * s.Ru,
+        wb.relaxed(s.D, c.m.step_max),
+        box_margin_at(q, c.m),
+        wb.bounds_margin(r[0], r[0], r[1], r[1], r[2], r[2], r[1] + r[2], c.m.Pu_max, c.m.Ps_max, c.m.P_max),
+    )
 
 
 @wp.func
-def row_start(c: Population) -> row_vec:
-    """Running sums of a row before its first slot: spent, gained (E0), sum tau Rd, sum tau Ru, worst slack, (29d) ok."""
-    return row_vec(0.0, c.E0, 0.0, 0.0, wb.BIG, 1.0)
+def buffered_margins(slots: Any, off: int, N: int, c: Population) -> wb.Margins:
+    """The margins of the row whose :func:`decoded_terms` start at ``slots[off]`` (sums in slot order)."""
+    spent = float(0.0)  # noqa: UP018 (Warp: declared with its type, it changes in a loop)
+    gained = c.m.E0
+    rd = float(0.0)  # noqa: UP018
+    ru = float(0.0)  # noqa: UP018
+    energy = float(wb.BIG)
+    speed = float(wb.BIG)
+    box = box_margin_at(c.qI, c.m)
+    bounds = float(wb.BIG)
+    for n in range(N):
+        v = slots[off + n]
+        spent = spent + v[0]
+        gained = gained + v[1]
+        rd = rd + v[2]
+        ru = ru + v[3]
+        energy = wp.min(energy, wb.relaxed(spent, gained))
+        speed = wp.min(speed, v[4])
+        box = wp.min(box, v[5])
+        bounds = wp.min(bounds, v[6])
+    return wb.margins(c.m, rd, ru, speed, wb.end_margin(c.m, c.qI, c.qF), box, bounds, energy)
 
 
 @wp.func
-def add_slot(acc: row_vec, v: slot_vec, c: Population) -> row_vec:
-    """The running sums after one more slot, in slot order; (29d) is checked on the energy spent and gained so far."""
-    spent = acc[0] + v[0]
-    gained = acc[1] + v[1]
-    ok = acc[5]
-    if gained - spent < -c.tol * wp.max(1.0, wp.abs(gained)):
-        ok = 0.0
-    return row_vec(spent, gained, acc[2] + v[2], acc[3] + v[3], wp.min(acc[4], v[4]), ok)
-
-
-@wp.func
-def row_fitness(acc: row_vec, c: Population) -> float:
-    """GA fitness (MODEL.md section 6) from a row's running sums: 0 unless every hard constraint holds
-    ((29d) at every slot, the worst slack of speed, box, bounds, the end points and (29b)), ``penalty F``
-    when only (29c) fails, else the objective ``F = dt sum tau Rd``."""
-    F = c.dt * acc[2]
-    U = c.dt * acc[3]
-    m_end = -wp.max(wp.length(c.qI - c.qI_param), wp.length(c.qF - c.qF_param))
-    worst = wp.min(wp.min(acc[4], m_end), wp.min(box_slack(c.qI, c), wb.relaxed(F, U + c.c_r * c.S)))
-    fit = 0.0
-    if worst >= -c.tol and acc[5] > 0.5:
-        fit = F
-        if wb.relaxed(c.S, F) < -c.tol:
-            fit = c.penalty * F
+def row_value(g: wb.Margins, m: wb.Model, deb: int) -> float:
+    """The GA fitness (MODEL.md section 6, :func:`kernels.warp_backend.ga_fitness`); with ``deb`` Deb's ranking
+    key (:func:`ga.operators_feasibility.ranking_key`): minus the summed violation of the hard margins where
+    the fitness is not positive."""
+    fit = wb.ga_fitness(g, m)
+    if deb != 0 and fit <= 0.0:
+        v = wp.max(0.0, -g.speed) + wp.max(0.0, -g.end)
+        v = v + wp.max(0.0, -g.box)
+        v = v + wp.max(0.0, -g.bounds)
+        v = v + wp.max(0.0, -g.energy)
+        fit = -(v + wp.max(0.0, -g.b29))
     return fit
 
 
+# ---------------------------------------------------------------------- phases both kernels share
 @wp.func
-def serial_fitness(pool: wp.array2d(dtype=float), row: int, N: int, c: Population) -> float:
-    """Fitness of pool row ``row`` by one lane walking its slots (the CPU path)."""
-    W = N - 1
-    acc = row_start(c)
-    q_prev = c.qI
-    for n in range(N):
-        q = c.qF
-        if n < W:
-            q = decoded_point(pool, row, n, W, c)
-        acc = add_slot(acc, slot_terms(q_prev, q, decoded_radio(pool, row, n, N, c), c), c)
-        q_prev = q
-    return row_fitness(acc, c)
+def load_parents(
+    alive: wp.array2d(dtype=wp.int32),
+    free: wp.array2d(dtype=wp.int32),
+    pool_fit: wp.array(dtype=float),
+    b: int,
+    base: int,
+    s_alive: Any,
+    s_free: Any,
+    s_fit: Any,
+    I: int,
+    lane: int,
+    bd: int,
+):
+    """Population b's parent rows, free rows and parents' fitness into the shared tiles."""
+    for r in range((I + bd - 1) // bd):
+        s = r * bd + lane
+        sc = wp.min(s, I - 1)
+        row = alive[b, sc]
+        wp.tile_scatter_masked(s_alive, sc, row, s < I)
+        wp.tile_scatter_masked(s_free, sc, free[b, sc], s < I)
+        wp.tile_scatter_masked(s_fit, sc, pool_fit[base + row], s < I)
 
 
 @wp.func
-def buffered_fitness(slots: Any, off: int, N: int, c: Population) -> float:
-    """Fitness of the row whose slot terms start at ``slots[off]`` (the row pass of the GPU path)."""
-    acc = row_start(c)
-    for n in range(N):
-        acc = add_slot(acc, slots[off + n], c)
-    return row_fitness(acc, c)
+def rate_serial(
+    pool: wp.array2d(dtype=float), base: int, s_free: Any, s_fit: Any, I: int, N: int, c: Population, deb: int
+):
+    """The I offspring's :func:`row_value` into ``s_fit[I:]`` by one lane, row by row (the CPU path)."""
+    for i in range(I):
+        wp.tile_scatter_masked(
+            s_fit, I + i, row_value(serial_margins(pool, base + s_free[i], N, c), c.m, deb), True
+        )
+
+
+@wp.func
+def rate_lanes(
+    pool: wp.array2d(dtype=float),
+    base: int,
+    s_free: Any,
+    s_fit: Any,
+    slots: Any,
+    I: int,
+    N: int,
+    c: Population,
+    deb: int,
+    chunk: int,
+    lane: int,
+    bd: int,
+):
+    """The I offspring's :func:`row_value` into ``s_fit[I:]``: per chunk of ``chunk`` rows lanes over
+    (row, slot) fill ``slots`` with :func:`decoded_terms`, then lanes over the rows add them in slot order."""
+    items = chunk * N
+    for ch in range((I + chunk - 1) // chunk):
+        c0 = ch * chunk
+        for r in range((items + bd - 1) // bd):
+            e = r * bd + lane
+            i_loc = e // N
+            child = c0 + i_loc
+            ok = e < items and child < I
+            value = key_vec()
+            if ok:
+                value = decoded_terms(pool, base + s_free[child], e - i_loc * N, N, c)
+            wp.tile_scatter_masked(slots, wp.min(e, items - 1), value, ok)
+        for r in range((chunk + bd - 1) // bd):
+            t = r * bd + lane
+            child = c0 + t
+            ok = t < chunk and child < I
+            fit = 0.0
+            if ok:
+                fit = row_value(buffered_margins(slots, t * N, N, c), c.m, deb)
+            wp.tile_scatter_masked(s_fit, I + wp.min(child, I - 1), fit, ok)
+
+
+@wp.func
+def rank_order(s_fit: Any, order: Any, order_fit: Any, kid: Any, I: int, kids: int, lane: int, bd: int):
+    """Stable descending order of the 2I candidates by lanes over them (each counts the better ones) into
+    ``order``/``order_fit``; with ``kids`` also the order of the I offspring (their indices) into ``kid``."""
+    I2 = 2 * I
+    for r in range((I2 + bd - 1) // bd):
+        e = r * bd + lane
+        ec = wp.min(e, I2 - 1)
+        key = s_fit[ec]
+        rank = int(0)  # noqa: UP018, RUF046 (Warp: declared with its type, it changes in a loop)
+        krank = int(0)  # noqa: UP018, RUF046
+        for cc in range(I2):
+            other = s_fit[cc]
+            if other > key or (other == key and cc < ec):
+                rank += 1
+                if cc >= I:
+                    krank += 1
+        wp.tile_scatter_masked(order, rank, ec, e < I2)
+        wp.tile_scatter_masked(order_fit, rank, key, e < I2)
+        if kids != 0:
+            wp.tile_scatter_masked(kid, wp.min(krank, I - 1), ec - I, e < I2 and ec >= I)
+
+
+@wp.func
+def survivors(
+    s_alive: Any,
+    s_free: Any,
+    s_fit: Any,
+    n_alive: Any,
+    n_free: Any,
+    n_fit: Any,
+    order: Any,
+    order_fit: Any,
+    keep: wp.array(dtype=wp.int32),
+    cull: wp.array(dtype=wp.int32),
+    I: int,
+    lane: int,
+    bd: int,
+):
+    """The candidates of ranks ``keep`` become the parents (best first), those of ranks ``cull`` give their
+    rows to the next offspring; two passes (read all, then write) through ``n_*``."""
+    for r in range((I + bd - 1) // bd):
+        s = r * bd + lane
+        sc = wp.min(s, I - 1)
+        kept = keep[sc]
+        wp.tile_scatter_masked(n_alive, sc, candidate_row(s_alive, s_free, order[kept], I), s < I)
+        wp.tile_scatter_masked(n_free, sc, candidate_row(s_alive, s_free, order[cull[sc]], I), s < I)
+        wp.tile_scatter_masked(n_fit, sc, order_fit[kept], s < I)
+    for r in range((I + bd - 1) // bd):
+        s = r * bd + lane
+        sc = wp.min(s, I - 1)
+        wp.tile_scatter_masked(s_alive, sc, n_alive[sc], s < I)
+        wp.tile_scatter_masked(s_free, sc, n_free[sc], s < I)
+        wp.tile_scatter_masked(s_fit, sc, n_fit[sc], s < I)
+
+
+@wp.func
+def store_population(
+    new_alive: wp.array2d(dtype=wp.int32),
+    new_free: wp.array2d(dtype=wp.int32),
+    pool_fit: wp.array(dtype=float),
+    best: wp.array(dtype=float),
+    s_alive: Any,
+    s_free: Any,
+    s_fit: Any,
+    order_fit: Any,
+    cull: wp.array(dtype=wp.int32),
+    b: int,
+    base: int,
+    I: int,
+    K: int,
+    lane: int,
+    bd: int,
+):
+    """End of a launch: the parent and free rows, the fitness of every pool row of the last generation
+    (parents, and the culled candidates where K > 0) and the best fitness."""
+    for s in range(lane, I, bd):
+        new_alive[b, s] = s_alive[s]
+        new_free[b, s] = s_free[s]
+        pool_fit[base + s_alive[s]] = s_fit[s]
+        if K > 0:
+            pool_fit[base + s_free[s]] = order_fit[cull[s]]
+    if lane == 0:
+        best[b] = s_fit[0]
+
+
+@wp.func
+def frozen(
+    active: wp.array(dtype=wp.int32),
+    alive: wp.array2d(dtype=wp.int32),
+    free: wp.array2d(dtype=wp.int32),
+    new_alive: wp.array2d(dtype=wp.int32),
+    new_free: wp.array2d(dtype=wp.int32),
+    b: int,
+    I: int,
+    lane: int,
+    bd: int,
+) -> int:
+    """1 where population b is frozen (stalled), its rows copied to the output buffers unchanged; else 0."""
+    if active[b] != 0:
+        return 0
+    for s in range(lane, I, bd):
+        new_alive[b, s] = alive[b, s]
+        new_free[b, s] = free[b, s]
+    return 1
 
 
 @wp.func
@@ -419,7 +506,6 @@ def paper_kernel(
     I2 = 2 * I
     perm_t = wp.types.vector(length=I, dtype=wp.int32)
     items = chunk * N
-    chunks = -(-I // chunk)
 
     @wp.kernel(
         enable_backward=False,
@@ -458,10 +544,7 @@ def paper_kernel(
         block, lane = wp.tid()
         b = b0 + block
         bd = wp.block_dim()
-        if active[b] == 0:
-            for s in range(lane, I, bd):
-                new_alive[b, s] = alive[b, s]
-                new_free[b, s] = free[b, s]
+        if frozen(active, alive, free, new_alive, new_free, b, I, lane, bd) != 0:
             return
         c = population(table, params, b, pop_param[b], tau_max)
         base = b * 2 * I
@@ -474,7 +557,7 @@ def paper_kernel(
         order = wp.tile_zeros(shape=(I2,), dtype=wp.int32, storage="shared")
         order_fit = wp.tile_zeros(shape=(I2,), dtype=float, storage="shared")
         if wp.static(not serial):
-            slots = wp.tile_zeros(shape=(items,), dtype=slot_vec, storage="shared")
+            slots = wp.tile_zeros(shape=(items,), dtype=key_vec, storage="shared")
             pair_f = wp.tile_zeros(shape=(h,), dtype=wp.int32, storage="shared")
             pair_m = wp.tile_zeros(shape=(h,), dtype=wp.int32, storage="shared")
             pair_u = wp.tile_zeros(shape=(h,), dtype=float, storage="shared")
@@ -483,19 +566,9 @@ def paper_kernel(
             pi = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
             kk = wp.tile_zeros(shape=(I,), dtype=float, storage="shared")
             ki = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
-        rounds_I = (I + bd - 1) // bd
         rounds_h = (h + bd - 1) // bd
         rounds_genes = (h * G + bd * UNROLL - 1) // (bd * UNROLL)
-        rounds_2I = (2 * I + bd - 1) // bd
-        rounds_items = (items + bd - 1) // bd
-        rounds_rows = (chunk + bd - 1) // bd
-        for r in range(rounds_I):
-            s = r * bd + lane
-            sc = wp.min(s, I - 1)
-            row = alive[b, sc]
-            wp.tile_scatter_masked(s_alive, sc, row, s < I)
-            wp.tile_scatter_masked(s_free, sc, free[b, sc], s < I)
-            wp.tile_scatter_masked(s_fit, sc, pool_fit[base + row], s < I)
+        load_parents(alive, free, pool_fit, b, base, s_alive, s_free, s_fit, I, lane, bd)
         for k in range(K):
             gen = gen0 + k
             # 1. mutation plan (one lane), then a barrier
@@ -532,6 +605,10 @@ def paper_kernel(
                         pm = pool[rm, g]
                         pool[r1, g] = u * pf + (1.0 - u) * pm
                         pool[r2, g] = (1.0 - u) * pf + u * pm
+                for j in range(n_mut):
+                    row = base + s_free[perm[b, j]]
+                    for blk in range(starts.shape[0]):
+                        pool[row, mut_pos[b * n_mut + j, blk]] = mut_val[b * n_mut + j, blk]
             else:
                 for r in range(rounds_h):
                     kp = r * bd + lane
@@ -564,73 +641,38 @@ def paper_kernel(
                                 v2 = mutated(v2, mut_of[b * I + 2 * kp + 1], blk, g, mut_pos, mut_val)
                             pool[base + s_free[2 * kp], g] = v1
                             pool[base + s_free[2 * kp + 1], g] = v2
-            if wp.static(serial):
-                for j in range(n_mut):
-                    row = base + s_free[perm[b, j]]
-                    for blk in range(starts.shape[0]):
-                        pool[row, mut_pos[b * n_mut + j, blk]] = mut_val[b * n_mut + j, blk]
             wp.tile_scatter_masked(n_fit, 0, 0.0, False)
             # 3. offspring fitness: one lane row by row, or per chunk lanes over (row, slot), then over rows
             if wp.static(serial):
-                for i in range(I):
-                    wp.tile_scatter_masked(s_fit, I + i, serial_fitness(pool, base + s_free[i], N, c), True)
+                rate_serial(pool, base, s_free, s_fit, I, N, c, 0)
             else:
-                for ch in range(chunks):
-                    c0 = ch * chunk
-                    for r in range(rounds_items):
-                        e = r * bd + lane
-                        i_loc = e // N
-                        child = c0 + i_loc
-                        ok = e < items and child < I
-                        value = slot_vec()
-                        if ok:
-                            value = decoded_slot(pool, base + s_free[child], e - i_loc * N, N, c)
-                        wp.tile_scatter_masked(slots, wp.min(e, items - 1), value, ok)
-                    for r in range(rounds_rows):
-                        t = r * bd + lane
-                        child = c0 + t
-                        ok = t < chunk and child < I
-                        fit = 0.0
-                        if ok:
-                            fit = buffered_fitness(slots, t * N, N, c)
-                        wp.tile_scatter_masked(s_fit, I + wp.min(child, I - 1), fit, ok)
+                rate_lanes(pool, base, s_free, s_fit, slots, I, N, c, 0, chunk, lane, bd)
             # 4. stable descending order of the 2I candidates
             if wp.static(merge):
                 merge_order(s_fit, order, order_fit, pk, pi, kk, ki, I)
             else:
-                for r in range(rounds_2I):
-                    e = r * bd + lane
-                    ec = wp.min(e, 2 * I - 1)
-                    key = s_fit[ec]
-                    rank = int(0)  # noqa: UP018, RUF046 (Warp: declared with its type, it changes in a loop)
-                    for cc in range(2 * I):
-                        other = s_fit[cc]
-                        if other > key or (other == key and cc < ec):
-                            rank += 1
-                    wp.tile_scatter_masked(order, rank, ec, e < 2 * I)
-                    wp.tile_scatter_masked(order_fit, rank, key, e < 2 * I)
+                rank_order(s_fit, order, order_fit, order, I, 0, lane, bd)
             # 5. survivors: kept ranks -> parents (best first), culled ranks -> rows of the next children
-            for r in range(rounds_I):
-                s = r * bd + lane
-                sc = wp.min(s, I - 1)
-                kept = keep[sc]
-                wp.tile_scatter_masked(n_alive, sc, candidate_row(s_alive, s_free, order[kept], I), s < I)
-                wp.tile_scatter_masked(n_free, sc, candidate_row(s_alive, s_free, order[cull[sc]], I), s < I)
-                wp.tile_scatter_masked(n_fit, sc, order_fit[kept], s < I)
-            for r in range(rounds_I):
-                s = r * bd + lane
-                sc = wp.min(s, I - 1)
-                wp.tile_scatter_masked(s_alive, sc, n_alive[sc], s < I)
-                wp.tile_scatter_masked(s_free, sc, n_free[sc], s < I)
-                wp.tile_scatter_masked(s_fit, sc, n_fit[sc], s < I)
-        for s in range(lane, I, bd):
-            new_alive[b, s] = s_alive[s]
-            new_free[b, s] = s_free[s]
-            pool_fit[base + s_alive[s]] = s_fit[s]
-            if K > 0:
-                pool_fit[base + s_free[s]] = order_fit[cull[s]]
-        if lane == 0:
-            best[b] = s_fit[0]
+            survivors(
+                s_alive, s_free, s_fit, n_alive, n_free, n_fit, order, order_fit, keep, cull, I, lane, bd
+            )
+        store_population(
+            new_alive,
+            new_free,
+            pool_fit,
+            best,
+            s_alive,
+            s_free,
+            s_fit,
+            order_fit,
+            cull,
+            b,
+            base,
+            I,
+            K,
+            lane,
+            bd,
+        )
 
     return fused_generations
 
@@ -698,164 +740,6 @@ def sample_pair(
         pool[row, g1] = sampled_gene(m1, sd[g1], mask[g1], z[1])
 
 
-@wp.func
-def box_margin_at(q: wp.vec3, c: Population) -> float:
-    """Normalised slack of the flight box at one waypoint, divided as :func:`kernels.warp_backend.box_margin`
-    (its minimum over the waypoints is that function's, float32 rounding being monotone)."""
-    return wb.box_margin(q, q, c.box_lo, c.box_hi)
-
-
-@wp.func
-def key_physics(q_prev: wp.vec3, q: wp.vec3, radio: wp.vec3, c: Population) -> wp.vec4:
-    """One slot's flight + radio energy (9), harvest (7), ``tau Rd`` and ``tau Ru`` (21)-(22)."""
-    t = radio[0]
-    pu = radio[1]
-    ps = radio[2]
-    d2 = wb.distances(q, c.Ws, c.Wd)
-    g_su = wb.path_gain(d2[0], c.alpha)
-    g_du = wb.path_gain(d2[1], c.alpha)
-    return wp.vec4(
-        wb.flight_energy(wb.step_lengths(q_prev, q), c.fly) + wb.radio_energy(t, c.dt, c.Pb, pu),
-        wb.harvested_energy(t, g_su, c.harvest),
-        t * wb.sink_rate(c.B, c.theta, c.eta_w0, c.gain, ps, pu, g_su, g_du),
-        t * wb.uplink_rate(c.B, c.theta, ps, g_su),
-    )
-
-
-@wp.func
-def key_terms(q_prev: wp.vec3, q: wp.vec3, radio: wp.vec3, c: Population) -> key_vec:
-    """One slot's :func:`key_physics` and its slacks of (29f), the box and the bounds (29e), (29h), each as
-    :func:`kernels.warp_backend.fitness_kernel` divides it."""
-    t = radio[0]
-    pu = radio[1]
-    ps = radio[2]
-    e = key_physics(q_prev, q, radio, c)
-    return key_vec(
-        e[0],
-        e[1],
-        e[2],
-        e[3],
-        wb.relaxed(wb.step_lengths(q_prev, q), c.step_max),
-        box_margin_at(q, c),
-        wb.bounds_margin(t, t, pu, pu, ps, ps, pu + ps, c.Pu_lim, c.Ps_lim, c.P_lim),
-    )
-
-
-@wp.func
-def decoded_key_terms(pool: wp.array2d(dtype=float), row: int, n: int, N: int, c: Population) -> key_vec:
-    """:func:`key_terms` of slot ``n + 1`` of pool row ``row``."""
-    W = N - 1
-    q_prev = c.qI
-    if n > 0:
-        q_prev = decoded_point(pool, row, n - 1, W, c)
-    q = c.qF
-    if n < W:
-        q = decoded_point(pool, row, n, W, c)
-    return key_terms(q_prev, q, decoded_radio(pool, row, n, N, c), c)
-
-
-@wp.func
-def key_start(c: Population) -> key_acc:
-    """A row's sums before its first slot: spent, gained (E0), sum tau Rd, sum tau Ru and the worst
-    slack of (29d), (29f), the box (its first waypoint qI) and the bounds."""
-    return key_acc(0.0, c.E0, 0.0, 0.0, wb.BIG, wb.BIG, box_margin_at(c.qI, c), wb.BIG)
-
-
-@wp.func
-def add_key_slot(acc: key_acc, v: key_vec) -> key_acc:
-    """The sums after one more slot, in slot order; (29d)'s slack ``relaxed(spent, gained)`` at every slot."""
-    spent = acc[0] + v[0]
-    gained = acc[1] + v[1]
-    return key_acc(
-        spent,
-        gained,
-        acc[2] + v[2],
-        acc[3] + v[3],
-        wp.min(acc[4], wb.relaxed(spent, gained)),
-        wp.min(acc[5], v[4]),
-        wp.min(acc[6], v[5]),
-        wp.min(acc[7], v[6]),
-    )
-
-
-@wp.func
-def row_key(acc: key_acc, c: Population) -> float:
-    """Deb's ranking key (:func:`ga.operators_feasibility.ranking_key`) from a row's sums: the GA fitness
-    (MODEL.md section 6) where positive, else minus the summed violation of the margins of GA_HARD
-    (speed, end points, box, bounds, energy, (29b)), as the fitness kernel's margins give them."""
-    F = c.dt * acc[2]
-    U = c.dt * acc[3]
-    m_end = -wp.max(wp.length(c.qI - c.qI_param), wp.length(c.qF - c.qF_param))
-    m_29b = wb.relaxed(F, U + c.c_r * c.S)
-    hard = wp.min(wp.min(wp.min(acc[5], m_end), wp.min(acc[6], acc[7])), wp.min(acc[4], m_29b))
-    fit = float(0.0)  # noqa: UP018
-    if hard >= -c.tol:
-        fit = F
-        if wb.relaxed(c.S, F) < -c.tol:
-            fit = c.penalty * F
-    if fit <= 0.0:
-        v = wp.max(0.0, -acc[5]) + wp.max(0.0, -m_end)
-        v = v + wp.max(0.0, -acc[6])
-        v = v + wp.max(0.0, -acc[7])
-        v = v + wp.max(0.0, -acc[4])
-        fit = -(v + wp.max(0.0, -m_29b))
-    return fit
-
-
-@wp.func
-def serial_key(pool: wp.array2d(dtype=float), row: int, N: int, c: Population) -> float:
-    """Ranking key of pool row ``row`` by one lane walking its slots (the CPU path): the sums of
-    :func:`add_key_slot` in slot order, and the slacks of (29f), the box and the bounds once per row from the
-    row's extremes (step length; waypoints, qI and qF included; tau, Pu, Ps, Pu + Ps), as the fitness kernel
-    takes them. Each slack is a monotone rounded function of its quantity, so this is the minimum of
-    :func:`key_terms`' per-slot slacks bit for bit, without their 11 divisions per slot."""
-    W = N - 1
-    spent = float(0.0)  # noqa: UP018 (Warp: declared with its type, it changes in a loop)
-    gained = c.E0
-    rd = float(0.0)  # noqa: UP018
-    ru = float(0.0)  # noqa: UP018
-    m_energy = float(wb.BIG)
-    D_max = float(0.0)  # noqa: UP018
-    q_min = c.qI
-    q_max = c.qI
-    r_min = wp.vec3(wb.BIG, wb.BIG, wb.BIG)  # tau, Pu, Ps
-    r_max = wp.vec3(-wb.BIG, -wb.BIG, -wb.BIG)
-    sum_max = float(-wb.BIG)
-    q_prev = c.qI
-    for n in range(N):
-        q = c.qF
-        if n < W:
-            q = decoded_point(pool, row, n, W, c)
-        radio = decoded_radio(pool, row, n, N, c)
-        e = key_physics(q_prev, q, radio, c)
-        spent = spent + e[0]
-        gained = gained + e[1]
-        rd = rd + e[2]
-        ru = ru + e[3]
-        m_energy = wp.min(m_energy, wb.relaxed(spent, gained))
-        D_max = wp.max(D_max, wb.step_lengths(q_prev, q))
-        q_min = wp.min(q_min, q)
-        q_max = wp.max(q_max, q)
-        r_min = wp.min(r_min, radio)
-        r_max = wp.max(r_max, radio)
-        sum_max = wp.max(sum_max, radio[1] + radio[2])
-        q_prev = q
-    bounds = wb.bounds_margin(
-        r_min[0], r_max[0], r_min[1], r_max[1], r_min[2], r_max[2], sum_max, c.Pu_lim, c.Ps_lim, c.P_lim
-    )
-    box = wb.box_margin(q_min, q_max, c.box_lo, c.box_hi)
-    return row_key(key_acc(spent, gained, rd, ru, m_energy, wb.relaxed(D_max, c.step_max), box, bounds), c)
-
-
-@wp.func
-def buffered_key(slots: Any, off: int, N: int, c: Population) -> float:
-    """Ranking key of the row whose slot terms start at ``slots[off]`` (the row pass of the GPU path)."""
-    acc = key_start(c)
-    for n in range(N):
-        acc = add_key_slot(acc, slots[off + n])
-    return row_key(acc, c)
-
-
 @functools.cache
 def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, replica: int = 0) -> wp.Kernel:
     """The sep-CMA-ES kernel (:mod:`ga.operators_cma`) for I samples per generation, N slots and G genes;
@@ -866,7 +750,6 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
     I2 = 2 * I
     P = (G + 1) // 2
     items = chunk * N
-    chunks = -(-I // chunk)
 
     @wp.kernel(
         enable_backward=False,
@@ -887,6 +770,8 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
         tau_max: float,
         params: wp.array2d(dtype=float),
         pop_param: wp.array(dtype=wp.int32),
+        keep: wp.array(dtype=wp.int32),
+        cull: wp.array(dtype=wp.int32),
         weights: wp.array(dtype=float),
         par: wp.array(dtype=float),
         turn: wp.array2d(dtype=float),
@@ -905,10 +790,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
         block, lane = wp.tid()
         b = b0 + block
         bd = wp.block_dim()
-        if active[b] == 0:
-            for s in range(lane, I, bd):
-                new_alive[b, s] = alive[b, s]
-                new_free[b, s] = free[b, s]
+        if frozen(active, alive, free, new_alive, new_free, b, I, lane, bd) != 0:
             return
         c = population(table, params, b, pop_param[b], tau_max)
         base = b * 2 * I
@@ -923,6 +805,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
         s_fit = wp.tile_zeros(shape=(I2,), dtype=float, storage="shared")
         n_alive = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
         n_free = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
+        n_fit = wp.tile_zeros(shape=(I,), dtype=float, storage="shared")
         order = wp.tile_zeros(shape=(I2,), dtype=wp.int32, storage="shared")
         order_fit = wp.tile_zeros(shape=(I2,), dtype=float, storage="shared")
         kid = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
@@ -937,19 +820,9 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
             ki = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
         if wp.static(not serial):
             slots = wp.tile_zeros(shape=(items,), dtype=key_vec, storage="shared")
-        rounds_I = (I + bd - 1) // bd
         rounds_G = (G + bd - 1) // bd
-        rounds_2I = (I2 + bd - 1) // bd
         rounds_samples = (I * P + bd - 1) // bd
-        rounds_items = (items + bd - 1) // bd
-        rounds_rows = (chunk + bd - 1) // bd
-        for r in range(rounds_I):
-            s = r * bd + lane
-            sc = wp.min(s, I - 1)
-            row = alive[b, sc]
-            wp.tile_scatter_masked(s_alive, sc, row, s < I)
-            wp.tile_scatter_masked(s_free, sc, free[b, sc], s < I)
-            wp.tile_scatter_masked(s_fit, sc, pool_fit[base + row], s < I)
+        load_parents(alive, free, pool_fit, b, base, s_alive, s_free, s_fit, I, lane, bd)
         sg = sigma[b]
         for k in range(K):
             gen = gen0 + k
@@ -979,49 +852,16 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
             wp.tile_scatter_masked(sq, 0, 0.0, False)
             # 2. the samples' ranking keys: one lane row by row, or per chunk lanes over (row, slot), then rows
             if wp.static(serial):
-                for i in range(I):
-                    wp.tile_scatter_masked(s_fit, I + i, serial_key(pool, base + s_free[i], N, c), True)
+                rate_serial(pool, base, s_free, s_fit, I, N, c, 1)
             else:
-                for ch in range(chunks):
-                    c0 = ch * chunk
-                    for r in range(rounds_items):
-                        e = r * bd + lane
-                        i_loc = e // N
-                        child = c0 + i_loc
-                        ok = e < items and child < I
-                        value = key_vec()
-                        if ok:
-                            value = decoded_key_terms(pool, base + s_free[child], e - i_loc * N, N, c)
-                        wp.tile_scatter_masked(slots, wp.min(e, items - 1), value, ok)
-                    for r in range(rounds_rows):
-                        t = r * bd + lane
-                        child = c0 + t
-                        ok = t < chunk and child < I
-                        key = 0.0
-                        if ok:
-                            key = buffered_key(slots, t * N, N, c)
-                        wp.tile_scatter_masked(s_fit, I + wp.min(child, I - 1), key, ok)
+                rate_lanes(pool, base, s_free, s_fit, slots, I, N, c, 1, chunk, lane, bd)
             # 3. stable descending order of the 2I candidates and of the I samples (kid: sample indices)
             if wp.static(merge):
                 merge_order(s_fit, order, order_fit, pk, pi, kk, ki, I)
                 for j in range(I):
                     wp.tile_scatter_masked(kid, j, ki[j] - I, True)
             else:
-                for r in range(rounds_2I):
-                    e = r * bd + lane
-                    ec = wp.min(e, I2 - 1)
-                    key = s_fit[ec]
-                    rank = int(0)  # noqa: UP018, RUF046 (Warp: declared with its type, it changes in a loop)
-                    krank = int(0)  # noqa: UP018, RUF046
-                    for cc2 in range(I2):
-                        other = s_fit[cc2]
-                        if other > key or (other == key and cc2 < ec):
-                            rank += 1
-                            if cc2 >= I:
-                                krank += 1
-                    wp.tile_scatter_masked(order, rank, ec, e < I2)
-                    wp.tile_scatter_masked(order_fit, rank, key, e < I2)
-                    wp.tile_scatter_masked(kid, wp.min(krank, I - 1), ec - I, e < I2 and ec >= I)
+                rank_order(s_fit, order, order_fit, kid, I, 1, lane, bd)
             # 4. the update from the mu best samples: y_w, sum w y^2, m', p_sigma' per gene, ||p_sigma'|| by a
             #    block reduction, h_sigma and sigma' (every lane alike), then p_c' and C' per gene
             inv_sg = 1.0 / sg
@@ -1075,25 +915,27 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
                         cma.STATE_MIN,
                     )
             # 5. elitist survivors: the I best candidates are the parents, the other rows take the next samples
-            for r in range(rounds_I):
-                s = r * bd + lane
-                sc = wp.min(s, I - 1)
-                wp.tile_scatter_masked(n_alive, sc, candidate_row(s_alive, s_free, order[sc], I), s < I)
-                wp.tile_scatter_masked(n_free, sc, candidate_row(s_alive, s_free, order[I + sc], I), s < I)
-            for r in range(rounds_I):
-                s = r * bd + lane
-                sc = wp.min(s, I - 1)
-                wp.tile_scatter_masked(s_alive, sc, n_alive[sc], s < I)
-                wp.tile_scatter_masked(s_free, sc, n_free[sc], s < I)
-                wp.tile_scatter_masked(s_fit, sc, order_fit[sc], s < I)
-        for s in range(lane, I, bd):
-            new_alive[b, s] = s_alive[s]
-            new_free[b, s] = s_free[s]
-            pool_fit[base + s_alive[s]] = s_fit[s]
-            if K > 0:
-                pool_fit[base + s_free[s]] = order_fit[I + s]
+            survivors(
+                s_alive, s_free, s_fit, n_alive, n_free, n_fit, order, order_fit, keep, cull, I, lane, bd
+            )
+        store_population(
+            new_alive,
+            new_free,
+            pool_fit,
+            best,
+            s_alive,
+            s_free,
+            s_fit,
+            order_fit,
+            cull,
+            b,
+            base,
+            I,
+            K,
+            lane,
+            bd,
+        )
         if lane == 0:
-            best[b] = s_fit[0]
             sigma[b] = sg
 
     return cma_generations
@@ -1107,9 +949,13 @@ class WarpEngine(DeviceEngine):
 
     name = "warp"
     backend_class = WarpBackend
+    slot_terms: ClassVar[dict[str, int]] = {"paper": KEY_TERMS, "sep-cma": KEY_TERMS}
 
     def allocate(self) -> None:
-        """The CPU threads: one per core, at most one per population (1 on a GPU)."""
+        """The CPU threads: one per core, at most one per population (1 on a GPU); sep-CMA-ES's survivor
+        ranks (the I best candidates kept, the others' rows culled: :func:`survivors` with identity ranks)."""
+        self.elite_keep = self.upload(np.arange(self.I), "int32")
+        self.elite_cull = self.upload(np.arange(self.I, 2 * self.I), "int32")
         cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
         self.threads = min(cores, self.batch.B) if self.be.device == "cpu" else 1
         self.pool_threads = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
@@ -1164,6 +1010,8 @@ class WarpEngine(DeviceEngine):
                 float(cfg.tau_max),
                 f["params"],
                 self.pop_param,
+                self.elite_keep,
+                self.elite_cull,
                 self.weights,
                 self.cma_table,
                 self.turn,

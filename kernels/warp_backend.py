@@ -178,6 +178,252 @@ def bounds_margin(
     return wp.min(m, relaxed(PuPs_top, P_max))
 
 
+# ---------------------------------------------------------------------- one parameter row, one slot, one row
+@wp.struct
+class Model:
+    """Parameter row p (:mod:`kernels.params`) as every Warp kernel reads it, the products that leave the
+    slot loop precomputed (:func:`model`): the one place where a new model parameter enters Warp code."""
+
+    B: float  # bandwidth [Hz], (21)-(22)
+    theta: float  # exp(-gamma) w0 / sigma2 [1/W]
+    alpha: float  # path-loss exponent
+    eta_w0: float  # eta w0, (22)
+    gain: float  # cache gain on Pu, (22)
+    dt: float  # slot [s]
+    Pb: float  # backscatter circuit power [W]
+    harvest: float  # mu dt w0 P_WPT [J], (7)
+    fly: vec6  # flight_coefficients of (9), times the energy scale
+    Ws: wp.vec3  # BS [m]
+    Wd: wp.vec3  # sink [m]
+    lo: wp.vec3  # flight box [m]
+    hi: wp.vec3
+    qI: wp.vec3  # fixed end points (29g) [m]
+    qF: wp.vec3
+    step_max: float  # Vmax dt, (29f) [m]
+    Pu_max: float  # (29e) [W]
+    Ps_max: float
+    P_max: float
+    S: float  # demand [bit], (29c)
+    c_r: float  # cache ratio, (29b)
+    E0: float  # stored energy [J], (29d)
+    penalty: float  # GA factor when (29c) fails (MODEL.md section 6)
+    tol: float  # feasibility tolerance (MODEL.md section 5)
+
+
+@wp.func
+def model(params: wp.array2d(dtype=float), p: int, energy_scale: float) -> Model:
+    """:class:`Model` of parameter row ``p``; ``energy_scale`` multiplies the flight energy (9)
+    (``flight_energy_scale`` in (29d), 1 for the reported per-slot values)."""
+    m = Model()
+    m.B = params[p, C_B]
+    m.theta = params[p, C_THETA]
+    m.alpha = params[p, C_ALPHA]
+    m.eta_w0 = params[p, C_ETA] * params[p, C_W0]
+    m.gain = params[p, C_GAIN]
+    m.dt = params[p, C_DT]
+    m.Pb = params[p, C_PB]
+    m.harvest = params[p, C_MU] * m.dt * params[p, C_W0] * params[p, C_PWPT]
+    m.fly = flight_coefficients(
+        energy_scale,
+        m.dt,
+        params[p, C_P0],
+        params[p, C_P1],
+        params[p, C_K1],
+        params[p, C_K2],
+        params[p, C_K3],
+    )
+    m.Ws = point(params, p, C_WS)
+    m.Wd = point(params, p, C_WD)
+    m.lo = point(params, p, C_LO)
+    m.hi = point(params, p, C_HI)
+    m.qI = point(params, p, C_QI)
+    m.qF = point(params, p, C_QF)
+    m.step_max = params[p, C_STEP]
+    m.Pu_max = params[p, C_PUMAX]
+    m.Ps_max = params[p, C_PSMAX]
+    m.P_max = params[p, C_PMAX]
+    m.S = params[p, C_S]
+    m.c_r = params[p, C_CR]
+    m.E0 = params[p, C_E0]
+    m.penalty = params[p, C_PEN]
+    m.tol = params[p, C_TOL]
+    return m
+
+
+@wp.struct
+class Slot:
+    """One slot's physics (MODEL.md section 4), from :func:`slot`."""
+
+    D: float  # step length [m]
+    g_su: float  # dsu^-alpha
+    Ru: float  # (21) [bit/s]
+    Rd: float  # (22) [bit/s]
+    E_fly: float  # (9) times the model's energy scale [J]
+    E_tx: float  # tau dt (Pb + Pu) [J]
+    E_h: float  # (7) [J]
+
+
+@wp.func
+def slot(m: Model, q_prev: wp.vec3, q: wp.vec3, tau: float, Pu: float, Ps: float) -> Slot:
+    """The slot flown from ``q_prev`` to ``q`` with ``tau``, ``Pu``, ``Ps``: eqs. (21), (22), (9), E_tx, (7)."""
+    d2 = distances(q, m.Ws, m.Wd)
+    s = Slot()
+    s.g_su = path_gain(d2[0], m.alpha)
+    s.D = step_lengths(q_prev, q)
+    s.Ru = uplink_rate(m.B, m.theta, Ps, s.g_su)
+    s.Rd = sink_rate(m.B, m.theta, m.eta_w0, m.gain, Ps, Pu, s.g_su, path_gain(d2[1], m.alpha))
+    s.E_fly = flight_energy(s.D, m.fly)
+    s.E_tx = radio_energy(tau, m.dt, m.Pb, Pu)
+    s.E_h = harvested_energy(tau, s.g_su, m.harvest)
+    return s
+
+
+@wp.struct
+class Row:
+    """A row's running sums (the objective and (29b) over ``dt``, (29d)) and the extremes its margins
+    need, after the slots added so far (:func:`row_start`, :func:`row_add`)."""
+
+    rd: float  # sum tau Rd = F / dt
+    ru: float  # sum tau Ru = U / dt
+    spent: float  # flight + radio energy [J]
+    gained: float  # E0 + harvest [J]
+    m_energy: float  # worst slack of (29d) so far
+    first: int  # first slot (1-based) where (29d) fails, -1: none
+    D_max: float
+    q_min: wp.vec3  # waypoints, the first included
+    q_max: wp.vec3
+    r_min: wp.vec3  # tau, Pu, Ps
+    r_max: wp.vec3
+    PuPs_max: float
+
+
+@wp.func
+def row_start(m: Model, q0: wp.vec3) -> Row:
+    """A row before its first slot, from its first waypoint ``q0``."""
+    r = Row()
+    r.rd = 0.0
+    r.ru = 0.0
+    r.spent = 0.0
+    r.gained = m.E0
+    r.m_energy = BIG
+    r.first = -1
+    r.D_max = 0.0
+    r.q_min = q0
+    r.q_max = q0
+    r.r_min = wp.vec3(BIG, BIG, BIG)
+    r.r_max = wp.vec3(-BIG, -BIG, -BIG)
+    r.PuPs_max = -BIG
+    return r
+
+
+@wp.func
+def row_add(r: Row, m: Model, n: int, q_prev: wp.vec3, q: wp.vec3, tau: float, Pu: float, Ps: float) -> Row:
+    """``r`` after slot ``n`` (0-based) from ``q_prev`` to ``q``: (29d) is checked on the sums so far."""
+    s = slot(m, q_prev, q, tau, Pu, Ps)
+    out = r
+    out.rd = r.rd + tau * s.Rd
+    out.ru = r.ru + tau * s.Ru
+    out.spent = r.spent + (s.E_fly + s.E_tx)
+    out.gained = r.gained + s.E_h
+    slack = relaxed(out.spent, out.gained)
+    if slack < -m.tol and r.first < 0:
+        out.first = n + 1
+    out.m_energy = wp.min(r.m_energy, slack)
+    out.D_max = wp.max(r.D_max, s.D)
+    out.q_min = wp.min(r.q_min, q)
+    out.q_max = wp.max(r.q_max, q)
+    radio = wp.vec3(tau, Pu, Ps)
+    out.r_min = wp.min(r.r_min, radio)
+    out.r_max = wp.max(r.r_max, radio)
+    out.PuPs_max = wp.max(r.PuPs_max, Pu + Ps)
+    return out
+
+
+@wp.struct
+class Margins:
+    """A row's objective F and uplink U [bit] and its constraint margins (MODEL.md section 5)."""
+
+    F: float
+    U: float
+    speed: float  # (29f)
+    end: float  # (29g)
+    box: float
+    bounds: float  # (29e), (29h)
+    energy: float  # (29d)
+    b29: float  # (29b)
+    c29: float  # (29c)
+
+
+@wp.func
+def margins(
+    m: Model, rd: float, ru: float, speed: float, end: float, box: float, bounds: float, energy: float
+) -> Margins:
+    """:class:`Margins` from the sums ``rd = sum tau Rd``, ``ru = sum tau Ru`` and the other margins."""
+    g = Margins()
+    g.F = m.dt * rd
+    g.U = m.dt * ru
+    g.speed = speed
+    g.end = end
+    g.box = box
+    g.bounds = bounds
+    g.energy = energy
+    g.b29 = relaxed(g.F, g.U + m.c_r * m.S)
+    g.c29 = relaxed(m.S, g.F)
+    return g
+
+
+@wp.func
+def end_margin(m: Model, q0: wp.vec3, qN: wp.vec3) -> float:
+    """Margin of the fixed end points (29g): minus the larger distance from ``qI``, ``qF`` [m]."""
+    return -wp.max(wp.length(q0 - m.qI), wp.length(qN - m.qF))
+
+
+@wp.func
+def row_margins(r: Row, m: Model, q0: wp.vec3, qN: wp.vec3) -> Margins:
+    """The :class:`Margins` of a whole row (first and last waypoints ``q0``, ``qN``); each slack of speed,
+    box and bounds is monotone in its quantity, so the row's extremes give it (one division per row)."""
+    bounds = bounds_margin(
+        r.r_min[0],
+        r.r_max[0],
+        r.r_min[1],
+        r.r_max[1],
+        r.r_min[2],
+        r.r_max[2],
+        r.PuPs_max,
+        m.Pu_max,
+        m.Ps_max,
+        m.P_max,
+    )
+    return margins(
+        m,
+        r.rd,
+        r.ru,
+        relaxed(r.D_max, m.step_max),
+        end_margin(m, q0, qN),
+        box_margin(r.q_min, r.q_max, m.lo, m.hi),
+        bounds,
+        r.m_energy,
+    )
+
+
+@wp.func
+def hard_margin(g: Margins) -> float:
+    """The worst margin of the hard constraints (GA_HARD: speed, end points, box, bounds, (29d), (29b))."""
+    return wp.min(wp.min(wp.min(g.speed, g.end), wp.min(g.box, g.bounds)), wp.min(g.energy, g.b29))
+
+
+@wp.func
+def ga_fitness(g: Margins, m: Model) -> float:
+    """GA fitness (MODEL.md section 6): 0 unless every hard constraint holds, ``penalty F`` when only (29c)
+    fails, else ``F``."""
+    fit = float(0.0)  # noqa: UP018 (Warp: declared with its type, it changes below)
+    if hard_margin(g) >= -m.tol:
+        fit = g.F
+        if g.c29 < -m.tol:
+            fit = m.penalty * g.F
+    return fit
+
+
 # ---------------------------------------------------------------------- sections 5-6
 @wp.kernel
 def fitness_kernel(
@@ -193,118 +439,32 @@ def fitness_kernel(
     fitness: wp.array(dtype=float),
     throughput: wp.array(dtype=float),
     uplink: wp.array(dtype=float),
-    margins: wp.array2d(dtype=float),
+    margins_out: wp.array2d(dtype=float),
     first_violation: wp.array(dtype=wp.int32),
 ):
     """Objective, uplink sum, the 7 constraint margins, first (29d) violation and GA fitness of row r."""
     r = wp.tid()
     p = row_param[r]
     N = tau.shape[0]
-    B = params[p, C_B]
-    theta = params[p, C_THETA]
-    alpha = params[p, C_ALPHA]
-    eta_w0 = params[p, C_ETA] * params[p, C_W0]
-    gain = params[p, C_GAIN]
-    dt = params[p, C_DT]
-    Pb = params[p, C_PB]
-    harvest = params[p, C_MU] * dt * params[p, C_W0] * params[p, C_PWPT]
-    fly = flight_coefficients(
-        params[p, C_FES],
-        dt,
-        params[p, C_P0],
-        params[p, C_P1],
-        params[p, C_K1],
-        params[p, C_K2],
-        params[p, C_K3],
-    )
-    step_max = params[p, C_STEP]
-    Pu_max = params[p, C_PUMAX]
-    Ps_max = params[p, C_PSMAX]
-    P_max = params[p, C_PMAX]
-    tol = params[p, C_TOL]
-    Ws = point(params, p, C_WS)
-    Wd = point(params, p, C_WD)
-    lo = point(params, p, C_LO)
-    hi = point(params, p, C_HI)
-
+    m = model(params, p, params[p, C_FES])
     q_prev = waypoint(x, y, z, 0, r)
-    m_end = -wp.max(
-        wp.length(q_prev - point(params, p, C_QI)),
-        wp.length(waypoint(x, y, z, N, r) - point(params, p, C_QF)),
-    )
-    q_min = q_prev
-    q_max = q_prev
-    D_max = wp.float32(0.0)
-    tau_min = wp.float32(BIG)
-    tau_max = wp.float32(-BIG)
-    Pu_min = wp.float32(BIG)
-    Pu_top = wp.float32(-BIG)
-    Ps_min = wp.float32(BIG)
-    Ps_top = wp.float32(-BIG)
-    PuPs_top = wp.float32(-BIG)
-    m_energy = BIG
-    first = wp.int32(-1)
-    sum_tau_Rd = wp.float32(0.0)  # F / dt
-    sum_tau_Ru = wp.float32(0.0)  # U / dt
-    spent = wp.float32(0.0)
-    gained = params[p, C_E0]
+    acc = row_start(m, q_prev)
     for n in range(N):
         q = waypoint(x, y, z, n + 1, r)
-        t = tau[n, r]
-        pu = Pu[n, r]
-        ps = Ps[n, r]
-        d2 = distances(q, Ws, Wd)
-        g_su = path_gain(d2[0], alpha)
-        g_du = path_gain(d2[1], alpha)
-        D = step_lengths(q_prev, q)
-        sum_tau_Rd += t * sink_rate(B, theta, eta_w0, gain, ps, pu, g_su, g_du)
-        sum_tau_Ru += t * uplink_rate(B, theta, ps, g_su)
-        spent += flight_energy(D, fly) + radio_energy(t, dt, Pb, pu)
-        gained += harvested_energy(t, g_su, harvest)
-        slack = relaxed(spent, gained)
-        if slack < -tol and first < 0:
-            first = n + 1
-        m_energy = wp.min(m_energy, slack)
-        D_max = wp.max(D_max, D)
-        tau_min = wp.min(tau_min, t)
-        tau_max = wp.max(tau_max, t)
-        Pu_min = wp.min(Pu_min, pu)
-        Pu_top = wp.max(Pu_top, pu)
-        Ps_min = wp.min(Ps_min, ps)
-        Ps_top = wp.max(Ps_top, ps)
-        PuPs_top = wp.max(PuPs_top, pu + ps)
-        q_min = wp.min(q_min, q)
-        q_max = wp.max(q_max, q)
+        acc = row_add(acc, m, n, q_prev, q, tau[n, r], Pu[n, r], Ps[n, r])
         q_prev = q
-
-    F = dt * sum_tau_Rd
-    U = dt * sum_tau_Ru
-    m_speed = relaxed(D_max, step_max)
-    m_box = box_margin(q_min, q_max, lo, hi)
-    m_bounds = bounds_margin(
-        tau_min, tau_max, Pu_min, Pu_top, Ps_min, Ps_top, PuPs_top, Pu_max, Ps_max, P_max
-    )
-
-    S = params[p, C_S]
-    m_29b = relaxed(F, U + params[p, C_CR] * S)
-    m_29c = relaxed(S, F)
-    hard = wp.min(wp.min(wp.min(m_speed, m_end), wp.min(m_box, m_bounds)), wp.min(m_energy, m_29b))
-    fit = wp.float32(0.0)
-    if hard >= -tol:
-        fit = F
-        if m_29c < -tol:
-            fit = params[p, C_PEN] * F
-    margins[0, r] = m_speed
-    margins[1, r] = m_end
-    margins[2, r] = m_box
-    margins[3, r] = m_bounds
-    margins[4, r] = m_energy
-    margins[5, r] = m_29b
-    margins[6, r] = m_29c
-    throughput[r] = F
-    uplink[r] = U
-    fitness[r] = fit
-    first_violation[r] = first
+    g = row_margins(acc, m, waypoint(x, y, z, 0, r), q_prev)
+    margins_out[0, r] = g.speed
+    margins_out[1, r] = g.end
+    margins_out[2, r] = g.box
+    margins_out[3, r] = g.bounds
+    margins_out[4, r] = g.energy
+    margins_out[5, r] = g.b29
+    margins_out[6, r] = g.c29
+    throughput[r] = g.F
+    uplink[r] = g.U
+    fitness[r] = ga_fitness(g, m)
+    first_violation[r] = acc.first
 
 
 @wp.kernel
@@ -327,37 +487,17 @@ def slots_kernel(
 ):
     """Per-slot D, Ru, Rd, E_fly (unscaled), E_tx, E_h of row r (what ``Evaluation`` reports)."""
     r = wp.tid()
-    p = row_param[r]
-    alpha = params[p, C_ALPHA]
-    dt = params[p, C_DT]
-    harvest = params[p, C_MU] * dt * params[p, C_W0] * params[p, C_PWPT]
-    fly = flight_coefficients(
-        1.0, dt, params[p, C_P0], params[p, C_P1], params[p, C_K1], params[p, C_K2], params[p, C_K3]
-    )
-    Ws = point(params, p, C_WS)
-    Wd = point(params, p, C_WD)
+    m = model(params, row_param[r], 1.0)
     q_prev = waypoint(x, y, z, 0, r)
     for n in range(tau.shape[0]):
         q = waypoint(x, y, z, n + 1, r)
-        d2 = distances(q, Ws, Wd)
-        g_su = path_gain(d2[0], alpha)
-        g_du = path_gain(d2[1], alpha)
-        D = step_lengths(q_prev, q)
-        D_out[n, r] = D
-        Ru_out[n, r] = uplink_rate(params[p, C_B], params[p, C_THETA], Ps[n, r], g_su)
-        Rd_out[n, r] = sink_rate(
-            params[p, C_B],
-            params[p, C_THETA],
-            params[p, C_ETA] * params[p, C_W0],
-            params[p, C_GAIN],
-            Ps[n, r],
-            Pu[n, r],
-            g_su,
-            g_du,
-        )
-        E_fly_out[n, r] = flight_energy(D, fly)
-        E_tx_out[n, r] = radio_energy(tau[n, r], dt, params[p, C_PB], Pu[n, r])
-        E_h_out[n, r] = harvested_energy(tau[n, r], g_su, harvest)
+        s = slot(m, q_prev, q, tau[n, r], Pu[n, r], Ps[n, r])
+        D_out[n, r] = s.D
+        Ru_out[n, r] = s.Ru
+        Rd_out[n, r] = s.Rd
+        E_fly_out[n, r] = s.E_fly
+        E_tx_out[n, r] = s.E_tx
+        E_h_out[n, r] = s.E_h
         q_prev = q
 
 
@@ -404,36 +544,14 @@ def dts_kernel(
     r = wp.tid()
     p = row_param[r]
     N = tau.shape[0]
-    B = params[p, C_B]
-    theta = params[p, C_THETA]
-    alpha = params[p, C_ALPHA]
-    dt = params[p, C_DT]
-    harvest = params[p, C_MU] * dt * params[p, C_W0] * params[p, C_PWPT]
-    c_r_S = params[p, C_CR] * params[p, C_S]
-    N_dt = float(N) * dt
-    fly = flight_coefficients(
-        params[p, C_FES],
-        dt,
-        params[p, C_P0],
-        params[p, C_P1],
-        params[p, C_K1],
-        params[p, C_K2],
-        params[p, C_K3],
-    )
-    Ws = point(params, p, C_WS)
-    Wd = point(params, p, C_WD)
+    m = model(params, p, params[p, C_FES])
+    c_r_S = m.c_r * m.S
+    N_dt = float(N) * m.dt
     q_prev = waypoint(x, y, z, 0, r)
     for n in range(N):
         q = waypoint(x, y, z, n + 1, r)
-        d2 = distances(q, Ws, Wd)
-        g_su = path_gain(d2[0], alpha)
-        g_du = path_gain(d2[1], alpha)
-        Ru = uplink_rate(B, theta, Ps[n, r], g_su)
-        Rd = sink_rate(
-            B, theta, params[p, C_ETA] * params[p, C_W0], params[p, C_GAIN], Ps[n, r], Pu[n, r], g_su, g_du
-        )
-        E_fly = flight_energy(step_lengths(q_prev, q), fly)
-        value = dts_closed_form(Ru, Rd, harvest * g_su, E_fly, c_r_S, N_dt, dt, params[p, C_PB], Pu[n, r])
+        s = slot(m, q_prev, q, 0.0, Pu[n, r], Ps[n, r])
+        value = dts_closed_form(s.Ru, s.Rd, m.harvest * s.g_su, s.E_fly, c_r_S, N_dt, m.dt, m.Pb, Pu[n, r])
         tau[n, r] = safeguard(value, low, high)
         q_prev = q
 
