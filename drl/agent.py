@@ -66,19 +66,27 @@ def snapshot(model: Any) -> Any:
     return copy.deepcopy(model.actor.state_dict())
 
 
-def restore(model: Any, weights: Any) -> None:
-    """Put the actor weights of :func:`snapshot` back into ``model`` (its greedy episode is then that policy's)."""
-    if isinstance(model, ddpg.LeanDDPG):
-        model.actor.theta.copy_(weights)
-    else:
-        model.actor.load_state_dict(weights)
+def restore(model: Any, weights: Any, target: bool = False) -> None:
+    """Put the actor weights of :func:`snapshot` back into ``model`` (its greedy episode is then that policy's);
+    with ``target``, into the actor's target network too (a rollback of training, :func:`evaluation_hook`)."""
+    lean = isinstance(model, ddpg.LeanDDPG)
+    for net in (model.actor, model.actor_target) if target else (model.actor,):
+        if lean:
+            net.theta.copy_(weights)
+        else:
+            net.load_state_dict(weights)
 
 
-def evaluation_hook(eval_env: UavCacheEnv, log: TrainingLog) -> Callable[[Any, int], None]:
+def evaluation_hook(
+    eval_env: UavCacheEnv, log: TrainingLog, rollback: float = 0.0
+) -> Callable[[Any, int], None]:
     """``hook(model, episodes_done)``: one greedy episode on ``eval_env`` (tau repaired), offered to ``log``.
 
     The greedy episode and its reference evaluation run with denormals kept (training flushes them,
-    :func:`drl.ddpg.flush_denormals`); a new best keeps a snapshot of the actor.
+    :func:`drl.ddpg.flush_denormals`); a new best keeps a snapshot of the actor. With ``rollback > 0``
+    (``DRLConfig.rollback``), an evaluation that is infeasible or below ``rollback`` times the best
+    evaluated policy's throughput sets the actor and its target back to that policy (the critic, the
+    optimisers and the replay buffer keep what they learned); ``log.rollbacks`` counts them.
     """
 
     def hook(model: Any, done: int) -> None:
@@ -89,6 +97,11 @@ def evaluation_hook(eval_env: UavCacheEnv, log: TrainingLog) -> Callable[[Any, i
             torch.set_flush_denormal(flushed)
         better = info["feasible"] and info["throughput"] > log.policy_bits
         log.record_evaluation(done, info, snapshot(model) if better else None)
+        kept = log.best_policy
+        worse = not info["feasible"] or info["throughput"] < rollback * log.policy_bits
+        if rollback > 0.0 and kept is not None and worse:
+            restore(model, kept.policy, target=True)
+            log.rollbacks.append(done)
 
     return hook
 
@@ -109,7 +122,7 @@ def train(
     Training runs in :func:`drl.ddpg.flush_denormals` mode; the greedy episodes and their reference
     evaluations do not.
     """
-    hook = None if eval_env is None else evaluation_hook(eval_env, log)
+    hook = None if eval_env is None else evaluation_hook(eval_env, log, config.rollback)
     with ddpg.flush_denormals():
         if config.agent == "sb3":
             from skycache.drl import sb3_agent
@@ -260,6 +273,7 @@ def solve(
             "evaluations": [
                 {"episodes": k, "throughput_mbit": f / 1e6, "feasible": ok} for k, f, ok in log.evaluations
             ],
+            "rollbacks": list(log.rollbacks),
             "feasible_training_episodes": int(np.sum(log.feasible)),
             "best_feasible_mbit": float(log.best_bits / 1e6),
             "last_training_return": log.returns[-1] if log.returns else None,

@@ -91,7 +91,8 @@ class DRLConfig:
     batch_size : int >= 1     replay minibatch; paper 64
     gamma : float in (0, 1]   discount factor (SB3 default 0.99)
     polyak : float in (0, 1]  soft target update coefficient (SB3's ``tau``, renamed: tau is the DTS ratio)
-    net_arch : tuple[int]     hidden layers of actor and critic, widths >= 1 (SB3's DDPG default 400, 300)
+    net_arch : tuple[int]     hidden layers of actor and critic, widths >= 1 (the paper gives none; 128, 128 trains
+                              2.5x faster than SB3's DDPG default 400, 300 and learned as well, docs/drl.md)
     noise_sigma : float >= 0  std of the Gaussian exploration noise, in action units ([-1, 1]), at the first episode
     noise_final : float >= 0  exploration noise of the last episode as a fraction of noise_sigma; linear in
                               between (0.2 with noise_sigma 0.1: 0.1 -> 0.02, exploitation late in training)
@@ -105,6 +106,9 @@ class DRLConfig:
                               and episode
     eval_every : int >= 1     a noise-free greedy episode (tau repaired by the exact LP) every this many
                               episodes; the best feasible one is kept with its policy (docs/drl.md)
+    rollback : float in [0, 1]  after a greedy evaluation that is infeasible or below ``rollback`` times the
+                              best evaluated policy's throughput, the actor and its target are set back to
+                              that policy (docs/drl.md, "Steady learning"); 0: never
     learning_starts : int >= 0  environment steps collected before the first gradient step
     buffer_size : int >= 1    replay capacity [transitions]
     seed : int in [0, 2^32-1] seeds torch, numpy, the action space and the noise
@@ -125,11 +129,12 @@ class DRLConfig:
     batch_size: int = 64
     gamma: float = 0.99
     polyak: float = 0.005
-    net_arch: tuple[int, ...] = (400, 300)
+    net_arch: tuple[int, ...] = (128, 128)
     noise_sigma: float = 0.1
     noise_final: float = 0.2
     lr_final: float = 1.0
-    eval_every: int = 50
+    eval_every: int = 25
+    rollback: float = 0.0
     repair_training: bool = True
     action_l2: float | None = None
     learning_starts: int = 100
@@ -160,6 +165,9 @@ class DRLConfig:
             ),
             "lr_final": _real("DRL setting lr_final", self.lr_final, unit, _unit_interval),
             "eval_every": _integer("eval_every", self.eval_every, 1),
+            "rollback": _real(
+                "DRL setting rollback", self.rollback, "a number in [0, 1]", lambda x: 0.0 <= x <= 1.0
+            ),
             "repair_training": _flag("repair_training", self.repair_training),
             "action_l2": None
             if self.action_l2 is None

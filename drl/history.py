@@ -33,6 +33,8 @@ class TrainingLog:
         self.best: Candidate | None = None
         self.best_policy: Candidate | None = None
         """The best feasible greedy evaluation, with a snapshot of its actor."""
+        self.rollbacks: list[int] = []
+        """Episodes after which training was set back to :attr:`best_policy` (``DRLConfig.rollback``)."""
 
     @property
     def best_bits(self) -> float:

@@ -9,12 +9,14 @@ import pytest
 
 pytest.importorskip("stable_baselines3", reason="the drl extra is not installed: pip install 'skycache[drl]'")
 
+import torch
+
 from skycache import Scenario
-from skycache.drl.agent import choose, greedy_episode, run_drl
+from skycache.drl.agent import choose, evaluation_hook, greedy_episode, run_drl
 from skycache.drl.config import DRLConfig, DrlConfigError
 from skycache.drl.ddpg import LeanDDPG
 from skycache.drl.env import UavCacheEnv
-from skycache.drl.history import Candidate
+from skycache.drl.history import Candidate, TrainingLog
 from skycache.drl.sb3_agent import TwoRateDDPG
 from skycache.kernels.numpy_backend import evaluate
 
@@ -120,6 +122,32 @@ def test_choose_prefers_a_feasible_training_episode_to_an_infeasible_policy():
     assert chosen.source == "training episode 3"
     ev = evaluate(sc, chosen.solution.q, chosen.solution.tau, chosen.solution.Pu, chosen.solution.Ps)
     assert bool(ev.feasible.all()) and float(ev.throughput.sum()) >= best["throughput"]
+
+
+@pytest.mark.parametrize("rollback", [0.0, 0.9])
+def test_rollback_sets_actor_and_target_back_to_the_best_evaluated_policy(rollback):
+    """An evaluation that breaks (29c) (every action at -1: no power, tau = 0, nothing delivered) sets the
+    actor and its target back to the kept policy when ``rollback > 0``, and leaves them when it is 0."""
+    env = UavCacheEnv(EASY, repair=True)
+    agent = LeanDDPG(env.observation_space.shape[0], env.action_space.shape[0], TINY, 100)
+    log = TrainingLog(1, None)
+    hook = evaluation_hook(env, log, rollback)
+    hook(agent, 0)
+    kept = log.best_policy
+    assert kept is not None and kept.source == "evaluation after episode 0"  # the untrained actor is feasible
+    agent.actor.W[-1].zero_()
+    agent.actor.b[-1].fill_(-10.0)
+    broken = agent.actor.theta.clone()
+    hook(agent, 1)
+    assert log.evaluations[-1][1:] == (0.0, False)
+    if rollback > 0.0:
+        assert log.rollbacks == [1]
+        assert torch.equal(agent.actor.theta, kept.policy) and torch.equal(
+            agent.actor_target.theta, kept.policy
+        )
+        assert greedy_episode(agent, env)[0]["throughput"] == kept.throughput
+    else:
+        assert log.rollbacks == [] and torch.equal(agent.actor.theta, broken)
 
 
 def test_same_seed_same_result():

@@ -129,6 +129,7 @@ BAD = {
     "noise_final": [(-0.5, "a finite number >= 0"), (NAN, ">= 0"), ("0.2", ">= 0")],
     "lr_final": [(0.0, "a number in (0, 1]"), (1.5, "(0, 1]"), (INF, "(0, 1]")],
     "eval_every": [(0, "an integer >= 1"), (2.5, "an integer"), (None, "an integer")],
+    "rollback": [(-0.1, "a number in [0, 1]"), (1.5, "[0, 1]"), (NAN, "[0, 1]"), ("0.9", "[0, 1]")],
     "repair_training": [(1, "true or false"), ("yes", "true or false"), (None, "true or false")],
     "action_l2": [(-1.0, "a finite number >= 0 or None"), (NAN, ">= 0"), ("1", ">= 0")],
     "learning_starts": [(-1, "an integer >= 0"), (1.5, "an integer >= 0"), (None, "an integer")],
