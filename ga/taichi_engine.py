@@ -19,7 +19,7 @@ import taichi as ti
 from skycache.ga import device_data as dd
 from skycache.ga import operators_cma as cma
 from skycache.ga import operators_random as opr
-from skycache.ga.device_engine import KEY_TERMS, SLOT_TERMS, DeviceEngine
+from skycache.ga.device_engine import KEY_TERMS, DeviceEngine
 from skycache.kernels import taichi_backend as tb
 from skycache.kernels.taichi_backend import TaichiBackend
 
@@ -34,10 +34,7 @@ TURN_LOW = 2 ** (24 - opr.TURN_BITS) - 1
 """Mask of the bits of ``u * 2^24`` below the turn table's (:func:`turn_cos_sin`)."""
 TURN_STEP = opr.TWO_PI / 2**24
 """The angle of one unit of ``u * 2^24``."""
-slot_vec = ti.types.vector(SLOT_TERMS, ti.f32)
-row_vec = ti.types.vector(6, ti.f32)
 key_vec = ti.types.vector(KEY_TERMS, ti.f32)
-key_acc = ti.types.vector(8, ti.f32)
 tmpl = ti.template()
 """Annotation of a ``ti.func`` argument bound at compile time: a device array, a Python constant or flag."""
 
@@ -82,34 +79,13 @@ Population = ti.types.struct(
     fixed=ti.i32,
     tau_max=ti.f32,
     m=tb.Model,
-    inv_lo=vec3,
-    inv_hi=vec3,
-    inv_step=ti.f32,
-    inv_pu=ti.f32,
-    inv_ps=ti.f32,
-    inv_p=ti.f32,
 )
-"""Per-population constants: decoding (``ga.device_data.decode_table``: gene -> waypoint and radio values),
-the model ``m`` (:data:`kernels.taichi_backend.Model` of the population's parameter row) and the slacks'
-normalisations of its flight box, speed and power limits as factors."""
-Step = ti.types.struct(q_prev=vec3, q=vec3, radio=vec3)
-"""One decoded slot: its start and end waypoint [m] and ``(tau, Pu, Ps)``."""
+"""Per-population constants: decoding (``ga.device_data.decode_table``: gene -> waypoint and radio values)
+and the model ``m`` (:data:`kernels.taichi_backend.Model` of the population's parameter row)."""
 Pair = ti.types.struct(rf=ti.i32, rm=ti.i32, u=ti.f32)
 """A parent pair: the pool rows of father and mother and the crossover weight u."""
 UNROLL = 4
 """Pairs whose parent genes a lane loads before it stores any child gene (GPU path)."""
-
-
-@ti.func
-def inv_scale(h: ti.f32) -> ti.f32:
-    """``1 / max(1, |h|)``: the normalisation of a slack against ``h`` (MODEL.md section 5) as a factor."""
-    return 1.0 / ti.max(1.0, ti.abs(h))
-
-
-@ti.func
-def inv_scale3(h: vec3) -> vec3:
-    """:func:`inv_scale` per axis."""
-    return vec3(inv_scale(h[0]), inv_scale(h[1]), inv_scale(h[2]))
 
 
 @ti.func
@@ -121,7 +97,6 @@ def table_point(table: tmpl, b: ti.i32, col: tmpl) -> vec3:
 @ti.func
 def population(table: tmpl, params: tmpl, b: ti.i32, p: ti.i32, tau_max: ti.f32) -> Population:
     """The constants of population b (decoding row b, parameter row p)."""
-    m = tb.model(params, p, True)
     return Population(
         lo=table_point(table, b, dd.T_LO),
         span=table_point(table, b, dd.T_SPAN),
@@ -134,23 +109,8 @@ def population(table: tmpl, params: tmpl, b: ti.i32, p: ti.i32, tau_max: ti.f32)
         Ps_fix=table[b, dd.T_PSFIX],
         fixed=1 if table[b, dd.T_FIXED] > 0.5 else 0,
         tau_max=tau_max,
-        m=m,
-        inv_lo=inv_scale3(m.lo),
-        inv_hi=inv_scale3(m.hi),
-        inv_step=inv_scale(m.step_max),
-        inv_pu=inv_scale(m.Pu_max),
-        inv_ps=inv_scale(m.Ps_max),
-        inv_p=inv_scale(m.P_max),
+        m=tb.model(params, p, params[p, tb.C_FES]),
     )
-
-
-@ti.func
-def box_slack(q: vec3, c: Population) -> ti.f32:
-    """Worst normalised slack of ``lo <= q <= hi`` (the flight box) at one waypoint."""
-    m = tb.BIG
-    for i in ti.static(range(3)):
-        m = ti.min(m, (c.m.hi[i] - q[i]) * c.inv_hi[i], (q[i] - c.m.lo[i]) * c.inv_lo[i])
-    return m
 
 
 @ti.func
@@ -176,30 +136,35 @@ def decoded_radio(pool: tmpl, row: ti.i32, n: ti.i32, N: ti.i32, c: Population) 
 
 
 @ti.func
-def slot_terms(st: Step, c: Population) -> slot_vec:
-    """One slot: its flight + radio energy (9), harvested energy (7), ``tau Rd``, ``tau Ru`` (21)-(22) and the
-    worst normalised slack of its step (29f), end waypoint (box) and bounds (29e), (29h)."""
-    t = st.radio[0]
-    pu = st.radio[1]
-    ps = st.radio[2]
-    s = tb.slot(c.m, st.q_prev, st.q, t, pu, ps)
-    slack = ti.min(
-        (c.m.step_max - s.D) * c.inv_step,
-        box_slack(st.q, c),
-        1.0 - t,
-        t,
-        (c.m.Pu_max - pu) * c.inv_pu,
-        pu,
-        (c.m.Ps_max - ps) * c.inv_ps,
-        ps,
-        (c.m.P_max - (pu + ps)) * c.inv_p,
-    )
-    return slot_vec(s.E_fly + s.E_tx, s.E_h, t * s.Rd, t * s.Ru, slack)
+def box_margin_at(q: vec3, m: tb.Model) -> ti.f32:
+    """Normalised slack of the flight box at one waypoint, divided as :func:`kernels.taichi_backend.box_margin`
+    (its minimum over the waypoints is that function's, float32 rounding being monotone)."""
+    return tb.box_margin(q, q, m.lo, m.hi)
 
 
 @ti.func
-def decoded_step(pool: tmpl, row: ti.i32, n: ti.i32, N: ti.i32, c: Population) -> Step:
-    """Slot ``n + 1`` of pool row ``row``, decoded as :func:`ga.encoding.decode` (float32)."""
+def serial_margins(pool: tmpl, row: ti.i32, N: ti.i32, c: Population) -> tb.Margins:
+    """The margins of pool row ``row`` (decoded as :func:`ga.encoding.decode`, float32) by one lane walking
+    its slots (the CPU path): :func:`kernels.taichi_backend.row_add` per slot, the fitness kernel's arithmetic."""
+    W = N - 1
+    acc = tb.row_start(c.m, c.qI)
+    q_prev = c.qI
+    for n in range(N):
+        q = c.qF
+        if n < W:
+            q = decoded_point(pool, row, n, W, c)
+        radio = decoded_radio(pool, row, n, N, c)
+        acc = tb.row_add(acc, c.m, n, q_prev, q, radio[0], radio[1], radio[2])
+        q_prev = q
+    return tb.row_margins(acc, c.m, c.qI, c.qF)
+
+
+@ti.func
+def decoded_terms(pool: tmpl, row: ti.i32, n: ti.i32, N: ti.i32, c: Population) -> key_vec:
+    """Slot ``n + 1`` of pool row ``row`` for the row pass of the GPU path: its flight + radio energy (9),
+    harvest (7), ``tau Rd``, ``tau Ru`` (21)-(22) and its slacks of (29f), the box and the bounds (29e), (29h),
+    each a monotone function of its quantity as :func:`kernels.taichi_backend.row_margins` takes it, so their
+    minimum over the slots is that function's bit for bit."""
     W = N - 1
     q_prev = c.qI
     if n > 0:
@@ -207,67 +172,56 @@ def decoded_step(pool: tmpl, row: ti.i32, n: ti.i32, N: ti.i32, c: Population) -
     q = c.qF
     if n < W:
         q = decoded_point(pool, row, n, W, c)
-    return Step(q_prev=q_prev, q=q, radio=decoded_radio(pool, row, n, N, c))
+    r = decoded_radio(pool, row, n, N, c)
+    s = tb.slot(c.m, q_prev, q, r[0], r[1], r[2])
+    return key_vec(
+        s.E_fly + s.E_tx,
+        s.E_h,
+        r[0] * s.Rd,
+        r[0] * s.Ru,
+        tb.relaxed(s.D, c.m.step_max),
+        box_margin_at(q, c.m),
+        tb.bounds_margin(r[0], r[0], r[1], r[1], r[2], r[2], r[1] + r[2], c.m.Pu_max, c.m.Ps_max, c.m.P_max),
+    )
 
 
 @ti.func
-def row_start(c: Population) -> row_vec:
-    """Running sums of a row before its first slot: spent, gained (E0), sum tau Rd, sum tau Ru, worst slack, (29d) ok."""
-    return row_vec(0.0, c.m.E0, 0.0, 0.0, tb.BIG, 1.0)
-
-
-@ti.func
-def add_slot(acc: row_vec, v: slot_vec, c: Population) -> row_vec:
-    """The running sums after one more slot, in slot order; (29d) is checked on the energy spent and gained so far."""
-    spent = acc[0] + v[0]
-    gained = acc[1] + v[1]
-    ok = acc[5]
-    if gained - spent < -c.m.tol * ti.max(1.0, ti.abs(gained)):
-        ok = 0.0
-    return row_vec(spent, gained, acc[2] + v[2], acc[3] + v[3], ti.min(acc[4], v[4]), ok)
-
-
-@ti.func
-def row_fitness(acc: row_vec, c: Population) -> ti.f32:
-    """GA fitness (MODEL.md section 6) from a row's running sums: 0 unless every hard constraint holds
-    ((29d) at every slot, the worst slack of speed, box, bounds, the end points and (29b)), ``penalty F``
-    when only (29c) fails, else the objective ``F = dt sum tau Rd`` (:func:`kernels.taichi_backend.ga_fitness`)."""
-    F = c.m.dt * acc[2]
-    worst = -tb.BIG  # (29d) failed at some slot
-    if acc[5] > 0.5:
-        worst = ti.min(
-            acc[4], tb.end_margin(c.qI, c.qF, c.m), box_slack(c.qI, c), tb.margin_29b(F, c.m.dt * acc[3], c.m)
-        )
-    return tb.ga_fitness(worst, F, c.m)
-
-
-@ti.func
-def serial_fitness(pool: tmpl, row: ti.i32, N: ti.i32, c: Population) -> ti.f32:
-    """Fitness of pool row ``row`` by one lane walking its slots (the CPU path)."""
-    W = N - 1
-    acc = row_start(c)
-    q_prev = c.qI
+def buffered_margins(slots: tmpl, b: ti.i32, off: ti.i32, N: ti.i32, c: Population) -> tb.Margins:
+    """The margins of the row whose :func:`decoded_terms` start at ``slots[b, off]`` (sums in slot order)."""
+    spent = 0.0
+    gained = c.m.E0
+    rd = 0.0
+    ru = 0.0
+    energy = tb.BIG
+    speed = tb.BIG
+    box = box_margin_at(c.qI, c.m)
+    bounds = tb.BIG
     for n in range(N):
-        q = c.qF
-        if n < W:
-            q = decoded_point(pool, row, n, W, c)
-        acc = add_slot(
-            acc, slot_terms(Step(q_prev=q_prev, q=q, radio=decoded_radio(pool, row, n, N, c)), c), c
-        )
-        q_prev = q
-    return row_fitness(acc, c)
+        spent = spent + slots[b, off + n, 0]
+        gained = gained + slots[b, off + n, 1]
+        rd = rd + slots[b, off + n, 2]
+        ru = ru + slots[b, off + n, 3]
+        energy = ti.min(energy, tb.relaxed(spent, gained))
+        speed = ti.min(speed, slots[b, off + n, 4])
+        box = ti.min(box, slots[b, off + n, 5])
+        bounds = ti.min(bounds, slots[b, off + n, 6])
+    return tb.margins(c.m, rd, ru, speed, tb.end_margin(c.m, c.qI, c.qF), box, bounds, energy)
 
 
 @ti.func
-def buffered_fitness(slots: tmpl, b: ti.i32, off: ti.i32, N: ti.i32, c: Population) -> ti.f32:
-    """Fitness of the row whose slot terms start at ``slots[b, off]`` (the row pass of the GPU path)."""
-    acc = row_start(c)
-    for n in range(N):
-        v = slot_vec(0.0)
-        for k in ti.static(range(SLOT_TERMS)):
-            v[k] = slots[b, off + n, k]
-        acc = add_slot(acc, v, c)
-    return row_fitness(acc, c)
+def row_value(g: tb.Margins, m: tb.Model, deb: tmpl) -> ti.f32:
+    """The GA fitness (MODEL.md section 6, :func:`kernels.taichi_backend.ga_fitness`); with ``deb`` Deb's ranking
+    key (:func:`ga.operators_feasibility.ranking_key`, sep-CMA-ES): minus the summed violation of the hard
+    margins where the fitness is not positive."""
+    fit = tb.ga_fitness(g, m)
+    if ti.static(deb):  # noqa: SIM102 (a compile-time branch around a run-time one)
+        if fit <= 0.0:
+            v = ti.max(0.0, -g.speed) + ti.max(0.0, -g.end)
+            v = v + ti.max(0.0, -g.box)
+            v = v + ti.max(0.0, -g.bounds)
+            v = v + ti.max(0.0, -g.energy)
+            fit = -(v + ti.max(0.0, -g.b29))
+    return fit
 
 
 @ti.func
@@ -441,10 +395,7 @@ def rate_offspring(
     one lane row by row, or per chunk of rows lanes over (row, slot) into ``slots``, then lanes over rows."""
     if ti.static(lanes == 1):
         for i in range(I):
-            if ti.static(key):
-                s_fit[b, I + i] = serial_key(pool, base + s_free[b, i], N, c)
-            else:
-                s_fit[b, I + i] = serial_fitness(pool, base + s_free[b, i], N, c)
+            s_fit[b, I + i] = row_value(serial_margins(pool, base + s_free[b, i], N, c), c.m, key)
     else:
         for ch in range(-(-I // chunk)):
             c0 = ch * chunk
@@ -453,24 +404,15 @@ def rate_offspring(
                 i_loc = e // N
                 child = c0 + i_loc
                 if e < chunk * N and child < I:
-                    st = decoded_step(pool, base + s_free[b, child], e - i_loc * N, N, c)
-                    if ti.static(key):
-                        v = key_terms(st, c)
-                        for k in ti.static(range(KEY_TERMS)):
-                            slots[b, e, k] = v[k]
-                    else:
-                        v = slot_terms(st, c)
-                        for k in ti.static(range(SLOT_TERMS)):
-                            slots[b, e, k] = v[k]
+                    v = decoded_terms(pool, base + s_free[b, child], e - i_loc * N, N, c)
+                    for k in ti.static(range(KEY_TERMS)):
+                        slots[b, e, k] = v[k]
             barrier(False)
             for r in range((chunk + lanes - 1) // lanes):
                 t = r * lanes + lane
                 child = c0 + t
                 if t < chunk and child < I:
-                    if ti.static(key):
-                        s_fit[b, I + child] = buffered_key(slots, b, t * N, N, c)
-                    else:
-                        s_fit[b, I + child] = buffered_fitness(slots, b, t * N, N, c)
+                    s_fit[b, I + child] = row_value(buffered_margins(slots, b, t * N, N, c), c.m, key)
             barrier(False)
 
 
@@ -823,127 +765,6 @@ def sample_pair(
         pool[row, g1] = sampled_gene(mean[b, g1], sd[b, g1], mask[g1], z[1])
 
 
-@ti.func
-def box_margin_at(q: vec3, c: Population) -> ti.f32:
-    """Normalised slack of the flight box at one waypoint (:func:`ga.warp_engine.box_margin_at`)."""
-    return tb.box_margin(q, q, c.m.lo, c.m.hi)
-
-
-@ti.func
-def key_terms(st: Step, c: Population) -> key_vec:
-    """One slot's energy, harvest, ``tau Rd``, ``tau Ru`` and slacks of speed, box and bounds
-    (:func:`ga.warp_engine.key_terms`)."""
-    t = st.radio[0]
-    pu = st.radio[1]
-    ps = st.radio[2]
-    s = tb.slot(c.m, st.q_prev, st.q, t, pu, ps)
-    return key_vec(
-        s.E_fly + s.E_tx,
-        s.E_h,
-        t * s.Rd,
-        t * s.Ru,
-        tb.relaxed(s.D, c.m.step_max),
-        box_margin_at(st.q, c),
-        tb.bounds_margin(t, t, pu, pu, ps, ps, pu + ps, c.m.Pu_max, c.m.Ps_max, c.m.P_max),
-    )
-
-
-@ti.func
-def key_start(c: Population) -> key_acc:
-    """A row's sums before its first slot (:func:`ga.warp_engine.key_start`)."""
-    return key_acc(0.0, c.m.E0, 0.0, 0.0, tb.BIG, tb.BIG, box_margin_at(c.qI, c), tb.BIG)
-
-
-@ti.func
-def add_key_slot(acc: key_acc, v: key_vec) -> key_acc:
-    """The sums after one more slot, in slot order (:func:`ga.warp_engine.add_key_slot`)."""
-    spent = acc[0] + v[0]
-    gained = acc[1] + v[1]
-    return key_acc(
-        spent,
-        gained,
-        acc[2] + v[2],
-        acc[3] + v[3],
-        ti.min(acc[4], tb.relaxed(spent, gained)),
-        ti.min(acc[5], v[4]),
-        ti.min(acc[6], v[5]),
-        ti.min(acc[7], v[6]),
-    )
-
-
-@ti.func
-def row_key(acc: key_acc, c: Population) -> ti.f32:
-    """Deb's ranking key from a row's sums (:func:`ga.warp_engine.row_key`): the GA fitness, or minus the
-    summed violation of the hard constraints where it is 0."""
-    F = c.m.dt * acc[2]
-    m_end = tb.end_margin(c.qI, c.qF, c.m)
-    m_29b = tb.margin_29b(F, c.m.dt * acc[3], c.m)
-    hard = ti.min(ti.min(ti.min(acc[5], m_end), ti.min(acc[6], acc[7])), ti.min(acc[4], m_29b))
-    fit = tb.ga_fitness(hard, F, c.m)
-    if fit <= 0.0:
-        v = ti.max(0.0, -acc[5]) + ti.max(0.0, -m_end)
-        v = v + ti.max(0.0, -acc[6])
-        v = v + ti.max(0.0, -acc[7])
-        v = v + ti.max(0.0, -acc[4])
-        fit = -(v + ti.max(0.0, -m_29b))
-    return fit
-
-
-@ti.func
-def serial_key(pool: tmpl, row: ti.i32, N: ti.i32, c: Population) -> ti.f32:
-    """Ranking key of pool row ``row`` by one lane walking its slots (the CPU path): the sums in slot order,
-    the slacks of speed, box and bounds once per row from the row's extremes (:func:`ga.warp_engine.serial_key`:
-    the per-slot slacks' minimum bit for bit)."""
-    W = N - 1
-    spent = 0.0
-    gained = c.m.E0
-    rd = 0.0
-    ru = 0.0
-    m_energy = tb.BIG
-    D_max = 0.0
-    q_min = c.qI
-    q_max = c.qI
-    r_min = vec3(tb.BIG)  # tau, Pu, Ps
-    r_max = vec3(-tb.BIG)
-    sum_max = -tb.BIG
-    q_prev = c.qI
-    for n in range(N):
-        q = c.qF
-        if n < W:
-            q = decoded_point(pool, row, n, W, c)
-        radio = decoded_radio(pool, row, n, N, c)
-        s = tb.slot(c.m, q_prev, q, radio[0], radio[1], radio[2])
-        spent = spent + (s.E_fly + s.E_tx)
-        gained = gained + s.E_h
-        rd = rd + radio[0] * s.Rd
-        ru = ru + radio[0] * s.Ru
-        m_energy = ti.min(m_energy, tb.relaxed(spent, gained))
-        D_max = ti.max(D_max, s.D)
-        q_min = ti.min(q_min, q)
-        q_max = ti.max(q_max, q)
-        r_min = ti.min(r_min, radio)
-        r_max = ti.max(r_max, radio)
-        sum_max = ti.max(sum_max, radio[1] + radio[2])
-        q_prev = q
-    bounds = tb.bounds_margin(
-        r_min[0], r_max[0], r_min[1], r_max[1], r_min[2], r_max[2], sum_max, c.m.Pu_max, c.m.Ps_max, c.m.P_max
-    )
-    box = tb.box_margin(q_min, q_max, c.m.lo, c.m.hi)
-    return row_key(key_acc(spent, gained, rd, ru, m_energy, tb.relaxed(D_max, c.m.step_max), box, bounds), c)
-
-
-@ti.func
-def buffered_key(slots: tmpl, b: ti.i32, off: ti.i32, N: ti.i32, c: Population) -> ti.f32:
-    """Ranking key of the row whose slot terms start at ``slots[b, off]`` (the row pass of the GPU path)."""
-    acc = key_start(c)
-    for n in range(N):
-        v = key_vec(0.0)
-        for k in ti.static(range(KEY_TERMS)):
-            v[k] = slots[b, off + n, k]
-        acc = add_key_slot(acc, v)
-    return row_key(acc, c)
-
-
 @functools.cache
 def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
     """The sep-CMA-ES kernel (:func:`ga.warp_engine.cma_kernel`) for ``lanes`` threads per population
@@ -1151,7 +972,6 @@ class TaichiEngine(DeviceEngine):
         """Every population's working state: parent rows and fitness, survivors, the per-slot terms (GPU)."""
         B, I = self.batch.B, self.I
         self.lanes = 1 if self.be.device == "cpu" else self.block_dim
-        terms = KEY_TERMS if self.config.operators == "sep-cma" else SLOT_TERMS
         shapes = {
             "w_alive": ((B, I), "int32"),
             "w_free": ((B, I), "int32"),
@@ -1160,7 +980,7 @@ class TaichiEngine(DeviceEngine):
             "n_free": ((B, I), "int32"),
             "n_fit": ((B, I), "float32"),
             "slots": (
-                (B, self.chunk * self.batch.N, terms) if self.lanes > 1 else (1, 1, terms),
+                (B, self.chunk * self.batch.N, KEY_TERMS) if self.lanes > 1 else (1, 1, KEY_TERMS),
                 "float32",
             ),
         }

@@ -113,8 +113,18 @@ def sink_rate(
 
 
 @ti.func
+def flight_coefficients(
+    scale: ti.f32, dt: ti.f32, P0: ti.f32, P1: ti.f32, k1: ti.f32, k2: ti.f32, k3: ti.f32
+) -> vec6:
+    """Per-row constants of eq. (9), the energy ones times ``scale``:
+    ``(s P0 dt, s P0 k1 / dt, s P1 dt^2, s k3 / dt^2, dt^4, k2)`` (the divisions leave the slot loop)."""
+    dt2 = dt * dt
+    return vec6(scale * P0 * dt, scale * P0 * k1 / dt, scale * P1 * dt2, scale * k3 / dt2, dt2 * dt2, k2)
+
+
+@ti.func
 def flight_energy(D: ti.f32, c: vec6) -> ti.f32:
-    """Rotary-wing flight energy of a step ``D`` [m], eq. (9) [J], from the coefficients ``c`` of :func:`model`:
+    """Rotary-wing flight energy of a step ``D`` [m], eq. (9) [J], from :func:`flight_coefficients` ``c``:
     ``P0 (dt + k1 D^2/dt) + P1 dt^2 / sqrt(sqrt(dt^4 + k2^2 D^4) + k2 D^2) + k3 D^3/dt^2``
     (stable induced term; times the ``scale`` of ``c``)."""
     D2 = D * D
@@ -208,18 +218,14 @@ Model = ti.types.struct(
 )
 """One parameter row (:mod:`kernels.params`) as every Taichi kernel reads it: the scalars of (7), (9), (21),
 (22) and (29b)-(29h) with the per-row products folded (``eta_w0 = eta w0``, ``harvest = mu dt w0 P_WPT``,
-``fly``: the constants of eq. (9), the divisions out of the slot loop), the flight box ``lo``/``hi`` and the UAV's end points ``qI``/``qF``."""
+``fly`` = :func:`flight_coefficients`), the flight box ``lo``/``hi`` and the UAV's end points ``qI``/``qF``."""
 
 
 @ti.func
-def model(params: ti.template(), p: ti.i32, scaled: ti.template()) -> Model:
-    """Parameter row ``p`` of ``params`` as a :data:`Model`; ``scaled``: ``fly`` carries ``flight_energy_scale``
-    ((29d)'s energy) or not (the unscaled E_fly of eq. (9) that ``Evaluation`` reports)."""
+def model(params: ti.template(), p: ti.i32, energy_scale: ti.f32) -> Model:
+    """Parameter row ``p`` of ``params`` as a :data:`Model`; ``energy_scale`` multiplies the flight energy (9)
+    (``flight_energy_scale`` in (29d), 1 for the reported per-slot values)."""
     dt = params[p, C_DT]
-    dt2 = dt * dt
-    s = 1.0
-    if ti.static(scaled):
-        s = params[p, C_FES]
     return Model(
         B=params[p, C_B],
         theta=params[p, C_THETA],
@@ -229,14 +235,14 @@ def model(params: ti.template(), p: ti.i32, scaled: ti.template()) -> Model:
         dt=dt,
         Pb=params[p, C_PB],
         harvest=params[p, C_MU] * dt * params[p, C_W0] * params[p, C_PWPT],
-        # eq. (9)'s constants, the energy ones times s: (s P0 dt, s P0 k1 / dt, s P1 dt^2, s k3 / dt^2, dt^4, k2)
-        fly=vec6(
-            s * params[p, C_P0] * dt,
-            s * params[p, C_P0] * params[p, C_K1] / dt,
-            s * params[p, C_P1] * dt2,
-            s * params[p, C_K3] / dt2,
-            dt2 * dt2,
+        fly=flight_coefficients(
+            energy_scale,
+            dt,
+            params[p, C_P0],
+            params[p, C_P1],
+            params[p, C_K1],
             params[p, C_K2],
+            params[p, C_K3],
         ),
         Ws=point(params, p, C_WS),
         Wd=point(params, p, C_WD),
@@ -280,27 +286,156 @@ def slot(m: Model, q_prev: vec3, q: vec3, tau: ti.f32, Pu: ti.f32, Ps: ti.f32) -
     )
 
 
+Row = ti.types.struct(
+    rd=ti.f32,
+    ru=ti.f32,
+    spent=ti.f32,
+    gained=ti.f32,
+    m_energy=ti.f32,
+    first=ti.i32,
+    D_max=ti.f32,
+    q_min=vec3,
+    q_max=vec3,
+    r_min=vec3,
+    r_max=vec3,
+    PuPs_max=ti.f32,
+)
+"""A row's running sums after the slots added so far (:func:`row_start`, :func:`row_add`): ``rd = sum tau Rd``
+(F / dt), ``ru = sum tau Ru`` (U / dt), energy spent and gained (E0 + harvest) [J] of (29d), its worst slack
+and first failing slot (1-based, -1: none), and the extremes of D, the waypoints (the first included),
+``(tau, Pu, Ps)`` and ``Pu + Ps`` that its margins need."""
+
+
 @ti.func
-def end_margin(q0: vec3, qN: vec3, m: Model) -> ti.f32:
-    """Slack of (29g): ``-max(||q[0] - qI||, ||q[N] - qF||)`` [m]."""
+def row_start(m: Model, q0: vec3) -> Row:
+    """A row before its first slot, from its first waypoint ``q0``."""
+    return Row(
+        rd=0.0,
+        ru=0.0,
+        spent=0.0,
+        gained=m.E0,
+        m_energy=BIG,
+        first=-1,
+        D_max=0.0,
+        q_min=q0,
+        q_max=q0,
+        r_min=vec3(BIG),
+        r_max=vec3(-BIG),
+        PuPs_max=-BIG,
+    )
+
+
+@ti.func
+def row_add(r: Row, m: Model, n: ti.i32, q_prev: vec3, q: vec3, tau: ti.f32, Pu: ti.f32, Ps: ti.f32) -> Row:
+    """``r`` after slot ``n`` (0-based) from ``q_prev`` to ``q``: (29d) is checked on the sums so far."""
+    s = slot(m, q_prev, q, tau, Pu, Ps)
+    spent = r.spent + (s.E_fly + s.E_tx)
+    gained = r.gained + s.E_h
+    slack = relaxed(spent, gained)
+    first = r.first
+    if slack < -m.tol and first < 0:
+        first = n + 1
+    radio = vec3(tau, Pu, Ps)
+    return Row(
+        rd=r.rd + tau * s.Rd,
+        ru=r.ru + tau * s.Ru,
+        spent=spent,
+        gained=gained,
+        m_energy=ti.min(r.m_energy, slack),
+        first=first,
+        D_max=ti.max(r.D_max, s.D),
+        q_min=ti.min(r.q_min, q),
+        q_max=ti.max(r.q_max, q),
+        r_min=ti.min(r.r_min, radio),
+        r_max=ti.max(r.r_max, radio),
+        PuPs_max=ti.max(r.PuPs_max, Pu + Ps),
+    )
+
+
+Margins = ti.types.struct(
+    F=ti.f32,
+    U=ti.f32,
+    speed=ti.f32,
+    end=ti.f32,
+    box=ti.f32,
+    bounds=ti.f32,
+    energy=ti.f32,
+    b29=ti.f32,
+    c29=ti.f32,
+)
+"""A row's objective F and uplink U [bit] and its constraint margins (MODEL.md section 5): speed (29f), end
+points (29g), box, bounds (29e), (29h), energy (29d), (29b), (29c)."""
+
+
+@ti.func
+def margins(
+    m: Model, rd: ti.f32, ru: ti.f32, speed: ti.f32, end: ti.f32, box: ti.f32, bounds: ti.f32, energy: ti.f32
+) -> Margins:
+    """:data:`Margins` from the sums ``rd = sum tau Rd``, ``ru = sum tau Ru`` and the other margins."""
+    F = m.dt * rd
+    U = m.dt * ru
+    return Margins(
+        F=F,
+        U=U,
+        speed=speed,
+        end=end,
+        box=box,
+        bounds=bounds,
+        energy=energy,
+        b29=relaxed(F, U + m.c_r * m.S),
+        c29=relaxed(m.S, F),
+    )
+
+
+@ti.func
+def end_margin(m: Model, q0: vec3, qN: vec3) -> ti.f32:
+    """Margin of the fixed end points (29g): minus the larger distance from ``qI``, ``qF`` [m]."""
     return -ti.max((q0 - m.qI).norm(), (qN - m.qF).norm())
 
 
 @ti.func
-def margin_29b(F: ti.f32, U: ti.f32, m: Model) -> ti.f32:
-    """Normalised slack of (29b) ``F <= U + c_r S`` from ``F = dt sum tau Rd`` and ``U = dt sum tau Ru`` [bit]."""
-    return relaxed(F, U + m.c_r * m.S)
+def row_margins(r: Row, m: Model, q0: vec3, qN: vec3) -> Margins:
+    """The :data:`Margins` of a whole row (first and last waypoints ``q0``, ``qN``); each slack of speed,
+    box and bounds is monotone in its quantity, so the row's extremes give it (one division per row)."""
+    bounds = bounds_margin(
+        r.r_min[0],
+        r.r_max[0],
+        r.r_min[1],
+        r.r_max[1],
+        r.r_min[2],
+        r.r_max[2],
+        r.PuPs_max,
+        m.Pu_max,
+        m.Ps_max,
+        m.P_max,
+    )
+    return margins(
+        m,
+        r.rd,
+        r.ru,
+        relaxed(r.D_max, m.step_max),
+        end_margin(m, q0, qN),
+        box_margin(r.q_min, r.q_max, m.lo, m.hi),
+        bounds,
+        r.m_energy,
+    )
 
 
 @ti.func
-def ga_fitness(hard: ti.f32, F: ti.f32, m: Model) -> ti.f32:
-    """GA fitness (MODEL.md section 6) from the worst normalised slack ``hard`` of the hard constraints:
-    0 unless ``hard >= -tol``; else ``F``, or ``penalty F`` when (29c) ``F >= S`` fails."""
+def hard_margin(g: Margins) -> ti.f32:
+    """The worst margin of the hard constraints (GA_HARD: speed, end points, box, bounds, (29d), (29b))."""
+    return ti.min(ti.min(ti.min(g.speed, g.end), ti.min(g.box, g.bounds)), ti.min(g.energy, g.b29))
+
+
+@ti.func
+def ga_fitness(g: Margins, m: Model) -> ti.f32:
+    """GA fitness (MODEL.md section 6): 0 unless every hard constraint holds, ``penalty F`` when only (29c)
+    fails, else ``F``."""
     fit = 0.0
-    if hard >= -m.tol:
-        fit = F
-        if relaxed(m.S, F) < -m.tol:
-            fit = m.penalty * F
+    if hard_margin(g) >= -m.tol:
+        fit = g.F
+        if g.c29 < -m.tol:
+            fit = m.penalty * g.F
     return fit
 
 
@@ -319,76 +454,31 @@ def fitness_kernel(
     fitness: f32_1d,
     throughput: f32_1d,
     uplink: f32_1d,
-    margins: f32_2d,
+    margins_out: f32_2d,
     first_violation: i32_1d,
 ):
     """Objective, uplink sum, the 7 constraint margins, first (29d) violation and GA fitness of every row."""
     for r in range(row_param.shape[0]):
-        m = model(params, row_param[r], True)
-        N = tau.shape[0]
+        p = row_param[r]
+        m = model(params, p, params[p, C_FES])
         q_prev = waypoint(x, y, z, 0, r)
-        m_end = end_margin(q_prev, waypoint(x, y, z, N, r), m)
-        q_min = q_prev
-        q_max = q_prev
-        D_max = 0.0
-        tau_min = BIG
-        tau_max = -BIG
-        Pu_min = BIG
-        Pu_top = -BIG
-        Ps_min = BIG
-        Ps_top = -BIG
-        PuPs_top = -BIG
-        m_energy = BIG
-        first = -1
-        sum_tau_Rd = 0.0  # F / dt
-        sum_tau_Ru = 0.0  # U / dt
-        spent = 0.0
-        gained = m.E0
-        for n in range(N):
+        acc = row_start(m, q_prev)
+        for n in range(tau.shape[0]):
             q = waypoint(x, y, z, n + 1, r)
-            t = tau[n, r]
-            pu = Pu[n, r]
-            ps = Ps[n, r]
-            s = slot(m, q_prev, q, t, pu, ps)
-            sum_tau_Rd += t * s.Rd
-            sum_tau_Ru += t * s.Ru
-            spent += s.E_fly + s.E_tx
-            gained += s.E_h
-            slack = relaxed(spent, gained)
-            if slack < -m.tol and first < 0:
-                first = n + 1
-            m_energy = ti.min(m_energy, slack)
-            D_max = ti.max(D_max, s.D)
-            tau_min = ti.min(tau_min, t)
-            tau_max = ti.max(tau_max, t)
-            Pu_min = ti.min(Pu_min, pu)
-            Pu_top = ti.max(Pu_top, pu)
-            Ps_min = ti.min(Ps_min, ps)
-            Ps_top = ti.max(Ps_top, ps)
-            PuPs_top = ti.max(PuPs_top, pu + ps)
-            q_min = ti.min(q_min, q)
-            q_max = ti.max(q_max, q)
+            acc = row_add(acc, m, n, q_prev, q, tau[n, r], Pu[n, r], Ps[n, r])
             q_prev = q
-
-        F = m.dt * sum_tau_Rd
-        U = m.dt * sum_tau_Ru
-        m_speed = relaxed(D_max, m.step_max)
-        m_box = box_margin(q_min, q_max, m.lo, m.hi)
-        m_bounds = bounds_margin(
-            tau_min, tau_max, Pu_min, Pu_top, Ps_min, Ps_top, PuPs_top, m.Pu_max, m.Ps_max, m.P_max
-        )
-        m_29b = margin_29b(F, U, m)
-        margins[0, r] = m_speed
-        margins[1, r] = m_end
-        margins[2, r] = m_box
-        margins[3, r] = m_bounds
-        margins[4, r] = m_energy
-        margins[5, r] = m_29b
-        margins[6, r] = relaxed(m.S, F)
-        throughput[r] = F
-        uplink[r] = U
-        fitness[r] = ga_fitness(ti.min(m_speed, m_end, m_box, m_bounds, m_energy, m_29b), F, m)
-        first_violation[r] = first
+        g = row_margins(acc, m, waypoint(x, y, z, 0, r), q_prev)
+        margins_out[0, r] = g.speed
+        margins_out[1, r] = g.end
+        margins_out[2, r] = g.box
+        margins_out[3, r] = g.bounds
+        margins_out[4, r] = g.energy
+        margins_out[5, r] = g.b29
+        margins_out[6, r] = g.c29
+        throughput[r] = g.F
+        uplink[r] = g.U
+        fitness[r] = ga_fitness(g, m)
+        first_violation[r] = acc.first
 
 
 @ti.kernel
@@ -411,7 +501,7 @@ def slots_kernel(
 ):
     """Per-slot D, Ru, Rd, E_fly (unscaled), E_tx, E_h of every row (what ``Evaluation`` reports)."""
     for r in range(row_param.shape[0]):
-        m = model(params, row_param[r], False)
+        m = model(params, row_param[r], 1.0)
         q_prev = waypoint(x, y, z, 0, r)
         for n in range(tau.shape[0]):
             q = waypoint(x, y, z, n + 1, r)
@@ -476,7 +566,8 @@ def dts_kernel(
 ):
     """Closed-form DTS ratio of every slot of every row, with the safeguard, written into ``tau``."""
     for r in range(row_param.shape[0]):
-        m = model(params, row_param[r], True)
+        p = row_param[r]
+        m = model(params, p, params[p, C_FES])
         N = tau.shape[0]
         c_r_S = m.c_r * m.S
         N_dt = ti.cast(N, ti.f32) * m.dt
