@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from skycache.errors import BackendUnavailableError, ConfigError, ParameterTypeError, SolveInterrupted
+from skycache.errors import ConfigError, ParameterTypeError, SolveInterrupted
 from skycache.evaluation import GA_HARD
 from skycache.ga.batch import GABatch, Run, scheme_batch
 from skycache.ga.config import GAConfig
@@ -27,7 +27,7 @@ from skycache.ga.limits import check_batch_memory
 from skycache.interrupt import INTERRUPTED, deferred_interrupt
 from skycache.kernels.numpy_backend import evaluate as reference_evaluate
 from skycache.kernels.numpy_backend import evaluate_solution
-from skycache.kernels.registry import DEVICES
+from skycache.kernels.registry import BACKENDS, check_target
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
 from skycache.scenario import Scenario
@@ -35,11 +35,10 @@ from skycache.schemes import DEFAULT_ALTITUDE, Scheme, make_scheme
 from skycache.solution import Solution
 
 ENGINES: dict[str, tuple[str, str]] = {
-    "numpy": ("skycache.ga.numpy_engine", "NumpyEngine"),
-    "warp": ("skycache.ga.warp_engine", "WarpEngine"),
-    "taichi": ("skycache.ga.taichi_engine", "TaichiEngine"),
+    name: (f"skycache.ga.{entry.ga_engine[0]}", entry.ga_engine[1]) for name, entry in BACKENDS.items()
 }
-"""Backend name -> (module, engine class); modules are imported only when asked for."""
+"""Backend name -> (module, engine class), as the kernels registry's :attr:`BackendEntry.ga_engine` names
+them; modules are imported only when asked for."""
 
 
 def solve(
@@ -201,10 +200,7 @@ def make_engine(
     backend: str, batch: GABatch, config: GAConfig, device: str, evaluate: Evaluator = reference_evaluate
 ) -> Engine:
     """The GA engine of ``backend`` on ``device`` (allocates and compiles; no population yet)."""
-    if backend not in ENGINES:
-        raise BackendUnavailableError(f"unknown GA backend {backend!r}; available: {', '.join(ENGINES)}")
-    if device not in DEVICES:
-        raise BackendUnavailableError(f"unknown device {device!r}; allowed devices: {', '.join(DEVICES)}")
+    check_target(backend, device)  # the kernels registry's one check of the pair
     module, cls = ENGINES[backend]
     return getattr(importlib.import_module(module), cls)(batch, config, device, evaluate=evaluate)
 

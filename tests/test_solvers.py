@@ -328,3 +328,31 @@ def test_fingerprint_ignores_docstrings_comments_and_modules_that_cannot_change_
     (copies["skycache.bcd"] / "cli.py").write_text("CLI_ONLY = 1\n")  # a cli module never counts
     _append(copies["skycache"] / "plotting.py", "\nPLOT_ONLY = 1\n")
     assert _digest() == original
+
+
+def test_editing_one_backends_code_marks_only_that_backends_results_stale(tmp_path, monkeypatch):
+    """The fingerprint follows the import graph: the Taichi GA engine counts for GA solves on Taichi
+    only, the Warp kernels for solves on Warp only, the ground (scenario) for every solve."""
+    copies = {}
+    for package, root in fingerprint.source_roots("best").items():  # ga, bcd, nlp, kernels, ground
+        copies[package] = tmp_path / package
+        shutil.copytree(root, copies[package], ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(fingerprint, "source_roots", lambda algorithm: copies)
+    pairs = [(a, b) for a in ("ga", "bcd", "best") for b in ("numpy", "warp", "taichi")]
+
+    def digests() -> dict[tuple[str, str], str]:
+        return {pair: fingerprint.digest_files(fingerprint.source_files(*pair)) for pair in pairs}
+
+    original = digests()
+    for package, file, stale in (
+        ("skycache.ga", "taichi_engine.py", {("ga", "taichi"), ("best", "taichi")}),
+        ("skycache.kernels", "warp_backend.py", {(a, "warp") for a in ("ga", "bcd", "best")}),
+        ("skycache", "scenario.py", set(pairs)),
+    ):
+        path = copies[package] / file
+        before = path.read_text()
+        _append(path, "\nFINGERPRINT_PROBE = 1\n")
+        now = digests()
+        assert {pair for pair in pairs if now[pair] != original[pair]} == stale, f"{package}/{file}"
+        path.write_text(before)
+    assert digests() == original
