@@ -2,10 +2,11 @@
 
 It mirrors :mod:`ga.warp_engine` function for function (same phases, draws and arithmetic, float32; on a
 GPU the crossover runs lanes over the genes of :data:`UNROLL` pairs at a time and the plan permutes the
-population's scratch row instead of a local vector). The kernel's parallel loop runs ``B * block_dim`` lanes, ``block_dim`` per population: on a GPU one CUDA
-block (``ti.loop_config(block_dim=...)``, a barrier ``ti.simt.block.sync()`` between phases), on the CPU
-one lane (``block_dim = 1``), so Taichi's thread pool runs the populations on every core and each walks
-its phases serially. A population's working state (parent rows, candidate fitness, the sorted order,
+population's scratch row instead of a local vector). The kernel's parallel loop runs ``block_dim`` lanes
+per population: on a GPU one CUDA block (``ti.loop_config(block_dim=...)``, a barrier
+``ti.simt.block.sync()`` between phases), on the CPU one lane that walks the phases serially, in a span of
+:data:`CPU_TASK` iterations (the others idle), so that Taichi's thread pool runs the populations on every
+core. A population's working state (parent rows, candidate fitness, the sorted order,
 the per-slot terms of the GPU fitness pass) lives in its own rows of global scratch arrays, which a
 block's threads share through the L1 cache.
 """
@@ -86,6 +87,10 @@ Pair = ti.types.struct(rf=ti.i32, rm=ti.i32, u=ti.f32)
 """A parent pair: the pool rows of father and mother and the crossover weight u."""
 UNROLL = 4
 """Pairs whose parent genes a lane loads before it stores any child gene (GPU path)."""
+CPU_TASK = 512
+"""Iterations of a Taichi CPU range-for that one thread takes at a time: its code generator sets the block of a
+loop with a run-time bound to max(512, ...) whatever ``ti.loop_config`` says (Taichi 1.7.4; measured: a loop
+of 2 populations ran on one thread), so the CPU kernels give each population a span of 512 iterations."""
 
 
 @ti.func
@@ -536,6 +541,7 @@ def paper_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
     of slot terms at a time and a block barrier separates the phases); ``merge`` (one lane) or rank sort."""
     h = I // 2
     serial = lanes == 1
+    span = CPU_TASK if serial else lanes
 
     @ti.kernel
     def fused_generations(
@@ -580,10 +586,12 @@ def paper_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
     ):
         """K generations of every population (generation counter from gen0), index lists alive/free -> new_*."""
         ti.loop_config(block_dim=lanes, block_dim_adaptive=False)
-        for tid in range(active.shape[0] * lanes):
-            b = tid // lanes
-            lane = tid % lanes
-            if active[b] == 0:
+        for tid in range(active.shape[0] * span):
+            b = tid // span
+            lane = tid % span
+            if lane >= lanes:
+                pass  # an idle iteration of a population's CPU span
+            elif active[b] == 0:
                 copy_lists(alive, free, new_alive, new_free, b, lane, lanes, I)
             else:
                 c = population(table, params, b, pop_param[b], tau_max)
@@ -774,6 +782,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
     mu = I // 2
     P = (G + 1) // 2
     serial = lanes == 1
+    span = CPU_TASK if serial else lanes
 
     @ti.kernel
     def cma_generations(
@@ -824,10 +833,12 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
     ):
         """K sep-CMA-ES generations of every population (:func:`ga.warp_engine.cma_kernel`'s phases)."""
         ti.loop_config(block_dim=lanes, block_dim_adaptive=False)
-        for tid in range(active.shape[0] * lanes):
-            b = tid // lanes
-            lane = tid % lanes
-            if active[b] == 0:
+        for tid in range(active.shape[0] * span):
+            b = tid // span
+            lane = tid % span
+            if lane >= lanes:
+                pass  # an idle iteration of a population's CPU span
+            elif active[b] == 0:
                 copy_lists(alive, free, new_alive, new_free, b, lane, lanes, I)
             else:
                 c = population(table, params, b, pop_param[b], tau_max)
