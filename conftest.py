@@ -22,8 +22,10 @@ from pathlib import Path
 
 import pytest
 
-BACKEND_CHOICES = ("numpy", "warp", "taichi")
-DEVICE_CHOICES = ("cpu", "cuda")
+from skycache.kernels.registry import BACKENDS, DEVICES
+
+BACKEND_CHOICES = tuple(BACKENDS)
+DEVICE_CHOICES = DEVICES
 _CACHE_VARS = ("SKYCACHE_KERNEL_CACHE", "WARP_CACHE_PATH", "TI_OFFLINE_CACHE_FILE_PATH")
 _BENCH = Path(__file__).parent / "bench"
 _SUITES = _BENCH / "suites"

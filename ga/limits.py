@@ -9,8 +9,13 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from skycache.errors import ConfigError
+
+if TYPE_CHECKING:
+    from skycache.ga.config import GAConfig
+    from skycache.schemes import Scheme
 
 GA_BYTES_PER_INDIVIDUAL_SLOT = 700
 """Measured peak resident bytes of a GA run per individual and slot (the larger, Warp, figure)."""
@@ -55,3 +60,16 @@ def check_batch_memory(
             f"about {need / 2**30:.3g} GiB (~{GA_BYTES_PER_INDIVIDUAL_SLOT} B per individual and slot), more "
             f"than the {available / 2**30:.3g} GiB available; lower the population, B or N"
         )
+
+
+def preflight(scheme: Scheme, config: GAConfig) -> None:
+    """The pre-flight check of a GA solve (the registry's ``SolverEntry.preflight``): the memory guard for
+    its M populations, one per UAV, of ``config.population`` individuals of N slots, before any allocation.
+
+    Raises
+    ------
+    ConfigError
+        as :func:`check_batch_memory`, naming the option ("GA option population = 1000: ...").
+    """
+    sc = scheme.scenario
+    check_batch_memory(sc.M, config.population, sc.N, subject=f"GA option population = {config.population}:")

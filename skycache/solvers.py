@@ -53,6 +53,15 @@ class SolverEntry:
     polished : bool       its result is already an NLP local optimum, so ``solve(polish=True)`` leaves it as is
     uses : tuple[str, ...]  the solver packages a composite solver runs (its results depend on their code)
     takes_starts : bool   its ``solve`` accepts ``starts`` (start points, e.g. a neighbouring sweep point's solution)
+    backends : tuple[str, ...]  the kernels backends it computes with, the one ``--backend auto`` picks first
+                          without a stored probe (:func:`skycache.cli.common.resolve_target`)
+    devices : tuple[str, ...]  the devices it computes on (a backend's own devices narrow them further)
+    preflight : str | None  ``"module:function"``, ``function(scheme, config)``: the check its launch makes
+                          before any allocation (the GA's memory guard), which a caller may run earlier (the CLI
+                          does, before it creates a run folder); raises ConfigError
+    model_files : tuple[tuple[str, str], ...]  (agent, file name) of the trained model a solve saves
+                          (``config.model_path``), by the config's ``agent``: the run folder's artifact
+                          beside the solution
     """
 
     name: str
@@ -63,6 +72,10 @@ class SolverEntry:
     polished: bool = False
     uses: tuple[str, ...] = ()
     takes_starts: bool = False
+    backends: tuple[str, ...] = ("numpy", "warp", "taichi")
+    devices: tuple[str, ...] = ("cpu", "cuda")
+    preflight: str | None = None
+    model_files: tuple[tuple[str, str], ...] = ()
 
     def sources(self) -> tuple[str, ...]:
         """The packages whose code decides this solver's numbers: its own, or those it runs."""
@@ -90,6 +103,16 @@ class SolverEntry:
             hint = f": pip install 'skycache[{self.extra}]'" if self.extra else ""
             raise BackendUnavailableError(f"solver {self.name!r} cannot be imported ({exc}){hint}") from None
 
+    def check_before_launch(self, scheme: Scheme, config: Any) -> None:
+        """Run the :attr:`preflight` check of a solve of ``scheme`` with ``config`` (nothing without one)."""
+        if self.preflight is not None:
+            module, function = self.preflight.split(":")
+            getattr(importlib.import_module(module), function)(scheme, config)
+
+    def model_file(self, config: Any) -> str | None:
+        """The file name of the trained model a solve with ``config`` saves (:attr:`model_files`); None for none."""
+        return dict(self.model_files).get(getattr(config, "agent", None))
+
     def make_config(self, settings: dict[str, Any] | None = None) -> Any:
         """The config with its defaults and ``settings`` (lists become tuples, as in JSON/TOML files).
 
@@ -108,6 +131,15 @@ class SolverEntry:
         return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in (settings or {}).items()})
 
 
+GA_BACKENDS = ("warp", "taichi", "numpy")
+"""The GA's order (and the portfolio's, whose GA stage runs on the call's backend): it evolves whole
+populations per launch: Warp, then Taichi, as measured on the project's 2-core CPU (``best`` 39-43 s
+on Warp, 56 s on Taichi; docs/ga.md, Performance), although Taichi's fitness kernel alone can be the
+faster of the two: the whole generation decides, which is what ``skycache backends --probe`` measures.
+The BCD and the DRL evaluate one solution at a time, where the float64 numpy reference has no launch
+overhead (numpy first). The NLP computes with CasADi on the CPU; its backend only labels the result,
+so only numpy is honest."""
+
 SOLVERS: dict[str, SolverEntry] = {
     entry.name: entry
     for entry in (
@@ -123,6 +155,8 @@ SOLVERS: dict[str, SolverEntry] = {
             "skycache.ga",
             "GAConfig",
             "genetic algorithm of Section IV on numpy, Warp or Taichi engines",
+            backends=GA_BACKENDS,
+            preflight="skycache.ga.limits:preflight",
         ),
         SolverEntry(
             "nlp",
@@ -131,6 +165,8 @@ SOLVERS: dict[str, SolverEntry] = {
             "direct NLP of P1: multi-start IPOPT (CasADi) and the exact LP for tau",
             polished=True,
             takes_starts=True,
+            backends=("numpy",),
+            devices=("cpu",),
         ),
         SolverEntry(
             "drl",
@@ -138,6 +174,7 @@ SOLVERS: dict[str, SolverEntry] = {
             "DRLConfig",
             "DDPG baseline (lean torch DDPG, Stable-Baselines3 optional) on a Gymnasium model of P1",
             extra="drl",
+            model_files=(("lean", "drl_model.pt"), ("sb3", "drl_model.zip")),
         ),
         SolverEntry(
             "best",
@@ -146,6 +183,7 @@ SOLVERS: dict[str, SolverEntry] = {
             "portfolio: a GA (Warp, Taichi) or BCD (numpy) seed, polished, and a multi-start NLP; best per UAV",
             polished=True,
             uses=("skycache.ga", "skycache.bcd", "skycache.nlp"),
+            backends=GA_BACKENDS,
         ),
     )
 }

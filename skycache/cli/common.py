@@ -18,24 +18,13 @@ from skycache.errors import BackendUnavailableError, ParameterTypeError, Scenari
 from skycache.evaluation import CONSTRAINTS, Evaluation
 from skycache.scenario import PRESETS, Scenario
 from skycache.schemes import DEFAULT_ALTITUDE, SCHEMES, Scheme, make_scheme
+from skycache.solvers import SOLVERS, get_solver
 
 AUTO = "auto"
-SOLVER_BACKENDS: dict[str, tuple[str, ...]] = {
-    "ga": ("warp", "taichi", "numpy"),
-    "bcd": ("numpy", "warp", "taichi"),
-    "drl": ("numpy", "warp", "taichi"),
-    "nlp": ("numpy",),
-    "best": ("warp", "taichi", "numpy"),
-}
-"""The backends each solver computes with, the one ``--backend auto`` picks first without a stored
-probe (:mod:`skycache.cli.recommend`).
-
-The GA (and the portfolio ``best``, whose GA stage runs on the call's backend) evolves whole
-populations per launch: Warp, then Taichi, as measured on the project's 2-core CPU (``best``
-39-43 s on Warp, 56 s on Taichi; docs/ga.md, Performance), although Taichi's fitness kernel alone can
-be the faster of the two: the whole generation decides, which is what the probe measures. The BCD and the DRL evaluate one solution at a time, where the float64
-numpy reference has no launch overhead. The NLP computes with CasADi on the CPU; its backend only
-labels the result, so only numpy is honest."""
+SOLVER_BACKENDS: dict[str, tuple[str, ...]] = {name: entry.backends for name, entry in SOLVERS.items()}
+"""The backends each solver computes with, in the order ``--backend auto`` tries them without a
+stored probe (:mod:`skycache.cli.recommend`): a view of :attr:`skycache.solvers.SolverEntry.backends`
+(why this order: :data:`skycache.solvers.GA_BACKENDS`)."""
 CONSTRAINT_LABELS = {
     "speed": "speed (29f)",
     "endpoints": "endpoints (29g)",
@@ -161,14 +150,20 @@ def resolve_target(algorithm: str, backend: str, device: str) -> tuple[str, str]
         raise BackendUnavailableError(
             f"unknown device {device!r}; allowed devices: auto, {', '.join(DEVICES)}"
         )
-    usable = SOLVER_BACKENDS.get(algorithm, ("numpy",))
+    entry = get_solver(algorithm)
+    usable = entry.backends
     if backend != AUTO and backend not in usable:
         raise BackendUnavailableError(
             f"solver {algorithm} computes with {', '.join(usable)} only, not --backend {backend}"
         )
-    on_gpu = [b for b in (usable if backend == AUTO else (backend,)) if b != "numpy"]
+
+    def on_cuda(names: tuple[str, ...]) -> list[str]:
+        """Those of ``names`` that compute on CUDA for this solver (its entry's and the backend's devices)."""
+        return [b for b in names if "cuda" in entry.devices and "cuda" in BACKENDS[b].devices]
+
+    on_gpu = on_cuda(usable if backend == AUTO else (backend,))
     if device == "cuda" and not on_gpu:
-        gpu_backends = [b for b in usable if b != "numpy"]
+        gpu_backends = on_cuda(usable)
         hint = (
             f"solver {algorithm} computes on CUDA with --backend {' or '.join(gpu_backends)}"
             if gpu_backends
@@ -184,7 +179,7 @@ def resolve_target(algorithm: str, backend: str, device: str) -> tuple[str, str]
         from skycache.kernels.registry import get_backend
 
         get_backend(backend)  # raises, naming the package to install
-    if device == "cuda" and not [b for b in candidates if b != "numpy"]:
+    if device == "cuda" and not on_cuda(tuple(candidates)):
         raise BackendUnavailableError(
             f"--device cuda: none of {', '.join(on_gpu)} is installed "
             f"(pip install {' or '.join(PACKAGES[b][1] for b in on_gpu)})"
@@ -195,9 +190,11 @@ def resolve_target(algorithm: str, backend: str, device: str) -> tuple[str, str]
 def target_pairs(backends: list[str], device: str, gpu: bool) -> list[tuple[str, str]]:
     """The (backend, device) pairs a run may use, in the static order (the first is the default):
     each backend's devices as ``device`` allows (auto: CUDA first where a GPU is visible, numpy on the CPU)."""
+    from skycache.kernels.registry import BACKENDS
+
     pairs = []
     for b in backends:
-        if b == "numpy":
+        if "cuda" not in BACKENDS[b].devices:
             devices = [] if device == "cuda" else ["cpu"]
         elif device == AUTO:
             devices = ["cuda", "cpu"] if gpu else ["cpu"]

@@ -47,7 +47,6 @@ from skycache.cli.config_flags import (
 )
 from skycache.cli.run_folder import RunFolder, given_run_folder, new_run_folder, write_atomic_file
 from skycache.errors import ConfigError, SolveInterrupted
-from skycache.ga.limits import check_batch_memory
 from skycache.progress import ITERATION_UNITS, PROGRESS_UNITS, StageProgress, progress_bar
 from skycache.provenance import finite_json
 from skycache.result import SolveResult
@@ -120,16 +119,10 @@ def run(args: argparse.Namespace) -> int:
     config = config_from_args(entry, args)
     scheme = scheme_from_args(args)
     backend, device = resolve_target(entry.name, args.backend, args.device)
-    if entry.name == "ga":
-        try:
-            check_batch_memory(  # B = M populations, one per UAV
-                scheme.scenario.M,
-                config.population,
-                scheme.scenario.N,
-                subject=f"--ga-population {config.population}:",
-            )
-        except ConfigError as exc:
-            raise name_the_flags(exc, args) from None
+    try:
+        entry.check_before_launch(scheme, config)  # the registry's pre-flight (GA: memory), before any folder
+    except ConfigError as exc:
+        raise name_the_flags(exc, args) from None
     if args.dry_run:
         from skycache.cli.dry_run import dry_run_lines
 
@@ -177,7 +170,7 @@ def run_solver(
 ) -> SolveResult | None:
     """The solver's result; after Ctrl-C, the best so far where the solver hands it back (status
     "interrupted"), else None (and the message saying that nothing is saved)."""
-    model = model_file(entry.name, config)
+    model = entry.model_file(config)
     if model is not None:
         config = dataclasses.replace(config, model_path=str(folder.path / model))
     report = StageProgress("", "steps")  # replaced by the drawn one below; read after Ctrl-C
@@ -225,13 +218,6 @@ def config_from_args(entry: SolverEntry, args: argparse.Namespace):
         return entry.make_config(settings)
     except ConfigError as exc:
         raise name_the_flags(exc, args) from None  # the option typed, not the dataclass field
-
-
-def model_file(algorithm: str, config) -> str | None:
-    """The file name of the trained model a solver saves into the run folder (DRL, by agent); None for the others."""
-    if algorithm != "drl":
-        return None
-    return "drl_model.zip" if config.agent == "sb3" else "drl_model.pt"
 
 
 def backend_choice(args: argparse.Namespace) -> str:
