@@ -9,7 +9,7 @@ a nearly feasible point from a hopeless one. The operator sets other than the pa
 with the evaluation's normalised margins (``skycache.evaluation``): a feasible point beats an infeasible
 one, two feasible points compare by fitness, two infeasible ones by their total violation (Deb 2000,
 "An efficient constraint handling method for genetic algorithms", CMAME 186). The device engines compute
-the same key from the same margins (:func:`ga.warp_engine.row_key`).
+the same key from the same margins (:func:`ga.warp_engine.row_value`).
 """
 
 from __future__ import annotations

@@ -11,19 +11,21 @@ block as one thread) split each phase of a generation, with a block barrier betw
    into shared tiles, then lanes over (pair, gene) items, each lane loading the parent genes of
    :data:`UNROLL` items before it stores any child gene: arithmetic crossover with the plan's mutations,
    into the free pool rows. One lane instead walks pair by pair and applies the mutations afterwards;
-3. per chunk of offspring rows, lanes over (row, slot): decoding and the slot's physics
-   (:func:`decoded_slot`, composed of :mod:`kernels.warp_backend`'s ``@wp.func`` pieces) into a shared
-   tile; then lanes over rows (:func:`buffered_fitness`): the running sums of (29d), the objective and
-   (29b), serial over the N slots in slot order (a block-wide scan would share one float32 sum between
-   rows). One lane instead walks each row's slots (:func:`serial_fitness`, the same per-slot terms and
-   the same order of additions);
+3. the offspring's fitness (:func:`rate_lanes`): per chunk of offspring rows, lanes over (row, slot):
+   decoding and the slot's terms (:func:`decoded_terms`: :func:`kernels.warp_backend.slot` and the slacks)
+   into a shared tile; then lanes over rows (:func:`buffered_margins`): the running sums of (29d), the
+   objective and (29b), serial over the N slots in slot order (a block-wide scan would share one float32
+   sum between rows). One lane instead walks each row's slots (:func:`rate_serial`, :func:`serial_margins`:
+   :func:`kernels.warp_backend.row_add`, the fitness kernel's own row walk, the same sums in the same order);
 4. lanes over the 2I candidates: each counts the better ones, a stable rank sort (one lane: insertion
    sorts and a merge, :func:`merge_order`, the same order);
-5. lanes over the I survivor slots: kept ranks become the parents, culled ranks the next children's rows.
+5. lanes over the I survivor slots: kept ranks become the parents, culled ranks the next children's rows
+   (:func:`survivors`; sep-CMA-ES keeps ranks 0..I-1).
 
 sep-CMA-ES (:func:`cma_kernel`, :mod:`ga.operators_cma`): the samples (lanes over (sample, gene pair);
 the normal numbers of :func:`ga.operators_random.sample_normals`, which the numpy engine draws too), their
-ranking keys (Deb's rules, :func:`row_key`: the fitness kernel's margins, per chunk lanes over (row, slot)),
+ranking keys (Deb's rules, :func:`row_value`: the fitness kernel's margins, by the same :func:`rate_serial` /
+:func:`rate_lanes` as the paper's fitness),
 the order of the 2I candidates and of the I samples, the update of the mean, both paths, C (lanes over
 genes) and sigma (``||p_sigma||`` by ``wp.tile_sum``), and the I best candidates as the elitist parents.
 
