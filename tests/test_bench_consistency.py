@@ -58,9 +58,7 @@ def case(
     if per_uav is None and thr is not None:
         per_uav = [thr / scenario.M] * scenario.M
     ok = status == "ok"
-    return Row(
-        id=next(_ids),
-        values={
+    return Row.from_columns(next(_ids), {
             "experiment": "figures", "case_key": f"k{next(_ids)}", "solve_key": "s", "mode": mode,
             "label": f"{panel} {algorithm} {scheme} {P_WPT_dB:g} dB seed {seed}", "algorithm": algorithm,
             "variant": "default", "scheme": scheme, "backend": "numpy", "device": "cpu", "device_name": "cpu",
@@ -139,7 +137,7 @@ def test_quick_and_full_rows_are_never_compared():
 
 def test_other_backends_are_a_settings_group_of_their_own():
     rows = [case(30.0, 12.0), case(40.0, 10.0)]
-    rows[1].values["backend"] = "warp"
+    rows[1].backend = "warp"
     assert not check_consistency("figures", rows).checks
 
 
@@ -281,8 +279,8 @@ def test_a_larger_S_carries_a_solution_only_while_every_UAV_meets_it():
 def _store(path, rows):
     store = ResultStore(path)
     for r in rows:
-        values = {k: v for k, v in r.values.items() if k != "solution"}
-        store.record(values, r["solution"])
+        values = {k: v for k, v in r.columns().items() if k != "solution"}
+        store.record(values, r.solution)
     store.close()
     return path
 

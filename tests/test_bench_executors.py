@@ -111,20 +111,20 @@ def serial(sweep, tmp_path_factory):
     store = ResultStore(tmp_path_factory.mktemp("serial") / "r.sqlite")
     log = run_experiment(sweep, Options(), store, show_progress=False)
     assert len(log.solved) == 6 and not log.failed
-    rows = {r["case_key"]: r for r in store.rows(with_solution=True)}
+    rows = {r.case_key: r for r in store.rows(with_solution=True)}
     store.close()
     return rows
 
 
 def _same_results(store: ResultStore, serial: dict) -> dict:
-    rows = {r["case_key"]: r for r in store.rows(with_solution=True)}
+    rows = {r.case_key: r for r in store.rows(with_solution=True)}
     assert rows.keys() == serial.keys() and len(store.rows()) == len(serial)  # every case once
     for key, row in rows.items():
         ref = serial[key]
-        assert row.ok, row["error"]
-        assert row["throughput_mbit"] == ref["throughput_mbit"]
+        assert row.ok, row.error
+        assert row.throughput_mbit == ref.throughput_mbit
         for name in ("q", "tau", "Pu", "Ps"):
-            assert np.array_equal(getattr(row["solution"], name), getattr(ref["solution"], name))
+            assert np.array_equal(getattr(row.solution, name), getattr(ref.solution, name))
     return rows
 
 
@@ -145,7 +145,7 @@ def test_jobs_2_stores_the_same_results_as_serial(sweep, serial, tmp_path, capsy
     store = ResultStore(path)
     rows = _same_results(store, serial)
     assert store.runs()[-1]["options"]["executor"] == "process pool: 2 spawned processes"
-    assert len({r["machine"]["host"] for r in rows.values()}) == 1
+    assert len({r.machine["host"] for r in rows.values()}) == 1
     store.close()
 
 
@@ -186,13 +186,13 @@ def test_a_case_that_keeps_killing_its_worker_is_a_stored_failure_after_the_retr
         retries=1,
         show_progress=False,
     )
-    rows = {r["params"]["x"]: r for r in store.rows()}
-    assert len(store.rows()) == 2 and len(log.solved) == 1 and log.failed == [rows[6.0]["case_key"]]
-    assert rows[4.0].ok and rows[6.0]["status"] == "failed"
-    assert rows[6.0]["error"].startswith(
+    rows = {r.params["x"]: r for r in store.rows()}
+    assert len(store.rows()) == 2 and len(log.solved) == 1 and log.failed == [rows[6.0].case_key]
+    assert rows[4.0].ok and rows[6.0].status == "failed"
+    assert rows[6.0].error.startswith(
         "WorkerLost: the worker running this case died 2 times, the last time alone"
     )
-    assert "KilledWorker" in rows[6.0]["error"] and store.claims() == []
+    assert "KilledWorker" in rows[6.0].error and store.claims() == []
     store.close()
     cluster.client.wait_for_workers(2, timeout=120)  # the nannies restart the killed workers
     assert slots(cluster) == 2
@@ -204,7 +204,7 @@ def test_a_task_function_that_raises_on_its_worker_stores_its_cases_as_failed(
     store = ResultStore(tmp_path / "r.sqlite")
     log = run_experiment(sweep, Options(), store, executor=cluster, runner=faults.broken, show_progress=False)
     assert len(log.failed) == 6 and not log.solved
-    assert {r["error"] for r in store.rows()} == {"ImportError: no module named skycache on this worker"}
+    assert {r.error for r in store.rows()} == {"ImportError: no module named skycache on this worker"}
     store.close()
 
 
@@ -216,12 +216,12 @@ def test_bcd_runs_its_own_process_pool_inside_a_cluster_worker(cluster, sweep, t
     run_experiment(sweep, options, here, show_progress=False)
     log = run_experiment(sweep, options, there, executor=cluster, show_progress=False)
     assert len(log.solved) == 1
-    ref = {r["case_key"]: r for r in here.rows()}
+    ref = {r.case_key: r for r in here.rows()}
     for row in there.rows():
-        assert row.ok and row["info"]["workers"] == 2  # two UAV processes under the worker process
+        assert row.ok and row.info["workers"] == 2  # two UAV processes under the worker process
         # BCD with a pool agrees with itself only to ~1e-8 from run to run (serially too): which process
         # solves which UAV varies
-        assert row["throughput_mbit"] == pytest.approx(ref[row["case_key"]]["throughput_mbit"], rel=1e-6)
+        assert row.throughput_mbit == pytest.approx(ref[row.case_key].throughput_mbit, rel=1e-6)
     here.close()
     there.close()
 
@@ -283,9 +283,9 @@ def test_any_concurrent_futures_executor_is_accepted(sweep, serial, tmp_path):
     store = ResultStore(tmp_path / "r.sqlite")
     with ThreadPoolExecutor(2) as pool:
         log = run_experiment(sweep, Options(algorithms=("ga",)), store, executor=pool, show_progress=False)
-    rows = {r["case_key"]: r for r in store.rows()}
+    rows = {r.case_key: r for r in store.rows()}
     assert len(log.solved) == len(rows) == 4 and all(
-        rows[k]["throughput_mbit"] == serial[k]["throughput_mbit"] for k in rows
+        rows[k].throughput_mbit == serial[k].throughput_mbit for k in rows
     )
     assert store.runs()[-1]["options"]["executor"] == "ThreadPoolExecutor"
     store.close()

@@ -25,8 +25,8 @@ from tests.test_bench_consistency import case
 def run(algorithm, thr, variant="default", backend="numpy", experiment="algorithms", **kw):
     """A stored case of ``algorithm`` (variant, backend, experiment) at the default point."""
     r = case(40.0, thr, algorithm=algorithm, **kw)
-    r.values.update(backend=backend, experiment=experiment, variant=variant)
-    r.values["params"]["variant"] = variant
+    r.backend, r.experiment, r.variant = backend, experiment, variant
+    r.params["variant"] = variant
     return r
 
 
@@ -115,8 +115,8 @@ def test_the_section_counts_points_and_lists_the_violations():
 
 def test_the_gap_range_is_taken_over_the_runs_cases_with_a_bound():
     rows = [run("nlp", 100.0), run("bcd", 99.5), run("bcd", 190.0, T=6.0), run("nlp", 195.0, T=6.0)]
-    rows[1].values["info"] = {"certificate": {"bound_mbit": [100.0, 100.0]}}
-    rows[2].values["info"] = {"certificate": {"bound_mbit": [125.0, 125.0]}}
+    rows[1].info = {"certificate": {"bound_mbit": [100.0, 100.0]}}
+    rows[2].info = {"certificate": {"bound_mbit": [125.0, 125.0]}}
     summary = {s["run"]: s for s in quality_json(rows)["algorithms"]["summary"]}
     # 99.5 / (100 + 100) and 190 / (125 + 125)
     assert (summary["BCD"]["gap_min"], summary["BCD"]["gap_max"]) == pytest.approx((0.4975, 0.76))

@@ -59,7 +59,7 @@ def _row(i: int, algorithm: str, panel: str, M: int, T: float, seconds: float, r
     info = {"certificate": {"bound_mbit": [10.0 * T] * M}}
     if resources is not None:
         info["resources"] = resources
-    return Row(
+    return Row.from_columns(
         i,
         {
             "status": OK,

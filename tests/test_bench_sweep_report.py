@@ -106,11 +106,11 @@ def _results(rows):
     of it and its successful warm cases (feasible first, then throughput), the time of both solves
     where a warm case won."""
     out = []
-    for cold in (r for r in rows if r.ok and "warm_of" not in r["params"]):
-        warm = [r for r in rows if r.ok and r["params"].get("warm_of") == cold["case_key"]]
-        best = max([cold, *warm], key=lambda r: (bool(r["feasible"]), r["throughput_mbit"]))
-        time_s = cold["time_total_s"] + (0.0 if best is cold else best["time_total_s"])
-        out.append((cold, best["throughput_mbit"], bool(best["feasible"]), time_s, best is not cold))
+    for cold in (r for r in rows if r.ok and "warm_of" not in r.params):
+        warm = [r for r in rows if r.ok and r.params.get("warm_of") == cold.case_key]
+        best = max([cold, *warm], key=lambda r: (bool(r.feasible), r.throughput_mbit))
+        time_s = cold.time_total_s + (0.0 if best is cold else best.time_total_s)
+        out.append((cold, best.throughput_mbit, bool(best.feasible), time_s, best is not cold))
     return out
 
 
@@ -132,12 +132,12 @@ def _expected(rows, run, point):
 
 
 def _run(r):
-    return (r["algorithm"], r["params"]["variant"])
+    return (r.algorithm, r.params["variant"])
 
 
 def _runs(rows):
     """Column name -> run of every run stored (a warm case is its cold case's run, no column of its own)."""
-    runs = dict.fromkeys(_run(r) for r in rows if "warm_of" not in r["params"])
+    runs = dict.fromkeys(_run(r) for r in rows if "warm_of" not in r.params)
     return {a.upper() + ("" if v == "default" else f" [{v}]"): (a, v) for a, v in runs}
 
 
@@ -161,9 +161,9 @@ def test_the_grid_point_read_from_each_case_is_the_point_it_was_built_at(sweep_r
     path, results, _ = sweep_run
     built = {c.key: c for c in build_cases(load_sweep(path), Options())}
     rows = _stored(results)
-    assert {r["case_key"] for r in rows if "warm_of" not in r["params"]} == set(built)
+    assert {r.case_key for r in rows if "warm_of" not in r.params} == set(built)
     for r in rows:
-        case = built[r["params"].get("warm_of", r["case_key"])]  # a warm case: the point it solves again
+        case = built[r.params.get("warm_of", r.case_key)]  # a warm case: the point it solves again
         point = case.point if len(case.point) > 1 else ((case.x_name, case.x),)
         assert [a for a, _ in case_point(r)] == [a for a, _ in point]
         assert [v for _, v in case_point(r)] == pytest.approx([v for _, v in point], rel=1e-5)
@@ -178,7 +178,7 @@ def test_a_user_sweep_gets_a_section_whose_cells_are_the_stored_numbers(sweep_ru
     rows = _stored(results)
     table = _table(section, "my-sweep: by-S")
     assert [r["S_Mbit"] for r in table] == ["10", "20"]
-    runs = _runs([r for r in rows if r["params"]["panel"] == "by-S"])
+    runs = _runs([r for r in rows if r.params["panel"] == "by-S"])
     assert set(runs) == {"BCD", "GA", "GA [tau-max-0.9]"}
     assert list(table[0]) == ["S_Mbit", *(f"{k}{c}" for k in runs for c in (" [Mbit]", " time [s]"))]
     for line in table:
@@ -189,7 +189,7 @@ def test_a_user_sweep_gets_a_section_whose_cells_are_the_stored_numbers(sweep_ru
     # at 1 x 1 iterations a neighbour's BCD solution beats the cold one, so the harness warm-started
     # BCD: the winning warm value is in BCD's column, marked, and the note says what the mark means
     won = [res for res in _results(rows) if res[4]]
-    assert won and all(res[0]["algorithm"] == "bcd" for res in won)
+    assert won and all(res[0].algorithm == "bcd" for res in won)
     assert any(line["BCD [Mbit]"].endswith(WARM_MARK) for line in table) and WARM_NOTE in section
     assert "+warm" not in section.split("**my-sweep: by-S**")[1]
     png = out / "sweep-my-sweep-by-S.png"
@@ -206,7 +206,7 @@ def test_a_two_axis_grid_renders_a_row_per_point(sweep_run):
         ("20", "36"),
         ("20", "40"),
     ]
-    rows = [r for r in _stored(results) if r["params"]["panel"] == "S-and-PWPT"]
+    rows = [r for r in _stored(results) if r.params["panel"] == "S-and-PWPT"]
     for line in table:
         point = (("S_Mbit", float(line["S_Mbit"])), ("P_WPT_dB", float(line["P_WPT_dB"])))
         _check_cell(line["GA [Mbit]"], line["GA time [s]"], _expected(rows, ("ga", "default"), point))
@@ -221,9 +221,7 @@ def test_a_sweep_without_its_file_is_rendered_from_its_cases(sweep_run):
     (line,) = _table(section, "other: other")
     assert line["point"] == "single point" and NOT_RUN not in line.values()
     (row,) = _stored(results, "other")
-    assert float(line["BCD [Mbit]"].rstrip(INFEASIBLE_MARK)) == pytest.approx(
-        row["throughput_mbit"], abs=0.005
-    )
+    assert float(line["BCD [Mbit]"].rstrip(INFEASIBLE_MARK)) == pytest.approx(row.throughput_mbit, abs=0.005)
     assert not list(out.glob("sweep-other-*.png"))
     assert (
         f"- `my-sweep`: {len(_stored(results))} cases, full mode" in md

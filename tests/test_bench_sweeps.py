@@ -210,7 +210,7 @@ def test_dry_run_lists_the_cases_what_is_stored_and_estimates_the_rest(tmp_path,
     assert main([*argv, "--dry-run", "--jobs", "2"]) == 0
     out = capsys.readouterr().out
     assert out.count("  stored  ") == 2 and out.count("  to run  ") == 2
-    ga_mean = sum(r["time_total_s"] for r in rows) / len(rows)
+    ga_mean = sum(r.time_total_s for r in rows) / len(rows)
     assert "2 already stored, 2 to run" in out and "2 without a stored timing" in out  # BCD: nothing to go by
     assert out.count("  stored  my-sweep my-sweep T=4 P_WPT_dB=") == 2 and all(
         "ga" in line for line in out.splitlines() if "stored  " in line
@@ -234,15 +234,15 @@ def test_ga_batches_join_cases_sharing_N_and_settings_and_store_the_same_results
     run_experiment(sweep, options, one, show_progress=False, ga_batch=False)
     log = run_experiment(sweep, options, batched, show_progress=False, ga_batch=True)
     assert len(log.solved) == len(cases) == 16
-    a = {r["case_key"]: r for r in one.rows(with_solution=True)}
-    b = {r["case_key"]: r for r in batched.rows(with_solution=True)}
+    a = {r.case_key: r for r in one.rows(with_solution=True)}
+    b = {r.case_key: r for r in batched.rows(with_solution=True)}
     assert a.keys() == b.keys() == {c.key for c in cases}
-    for key in a:
+    for key, ref in a.items():
         # the same GA runs; batched numpy arithmetic may round differently in the last bits (array
         # shapes differ; 7.854415391521835 against ...834 Mbit seen), another run differs by far more
-        assert b[key]["throughput_mbit"] == pytest.approx(a[key]["throughput_mbit"], rel=1e-12, abs=0)
-        np.testing.assert_allclose(b[key]["solution"].tau, a[key]["solution"].tau, rtol=0, atol=1e-12)
-        assert b[key]["info"]["ga_batch"]["cases"] == 4 and "ga_batch" not in a[key]["info"]
+        assert b[key].throughput_mbit == pytest.approx(ref.throughput_mbit, rel=1e-12, abs=0)
+        np.testing.assert_allclose(b[key].solution.tau, ref.solution.tau, rtol=0, atol=1e-12)
+        assert b[key].info["ga_batch"]["cases"] == 4 and "ga_batch" not in ref.info
     one.close()
     batched.close()
 
@@ -270,10 +270,10 @@ def test_bench_takes_the_scenario_options_of_every_command(tmp_path, capsys):
     store = ResultStore(results)
     rows = store.rows()
     store.close()
-    assert {(r["scenario"]["Vmax"], r["scenario"]["E0"], r["params"]["preset"]) for r in rows} == {
+    assert {(r.scenario["Vmax"], r.scenario["E0"], r.params["preset"]) for r in rows} == {
         (15.0, 0.5, "file sc.toml")
     }
-    assert sorted(r["info"]["ga_batch"]["cases"] for r in rows) == [2] * 8  # (2 N x 2 schemes) batches of 2
+    assert sorted(r.info["ga_batch"]["cases"] for r in rows) == [2] * 8  # (2 N x 2 schemes) batches of 2
     assert main([*argv, "--set", "c_r=0.3"]) == 2
     err = capsys.readouterr().err
     assert "--set c_r conflicts with sweep 'my-sweep', panel 'my-sweep', which sets c_r itself" in err

@@ -36,9 +36,7 @@ def row(
 ):
     config = config or {}
     overrides = {"T": x} if overrides is None else overrides
-    return Row(
-        id=0,
-        values={
+    return Row.from_columns(0, {
             "algorithm": algorithm, "status": status, "seed": seed, "backend": backend, "device": "cpu",
             "params": {"x": x, "variant": variant, "panel": panel, "x_name": "T", "preset": "reference",
                        "H": 5.0, "overrides": overrides, "config": config},
@@ -174,7 +172,7 @@ def test_a_setting_shared_by_all_solvers_splits_rows_consistently():
         row("ga", 20.0, 330.0, 50.0, overrides=s1),
         row("ga", 20.0, 200.0, 40.0, overrides=s2),
     ]
-    cells = Cells(rows, lambda r: r["algorithm"])
+    cells = Cells(rows, lambda r: r.algorithm)
     assert cells.split == (("scenario", "S"),)
     combos = cells.combinations(20.0, ("bcd", "ga"))
     assert [describe(c) for c in combos] == ["scenario S=7e+07", "scenario S=3.5e+07"]
@@ -320,8 +318,8 @@ def test_ablation_verdict_without_paper_numbers_leaves_the_paper_out():
 # ---------------------------------------------------------------------- bound and gap
 def bounded(r: Row, bound_mbit: list[float]) -> Row:
     """``r`` stored with the registry's certificate: per-UAV bounds [Mbit]."""
-    return Row(
-        id=r.id, values={**r.values, "info": {"certificate": {"bound_mbit": bound_mbit, "reach": False}}}
+    return Row.from_columns(
+        r.id, {**r.columns(), "info": {"certificate": {"bound_mbit": bound_mbit, "reach": False}}}
     )
 
 
@@ -372,7 +370,7 @@ def test_gap_is_averaged_per_case_and_only_within_a_cell():
             bounded(row("ga", 20.0, 300.0, 1.0, config={"max_generations": 12}), [200.0, 200.0]),
             bounded(row("ga", 20.0, 380.0, 1.0, config={"max_generations": 300}), [200.0, 200.0]),
         ],
-        lambda r: r["algorithm"],
+        lambda r: r.algorithm,
     )
     gaps = sorted(cells.get("ga", 20.0, lab).gap for lab in cells.labels("ga"))
     assert gaps == pytest.approx([0.75, 0.95])  # settings apart: never one mean

@@ -26,9 +26,7 @@ def cold(x, thr, time, seed=0, feasible=1, panel="by-S", algorithm="bcd", varian
     experiment, x_name = PANELS[panel]
     key = f"{panel}-{algorithm}-{variant}-{x:g}-{seed}"
     shown = "" if variant == "default" else f" [{variant}]"
-    return Row(
-        id=len(key),
-        values={
+    return Row.from_columns(len(key), {
             "experiment": experiment, "case_key": key, "status": "ok", "mode": "full",
             "label": f"{experiment} {panel} {x_name}={x:g} {algorithm}{shown} numpy/cpu seed {seed}",
             "algorithm": algorithm, "variant": variant, "scheme": "com", "backend": "numpy", "device": "cpu",
@@ -42,22 +40,22 @@ def cold(x, thr, time, seed=0, feasible=1, panel="by-S", algorithm="bcd", varian
 
 def warm(of: Row, thr, time, n=1, feasible=1, status="ok"):
     """The ``n``-th warm case of ``of`` (a neighbour's solution as its start)."""
-    key = f"{of['case_key']}+warm{n}"
-    starts = {"warm_of": of["case_key"], "warm_from": ["q"]}
-    params = {**of["params"], "variant": of["variant"] + "+warm", **starts}
+    key = f"{of.case_key}+warm{n}"
+    starts = {"warm_of": of.case_key, "warm_from": ["q"]}
+    params = {**of.params, "variant": of.variant + "+warm", **starts}
     values = {
-        **of.values, "case_key": key, "variant": params["variant"], "params": params, "status": status,
-        "label": of["label"].replace(of["algorithm"], f"{of['algorithm']} [{params['variant']}]", 1),
+        **of.columns(), "case_key": key, "variant": params["variant"], "params": params, "status": status,
+        "label": of.label.replace(of.algorithm, f"{of.algorithm} [{params['variant']}]", 1),
         "throughput_mbit": thr, "feasible": feasible, "time_total_s": time, "iterations": 4, "evaluations": 7,
         "timings": None if time is None else {"total": time, "loop": time / 2},
         "info": starts,
     }  # fmt: skip
-    return Row(id=of.id + 100 * n, values=values)
+    return Row.from_columns(of.id + 100 * n, values)
 
 
 def _cell(rows):
     """The one cell of ``rows`` (one run at one x): its aggregate, and the families ``Cells`` made."""
-    cells = Cells(rows, lambda r: (r["algorithm"], r["params"]["variant"]))
+    cells = Cells(rows, lambda r: (r.algorithm, r.params["variant"]))
     (family,) = {f for f, _, _ in cells.aggs}
     return cells.get(family, cells.xs()[0]), family, cells
 
@@ -74,9 +72,11 @@ def test_a_better_warm_case_is_its_cold_cases_result_marked_at_the_cost_of_both_
     assert fmt_thr(agg) == "110.00" + WARM_MARK and WARM_NOTE in cells.note()
     assert agg.to_json()["warm_seeds"] == [0] and agg.to_json()["seeds"] == [0]
     (merged,) = agg.rows
-    assert (merged["case_key"], merged["label"], merged["variant"]) == (c["case_key"], c["label"], "default")
+    assert (merged.case_key, merged.label, merged.variant) == (c.case_key, c.label, "default")
     assert merged.id == w.id and from_warm(merged) and not from_warm(c)  # the warm case's solution
-    assert harness_rows(harness_rows([c, w]))[0].values == merged.values  # applying it again changes nothing
+    assert (
+        harness_rows(harness_rows([c, w]))[0].columns() == merged.columns()
+    )  # applying it again changes nothing
 
 
 def test_a_worse_warm_case_leaves_the_cold_value_unmarked():
@@ -157,11 +157,11 @@ def test_a_warm_row_of_other_solver_code_than_its_cold_row_is_an_orphan():
     """After ``--rerun-stale`` the cold case is the new code's; a warm row the new warm pass did not
     repeat (old code, 120 Mbit) is left out, while the new code's warm row (110 Mbit) still counts."""
     c = cold(1.0, 100.0, 2.0)
-    c.values["source"] = "new"
+    c.source = "new"
     old, new = warm(c, 120.0, 1.0, n=1), warm(c, 110.0, 1.0, n=2)
-    old.values["source"], new.values["source"] = "old", "new"
+    old.source, new.source = "old", "new"
     assert orphan_warm_rows([c, old, new]) == [old]
     (row,) = harness_rows([r for r in (c, old, new) if r not in orphan_warm_rows([c, old, new])])
-    assert row["throughput_mbit"] == 110.0 and from_warm(row)
+    assert row.throughput_mbit == 110.0 and from_warm(row)
     other = cold(2.0, 90.0, 2.0)  # a warm row whose cold row is absent is no orphan (harness_rows drops it)
     assert orphan_warm_rows([warm(other, 95.0, 1.0)]) == []

@@ -73,22 +73,22 @@ def paper(tmp_path_factory):
 def test_a_better_neighbour_creates_one_warm_case_at_least_as_good(paper):
     _, (low, high), path, log = paper
     store = ResultStore(path)
-    rows = {r["case_key"]: r for r in store.rows(with_solution=True)}
+    rows = {r.case_key: r for r in store.rows(with_solution=True)}
     store.close()
     assert len(rows) == 3 and len(log.warm) == 1 and len(log.solved) == 3 and not log.failed
     cold_low, cold_high = rows[low.key], rows[high.key]
-    feasible, start_value = _at(high, cold_low["solution"])
-    assert feasible and start_value > cold_high["throughput_mbit"] * (1 + RTOL)  # cold: not monotone
-    (warm,) = [r for r in rows.values() if r["variant"] == "default+warm"]
-    assert warm["case_key"] == log.warm[0] and warm["status"] == "ok" and warm["feasible"] == 1
-    assert warm["params"]["warm_of"] == high.key and warm["info"]["warm_from"] == [low.key]
-    assert warm["info"]["warm_of"] == high.key and warm["params"]["x"] == high.x
-    assert warm["scenario"] == cold_high["scenario"] and warm["solve_key"] != cold_high["solve_key"]
-    assert _at(high, warm["solution"]) == (True, pytest.approx(warm["throughput_mbit"], rel=1e-12))
-    assert warm["throughput_mbit"] >= start_value - 1e-9 > cold_high["throughput_mbit"]
+    feasible, start_value = _at(high, cold_low.solution)
+    assert feasible and start_value > cold_high.throughput_mbit * (1 + RTOL)  # cold: not monotone
+    (warm,) = [r for r in rows.values() if r.variant == "default+warm"]
+    assert warm.case_key == log.warm[0] and warm.status == "ok" and warm.feasible == 1
+    assert warm.params["warm_of"] == high.key and warm.info["warm_from"] == [low.key]
+    assert warm.info["warm_of"] == high.key and warm.params["x"] == high.x
+    assert warm.scenario == cold_high.scenario and warm.solve_key != cold_high.solve_key
+    assert _at(high, warm.solution) == (True, pytest.approx(warm.throughput_mbit, rel=1e-12))
+    assert warm.throughput_mbit >= start_value - 1e-9 > cold_high.throughput_mbit
     # the warmed 40 dBW point does not start 38 dBW better than its own result (else a second pass case)
-    feasible, back = _at(low, warm["solution"])
-    assert not (feasible and back > cold_low["throughput_mbit"] * (1 + RTOL))
+    feasible, back = _at(low, warm.solution)
+    assert not (feasible and back > cold_low.throughput_mbit * (1 + RTOL))
 
 
 def test_a_rerun_resumes_without_solving_anything_twice(paper):
@@ -100,15 +100,15 @@ def test_a_rerun_resumes_without_solving_anything_twice(paper):
     store.close()
     assert not log.solved and not log.reused and not log.failed and not log.warm
     assert sorted(log.skipped) == sorted(c.key for c in cases) and log.total == 2
-    assert [(r.id, r["case_key"]) for r in after] == [(r.id, r["case_key"]) for r in before]
-    assert first.warm[0] in {r["case_key"] for r in after}
+    assert [(r.id, r.case_key) for r in after] == [(r.id, r.case_key) for r in before]
+    assert first.warm[0] in {r.case_key for r in after}
 
 
 def test_warm_cases_pickle_and_run_the_same_on_worker_processes(paper, tmp_path):
     sweep, (low, high), path, _ = paper
     serial = ResultStore(path)
-    (warm,) = warm_cases([low, high], serial, [r for r in serial.rows() if r["variant"] == "default"])
-    expected = {r["case_key"]: r["throughput_mbit"] for r in serial.rows()}
+    (warm,) = warm_cases([low, high], serial, [r for r in serial.rows() if r.variant == "default"])
+    expected = {r.case_key: r.throughput_mbit for r in serial.rows()}
     serial.close()
     copy = pickle.loads(pickle.dumps(warm))
     assert isinstance(copy, WarmCase) and (copy.key, copy.solve_key) == (warm.key, warm.solve_key)
@@ -116,7 +116,7 @@ def test_warm_cases_pickle_and_run_the_same_on_worker_processes(paper, tmp_path)
     store = ResultStore(tmp_path / "pool.sqlite")
     with make_executor(jobs=2) as pool:
         log = run_experiment(sweep, Options(), store, show_progress=False, executor=pool)
-    got = {r["case_key"]: r["throughput_mbit"] for r in store.rows()}
+    got = {r.case_key: r.throughput_mbit for r in store.rows()}
     store.close()
     assert log.warm == [warm.key] and got == pytest.approx(expected, rel=1e-12)
 
@@ -128,11 +128,11 @@ def test_no_warm_case_when_no_neighbour_improves(tmp_path):
     rows = store.rows(with_solution=True)
     store.close()
     low, high = build_cases(sweep, Options())
-    by_key = {r["case_key"]: r for r in rows}
+    by_key = {r.case_key: r for r in rows}
     for p, q in ((low, high), (high, low)):  # the rule, by the numpy reference: no neighbour beats p
-        feasible, value = _at(p, by_key[q.key]["solution"])
-        assert not (feasible and value > by_key[p.key]["throughput_mbit"] * (1 + RTOL))
-    assert not log.warm and len(rows) == 2 and {r["variant"] for r in rows} == {"default"}
+        feasible, value = _at(p, by_key[q.key].solution)
+        assert not (feasible and value > by_key[p.key].throughput_mbit * (1 + RTOL))
+    assert not log.warm and len(rows) == 2 and {r.variant for r in rows} == {"default"}
 
 
 def test_a_T_sweep_has_no_transferable_neighbour(tmp_path):
@@ -142,7 +142,7 @@ def test_a_T_sweep_has_no_transferable_neighbour(tmp_path):
     log = run_experiment(sweep, Options(), store, show_progress=False)
     rows = store.rows()
     store.close()
-    assert [r["scenario"]["T"] for r in rows] == [4.0, 5.0] and not log.warm and len(rows) == 2
+    assert [r.scenario["T"] for r in rows] == [4.0, 5.0] and not log.warm and len(rows) == 2
 
 
 @pytest.mark.parametrize(
@@ -159,7 +159,7 @@ def test_the_command_line_overrides_the_sweep_files_warm_start(tmp_path, capsys,
     shown = " (1 of them warm-started)" if warm else ""
     assert f"warm: {2 + warm} cases{shown}: {2 + warm} solved" in capsys.readouterr().out
     store = ResultStore(results)
-    variants = [r["variant"] for r in store.rows()]
+    variants = [r.variant for r in store.rows()]
     store.close()
     assert variants.count("default+warm") == warm and variants.count("default") == 2
 

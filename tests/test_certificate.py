@@ -182,7 +182,7 @@ def test_a_harness_case_is_stored_with_its_bound():
     )
     result = bench_solvers.solve_case(case)
     values = result_values(result)
-    row = Row(id=1, values={**values, "params": {"x": 5.0}})
+    row = Row.from_columns(1, {**values, "params": {"x": 5.0}})
     assert case_bound(row) == pytest.approx(result.bound / 1e6, rel=1e-12)
     agg = aggregate([row])
     assert agg.bound_mbit == pytest.approx(result.bound / 1e6, rel=1e-12)
@@ -204,8 +204,8 @@ def test_the_quality_section_gives_each_points_best_its_certified_shortfall():
 
     rows = [run("nlp", 100.0), run("ga", 99.0), run("bcd", 120.0, feasible=0)]
     rows += [run("nlp", 200.0, T=6.0), run("ga", 199.0, T=6.0)]
-    rows[0].values["info"] = {"certificate": {"bound_mbit": [51.0, 51.0]}}
-    rows[2].values["info"] = {"certificate": {"bound_mbit": [50.5, 50.5]}}  # tighter: 101
+    rows[0].info = {"certificate": {"bound_mbit": [51.0, 51.0]}}
+    rows[2].info = {"certificate": {"bound_mbit": [50.5, 50.5]}}  # tighter: 101
     q = check_quality("algorithms", rows)
     assert [certified_shortfall(p) for p in q.points] == [pytest.approx(100 * (1 - 100 / 101)), None]
     data = quality_json(rows)["algorithms"]

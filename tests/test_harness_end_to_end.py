@@ -4,6 +4,7 @@ results file itself (foreign or damaged files, earlier files, claims shared by c
 Every solve here is real (GA, BCD and, when installed, DRL at ``--quick`` sizes: T = 5-6 s).
 """
 
+import dataclasses
 import hashlib
 import json
 import lzma
@@ -19,6 +20,7 @@ import numpy as np
 import pytest
 
 from skycache import Scenario, Solution
+from skycache.bench.harness import store as store_module
 from skycache.bench.harness import tasks
 from skycache.bench.harness.experiments import EXPERIMENTS, FIGURES, Options, build_cases
 from skycache.bench.harness.fingerprint import source_fingerprint
@@ -31,6 +33,7 @@ from skycache.bench.harness.store import (
     SCHEMA_VERSION,
     ResultsFileError,
     ResultStore,
+    Row,
     decode_solution,
     encode_solution,
 )
@@ -88,29 +91,29 @@ def test_quick_run_stores_every_case_once_with_its_numbers(quick_results):
             )
         }
         rows = store.rows(name)
-        assert {r["case_key"] for r in rows} == expected and len(rows) == len(expected)
+        assert {r.case_key for r in rows} == expected and len(rows) == len(expected)
         for r in rows:
-            assert r.ok, r["error"]
-            assert r["throughput_mbit"] > 0 and r["time_total_s"] > 0 and r["iterations"] >= 1
-            assert r["versions"]["numpy"] and r["machine"]["cores"] >= 1 and r["backend"] == "numpy"
-    reused = [r for r in store.rows() if r["reused_from"] is not None]
+            assert r.ok, r.error
+            assert r.throughput_mbit > 0 and r.time_total_s > 0 and r.iterations >= 1
+            assert r.versions["numpy"] and r.machine["cores"] >= 1 and r.backend == "numpy"
+    reused = [r for r in store.rows() if r.reused_from is not None]
     assert reused, "identical solves of different experiments should be copied, not re-run"
     for r in reused:
-        src = store.rows_by_id([r["reused_from"]])[0]
-        assert src["solve_key"] == r["solve_key"] and src["throughput_mbit"] == r["throughput_mbit"]
+        src = store.rows_by_id([r.reused_from])[0]
+        assert src.solve_key == r.solve_key and src.throughput_mbit == r.throughput_mbit
     store.close()
 
 
 def test_stored_throughput_is_the_numpy_reference_of_the_stored_solution(quick_results):
     store = ResultStore(quick_results)
     for r in store.rows("gpu-table", with_solution=True):
-        sc = Scenario.from_dict(r["scenario"])
-        s = r["solution"]
+        sc = Scenario.from_dict(r.scenario)
+        s = r.solution
         from skycache.kernels.numpy_backend import evaluate
 
         ev = evaluate(sc, s.q, s.tau, s.Pu, s.Ps)
-        assert r["throughput_mbit"] == pytest.approx(ev.throughput.sum() / 1e6, rel=1e-12)
-        assert bool(r["feasible"]) == bool(ev.feasible.all())
+        assert r.throughput_mbit == pytest.approx(ev.throughput.sum() / 1e6, rel=1e-12)
+        assert bool(r.feasible) == bool(ev.feasible.all())
     store.close()
 
 
@@ -183,7 +186,7 @@ def test_resume_after_an_interrupt_runs_exactly_the_remaining_cases(tmp_path):
     assert second == [c.key for c in cases[k:]]
     assert log.skipped == [c.key for c in cases[:k]] and log.solved == second and not log.failed
     rows = store.rows("gpu-table")
-    assert len(rows) == len(cases) and len({r["case_key"] for r in rows}) == len(cases)
+    assert len(rows) == len(cases) and len({r.case_key for r in rows}) == len(cases)
     third = run_experiment("gpu-table", options, store, show_progress=False)
     assert third.solved == [] and len(third.skipped) == len(cases)
     store.close()
@@ -200,12 +203,10 @@ def test_a_failing_case_is_stored_with_its_error_and_the_run_goes_on(tmp_path):
             "gpu-table", Options(quick=True, config={"ga": {"population": 3}}), store, show_progress=False
         )
     log = run_experiment("gpu-table", bad, store, show_progress=False)
-    rows = {r["algorithm"]: r for r in store.rows("gpu-table")}
+    rows = {r.algorithm: r for r in store.rows("gpu-table")}
     assert len(log.failed) == 2 and len(log.solved) == 2
-    assert rows["ga"]["status"] == "failed" and rows["ga"]["error"].startswith(
-        "InfeasibleError: GA initialisation"
-    )
-    assert rows["ga"]["throughput_mbit"] is None and rows["bcd"].ok
+    assert rows["ga"].status == "failed" and rows["ga"].error.startswith("InfeasibleError: GA initialisation")
+    assert rows["ga"].throughput_mbit is None and rows["bcd"].ok
     again = run_experiment("gpu-table", bad, store, show_progress=False)
     assert again.failed == [] and len(again.skipped) == 4
     retried = run_experiment("gpu-table", bad, store, show_progress=False, retry_failed=True)
@@ -222,9 +223,7 @@ def test_rerun_stale_resolves_only_cases_of_changed_solver_code(tmp_path):
     options = Options(quick=True, algorithms=("bcd", "ga"))
     first = run_experiment("gpu-table", options, store, show_progress=False)
     assert len(first.solved) == 4
-    assert {r["source"] for r in store.rows() if r["algorithm"] == "ga"} == {
-        source_fingerprint("ga", "numpy")
-    }
+    assert {r.source for r in store.rows() if r.algorithm == "ga"} == {source_fingerprint("ga", "numpy")}
     with store.db:  # as if the BCD code had changed since these cases were solved
         store.db.execute("UPDATE cases SET source = 'older-code' WHERE algorithm = 'bcd'")
     plain = run_experiment("gpu-table", options, store, show_progress=False)
@@ -232,7 +231,7 @@ def test_rerun_stale_resolves_only_cases_of_changed_solver_code(tmp_path):
     stale = run_experiment("gpu-table", options, store, show_progress=False, rerun_stale=True)
     bcd_keys = [c.key for c in build_cases("gpu-table", options) if c.algorithm == "bcd"]
     assert stale.solved == bcd_keys and len(stale.skipped) == 2
-    assert {r["source"] for r in store.rows()} == {
+    assert {r.source for r in store.rows()} == {
         source_fingerprint("bcd", "numpy"),
         source_fingerprint("ga", "numpy"),
     }
@@ -247,6 +246,15 @@ def test_solution_blob_round_trips_exactly():
     back = decode_solution(encode_solution(sol))
     for name in ("q", "tau", "Pu", "Ps"):
         assert np.array_equal(getattr(back, name), getattr(sol, name))
+
+
+def test_a_stored_row_has_one_typed_attribute_per_column():
+    assert [f.name for f in dataclasses.fields(Row)] == ["id", *store_module._COLUMNS]
+    row = Row.from_columns(3, {"status": "ok", "throughput_mbit": 1.5})
+    assert row.ok and row.id == 3 and row.throughput_mbit == 1.5 and row.error is None
+    assert list(row.columns()) == list(store_module._COLUMNS)
+    with pytest.raises(KeyError, match="no column 'nope'"):
+        Row.from_columns(1, {"nope": 1})
 
 
 def test_a_file_that_is_not_a_results_database_is_refused(tmp_path):
@@ -508,7 +516,7 @@ def test_two_bench_processes_on_one_file_solve_every_case_exactly_once(tmp_path)
     solved = [int(re.search(r"(\d+) solved", out).group(1)) for out, _ in outputs]
     store = ResultStore(path)
     rows = store.rows("gpu-table")
-    assert sorted(r["case_key"] for r in rows) == sorted(c.key for c in cases) and all(r.ok for r in rows)
+    assert sorted(r.case_key for r in rows) == sorted(c.key for c in cases) and all(r.ok for r in rows)
     assert sum(solved) == len(cases) == 6  # no case solved twice, none left out
     assert sorted(r["counts"]["solved"] for r in store.runs()) == sorted(solved) and store.claims() == []
     store.close()
@@ -525,7 +533,7 @@ def test_bench_exits_1_when_a_case_failed(tmp_path, capsys, monkeypatch):
     out, err = capsys.readouterr()
     assert "2 failed" in out and err.startswith("skycache: 2 cases failed (stored with their errors;")
     store = ResultStore(path)
-    assert [r["error"] for r in store.rows()] == ["RuntimeError: solver crashed"] * 2
+    assert [r.error for r in store.rows()] == ["RuntimeError: solver crashed"] * 2
     store.close()
 
 

@@ -28,7 +28,7 @@ def stored_timings(store: ResultStore | None) -> dict[TimingKey, float]:
     times: dict[TimingKey, list[float]] = defaultdict(list)
     for row in store.rows():
         seconds = _seconds(row)
-        if row.ok and row.get("reused_from") is None and seconds is not None:
+        if row.ok and row.reused_from is None and seconds is not None:
             times[_row_key(row)].append(seconds)
     return {k: sum(v) / len(v) for k, v in times.items()}
 
@@ -82,15 +82,15 @@ def plan_lines(
 
 
 def _row_key(row: Row) -> TimingKey:
-    scenario: dict[str, Any] = row["scenario"]
-    return (row["algorithm"], round(scenario["T"] / scenario["dt"]), row["backend"], row["device"])
+    scenario: dict[str, Any] = row.scenario
+    return (row.algorithm, round(scenario["T"] / scenario["dt"]), row.backend, row.device)
 
 
 def _seconds(row: Row) -> float | None:
-    seconds = row.get("time_total_s")
+    seconds = row.time_total_s
     if seconds is None or not math.isfinite(seconds):
         return None
-    batch = (row.get("info") or {}).get("ga_batch")
+    batch = (row.info or {}).get("ga_batch")
     return seconds / batch["cases"] if isinstance(batch, dict) and batch.get("cases") else seconds
 
 

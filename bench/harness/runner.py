@@ -301,7 +301,7 @@ def _warm_passes(
     store, log = driver.store, driver.log
 
     def stored_rows() -> list[Row]:
-        fresh = lambda r: sources is None or sources.get((r["algorithm"], r["backend"])) == r["source"]
+        fresh = lambda r: sources is None or sources.get((r.algorithm, r.backend)) == r.source
         return [r for r in store.rows(cases[0].experiment) if r.ok and fresh(r)]
 
     def run(todo: list[WarmCase]) -> None:
@@ -330,7 +330,7 @@ def _reused(case: Case, store: ResultStore) -> tuple[dict[str, Any] | None, Any]
     source = store.find_solved(case.solve_key, source_fingerprint(case.algorithm, case.backend))
     if source is None:
         return None, None
-    values = {k: v for k, v in source.values.items() if k != "solution"}
+    values = {k: v for k, v in source.columns().items() if k != "solution"}
     values.update(identity_values(case), reused_from=source.id)
     return values, store.solution(source.id)
 

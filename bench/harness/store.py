@@ -175,21 +175,67 @@ def _guarded(method: Callable) -> Callable:
 
 @dataclass
 class Row:
-    """One stored case; JSON columns are decoded, ``solution`` is a :class:`Solution` or None."""
+    """One stored case: a typed attribute per column of :data:`_COLUMNS` (JSON columns decoded,
+    ``solution`` a :class:`Solution`, None where it was not read)."""
 
     id: int
-    values: dict[str, Any]
+    experiment: str
+    case_key: str
+    solve_key: str
+    mode: str
+    label: str
+    params: dict[str, Any]
+    algorithm: str
+    variant: str
+    scheme: str
+    backend: str
+    device: str
+    device_name: str | None
+    seed: int | None
+    status: str
+    solver_status: str | None
+    error: str | None
+    throughput_mbit: float | None
+    throughput_per_uav_mbit: list[float] | None
+    feasible: int | None
+    iterations: int | None
+    evaluations: int | None
+    time_total_s: float | None
+    timings: dict[str, float] | None
+    history_mbit: list[float] | None
+    info: dict[str, Any] | None
+    scenario: dict[str, Any]
+    config: dict[str, Any]
+    versions: dict[str, str]
+    machine: dict[str, Any]
+    started_at: str | None
+    finished_at: str | None
+    source: str | None
+    reused_from: int | None
+    solution: Solution | None = None
 
-    def __getitem__(self, name: str) -> Any:
-        return self.values[name]
+    @classmethod
+    def from_columns(cls, id: int, values: dict[str, Any]) -> Row:
+        """The row of ``values`` by column name; a column it lacks is None (``solution`` when not read).
 
-    def get(self, name: str, default: Any = None) -> Any:
-        return self.values.get(name, default)
+        Raises
+        ------
+        KeyError
+            ``values`` names a column that :data:`_COLUMNS` does not have.
+        """
+        unknown = sorted(set(values) - set(_COLUMNS))
+        if unknown:
+            raise KeyError(f"results file has no column {unknown[0]!r}")
+        return cls(int(id), **{name: values.get(name) for name in _COLUMNS})
 
     @property
     def ok(self) -> bool:
         """True when the solver returned (the numbers are usable)."""
-        return self.values["status"] == OK
+        return self.status == OK
+
+    def columns(self) -> dict[str, Any]:
+        """The stored columns by name, in :data:`_COLUMNS` order (without ``id``)."""
+        return {name: getattr(self, name) for name in _COLUMNS}
 
 
 class ResultStore:
@@ -571,7 +617,7 @@ class ResultStore:
                     values[k] = json.loads(values[k])
             if values.get("solution") is not None:
                 values["solution"] = decode_solution(values["solution"])
-            yield Row(int(values.pop("id")), values)
+            yield Row.from_columns(values.pop("id"), values)
 
 
 def encode_solution(solution: Solution) -> bytes:

@@ -149,7 +149,7 @@ def warm_cases(cases: list[Case], store: ResultStore, rows: list[Row]) -> list[W
                 judged = evaluate_solution(scheme.scenario, start)
                 gain = float(judged.throughput.sum()) / 1e6
                 if bool(np.all(judged.feasible)) and gain > floor + RTOL * abs(floor):
-                    sources.append(theirs["case_key"])
+                    sources.append(theirs.case_key)
                     starts.append(start)
             if sources:
                 same = {f.name: getattr(p, f.name) for f in dataclasses.fields(Case)}
@@ -190,7 +190,7 @@ def best_rows(rows: list[Row]) -> dict[str, Row]:
     point's warm-started result."""
     best: dict[str, Row] = {}
     for row in rows:
-        cold = row["params"].get("warm_of") or row["case_key"]
+        cold = row.params.get("warm_of") or row.case_key
         if cold not in best or _rank(row) > _rank(best[cold]):
             best[cold] = row
     return best
@@ -214,14 +214,14 @@ def harness_rows(rows: Iterable[Row]) -> list[Row]:
     rows = list(rows)
     warm: dict[tuple[str | None, str], list[Row]] = defaultdict(list)
     for row in rows:
-        if row["params"].get("warm_of") and row.ok:
-            warm[(row.get("experiment"), row["params"]["warm_of"])].append(row)
+        if row.params.get("warm_of") and row.ok:
+            warm[(row.experiment, row.params["warm_of"])].append(row)
     out = []
     for row in rows:
-        if row["params"].get("warm_of"):
+        if row.params.get("warm_of"):
             continue
         best = row
-        for other in warm.get((row.get("experiment"), row.get("case_key")), ()):
+        for other in warm.get((row.experiment, row.case_key), ()):
             if not best.ok or _rank(other) > _rank(best):
                 best = other
         out.append(row if best is row else _warm_result(row, best))
@@ -237,34 +237,33 @@ def orphan_warm_rows(rows: Iterable[Row]) -> list[Row]:
     and counting it would credit the new run with the old code's result. A report leaves such rows out.
     """
     rows = list(rows)
-    cold = {
-        (r.get("experiment"), r["case_key"]): r.get("source") for r in rows if not r["params"].get("warm_of")
-    }
+    cold = {(r.experiment, r.case_key): r.source for r in rows if not r.params.get("warm_of")}
     return [
         r
         for r in rows
-        if r["params"].get("warm_of")
-        and cold.get((r.get("experiment"), r["params"]["warm_of"]), r.get("source")) != r.get("source")
+        if r.params.get("warm_of") and cold.get((r.experiment, r.params["warm_of"]), r.source) != r.source
     ]
 
 
 def cold_variant(row: Row) -> str:
     """The variant of the run a case belongs to: a warm case's (``<v>+warm``) is its cold case's ``<v>``."""
-    return row["params"]["variant"].removesuffix(WARM_SUFFIX)
+    return row.params["variant"].removesuffix(WARM_SUFFIX)
 
 
 def from_warm(row: Row) -> bool:
     """Whether a row's numbers come from a warm case (a warm row, or a :func:`harness_rows` row it won)."""
-    return bool((row.get("info") or {}).get("warm_of"))
+    return bool((row.info or {}).get("warm_of"))
 
 
 def _warm_result(cold: Row, warm: Row) -> Row:
     """``warm``'s result as ``cold``'s row, its costs the sum of both (see :func:`harness_rows`)."""
-    values = {**warm.values, **{k: cold[k] for k in ("case_key", "label", "variant", "params")}}
-    values.update({k: _total(cold.get(k), warm.get(k)) for k in COSTS})
-    cold_t, warm_t = cold.get("timings") or {}, warm.get("timings") or {}
-    values["timings"] = {k: _total(cold_t.get(k), warm_t.get(k)) for k in {**cold_t, **warm_t}}
-    return Row(warm.id, values)
+    cold_t, warm_t = cold.timings or {}, warm.timings or {}
+    return dataclasses.replace(
+        warm,
+        **{k: getattr(cold, k) for k in ("case_key", "label", "variant", "params")},
+        **{k: _total(getattr(cold, k), getattr(warm, k)) for k in COSTS},
+        timings={k: _total(cold_t.get(k), warm_t.get(k)) for k in {**cold_t, **warm_t}},
+    )
 
 
 def _total(*costs: float | None) -> float | None:
@@ -274,12 +273,12 @@ def _total(*costs: float | None) -> float | None:
 
 
 def _rank(row: Row) -> tuple[bool, float]:
-    return bool(row["feasible"]), float(row["throughput_mbit"])
+    return bool(row.feasible), float(row.throughput_mbit)
 
 
 def _value(row: Row) -> float:
     """The throughput [Mbit] a start must beat: the row's, or -inf when it is infeasible."""
-    return float(row["throughput_mbit"]) if row["feasible"] else -math.inf
+    return float(row.throughput_mbit) if row.feasible else -math.inf
 
 
 def _groups(cases: list[Case]) -> dict[str, list[Case]]:

@@ -33,7 +33,7 @@ OURS_KEYS = ("bcd_default", "bcd_tau_0_1", "ga_default", "ga_tau_max_0.9")
 
 def ablation_table(rows: list[Row], quick: bool = False) -> Table:
     """The ablation table of one mode's cases, with one verdict per settings row group."""
-    cells = Cells(rows, lambda r: (r["algorithm"], r["params"]["variant"]))
+    cells = Cells(rows, lambda r: (r.algorithm, r.params["variant"]))
     records, data = [], []
     verdict_groups: dict[Label, list[dict[str, Any]]] = defaultdict(list)
     for T in cells.xs():
@@ -97,7 +97,7 @@ def _tau_share(agg: Agg | None, test: Callable[[np.ndarray], np.ndarray]) -> flo
     """Share of slots (over every UAV and seed) whose stored tau passes ``test``."""
     if agg is None:
         return None
-    taus = [r["solution"].tau.ravel() for r in agg.rows if r.ok and r.get("solution") is not None]
+    taus = [r.solution.tau.ravel() for r in agg.rows if r.ok and r.solution is not None]
     if not taus:
         return None
     return float(np.mean(test(np.concatenate(taus))))

@@ -74,7 +74,7 @@ def algorithms_tables(rows: list[Row]) -> list[Table]:
 
 def _algorithm_table(rows: list[Row], quick: bool) -> list[Table]:
     """The main table, every solver side by side and (full mode only) the ratios to the paper."""
-    cells = Cells([r for r in rows if cold_variant(r) == "default"], lambda r: r["algorithm"])
+    cells = Cells([r for r in rows if cold_variant(r) == "default"], lambda r: r.algorithm)
     show = (lambda paper, ours: ours) if quick else pair
     bounded = any(case_bound(r) is not None for r in rows)
     records, ratios, data = [], [], []
@@ -145,7 +145,7 @@ def _solvers_table(rows: list[Row], quick: bool) -> Table:
     """Every solver of :data:`SOLVERS` per T: the published number of its algorithm, ours (mean ± std
     over seeds), the time and the gap to the bound; "—" where a solver has no case."""
     families = [(a, v) for a, v, _ in SOLVERS]
-    cells = Cells([r for r in rows if (r["algorithm"], cold_variant(r)) in families], _family)
+    cells = Cells([r for r in rows if (r.algorithm, cold_variant(r)) in families], _family)
     bounded = any(case_bound(r) is not None for r in rows)
     records, data = [], []
     for T in sorted({case_x(r) for r in rows}):
@@ -189,7 +189,7 @@ def _solvers_table(rows: list[Row], quick: bool) -> Table:
 
 
 def _family(row: Row) -> tuple[str, str]:
-    return row["algorithm"], row["params"]["variant"]
+    return row.algorithm, row.params["variant"]
 
 
 def _paper(algorithm: str, T: float) -> tuple[float | None, float | None]:

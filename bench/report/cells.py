@@ -44,7 +44,7 @@ WARM_NOTE = (
 
 def target(row: Row) -> str:
     """``backend/device`` of a row."""
-    return f"{row['backend']}/{row['device']}"
+    return f"{row.backend}/{row.device}"
 
 
 def settings(row: Row) -> dict[Setting, str]:
@@ -53,15 +53,15 @@ def settings(row: Row) -> dict[Setting, str]:
     The mode (quick or full), backend/device, preset, scheme, altitude H, the scenario overrides
     of the preset and the solver settings on top of the solver's defaults (scoped by the solver).
     """
-    p = row["params"]
+    p = row.params
     values: dict[Setting, Any] = {
-        ("case", "mode"): row["mode"],
+        ("case", "mode"): row.mode,
         ("case", "backend/device"): target(row),
         ("case", "preset"): p["preset"],
-        ("case", "scheme"): row["scheme"],
+        ("case", "scheme"): row.scheme,
         ("case", "H"): p["H"],
         **{("scenario", k): v for k, v in p["overrides"].items()},
-        **{(row["algorithm"], k): v for k, v in row["config"].items()},
+        **{(row.algorithm, k): v for k, v in row.config.items()},
     }
     return {k: json.dumps(v, sort_keys=True) for k, v in values.items()}
 
@@ -69,7 +69,7 @@ def settings(row: Row) -> dict[Setting, str]:
 def by_mode(rows: Iterable[Row]) -> list[tuple[bool, list[Row]]]:
     """``(quick, rows)`` for the full cases, then the quick ones (a mode without cases left out)."""
     rows = list(rows)
-    parts = [(quick, [r for r in rows if (r["mode"] == "quick") == quick]) for quick in (False, True)]
+    parts = [(quick, [r for r in rows if (r.mode == "quick") == quick]) for quick in (False, True)]
     return [(quick, part) for quick, part in parts if part]
 
 
@@ -93,7 +93,7 @@ def _show(value: Any) -> str:
 def case_bound(row: Row) -> float | None:
     """A stored case's relaxation upper bound [Mbit] on its total (``info["certificate"]``, attached by
     :func:`skycache.solvers.solve`); None for a case stored without one."""
-    certificate = (row.get("info") or {}).get("certificate")
+    certificate = (row.info or {}).get("certificate")
     return float(sum(certificate["bound_mbit"])) if certificate else None
 
 
@@ -136,8 +136,8 @@ class Agg:
             "bound_mbit": self.bound_mbit,
             "gap": self.gap,
             "shortfall_pct": None if self.gap is None else 100 * (1 - self.gap),
-            "seeds": sorted({r["seed"] for r in self.rows}),
-            "warm_seeds": sorted({r["seed"] for r in self.rows if r.ok and from_warm(r)}),
+            "seeds": sorted({r.seed for r in self.rows}),
+            "warm_seeds": sorted({r.seed for r in self.rows if r.ok and from_warm(r)}),
         }
 
 
@@ -151,18 +151,18 @@ def aggregate(rows: Iterable[Row]) -> Agg:
         values = [v for v in values if v is not None and math.isfinite(v)]
         return statistics.fmean(values) if values else None
 
-    thr = [r["throughput_mbit"] for r in good]
-    keys = sorted({k for r in good for k in (r["timings"] or {})})
-    bounded = [(r["throughput_mbit"], case_bound(r)) for r in good if case_bound(r) is not None]
+    thr = [r.throughput_mbit for r in good]
+    keys = sorted({k for r in good for k in (r.timings or {})})
+    bounded = [(r.throughput_mbit, case_bound(r)) for r in good if case_bound(r) is not None]
     return Agg(
         n=len(rows),
         ok=len(good),
         throughput_mbit=mean(thr),
         throughput_std=statistics.stdev(thr) if len(thr) > 1 else None,
-        time_s=mean([r["time_total_s"] for r in good]),
-        iterations=mean([r["iterations"] for r in good]),
-        feasible=all(bool(r["feasible"]) for r in good) if good else None,
-        timings={k: mean([(r["timings"] or {}).get(k) for r in good]) for k in keys},
+        time_s=mean([r.time_total_s for r in good]),
+        iterations=mean([r.iterations for r in good]),
+        feasible=all(bool(r.feasible) for r in good) if good else None,
+        timings={k: mean([(r.timings or {}).get(k) for r in good]) for k in keys},
         bound_mbit=mean([b for _, b in bounded]),
         gap=mean([ratio(f, b) for f, b in bounded]),
         warm=sum(from_warm(r) for r in good),
@@ -172,7 +172,7 @@ def aggregate(rows: Iterable[Row]) -> Agg:
 
 def case_x(row: Row) -> float:
     """A case's position on its table's or figure's axis (T, M, S, P_WPT or c_r)."""
-    return float(row["params"]["x"])
+    return float(row.params["x"])
 
 
 class Cells:
@@ -209,7 +209,7 @@ class Cells:
         """The row's values of the split settings that concern it (``null``: the default)."""
         s = settings(row)
         return tuple(
-            (k, s.get(k, "null")) for k in self.split if k[0] in _COMMON_SCOPES or k[0] == row["algorithm"]
+            (k, s.get(k, "null")) for k in self.split if k[0] in _COMMON_SCOPES or k[0] == row.algorithm
         )
 
     def xs(self) -> list[float]:

@@ -165,7 +165,7 @@ class Point:
         (feasible, throughput [Mbit]); None when no best case has its solution stored.
         """
         for r, m in self._best():
-            sol = r.get("solution")
+            sol = r.solution
             if sol is None:
                 continue
             part = slice(None) if m is None else slice(m, m + 1)
@@ -181,12 +181,12 @@ class Point:
 
     def where(self) -> str:
         """``Com: fig_schemes_vs_PWPT P_WPT_dB=38; ...``: the schemes, UAV and sweep positions."""
-        schemes = sorted({r["scheme"] for r in self.rows}) if self.scheme is None else [self.scheme]
+        schemes = sorted({r.scheme for r in self.rows}) if self.scheme is None else [self.scheme]
         who = "/".join(SCHEME_LABELS.get(s, s) for s in schemes)
         if self.uavs:
             who = f"UAV {_uavs(self.uavs)} of {who}"
         places = dict.fromkeys(
-            f"{r['params']['panel']} {r['params']['x_name']}={r['params']['x']:g}" for r in self.rows
+            f"{r.params['panel']} {r.params['x_name']}={r.params['x']:g}" for r in self.rows
         )
         return f"{who}: {'; '.join(places)}"
 
@@ -267,11 +267,9 @@ def check_consistency(experiment: str, rows: Iterable[Row]) -> Consistency:
 
 def _solver_setting(row: Row) -> str:
     """``bcd``, ``ga [tau-max-0.9] max_generations=12``: a solver with its variant and settings."""
-    variant = row["params"]["variant"]
-    config = " ".join(f"{k}={json.dumps(v)}" for k, v in sorted(row["config"].items()))
-    return " ".join(
-        p for p in (row["algorithm"], "" if variant == "default" else f"[{variant}]", config) if p
-    )
+    variant = row.params["variant"]
+    config = " ".join(f"{k}={json.dumps(v)}" for k, v in sorted(row.config.items()))
+    return " ".join(p for p in (row.algorithm, "" if variant == "default" else f"[{variant}]", config) if p)
 
 
 def contains(a: Point, b: Point) -> tuple[Change, ...] | None:
@@ -317,7 +315,7 @@ def carried(a: Point, b: Point, changes: tuple[Change, ...]) -> bool:
         return False
     for c in changes:
         if c.name == "S":
-            per_uav = [a.best] if a.scheme is not None else a.best_rows()[0]["throughput_per_uav_mbit"]
+            per_uav = [a.best] if a.scheme is not None else a.best_rows()[0].throughput_per_uav_mbit
             if min(per_uav) < c.larger / 1e6:
                 return False
         elif c.name in RELAXATIONS and not RELAXATIONS[c.name].carries:
@@ -380,12 +378,12 @@ def points(rows: list[Row], per_uav: bool) -> list[Point]:
     """The distinct problems of ``rows`` (per UAV and scheme when ``per_uav``), each with its cases."""
     found: dict[str, Point] = {}
     for r in rows:
-        scheme = make_scheme(Scenario.from_dict(r["scenario"]), r["scheme"], r["params"]["H"])
+        scheme = make_scheme(Scenario.from_dict(r.scenario), r.scheme, r.params["H"])
         fixed = {"altitude": scheme.altitude, "Pu": scheme.Pu, "Ps": scheme.Ps}
-        group = (r["mode"], target(r))
-        feasible = r.ok and bool(r["feasible"]) and r["throughput_mbit"] is not None
+        group = (r.mode, target(r))
+        feasible = r.ok and bool(r.feasible) and r.throughput_mbit is not None
         parts: list[tuple[Scenario, str | None, int | None]] = (
-            [(scheme.scenario.uav(m), r["scheme"], m) for m in range(scheme.scenario.M)]
+            [(scheme.scenario.uav(m), r.scheme, m) for m in range(scheme.scenario.M)]
             if per_uav
             else [(scheme.scenario, None, None)]
         )
@@ -398,7 +396,7 @@ def points(rows: list[Row], per_uav: bool) -> list[Point]:
             if not point.rows or point.rows[-1] is not r:
                 point.rows.append(r)
             if feasible:
-                value = r["throughput_mbit"] if m is None else r["throughput_per_uav_mbit"][m]
+                value = r.throughput_mbit if m is None else r.throughput_per_uav_mbit[m]
                 point.values.append((float(value), r, m))
     return list(found.values())
 
@@ -440,9 +438,7 @@ def _uavs(uavs: set[int]) -> str:
 
 def _solvers(point: Point) -> str:
     rows = point.best_rows()
-    return (
-        ", ".join(dict.fromkeys(f"{_solver_setting(r)} seed {r['seed']}" for r in rows)) or "no feasible case"
-    )
+    return ", ".join(dict.fromkeys(f"{_solver_setting(r)} seed {r.seed}" for r in rows)) or "no feasible case"
 
 
 def _point_json(p: Point) -> dict[str, Any]:
@@ -450,7 +446,7 @@ def _point_json(p: Point) -> dict[str, Any]:
         "where": p.where(),
         "best_mbit": p.best,
         "solvers": [
-            {"case": r.id, "label": r["label"], "solver": _solver_setting(r), "seed": r["seed"]}
+            {"case": r.id, "label": r.label, "solver": _solver_setting(r), "seed": r.seed}
             for r in p.best_rows()
         ],
         "cases": [r.id for r in p.rows],

@@ -81,8 +81,8 @@ def select_rows(rows: list[Row], mode: str) -> tuple[list[Row], str]:
     if mode not in MODES:
         raise ReportError(f"report mode must be one of {', '.join(MODES)}, got {mode!r}")
     if mode == "auto":
-        mode = "full" if any(r["mode"] == "full" for r in rows) else "quick"
-    return [r for r in rows if r["mode"] == mode], mode
+        mode = "full" if any(r.mode == "full" for r in rows) else "quick"
+    return [r for r in rows if r.mode == mode], mode
 
 
 def write_report(
@@ -167,9 +167,7 @@ def write_report(
     md.append(_infeasible_section([r for rows, _ in by_exp.values() for r in rows]))
     failures = [r for rows, _ in by_exp.values() for r in rows if not r.ok]
     if failures:
-        md.append(
-            "## Failed cases\n\n" + "\n".join(f"- {r['label']}: `{r['error']}`" for r in failures) + "\n"
-        )
+        md.append("## Failed cases\n\n" + "\n".join(f"- {r.label}: `{r.error}`" for r in failures) + "\n")
     if bench_data:
         md.append("## Micro-benchmarks (pytest-benchmark)\n")
         report.tables["benchmarks"] = [t for src, data in bench_data for t in benchmark_tables(data, src)]
@@ -207,25 +205,23 @@ def _machine_section(by_exp: dict[str, tuple[list[Row], str]], orphans: int = 0)
     if not rows:
         return ""
     lines = ["## Machine, devices, versions\n"]
-    for m in _distinct({k: v for k, v in r["machine"].items() if k != "load_avg_1min"} for r in rows):
+    for m in _distinct({k: v for k, v in r.machine.items() if k != "load_avg_1min"} for r in rows):
         lines.append(
             f"- machine: {m.get('cpu')}, {m.get('cores')} usable cores, {m.get('memory_gib', '?')} GiB, "
             f"{m.get('os')} {m.get('arch')}"
         )
-    loads = sorted(
-        r["machine"]["load_avg_1min"] for r in rows if r["machine"].get("load_avg_1min") is not None
-    )
+    loads = sorted(r.machine["load_avg_1min"] for r in rows if r.machine.get("load_avg_1min") is not None)
     if loads:
         lines.append(
             f"- 1-minute load average when a case finished: median {statistics.median(loads):.1f}, range "
-            f"{loads[0]:.1f}-{loads[-1]:.1f} (on {rows[0]['machine'].get('cores', '?')} cores; a load above "
+            f"{loads[0]:.1f}-{loads[-1]:.1f} (on {rows[0].machine.get('cores', '?')} cores; a load above "
             "the core count means the cases shared the CPU with other work and their times are inflated)"
         )
-    for (b, d, name), n in Counter((r["backend"], r["device"], r["device_name"]) for r in rows).items():
+    for (b, d, name), n in Counter((r.backend, r.device, r.device_name) for r in rows).items():
         lines.append(f"- device `{b}/{d}`: {name} ({n} cases)")
-    for v in _distinct(r["versions"] for r in rows):
+    for v in _distinct(r.versions for r in rows):
         lines.append("- versions: " + ", ".join(f"{k} {val}" for k, val in sorted(v.items())))
-    sources = Counter((r["algorithm"], r["backend"], r["source"]) for r in rows)
+    sources = Counter((r.algorithm, r.backend, r.source) for r in rows)
     lines.append(
         "- solver source fingerprints (bench.harness.fingerprint.source_fingerprint): "
         + ", ".join(f"{a}/{b} `{s}` ({n} cases)" for (a, b, s), n in sorted(sources.items(), key=str))
@@ -242,13 +238,13 @@ def _machine_section(by_exp: dict[str, tuple[list[Row], str]], orphans: int = 0)
             f"- {orphans} warm re-solve(s) of earlier solver code left out: their cold cases were re-solved "
             "by the code above and its warm pass did not repeat them (bench.harness.warm_start.orphan_warm_rows)"
         )
-    originals = [r for r in rows if r["reused_from"] is None and r.ok]
-    started = min((r["started_at"] for r in rows if r["started_at"]), default="?")
-    finished = max((r["finished_at"] for r in rows if r["finished_at"]), default="?")
+    originals = [r for r in rows if r.reused_from is None and r.ok]
+    started = min((r.started_at for r in rows if r.started_at), default="?")
+    finished = max((r.finished_at for r in rows if r.finished_at), default="?")
     lines.append(
         f"- cases: {len(rows)} ({sum(r.ok for r in rows)} ok, {sum(not r.ok for r in rows)} failed, "
-        f"{sum(r['reused_from'] is not None for r in rows)} reused from another experiment); "
-        f"solver time {sum(r['time_total_s'] or 0 for r in originals):.0f} s; "
+        f"{sum(r.reused_from is not None for r in rows)} reused from another experiment); "
+        f"solver time {sum(r.time_total_s or 0 for r in originals):.0f} s; "
         f"run from {started} to {finished} (UTC)"
     )
     for name, (rs, used) in by_exp.items():
@@ -258,7 +254,7 @@ def _machine_section(by_exp: dict[str, tuple[list[Row], str]], orphans: int = 0)
 
 def _infeasible_section(rows: list[Row]) -> str:
     """Cases whose returned solution fails a constraint under the numpy float64 reference, and which."""
-    bad = [r for r in rows if r.ok and not r["feasible"] and r.get("solution") is not None]
+    bad = [r for r in rows if r.ok and not r.feasible and r.solution is not None]
     if not bad:
         return ""
     lines = [
@@ -267,15 +263,15 @@ def _infeasible_section(rows: list[Row]) -> str:
         + "their throughput is marked † in the tables.\n",
     ]
     for r in bad:
-        sol = r["solution"]
-        ev = evaluate(Scenario.from_dict(r["scenario"]), sol.q, sol.tau, sol.Pu, sol.Ps)
+        sol = r.solution
+        ev = evaluate(Scenario.from_dict(r.scenario), sol.q, sol.tau, sol.Pu, sol.Ps)
         broken = [
             f"{name} (UAV {', '.join(str(m + 1) for m in np.flatnonzero(~ok))}, worst margin "
             f"{float(np.min(ev.margins[name])):.3g})"
             for name, ok in ev.constraints.items()
             if not np.all(ok)
         ]
-        lines.append(f"- {r['label']}: {'; '.join(broken)}")
+        lines.append(f"- {r.label}: {'; '.join(broken)}")
     return "\n".join(lines) + "\n"
 
 
@@ -344,7 +340,7 @@ def _runs_section(runs: list[dict[str, Any]]) -> str:
 def _settings(rows: list[Row]) -> str:
     """The solver settings the cases used (everything else: the solver's defaults)."""
     seen = Counter(
-        (r["algorithm"], r["params"]["variant"], json.dumps(r["config"], sort_keys=True))
+        (r.algorithm, r.params["variant"], json.dumps(r.config, sort_keys=True))
         for r in rows
         if not from_warm(r)
     )
@@ -352,7 +348,7 @@ def _settings(rows: list[Row]) -> str:
         f"{a}{'' if v == 'default' else ' [' + v + ']'}: {c if c != '{}' else 'defaults'} ({n} cases)"
         for (a, v, c), n in seen.items()
     ]
-    presets = {r["params"]["preset"] for r in rows}
+    presets = {r.params["preset"] for r in rows}
     return (
         f"Preset {', '.join(sorted(presets))}. Solver settings on top of the defaults: "
         + "; ".join(parts)
@@ -371,7 +367,7 @@ def _figures_section(report: Report, rows: list[Row], used: str) -> str:
     ]
     tables = []
     for name in FIGURES:
-        if not any(r["params"]["panel"] == name for r in rows):
+        if not any(r.params["panel"] == name for r in rows):
             continue
         title, x_label = FIGURE_TITLES[name]
         series = figure_series(rows, name)
@@ -411,40 +407,36 @@ def _trajectory_section(report: Report, experiment: str, rows: list[Row]) -> str
         return ""
     md = ["Trajectories (3-D):\n"]
     for r in chosen:
-        scenario = Scenario.from_dict(r["scenario"])
-        variant = "" if r["params"]["variant"] == "default" else f"-{r['params']['variant']}"
+        scenario = Scenario.from_dict(r.scenario)
+        variant = "" if r.params["variant"] == "default" else f"-{r.params['variant']}"
         stem = (
-            f"traj-{experiment}-{r['params']['panel']}-{r['algorithm']}{variant}-{r['scheme']}-"
-            f"{r['params']['x_name']}{r['params']['x']:g}-{r['backend']}-{r['device']}"
+            f"traj-{experiment}-{r.params['panel']}-{r.algorithm}{variant}-{r.scheme}-"
+            f"{r.params['x_name']}{r.params['x']:g}-{r.backend}-{r.device}"
         ).replace(".", "p")
         title = (
-            f"{r['algorithm'].upper()}{variant} {SCHEME_LABELS[r['scheme']]}, {r['params']['x_name']} = "
-            f"{r['params']['x']:g}: {r['throughput_mbit']:.2f} Mbit"
+            f"{r.algorithm.upper()}{variant} {SCHEME_LABELS[r.scheme]}, {r.params['x_name']} = "
+            f"{r.params['x']:g}: {r.throughput_mbit:.2f} Mbit"
         )
-        png = plot_trajectories(scenario, r["solution"], report.out / f"{stem}.png", title)
+        png = plot_trajectories(scenario, r.solution, report.out / f"{stem}.png", title)
         report.files.append(png)
         md.append(f"![{stem}]({png.name})")
     return "\n".join(md) + "\n"
 
 
 def _trajectory_cases(experiment: str, rows: list[Row]) -> list[Row]:
-    ok = [
-        r
-        for r in rows
-        if r.ok and r.get("solution") is not None and r["seed"] == min(x["seed"] for x in rows)
-    ]
+    ok = [r for r in rows if r.ok and r.solution is not None and r.seed == min(x.seed for x in rows)]
     if experiment == "figures":
-        ok = [r for r in ok if r["params"]["panel"] == "fig_schemes_vs_T"] or ok
+        ok = [r for r in ok if r.params["panel"] == "fig_schemes_vs_T"] or ok
     if not ok:
         return []
-    first_target = (ok[0]["backend"], ok[0]["device"])
-    ok = [r for r in ok if (r["backend"], r["device"]) == first_target]
+    first_target = (ok[0].backend, ok[0].device)
+    ok = [r for r in ok if (r.backend, r.device) == first_target]
     pick = max if experiment == "uav-table" else min
-    x = pick(r["params"]["x"] for r in ok)
+    x = pick(r.params["x"] for r in ok)
     chosen: dict[tuple[str, str, str], Row] = {}
     for r in ok:
-        if r["params"]["x"] == x:
-            chosen.setdefault((r["algorithm"], r["params"]["variant"], r["scheme"]), r)
+        if r.params["x"] == x:
+            chosen.setdefault((r.algorithm, r.params["variant"], r.scheme), r)
     return list(chosen.values())
 
 
@@ -476,12 +468,12 @@ def _row_json(r: Row) -> dict[str, Any]:
     The full record stays in the results file.
     """
     skip = {"solution", "history_mbit", "scenario", "info"}
-    info = {k: v for k, v in (r["info"] or {}).items() if len(json.dumps(v, default=str)) <= 600}
+    info = {k: v for k, v in (r.info or {}).items() if len(json.dumps(v, default=str)) <= 600}
     return {
         "id": r.id,
-        **{k: v for k, v in r.values.items() if k not in skip},
+        **{k: v for k, v in r.columns().items() if k not in skip},
         "info": info,
-        "scenario": {k: r["scenario"][k] for k in ("M", "T", "dt", "S", "P_WPT", "P_max", "c_r", "alpha")},
+        "scenario": {k: r.scenario[k] for k in ("M", "T", "dt", "S", "P_WPT", "P_max", "c_r", "alpha")},
     }
 
 

@@ -53,10 +53,10 @@ def figure_series(rows: list[Row], name: str) -> dict[str, Series]:
     """Ours and the published series of one figure, by curve (throughput [Mbit])."""
     fig = FIGURES[name]
     pub = {k: [float(v) for v in values] for k, values in published()[name].items()}
-    mine = [r for r in rows if r["params"]["panel"] == name]
+    mine = [r for r in rows if r.params["panel"] == name]
     curves = {curve: (family, pub[fig.x_key], pub[curve]) for curve, family in fig.curves.items()}
-    out = _series(mine, lambda r: (r["algorithm"], r["scheme"]), curves, throughput)
-    if "drl" in pub and any(r["mode"] != "quick" for r in mine):
+    out = _series(mine, lambda r: (r.algorithm, r.scheme), curves, throughput)
+    if "drl" in pub and any(r.mode != "quick" for r in mine):
         out["drl"] = _entry("drl", (), False, pub[fig.x_key], pub["drl"])
     return out
 
@@ -64,9 +64,9 @@ def figure_series(rows: list[Row], name: str) -> dict[str, Series]:
 def runtime_series(rows: list[Row]) -> dict[str, Series]:
     """Running time [s] vs T (the paper's CPU runtime figure) from the ``fig_algorithms_vs_T`` cases."""
     pub = {k: [float(v) for v in values] for k, values in published()["fig_runtime_vs_T"].items()}
-    mine = [r for r in rows if r["params"]["panel"] == "fig_algorithms_vs_T"]
+    mine = [r for r in rows if r.params["panel"] == "fig_algorithms_vs_T"]
     curves = {algo: (algo, pub["T"], pub[f"{algo}_s"]) for algo in ("bcd", "ga")}
-    return _series(mine, lambda r: r["algorithm"], curves, total_time)
+    return _series(mine, lambda r: r.algorithm, curves, total_time)
 
 
 def _series(

@@ -58,7 +58,7 @@ class Run:
 
     @classmethod
     def of(cls, row: Row) -> Run:
-        return cls(row["algorithm"], cold_variant(row), json.dumps(row["config"], sort_keys=True))
+        return cls(row.algorithm, cold_variant(row), json.dumps(row.config, sort_keys=True))
 
     @property
     def flagged(self) -> bool:
@@ -187,7 +187,7 @@ class Quality:
     def gap_range(self, run: Run, group: tuple[str, str]) -> tuple[float, float] | None:
         """(min, max) of throughput / bound over the run's feasible cases with a bound in ``group``."""
         gaps = [
-            r["throughput_mbit"] / b
+            r.throughput_mbit / b
             for p in self.points
             if p.group == group
             for r in p.rows
@@ -257,7 +257,7 @@ def certified_summary(q: Quality) -> dict[str, Any]:
 
 
 def _feasible(row: Row) -> bool:
-    return row.ok and bool(row["feasible"]) and row["throughput_mbit"] is not None
+    return row.ok and bool(row.feasible) and row.throughput_mbit is not None
 
 
 def outcomes(point: Point) -> dict[Run, Outcome]:
@@ -265,12 +265,12 @@ def outcomes(point: Point) -> dict[Run, Outcome]:
     found: dict[Run, dict[int, float | str]] = defaultdict(dict)
     for r in point.rows:
         seeds = found[Run.of(r)]
-        old = seeds.get(r["seed"])
+        old = seeds.get(r.seed)
         if _feasible(r):
-            value = float(r["throughput_mbit"])
-            seeds[r["seed"]] = max(old, value) if isinstance(old, float) else value
+            value = float(r.throughput_mbit)
+            seeds[r.seed] = max(old, value) if isinstance(old, float) else value
         elif not isinstance(old, float):
-            seeds[r["seed"]] = INFEASIBLE if r.ok or old == INFEASIBLE else FAILED
+            seeds[r.seed] = INFEASIBLE if r.ok or old == INFEASIBLE else FAILED
     return {run: Outcome(run, seeds) for run, seeds in sorted(found.items(), key=lambda kv: kv[0].sort_key())}
 
 
@@ -286,7 +286,7 @@ def by_experiment(rows: Iterable[Row]) -> list[Quality]:
     """:func:`check_quality` of every experiment among ``rows``, in first-seen order."""
     parts: dict[str, list[Row]] = defaultdict(list)
     for r in rows:
-        parts[r["experiment"]].append(r)
+        parts[r.experiment].append(r)
     return [check_quality(name, part) for name, part in parts.items()]
 
 
@@ -495,7 +495,7 @@ def _shortfall_cell(c: Checked | None) -> str:
 def _by(point: Point, names: dict[Run, str]) -> str:
     """The runs (and seeds) whose feasible case reaches the point's best."""
     rows = point.best_rows()
-    return ", ".join(dict.fromkeys(f"{names[Run.of(r)]} seed {r['seed']}" for r in rows)) or MISSING
+    return ", ".join(dict.fromkeys(f"{names[Run.of(r)]} seed {r.seed}" for r in rows)) or MISSING
 
 
 def _pct(p: float | None) -> str:

@@ -33,14 +33,14 @@ def _per_solver(rows: list[Row], build: TableBuilder) -> list[Table]:
         build(part, algo, quick)
         for quick, part in by_mode(rows)
         for algo in SOLVERS
-        if any(r["algorithm"] == algo for r in part)
+        if any(r.algorithm == algo for r in part)
     ]
 
 
 def _gpu_table(rows: list[Row], algo: str, quick: bool) -> Table:
     targets = list(dict.fromkeys(target(r) for r in rows))
     first = targets[0]
-    cells = Cells([r for r in rows if r["algorithm"] == algo], target)
+    cells = Cells([r for r in rows if r.algorithm == algo], target)
     records, data = [], []
     for T in cells.xs():
         cpu = lookup("table_gpu", "T", T, f"{algo}_cpu_s")
@@ -111,7 +111,7 @@ def _growth(base: Agg | None) -> Callable[[Agg], str]:
 
 def _uav_table(rows: list[Row], algo: str, quick: bool) -> Table:
     targets = list(dict.fromkeys(target(r) for r in rows))
-    mine = [r for r in rows if r["algorithm"] == algo]
+    mine = [r for r in rows if r.algorithm == algo]
     cells = Cells(mine, target)
     Ms = cells.xs()
     paper_base = lookup("table_uavs", "uavs", 2, f"{algo}_gpu_s")
@@ -153,7 +153,7 @@ def _uav_table(rows: list[Row], algo: str, quick: bool) -> Table:
             "flies x = 0 -> 20 m at y = 10 - 2k m, first of the pair at z = 10 m, second at z = 5 m."
         )
     ]
-    Ts = sorted({r["scenario"]["T"] for r in mine})
+    Ts = sorted({r.scenario["T"] for r in mine})
     return Table.from_records(
         f"{SOLVERS[algo]}: running time vs number of UAVs (T = {', '.join(f'{T:g}' for T in Ts)} s)",
         records,

@@ -45,26 +45,26 @@ class ScalingSection:
 
 def case_numbers(row: Row) -> dict[str, Any]:
     """The numbers of one stored case (None where the case does not hold them)."""
-    sc = row["scenario"] or {}
+    sc = row.scenario or {}
     T, dt = float(sc["T"]), float(sc["dt"])
-    resources = (row.get("info") or {}).get("resources") or {}
+    resources = (row.info or {}).get("resources") or {}
     bound = case_bound(row)
-    F = row["throughput_mbit"]
+    F = row.throughput_mbit
     return {
-        "panel": row["params"]["panel"],
-        "algorithm": row["algorithm"],
-        "variant": row["variant"],
+        "panel": row.params["panel"],
+        "algorithm": row.algorithm,
+        "variant": row.variant,
         "M": int(sc["M"]),
         "T": T,
         "N": round(T / dt),
-        "time_s": row["time_total_s"],
+        "time_s": row.time_total_s,
         "cpu_s": resources.get("cpu_s"),
         "peak_rss_mib": resources.get("peak_rss_mib"),
         "children_peak_rss_mib": resources.get("children_peak_rss_mib"),
         "throughput_mbit": F,
         "bound_mbit": bound,
         "shortfall_pct": None if bound is None or F is None else 100.0 * (1.0 - F / bound),
-        "feasible": bool(row["feasible"]),
+        "feasible": bool(row.feasible),
     }
 
 
@@ -80,7 +80,7 @@ def fit_exponent(N: list[float], seconds: list[float]) -> tuple[float, float] | 
 
 def scaling_section(rows: list[Row], out: Path, quick: bool = False) -> ScalingSection:
     """The scaling tables (every case; the fitted exponents) and the log-log PNG in ``out``."""
-    cases = [case_numbers(r) for r in rows if r.ok and r["variant"] == "default"]
+    cases = [case_numbers(r) for r in rows if r.ok and r.variant == "default"]
     cases.sort(
         key=lambda c: (
             c["panel"],

@@ -60,7 +60,7 @@ def sweep_section(name: str, rows: list[Row], runs: list[dict[str, Any]], out: P
     """The body of experiment ``name``'s section (below its heading): description, then per panel
     its table and, for grids of up to :data:`PLOT_AXES` axes, its PNG in ``out``."""
     sweep = logged_sweep(name, runs)
-    quick = rows[0]["mode"] == "quick"
+    quick = rows[0].mode == "quick"
     md = [
         f"{_sentence(sweep.description)}Sweep file `{sweep.path}` (named by the logged command line; "
         "read now).\n"
@@ -68,8 +68,8 @@ def sweep_section(name: str, rows: list[Row], runs: list[dict[str, Any]], out: P
         else "The sweep file is not found (the results file stores no sweep file): rendered from the cases.\n"
     ]
     section = SweepSection("")
-    for panel in dict.fromkeys(r["params"]["panel"] for r in rows):
-        part = harness_rows(r for r in rows if r["params"]["panel"] == panel)
+    for panel in dict.fromkeys(r.params["panel"] for r in rows):
+        part = harness_rows(r for r in rows if r.params["panel"] == panel)
         x_label = _x_label(sweep, panel, part)
         table, cells = panel_table(name, panel, part, x_label, quick)
         section.tables.append(table)
@@ -118,11 +118,11 @@ def case_point(row: Row) -> Point:
     Read from the label ``EXPERIMENT PANEL NAME=VALUE ... ALGORITHM ...``; a one-axis grid's
     label names its axis too, a grid without axes none.
     """
-    p = row["params"]
-    head = f"{row['experiment']} {p['panel']}"
+    p = row.params
+    head = f"{row.experiment} {p['panel']}"
     point: list[tuple[str, float]] = []
-    if row["label"].startswith(head):
-        for token in row["label"][len(head) :].split():
+    if row.label.startswith(head):
+        for token in row.label[len(head) :].split():
             axis, eq, value = token.partition("=")
             if not eq:
                 break
@@ -140,7 +140,7 @@ def panel_table(
     """A panel's table: a row per grid point (and setting), per run throughput and time; ``rows``
     are the panel's :func:`~skycache.bench.harness.warm_start.harness_rows`."""
     runs = _runs(rows)
-    schemes = len({r["scheme"] for r in rows}) > 1
+    schemes = len({r.scheme for r in rows}) > 1
     cells = Cells(rows, _family)
     axes = _axes(rows)
     rests = sorted({case_point(r)[1:] for r in rows}, key=lambda rest: [v for _, v in rest])
@@ -170,7 +170,7 @@ def panel_table(
                 records.append(record)
                 data.append(entry)
     seeds = ", ".join(
-        f"{run_label(run, schemes)} {len({r['seed'] for r in rows if _run(r) == run})}" for run in runs
+        f"{run_label(run, schemes)} {len({r.seed for r in rows if _run(r) == run})}" for run in runs
     )
     notes = [*cells.note(), SPREAD_NOTE + f" Seeds per run: {seeds}.", *([QUICK_NOTE] if quick else [])]
     title = f"{experiment}: {panel}" + (" (quick mode)" if quick else "")
@@ -180,7 +180,7 @@ def panel_table(
 def panel_series(rows: list[Row], cells: Cells) -> dict[str, dict[str, Any]]:
     """The plot's series of a panel: one per run, value of the second axis and setting, over the
     first axis (the ``Series`` form of :mod:`~skycache.bench.report.figure_series`, ours only)."""
-    schemes = len({r["scheme"] for r in rows}) > 1
+    schemes = len({r.scheme for r in rows}) > 1
     rests = sorted({case_point(r)[1:] for r in rows}, key=lambda rest: [v for _, v in rest])
     out: dict[str, dict[str, Any]] = {}
     for run in _runs(rows):
@@ -228,7 +228,7 @@ def fmt_spread(agg: Agg) -> str:
 
 
 def _run(row: Row) -> Run:
-    return (row["algorithm"], row["params"]["variant"], row["scheme"])
+    return (row.algorithm, row.params["variant"], row.scheme)
 
 
 def _family(row: Row) -> tuple[Point, Run]:

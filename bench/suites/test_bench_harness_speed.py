@@ -62,7 +62,7 @@ def test_bench_harness_overhead_per_case(benchmark, tmp_path, where: str) -> Non
         workers = slots(executor)
     if benchmark.disabled:  # --benchmark-disable (the CI smoke run): the sweeps ran, untimed
         return
-    solve_s = sum(r["time_total_s"] for r in stored)
+    solve_s = sum(r.time_total_s for r in stored)
     wall_s = benchmark.stats.stats.mean
     benchmark.extra_info.update(
         executor=where,
