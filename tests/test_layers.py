@@ -1,8 +1,9 @@
 """The import layers of skycache, checked on the source tree (AST, no imports executed).
 
-ground (scenario, solution, evaluation, errors, ...) <- kernels <- ga / bcd / drl <- the solver
-registry <- bench <- cli. A module may import its own layer and the layers below it; the solver
-packages are peers and never import each other; the CLI is the only roof. Lazy imports inside
+ground (scenario, solution, evaluation, errors, ...) <- kernels <- ga / bcd / drl / nlp <- the solver
+registry <- bench.harness <- bench.report / bench.studies <- bench.suites <- cli. A module may import its
+own layer and the layers below it; the solver packages are peers and never import each other, nor do
+the report and the studies; the CLI is the only roof. Lazy imports inside
 functions and module names written as strings (``importlib.import_module("skycache.ga.cli")``) count.
 """
 
@@ -28,11 +29,14 @@ LAYERS = (
     ("kernels", ("skycache.kernels",)),
     ("solvers", ("skycache.ga", "skycache.bcd", "skycache.drl", "skycache.nlp")),
     ("registry", ("skycache.solvers", "skycache.portfolio")),
-    ("bench", ("skycache.bench",)),
+    ("harness", ("skycache.bench", "skycache.bench.harness")),
+    ("bench jobs", ("skycache.bench.report", "skycache.bench.studies")),
+    ("suites", ("skycache.bench.suites",)),
     ("cli", ("skycache.cli", "skycache.__main__")),
 )
-"""Bottom to top; a module belongs to the layer of its longest matching prefix."""
-PEERS = "solvers"
+"""Bottom to top; a module belongs to the layer of its longest matching prefix (docs/layout.md)."""
+PEERS = ("solvers", "bench jobs")
+"""Layers whose packages never import each other."""
 MODULE_STRING = re.compile(r"skycache(\.[A-Za-z_]\w*)+")
 
 
@@ -86,7 +90,7 @@ def violations(root: Path) -> list[str]:
             for line, target in imported_modules(path, module):
                 there, other = layer_of(target)
                 upward = there > here
-                sideways = there == here and LAYERS[here][0] == PEERS and other != own
+                sideways = there == here and LAYERS[here][0] in PEERS and other != own
                 if upward or sideways:
                     out.append(
                         f"{path.relative_to(root)}:{line}: {module} ({LAYERS[here][0]}) imports "
@@ -110,6 +114,7 @@ def _tree(tmp_path: Path, files: dict[str, str]) -> Path:
         (tmp_path / folder).mkdir()
         (tmp_path / folder / "__init__.py").write_text("")
     for name, text in files.items():
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / name).write_text(text)
     return tmp_path
 
@@ -149,3 +154,26 @@ def test_solver_peers_lazy_strings_and_relative_imports_are_checked(tmp_path):
     ]
     assert "imports skycache.drl.agent (solvers)" in found[0]
     assert "imports skycache.bcd.solver (solvers)" in found[2]
+
+
+def test_the_bench_jobs_are_layered_harness_report_and_studies_suites(tmp_path):
+    root = _tree(
+        tmp_path,
+        {
+            "bench/harness/store.py": "from skycache.bench.report.table import Table\n",
+            "bench/report/document.py": "from skycache.bench.studies import bandwidth\n"
+            "from skycache.bench.harness.store import Row\n",
+            "bench/studies/gpu_measure.py": "from skycache.bench.harness.measured_on import extra_info\n",
+            "bench/suites/test_bench_ga.py": "from skycache.bench.studies.authors_ga import SCRIPT\n",
+            "bench/report/cells.py": "import skycache.bench.suites.test_bench_ga\n",
+        },
+    )
+    found = violations(root)
+    assert [f.split(":")[0] for f in found] == [
+        "bench/harness/store.py",
+        "bench/report/cells.py",
+        "bench/report/document.py",
+    ]
+    assert "(harness) imports skycache.bench.report.table.Table (bench jobs)" in found[0]
+    assert "(bench jobs) imports skycache.bench.suites.test_bench_ga (suites)" in found[1]
+    assert "(bench jobs) imports skycache.bench.studies.bandwidth (bench jobs)" in found[2]
