@@ -88,8 +88,9 @@ def distances(q: wp.vec3, Ws: wp.vec3, Wd: wp.vec3) -> wp.vec2:
 
 @wp.func
 def path_gain(d2: float, alpha: float) -> float:
-    """``d^-alpha = exp(-alpha/2 log d^2)`` from the squared distance (linear domain)."""
-    return wp.exp(-0.5 * alpha * wp.log(d2))
+    """``d^-alpha = (d^2)^(-alpha/2)`` from the squared distance: one ``powf`` (libm's, within an ulp), where
+    ``exp(-alpha/2 ln d^2)`` took two calls and two roundings (2.5 % of a GA generation's CPU time)."""
+    return wp.pow(d2, -0.5 * alpha)
 
 
 @wp.func
