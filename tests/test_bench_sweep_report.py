@@ -1,4 +1,4 @@
-"""``skycache report`` on a user's sweep (bench/report/sweeps.py): a section per stored experiment that is
+"""``skycache report`` on a user's sweep (bench/report/user_sweeps.py): a section per stored experiment that is
 not the paper's, its tables' cells equal to the stored throughputs and times (mean ± std over seeds of
 the better of each cold case and its warm cases, marked where a warm case won), a PNG per panel of one
 or two axes, ``results.json`` holding its cases and tables, ``--experiment``.
@@ -19,8 +19,8 @@ from skycache.bench.harness.runner import run_experiment
 from skycache.bench.harness.store import ResultStore
 from skycache.bench.harness.sweep_file import load_sweep
 from skycache.bench.report.cells import WARM_MARK, WARM_NOTE
-from skycache.bench.report.sweeps import case_point
 from skycache.bench.report.table import INFEASIBLE_MARK, NOT_RUN
+from skycache.bench.report.user_sweeps import case_point
 from skycache.cli import main
 
 SWEEP = """

@@ -15,8 +15,8 @@ from skycache.bench.harness.warm_start import from_warm, harness_rows, orphan_wa
 from skycache.bench.report.cells import WARM_MARK, WARM_NOTE, Cells, fmt_thr
 from skycache.bench.report.figure_series import figure_series, series_table
 from skycache.bench.report.runtime_tables import gpu_table
-from skycache.bench.report.sweeps import sweep_section
 from skycache.bench.report.table import INFEASIBLE_MARK
+from skycache.bench.report.user_sweeps import sweep_section
 
 PANELS = {"fig_cache": ("figures", "c_r"), "by-S": ("mine", "S_Mbit"), "table_gpu": ("gpu-table", "T")}
 

@@ -7,7 +7,7 @@ are marked and carry no paper numbers. The tables come from :mod:`~skycache.benc
 :mod:`~skycache.bench.report.algorithm_tables` and :mod:`~skycache.bench.report.figure_series`, the consistency
 checks (where the feasible set grows, the best result must not drop) from :mod:`~skycache.bench.report.consistency`.
 Every other stored experiment (a user's sweep file) gets a section of its own from
-:mod:`~skycache.bench.report.sweeps`; the machine, consistency, infeasible and failed-case sections
+:mod:`~skycache.bench.report.user_sweeps`; the machine, consistency, infeasible and failed-case sections
 and ``results.json`` cover every reported experiment.
 """
 
@@ -40,8 +40,8 @@ from skycache.bench.report.figure_series import figure_series, runtime_series, s
 from skycache.bench.report.plots import plot_series
 from skycache.bench.report.quality import quality_json, quality_section
 from skycache.bench.report.runtime_tables import gpu_table, uav_table
-from skycache.bench.report.sweeps import sweep_section
 from skycache.bench.report.table import Table
+from skycache.bench.report.user_sweeps import sweep_section
 from skycache.errors import SkycacheError
 from skycache.kernels.numpy_backend import evaluate
 from skycache.paths import check_input_file, check_output_dir, read_text

@@ -329,8 +329,8 @@ def _targets(args: argparse.Namespace, sweep) -> list[tuple[str, str]]:
 
 def _dry_run(args: argparse.Namespace, plans: list, cases: dict) -> int:
     """Print the cases of every sweep, which are stored, and the estimate; write nothing."""
-    from skycache.bench.harness.dry_run import plan_lines, stored_timings
     from skycache.bench.harness.fingerprint import source_fingerprint
+    from skycache.bench.harness.preview import plan_lines, stored_timings
     from skycache.bench.harness.store import ResultStore
     from skycache.bench.harness.warm_start import warm_enabled
 
