@@ -44,7 +44,7 @@ from skycache.bench.report.table import (
 )
 
 ALGORITHMS = ("drl", "bcd", "ga")
-SOLVERS = (
+SIDE_BY_SIDE = (
     ("bcd", "paper", "BCD (paper)"),
     ("bcd", "default", "BCD"),
     ("ga", "paper", "GA (paper)"),
@@ -142,16 +142,16 @@ def _algorithm_table(rows: list[Row], quick: bool) -> list[Table]:
 
 
 def _solvers_table(rows: list[Row], quick: bool) -> Table:
-    """Every solver of :data:`SOLVERS` per T: the published number of its algorithm, ours (mean ± std
+    """Every solver of :data:`SIDE_BY_SIDE` per T: the published number of its algorithm, ours (mean ± std
     over seeds), the time and the gap to the bound; "—" where a solver has no case."""
-    families = [(a, v) for a, v, _ in SOLVERS]
+    families = [(a, v) for a, v, _ in SIDE_BY_SIDE]
     cells = Cells([r for r in rows if (r.algorithm, cold_variant(r)) in families], _family)
     bounded = any(case_bound(r) is not None for r in rows)
     records, data = [], []
     for T in sorted({case_x(r) for r in rows}):
         for combo in cells.combinations(T, families):
             ours = {}
-            for algorithm, variant, name in SOLVERS:
+            for algorithm, variant, name in SIDE_BY_SIDE:
                 agg = cells.get((algorithm, variant), T, combo)
                 paper_thr, paper_time = _paper(algorithm, T)
                 records.append(

@@ -13,7 +13,8 @@ from skycache.bench.harness.store import Row
 from skycache.bench.report.cells import Agg, Cells, by_mode, cell, fmt_thr, target
 from skycache.bench.report.table import MISSING, Table, fmt, fmt_s, fmt_x, paper_columns, ratio
 
-SOLVERS = {"bcd": "BCD", "ga": "GA"}
+TIMED_SOLVERS = {"bcd": "BCD", "ga": "GA"}
+"""The solvers of the paper's running-time tables, by the name the tables give them."""
 TableBuilder = Callable[[list[Row], str, bool], Table]
 
 
@@ -32,7 +33,7 @@ def _per_solver(rows: list[Row], build: TableBuilder) -> list[Table]:
     return [
         build(part, algo, quick)
         for quick, part in by_mode(rows)
-        for algo in SOLVERS
+        for algo in TIMED_SOLVERS
         if any(r.algorithm == algo for r in part)
     ]
 
@@ -86,7 +87,7 @@ def _gpu_table(rows: list[Row], algo: str, quick: bool) -> Table:
                     "ours": {t: (a.to_json() if a else None) for t, a in aggs.items()},
                 }
             )
-    name = SOLVERS[algo]
+    name = TIMED_SOLVERS[algo]
     where = "ours ran on the devices named in the columns."
     paper_machines = f"The paper ran {name} on an AMD Ryzen 7 4800H (w/o GPU) and an RTX 4090 (with GPU); "
     notes = [
@@ -155,7 +156,7 @@ def _uav_table(rows: list[Row], algo: str, quick: bool) -> Table:
     ]
     Ts = sorted({r.scenario["T"] for r in mine})
     return Table.from_records(
-        f"{SOLVERS[algo]}: running time vs number of UAVs (T = {', '.join(f'{T:g}' for T in Ts)} s)",
+        f"{TIMED_SOLVERS[algo]}: running time vs number of UAVs (T = {', '.join(f'{T:g}' for T in Ts)} s)",
         records,
         data,
         notes + cells.note(),

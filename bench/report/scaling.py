@@ -31,7 +31,8 @@ from skycache.bench.report.table import MISSING, Table, fmt, fmt_s
 EXPERIMENT = "scaling"
 T_PANEL = "scaling_T"
 """The panel whose cases differ only in N (M = 2): the one the exponent is fitted on."""
-SOLVERS = ("nlp", "bcd", "ga", "best")
+SOLVER_ORDER = ("nlp", "bcd", "ga", "best")
+"""The order of the solvers in the scaling table and plot (any other after them)."""
 
 
 @dataclass
@@ -84,7 +85,7 @@ def scaling_section(rows: list[Row], out: Path, quick: bool = False) -> ScalingS
     cases.sort(
         key=lambda c: (
             c["panel"],
-            SOLVERS.index(c["algorithm"]) if c["algorithm"] in SOLVERS else 9,
+            SOLVER_ORDER.index(c["algorithm"]) if c["algorithm"] in SOLVER_ORDER else 9,
             c["M"],
             c["N"],
         )
@@ -117,7 +118,7 @@ def scaling_section(rows: list[Row], out: Path, quick: bool = False) -> ScalingS
     ]
     section.tables.append(Table.from_records("Scaling: every case", records, cases, notes, quick))
     fits = {}
-    for solver in SOLVERS:
+    for solver in SOLVER_ORDER:
         mine = [c for c in cases if c["panel"] == T_PANEL and c["algorithm"] == solver]
         fits[solver] = {
             "time": fit_exponent([c["N"] for c in mine], [c["time_s"] for c in mine]),
