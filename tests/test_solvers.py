@@ -356,3 +356,20 @@ def test_editing_one_backends_code_marks_only_that_backends_results_stale(tmp_pa
         assert {pair for pair in pairs if now[pair] != original[pair]} == stale, f"{package}/{file}"
         path.write_text(before)
     assert digests() == original
+
+
+# ---------------------------------------------------------------- capabilities of a registry entry
+def test_an_entry_says_its_backends_devices_preflight_and_artifacts(monkeypatch):
+    from skycache.ga import limits
+    from skycache.ga.config import GAConfig
+
+    nlp, ga, drl, bcd = (get_solver(n) for n in ("nlp", "ga", "drl", "bcd"))
+    assert (nlp.backends, nlp.devices) == (("numpy",), ("cpu",))
+    assert set(ga.backends) == {"numpy", "warp", "taichi"} and set(ga.devices) == {"cpu", "cuda"}
+    assert drl.model_file(drl_config.DRLConfig(agent="sb3")) == "drl_model.zip"
+    assert drl.model_file(drl_config.DRLConfig()) == "drl_model.pt" and bcd.model_file(None) is None
+    scheme = make_scheme(Scenario.preset("reference"), "com")
+    monkeypatch.setattr(limits, "available_memory", lambda: 2**20)  # 1 MiB free: any GA batch is refused
+    with pytest.raises(ConfigError, match=r"^GA option population = 100: B = 2 populations x I = 100"):
+        ga.check_before_launch(scheme, GAConfig(population=100))
+    bcd.check_before_launch(scheme, None)  # no pre-flight check: nothing to refuse
