@@ -147,21 +147,35 @@ def box_margin_at(q: vec3, m: tb.Model) -> ti.f32:
     return tb.box_margin(q, q, m.lo, m.hi)
 
 
+MarginsPair = ti.types.struct(a=tb.Margins, b=tb.Margins)
+"""The :data:`kernels.taichi_backend.Margins` of two rows walked together (:func:`serial_margins`)."""
+
+
 @ti.func
-def serial_margins(pool: tmpl, row: ti.i32, N: ti.i32, c: Population) -> tb.Margins:
-    """The margins of pool row ``row`` (decoded as :func:`ga.encoding.decode`, float32) by one lane walking
-    its slots (the CPU path): :func:`kernels.taichi_backend.row_add` per slot, the fitness kernel's arithmetic."""
+def serial_margins(pool: tmpl, row_a: ti.i32, row_b: ti.i32, N: ti.i32, c: Population) -> MarginsPair:
+    """The margins of pool rows ``row_a`` and ``row_b`` (decoded as :func:`ga.encoding.decode`, float32) by one
+    lane walking their slots side by side (the CPU path): :func:`kernels.taichi_backend.row_add` per row and
+    slot, the fitness kernel's arithmetic. A slot's chain of libm calls is long and its rows are independent:
+    two rows in one loop give the core a second chain to overlap (4-6 % less CPU per generation than one;
+    four rows gained nothing more, docs/kernels.md)."""
     W = N - 1
-    acc = tb.row_start(c.m, c.qI)
-    q_prev = c.qI
+    acc_a = tb.row_start(c.m, c.qI)
+    acc_b = tb.row_start(c.m, c.qI)
+    qa_prev = c.qI
+    qb_prev = c.qI
     for n in range(N):
-        q = c.qF
+        qa = c.qF
+        qb = c.qF
         if n < W:
-            q = decoded_point(pool, row, n, W, c)
-        radio = decoded_radio(pool, row, n, N, c)
-        acc = tb.row_add(acc, c.m, n, q_prev, q, radio[0], radio[1], radio[2])
-        q_prev = q
-    return tb.row_margins(acc, c.m, c.qI, c.qF)
+            qa = decoded_point(pool, row_a, n, W, c)
+            qb = decoded_point(pool, row_b, n, W, c)
+        ra = decoded_radio(pool, row_a, n, N, c)
+        rb = decoded_radio(pool, row_b, n, N, c)
+        acc_a = tb.row_add(acc_a, c.m, n, qa_prev, qa, ra[0], ra[1], ra[2])
+        acc_b = tb.row_add(acc_b, c.m, n, qb_prev, qb, rb[0], rb[1], rb[2])
+        qa_prev = qa
+        qb_prev = qb
+    return MarginsPair(a=tb.row_margins(acc_a, c.m, c.qI, c.qF), b=tb.row_margins(acc_b, c.m, c.qI, c.qF))
 
 
 @ti.func
@@ -399,8 +413,12 @@ def rate_offspring(
     """The fitness (paper) or ranking key (``key``: sep-CMA-ES) of the I rows ``s_free`` into ``s_fit[b, I:]``:
     one lane row by row, or per chunk of rows lanes over (row, slot) into ``slots``, then lanes over rows."""
     if ti.static(lanes == 1):
-        for i in range(I):
-            s_fit[b, I + i] = row_value(serial_margins(pool, base + s_free[b, i], N, c), c.m, key)
+        for i2 in range((I + 1) // 2):  # rows 2 i2 and 2 i2 + 1 (the last one twice when I is odd)
+            ia = 2 * i2
+            ib = ti.min(ia + 1, I - 1)
+            g = serial_margins(pool, base + s_free[b, ia], base + s_free[b, ib], N, c)
+            s_fit[b, I + ia] = row_value(g.a, c.m, key)
+            s_fit[b, I + ib] = row_value(g.b, c.m, key)
     else:
         for ch in range(-(-I // chunk)):
             c0 = ch * chunk

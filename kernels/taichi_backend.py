@@ -94,8 +94,9 @@ def distances(q: vec3, Ws: vec3, Wd: vec3) -> vec2:
 
 @ti.func
 def path_gain(d2: ti.f32, alpha: ti.f32) -> ti.f32:
-    """``d^-alpha = exp(-alpha/2 log d^2)`` from the squared distance (linear domain)."""
-    return ti.exp(-0.5 * alpha * ti.log(d2))
+    """``d^-alpha = (d^2)^(-alpha/2)`` from the squared distance: one ``pow`` (no square root, and one libm
+    call where ``exp(-alpha/2 log d^2)`` made two)."""
+    return ti.pow(d2, -0.5 * alpha)
 
 
 @ti.func
@@ -269,9 +270,9 @@ Slot = ti.types.struct(D=ti.f32, Ru=ti.f32, Rd=ti.f32, E_fly=ti.f32, E_tx=ti.f32
 @ti.func
 def slot(m: Model, q_prev: vec3, q: vec3, tau: ti.f32, Pu: ti.f32, Ps: ti.f32) -> Slot:
     """The slot from waypoint ``q_prev`` to ``q`` with ``(tau, Pu, Ps)``: ``D``, ``Ru`` (21), ``Rd`` (22),
-    ``E_fly`` (9) (scaled as ``m.fly``), ``E_tx`` and ``E_h`` (7). Transcendentals: a log and an exp per
-    path gain (``d^-alpha`` from the squared distance, no sqrt), a log per rate, and the three square
-    roots of D and the induced power; the slot's loads and the row's constants stay in registers."""
+    ``E_fly`` (9) (scaled as ``m.fly``), ``E_tx`` and ``E_h`` (7). Transcendentals: a ``pow`` per path gain
+    (from the squared distance, no square root), a log per rate, and the three square roots of D and the
+    induced power; the row's constants come from ``m``, read once per row."""
     d2 = distances(q, m.Ws, m.Wd)
     g_su = path_gain(d2[0], m.alpha)
     g_du = path_gain(d2[1], m.alpha)
