@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import functools
+import os
+import sys
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -55,6 +57,9 @@ class NLPConfig:
     mu_init : float                IPOPT's initial barrier parameter, in (0, 1]: small keeps the iterates
                                    near the (informed) start; IPOPT's own default 0.1 re-centres them
                                    (docs/nlp.md, "The barrier's start")
+    workers : int | None           processes that solve UAVs side by side (forked from this one; each
+                                   UAV's starts run in order in one process, so the result is the same
+                                   for any value); None = ``min(M, cores)``, 1 = all in this process
     """
 
     kinds: tuple[str, ...] = ("line", "hover", "two-phase", "initial")
@@ -74,6 +79,7 @@ class NLPConfig:
     stall_rtol: float = 1e-6
     formulation: str = "banded"
     mu_init: float = 1e-3
+    workers: int | None = None
 
     def __post_init__(self) -> None:
         def put(name: str, value) -> None:
@@ -106,6 +112,17 @@ class NLPConfig:
         if not isinstance(self.formulation, str) or self.formulation not in FORMULATIONS:
             raise refuse("formulation", self.formulation, f"must be one of {', '.join(FORMULATIONS)}")
         put("mu_init", number("mu_init", self.mu_init, 0.0, 1.0, open_low=True))
+        if self.workers is not None:
+            put("workers", integer("workers", self.workers, 1, hint=" or None (one per core)"))
+
+    def n_workers(self, uavs: int) -> int:
+        """Processes for ``uavs`` UAVs: ``workers`` (default the cores), never above ``uavs``; 1 where
+        processes cannot be forked (only Linux forks here: elsewhere the default start method is not
+        fork, and a spawned worker would rebuild every solver)."""
+        if not sys.platform.startswith("linux"):
+            return 1
+        workers = self.workers if self.workers is not None else os.cpu_count() or 1
+        return max(1, min(uavs, workers))
 
     def to_dict(self) -> dict:
         """JSON-ready settings."""

@@ -6,8 +6,8 @@ Units inside the NLP are scaled to O(1): powers in mW, energies in mJ, data in M
 
 Two formulations (:data:`FORMULATIONS`) with the same feasible set and optimum:
 
-- ``banded`` (the default): decision vector ``x = [q (N+1, 3) row by row, tau (N), Pu (N) [mW],
-  Ps (N) [mW], e (N) [mJ]]`` with the battery state ``e_n = e_{n-1} + E_h,n - E_tx,n - s E_fly,n``
+- ``banded`` (the default): decision vector ``x = [q (N+1, 3) row by row [Q_UNIT], tau (N), Pu (N)
+  [mW], Ps (N) [mW], e (N) [E_UNIT]]`` (:data:`Q_UNIT`, :data:`E_UNIT`) with the battery state ``e_n = e_{n-1} + E_h,n - E_tx,n - s E_fly,n``
   (``e_0 = E0``) and (29d) as the bound ``e_n >= 0``; every energy row touches slot n and the
   state before it only, so the constraint Jacobian and IPOPT's KKT matrix are banded (plus the
   two dense rows (29b), (29c)) and a sparse factorisation costs O(N);
@@ -50,6 +50,12 @@ HOVER_EPS = 1e-4
 """Smoothing length [m] of the parasitic flight term at a hover (module docstring)."""
 MW, MJ, MBIT = 1e3, 1e3, 1e-6
 """Scale factors into the NLP's units: W -> mW, J -> mJ, bit -> Mbit."""
+Q_UNIT, E_UNIT = 0.125, 16.0
+"""Units of the decision vector's waypoints [m] and battery states [mJ]: ``x`` holds ``q / Q_UNIT`` and
+``e / E_UNIT`` (powers of two, so packing and unpacking are exact). IPOPT regularises an indefinite
+Hessian by adding a multiple of the identity in ``x``'s units; in these units it damps the waypoint
+steps less and IPOPT takes 35-65 % fewer iterations per start at N = 100-400 than in metres and mJ
+(docs/nlp.md, "Units of the decision vector")."""
 PARAMS = (
     "dt",
     "B",
@@ -133,6 +139,13 @@ class Layout:
         return out
 
     @property
+    def scale(self) -> np.ndarray:
+        """Per entry of ``x``, the physical value of one unit: ``Q_UNIT`` for q, ``E_UNIT`` for e, else 1."""
+        s = np.ones(self.n_x)
+        s[self.q], s[self.e] = Q_UNIT, E_UNIT
+        return s
+
+    @property
     def n_g(self) -> int:
         """Length of the constraint vector."""
         return 3 * self.N + 2
@@ -146,17 +159,16 @@ class Layout:
         are those the point implies (:func:`battery_function`), so the energy rows hold exactly.
         """
         core = np.concatenate([np.ravel(q), tau, np.asarray(Pu) * MW, np.asarray(Ps) * MW])
-        if self.form == "cumulative":
-            return core
-        if p is None:
-            raise ValueError("Layout.pack of the banded formulation needs the parameter vector p")
-        e = np.asarray(battery_function(self.N)(core, p)).ravel()
-        return np.concatenate([core, e])
+        if self.form == "banded":
+            if p is None:
+                raise ValueError("Layout.pack of the banded formulation needs the parameter vector p")
+            core = np.concatenate([core, np.asarray(battery_function(self.N)(core, p)).ravel()])
+        return core / self.scale
 
     def unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Decision vector -> ``q (N+1, 3)`` [m], ``tau, Pu, Ps (N,)`` ([W])."""
-        x = np.asarray(x, dtype=float).ravel()
-        return (x[self.q].reshape(self.N + 1, 3).copy(), x[self.tau].copy(), x[self.Pu] / MW, x[self.Ps] / MW)
+        x = np.asarray(x, dtype=float).ravel() * self.scale
+        return (x[self.q].reshape(self.N + 1, 3), x[self.tau], x[self.Pu] / MW, x[self.Ps] / MW)
 
 
 def parameter_values(sc: Scenario) -> np.ndarray:
@@ -228,10 +240,11 @@ def _p1_expressions(N: int, form: str = "banded") -> tuple[ca.SX, ca.SX, ca.SX, 
     lay = Layout(N, form)
     x = ca.SX.sym("x", lay.n_x)
     p = ca.SX.sym("p", len(PARAMS))
-    t = _slot_terms(N, x[: lay.n_core], p)
+    physical = x * ca.DM(lay.scale)  # [q (m), tau, Pu, Ps (mW), e (mJ)]
+    t = _slot_terms(N, physical[: lay.n_core], p)
     F, U = ca.sum1(t["Rd"]), ca.sum1(t["Ru"])
     if form == "banded":
-        e = x[lay.e]
+        e = physical[lay.e]
         energy = e - ca.vertcat(t["E0"], e[:-1]) - t["net"]  # (29d): e_n = e_{n-1} + net_n
     else:
         energy = -ca.cumsum(t["net"])
@@ -324,4 +337,4 @@ def bounds(
     ubg[G["29b"]] = sc.c_r * sc.S * MBIT * (1.0 - margin) - margin
     lbg[G["29c"]] = sc.S * MBIT * (1.0 + margin) + margin
     ubg[G["power"]] = sc.P_max * MW * (1.0 - margin)
-    return {"lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+    return {"lbx": lbx / lay.scale, "ubx": ubx / lay.scale, "lbg": lbg, "ubg": ubg}

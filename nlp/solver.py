@@ -8,8 +8,15 @@ number in the result is the float64 reference's.
 
 from __future__ import annotations
 
+import contextlib
+import multiprocessing as mp
+import os
+import queue
+import signal
+import threading
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
 import numpy as np
 
@@ -220,6 +227,14 @@ def run_starts(
         if progress is not None:
             progress(min(done[0], total), total, float(best.sum()))
 
+    workers = config.n_workers(M)
+    if workers > 1 and not interrupted():
+        outcomes = _parallel(problems, plan, config, on_start, workers)
+        for m, outcome in enumerate(outcomes):
+            if outcome.best is None:
+                outcome.best = unstarted(problems[m], plan[m], initial, m)
+                outcome.history = [outcome.best.F if outcome.best.feasible else 0.0]
+        return outcomes
     outcomes = []
     for m, problem in enumerate(problems):
         deadline = None
@@ -233,6 +248,140 @@ def run_starts(
         outcomes.append(outcome)
         done[0] = sum(len(p) for p in plan[: m + 1])
     return outcomes
+
+
+_JOB: dict = {}
+"""What a forked worker of :func:`_parallel` solves: the parent's problems, plans and deadlines (set
+before the fork, inherited by the workers: CasADi's solvers cannot be pickled)."""
+_QUEUE: mp.Queue | None = None
+"""A worker's queue of progress reports ``(m, starts done, best F)`` to the parent (:func:`_init_worker`)."""
+_SLOT = 0
+"""A worker's index into the parent's slots of pids and handled SIGINTs (:func:`_init_worker`)."""
+
+
+def _parallel(
+    problems: list[UAVProblem],
+    plan: list[list[tuple[str, Point]]],
+    config: NLPConfig,
+    on_start: Callable[[int, int, float], None],
+    workers: int,
+) -> list[UAVOutcome]:
+    """:func:`solve_uav` of every UAV in ``workers`` forked processes, each UAV's starts in order in one
+    of them (the same outcome as in this process), progress relayed through a queue.
+
+    Time budget: the UAVs run in rounds of ``workers``; a round-``r`` UAV takes no new start after
+    ``(r + 1) / rounds`` of the budget. Ctrl-C: the workers run in their own process group (a
+    terminal's Ctrl-C reaches this process only) and this process forwards each SIGINT to every
+    worker once the worker has handled the one before (two signals pending at once would arrive as
+    one), so a worker stops after its IPOPT solve in flight and a second SIGINT ends that solve at its
+    iterate, as in one process; a UAV not yet begun is not begun. The first SIGINT is also handed to
+    the handler in place (the solve's deferral, which writes its notice), a later one is not (it would
+    unwind this process while the workers finish).
+    """
+    t0 = time.perf_counter()
+    M, rounds = len(problems), -(-len(problems) // workers)
+    deadlines = [
+        None if config.time_budget_s is None else t0 + config.time_budget_s * (m // workers + 1) / rounds
+        for m in range(M)
+    ]
+    ctx = mp.get_context("fork")
+    q = ctx.Queue()
+    slots = ctx.RawArray("l", 2 * workers)  # per worker: its pid, the SIGINTs it has handled
+    taken = ctx.Value("i", 0)
+    stop = ctx.Event()
+    _JOB.update(problems=problems, plan=plan, deadlines=deadlines, slots=slots, stop=stop)
+    received: list[int] = []
+    sent = [0] * workers
+    previous = signal.getsignal(signal.SIGINT)
+    in_main = threading.current_thread() is threading.main_thread()
+    pool = ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(q, slots, taken)
+    )
+
+    def send() -> None:
+        for w in range(workers):
+            pid = slots[2 * w]
+            if pid and sent[w] < len(received) and slots[2 * w + 1] >= sent[w]:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGINT)
+                sent[w] += 1
+
+    def forward(signum: int, frame: object) -> None:
+        received.append(signum)
+        stop.set()
+        send()
+        if len(received) == 1 and callable(previous):
+            previous(signum, frame)
+
+    def relay() -> None:
+        while True:
+            try:
+                on_start(*q.get_nowait())
+            except queue.Empty:
+                return
+
+    forwarding = in_main and callable(previous) and previous is not signal.default_int_handler
+    try:
+        if forwarding:
+            signal.signal(signal.SIGINT, forward)
+        futures = [pool.submit(_uav_worker, m) for m in range(M)]
+        while not all(f.done() for f in futures):
+            wait(futures, timeout=0.05, return_when=FIRST_COMPLETED)
+            relay()
+            send()
+        outcomes = [f.result() for f in futures]
+        pool.shutdown()
+    except BaseException:
+        for process in list((pool._processes or {}).values()):
+            process.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    finally:
+        if forwarding:
+            signal.signal(signal.SIGINT, previous)
+        _JOB.clear()
+    relay()
+    return outcomes
+
+
+def _init_worker(q: mp.Queue, slots, taken) -> None:
+    """A worker of :func:`_parallel`: out of the terminal's process group, SIGINT ignored while idle,
+    its pid in a free slot of ``slots``."""
+    global _QUEUE, _SLOT
+    os.setpgrp()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    with taken.get_lock():
+        _SLOT = taken.value
+        taken.value += 1
+    slots[2 * _SLOT] = os.getpid()
+    _QUEUE = q
+
+
+def _uav_worker(m: int) -> UAVOutcome:
+    """UAV ``m``'s :func:`solve_uav` in a worker: the first SIGINT (or the parent's stop, for a UAV that
+    had not begun) stops it after the start in flight, a second one raises in IPOPT's callback (CasADi
+    ends that solve at its iterate). Each handled SIGINT is counted in the worker's slot."""
+    received: list[int] = []
+    slots, stop = _JOB["slots"], _JOB["stop"]
+
+    def record(signum: int, frame: object) -> None:
+        received.append(signum)
+        slots[2 * _SLOT + 1] += 1
+        if len(received) > 1:
+            raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, record)
+    try:
+        return solve_uav(
+            _JOB["problems"][m],
+            m,
+            _JOB["plan"][m],
+            _JOB["deadlines"][m],
+            lambda m, k, best_F: _QUEUE.put((m, k, best_F)),
+            lambda: bool(received) or stop.is_set(),
+        )
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def unstarted(problem: UAVProblem, starts: list[tuple[str, Point]], initial: Solution, m: int) -> Point:
@@ -295,10 +444,12 @@ def assemble(
                 "stopped": o.stopped,
                 "best_mbit": o.best.F * 1e-6,
                 "feasible": o.best.feasible,
+                "cpu_s": o.cpu_s,
             }
             for o in outcomes
         ],
         "starts_solved": [len(o.starts) for o in outcomes],
+        "workers": config.n_workers(sc.M),
     }
     return SolveResult(
         algorithm="nlp",

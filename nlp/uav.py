@@ -59,7 +59,8 @@ class Point:
 
 @dataclass
 class UAVOutcome:
-    """The result of :func:`solve_uav`: incumbent (None if Ctrl-C came before any start), per-start records and timings."""
+    """The result of :func:`solve_uav`: incumbent (None if Ctrl-C came before any start), per-start records
+    and timings (``cpu_s``: CPU seconds of the process that solved it, during the solve)."""
 
     m: int
     best: Point | None
@@ -69,6 +70,7 @@ class UAVOutcome:
     stopped: str = "completed"
     nlp_s: float = 0.0
     iterations: int = 0
+    cpu_s: float = 0.0
 
 
 class UAVProblem:
@@ -168,6 +170,7 @@ def solve_uav(
     ``interrupted()`` (Ctrl-C) is true before a start: then the loop stops there (``stopped`` =
     "interrupted") and, when no start was solved, ``best`` is None.
     """
+    cpu0 = time.process_time()
     cfg, sc = problem.config, problem.sc
     best: Point | None = None
     records: list[dict] = []
@@ -239,4 +242,5 @@ def solve_uav(
         stopped=stopped,
         nlp_s=nlp_s,
         iterations=iterations,
+        cpu_s=time.process_time() - cpu0,
     )

@@ -116,7 +116,7 @@ def _interrupted_result(run, sends_at: int):
 
 def test_the_nlp_stops_after_the_ipopt_solve_in_flight():
     sc = Scenario.preset("reference", T=10.0)
-    config = NLPConfig(kinds=("initial", "line", "random"), random_starts=40)
+    config = NLPConfig(kinds=("initial", "line", "random"), random_starts=40, workers=1)
     result, calls = _interrupted_result(
         lambda progress: solve_nlp(make_scheme(sc, "com"), config, progress=progress), 3
     )
@@ -130,6 +130,18 @@ def test_the_nlp_stops_after_the_ipopt_solve_in_flight():
     initial = Solution.initial(sc)
     for name in ("q", "tau", "Pu", "Ps"):
         np.testing.assert_array_equal(getattr(result.solution, name)[1], getattr(initial, name)[1])
+
+
+def test_the_nlp_workers_stop_after_their_ipopt_solves_in_flight():
+    sc = Scenario.preset("reference", T=10.0)
+    config = NLPConfig(kinds=("initial", "line", "random"), random_starts=40, workers=2)
+    result, _ = _interrupted_result(
+        lambda progress: solve_nlp(make_scheme(sc, "com"), config, progress=progress), 3
+    )
+    # both UAVs ran side by side: each stopped after the start in flight when the signal was forwarded
+    solved = result.info["starts_solved"]
+    assert result.info["workers"] == 2 and 3 <= sum(solved) < 2 * 43
+    assert [u["stopped"] for u in result.info["uav"]] == ["interrupted", "interrupted"]
 
 
 def test_bcd_stops_before_the_next_outer_iteration():
@@ -364,16 +376,20 @@ def _ipopt_iteration(line: str) -> bool:
     return len(fields) > 2 and fields[0].rstrip("r").isdigit() and int(fields[0].rstrip("r")) >= 1
 
 
-def test_a_second_sigint_within_an_ipopt_solve_ends_it_and_the_nlp_still_saves(tmp_path):
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_second_sigint_within_an_ipopt_solve_ends_it_and_the_nlp_still_saves(tmp_path, workers):
     out = tmp_path / "run"  # at T = 60 s one IPOPT solve takes seconds: both SIGINTs come within it
     argv = ["solve", "--algo", "nlp", "--set", "T=60", "--nlp-kinds", "initial", "--nlp-print-level", "5"]
-    child = Child([*argv, "--quiet", "--out", str(out)])
+    child = Child([*argv, "--nlp-workers", str(workers), "--quiet", "--out", str(out)])
     child.wait_for("IPOPT's first iteration of UAV 0", _ipopt_iteration)  # IPOPT's log goes to stderr
     child.interrupt_twice()  # CasADi catches the second in IPOPT's callback: the solve ends at its iterate
     summary = _saved_interrupted(child, out)
-    (record,) = summary["info"]["uav"][0]["starts"]
-    assert summary["info"]["starts_solved"] == [1, 0] and record["status"] == "NonIpopt_Exception_Thrown"
-    assert record["iterations"] < 3000
+    # with two workers UAV 1 ran beside UAV 0; IPOPT's log of the two comes in buffered chunks, so
+    # which of the two solves the second SIGINT cut short is left open
+    assert summary["info"]["starts_solved"] == [1, workers - 1]
+    records = [r for uav in summary["info"]["uav"] for r in uav["starts"]]
+    assert "NonIpopt_Exception_Thrown" in [r["status"] for r in records]
+    assert all(r["iterations"] < 3000 for r in records)
 
 
 SWEEP = """

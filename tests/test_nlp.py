@@ -3,6 +3,8 @@ incumbent rules (never below a start, the tau LP never lowers F), polish, option
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -77,7 +79,8 @@ def test_banded_rows_are_the_cumulative_rows_at_the_implied_battery_states(scena
     G = banded.g_slices()
     assert f_b[0] == f_c[0]
     np.testing.assert_allclose(g_b[G["energy"]], 0.0, atol=1e-9)
-    np.testing.assert_allclose(x[banded.e], E0 * MJ - g_c[G["energy"]], rtol=1e-12, atol=1e-9)
+    e = (x * banded.scale)[banded.e]  # the states in mJ
+    np.testing.assert_allclose(e, E0 * MJ - g_c[G["energy"]], rtol=1e-12, atol=1e-9)
     for name in ("speed", "29b", "29c", "power"):
         np.testing.assert_array_equal(g_b[G[name]], g_c[G[name]])
     for part, value in zip(banded.unpack(x), (q, tau, Pu, Ps)):
@@ -104,6 +107,20 @@ def test_banded_and_cumulative_formulations_share_their_optimum(preset, override
         assert info_again["objective_mbit"] == pytest.approx(info["objective_mbit"], rel=1e-6)
         assert point.judged(problems[form].sc).feasible and again.judged(problems[other].sc).feasible
         assert again.F == pytest.approx(point.F, rel=1e-6)
+
+
+@pytest.mark.parametrize("budget", [None, 60.0])
+def test_worker_processes_give_the_result_of_one_process(scenario, budget):
+    """UAVs solved side by side in forked workers give the same point, records and history as one
+    process, bit for bit (each UAV's starts run in order in one process), with and without a budget."""
+    scheme = make_scheme(scenario, "com")
+    one, two = (solve(scheme, dataclasses.replace(FAST, workers=w, time_budget_s=budget)) for w in (1, 2))
+    assert (one.info["workers"], two.info["workers"]) == (1, 2)
+    for name in ("q", "tau", "Pu", "Ps"):
+        np.testing.assert_array_equal(getattr(one.solution, name), getattr(two.solution, name))
+    np.testing.assert_array_equal(one.history, two.history)
+    assert one.iterations == two.iterations and one.info["starts_solved"] == two.info["starts_solved"]
+    assert [u["best_mbit"] for u in one.info["uav"]] == [u["best_mbit"] for u in two.info["uav"]]
 
 
 def test_solver_is_built_once_per_N(scenario):
@@ -241,6 +258,8 @@ def test_progress_reports_every_start(scenario):
         ({"mu_init": 0.0}, "mu_init"),
         ({"mu_init": 2.0}, "mu_init"),
         ({"mu_init": "small"}, "mu_init"),
+        ({"workers": 0}, "workers"),
+        ({"workers": 1.5}, "workers"),
     ],
 )
 def test_config_errors_name_the_option(kwargs, match):
@@ -362,19 +381,15 @@ def test_starts_stop_after_stall_starts_that_did_not_pay(scenario):
 def test_the_barrier_start_keeps_the_start_that_reaches_the_t40_optimum():
     """Reference preset, T = 40 s, UAV 1: IPOPT from the 15 %-dwell two-phase start with Pu = Pu_max
     reaches the stored 2026-12-15 optimum 331.2968 Mbit (reports/cpu-2026-12-15) with mu_init 1e-3,
-    the default; IPOPT's own mu_init 0.1 moves the iterates away from that start and ends in a lower
-    local optimum (docs/nlp.md, "The barrier's start")."""
+    the default (in metres and mJ IPOPT's own 0.1 lost it; in the decision vector's units of today
+    both reach it: docs/nlp.md, "The barrier's start" and "Units of the decision vector")."""
     scheme = make_scheme(Scenario.preset("reference", T=40.0), "com")
-    found = {}
-    for mu_init in (NLPConfig().mu_init, 0.1):
-        config = NLPConfig(kinds=("two-phase",), two_phase=1, powers=("pu-max",), mu_init=mu_init)
-        problem = UAVProblem(scheme, 0, config)
-        kind, start = start_points(scheme, 0, config, problem, [])[0]
-        point, _ = problem.repaired(problem.nlp(start)[0])
-        assert kind == "two-phase/pu-max" and point.feasible
-        found[mu_init] = point.F * 1e-6
-    assert found[NLPConfig().mu_init] >= 331.2968 * (1 - 1e-6)
-    assert found[0.1] < found[NLPConfig().mu_init] - 0.1
+    config = NLPConfig(kinds=("two-phase",), two_phase=1, powers=("pu-max",))
+    problem = UAVProblem(scheme, 0, config)
+    kind, start = start_points(scheme, 0, config, problem, [])[0]
+    point, _ = problem.repaired(problem.nlp(start)[0])
+    assert kind == "two-phase/pu-max" and point.feasible
+    assert point.F * 1e-6 >= 331.2968 * (1 - 1e-6)
 
 
 def test_the_start_families_take_turns_each_most_productive_path_first(scenario):
