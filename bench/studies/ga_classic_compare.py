@@ -28,6 +28,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 CLASSIC_COMMIT = "b564289"
 """The last commit with ``ga/warp_engine.py`` and ``ga/taichi_engine.py`` as classic engines."""
+PUBLIC_HOOKS = {"alloc": "allocate", "upload": "upload", "download": "download"}
+"""The device layer's array hooks the classic files call by their old private names (public since 0ca79a8)."""
 CLASSES = {"warp": "WarpEngine", "taichi": "TaichiEngine"}
 ROUNDS = 7
 """Timed rounds of ``run(100)`` per case (after one warm-up round)."""
@@ -53,6 +55,8 @@ def classic_engines(backends: list[str], folder: Path) -> dict[str, tuple[str, s
             capture_output=True,
             text=True,
         ).stdout
+        for old, new in PUBLIC_HOOKS.items():
+            text = text.replace(f"._{old}(", f".{new}(")
         (folder / f"classic_{stem}.py").write_text(text)
     import skycache.ga.device_engine as today
 
