@@ -14,6 +14,7 @@ block's threads share through the L1 cache.
 # no `from __future__ import annotations`: Taichi reads the annotations of ti.func/ti.kernel as objects
 
 import functools
+from typing import ClassVar
 
 import taichi as ti
 
@@ -996,6 +997,8 @@ class TaichiEngine(DeviceEngine):
 
     name = "taichi"
     backend_class = TaichiBackend
+    slot_terms: ClassVar[dict[str, int]] = {"paper": KEY_TERMS, "sep-cma": KEY_TERMS}
+    """Both operator sets' GPU row pass sums the 7 terms of :func:`decoded_terms`."""
 
     def allocate(self) -> None:
         """Every population's working state: parent rows and fitness, survivors, the per-slot terms (GPU)."""
