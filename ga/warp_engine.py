@@ -127,20 +127,34 @@ def decoded_radio(pool: wp.array2d(dtype=float), row: int, n: int, N: int, c: Po
 
 
 @wp.func
-def serial_margins(pool: wp.array2d(dtype=float), row: int, N: int, c: Population) -> wb.Margins:
-    """The margins of pool row ``row`` (decoded as :func:`ga.encoding.decode`, float32) by one lane walking
-    its slots (the CPU path): :func:`kernels.warp_backend.row_add` per slot, the fitness kernel's arithmetic."""
+def serial_values(
+    pool: wp.array2d(dtype=float), row_a: int, row_b: int, N: int, c: Population, deb: int
+) -> wp.vec2:
+    """:func:`row_value` of pool rows ``row_a`` and ``row_b`` (decoded as :func:`ga.encoding.decode`, float32)
+    by one lane walking their slots side by side (the CPU path): per row the fitness kernel's own walk
+    (:func:`kernels.warp_backend.row_add`, the same sums in slot order), two rows so that the core overlaps
+    their independent chains of libm calls."""
     W = N - 1
-    acc = wb.row_start(c.m, c.qI)
-    q_prev = c.qI
+    acc_a = wb.row_start(c.m, c.qI)
+    acc_b = wb.row_start(c.m, c.qI)
+    qa_prev = c.qI
+    qb_prev = c.qI
     for n in range(N):
-        q = c.qF
+        qa = c.qF
+        qb = c.qF
         if n < W:
-            q = decoded_point(pool, row, n, W, c)
-        radio = decoded_radio(pool, row, n, N, c)
-        acc = wb.row_add(acc, c.m, n, q_prev, q, radio[0], radio[1], radio[2])
-        q_prev = q
-    return wb.row_margins(acc, c.m, c.qI, c.qF)
+            qa = decoded_point(pool, row_a, n, W, c)
+            qb = decoded_point(pool, row_b, n, W, c)
+        ra = decoded_radio(pool, row_a, n, N, c)
+        rb = decoded_radio(pool, row_b, n, N, c)
+        acc_a = wb.row_add(acc_a, c.m, n, qa_prev, qa, ra[0], ra[1], ra[2])
+        acc_b = wb.row_add(acc_b, c.m, n, qb_prev, qb, rb[0], rb[1], rb[2])
+        qa_prev = qa
+        qb_prev = qb
+    return wp.vec2(
+        row_value(wb.row_margins(acc_a, c.m, c.qI, c.qF), c.m, deb),
+        row_value(wb.row_margins(acc_b, c.m, c.qI, c.qF), c.m, deb),
+    )
 
 
 @wp.func
@@ -244,11 +258,12 @@ def load_parents(
 def rate_serial(
     pool: wp.array2d(dtype=float), base: int, s_free: Any, s_fit: Any, I: int, N: int, c: Population, deb: int
 ):
-    """The I offspring's :func:`row_value` into ``s_fit[I:]`` by one lane, row by row (the CPU path)."""
-    for i in range(I):
-        wp.tile_scatter_masked(
-            s_fit, I + i, row_value(serial_margins(pool, base + s_free[i], N, c), c.m, deb), True
-        )
+    """The I offspring's :func:`row_value` into ``s_fit[I:]`` by one lane, two rows at a time (I is even;
+    the CPU path, :func:`serial_values`)."""
+    for k in range(I // 2):
+        v = serial_values(pool, base + s_free[2 * k], base + s_free[2 * k + 1], N, c, deb)
+        wp.tile_scatter_masked(s_fit, I + 2 * k, v[0], True)
+        wp.tile_scatter_masked(s_fit, I + 2 * k + 1, v[1], True)
 
 
 @wp.func
