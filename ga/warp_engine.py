@@ -849,12 +849,18 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
                 gc = wp.min(g, G - 1)
                 wp.tile_scatter_masked(sd, gc, sg * wp.sqrt(C[b, gc]), g < G)
             if wp.static(serial):
-                for i in range(I):
+                for i2 in range(I // 2):  # two samples side by side (I is even): two independent chains
+                    i = 2 * i2
                     st = wp.rand_init(seeds[b], gen * I + i)
+                    st1 = wp.rand_init(seeds[b], gen * I + i + 1)
                     row = base + s_free[i]
+                    row1 = base + s_free[i + 1]
                     for k2 in range(P):
                         g1 = wp.min(2 * k2 + 1, G - 1)
-                        sample_pair(pool, row, st, k2, mean[b, 2 * k2], mean[b, g1], sd, G, mask, turn)
+                        m0 = mean[b, 2 * k2]
+                        m1 = mean[b, g1]
+                        sample_pair(pool, row, st, k2, m0, m1, sd, G, mask, turn)
+                        sample_pair(pool, row1, st1, k2, m0, m1, sd, G, mask, turn)
             else:
                 for r in range(rounds_samples):
                     e = r * bd + lane
