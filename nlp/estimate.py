@@ -1,10 +1,10 @@
 """Cost model of the direct NLP: time and peak memory of a solve, estimated before it runs.
 
-Measured on the project's 2-core CPU (docs/nlp.md, "Where the time goes") for the ``banded``
-formulation: a start costs about ``ITERATIONS_PER_SLOT x N`` IPOPT iterations of about
-``SECONDS_PER_ITERATION_SLOT x N`` CPU seconds each (a banded KKT factorisation and the function
-evaluations are O(N) per iteration), so about ``c N^2`` per start; building the solver (CasADi's
-symbolic derivatives) costs about ``BUILD_SECONDS_PER_SLOT x N``. The ``cumulative`` formulation
+Measured on the project's 2-core CPU (docs/nlp.md, "Where the time goes" and "Units of the decision
+vector") for the ``banded`` formulation: a start costs about ``ITERATIONS_PER_START x sqrt(N)`` IPOPT
+iterations of about ``SECONDS_PER_ITERATION_SLOT x N`` CPU seconds each (a banded KKT factorisation
+and the function evaluations are O(N) per iteration), so about ``c N^1.5`` per start; building the
+solver (CasADi's symbolic derivatives) costs about ``BUILD_SECONDS_PER_SLOT x N``. The ``cumulative`` formulation
 factors a dense lower-triangular Jacobian: its per-iteration cost is taken as O(N^2).
 Memory: the Python process with CasADi loaded plus an O(N) KKT system (O(N^2) for ``cumulative``).
 The figures are CPU seconds of one core without other load; a loaded machine's wall time is
@@ -19,8 +19,9 @@ from skycache.nlp.config import NLPConfig
 from skycache.nlp.starts import generated_paths, start_powers
 from skycache.schemes import Scheme
 
-ITERATIONS_PER_SLOT = 2.3
-"""IPOPT iterations of one start per slot (measured 1.0-2.4 at N = 40..400 from two starts; the upper end)."""
+ITERATIONS_PER_START = 18.0
+"""IPOPT iterations of one start per square root of the slot count (whole solves, reference preset: 74,
+112, 248, 312 iterations per start at N = 40, 100, 200, 400, that is 11.7-17.5 sqrt(N); the upper end)."""
 SECONDS_PER_ITERATION = 2.5e-4
 SECONDS_PER_ITERATION_SLOT = 2.6e-5
 """CPU seconds of one IPOPT iteration, ``SECONDS_PER_ITERATION + SECONDS_PER_ITERATION_SLOT x N``
@@ -50,7 +51,7 @@ def start_seconds(N: int, formulation: str = "banded") -> float:
     per_iteration = SECONDS_PER_ITERATION + SECONDS_PER_ITERATION_SLOT * N
     if formulation == "cumulative":
         per_iteration *= max(1.0, N / 40.0)  # the dense triangle: O(N^2) per iteration
-    return ITERATIONS_PER_SLOT * N * per_iteration
+    return ITERATIONS_PER_START * N**0.5 * per_iteration
 
 
 def estimate(scheme: Scheme, config: NLPConfig | None = None, extra_starts: int = 0) -> Estimate:
