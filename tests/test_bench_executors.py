@@ -13,6 +13,7 @@ import pickle
 import signal
 import subprocess
 import sys
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -288,6 +289,31 @@ def test_any_concurrent_futures_executor_is_accepted(sweep, serial, tmp_path):
         rows[k].throughput_mbit == serial[k].throughput_mbit for k in rows
     )
     assert store.runs()[-1]["options"]["executor"] == "ThreadPoolExecutor"
+    store.close()
+
+
+def test_an_executor_runs_tasks_side_by_side(sweep, serial, tmp_path):
+    """The window fills: a second task starts while the first runs (the first waits for it to start;
+    a driver that ran one task at a time would fail the first after the guard's timeout)."""
+    second, lock, started = threading.Event(), threading.Lock(), []
+
+    def runner(task, progress=None):
+        with lock:
+            started.append(task)
+            if len(started) >= 2:
+                second.set()
+        if not second.wait(timeout=120):
+            raise RuntimeError("no second task started while the first ran")
+        return run_task(task, progress)
+
+    store = ResultStore(tmp_path / "r.sqlite")
+    with ThreadPoolExecutor(2) as pool:
+        log = run_experiment(
+            sweep, Options(algorithms=("ga",)), store, executor=pool, runner=runner, show_progress=False
+        )
+    rows = {r.case_key: r for r in store.rows()}
+    assert not log.failed and len(log.solved) == len(rows) == 4 and len(started) == 4
+    assert all(rows[k].throughput_mbit == serial[k].throughput_mbit for k in rows)
     store.close()
 
 

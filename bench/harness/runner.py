@@ -230,8 +230,8 @@ class _Driver:
                     continue
             else:
                 return
-            alone = not self.inflight
-            self.inflight[self._submit(task)] = (task, alone)
+            # only a retried suspect runs alone; a first task is joined by others up to the window
+            self.inflight[self._submit(task)] = (task, isolating)
             if self.executor is None:
                 return
 
