@@ -2,7 +2,8 @@
 
 :data:`BACKENDS` is the one table of backends: what each one is (module and class), the package it
 needs, the devices it runs on and the GA engine it has. :func:`check_target` is the one check of a
-(backend, device) pair, used by :func:`get_backend`, the GA's engine factory and the solver registry.
+(backend, device) pair, used by :func:`get_backend`, the GA's engine factory and the solver registry;
+:func:`check_names` its name check alone, for the solvers that only label a result with the pair.
 """
 
 from __future__ import annotations
@@ -78,6 +79,26 @@ PACKAGES: dict[str, tuple[str, str]] = {n: e.requires for n, e in BACKENDS.items
 """Backend name -> (import name, PyPI distribution) of the package it needs beyond numpy (from :data:`BACKENDS`)."""
 
 
+GPU_BACKENDS: tuple[str, ...] = tuple(n for n, e in BACKENDS.items() if "cuda" in e.devices)
+"""The backends that compute on CUDA too (those with a device GA engine), from :data:`BACKENDS`."""
+
+
+def check_names(name: str, device: str) -> BackendEntry:
+    """The entry of backend ``name`` after checking only that ``name`` and ``device`` are known names
+    (for a solver that uses the pair as a label of its result, as the NLP and BCD do).
+
+    Raises
+    ------
+    BackendUnavailableError
+        unknown name or device; the message lists the allowed ones.
+    """
+    if name not in BACKENDS:
+        raise BackendUnavailableError(f"unknown backend {name!r}; available backends: {', '.join(BACKENDS)}")
+    if device not in DEVICES:
+        raise BackendUnavailableError(f"unknown device {device!r}; allowed devices: {', '.join(DEVICES)}")
+    return BACKENDS[name]
+
+
 def check_target(name: str, device: str) -> BackendEntry:
     """The entry of backend ``name`` after checking that it is known and installed and computes on ``device``.
 
@@ -87,11 +108,7 @@ def check_target(name: str, device: str) -> BackendEntry:
         unknown name or device, a backend whose package is not installed, or a device it does not
         compute on; the message lists what is available.
     """
-    if name not in BACKENDS:
-        raise BackendUnavailableError(f"unknown backend {name!r}; available backends: {', '.join(BACKENDS)}")
-    if device not in DEVICES:
-        raise BackendUnavailableError(f"unknown device {device!r}; allowed devices: {', '.join(DEVICES)}")
-    entry = BACKENDS[name]
+    entry = check_names(name, device)
     if not entry.installed():
         raise BackendUnavailableError(
             f"backend {name!r} needs {entry.requires[1]}: pip install {entry.requires[1]}; "

@@ -21,10 +21,10 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 import numpy as np
 
 from skycache.arguments import require
-from skycache.errors import BackendUnavailableError, SolveInterrupted
+from skycache.errors import SolveInterrupted
 from skycache.interrupt import INTERRUPTED, deferred_interrupt
 from skycache.kernels.numpy_backend import evaluate_solution
-from skycache.kernels.registry import BACKENDS, DEVICES
+from skycache.kernels.registry import check_names
 from skycache.nlp.config import NLPConfig
 from skycache.nlp.starts import generated_paths, start_powers
 from skycache.nlp.uav import Point, UAVOutcome, UAVProblem, solve_uav
@@ -86,7 +86,7 @@ def solve(
     """
     t0 = time.perf_counter()
     config = checked_config(scheme, config)
-    check_backend(backend, device)
+    check_names(backend, device)  # the pair only labels the result here
     sc = scheme.scenario
     user = [
         require(s, Solution, f"starts[{i}]").check_matches(sc, f"start {i}") for i, s in enumerate(starts)
@@ -127,7 +127,7 @@ def polish(
     """
     t0 = time.perf_counter()
     config = checked_config(scheme, config)
-    check_backend(backend, device)
+    check_names(backend, device)  # the pair only labels the result here
     sc = scheme.scenario
     given = fixed_by_scheme(
         scheme, require(solution, Solution, "solution").check_matches(sc, "solution to polish")
@@ -160,16 +160,6 @@ def checked_config(scheme: Scheme, config: NLPConfig | None) -> NLPConfig:
     ``config`` an :class:`NLPConfig`: an :class:`~skycache.errors.ArgumentTypeError` naming the parameter."""
     require(scheme, Scheme, "scheme")
     return NLPConfig() if config is None else require(config, NLPConfig, "config")
-
-
-def check_backend(backend: str, device: str) -> None:
-    """Refuse an unknown backend or device name (the backend only labels the result here)."""
-    if backend not in BACKENDS:
-        raise BackendUnavailableError(
-            f"unknown backend {backend!r}; available backends: {', '.join(BACKENDS)}"
-        )
-    if device not in DEVICES:
-        raise BackendUnavailableError(f"unknown device {device!r}; allowed devices: {', '.join(DEVICES)}")
 
 
 def fixed_by_scheme(scheme: Scheme, sol: Solution) -> Solution:

@@ -13,9 +13,10 @@ from skycache import Scenario
 from skycache.ga.algorithm import ENGINES, make_engine, run_ga, run_ga_batch
 from skycache.ga.batch import build_batch
 from skycache.ga.config import GAConfig
+from skycache.kernels.registry import GPU_BACKENDS
 
 SMALL = Scenario.preset("reference", T=5.0, S=10e6)
-DEVICE_BACKENDS = ("warp", "taichi")
+DEVICE_BACKENDS = GPU_BACKENDS  # every backend with a device GA engine (kernels.registry)
 
 
 def engine(backend, device, seeds=(1,), I=20, sort=None):

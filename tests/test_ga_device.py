@@ -21,6 +21,7 @@ from skycache.ga.device_engine import DeviceEngine
 from skycache.ga.encoding import decode
 from skycache.ga.engine import Engine
 from skycache.kernels.numpy_backend import evaluate
+from skycache.kernels.registry import GPU_BACKENDS
 
 SMALL = Scenario.preset("reference", T=5.0, S=10e6)
 I = 20
@@ -30,7 +31,7 @@ CLEAR = 1e-3
 rounding and by the device engines' guard bands (ga.device_data: ~4e-6 of a bound of each right-hand side);
 box, bounds and end points hold by construction of the decoding."""
 PUSHED = ("speed", "energy", "29b", "29c")
-DEVICE_BACKENDS = ("warp", "taichi")
+DEVICE_BACKENDS = GPU_BACKENDS  # every backend with a device GA engine (kernels.registry)
 U32 = 0xFFFFFFFF
 
 

@@ -21,11 +21,12 @@ from skycache.ga.initialisation import GenomeFitness, initial_population
 from skycache.ga.operators_feasibility import ranking_key
 from skycache.ga.operators_random import rand_init, rand_pcg, sample_normals, unit
 from skycache.kernels.numpy_backend import evaluate
+from skycache.kernels.registry import GPU_BACKENDS
 
 SMALL = Scenario.preset("reference", T=5.0, S=10e6)
 RNG = np.random.default_rng(11)
 STRONG = [s for s in OPERATOR_SETS if s != "paper"]
-DEVICE_BACKENDS = ("warp", "taichi")
+DEVICE_BACKENDS = GPU_BACKENDS  # every backend with a device GA engine (kernels.registry)
 
 
 # ---------------------------------------------------------------------- configuration

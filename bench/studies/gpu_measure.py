@@ -61,10 +61,10 @@ from skycache.bench.studies.bandwidth import BYTES_PER_SLOT_EVAL, device_copy_ba
 from skycache.ga.algorithm import make_engine, run_ga, run_ga_batch
 from skycache.ga.batch import build_batch
 from skycache.ga.config import GAConfig
-from skycache.kernels.registry import BACKENDS as REGISTERED
+from skycache.kernels.registry import GPU_BACKENDS
 from skycache.provenance import machine_info
 
-BACKENDS = tuple(name for name, entry in REGISTERED.items() if "cuda" in entry.devices)
+BACKENDS = GPU_BACKENDS
 """The device backends (those the kernels registry runs on CUDA): Warp, Taichi."""
 OPERATOR_SETS = ("paper", "sep-cma")
 """The operator sets the device engines run (ga.device_engine)."""
