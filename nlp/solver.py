@@ -349,21 +349,24 @@ def _init_worker(q: mp.Queue, slots, taken) -> None:
 
 def _uav_worker(m: int) -> UAVOutcome:
     """UAV ``m``'s :func:`solve_uav` in a worker: the first SIGINT (or the parent's stop, for a UAV that
-    had not begun) stops it after the start in flight, a second one raises in IPOPT's callback (CasADi
-    ends that solve at its iterate). Each handled SIGINT is counted in the worker's slot."""
+    had not begun) stops it after the start in flight, a later one raises in IPOPT's callback (CasADi
+    ends that solve at its iterate) and, outside IPOPT, only waits for the loop's next check (the
+    outcome is still handed back). Each handled SIGINT is counted in the worker's slot."""
     received: list[int] = []
     slots, stop = _JOB["slots"], _JOB["stop"]
+    problem = _JOB["problems"][m]
+    problem.solver = ipopt = _Flagged(problem.solver)  # this process's copy only
 
     def record(signum: int, frame: object) -> None:
         received.append(signum)
         slots[2 * _SLOT + 1] += 1
-        if len(received) > 1:
+        if len(received) > 1 and ipopt.inside:  # elsewhere the loop stops at its next check
             raise KeyboardInterrupt
 
     signal.signal(signal.SIGINT, record)
     try:
         return solve_uav(
-            _JOB["problems"][m],
+            problem,
             m,
             _JOB["plan"][m],
             _JOB["deadlines"][m],
@@ -372,6 +375,24 @@ def _uav_worker(m: int) -> UAVOutcome:
         )
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class _Flagged:
+    """A built solver that records whether IPOPT is running (:func:`_uav_worker`: a second SIGINT
+    raises only there, where CasADi catches it and ends the solve at its iterate)."""
+
+    def __init__(self, solver: Callable) -> None:
+        self.solver, self.inside = solver, False
+
+    def __call__(self, **kwargs):
+        self.inside = True
+        try:
+            return self.solver(**kwargs)
+        finally:
+            self.inside = False
+
+    def stats(self) -> dict:
+        return self.solver.stats()
 
 
 def unstarted(problem: UAVProblem, starts: list[tuple[str, Point]], initial: Solution, m: int) -> Point:

@@ -378,8 +378,8 @@ def _ipopt_iteration(line: str) -> bool:
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_a_second_sigint_within_an_ipopt_solve_ends_it_and_the_nlp_still_saves(tmp_path, workers):
-    out = tmp_path / "run"  # at T = 60 s one IPOPT solve takes seconds: both SIGINTs come within it
-    argv = ["solve", "--algo", "nlp", "--set", "T=60", "--nlp-kinds", "initial", "--nlp-print-level", "5"]
+    out = tmp_path / "run"  # at T = 200 s one IPOPT solve takes seconds: both SIGINTs come within it
+    argv = ["solve", "--algo", "nlp", "--set", "T=200", "--nlp-kinds", "initial", "--nlp-print-level", "5"]
     child = Child([*argv, "--nlp-workers", str(workers), "--quiet", "--out", str(out)])
     child.wait_for("IPOPT's first iteration of UAV 0", _ipopt_iteration)  # IPOPT's log goes to stderr
     child.interrupt_twice()  # CasADi catches the second in IPOPT's callback: the solve ends at its iterate
