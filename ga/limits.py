@@ -7,11 +7,10 @@ I = 20,000, N = 40 and 160: 0.86-3.8 GB), most of it while drawing the feasible 
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 from skycache.errors import ConfigError
+from skycache.memory import available_memory
 
 if TYPE_CHECKING:
     from skycache.ga.config import GAConfig
@@ -19,20 +18,6 @@ if TYPE_CHECKING:
 
 GA_BYTES_PER_INDIVIDUAL_SLOT = 700
 """Measured peak resident bytes of a GA run per individual and slot (the larger, Warp, figure)."""
-
-
-def available_memory() -> int | None:
-    """Bytes of memory available now (``MemAvailable`` of /proc/meminfo, else free pages); None if unknown."""
-    try:
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemAvailable:"):
-                return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return None
 
 
 def batch_bytes(populations: int, population: int, N: int) -> int:

@@ -149,6 +149,7 @@ SOLVERS: dict[str, SolverEntry] = {
             "BCDConfig",
             "block coordinate descent (Algorithm 1) with cvxpy subproblems",
             takes_starts=True,
+            preflight="skycache.bcd.limits:preflight",
         ),
         SolverEntry(
             "ga",

@@ -311,6 +311,30 @@ def test_ga_populations_beyond_the_available_memory_are_refused():
         )
 
 
+def test_bcd_memory_model_meets_the_measured_peaks_and_refuses_beyond_the_available_memory():
+    from skycache.bcd.limits import preflight, process_bytes
+
+    measured_mib = {40: 320, 100: 1454, 200: 5453}  # one BCD process, reports/cpu-2026-12-22/scaling
+    for N, mib in measured_mib.items():
+        assert process_bytes(N) / 2**20 == pytest.approx(mib, rel=0.012)
+    scheme = make_scheme(Scenario.preset("reference", T=200.0), "com")  # N = 400
+    need = process_bytes(400)
+    preflight(scheme, None, available=need)
+    with pytest.raises(
+        ConfigError, match=r"^BCD at N = 400 slots \(T = 200 s, dt = 0\.5 s\) needs about 21 GiB "
+    ):
+        preflight(scheme, None, available=need - 1)
+
+
+def test_a_bcd_horizon_beyond_the_available_memory_is_a_one_line_error(capsys, no_solving, monkeypatch):
+    from skycache.bcd import limits
+
+    monkeypatch.setattr(limits, "available_memory", lambda: 2**30)  # 1 GiB: N = 400 needs ~21 GiB
+    code, out, err = run_cli(capsys, "solve", "--algo", "bcd", "--set", "T=200", "--quiet")
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert "BCD at N = 400 slots (T = 200 s, dt = 0.5 s) needs about 21 GiB" in err and "--algo nlp" in err
+
+
 def test_a_huge_population_is_a_one_line_error_not_an_allocation(capsys, no_solving):
     code, out, err = run_cli(
         capsys, "solve", "--ga-population", "1e9", "--ga-init-max-draws", "1e9", "--quiet"

@@ -372,4 +372,10 @@ def test_an_entry_says_its_backends_devices_preflight_and_artifacts(monkeypatch)
     monkeypatch.setattr(limits, "available_memory", lambda: 2**20)  # 1 MiB free: any GA batch is refused
     with pytest.raises(ConfigError, match=r"^GA option population = 100: B = 2 populations x I = 100"):
         ga.check_before_launch(scheme, GAConfig(population=100))
-    bcd.check_before_launch(scheme, None)  # no pre-flight check: nothing to refuse
+    bcd.check_before_launch(scheme, None)  # N = 40: ~0.3 GiB, far below any machine's memory
+    from skycache.bcd import limits as bcd_limits
+
+    monkeypatch.setattr(bcd_limits, "available_memory", lambda: 2**20)
+    with pytest.raises(ConfigError, match=r"^BCD at N = 40 slots \(T = 20 s, dt = 0\.5 s\) needs about"):
+        bcd.check_before_launch(scheme, None)
+    assert nlp.preflight is None  # the NLP's memory is linear in N: nothing to refuse

@@ -7,7 +7,7 @@ portfolio (:func:`skycache.portfolio.estimate`); the GA's memory is its guard's
 
 from __future__ import annotations
 
-from skycache.ga.limits import available_memory
+from skycache.memory import available_memory
 from skycache.schemes import Scheme
 from skycache.solvers import SolverEntry
 
@@ -36,6 +36,13 @@ def dry_run_lines(entry: SolverEntry, scheme: Scheme, config, backend: str, devi
         lines.append(
             f"estimate: peak memory ~{need / 2**20:.0f} MiB ({sc.M} populations x {config.population} "
             f"individuals x {sc.N} slots); time: at most {config.max_generations} generations (not estimated)"
+        )
+    elif entry.name == "bcd":
+        from skycache.bcd.limits import process_bytes
+
+        lines.append(
+            f"estimate: peak memory ~{process_bytes(sc.N) / 2**20:.0f} MiB (cvxpy's subproblems at "
+            f"N = {sc.N} slots, bcd/limits.py); time not estimated"
         )
     else:
         lines.append(f"estimate: solver {entry.name} has no cost model (time and memory not estimated)")
