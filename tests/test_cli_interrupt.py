@@ -429,7 +429,7 @@ def test_sigint_to_skycache_bench_keeps_every_finished_case(tmp_path):
         rows = store.rows()
     finally:
         store.close()
-    assert [(r["variant"], r["status"]) for r in rows] == [("default", "ok")]
+    assert [(r.variant, r.status) for r in rows] == [("default", "ok")]
     plan = subprocess.run(
         [*SKYCACHE, *argv, "--dry-run"], check=False, capture_output=True, text=True, timeout=120
     )
