@@ -18,7 +18,7 @@ import pytest
 
 from skycache.bcd import BCDConfig
 from skycache.bcd.solver import solve as solve_bcd
-from skycache.bench.harness.store import ResultStore
+from skycache.bench.harness.store import ResultsFileError, ResultStore
 from skycache.drl import DRLConfig
 from skycache.drl.agent import solve as solve_drl
 from skycache.errors import SolveInterrupted
@@ -437,10 +437,14 @@ def test_sigint_to_skycache_bench_keeps_every_finished_case(tmp_path):
 
 
 def _stored_and_claimed(results: Path) -> bool:
-    """Whether the results file holds a finished case and a claim (a case being solved)."""
+    """Whether the results file holds a finished case and a claim (a case being solved); False while
+    the file does not exist yet or the harness has created it but not yet written its tables."""
     if not results.exists():
         return False
-    store = ResultStore(results, create=False)
+    try:
+        store = ResultStore(results, create=False)
+    except ResultsFileError:  # created, tables not written yet ("is empty")
+        return False
     try:
         return len(store.rows()) > 0 and len(store.claims()) > 0
     finally:

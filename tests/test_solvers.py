@@ -254,7 +254,10 @@ def test_fingerprinted_files_are_the_solvers_own_the_kernels_and_the_ground():
     packages = {name.split("/")[0] for name in names}
     assert packages == {"skycache.bcd", "skycache.kernels", "skycache"}
     bcd_dir = fingerprint.source_roots("bcd")["skycache.bcd"]
-    assert {f"skycache.bcd/{p.name}" for p in bcd_dir.glob("*.py") if p.name != "cli.py"} <= set(names)
+    # every module of the solver but its CLI options and its memory pre-flight (which refuses before a
+    # solve and computes nothing stored)
+    own = {f"skycache.bcd/{p.name}" for p in bcd_dir.glob("*.py") if p.name not in ("cli.py", "limits.py")}
+    assert own <= set(names)
     assert {
         "skycache.kernels/numpy_backend.py",
         "skycache/scenario.py",
