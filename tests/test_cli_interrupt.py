@@ -215,6 +215,21 @@ sys.exit(main(sys.argv[1:]))
 stderr as a ``PROGRESS done/total`` line (an event the tests wait for); nothing else changes."""
 
 
+CHILDREN: list[subprocess.Popen] = []
+"""The child processes the running test started (killed at its end if still running)."""
+
+
+@pytest.fixture(autouse=True)
+def no_orphans():
+    """A test that fails while its child still solves must not leave the child running."""
+    yield
+    while CHILDREN:
+        proc = CHILDREN.pop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=60)  # killed: it exits (its pipes may still be read by a Child's threads)
+
+
 class Child:
     """``skycache ARGV`` (with :data:`SHOW_PROGRESS`) as a child process whose stdout and stderr lines
     are read as they come, so a test can wait for an event the solver reports before each signal."""
@@ -226,6 +241,7 @@ class Child:
             stderr=subprocess.PIPE,
             text=True,
         )
+        CHILDREN.append(self.proc)
         self.lines: dict[str, list[str]] = {"stdout": [], "stderr": []}
         self._changed = threading.Condition()
         self._open = 2
@@ -413,6 +429,7 @@ def test_sigint_to_skycache_bench_keeps_every_finished_case(tmp_path):
     sweep.write_text(SWEEP)
     argv = ["bench", "sweep", str(sweep), "--results", str(results), "--quiet"]
     proc = subprocess.Popen([*SKYCACHE, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    CHILDREN.append(proc)
     deadline = time.monotonic() + EVENT_TIMEOUT_S
     while not _stored_and_claimed(results):  # the short case is stored, the long one is claimed
         assert proc.poll() is None, f"ended before the signal: {proc.communicate()}"
