@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
@@ -34,13 +35,28 @@ def deferred_interrupt() -> Iterator[Callable[[], bool]]:
         if received:
             raise KeyboardInterrupt
         received.append(signum)
-        try:
-            print(FIRST_INTERRUPT_NOTICE, file=sys.stderr, flush=True)
-        except (OSError, RuntimeError, ValueError):  # stderr closed, or in the write this handler interrupted
-            pass
+        _write_notice()
 
     signal.signal(signal.SIGINT, record)
     try:
         yield lambda: bool(received)
     finally:
         signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+def _write_notice() -> None:
+    """:data:`FIRST_INTERRUPT_NOTICE` on stderr, from a signal handler. If the signal came in the middle
+    of a write to ``sys.stderr`` (a progress line), Python refuses a re-entrant write to it: the notice
+    then goes past its buffer, straight to the file descriptor, on a line of its own. Nothing is
+    written where stderr is closed or has no descriptor."""
+    try:
+        print(FIRST_INTERRUPT_NOTICE, file=sys.stderr, flush=True)
+        return
+    except RuntimeError:  # re-entrant: the handler interrupted a write to sys.stderr
+        pass
+    except (OSError, ValueError):  # closed
+        return
+    try:
+        os.write(sys.stderr.fileno(), f"\n{FIRST_INTERRUPT_NOTICE}\n".encode())
+    except (OSError, ValueError):  # no descriptor (a replaced stream) or closed
+        pass

@@ -99,6 +99,34 @@ def test_the_deferral_records_the_first_sigint_and_raises_on_the_second():
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
+class _StderrInAWrite:
+    """A stand-in for ``sys.stderr`` in the middle of a write, as a signal handler meets it: Python's
+    buffered writer refuses the re-entrant write with ``RuntimeError``; its descriptor is a pipe's."""
+
+    def __init__(self, fd: int) -> None:
+        self.fd = fd
+
+    def write(self, text: str) -> int:
+        raise RuntimeError("reentrant call inside <_io.BufferedWriter name='<stderr>'>")
+
+    def flush(self) -> None:
+        raise RuntimeError("reentrant call inside <_io.BufferedWriter name='<stderr>'>")
+
+    def fileno(self) -> int:
+        return self.fd
+
+
+def test_the_first_sigint_s_notice_is_written_even_when_it_interrupts_a_write_to_stderr(monkeypatch):
+    read_end, write_end = os.pipe()
+    monkeypatch.setattr(sys, "stderr", _StderrInAWrite(write_end))
+    with deferred_interrupt() as interrupted:
+        os.kill(os.getpid(), signal.SIGINT)
+        assert interrupted()
+    os.close(write_end)
+    with os.fdopen(read_end) as pipe:
+        assert FIRST_INTERRUPT_NOTICE in pipe.read().splitlines()
+
+
 def _interrupted_result(run, sends_at: int):
     """``run(progress)``'s :class:`SolveInterrupted` result after a SIGINT at the ``sends_at``-th progress
     report, with the reports seen; checks that the result carries the reference's evaluation."""
@@ -286,7 +314,7 @@ class Child:
         """Until the solver's progress report has counted ``at_least`` steps."""
         self.wait_for(
             f"progress report of step {at_least}",
-            lambda line: line.startswith(PROGRESS) and int(line.split()[-1].split("/")[0]) >= at_least,
+            lambda line: PROGRESS in line and int(line.split(PROGRESS)[1].split("/")[0]) >= at_least,
         )
 
     def interrupt(self) -> None:
@@ -295,9 +323,11 @@ class Child:
         self.proc.send_signal(signal.SIGINT)
 
     def interrupt_twice(self) -> None:
-        """A SIGINT, then, once the solver's deferral has recorded it (its notice on stderr), a second."""
+        """A SIGINT, then, once the solver's deferral has recorded it (its notice on stderr), a second.
+        The notice may share its line with a worker's IPOPT log (two processes write to one pipe, and
+        C's unbuffered stderr writes a row in pieces): it is looked for within lines."""
         self.interrupt()
-        self.wait_for("the notice of the first Ctrl-C", lambda line: line == FIRST_INTERRUPT_NOTICE)
+        self.wait_for("the notice of the first Ctrl-C", lambda line: FIRST_INTERRUPT_NOTICE in line)
         self.interrupt()
 
     def finish(self) -> tuple[str, str]:
