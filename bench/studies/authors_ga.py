@@ -3,7 +3,7 @@
 The authors' code (github.com/td2510/Optimization-for-Multiple-UAV-Networks-Block-coordinate-descent-versus-Genetic-algorithm-,
 ``GA/Genetic_Algorithm.py``) is not part of this repository; pass the path of a checkout::
 
-    python bench/studies/authors_ga.py --authors /tmp/authors [--generations 30] [--ours 2000] [--seed 0]
+    python bench/studies/authors_ga.py --authors /tmp/authors [--generations 30] [--ours 2000] [--seed 0] [--device cuda]
 
 Their script is a module-level program (T = 30 s, t = 0.5 s: N = 60 slots, I = 100, two UAVs, 7,000
 generations, a live 3-D plot redrawn every generation). It runs here unchanged, through ``runpy``, with
@@ -130,6 +130,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ours", type=int, default=2000, help="generations of each of our run_ga runs (2000)")
     ap.add_argument("--backends", default="numpy,warp,taichi")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--device", choices=("cpu", "cuda"), default="cpu", help="device of the Warp and Taichi engines (cpu)"
+    )
     args = ap.parse_args(argv)
     for name in ("generations", "ours"):
         if getattr(args, name) < 1:
@@ -149,11 +152,12 @@ def main(argv: list[str] | None = None) -> int:
     sc = Scenario.preset("reference", T=30.0)
     for backend in args.backends.split(","):
         cfg = GAConfig(operators="paper", max_generations=args.ours, history_every=100, seed=args.seed)
-        r = algorithm.run_ga(sc, cfg, backend=backend)
+        device = "cpu" if backend == "numpy" else args.device
+        r = algorithm.run_ga(sc, cfg, backend=backend, device=device)
         loop = r.info["ms_per_generation"]
-        line = f"{backend:7s}  paper  run_ga {loop:8.3f} ms/gen wall ({theirs['wall_ms'] / loop:6.0f}x)"
+        line = f"{backend:7s} {device:4s} paper  run_ga {loop:8.3f} ms/gen wall ({theirs['wall_ms'] / loop:6.0f}x)"
         if backend != "numpy":
-            wall, cpu, _ = engine_times(backend, cfg, sc)
+            wall, cpu, _ = engine_times(backend, cfg, sc, device=device)
             line += (
                 f"  run(100): wall {wall:.3f} ({theirs['wall_ms'] / wall:.0f}x) "
                 f"cpu {cpu:.3f} ms/gen ({theirs['cpu_ms'] / cpu:.0f}x)"

@@ -71,9 +71,12 @@ def classic_engines(backends: list[str], folder: Path) -> dict[str, tuple[str, s
     return {b: (f"classic_{b}_engine", CLASSES[b]) for b in backends}
 
 
-def engine_times(backend: str, config, scenario, rounds: int = ROUNDS) -> tuple[float, float, float]:
+def engine_times(
+    backend: str, config, scenario, rounds: int = ROUNDS, device: str = "cpu"
+) -> tuple[float, float, float]:
     """Median wall, median CPU and least wall milliseconds per generation of ``rounds`` rounds of
-    ``run(100)`` (the least wall: the round that found the most free cores on a shared machine)."""
+    ``run(100)`` on ``device`` (the least wall: the round that found the most free cores on a shared
+    machine; on CUDA the CPU time is the host's, waiting for the device included)."""
     import time
 
     import numpy as np
@@ -81,7 +84,7 @@ def engine_times(backend: str, config, scenario, rounds: int = ROUNDS) -> tuple[
     from skycache.ga.algorithm import make_engine
     from skycache.ga.batch import build_batch
 
-    engine = make_engine(backend, build_batch([scenario], [0], "com", 5.0, config.tau_max), config, "cpu")
+    engine = make_engine(backend, build_batch([scenario], [0], "com", 5.0, config.tau_max), config, device)
     engine.initialise()
     engine.run(100)
     engine.synchronize()
