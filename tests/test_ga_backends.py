@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from skycache import Scenario
+from skycache.errors import ConfigError
 from skycache.ga.algorithm import ENGINES, make_engine, run_ga, run_ga_batch
 from skycache.ga.batch import build_batch
 from skycache.ga.config import GAConfig
@@ -52,6 +53,10 @@ def test_warp_and_taichi_draw_the_same_generations(device):
 
 @pytest.mark.parametrize("backend", DEVICE_BACKENDS)
 def test_merge_and_rank_sorts_agree(backend, device):
+    if device != "cpu":  # the merge is one lane's: elsewhere it is refused in one line (seen on an H100)
+        with pytest.raises(ConfigError, match="sort = 'merge' on device"):
+            engine(backend, device, sort="merge")
+        return
     a, b = engine(backend, device, sort="merge"), engine(backend, device, sort="rank")
     a.initialise(), b.initialise()
     a.run(4), b.run(4)
