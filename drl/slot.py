@@ -1,11 +1,14 @@
 """The physics of one UAV in one slot, in Python floats: what the environment adds up per step.
 
-The formulas are those of :mod:`kernels.numpy_backend` (eqs. (7), (9), (21), (22)), written for one
-scalar slot: the numpy functions broadcast over arrays, and on the two or three numbers of a
-single step their per-call overhead (about 80 us a step for M = 2) outweighs the arithmetic.
-The scenario's constants are read once into a :class:`SlotPhysics`. ``tests/test_drl_env.py``
-checks these sums against :func:`kernels.numpy_backend.evaluate` to 1e-12, and the environment
-reports only that reference evaluation of the finished episode, never these sums.
+The formulas are the reference's own functions (:mod:`kernels.numpy_backend`: ``distances``,
+``uplink_rate`` (21), ``sink_rate`` (22), ``flight_energy_sq`` (9), ``radio_energy``,
+``harvested_energy`` (7)), called on Python floats with the scalar namespace
+:data:`~kernels.numpy_backend.SCALAR` (``math``): on the two or three numbers of a single step,
+numpy's per-call overhead (about 80 us a step for M = 2) would outweigh the arithmetic. The
+scenario's constants are read once as floats (:func:`~kernels.numpy_backend.constants`) into a
+:class:`SlotPhysics`. ``tests/test_model_pins.py`` and ``tests/test_drl_env.py`` check these sums
+against :func:`kernels.numpy_backend.evaluate` to 1e-12, and the environment reports only that
+reference evaluation of the finished episode, never these sums.
 """
 
 from __future__ import annotations
@@ -13,7 +16,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from skycache.kernels.numpy_backend import DIST_FLOOR
+from skycache.kernels.numpy_backend import (
+    SCALAR,
+    Constants,
+    constants,
+    distances,
+    flight_energy,
+    harvested_energy,
+    radio_energy,
+    sink_rate,
+    uplink_rate,
+)
 from skycache.scenario import Scenario
 
 Point = tuple[float, float, float]
@@ -21,64 +34,45 @@ Point = tuple[float, float, float]
 
 @dataclass(frozen=True)
 class SlotPhysics:
-    """The scenario constants the per-slot formulas read, as Python floats (MODEL.md sections 2-4)."""
+    """One scenario's per-slot formulas on Python floats, and the constants the safety layer reads."""
 
+    c: Constants
+    """The scenario's constants as floats (:func:`~kernels.numpy_backend.constants`): what the formulas read."""
     Ws: Point
-    Wd: Point
     dt: float
-    B: float
-    theta: float
     alpha: float
-    eta_w0: float  # eta w0, the relayed share in (22)
-    cache_gain: float
-    P0: float
-    P1: float
-    k1: float
-    k2: float
-    k3: float
-    flight_scale: float  # flight_energy_scale s of (29d)
     Pb: float
-    harvest: float  # mu dt w0 P_WPT [J m^alpha], eq. (7)
+    flight_scale: float  # flight_energy_scale s of (29d)
+    harvest: float  # E_h of a slot with tau = 0 at 1 m from Ws, mu dt w0 P_WPT [J m^alpha], eq. (7)
 
     @classmethod
     def of(cls, sc: Scenario) -> SlotPhysics:
-        """The constants of ``sc``."""
+        """The formulas and constants of ``sc``."""
+        c = constants(sc)
         return cls(
-            Ws=tuple(map(float, sc.Ws)),
-            Wd=tuple(map(float, sc.Wd)),
-            dt=float(sc.dt),
-            B=float(sc.B),
-            theta=sc.theta,
-            alpha=float(sc.alpha),
-            eta_w0=sc.eta * sc.w0,
-            cache_gain=float(sc.cache_gain),
-            P0=sc.P0,
-            P1=sc.P1,
-            k1=sc.k1,
-            k2=sc.k2,
-            k3=sc.k3,
-            flight_scale=float(sc.flight_energy_scale),
-            Pb=float(sc.Pb),
-            harvest=sc.mu * sc.dt * sc.w0 * sc.P_WPT,
+            c=c,
+            Ws=c.Ws,
+            dt=c.dt,
+            alpha=c.alpha,
+            Pb=c.Pb,
+            flight_scale=c.flight_energy_scale,
+            harvest=harvested_energy(c, 0.0, 1.0),
         )
 
     def flight_energy(self, D: float) -> float:
         """Flight energy [J] of a step of ``D`` [m], eq. (9) (unscaled; cancellation-free induced term)."""
-        dt, D2 = self.dt, D * D
-        induced = dt * dt / math.sqrt(math.sqrt(dt**4 + (self.k2 * D2) ** 2) + self.k2 * D2)
-        return self.P0 * (dt + self.k1 * D2 / dt) + self.P1 * induced + self.k3 * D2 * D / (dt * dt)
+        return flight_energy(self.c, D, SCALAR)
 
     def channel(self, q: Point, Pu: float, Ps: float) -> tuple[float, float, float]:
         """At the slot end point ``q``: ``(Rd, Ru, h)``, the rates (22), (21) [bit/s] and the harvest
-        ``h = mu dt w0 P_WPT / dsu^alpha`` [J] of a slot with ``tau = 0`` (eq. 7: ``E_h = (1 - tau) h``)."""
-        dsu = max(math.dist(q, self.Ws), DIST_FLOOR)
-        ddu = max(math.dist(q, self.Wd), DIST_FLOOR)
-        dsu_a, ddu_a = dsu**self.alpha, ddu**self.alpha
-        Ru = self.B * math.log2(1.0 + self.theta * Ps / dsu_a)
-        Rd = self.B * math.log2(
-            1.0 + self.theta * (self.eta_w0 * Ps / (dsu_a * ddu_a) + self.cache_gain * Pu / ddu_a)
+        ``h`` [J] of a slot with ``tau = 0`` (eq. 7, linear in tau: ``E_h = (1 - tau) h``)."""
+        c = self.c
+        dsu, ddu = distances(c, q, SCALAR)
+        return (
+            sink_rate(c, Ps, Pu, dsu, ddu, SCALAR),
+            uplink_rate(c, Ps, dsu, SCALAR),
+            harvested_energy(c, 0.0, dsu),
         )
-        return Rd, Ru, self.harvest / dsu_a
 
     def totals(
         self, q_prev: Point, q: Point, tau: float, Pu: float, Rd: float, Ru: float, h: float
@@ -86,7 +80,11 @@ class SlotPhysics:
         """``(tau dt Rd, tau dt Ru, E_h - s E_fly - E_tx)`` of a slot whose :meth:`channel` is ``Rd, Ru, h``."""
         t_dt = tau * self.dt
         E_fly = self.flight_energy(math.dist(q, q_prev))
-        return t_dt * Rd, t_dt * Ru, h * (1.0 - tau) - self.flight_scale * E_fly - t_dt * (self.Pb + Pu)
+        return (
+            t_dt * Rd,
+            t_dt * Ru,
+            h * (1.0 - tau) - self.flight_scale * E_fly - radio_energy(self.c, tau, Pu),
+        )
 
     def slot(self, q_prev: Point, q: Point, tau: float, Pu: float, Ps: float) -> tuple[float, float, float]:
         """One UAV's slot ending at ``q``: ``(tau dt Rd, tau dt Ru, E_h - s E_fly - E_tx)``.

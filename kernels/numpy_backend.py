@@ -3,10 +3,23 @@
 One function per formula of MODEL.md section 4, composed by :func:`evaluate` (sections 5-6)
 and :func:`dts_closed_form` (section 7). Every function broadcasts over any leading axes
 (population ``P``, UAV ``M``), so a whole population is one vectorised call.
-The Warp and Taichi backends mirror these functions name for name.
+
+The per-slot formulas are written once for every array type that has the operations of a
+:class:`Namespace`: numpy arrays (:data:`NUMPY`, the default), Python floats (:data:`SCALAR`: the
+DRL environment's per-slot physics, ``drl/slot.py``) and CasADi symbols (``nlp.model.CASADI``: the
+NLP's symbolic model). They read the scenario only by attribute, so they take a :class:`Scenario`
+or any object with the same attributes: :func:`constants` (the scenario's numbers as plain floats)
+or the NLP's object of CasADi parameter symbols (:data:`CONSTANTS` names them). The Warp and
+Taichi backends mirror these functions name for name.
 """
 
 from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -20,48 +33,111 @@ DIST_FLOOR = 1e-3
 finite rate instead of 0/0 (such a point is outside every physical flight box)."""
 
 
+# ---------------------------------------------------------------------- array types and scenario constants
+@dataclass(frozen=True)
+class Namespace:
+    """The operations beyond ``+ - * / **`` that the per-slot formulas use, for one array type."""
+
+    log2: Callable[[Any], Any]
+    sqrt: Callable[[Any], Any]
+    maximum: Callable[[Any, Any], Any]
+    """Elementwise larger of two values."""
+    dist: Callable[[Any, Any], Any]
+    """``dist(points, W)``: Euclidean distances [m] from points ``(..., 3)`` to one point ``W`` (a 3-tuple)."""
+
+
+def _numpy_dist(points: np.ndarray, W: Any) -> np.ndarray:
+    return np.linalg.norm(points - np.asarray(W), axis=-1)
+
+
+NUMPY = Namespace(log2=np.log2, sqrt=np.sqrt, maximum=np.maximum, dist=_numpy_dist)
+"""numpy arrays (float64, broadcasting over leading axes): the reference."""
+SCALAR = Namespace(log2=math.log2, sqrt=math.sqrt, maximum=max, dist=math.dist)
+"""Python floats and 3-tuples (``math``): one slot of one UAV, without numpy's per-call overhead."""
+
+
+def _constant_names() -> tuple[tuple[str, int], ...]:
+    """``(name, size)`` of every number of a :class:`Scenario` a formula may read: the float parameters
+    (size 1), the 3-D points (size 3) and the float derived constants of MODEL.md section 3 (size 1)."""
+    fields = [(f.name, {"float": 1, "Vec3": 3}.get(str(f.type), 0)) for f in dataclasses.fields(Scenario)]
+    derived = [
+        (name, 1)
+        for name, attr in vars(Scenario).items()
+        if isinstance(attr, property) and attr.fget.__annotations__.get("return") == "float"
+    ]
+    return tuple((name, size) for name, size in fields + derived if size)
+
+
+CONSTANTS = _constant_names()
+"""``(name, size)`` of the scenario attributes the per-slot formulas may read (:func:`constants`), in
+the order of the Scenario's fields, then its derived constants: the NLP's parameter vector."""
+
+
+class Constants:
+    """An object with the attributes named in :data:`CONSTANTS`, which the per-slot formulas take
+    in place of a :class:`Scenario`: its numbers as floats (:func:`constants`), or symbols."""
+
+    __slots__ = tuple(name for name, _ in CONSTANTS)
+
+    def __init__(self, values: Mapping[str, Any]) -> None:
+        for name in self.__slots__:
+            setattr(self, name, values[name])
+
+
+def constants(sc: Scenario) -> Constants:
+    """The numbers of ``sc`` named in :data:`CONSTANTS`, read once as Python floats (3-tuples for points).
+
+    The per-slot formulas take it in place of the scenario where they run per slot: a derived
+    constant such as ``theta`` is a property of the scenario, computed at every read.
+    """
+    return Constants({name: getattr(sc, name) for name, _ in CONSTANTS})
+
+
 # ---------------------------------------------------------------------- section 4, per slot
-def distances(sc: Scenario, q_end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``dsu = ||q - Ws||`` and ``ddu = ||q - Wd||`` [m] at slot end points ``q_end (..., 3)``."""
-    dsu = np.maximum(np.linalg.norm(q_end - np.asarray(sc.Ws), axis=-1), DIST_FLOOR)
-    ddu = np.maximum(np.linalg.norm(q_end - np.asarray(sc.Wd), axis=-1), DIST_FLOOR)
+def distances(sc: Scenario | Constants, q_end: Any, xp: Namespace = NUMPY) -> tuple[Any, Any]:
+    """``dsu = ||q - Ws||`` and ``ddu = ||q - Wd||`` [m] at slot end points ``q_end (..., 3)``, floored at :data:`DIST_FLOOR`."""
+    dsu = xp.maximum(xp.dist(q_end, sc.Ws), DIST_FLOOR)
+    ddu = xp.maximum(xp.dist(q_end, sc.Wd), DIST_FLOOR)
     return dsu, ddu
 
 
-def uplink_rate(sc: Scenario, Ps: np.ndarray, dsu: np.ndarray) -> np.ndarray:
+def uplink_rate(sc: Scenario | Constants, Ps: Any, dsu: Any, xp: Namespace = NUMPY) -> Any:
     """BS -> UAV rate ``Ru = B log2(1 + theta Ps / dsu^alpha)`` [bit/s], eq. (21) (Lemma 1)."""
-    return sc.B * np.log2(1.0 + sc.theta * Ps / dsu**sc.alpha)
+    return sc.B * xp.log2(1.0 + sc.theta * Ps / dsu**sc.alpha)
 
 
-def sink_rate(sc: Scenario, Ps: np.ndarray, Pu: np.ndarray, dsu: np.ndarray, ddu: np.ndarray) -> np.ndarray:
+def sink_rate(sc: Scenario | Constants, Ps: Any, Pu: Any, dsu: Any, ddu: Any, xp: Namespace = NUMPY) -> Any:
     """UAV -> sink rate ``Rd = B log2(1 + theta (eta w0 Ps + g Pu dsu^a) / (dsu^a ddu^a))`` [bit/s], eq. (22).
 
     ``g`` is the scenario's ``cache_gain`` (MODEL.md section 9).
     """
     ddu_a = ddu**sc.alpha
     snr = sc.theta * (sc.eta * sc.w0 * Ps / (dsu**sc.alpha * ddu_a) + sc.cache_gain * Pu / ddu_a)
-    return sc.B * np.log2(1.0 + snr)
+    return sc.B * xp.log2(1.0 + snr)
 
 
-def flight_energy(sc: Scenario, D: np.ndarray) -> np.ndarray:
+def flight_energy(sc: Scenario | Constants, D: Any, xp: Namespace = NUMPY, D2: Any = None) -> Any:
     """Rotary-wing flight energy of a slot with step ``D`` [m], eq. (9) [J] (unscaled).
 
     ``P0 (dt + k1 D^2/dt) + P1 sqrt(sqrt(dt^4 + k2^2 D^4) - k2 D^2) + k3 D^3/dt^2``; the induced
     term is computed as ``dt^2 / sqrt(sqrt(dt^4 + k2^2 D^4) + k2 D^2)``, the same value without
-    cancellation.
+    cancellation. ``D2`` is ``D^2`` (default ``D * D``), and ``D^3`` is ``D2 * D``: the NLP passes
+    its squared step as ``D2`` and ``D = sqrt(D2 + eps^2)``, which gives the parasitic term a second
+    derivative at a hover (``nlp.model.HOVER_EPS``).
     """
     dt = sc.dt
-    D2 = D * D
-    induced = dt * dt / np.sqrt(np.sqrt(dt**4 + (sc.k2 * D2) ** 2) + sc.k2 * D2)
+    if D2 is None:
+        D2 = D * D
+    induced = dt * dt / xp.sqrt(xp.sqrt(dt**4 + (sc.k2 * D2) ** 2) + sc.k2 * D2)
     return sc.P0 * (dt + sc.k1 * D2 / dt) + sc.P1 * induced + sc.k3 * D2 * D / (dt * dt)
 
 
-def radio_energy(sc: Scenario, tau: np.ndarray, Pu: np.ndarray) -> np.ndarray:
+def radio_energy(sc: Scenario | Constants, tau: Any, Pu: Any) -> Any:
     """Energy spent transmitting, ``E_tx = tau dt (Pb + Pu)`` [J]."""
     return tau * sc.dt * (sc.Pb + Pu)
 
 
-def harvested_energy(sc: Scenario, tau: np.ndarray, dsu: np.ndarray) -> np.ndarray:
+def harvested_energy(sc: Scenario | Constants, tau: Any, dsu: Any) -> Any:
     """Energy harvested, ``E_h = mu (1 - tau) dt w0 P_WPT / dsu^alpha`` [J], eq. (7)."""
     return sc.mu * (1.0 - tau) * sc.dt * sc.w0 * sc.P_WPT / dsu**sc.alpha
 
