@@ -22,8 +22,7 @@ from skycache.ga import device_data as dd
 from skycache.ga import operators_cma as cma
 from skycache.ga import operators_random as opr
 from skycache.ga.device_engine import KEY_TERMS, DeviceEngine
-from skycache.kernels import taichi_backend as tb
-from skycache.kernels.taichi_backend import TaichiBackend
+from skycache.kernels.taichi_backend import TaichiBackend, dm
 
 f32_1d = ti.types.ndarray(dtype=ti.f32, ndim=1)
 f32_2d = ti.types.ndarray(dtype=ti.f32, ndim=2)
@@ -80,10 +79,10 @@ Population = ti.types.struct(
     Ps_fix=ti.f32,
     fixed=ti.i32,
     tau_max=ti.f32,
-    m=tb.Model,
+    m=dm.Model,
 )
 """Per-population constants: decoding (``ga.device_data.decode_table``: gene -> waypoint and radio values)
-and the model ``m`` (:data:`kernels.taichi_backend.Model` of the population's parameter row)."""
+and the model ``m`` (:data:`kernels.device_model.Model` of the population's parameter row)."""
 Pair = ti.types.struct(rf=ti.i32, rm=ti.i32, u=ti.f32)
 """A parent pair: the pool rows of father and mother and the crossover weight u."""
 UNROLL = 4
@@ -115,7 +114,7 @@ def population(table: tmpl, params: tmpl, b: ti.i32, p: ti.i32, tau_max: ti.f32)
         Ps_fix=table[b, dd.T_PSFIX],
         fixed=1 if table[b, dd.T_FIXED] > 0.5 else 0,
         tau_max=tau_max,
-        m=tb.model(params, p, params[p, tb.C_FES]),
+        m=dm.model_29d(params, p),
     )
 
 
@@ -141,27 +140,20 @@ def decoded_radio(pool: tmpl, row: ti.i32, n: ti.i32, N: ti.i32, c: Population) 
     return out
 
 
-@ti.func
-def box_margin_at(q: vec3, m: tb.Model) -> ti.f32:
-    """Normalised slack of the flight box at one waypoint, divided as :func:`kernels.taichi_backend.box_margin`
-    (its minimum over the waypoints is that function's, float32 rounding being monotone)."""
-    return tb.box_margin(q, q, m.lo, m.hi)
-
-
-MarginsPair = ti.types.struct(a=tb.Margins, b=tb.Margins)
-"""The :data:`kernels.taichi_backend.Margins` of two rows walked together (:func:`serial_margins`)."""
+MarginsPair = ti.types.struct(a=dm.Margins, b=dm.Margins)
+"""The :data:`kernels.device_model.Margins` of two rows walked together (:func:`serial_margins`)."""
 
 
 @ti.func
 def serial_margins(pool: tmpl, row_a: ti.i32, row_b: ti.i32, N: ti.i32, c: Population) -> MarginsPair:
     """The margins of pool rows ``row_a`` and ``row_b`` (decoded as :func:`ga.encoding.decode`, float32) by one
-    lane walking their slots side by side (the CPU path): :func:`kernels.taichi_backend.row_add` per row and
+    lane walking their slots side by side (the CPU path): :func:`kernels.device_model.row_add` per row and
     slot, the fitness kernel's arithmetic. A slot's chain of libm calls is long and its rows are independent:
     two rows in one loop give the core a second chain to overlap (4-6 % less CPU per generation than one;
     four rows gained nothing more, docs/kernels.md)."""
     W = N - 1
-    acc_a = tb.row_start(c.m, c.qI)
-    acc_b = tb.row_start(c.m, c.qI)
+    acc_a = dm.row_start(c.m, c.qI)
+    acc_b = dm.row_start(c.m, c.qI)
     qa_prev = c.qI
     qb_prev = c.qI
     for n in range(N):
@@ -172,18 +164,18 @@ def serial_margins(pool: tmpl, row_a: ti.i32, row_b: ti.i32, N: ti.i32, c: Popul
             qb = decoded_point(pool, row_b, n, W, c)
         ra = decoded_radio(pool, row_a, n, N, c)
         rb = decoded_radio(pool, row_b, n, N, c)
-        acc_a = tb.row_add(acc_a, c.m, n, qa_prev, qa, ra[0], ra[1], ra[2])
-        acc_b = tb.row_add(acc_b, c.m, n, qb_prev, qb, rb[0], rb[1], rb[2])
+        acc_a = dm.row_add(acc_a, c.m, n, qa_prev, qa, ra[0], ra[1], ra[2])
+        acc_b = dm.row_add(acc_b, c.m, n, qb_prev, qb, rb[0], rb[1], rb[2])
         qa_prev = qa
         qb_prev = qb
-    return MarginsPair(a=tb.row_margins(acc_a, c.m, c.qI, c.qF), b=tb.row_margins(acc_b, c.m, c.qI, c.qF))
+    return MarginsPair(a=dm.row_margins(acc_a, c.m, c.qI, c.qF), b=dm.row_margins(acc_b, c.m, c.qI, c.qF))
 
 
 @ti.func
 def decoded_terms(pool: tmpl, row: ti.i32, n: ti.i32, N: ti.i32, c: Population) -> key_vec:
     """Slot ``n + 1`` of pool row ``row`` for the row pass of the GPU path: its flight + radio energy (9),
     harvest (7), ``tau Rd``, ``tau Ru`` (21)-(22) and its slacks of (29f), the box and the bounds (29e), (29h),
-    each a monotone function of its quantity as :func:`kernels.taichi_backend.row_margins` takes it, so their
+    each a monotone function of its quantity as :func:`kernels.device_model.row_margins` takes it, so their
     minimum over the slots is that function's bit for bit."""
     W = N - 1
     q_prev = c.qI
@@ -193,54 +185,50 @@ def decoded_terms(pool: tmpl, row: ti.i32, n: ti.i32, N: ti.i32, c: Population) 
     if n < W:
         q = decoded_point(pool, row, n, W, c)
     r = decoded_radio(pool, row, n, N, c)
-    s = tb.slot(c.m, q_prev, q, r[0], r[1], r[2])
+    s = dm.slot(c.m, q_prev, q, r[0], r[1], r[2])
     return key_vec(
         s.E_fly + s.E_tx,
         s.E_h,
         r[0] * s.Rd,
         r[0] * s.Ru,
-        tb.relaxed(s.D, c.m.step_max),
-        box_margin_at(q, c.m),
-        tb.bounds_margin(r[0], r[0], r[1], r[1], r[2], r[2], r[1] + r[2], c.m.Pu_max, c.m.Ps_max, c.m.P_max),
+        dm.relaxed(s.D, c.m.step_max),
+        dm.box_margin_at(q, c.m),
+        dm.bounds_margin(r[0], r[0], r[1], r[1], r[2], r[2], r[1] + r[2], c.m.Pu_max, c.m.Ps_max, c.m.P_max),
     )
 
 
 @ti.func
-def buffered_margins(slots: tmpl, b: ti.i32, off: ti.i32, N: ti.i32, c: Population) -> tb.Margins:
+def buffered_margins(slots: tmpl, b: ti.i32, off: ti.i32, N: ti.i32, c: Population) -> dm.Margins:
     """The margins of the row whose :func:`decoded_terms` start at ``slots[b, off]`` (sums in slot order)."""
     spent = 0.0
     gained = c.m.E0
     rd = 0.0
     ru = 0.0
-    energy = tb.BIG
-    speed = tb.BIG
-    box = box_margin_at(c.qI, c.m)
-    bounds = tb.BIG
+    energy = dm.BIG
+    speed = dm.BIG
+    box = dm.box_margin_at(c.qI, c.m)
+    bounds = dm.BIG
     for n in range(N):
         spent = spent + slots[b, off + n, 0]
         gained = gained + slots[b, off + n, 1]
         rd = rd + slots[b, off + n, 2]
         ru = ru + slots[b, off + n, 3]
-        energy = ti.min(energy, tb.relaxed(spent, gained))
+        energy = ti.min(energy, dm.relaxed(spent, gained))
         speed = ti.min(speed, slots[b, off + n, 4])
         box = ti.min(box, slots[b, off + n, 5])
         bounds = ti.min(bounds, slots[b, off + n, 6])
-    return tb.margins(c.m, rd, ru, speed, tb.end_margin(c.m, c.qI, c.qF), box, bounds, energy)
+    return dm.margins(c.m, rd, ru, speed, dm.end_margin(c.m, c.qI, c.qF), box, bounds, energy)
 
 
 @ti.func
-def row_value(g: tb.Margins, m: tb.Model, deb: tmpl) -> ti.f32:
-    """The GA fitness (MODEL.md section 6, :func:`kernels.taichi_backend.ga_fitness`); with ``deb`` Deb's ranking
+def row_value(g: dm.Margins, m: dm.Model, deb: tmpl) -> ti.f32:
+    """The GA fitness (MODEL.md section 6, :func:`kernels.device_model.ga_fitness`); with ``deb`` Deb's ranking
     key (:func:`ga.operators_feasibility.ranking_key`, sep-CMA-ES): minus the summed violation of the hard
     margins where the fitness is not positive."""
-    fit = tb.ga_fitness(g, m)
+    fit = dm.ga_fitness(g, m)
     if ti.static(deb):  # noqa: SIM102 (a compile-time branch around a run-time one)
         if fit <= 0.0:
-            v = ti.max(0.0, -g.speed) + ti.max(0.0, -g.end)
-            v = v + ti.max(0.0, -g.box)
-            v = v + ti.max(0.0, -g.bounds)
-            v = v + ti.max(0.0, -g.energy)
-            fit = -(v + ti.max(0.0, -g.b29))
+            fit = -dm.violation(g)
     return fit
 
 

@@ -12,11 +12,11 @@ block as one thread) split each phase of a generation, with a block barrier betw
    :data:`UNROLL` items before it stores any child gene: arithmetic crossover with the plan's mutations,
    into the free pool rows. One lane instead walks pair by pair and applies the mutations afterwards;
 3. the offspring's fitness (:func:`rate_lanes`): per chunk of offspring rows, lanes over (row, slot):
-   decoding and the slot's terms (:func:`decoded_terms`: :func:`kernels.warp_backend.slot` and the slacks)
+   decoding and the slot's terms (:func:`decoded_terms`: :func:`kernels.device_model.slot` and the slacks)
    into a shared tile; then lanes over rows (:func:`buffered_margins`): the running sums of (29d), the
    objective and (29b), serial over the N slots in slot order (a block-wide scan would share one float32
    sum between rows). One lane instead walks each row's slots (:func:`rate_serial`, :func:`serial_margins`:
-   :func:`kernels.warp_backend.row_add`, the fitness kernel's own row walk, the same sums in the same order);
+   :func:`kernels.device_model.row_add`, the fitness kernel's own row walk, the same sums in the same order);
 4. lanes over the 2I candidates: each counts the better ones, a stable rank sort (one lane: insertion
    sorts and a merge, :func:`merge_order`, the same order);
 5. lanes over the I survivor slots: kept ranks become the parents, culled ranks the next children's rows
@@ -49,8 +49,7 @@ from skycache.ga import device_data as dd
 from skycache.ga import operators_cma as cma
 from skycache.ga import operators_random as opr
 from skycache.ga.device_engine import KEY_TERMS, DeviceEngine
-from skycache.kernels import warp_backend as wb
-from skycache.kernels.warp_backend import WarpBackend
+from skycache.kernels.warp_backend import WarpBackend, dm
 
 wp.set_module_options({"enable_backward": False})
 
@@ -68,7 +67,7 @@ TURN_STEP = wp.constant(opr.TWO_PI / 2**24)
 class Population:
     """Population b's decoding constants (``ga.device_data.decode_table``) and the model of its parameter row."""
 
-    m: wb.Model
+    m: dm.Model
     lo: wp.vec3
     span: wp.vec3
     qI: wp.vec3
@@ -88,7 +87,7 @@ def population(
 ) -> Population:
     """The constants of population b (decoding row b, parameter row p)."""
     c = Population()
-    c.m = wb.model(params, p, params[p, wb.C_FES])
+    c.m = dm.model_29d(params, p)
     c.lo = wp.vec3(table[b, dd.T_LO], table[b, dd.T_LO + 1], table[b, dd.T_LO + 2])
     c.span = wp.vec3(table[b, dd.T_SPAN], table[b, dd.T_SPAN + 1], table[b, dd.T_SPAN + 2])
     c.qI = wp.vec3(table[b, dd.T_QI], table[b, dd.T_QI + 1], table[b, dd.T_QI + 2])
@@ -132,11 +131,11 @@ def serial_values(
 ) -> wp.vec2:
     """:func:`row_value` of pool rows ``row_a`` and ``row_b`` (decoded as :func:`ga.encoding.decode`, float32)
     by one lane walking their slots side by side (the CPU path): per row the fitness kernel's own walk
-    (:func:`kernels.warp_backend.row_add`, the same sums in slot order), two rows so that the core overlaps
+    (:func:`kernels.device_model.row_add`, the same sums in slot order), two rows so that the core overlaps
     their independent chains of libm calls."""
     W = N - 1
-    acc_a = wb.row_start(c.m, c.qI)
-    acc_b = wb.row_start(c.m, c.qI)
+    acc_a = dm.row_start(c.m, c.qI)
+    acc_b = dm.row_start(c.m, c.qI)
     qa_prev = c.qI
     qb_prev = c.qI
     for n in range(N):
@@ -147,28 +146,21 @@ def serial_values(
             qb = decoded_point(pool, row_b, n, W, c)
         ra = decoded_radio(pool, row_a, n, N, c)
         rb = decoded_radio(pool, row_b, n, N, c)
-        acc_a = wb.row_add(acc_a, c.m, n, qa_prev, qa, ra[0], ra[1], ra[2])
-        acc_b = wb.row_add(acc_b, c.m, n, qb_prev, qb, rb[0], rb[1], rb[2])
+        acc_a = dm.row_add(acc_a, c.m, n, qa_prev, qa, ra[0], ra[1], ra[2])
+        acc_b = dm.row_add(acc_b, c.m, n, qb_prev, qb, rb[0], rb[1], rb[2])
         qa_prev = qa
         qb_prev = qb
     return wp.vec2(
-        row_value(wb.row_margins(acc_a, c.m, c.qI, c.qF), c.m, deb),
-        row_value(wb.row_margins(acc_b, c.m, c.qI, c.qF), c.m, deb),
+        row_value(dm.row_margins(acc_a, c.m, c.qI, c.qF), c.m, deb),
+        row_value(dm.row_margins(acc_b, c.m, c.qI, c.qF), c.m, deb),
     )
-
-
-@wp.func
-def box_margin_at(q: wp.vec3, m: wb.Model) -> float:
-    """Normalised slack of the flight box at one waypoint, divided as :func:`kernels.warp_backend.box_margin`
-    (its minimum over the waypoints is that function's, float32 rounding being monotone)."""
-    return wb.box_margin(q, q, m.lo, m.hi)
 
 
 @wp.func
 def decoded_terms(pool: wp.array2d(dtype=float), row: int, n: int, N: int, c: Population) -> key_vec:
     """Slot ``n + 1`` of pool row ``row`` for the row pass of the GPU path: its flight + radio energy (9),
     harvest (7), ``tau Rd``, ``tau Ru`` (21)-(22) and its slacks of (29f), the box and the bounds (29e), (29h),
-    each a monotone function of its quantity as :func:`kernels.warp_backend.row_margins` takes it, so their
+    each a monotone function of its quantity as :func:`kernels.device_model.row_margins` takes it, so their
     minimum over the slots is that function's bit for bit."""
     W = N - 1
     q_prev = c.qI
@@ -178,54 +170,50 @@ def decoded_terms(pool: wp.array2d(dtype=float), row: int, n: int, N: int, c: Po
     if n < W:
         q = decoded_point(pool, row, n, W, c)
     r = decoded_radio(pool, row, n, N, c)
-    s = wb.slot(c.m, q_prev, q, r[0], r[1], r[2])
+    s = dm.slot(c.m, q_prev, q, r[0], r[1], r[2])
     return key_vec(
         s.E_fly + s.E_tx,
         s.E_h,
         r[0] * s.Rd,
         r[0] * s.Ru,
-        wb.relaxed(s.D, c.m.step_max),
-        box_margin_at(q, c.m),
-        wb.bounds_margin(r[0], r[0], r[1], r[1], r[2], r[2], r[1] + r[2], c.m.Pu_max, c.m.Ps_max, c.m.P_max),
+        dm.relaxed(s.D, c.m.step_max),
+        dm.box_margin_at(q, c.m),
+        dm.bounds_margin(r[0], r[0], r[1], r[1], r[2], r[2], r[1] + r[2], c.m.Pu_max, c.m.Ps_max, c.m.P_max),
     )
 
 
 @wp.func
-def buffered_margins(slots: Any, off: int, N: int, c: Population) -> wb.Margins:
+def buffered_margins(slots: Any, off: int, N: int, c: Population) -> dm.Margins:
     """The margins of the row whose :func:`decoded_terms` start at ``slots[off]`` (sums in slot order)."""
     spent = float(0.0)  # noqa: UP018 (Warp: declared with its type, it changes in a loop)
     gained = c.m.E0
     rd = float(0.0)  # noqa: UP018
     ru = float(0.0)  # noqa: UP018
-    energy = float(wb.BIG)
-    speed = float(wb.BIG)
-    box = box_margin_at(c.qI, c.m)
-    bounds = float(wb.BIG)
+    energy = float(dm.BIG)
+    speed = float(dm.BIG)
+    box = dm.box_margin_at(c.qI, c.m)
+    bounds = float(dm.BIG)
     for n in range(N):
         v = slots[off + n]
         spent = spent + v[0]
         gained = gained + v[1]
         rd = rd + v[2]
         ru = ru + v[3]
-        energy = wp.min(energy, wb.relaxed(spent, gained))
+        energy = wp.min(energy, dm.relaxed(spent, gained))
         speed = wp.min(speed, v[4])
         box = wp.min(box, v[5])
         bounds = wp.min(bounds, v[6])
-    return wb.margins(c.m, rd, ru, speed, wb.end_margin(c.m, c.qI, c.qF), box, bounds, energy)
+    return dm.margins(c.m, rd, ru, speed, dm.end_margin(c.m, c.qI, c.qF), box, bounds, energy)
 
 
 @wp.func
-def row_value(g: wb.Margins, m: wb.Model, deb: int) -> float:
-    """The GA fitness (MODEL.md section 6, :func:`kernels.warp_backend.ga_fitness`); with ``deb`` Deb's ranking
+def row_value(g: dm.Margins, m: dm.Model, deb: int) -> float:
+    """The GA fitness (MODEL.md section 6, :func:`kernels.device_model.ga_fitness`); with ``deb`` Deb's ranking
     key (:func:`ga.operators_feasibility.ranking_key`): minus the summed violation of the hard margins where
     the fitness is not positive."""
-    fit = wb.ga_fitness(g, m)
+    fit = dm.ga_fitness(g, m)
     if deb != 0 and fit <= 0.0:
-        v = wp.max(0.0, -g.speed) + wp.max(0.0, -g.end)
-        v = v + wp.max(0.0, -g.box)
-        v = v + wp.max(0.0, -g.bounds)
-        v = v + wp.max(0.0, -g.energy)
-        fit = -(v + wp.max(0.0, -g.b29))
+        fit = -dm.violation(g)
     return fit
 
 

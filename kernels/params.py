@@ -10,106 +10,69 @@ Columns are named by :data:`PARAM_NAMES`; :data:`COL` maps a name to its column 
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from skycache.errors import ShapeError
 from skycache.evaluation import TOL
-from skycache.scenario import Scenario
+from skycache.scenario import Scenario, Vec3
 
-PARAM_NAMES: tuple[str, ...] = (
-    # radio, eqs. (21)-(22), (7)
-    "B",
-    "theta",
-    "alpha",
-    "w0",
-    "eta",
-    "cache_gain",
-    "mu",
-    "P_WPT",
-    "Pb",
-    # bounds (29e), (29f), demand (29b)-(29c)
-    "Pu_max",
-    "Ps_max",
-    "P_max",
-    "S",
-    "c_r",
-    "step_max",
-    # time and flight energy, eq. (9), (29d)
-    "dt",
-    "P0",
-    "P1",
-    "k1",
-    "k2",
-    "k3",
-    "flight_energy_scale",
-    "E0",
-    "penalty",
+DERIVED: tuple[str, ...] = ("theta", "cache_gain", "P0", "P1", "k1", "k2", "k3", "step_max")
+"""Derived constants of :class:`Scenario` (MODEL.md section 3, its properties) that the kernels read."""
+SCALARS: tuple[str, ...] = (
+    *(f.name for f in dataclasses.fields(Scenario) if f.type in ("float", float)),
+    *DERIVED,
     "tol",
-    # geometry [m]
-    "Ws_x",
-    "Ws_y",
-    "Ws_z",
-    "Wd_x",
-    "Wd_y",
-    "Wd_z",
-    "lo_x",
-    "lo_y",
-    "lo_z",
-    "hi_x",
-    "hi_y",
-    "hi_z",
-    "qI_x",
-    "qI_y",
-    "qI_z",
-    "qF_x",
-    "qF_y",
-    "qF_z",
 )
+"""Scalar columns: every float parameter of :class:`Scenario` in declaration order (so a new one is a column
+without an edit here), the :data:`DERIVED` constants, and the feasibility tolerance of the batch's dtype."""
+POINTS: tuple[str, ...] = (
+    *(f.name for f in dataclasses.fields(Scenario) if f.type in ("Vec3", Vec3)),
+    "qI",
+    "qF",
+)
+"""3-vector columns (``<name>_x``, ``_y``, ``_z``) [m]: every point of :class:`Scenario`, then the UAV's
+start and end point ``qI[m]``, ``qF[m]``."""
+PARAM_NAMES: tuple[str, ...] = (*SCALARS, *(f"{name}_{axis}" for name in POINTS for axis in "xyz"))
 COL: dict[str, int] = {name: i for i, name in enumerate(PARAM_NAMES)}
 K = len(PARAM_NAMES)
 
 
 def param_row(sc: Scenario, m: int, dtype: str = "float32") -> np.ndarray:
     """The parameter row (K,) float64 of UAV ``m`` of ``sc``; ``tol`` is that of ``dtype``."""
-    values = {
-        "B": sc.B,
-        "theta": sc.theta,
-        "alpha": sc.alpha,
-        "w0": sc.w0,
-        "eta": sc.eta,
-        "cache_gain": sc.cache_gain,
-        "mu": sc.mu,
-        "P_WPT": sc.P_WPT,
-        "Pb": sc.Pb,
-        "Pu_max": sc.Pu_max,
-        "Ps_max": sc.Ps_max,
-        "P_max": sc.P_max,
-        "S": sc.S,
-        "c_r": sc.c_r,
-        "step_max": sc.step_max,
-        "dt": sc.dt,
-        "P0": sc.P0,
-        "P1": sc.P1,
-        "k1": sc.k1,
-        "k2": sc.k2,
-        "k3": sc.k3,
-        "flight_energy_scale": sc.flight_energy_scale,
-        "E0": sc.E0,
-        "penalty": sc.penalty,
-        "tol": TOL[dtype],
-    }
-    for prefix, point in (
-        ("Ws", sc.Ws),
-        ("Wd", sc.Wd),
-        ("lo", sc.box_lo),
-        ("hi", sc.box_hi),
-        ("qI", sc.qI[m]),
-        ("qF", sc.qF[m]),
-    ):
-        values.update({f"{prefix}_{axis}": v for axis, v in zip("xyz", point)})
+    values = {name: getattr(sc, name) for name in SCALARS[:-1]}
+    values["tol"] = TOL[dtype]
+    for name in POINTS:
+        point = sc.qI[m] if name == "qI" else sc.qF[m] if name == "qF" else getattr(sc, name)
+        values.update({f"{name}_{axis}": v for axis, v in zip("xyz", point)})
     return np.array([values[name] for name in PARAM_NAMES], dtype=np.float64)
+
+
+def struct_fields(scalar: Any, point: Any) -> dict[str, Any]:
+    """``{field: type}`` of a parameter struct read by :func:`reader_source`: ``scalar`` for each of
+    :data:`SCALARS`, ``point`` for each of :data:`POINTS` (the DSL's float32 and vec3 types)."""
+    return {**dict.fromkeys(SCALARS, scalar), **dict.fromkeys(POINTS, point)}
+
+
+def reader_source(func: str, struct: str) -> str:
+    """Source of the device function ``func(params, p) -> struct`` that reads parameter row ``p`` into the
+    fields of the same names (:data:`SCALARS` as float32, :data:`POINTS` as vec3; the struct's other fields
+    zero), in the DSL-neutral Python of :mod:`kernels.device_model` (built there by :func:`kernels.dsl.generated`)."""
+    lines = [
+        "@dsl.func",
+        f"def {func}(params: dsl.table, p: dsl.i32) -> {struct}:",
+        f'    """Parameter row ``p`` as a ``{struct}`` (generated from kernels.params)."""',
+        f"    m = {struct}()",
+    ]
+    lines += [f"    m.{name} = params[p, {COL[name]}]" for name in SCALARS]
+    for name in POINTS:
+        c = COL[f"{name}_x"]
+        lines.append(f"    m.{name} = dsl.vec3(params[p, {c}], params[p, {c + 1}], params[p, {c + 2}])")
+    lines.append("    return m")
+    return "\n".join(lines) + "\n"
 
 
 def pack_params(rows: Sequence[tuple[Scenario, int]], dtype: str = "float32") -> np.ndarray:

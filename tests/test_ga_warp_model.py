@@ -1,4 +1,4 @@
-"""The Warp GA engine and the Warp fitness kernel are one model (``kernels.warp_backend``: ``Model``, ``slot``,
+"""The Warp GA engine and the Warp fitness kernel are one model (``kernels.device_model`` built for Warp: ``Model``, ``slot``,
 ``row_add``, ``row_margins``, ``ga_fitness``): an offspring's fitness in the engine, decoded on the device
 by its one-lane CPU path, is ``fitness_kernel``'s on the same float32 decoded rows, bit for bit."""
 

@@ -1,4 +1,4 @@
-"""Small-SNR accuracy of the float32 rates (``log2_1p`` in kernels/warp_backend.py, kernels/taichi_backend.py).
+"""Small-SNR accuracy of the float32 rates (``log2_1p`` in kernels/device_model.py, built for Warp and Taichi).
 
 The uplink rate (21) ``Ru = B log2(1 + theta Ps dsu^-alpha)`` of a BS power near 0 must keep float32
 relative precision: a plain ``log2(1 + x)`` loses every digit below ``x ~ 6e-8`` (``1 + x`` rounds
