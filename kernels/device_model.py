@@ -208,15 +208,17 @@ Slot = dsl.struct(
 @dsl.func
 def slot(m: Model, q_prev: vec3, q: vec3, tau: f32, Pu: f32, Ps: f32) -> Slot:
     """The slot flown from ``q_prev`` to ``q`` with ``tau``, ``Pu``, ``Ps``: eqs. (21), (22), (9), E_tx, (7).
-    Transcendentals: a ``pow`` per path gain, a log per rate, the three square roots of D and (9)."""
+    Transcendentals: a ``pow`` per path gain, a log per rate, the three square roots of D and (9); both path
+    gains come first (Taichi: the slots kernel took 5-9 % more CPU with the second ``pow`` after ``Ru``)."""
     d2 = distances(q, m.Ws, m.Wd)
     g_su = path_gain(d2[0], m.alpha)
+    g_du = path_gain(d2[1], m.alpha)
     D = step_lengths(q_prev, q)
     return Slot(
         D=D,
         g_su=g_su,
         Ru=uplink_rate(m.B, m.theta, Ps, g_su),
-        Rd=sink_rate(m.B, m.theta, m.eta_w0, m.cache_gain, Ps, Pu, g_su, path_gain(d2[1], m.alpha)),
+        Rd=sink_rate(m.B, m.theta, m.eta_w0, m.cache_gain, Ps, Pu, g_su, g_du),
         E_fly=flight_energy(D, m.fly),
         E_tx=radio_energy(tau, m.dt, m.Pb, Pu),
         E_h=harvested_energy(tau, g_su, m.harvest),
