@@ -97,3 +97,15 @@ def test_the_model_struct_is_the_table_plus_the_per_row_products(backend):
     dm = built(backend)
     fields = set(dm.Model.vars if backend == "warp" else dm.Model.members)
     assert fields == set(params.struct_fields(float, tuple)) | DERIVED_FIELDS
+
+
+@pytest.mark.parametrize("backend", ["warp", "taichi"])
+def test_the_device_model_is_in_its_backends_source_fingerprint(backend):
+    """kernels.dsl loads the file by name, not by an import: the harness's import graph must still see it, so
+    that stored results of the Warp and Taichi solvers go stale when the model changes."""
+    from skycache.bench.harness import fingerprint
+
+    for algorithm in ("ga", "bcd", "best"):
+        names = {name for name, _ in fingerprint.source_files(algorithm, backend)}
+        assert {"skycache.kernels/device_model.py", "skycache.kernels/dsl.py"} <= names, algorithm
+    assert "skycache.kernels/device_model.py" not in {n for n, _ in fingerprint.source_files("ga", "numpy")}
