@@ -35,7 +35,8 @@ TURN_LOW = 2 ** (24 - opr.TURN_BITS) - 1
 """Mask of the bits of ``u * 2^24`` below the turn table's (:func:`turn_cos_sin`)."""
 TURN_STEP = opr.TWO_PI / 2**24
 """The angle of one unit of ``u * 2^24``."""
-key_vec = ti.types.vector(KEY_TERMS, ti.f32)
+key_vec = dm.vec7
+"""The :data:`KEY_TERMS` terms of a slot in the GPU row pass (:func:`kernels.device_model.slot_terms`)."""
 tmpl = ti.template()
 """Annotation of a ``ti.func`` argument bound at compile time: a device array, a Python constant or flag."""
 
@@ -173,10 +174,7 @@ def serial_margins(pool: tmpl, row_a: ti.i32, row_b: ti.i32, N: ti.i32, c: Popul
 
 @ti.func
 def decoded_terms(pool: tmpl, row: ti.i32, n: ti.i32, N: ti.i32, c: Population) -> key_vec:
-    """Slot ``n + 1`` of pool row ``row`` for the row pass of the GPU path: its flight + radio energy (9),
-    harvest (7), ``tau Rd``, ``tau Ru`` (21)-(22) and its slacks of (29f), the box and the bounds (29e), (29h),
-    each a monotone function of its quantity as :func:`kernels.device_model.row_margins` takes it, so their
-    minimum over the slots is that function's bit for bit."""
+    """:func:`kernels.device_model.slot_terms` of slot ``n + 1`` of pool row ``row`` (the GPU path's row pass)."""
     W = N - 1
     q_prev = c.qI
     if n > 0:
@@ -184,40 +182,25 @@ def decoded_terms(pool: tmpl, row: ti.i32, n: ti.i32, N: ti.i32, c: Population) 
     q = c.qF
     if n < W:
         q = decoded_point(pool, row, n, W, c)
-    r = decoded_radio(pool, row, n, N, c)
-    s = dm.slot(c.m, q_prev, q, r[0], r[1], r[2])
-    return key_vec(
-        s.E_fly + s.E_tx,
-        s.E_h,
-        r[0] * s.Rd,
-        r[0] * s.Ru,
-        dm.relaxed(s.D, c.m.step_max),
-        dm.box_margin_at(q, c.m),
-        dm.bounds_margin(r[0], r[0], r[1], r[1], r[2], r[2], r[1] + r[2], c.m.Pu_max, c.m.Ps_max, c.m.P_max),
-    )
+    return dm.slot_terms(c.m, q_prev, q, decoded_radio(pool, row, n, N, c))
 
 
 @ti.func
 def buffered_margins(slots: tmpl, b: ti.i32, off: ti.i32, N: ti.i32, c: Population) -> dm.Margins:
     """The margins of the row whose :func:`decoded_terms` start at ``slots[b, off]`` (sums in slot order)."""
-    spent = 0.0
-    gained = c.m.E0
-    rd = 0.0
-    ru = 0.0
-    energy = dm.BIG
-    speed = dm.BIG
-    box = dm.box_margin_at(c.qI, c.m)
-    bounds = dm.BIG
+    a = dm.sums_start(c.m, c.qI)
     for n in range(N):
-        spent = spent + slots[b, off + n, 0]
-        gained = gained + slots[b, off + n, 1]
-        rd = rd + slots[b, off + n, 2]
-        ru = ru + slots[b, off + n, 3]
-        energy = ti.min(energy, dm.relaxed(spent, gained))
-        speed = ti.min(speed, slots[b, off + n, 4])
-        box = ti.min(box, slots[b, off + n, 5])
-        bounds = ti.min(bounds, slots[b, off + n, 6])
-    return dm.margins(c.m, rd, ru, speed, dm.end_margin(c.m, c.qI, c.qF), box, bounds, energy)
+        v = key_vec(
+            slots[b, off + n, 0],
+            slots[b, off + n, 1],
+            slots[b, off + n, 2],
+            slots[b, off + n, 3],
+            slots[b, off + n, 4],
+            slots[b, off + n, 5],
+            slots[b, off + n, 6],
+        )
+        a = dm.sums_add(a, v)
+    return dm.sums_margins(a, c.m, c.qI, c.qF)
 
 
 @ti.func

@@ -53,7 +53,8 @@ from skycache.kernels.warp_backend import WarpBackend, dm
 
 wp.set_module_options({"enable_backward": False})
 
-key_vec = wp.types.vector(length=KEY_TERMS, dtype=float)
+key_vec = dm.vec7
+"""The :data:`KEY_TERMS` terms of a slot in the GPU row pass (:func:`kernels.device_model.slot_terms`)."""
 UNROLL = 4
 """Crossover items per lane whose parent genes are loaded before any child gene is stored (GPU path)."""
 unroll_t = wp.types.vector(length=UNROLL, dtype=float)
@@ -158,10 +159,7 @@ def serial_values(
 
 @wp.func
 def decoded_terms(pool: wp.array2d(dtype=float), row: int, n: int, N: int, c: Population) -> key_vec:
-    """Slot ``n + 1`` of pool row ``row`` for the row pass of the GPU path: its flight + radio energy (9),
-    harvest (7), ``tau Rd``, ``tau Ru`` (21)-(22) and its slacks of (29f), the box and the bounds (29e), (29h),
-    each a monotone function of its quantity as :func:`kernels.device_model.row_margins` takes it, so their
-    minimum over the slots is that function's bit for bit."""
+    """:func:`kernels.device_model.slot_terms` of slot ``n + 1`` of pool row ``row`` (the GPU path's row pass)."""
     W = N - 1
     q_prev = c.qI
     if n > 0:
@@ -169,41 +167,16 @@ def decoded_terms(pool: wp.array2d(dtype=float), row: int, n: int, N: int, c: Po
     q = c.qF
     if n < W:
         q = decoded_point(pool, row, n, W, c)
-    r = decoded_radio(pool, row, n, N, c)
-    s = dm.slot(c.m, q_prev, q, r[0], r[1], r[2])
-    return key_vec(
-        s.E_fly + s.E_tx,
-        s.E_h,
-        r[0] * s.Rd,
-        r[0] * s.Ru,
-        dm.relaxed(s.D, c.m.step_max),
-        dm.box_margin_at(q, c.m),
-        dm.bounds_margin(r[0], r[0], r[1], r[1], r[2], r[2], r[1] + r[2], c.m.Pu_max, c.m.Ps_max, c.m.P_max),
-    )
+    return dm.slot_terms(c.m, q_prev, q, decoded_radio(pool, row, n, N, c))
 
 
 @wp.func
 def buffered_margins(slots: Any, off: int, N: int, c: Population) -> dm.Margins:
     """The margins of the row whose :func:`decoded_terms` start at ``slots[off]`` (sums in slot order)."""
-    spent = float(0.0)  # noqa: UP018 (Warp: declared with its type, it changes in a loop)
-    gained = c.m.E0
-    rd = float(0.0)  # noqa: UP018
-    ru = float(0.0)  # noqa: UP018
-    energy = float(dm.BIG)
-    speed = float(dm.BIG)
-    box = dm.box_margin_at(c.qI, c.m)
-    bounds = float(dm.BIG)
+    a = dm.sums_start(c.m, c.qI)
     for n in range(N):
-        v = slots[off + n]
-        spent = spent + v[0]
-        gained = gained + v[1]
-        rd = rd + v[2]
-        ru = ru + v[3]
-        energy = wp.min(energy, dm.relaxed(spent, gained))
-        speed = wp.min(speed, v[4])
-        box = wp.min(box, v[5])
-        bounds = wp.min(bounds, v[6])
-    return dm.margins(c.m, rd, ru, speed, dm.end_margin(c.m, c.qI, c.qF), box, bounds, energy)
+        a = dm.sums_add(a, slots[off + n])
+    return dm.sums_margins(a, c.m, c.qI, c.qF)
 
 
 @wp.func

@@ -19,7 +19,10 @@ from skycache.kernels import params as _params
 from skycache.kernels.numpy_backend import DIST_FLOOR
 
 dsl = _dsl.target()
-f32, i32, vec2, vec3, vec6 = dsl.f32, dsl.i32, dsl.vec2, dsl.vec3, dsl.vec6
+f32, i32, vec2, vec3 = dsl.f32, dsl.i32, dsl.vec2, dsl.vec3
+vec6 = dsl.vector(6)
+vec7 = dsl.vector(7)
+"""The seven terms a slot adds to its row's margins (:func:`slot_terms`)."""
 
 FES = _params.COL["flight_energy_scale"]
 D2_FLOOR = DIST_FLOOR * DIST_FLOOR
@@ -384,6 +387,83 @@ def ga_fitness(g: Margins, m: Model) -> f32:
         if g.c29 < -m.tol:
             fit = m.penalty * g.F
     return fit
+
+
+@dsl.func
+def slot_terms(m: Model, q_prev: vec3, q: vec3, radio: vec3) -> vec7:
+    """What the slot from ``q_prev`` to ``q`` with ``radio = (tau, Pu, Ps)`` adds to its row's margins, for a
+    row pass that evaluates the slots apart and sums them afterwards (:func:`sums_add`; the GA engines' GPU
+    path): its flight + radio energy (9), harvest (7), ``tau Rd``, ``tau Ru`` (21)-(22) and its slacks of
+    (29f), the box and the bounds (29e), (29h), each a monotone function of its quantity as :func:`row_margins`
+    takes it, so their minimum over the slots is that function's bit for bit."""
+    s = slot(m, q_prev, q, radio[0], radio[1], radio[2])
+    return vec7(
+        s.E_fly + s.E_tx,
+        s.E_h,
+        radio[0] * s.Rd,
+        radio[0] * s.Ru,
+        relaxed(s.D, m.step_max),
+        box_margin_at(q, m),
+        bounds_margin(
+            radio[0],
+            radio[0],
+            radio[1],
+            radio[1],
+            radio[2],
+            radio[2],
+            radio[1] + radio[2],
+            m.Pu_max,
+            m.Ps_max,
+            m.P_max,
+        ),
+    )
+
+
+Sums = dsl.struct(
+    "Sums",
+    {
+        "spent": f32,  # flight + radio energy [J]
+        "gained": f32,  # E0 + harvest [J]
+        "rd": f32,  # sum tau Rd = F / dt
+        "ru": f32,  # sum tau Ru = U / dt
+        "energy": f32,  # worst slack of (29d) so far
+        "speed": f32,  # worst slack of (29f)
+        "box": f32,
+        "bounds": f32,  # (29e), (29h)
+    },
+)
+"""A row's sums of :func:`slot_terms` in slot order (:func:`sums_start`, :func:`sums_add`)."""
+
+
+@dsl.func
+def sums_start(m: Model, q0: vec3) -> Sums:
+    """:data:`Sums` before the first slot of a row whose first waypoint is ``q0``."""
+    return Sums(
+        spent=0.0, gained=m.E0, rd=0.0, ru=0.0, energy=BIG, speed=BIG, box=box_margin_at(q0, m), bounds=BIG
+    )
+
+
+@dsl.func
+def sums_add(a: Sums, v: vec7) -> Sums:
+    """``a`` after the next slot's :func:`slot_terms` ``v``: (29d) is checked on the sums so far."""
+    spent = a.spent + v[0]
+    gained = a.gained + v[1]
+    return Sums(
+        spent=spent,
+        gained=gained,
+        rd=a.rd + v[2],
+        ru=a.ru + v[3],
+        energy=dsl.min(a.energy, relaxed(spent, gained)),
+        speed=dsl.min(a.speed, v[4]),
+        box=dsl.min(a.box, v[5]),
+        bounds=dsl.min(a.bounds, v[6]),
+    )
+
+
+@dsl.func
+def sums_margins(a: Sums, m: Model, q0: vec3, qN: vec3) -> Margins:
+    """The :data:`Margins` of a row from its :data:`Sums` (first and last waypoints ``q0``, ``qN``)."""
+    return margins(m, a.rd, a.ru, a.speed, end_margin(m, q0, qN), a.box, a.bounds, a.energy)
 
 
 @dsl.func

@@ -36,7 +36,8 @@ class Namespace:
     func : callable            the function decorator (``wp.func``, ``ti.func``)
     struct : callable          ``struct(name, {field: type})`` -> a struct type (``S()`` zeroed, ``S(**fields)``)
     f32, i32 : type            float32 / int32: annotations and casts (``f32(n)``)
-    vec2, vec3, vec6 : type    float32 vectors: annotations and constructors (one value per component)
+    vec2, vec3 : type          float32 2- and 3-vectors: annotations and constructors (one value per component)
+    vector : callable          ``vector(n)`` -> the float32 n-vector type
     table, column, ints : Any  annotations of a 2-D float32 array, a 1-D float32 array, a 1-D int32 array
     log2, pow, sqrt, abs, min, max : callable   float32 math (min/max of two values, per component on vectors)
     length, length_sq : callable  ``||v||`` and ``v . v`` of a vec3
@@ -50,7 +51,7 @@ class Namespace:
     i32: Any
     vec2: Any
     vec3: Any
-    vec6: Any
+    vector: Any
     table: Any
     column: Any
     ints: Any

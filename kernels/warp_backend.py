@@ -50,7 +50,7 @@ NAMESPACE = dsl.Namespace(
     i32=int,
     vec2=wp.vec2,
     vec3=wp.vec3,
-    vec6=wp.types.vector(length=6, dtype=float),
+    vector=lambda n: wp.types.vector(length=n, dtype=float),
     table=wp.array2d(dtype=float),
     column=wp.array(dtype=float),
     ints=wp.array(dtype=wp.int32),

@@ -109,3 +109,135 @@ def test_the_device_model_is_in_its_backends_source_fingerprint(backend):
         names = {name for name, _ in fingerprint.source_files(algorithm, backend)}
         assert {"skycache.kernels/device_model.py", "skycache.kernels/dsl.py"} <= names, algorithm
     assert "skycache.kernels/device_model.py" not in {n for n, _ in fingerprint.source_files("ga", "numpy")}
+
+
+@pytest.mark.parametrize("backend", ["warp", "taichi"])
+def test_a_slots_terms_are_as_many_as_the_engines_buffers_hold(backend):
+    from skycache.ga.device_engine import KEY_TERMS
+
+    dm = built(backend)
+    assert (dm.vec7._length_ if backend == "warp" else dm.vec7.n) == KEY_TERMS
+
+
+def split_and_walk_margins(backend: str):
+    """Margins (9, R) of random rows by the row walk (``row_add``, ``row_margins``) and by the split row pass
+    (``slot_terms``, ``sums_add``, ``sums_margins``), computed by ``backend`` in one kernel."""
+    import numpy as np
+
+    from skycache.kernels.layout import population_rows, slot_major
+    from skycache.kernels.samples import random_population
+
+    dm = built(backend)
+    sc = Scenario.preset("reference", T=10.0)
+    pool = random_population(sc, 64, np.random.default_rng(3))[:4]
+    _, params, row_param, *rows = population_rows(sc, *pool)
+    R, N = row_param.size, sc.N
+    fields = slot_major(R, N, *rows)
+    args = [params.astype(np.float32), row_param, *(fields[k] for k in ("x", "y", "z", "tau", "Pu", "Ps"))]
+    out = np.zeros((2, 9, R), dtype=np.float32)
+
+    if backend == "warp":
+        import warp as wp
+
+        wp.init()
+
+        @wp.kernel
+        def both(
+            params: wp.array2d(dtype=float),
+            row_param: wp.array(dtype=wp.int32),
+            x: wp.array2d(dtype=float),
+            y: wp.array2d(dtype=float),
+            z: wp.array2d(dtype=float),
+            tau: wp.array2d(dtype=float),
+            Pu: wp.array2d(dtype=float),
+            Ps: wp.array2d(dtype=float),
+            out: wp.array3d(dtype=float),
+        ):
+            r = wp.tid()
+            m = dm.model_29d(params, row_param[r])
+            q0 = dm.waypoint(x, y, z, 0, r)
+            acc = dm.row_start(m, q0)
+            a = dm.sums_start(m, q0)
+            q_prev = q0
+            for n in range(tau.shape[0]):
+                q = dm.waypoint(x, y, z, n + 1, r)
+                acc = dm.row_add(acc, m, n, q_prev, q, tau[n, r], Pu[n, r], Ps[n, r])
+                a = dm.sums_add(a, dm.slot_terms(m, q_prev, q, wp.vec3(tau[n, r], Pu[n, r], Ps[n, r])))
+                q_prev = q
+            g = dm.row_margins(acc, m, q0, q_prev)
+            h = dm.sums_margins(a, m, q0, q_prev)
+            out[0, 0, r] = g.F
+            out[1, 0, r] = h.F
+            out[0, 1, r] = g.U
+            out[1, 1, r] = h.U
+            out[0, 2, r] = g.speed
+            out[1, 2, r] = h.speed
+            out[0, 3, r] = g.end
+            out[1, 3, r] = h.end
+            out[0, 4, r] = g.box
+            out[1, 4, r] = h.box
+            out[0, 5, r] = g.bounds
+            out[1, 5, r] = h.bounds
+            out[0, 6, r] = g.energy
+            out[1, 6, r] = h.energy
+            out[0, 7, r] = g.b29
+            out[1, 7, r] = h.b29
+            out[0, 8, r] = g.c29
+            out[1, 8, r] = h.c29
+
+        arrays = [wp.array(a, device="cpu") for a in args]
+        result = wp.zeros(out.shape, dtype=float, device="cpu")
+        wp.launch(both, dim=R, inputs=arrays, outputs=[result], device="cpu")
+        return result.numpy()
+    from skycache.kernels.taichi_backend import init_taichi
+
+    init_taichi("cpu")
+    import taichi as ti
+
+    nd2 = ti.types.ndarray(dtype=ti.f32, ndim=2)
+
+    @ti.kernel
+    def both_ti(
+        params: nd2,
+        row_param: ti.types.ndarray(dtype=ti.i32, ndim=1),
+        x: nd2,
+        y: nd2,
+        z: nd2,
+        tau: nd2,
+        Pu: nd2,
+        Ps: nd2,
+        out: ti.types.ndarray(dtype=ti.f32, ndim=3),
+    ):
+        for r in range(row_param.shape[0]):
+            m = dm.model_29d(params, row_param[r])
+            q0 = dm.waypoint(x, y, z, 0, r)
+            acc = dm.row_start(m, q0)
+            a = dm.sums_start(m, q0)
+            q_prev = q0
+            for n in range(tau.shape[0]):
+                q = dm.waypoint(x, y, z, n + 1, r)
+                acc = dm.row_add(acc, m, n, q_prev, q, tau[n, r], Pu[n, r], Ps[n, r])
+                a = dm.sums_add(a, dm.slot_terms(m, q_prev, q, ti.math.vec3(tau[n, r], Pu[n, r], Ps[n, r])))
+                q_prev = q
+            g = dm.row_margins(acc, m, q0, q_prev)
+            h = dm.sums_margins(a, m, q0, q_prev)
+            gs = ti.Vector([g.F, g.U, g.speed, g.end, g.box, g.bounds, g.energy, g.b29, g.c29])
+            hs = ti.Vector([h.F, h.U, h.speed, h.end, h.box, h.bounds, h.energy, h.b29, h.c29])
+            for k in ti.static(range(9)):
+                out[0, k, r] = gs[k]
+                out[1, k, r] = hs[k]
+
+    both_ti(*args, out)
+    return out
+
+
+@pytest.mark.parametrize("backend", ["warp", "taichi"])
+def test_the_split_row_pass_gives_the_row_walks_margins_bit_for_bit(backend):
+    """The GA engines' GPU path sums each slot's ``slot_terms`` (``sums_add``); the fitness kernel and the CPU
+    path walk the row (``row_add``): the same margins, exactly (sums in slot order, monotone slacks)."""
+    import numpy as np
+
+    pytest.importorskip(backend)
+    walk, split = split_and_walk_margins(backend)
+    assert np.isfinite(walk).all()
+    np.testing.assert_array_equal(split, walk)
