@@ -126,10 +126,12 @@ def flight_energy(sc: Scenario | Constants, D: Any, xp: Namespace = NUMPY, D2: A
     derivative at a hover (``nlp.model.HOVER_EPS``).
     """
     dt = sc.dt
+    dt2 = dt * dt
     if D2 is None:
         D2 = D * D
-    induced = dt * dt / xp.sqrt(xp.sqrt(dt**4 + (sc.k2 * D2) ** 2) + sc.k2 * D2)
-    return sc.P0 * (dt + sc.k1 * D2 / dt) + sc.P1 * induced + sc.k3 * D2 * D / (dt * dt)
+    k2D2 = sc.k2 * D2
+    induced = dt2 / xp.sqrt(xp.sqrt(dt**4 + k2D2**2) + k2D2)
+    return sc.P0 * (dt + sc.k1 * D2 / dt) + sc.P1 * induced + sc.k3 * D2 * D / dt2
 
 
 def radio_energy(sc: Scenario | Constants, tau: Any, Pu: Any) -> Any:

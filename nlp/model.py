@@ -26,12 +26,16 @@ Constraint vector ``g`` (:data:`G_BLOCKS`), in this order:
 - ``29c`` (1): ``sum tau dt Rd >= S`` [Mbit];
 - ``power`` (N): ``Pu + Ps <= P_max``, (29e) [mW].
 
-The formulas are those of :mod:`skycache.kernels.numpy_backend` (MODEL.md section 4): the same
-distance floor, the cancellation-free induced-power term of eq. (9). The one change is the
-parasitic term ``k3 D^3/dt^2``, computed as ``k3 D^2 sqrt(D^2 + eps^2)/dt^2`` with
-``eps =`` :data:`HOVER_EPS`: ``D^3`` written through ``sqrt(D^2)`` has no second derivative at a
-hover (D = 0); the smooth form is never below ``D^3`` (so a point feasible here is feasible for
-(29d) of the reference) and exceeds it by at most ``k3 D eps^2 / (2 dt^2)``.
+The formulas are the reference's own functions (:mod:`skycache.kernels.numpy_backend`, MODEL.md
+section 4: ``distances``, ``uplink_rate`` (21), ``sink_rate`` (22), ``flight_energy`` (9),
+``radio_energy``, ``harvested_energy`` (7)) called on CasADi SX symbols (:data:`CASADI`), with a
+scenario object whose attributes are the entries of ``p`` (:func:`parameter_symbols`). The values
+are converted at this boundary: the decision vector's units into m, W and J before the formulas,
+their results into mJ and Mbit after. The one change is the parasitic term ``k3 D^3/dt^2``,
+computed as ``k3 D^2 sqrt(D^2 + eps^2)/dt^2`` with ``eps =`` :data:`HOVER_EPS`: ``D^3`` written
+through ``sqrt(D^2)`` has no second derivative at a hover (D = 0); the smooth form is never below
+``D^3`` (so a point feasible here is feasible for (29d) of the reference) and exceeds it by at most
+``k3 D eps^2 / (2 dt^2)``.
 """
 
 from __future__ import annotations
@@ -42,7 +46,17 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from skycache.kernels.numpy_backend import DIST_FLOOR
+from skycache.kernels.numpy_backend import (
+    CONSTANTS,
+    Constants,
+    Namespace,
+    distances,
+    flight_energy,
+    harvested_energy,
+    radio_energy,
+    sink_rate,
+    uplink_rate,
+)
 from skycache.nlp.config import FORMULATIONS
 from skycache.scenario import Scenario
 
@@ -56,30 +70,9 @@ Q_UNIT, E_UNIT = 0.125, 16.0
 Hessian by adding a multiple of the identity in ``x``'s units; in these units it damps the waypoint
 steps less and IPOPT takes 35-65 % fewer iterations per start at N = 100-400 than in metres and mJ
 (docs/nlp.md, "Units of the decision vector")."""
-PARAMS = (
-    "dt",
-    "B",
-    "theta",
-    "alpha",
-    "eta_w0",
-    "cache_gain",
-    "harvest",
-    "Pb",
-    "fly_scale",
-    "P0",
-    "P1",
-    "k1",
-    "k2",
-    "k3",
-    "E0",
-    "Ws_x",
-    "Ws_y",
-    "Ws_z",
-    "Wd_x",
-    "Wd_y",
-    "Wd_z",
-)
-"""Names of the NLP parameter vector, in order (``harvest = mu w0 P_WPT`` [W m^alpha], ``E0`` [mJ])."""
+PARAMS = tuple(name if size == 1 else f"{name}_{axis}" for name, size in CONSTANTS for axis in "xyz"[:size])
+"""Names of the NLP parameter vector, in order: every number of the scenario the formulas may read
+(:data:`kernels.numpy_backend.CONSTANTS`, SI units; a point ``Ws`` as ``Ws_x, Ws_y, Ws_z``)."""
 G_BLOCKS = ("speed", "energy", "29b", "29c", "power")
 """Constraint blocks of ``g``, in order (module docstring)."""
 
@@ -173,65 +166,78 @@ class Layout:
 
 def parameter_values(sc: Scenario) -> np.ndarray:
     """The NLP parameter vector (:data:`PARAMS`) of a scenario."""
-    values = {
-        "dt": sc.dt,
-        "B": sc.B,
-        "theta": sc.theta,
-        "alpha": sc.alpha,
-        "eta_w0": sc.eta * sc.w0,
-        "cache_gain": sc.cache_gain,
-        "harvest": sc.mu * sc.w0 * sc.P_WPT,
-        "Pb": sc.Pb,
-        "fly_scale": sc.flight_energy_scale,
-        "P0": sc.P0,
-        "P1": sc.P1,
-        "k1": sc.k1,
-        "k2": sc.k2,
-        "k3": sc.k3,
-        "E0": sc.E0 * MJ,
-    }
-    values.update({f"Ws_{a}": v for a, v in zip("xyz", sc.Ws)})
-    values.update({f"Wd_{a}": v for a, v in zip("xyz", sc.Wd)})
-    return np.array([values[k] for k in PARAMS], dtype=float)
+    return np.concatenate([np.ravel(getattr(sc, name)) for name, _ in CONSTANTS]).astype(float)
+
+
+def parameter_symbols(p: ca.SX) -> Constants:
+    """The scenario object the formulas read in the NLP: each attribute its entry of ``p`` (a point a 1x3 row)."""
+    values, start = {}, 0
+    for name, size in CONSTANTS:
+        values[name] = p[start] if size == 1 else ca.horzcat(*(p[start + k] for k in range(size)))
+        start += size
+    return Constants(values)
+
+
+class SquaredDistance:
+    """A distance [m] that the NLP holds by its square ``sq`` [m^2]. The formulas raise a distance only
+    to the power ``alpha``: ``(d^2)^(alpha/2)`` is one ``pow`` where ``sqrt(d^2)^alpha`` is two (about
+    5 % more Hessian work per IPOPT iteration at N = 200), and the power is built once per exponent
+    symbol, so (21), (22) and (7) share one ``dsu^alpha`` node."""
+
+    __slots__ = ("_powers", "sq")
+
+    def __init__(self, sq: ca.SX) -> None:
+        self.sq = sq
+        self._powers: list[tuple[ca.SX, ca.SX]] = []
+
+    def __pow__(self, a: ca.SX) -> ca.SX:
+        for exponent, power in self._powers:
+            if exponent is a:
+                return power
+        power = self.sq ** (a / 2)
+        self._powers.append((a, power))
+        return power
+
+
+def _log2(x: ca.SX) -> ca.SX:
+    """``log2(x)`` as ``log1p(x - 1) / ln 2``: CasADi folds the rates' ``(1 + snr) - 1`` back to ``snr``."""
+    return ca.log1p(x - 1.0) / np.log(2.0)
+
+
+def _dist(points: ca.SX, W: ca.SX) -> SquaredDistance:
+    return SquaredDistance(ca.sum2((points - ca.repmat(W, points.size1(), 1)) ** 2))
+
+
+def _maximum(a: ca.SX | SquaredDistance, b: float) -> ca.SX | SquaredDistance:
+    if isinstance(a, SquaredDistance):
+        return SquaredDistance(ca.fmax(a.sq, b * b))
+    return ca.fmax(a, b)
+
+
+CASADI = Namespace(log2=_log2, sqrt=ca.sqrt, maximum=_maximum, dist=_dist)
+"""CasADi SX symbols (points ``(n, 3)``, values ``(n, 1)``; distances as :class:`SquaredDistance`):
+the array namespace of the NLP's formulas."""
 
 
 def _slot_terms(N: int, core: ca.SX, p: ca.SX) -> dict[str, ca.SX]:
     """Per-slot pieces of P1 at ``core = [q, tau, Pu, Ps]``: ``D2`` (29f) [m^2], ``net`` = E_h - E_tx
-    - s E_fly [mJ] (29d), ``Rd``, ``Ru`` = tau dt Rd, tau dt Ru [Mbit] (22), (21), ``power`` [mW] (29e)."""
+    - s E_fly [mJ] (29d), ``Rd``, ``Ru`` = tau dt Rd, tau dt Ru [Mbit] (22), (21), ``power`` [mW] (29e),
+    each by the reference's formulas on symbols."""
     lay = Layout(N, "cumulative")
-    P = {name: p[i] for i, name in enumerate(PARAMS)}
-    dt = P["dt"]
-    q = ca.reshape(core[lay.q], 3, N + 1).T  # (N+1, 3)
+    sc = parameter_symbols(p)
+    q = ca.reshape(core[lay.q], 3, N + 1).T  # (N+1, 3) [m]
     tau, Pu, Ps = core[lay.tau], core[lay.Pu] / MW, core[lay.Ps] / MW  # [-], [W], [W]
-    Ws = ca.horzcat(P["Ws_x"], P["Ws_y"], P["Ws_z"])
-    Wd = ca.horzcat(P["Wd_x"], P["Wd_y"], P["Wd_z"])
-    end = q[1:, :]
-    ones = ca.DM.ones(N, 1)
-    dsu2 = ca.fmax(ca.sum2((end - ca.repmat(Ws, N, 1)) ** 2), DIST_FLOOR**2)
-    ddu2 = ca.fmax(ca.sum2((end - ca.repmat(Wd, N, 1)) ** 2), DIST_FLOOR**2)
-    dsu_a, ddu_a = dsu2 ** (P["alpha"] / 2), ddu2 ** (P["alpha"] / 2)
-    Ru = P["B"] * ca.log1p(P["theta"] * Ps / dsu_a) / np.log(2.0)  # (21)
-    Rd = (
-        P["B"]
-        * ca.log1p(P["theta"] * (P["eta_w0"] * Ps / (dsu_a * ddu_a) + P["cache_gain"] * Pu / ddu_a))
-        / np.log(2.0)
-    )  # (22)
+    dsu, ddu = distances(sc, q[1:, :], CASADI)
     D2 = ca.sum2((q[1:, :] - q[:-1, :]) ** 2)
-    induced = dt * dt / ca.sqrt(ca.sqrt(dt**4 * ones + (P["k2"] * D2) ** 2) + P["k2"] * D2)
-    E_fly = (
-        P["P0"] * (dt + P["k1"] * D2 / dt)
-        + P["P1"] * induced
-        + P["k3"] * D2 * ca.sqrt(D2 + HOVER_EPS**2) / (dt * dt)
-    )  # (9)
-    E_tx = tau * dt * (P["Pb"] + Pu)
-    E_h = (1 - tau) * dt * P["harvest"] / dsu_a  # (7)
+    E_fly = flight_energy(sc, ca.sqrt(D2 + HOVER_EPS**2), CASADI, D2=D2)  # (9), smooth at a hover
+    net = harvested_energy(sc, tau, dsu) - radio_energy(sc, tau, Pu) - sc.flight_energy_scale * E_fly
     return {
         "D2": D2,
-        "net": (E_h - E_tx - P["fly_scale"] * E_fly) * MJ,
-        "Rd": tau * dt * Rd * MBIT,
-        "Ru": tau * dt * Ru * MBIT,
+        "net": net * MJ,
+        "Rd": tau * sc.dt * sink_rate(sc, Ps, Pu, dsu, ddu, CASADI) * MBIT,
+        "Ru": tau * sc.dt * uplink_rate(sc, Ps, dsu, CASADI) * MBIT,
         "power": (Pu + Ps) * MW,
-        "E0": P["E0"],
+        "E0": sc.E0 * MJ,
     }
 
 

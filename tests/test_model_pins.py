@@ -1,7 +1,9 @@
-"""The two copies of the model outside the kernels, pinned to the float64 numpy reference at every
-preset and scheme: the NLP's CasADi functions (``nlp/model.py``: objective (29a), (29b), (29c),
-(29f) and (29d) rows) and the DRL's per-slot Python floats (``drl/slot.py``: eqs. (7), (9), (21),
-(22)). A model change made in the reference and not in a copy fails here.
+"""The model's two other array types agree with the float64 numpy reference at every preset and
+scheme. The NLP (``nlp/model.py``: objective (29a), (29b), (29c), (29f) and (29d) rows) and the
+DRL's per-slot physics (``drl/slot.py``: eqs. (7), (9), (21), (22)) hold no copy of the formulas:
+they call the reference's functions (``kernels/numpy_backend.py``) on CasADi symbols and on Python
+floats. What stays theirs, and is checked here, is how they compose them: the NLP's units, its
+parameter vector, its smooth hover term and its constraint rows; the DRL's sums per slot.
 """
 
 from __future__ import annotations
