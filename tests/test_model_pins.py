@@ -102,3 +102,24 @@ def test_the_drl_slot_model_is_the_reference(preset, name):
     np.testing.assert_allclose(got[..., 2], change, rtol=1e-12, atol=1e-12 * np.abs(change).max())
     np.testing.assert_allclose(got[..., 0].sum(axis=1), ev.throughput, rtol=1e-12)
     np.testing.assert_allclose(got[..., 1].sum(axis=1), ev.uplink, rtol=1e-12)
+
+
+def test_the_nlp_reads_every_scenario_number_from_its_parameter_vector():
+    """``parameter_symbols(p)`` gives each attribute of ``CONSTANTS`` the entry of ``p`` that
+    ``parameter_values`` put there (a point as a 1x3 row), and the float constants the DRL reads are
+    the scenario's own: so a formula reading any scenario number sees the same value in numpy, NLP and DRL."""
+    ca = pytest.importorskip("casadi")
+    from skycache.kernels.numpy_backend import CONSTANTS, constants
+    from skycache.nlp.model import PARAMS, parameter_symbols, parameter_values
+
+    sc = Scenario.preset("paper", T=T_SMALL, alpha=2.45, E0=0.3, cache_gain_offset=0.5)
+    p = ca.SX.sym("p", len(PARAMS))
+    symbols, floats = parameter_symbols(p), constants(sc)
+    names = [name for name, _ in CONSTANTS]
+    assert {"alpha", "theta", "cache_gain", "P0", "k3", "E0", "Ws", "Wd", "flight_energy_scale"} <= set(names)
+    read = ca.Function("read", [p], [ca.vec(getattr(symbols, name)) for name in names])
+    values = read(parameter_values(sc))
+    for name, value in zip(names, values):
+        expected = np.ravel(getattr(sc, name))
+        np.testing.assert_array_equal(np.asarray(value).ravel(), expected)
+        np.testing.assert_array_equal(np.ravel(getattr(floats, name)), expected)
