@@ -7,10 +7,10 @@ kernel of :mod:`kernels.warp_backend` and :mod:`ga.warp_engine` calls the Warp b
 written in the Python both compile: typed arguments, one ``return`` per function, structs built as
 ``S()`` then fields or ``S(field=...)``, vectors from one value per component, math as ``dsl.<name>``.
 
-The parameter struct :data:`Model` is the table of :mod:`kernels.params` (one field per scalar column,
-a vec3 per point, generated: a new :class:`~skycache.scenario.Scenario` parameter is a field here without
-an edit) plus the per-row products that leave the slot loop (``eta_w0``, ``harvest``, ``fly``), built by
-:func:`model`. docs/kernels.md explains the fast float32 forms (``log2_1p``, the path gain as one ``pow``,
+The parameter struct :data:`Model` is generated from the table of :mod:`kernels.params`: a field per column
+it names in :data:`PARAMETERS` (float32 per scalar, vec3 per point, under the column's name; a new
+:class:`~skycache.scenario.Scenario` parameter is a column without an edit), read by a generated reader,
+plus the per-row products that leave the slot loop (``eta_w0``, ``harvest``, ``fly``), built by :func:`model`. docs/kernels.md explains the fast float32 forms (``log2_1p``, the path gain as one ``pow``,
 the flight coefficients, the margins from per-row extremes).
 """
 
@@ -161,10 +161,21 @@ def bounds_margin(
 
 
 # ---------------------------------------------------------------------- one parameter row, one slot, one row
+PARAMETERS = (
+    *("B", "theta", "alpha", "w0", "eta", "cache_gain", "mu", "P_WPT", "Pb"),  # (21), (22), (7)
+    *("Pu_max", "Ps_max", "P_max", "S", "c_r", "step_max"),  # (29b), (29c), (29e), (29f)
+    *("dt", "P0", "P1", "k1", "k2", "k3", "E0", "penalty", "tol"),  # (9), (29d), sections 5-6
+    *("Ws", "Wd", "box_lo", "box_hi", "qI", "qF"),  # points [m]
+)
+"""The columns of :mod:`kernels.params` the device model reads, fields of :data:`Model` under their names: a
+new model parameter is its name here and its formula (its column comes from the Scenario). Only these,
+because every column more is a field that each kernel's model copies through its functions: with all 55,
+Taichi compiled about 5 % slower, and both loaded their cached kernels a few percent slower."""
+
 Model = dsl.struct(
     "Model",
     {
-        **_params.struct_fields(f32, vec3),  # every column of kernels.params, by name
+        **_params.struct_fields(PARAMETERS, f32, vec3),  # the columns, by name
         "eta_w0": f32,  # eta w0, (22)
         "harvest": f32,  # mu dt w0 P_WPT [J], (7)
         "fly": vec6,  # flight_coefficients of (9), times the energy scale
@@ -173,7 +184,7 @@ Model = dsl.struct(
 """Parameter row p (:mod:`kernels.params`) as every kernel reads it, with the products that leave the slot
 loop (:func:`model`): a new model parameter enters the device code here, by its column's name."""
 
-read_row = _dsl.generated(globals(), "read_row", _params.reader_source("read_row", "Model"))
+read_row = _dsl.generated(globals(), "read_row", _params.reader_source("read_row", "Model", PARAMETERS))
 
 
 @dsl.func

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from skycache.errors import ShapeError
+from skycache.errors import ScenarioError, ShapeError
 from skycache.evaluation import TOL
 from skycache.scenario import Scenario, Vec3
 
@@ -51,26 +51,40 @@ def param_row(sc: Scenario, m: int, dtype: str = "float32") -> np.ndarray:
     return np.array([values[name] for name in PARAM_NAMES], dtype=np.float64)
 
 
-def struct_fields(scalar: Any, point: Any) -> dict[str, Any]:
-    """``{field: type}`` of a parameter struct read by :func:`reader_source`: ``scalar`` for each of
-    :data:`SCALARS`, ``point`` for each of :data:`POINTS` (the DSL's float32 and vec3 types)."""
-    return {**dict.fromkeys(SCALARS, scalar), **dict.fromkeys(POINTS, point)}
+def struct_fields(names: Sequence[str], scalar: Any, point: Any) -> dict[str, Any]:
+    """``{name: type}`` of a parameter struct holding the columns ``names`` (:data:`SCALARS` as ``scalar``,
+    :data:`POINTS` as ``point``: the DSL's float32 and vec3 types), as :func:`reader_source` reads them.
+
+    Raises
+    ------
+    ScenarioError
+        a name that is no column of the table.
+    """
+    unknown = [n for n in names if n not in SCALARS and n not in POINTS]
+    if unknown:
+        raise ScenarioError(
+            f"parameter {unknown[0]!r} is no column of kernels.params (a float or 3-D Scenario parameter, or "
+            f"one of DERIVED: {', '.join(DERIVED)})"
+        )
+    return {name: point if name in POINTS else scalar for name in names}
 
 
-def reader_source(func: str, struct: str) -> str:
-    """Source of the device function ``func(params, p) -> struct`` that reads parameter row ``p`` into the
-    fields of the same names (:data:`SCALARS` as float32, :data:`POINTS` as vec3; the struct's other fields
-    zero), in the DSL-neutral Python of :mod:`kernels.device_model` (built there by :func:`kernels.dsl.generated`)."""
+def reader_source(func: str, struct: str, names: Sequence[str]) -> str:
+    """Source of the device function ``func(params, p) -> struct`` that reads the columns ``names`` of parameter
+    row ``p`` into the fields of the same names (a point's three columns as one vec3; the struct's other
+    fields zero), in the DSL-neutral Python of :mod:`kernels.device_model` (built by :func:`kernels.dsl.generated`)."""
     lines = [
         "@dsl.func",
         f"def {func}(params: dsl.table, p: dsl.i32) -> {struct}:",
         f'    """Parameter row ``p`` as a ``{struct}`` (generated from kernels.params)."""',
         f"    m = {struct}()",
     ]
-    lines += [f"    m.{name} = params[p, {COL[name]}]" for name in SCALARS]
-    for name in POINTS:
-        c = COL[f"{name}_x"]
-        lines.append(f"    m.{name} = dsl.vec3(params[p, {c}], params[p, {c + 1}], params[p, {c + 2}])")
+    for name, kind in struct_fields(names, "scalar", "point").items():
+        if kind == "scalar":
+            lines.append(f"    m.{name} = params[p, {COL[name]}]")
+        else:
+            c = COL[f"{name}_x"]
+            lines.append(f"    m.{name} = dsl.vec3(params[p, {c}], params[p, {c + 1}], params[p, {c + 2}])")
     lines.append("    return m")
     return "\n".join(lines) + "\n"
 

@@ -1,6 +1,7 @@
 """One device-model source for both DSLs (``kernels/device_model.py``, built by ``kernels.dsl``): the Warp and
 the Taichi backends' model functions come from the same file and cover the same names, and the parameter
-struct is the parameter table of ``kernels.params`` (a new Scenario parameter is a column and a field)."""
+struct is generated from the table of ``kernels.params`` (a new Scenario parameter is a column; the device
+model names the columns it reads)."""
 
 import ast
 import dataclasses
@@ -10,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from skycache import Scenario
-from skycache.errors import BackendUnavailableError
+from skycache.errors import BackendUnavailableError, ScenarioError
 from skycache.kernels import params
 
 SOURCE = Path(__file__).resolve().parents[1] / "kernels" / "device_model.py"
@@ -77,26 +78,29 @@ def test_every_float_parameter_of_the_scenario_is_a_column():
         assert list(row[[params.COL[f"{name}_{a}"] for a in "xyz"]]) == list(point), name
 
 
-def test_the_reader_fills_every_field_of_the_struct_from_its_column():
-    source = params.reader_source("read_row", "Model")
-    tree = ast.parse(source)
+def test_the_reader_fills_each_named_field_from_its_column():
+    names = ("B", "Ws", "tol", "qF", "theta")
+    tree = ast.parse(params.reader_source("read_row", "Model", names))
     assigned = {}
     for node in ast.walk(tree):
         if isinstance(node, ast.Assign) and isinstance(node.targets[0], ast.Attribute):
             columns = [c.slice.elts[1].value for c in ast.walk(node.value) if isinstance(c, ast.Subscript)]
             assigned[node.targets[0].attr] = columns
-    assert set(assigned) == set(params.struct_fields(float, tuple))
-    for name in params.SCALARS:
+    assert list(assigned) == list(names)
+    for name in ("B", "tol", "theta"):
         assert assigned[name] == [params.COL[name]]
-    for name in params.POINTS:
+    for name in ("Ws", "qF"):
         assert assigned[name] == [params.COL[f"{name}_{a}"] for a in "xyz"]
+    with pytest.raises(ScenarioError, match="'gamma' is no column of kernels.params"):
+        params.struct_fields(("B", "gamma"), float, tuple)
 
 
 @pytest.mark.parametrize("backend", ["warp", "taichi"])
-def test_the_model_struct_is_the_table_plus_the_per_row_products(backend):
+def test_the_model_struct_is_its_columns_plus_the_per_row_products(backend):
     dm = built(backend)
     fields = set(dm.Model.vars if backend == "warp" else dm.Model.members)
-    assert fields == set(params.struct_fields(float, tuple)) | DERIVED_FIELDS
+    assert fields == set(dm.PARAMETERS) | DERIVED_FIELDS
+    assert set(dm.PARAMETERS) <= set(params.SCALARS) | set(params.POINTS)
 
 
 @pytest.mark.parametrize("backend", ["warp", "taichi"])
