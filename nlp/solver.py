@@ -94,7 +94,7 @@ def solve(
     with deferred_interrupt() as interrupted:
         problems = [UAVProblem(scheme, m, config) for m in range(sc.M)]
         setup_s = time.perf_counter() - t0
-        plan = [start_points(scheme, m, config, problems[m], user) for m in range(sc.M)]
+        plan = [start_points(scheme, m, config, problems[m], user, lazy=True) for m in range(sc.M)]
         init_s = time.perf_counter() - t0 - setup_s
         outcomes = run_starts(
             problems, plan, config, progress, fixed_by_scheme(scheme, Solution.initial(sc)), interrupted
@@ -173,13 +173,24 @@ def fixed_by_scheme(scheme: Scheme, sol: Solution) -> Solution:
 
 
 def start_points(
-    scheme: Scheme, m: int, config: NLPConfig, problem: UAVProblem, user: list[Solution]
+    scheme: Scheme,
+    m: int,
+    config: NLPConfig,
+    problem: UAVProblem,
+    user: list[Solution],
+    *,
+    lazy: bool = False,
 ) -> list[tuple[str, Point]]:
     """UAV ``m``'s starts: every generated path with every power split (kind ``"<path>/<split>"``,
-    tau from the LP at that path and powers without (29c)), path by path, then the user's."""
+    tau from the LP at that path and powers without (29c)), path by path, then the user's.
+
+    ``lazy``: a generated start's tau is left None and solved when the start is taken
+    (:meth:`UAVProblem.completed`), so the starts the stall rule skips cost no LP, and with workers
+    each UAV's LPs run in its worker.
+    """
     powers = start_powers(scheme, scheme.scenario.N, config.powers)
     out = [
-        (f"{kind}/{name}", Point(q, problem.start_tau(q, Pu, Ps), Pu.copy(), Ps.copy()))
+        (f"{kind}/{name}", Point(q, None if lazy else problem.start_tau(q, Pu, Ps), Pu.copy(), Ps.copy()))
         for kind, q in generated_paths(scheme, m, config)
         for name, Pu, Ps in powers
     ]
@@ -398,7 +409,7 @@ class _Flagged:
 def unstarted(problem: UAVProblem, starts: list[tuple[str, Point]], initial: Solution, m: int) -> Point:
     """The point of UAV ``m`` when Ctrl-C came before any of its starts was solved: its best start that
     the reference finds feasible, else UAV ``m`` of ``initial``; judged by the reference either way."""
-    feasible = [p for _, p in starts if p.judged(problem.sc).feasible]
+    feasible = [p for _, p in starts if problem.completed(p).judged(problem.sc).feasible]
     if feasible:
         return max(feasible, key=lambda p: p.F)
     return Point(initial.q[m], initial.tau[m], initial.Pu[m], initial.Ps[m]).judged(problem.sc)

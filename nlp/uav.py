@@ -28,10 +28,11 @@ INFEASIBLE_STATUSES = ("Infeasible_Problem_Detected", "Restoration_Failed")
 
 @dataclass
 class Point:
-    """One UAV's ``q (N+1, 3)``, ``tau, Pu, Ps (N,)`` and its reference verdict."""
+    """One UAV's ``q (N+1, 3)``, ``tau, Pu, Ps (N,)`` and its reference verdict (``tau`` None: a generated
+    start whose tau is the LP's, solved when the start is taken, :meth:`UAVProblem.completed`)."""
 
     q: np.ndarray
-    tau: np.ndarray
+    tau: np.ndarray | None
     Pu: np.ndarray
     Ps: np.ndarray
     F: float = 0.0
@@ -143,6 +144,12 @@ class UAVProblem:
         tau = tau_lp(self.sc, q, Pu, Ps, 0.0, self.config.margin)
         return np.full(self.sc.N, 0.5) if tau is None else tau
 
+    def completed(self, start: Point) -> Point:
+        """``start`` with its tau filled in by :meth:`start_tau` if it has none yet (in place; returns it)."""
+        if start.tau is None:
+            start.tau = self.start_tau(start.q, start.Pu, start.Ps)
+        return start
+
 
 def paid(best: Point, before: Point | None, rtol: float) -> bool:
     """Whether a start paid: it gave the first feasible point, or raised F above ``(1 + rtol)`` x the
@@ -191,7 +198,7 @@ def solve_uav(
             stopped = "stalled"
             break
         before = best
-        start.judged(sc)
+        problem.completed(start).judged(sc)
         point, info = problem.nlp(start)
         if info["status"] in INFEASIBLE_STATUSES:
             relaxed_point, relaxed_info = problem.nlp(start, drop_29c=True)
