@@ -437,6 +437,21 @@ def test_every_path_is_started_with_every_power_split(scenario):
     ]
 
 
+def test_lazy_starts_get_the_eager_starts_tau_when_taken(scenario):
+    """solve's starts are lazy: tau is left None and filled in when the start is taken, the same LP
+    answer as computed up front; the user's starts keep their own tau."""
+    scheme = make_scheme(scenario, "com")
+    config = NLPConfig(kinds=("line", "two-phase"), two_phase=1)
+    problem = UAVProblem(scheme, 0, config)
+    user = [Solution.initial(scenario)]
+    eager = start_points(scheme, 0, config, problem, user)
+    lazy = start_points(scheme, 0, config, problem, user, lazy=True)
+    assert [k for k, _ in lazy] == [k for k, _ in eager]
+    assert all(p.tau is None for k, p in lazy if k != "user") and lazy[-1][1].tau is not None
+    for (_, a), (_, b) in zip(eager, lazy, strict=True):
+        assert problem.completed(b) is b and np.array_equal(a.tau, b.tau)
+
+
 def test_the_estimate_counts_every_start_and_grows_with_N(scenario):
     from skycache.nlp.estimate import estimate, start_seconds
 
