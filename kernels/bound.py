@@ -62,7 +62,7 @@ import numpy as np
 
 from skycache.errors import ConfigError
 from skycache.kernels.jit_cache import kernel_cache_root
-from skycache.kernels.numpy_backend import DIST_FLOOR
+from skycache.kernels.numpy_backend import DIST_FLOOR, sink_rate, uplink_rate
 from skycache.scenario import Scenario
 from skycache.schemes import Scheme
 
@@ -80,12 +80,11 @@ REACH_SLACK = 1.0 + 1e-9
 
 
 def rate_mix(sc: Scenario, lam: float, dsu: np.ndarray, ddu: np.ndarray, Pu: float, Ps: float) -> np.ndarray:
-    """``(1 - lam) Rd + lam Ru`` [bit/s] at distances ``dsu, ddu`` [m] (floored as the reference), eqs. (21)-(22)."""
-    dsu_a = np.maximum(dsu, DIST_FLOOR) ** sc.alpha
-    ddu_a = np.maximum(ddu, DIST_FLOOR) ** sc.alpha
-    Rd = sc.B * np.log2(1.0 + sc.theta * (sc.eta * sc.w0 * Ps / (dsu_a * ddu_a) + sc.cache_gain * Pu / ddu_a))
-    Ru = sc.B * np.log2(1.0 + sc.theta * Ps / dsu_a)
-    return (1.0 - lam) * Rd + lam * Ru
+    """``(1 - lam) Rd + lam Ru`` [bit/s] at distances ``dsu, ddu`` [m] (floored as the reference), eqs. (21)-(22):
+    the reference's own :func:`~skycache.kernels.numpy_backend.sink_rate` and
+    :func:`~skycache.kernels.numpy_backend.uplink_rate`, so a model change reaches the bound too."""
+    dsu, ddu = np.maximum(dsu, DIST_FLOOR), np.maximum(ddu, DIST_FLOOR)
+    return (1.0 - lam) * sink_rate(sc, Ps, Pu, dsu, ddu) + lam * uplink_rate(sc, Ps, dsu)
 
 
 def _cell_distance(W: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
