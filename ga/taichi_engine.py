@@ -8,7 +8,8 @@ per population: on a GPU one CUDA block (``ti.loop_config(block_dim=...)``, a ba
 :data:`CPU_TASK` iterations (the others idle), so that Taichi's thread pool runs the populations on every
 core. A population's working state (parent rows, candidate fitness, the sorted order,
 the per-slot terms of the GPU fitness pass) lives in its own rows of global scratch arrays, which a
-block's threads share through the L1 cache.
+block's threads share through the L1 cache. Decoding a pool row and walking it to its margins is
+:mod:`ga.device_decode`, the source both engines build (:data:`gd`).
 """
 
 # no `from __future__ import annotations`: Taichi reads the annotations of ti.func/ti.kernel as objects
@@ -18,11 +19,11 @@ from typing import ClassVar
 
 import taichi as ti
 
-from skycache.ga import device_data as dd
 from skycache.ga import operators_cma as cma
 from skycache.ga import operators_random as opr
 from skycache.ga.device_engine import KEY_TERMS, DeviceEngine
-from skycache.kernels.taichi_backend import TaichiBackend, dm
+from skycache.kernels import dsl
+from skycache.kernels.taichi_backend import NAMESPACE, TaichiBackend, dm
 
 f32_1d = ti.types.ndarray(dtype=ti.f32, ndim=1)
 f32_2d = ti.types.ndarray(dtype=ti.f32, ndim=2)
@@ -30,7 +31,6 @@ f32_3d = ti.types.ndarray(dtype=ti.f32, ndim=3)
 i32_1d = ti.types.ndarray(dtype=ti.i32, ndim=1)
 i32_2d = ti.types.ndarray(dtype=ti.i32, ndim=2)
 vec2 = ti.math.vec2
-vec3 = ti.math.vec3
 TURN_LOW = 2 ** (24 - opr.TURN_BITS) - 1
 """Mask of the bits of ``u * 2^24`` below the turn table's (:func:`turn_cos_sin`)."""
 TURN_STEP = opr.TWO_PI / 2**24
@@ -39,6 +39,9 @@ key_vec = dm.vec7
 """The :data:`KEY_TERMS` terms of a slot in the GPU row pass (:func:`kernels.device_model.slot_terms`)."""
 tmpl = ti.template()
 """Annotation of a ``ti.func`` argument bound at compile time: a device array, a Python constant or flag."""
+gd = dsl.build(NAMESPACE, "skycache.ga.device_decode")
+"""A pool row decoded on the device (:mod:`ga.device_decode` as ``@ti.func`` s): ``gd.Population``,
+``gd.population``, ``gd.serial_margins`` (the CPU path), ``gd.decoded_terms`` (the GPU path)."""
 
 
 # ---------------------------------------------------------------------- random numbers (wp.rand_init / wp.randf)
@@ -68,22 +71,6 @@ def below(u: ti.f32, n: ti.i32) -> ti.i32:
     return ti.min(ti.cast(u * ti.cast(n, ti.f32), ti.i32), n - 1)
 
 
-Population = ti.types.struct(
-    lo=vec3,
-    span=vec3,
-    qI=vec3,
-    qF=vec3,
-    Pu_max=ti.f32,
-    Ps_max=ti.f32,
-    P_max=ti.f32,
-    Pu_fix=ti.f32,
-    Ps_fix=ti.f32,
-    fixed=ti.i32,
-    tau_max=ti.f32,
-    m=dm.Model,
-)
-"""Per-population constants: decoding (``ga.device_data.decode_table``: gene -> waypoint and radio values)
-and the model ``m`` (:data:`kernels.device_model.Model` of the population's parameter row)."""
 Pair = ti.types.struct(rf=ti.i32, rm=ti.i32, u=ti.f32)
 """A parent pair: the pool rows of father and mother and the crossover weight u."""
 UNROLL = 4
@@ -95,99 +82,8 @@ of 2 populations ran on one thread), so the CPU kernels give each population a s
 
 
 @ti.func
-def table_point(table: tmpl, b: ti.i32, col: tmpl) -> vec3:
-    """The 3-vector in columns ``col .. col + 2`` of decoding row b."""
-    return vec3(table[b, col], table[b, col + 1], table[b, col + 2])
-
-
-@ti.func
-def population(table: tmpl, params: tmpl, b: ti.i32, p: ti.i32, tau_max: ti.f32) -> Population:
-    """The constants of population b (decoding row b, parameter row p)."""
-    return Population(
-        lo=table_point(table, b, dd.T_LO),
-        span=table_point(table, b, dd.T_SPAN),
-        qI=table_point(table, b, dd.T_QI),
-        qF=table_point(table, b, dd.T_QF),
-        Pu_max=table[b, dd.T_PUMAX],
-        Ps_max=table[b, dd.T_PSMAX],
-        P_max=table[b, dd.T_PMAX],
-        Pu_fix=table[b, dd.T_PUFIX],
-        Ps_fix=table[b, dd.T_PSFIX],
-        fixed=1 if table[b, dd.T_FIXED] > 0.5 else 0,
-        tau_max=tau_max,
-        m=dm.model_29d(params, p),
-    )
-
-
-@ti.func
-def decoded_point(pool: tmpl, row: ti.i32, i: ti.i32, W: ti.i32, c: Population) -> vec3:
-    """Waypoint ``i + 1`` (``0 <= i < N - 1``) of pool row ``row``: ``lo + g span`` per axis."""
-    return vec3(
-        c.lo[0] + pool[row, i] * c.span[0],
-        c.lo[1] + pool[row, W + i] * c.span[1],
-        c.lo[2] + pool[row, 2 * W + i] * c.span[2],
-    )
-
-
-@ti.func
-def decoded_radio(pool: tmpl, row: ti.i32, n: ti.i32, N: ti.i32, c: Population) -> vec3:
-    """``(tau, Pu, Ps)`` of slot ``n + 1``: ``g tau_max``, ``g Pu_max``, ``g min(Ps_max, P_max - Pu)`` (or fixed)."""
-    W = N - 1
-    out = vec3(pool[row, 3 * W + n] * c.tau_max, c.Pu_fix, c.Ps_fix)
-    if c.fixed == 0:
-        pu = pool[row, 3 * W + N + n] * c.Pu_max
-        out[1] = pu
-        out[2] = pool[row, 3 * W + 2 * N + n] * ti.min(c.Ps_max, c.P_max - pu)
-    return out
-
-
-MarginsPair = ti.types.struct(a=dm.Margins, b=dm.Margins)
-"""The :data:`kernels.device_model.Margins` of two rows walked together (:func:`serial_margins`)."""
-
-
-@ti.func
-def serial_margins(pool: tmpl, row_a: ti.i32, row_b: ti.i32, N: ti.i32, c: Population) -> MarginsPair:
-    """The margins of pool rows ``row_a`` and ``row_b`` (decoded as :func:`ga.encoding.decode`, float32) by one
-    lane walking their slots side by side (the CPU path): :func:`kernels.device_model.row_add` per row and
-    slot, the fitness kernel's arithmetic. A slot's chain of libm calls is long and its rows are independent:
-    two rows in one loop give the core a second chain to overlap (4-6 % less CPU per generation than one;
-    four rows gained nothing more, docs/kernels.md)."""
-    W = N - 1
-    acc_a = dm.row_start(c.m, c.qI)
-    acc_b = dm.row_start(c.m, c.qI)
-    qa_prev = c.qI
-    qb_prev = c.qI
-    for n in range(N):
-        qa = c.qF
-        qb = c.qF
-        if n < W:
-            qa = decoded_point(pool, row_a, n, W, c)
-            qb = decoded_point(pool, row_b, n, W, c)
-        ra = decoded_radio(pool, row_a, n, N, c)
-        rb = decoded_radio(pool, row_b, n, N, c)
-        acc_a = dm.row_add(acc_a, c.m, n, qa_prev, qa, ra[0], ra[1], ra[2])
-        acc_b = dm.row_add(acc_b, c.m, n, qb_prev, qb, rb[0], rb[1], rb[2])
-        qa_prev = qa
-        qb_prev = qb
-    return MarginsPair(a=dm.row_margins(acc_a, c.m, c.qI, c.qF), b=dm.row_margins(acc_b, c.m, c.qI, c.qF))
-
-
-@ti.func
-def decoded_terms(pool: tmpl, row: ti.i32, n: ti.i32, N: ti.i32, c: Population) -> key_vec:
-    """:func:`kernels.device_model.slot_terms` of slot ``n + 1`` of pool row ``row`` (the GPU path's row pass)."""
-    W = N - 1
-    q_prev = c.qI
-    if n > 0:
-        q_prev = decoded_point(pool, row, n - 1, W, c)
-    q = c.qF
-    if n < W:
-        q = decoded_point(pool, row, n, W, c)
-    return dm.slot_terms(c.m, q_prev, q, decoded_radio(pool, row, n, N, c))
-
-
-@ti.func
-def buffered_margins(slots: tmpl, b: ti.i32, off: ti.i32, N: ti.i32, c: Population) -> dm.Margins:
-    """The margins of the row whose :func:`decoded_terms` start at ``slots[b, off]`` (sums in slot order)."""
+def buffered_margins(slots: tmpl, b: ti.i32, off: ti.i32, N: ti.i32, c: gd.Population) -> dm.Margins:
+    """The margins of the row whose :func:`ga.device_decode.decoded_terms` start at ``slots[b, off]`` (sums in slot order)."""
     a = dm.sums_start(c.m, c.qI)
     for n in range(N):
         v = key_vec(
@@ -379,7 +275,7 @@ def rate_offspring(
     chunk: tmpl,
     N: tmpl,
     I: tmpl,
-    c: Population,
+    c: gd.Population,
     key: tmpl,
 ):
     """The fitness (paper) or ranking key (``key``: sep-CMA-ES) of the I rows ``s_free`` into ``s_fit[b, I:]``:
@@ -388,7 +284,7 @@ def rate_offspring(
         for i2 in range((I + 1) // 2):  # rows 2 i2 and 2 i2 + 1 (the last one twice when I is odd)
             ia = 2 * i2
             ib = ti.min(ia + 1, I - 1)
-            g = serial_margins(pool, base + s_free[b, ia], base + s_free[b, ib], N, c)
+            g = gd.serial_margins(pool, base + s_free[b, ia], base + s_free[b, ib], N, c)
             s_fit[b, I + ia] = row_value(g.a, c.m, key)
             s_fit[b, I + ib] = row_value(g.b, c.m, key)
     else:
@@ -399,7 +295,7 @@ def rate_offspring(
                 i_loc = e // N
                 child = c0 + i_loc
                 if e < chunk * N and child < I:
-                    v = decoded_terms(pool, base + s_free[b, child], e - i_loc * N, N, c)
+                    v = gd.decoded_terms(pool, base + s_free[b, child], e - i_loc * N, N, c)
                     for k in ti.static(range(KEY_TERMS)):
                         slots[b, e, k] = v[k]
             barrier(False)
@@ -584,7 +480,7 @@ def paper_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
             elif active[b] == 0:
                 copy_lists(alive, free, new_alive, new_free, b, lane, lanes, I)
             else:
-                c = population(table, params, b, pop_param[b], tau_max)
+                c = gd.population(table, params, b, pop_param[b], tau_max)
                 base = b * 2 * I
                 load_parents(alive, free, pool_fit, s_alive, s_free, s_fit, b, base, lane, lanes, I)
                 barrier(serial)
@@ -831,7 +727,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, lanes: int, merge: bool):
             elif active[b] == 0:
                 copy_lists(alive, free, new_alive, new_free, b, lane, lanes, I)
             else:
-                c = population(table, params, b, pop_param[b], tau_max)
+                c = gd.population(table, params, b, pop_param[b], tau_max)
                 base = b * 2 * I
                 cs = par[cma.K_CS]
                 cc = par[cma.K_CC]
@@ -969,7 +865,7 @@ class TaichiEngine(DeviceEngine):
     name = "taichi"
     backend_class = TaichiBackend
     slot_terms: ClassVar[dict[str, int]] = {"paper": KEY_TERMS, "sep-cma": KEY_TERMS}
-    """Both operator sets' GPU row pass sums the 7 terms of :func:`decoded_terms`."""
+    """Both operator sets' GPU row pass sums the 7 terms of :func:`ga.device_decode.decoded_terms`."""
 
     def allocate(self) -> None:
         """Every population's working state: parent rows and fitness, survivors, the per-slot terms (GPU)."""

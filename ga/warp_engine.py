@@ -12,11 +12,12 @@ block as one thread) split each phase of a generation, with a block barrier betw
    :data:`UNROLL` items before it stores any child gene: arithmetic crossover with the plan's mutations,
    into the free pool rows. One lane instead walks pair by pair and applies the mutations afterwards;
 3. the offspring's fitness (:func:`rate_lanes`): per chunk of offspring rows, lanes over (row, slot):
-   decoding and the slot's terms (:func:`decoded_terms`: :func:`kernels.device_model.slot` and the slacks)
-   into a shared tile; then lanes over rows (:func:`buffered_margins`): the running sums of (29d), the
-   objective and (29b), serial over the N slots in slot order (a block-wide scan would share one float32
-   sum between rows). One lane instead walks each row's slots (:func:`rate_serial`, :func:`serial_margins`:
-   :func:`kernels.device_model.row_add`, the fitness kernel's own row walk, the same sums in the same order);
+   decoding and the slot's terms (:func:`ga.device_decode.decoded_terms`: :func:`kernels.device_model.slot`
+   and the slacks) into a shared tile; then lanes over rows (:func:`buffered_margins`): the running sums of
+   (29d), the objective and (29b), serial over the N slots in slot order (a block-wide scan would share one
+   float32 sum between rows). One lane instead walks each row's slots two rows at a time (:func:`rate_serial`,
+   :func:`ga.device_decode.serial_margins`: :func:`kernels.device_model.row_add`, the fitness kernel's own
+   row walk, the same sums in the same order);
 4. lanes over the 2I candidates: each counts the better ones, a stable rank sort (one lane: insertion
    sorts and a merge, :func:`merge_order`, the same order);
 5. lanes over the I survivor slots: kept ranks become the parents, culled ranks the next children's rows
@@ -31,7 +32,8 @@ genes) and sigma (``||p_sigma||`` by ``wp.tile_sum``), and the I best candidates
 
 The parents' rows, fitness and the sorted order live in shared tiles for the whole launch; the genes
 stay in the engine's global pool (2I rows of G genes per population, row-major: consecutive lanes read
-consecutive genes, coalesced on a GPU and sequential on the CPU).
+consecutive genes, coalesced on a GPU and sequential on the CPU). Decoding a pool row and walking it to
+its margins is :mod:`ga.device_decode`, the source both engines build (:data:`gd`).
 """
 
 from __future__ import annotations
@@ -45,13 +47,17 @@ import numpy as np
 import warp as wp
 
 from skycache.errors import ConfigError
-from skycache.ga import device_data as dd
 from skycache.ga import operators_cma as cma
 from skycache.ga import operators_random as opr
 from skycache.ga.device_engine import KEY_TERMS, DeviceEngine
-from skycache.kernels.warp_backend import WarpBackend, dm
+from skycache.kernels import dsl
+from skycache.kernels.warp_backend import NAMESPACE, WarpBackend, dm
 
 wp.set_module_options({"enable_backward": False})
+gd = dsl.build(NAMESPACE, "skycache.ga.device_decode")
+"""A pool row decoded on the device (:mod:`ga.device_decode` as ``@wp.func`` s): ``gd.Population``,
+``gd.population``, ``gd.serial_margins`` (the CPU path), ``gd.decoded_terms`` (the GPU path)."""
+wp.set_module_options({"enable_backward": False}, module=gd)
 
 key_vec = dm.vec7
 """The :data:`KEY_TERMS` terms of a slot in the GPU row pass (:func:`kernels.device_model.slot_terms`)."""
@@ -64,115 +70,9 @@ TURN_STEP = wp.constant(opr.TWO_PI / 2**24)
 """The angle of one unit of ``u * 2^24``."""
 
 
-@wp.struct
-class Population:
-    """Population b's decoding constants (``ga.device_data.decode_table``) and the model of its parameter row."""
-
-    m: dm.Model
-    lo: wp.vec3
-    span: wp.vec3
-    qI: wp.vec3
-    qF: wp.vec3
-    Pu_max: float
-    Ps_max: float
-    P_max: float
-    Pu_fix: float
-    Ps_fix: float
-    fixed: int
-    tau_max: float
-
-
 @wp.func
-def population(
-    table: wp.array2d(dtype=float), params: wp.array2d(dtype=float), b: int, p: int, tau_max: float
-) -> Population:
-    """The constants of population b (decoding row b, parameter row p)."""
-    c = Population()
-    c.m = dm.model_29d(params, p)
-    c.lo = wp.vec3(table[b, dd.T_LO], table[b, dd.T_LO + 1], table[b, dd.T_LO + 2])
-    c.span = wp.vec3(table[b, dd.T_SPAN], table[b, dd.T_SPAN + 1], table[b, dd.T_SPAN + 2])
-    c.qI = wp.vec3(table[b, dd.T_QI], table[b, dd.T_QI + 1], table[b, dd.T_QI + 2])
-    c.qF = wp.vec3(table[b, dd.T_QF], table[b, dd.T_QF + 1], table[b, dd.T_QF + 2])
-    c.Pu_max = table[b, dd.T_PUMAX]
-    c.Ps_max = table[b, dd.T_PSMAX]
-    c.P_max = table[b, dd.T_PMAX]
-    c.Pu_fix = table[b, dd.T_PUFIX]
-    c.Ps_fix = table[b, dd.T_PSFIX]
-    c.fixed = 0
-    if table[b, dd.T_FIXED] > 0.5:
-        c.fixed = 1
-    c.tau_max = tau_max
-    return c
-
-
-@wp.func
-def decoded_point(pool: wp.array2d(dtype=float), row: int, i: int, W: int, c: Population) -> wp.vec3:
-    """Waypoint ``i + 1`` (``0 <= i < N - 1``) of pool row ``row``: ``lo + g span`` per axis."""
-    return wp.vec3(
-        c.lo[0] + pool[row, i] * c.span[0],
-        c.lo[1] + pool[row, W + i] * c.span[1],
-        c.lo[2] + pool[row, 2 * W + i] * c.span[2],
-    )
-
-
-@wp.func
-def decoded_radio(pool: wp.array2d(dtype=float), row: int, n: int, N: int, c: Population) -> wp.vec3:
-    """``(tau, Pu, Ps)`` of slot ``n + 1``: ``g tau_max``, ``g Pu_max``, ``g min(Ps_max, P_max - Pu)`` (or fixed)."""
-    W = N - 1
-    t = pool[row, 3 * W + n] * c.tau_max
-    if c.fixed == 0:
-        pu = pool[row, 3 * W + N + n] * c.Pu_max
-        return wp.vec3(t, pu, pool[row, 3 * W + 2 * N + n] * wp.min(c.Ps_max, c.P_max - pu))
-    return wp.vec3(t, c.Pu_fix, c.Ps_fix)
-
-
-@wp.func
-def serial_values(
-    pool: wp.array2d(dtype=float), row_a: int, row_b: int, N: int, c: Population, deb: int
-) -> wp.vec2:
-    """:func:`row_value` of pool rows ``row_a`` and ``row_b`` (decoded as :func:`ga.encoding.decode`, float32)
-    by one lane walking their slots side by side (the CPU path): per row the fitness kernel's own walk
-    (:func:`kernels.device_model.row_add`, the same sums in slot order), two rows so that the core overlaps
-    their independent chains of libm calls."""
-    W = N - 1
-    acc_a = dm.row_start(c.m, c.qI)
-    acc_b = dm.row_start(c.m, c.qI)
-    qa_prev = c.qI
-    qb_prev = c.qI
-    for n in range(N):
-        qa = c.qF
-        qb = c.qF
-        if n < W:
-            qa = decoded_point(pool, row_a, n, W, c)
-            qb = decoded_point(pool, row_b, n, W, c)
-        ra = decoded_radio(pool, row_a, n, N, c)
-        rb = decoded_radio(pool, row_b, n, N, c)
-        acc_a = dm.row_add(acc_a, c.m, n, qa_prev, qa, ra[0], ra[1], ra[2])
-        acc_b = dm.row_add(acc_b, c.m, n, qb_prev, qb, rb[0], rb[1], rb[2])
-        qa_prev = qa
-        qb_prev = qb
-    return wp.vec2(
-        row_value(dm.row_margins(acc_a, c.m, c.qI, c.qF), c.m, deb),
-        row_value(dm.row_margins(acc_b, c.m, c.qI, c.qF), c.m, deb),
-    )
-
-
-@wp.func
-def decoded_terms(pool: wp.array2d(dtype=float), row: int, n: int, N: int, c: Population) -> key_vec:
-    """:func:`kernels.device_model.slot_terms` of slot ``n + 1`` of pool row ``row`` (the GPU path's row pass)."""
-    W = N - 1
-    q_prev = c.qI
-    if n > 0:
-        q_prev = decoded_point(pool, row, n - 1, W, c)
-    q = c.qF
-    if n < W:
-        q = decoded_point(pool, row, n, W, c)
-    return dm.slot_terms(c.m, q_prev, q, decoded_radio(pool, row, n, N, c))
-
-
-@wp.func
-def buffered_margins(slots: Any, off: int, N: int, c: Population) -> dm.Margins:
-    """The margins of the row whose :func:`decoded_terms` start at ``slots[off]`` (sums in slot order)."""
+def buffered_margins(slots: Any, off: int, N: int, c: gd.Population) -> dm.Margins:
+    """The margins of the row whose :func:`ga.device_decode.decoded_terms` start at ``slots[off]`` (sums in slot order)."""
     a = dm.sums_start(c.m, c.qI)
     for n in range(N):
         a = dm.sums_add(a, slots[off + n])
@@ -217,14 +117,21 @@ def load_parents(
 
 @wp.func
 def rate_serial(
-    pool: wp.array2d(dtype=float), base: int, s_free: Any, s_fit: Any, I: int, N: int, c: Population, deb: int
+    pool: wp.array2d(dtype=float),
+    base: int,
+    s_free: Any,
+    s_fit: Any,
+    I: int,
+    N: int,
+    c: gd.Population,
+    deb: int,
 ):
     """The I offspring's :func:`row_value` into ``s_fit[I:]`` by one lane, two rows at a time (I is even;
-    the CPU path, :func:`serial_values`)."""
+    the CPU path, :func:`ga.device_decode.serial_margins`)."""
     for k in range(I // 2):
-        v = serial_values(pool, base + s_free[2 * k], base + s_free[2 * k + 1], N, c, deb)
-        wp.tile_scatter_masked(s_fit, I + 2 * k, v[0], True)
-        wp.tile_scatter_masked(s_fit, I + 2 * k + 1, v[1], True)
+        g = gd.serial_margins(pool, base + s_free[2 * k], base + s_free[2 * k + 1], N, c)
+        wp.tile_scatter_masked(s_fit, I + 2 * k, row_value(g.a, c.m, deb), True)
+        wp.tile_scatter_masked(s_fit, I + 2 * k + 1, row_value(g.b, c.m, deb), True)
 
 
 @wp.func
@@ -236,14 +143,14 @@ def rate_lanes(
     slots: Any,
     I: int,
     N: int,
-    c: Population,
+    c: gd.Population,
     deb: int,
     chunk: int,
     lane: int,
     bd: int,
 ):
     """The I offspring's :func:`row_value` into ``s_fit[I:]``: per chunk of ``chunk`` rows lanes over
-    (row, slot) fill ``slots`` with :func:`decoded_terms`, then lanes over the rows add them in slot order."""
+    (row, slot) fill ``slots`` with :func:`ga.device_decode.decoded_terms`, then lanes over the rows add them in slot order."""
     items = chunk * N
     for ch in range((I + chunk - 1) // chunk):
         c0 = ch * chunk
@@ -254,7 +161,7 @@ def rate_lanes(
             ok = e < items and child < I
             value = key_vec()
             if ok:
-                value = decoded_terms(pool, base + s_free[child], e - i_loc * N, N, c)
+                value = gd.decoded_terms(pool, base + s_free[child], e - i_loc * N, N, c)
             wp.tile_scatter_masked(slots, wp.min(e, items - 1), value, ok)
         for r in range((chunk + bd - 1) // bd):
             t = r * bd + lane
@@ -524,7 +431,7 @@ def paper_kernel(
         bd = wp.block_dim()
         if frozen(active, alive, free, new_alive, new_free, b, I, lane, bd) != 0:
             return
-        c = population(table, params, b, pop_param[b], tau_max)
+        c = gd.population(table, params, b, pop_param[b], tau_max)
         base = b * 2 * I
         s_alive = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
         s_free = wp.tile_zeros(shape=(I,), dtype=wp.int32, storage="shared")
@@ -770,7 +677,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
         bd = wp.block_dim()
         if frozen(active, alive, free, new_alive, new_free, b, I, lane, bd) != 0:
             return
-        c = population(table, params, b, pop_param[b], tau_max)
+        c = gd.population(table, params, b, pop_param[b], tau_max)
         base = b * 2 * I
         cs = par[cma.K_CS]
         cc = par[cma.K_CC]

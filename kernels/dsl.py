@@ -6,7 +6,9 @@ It names no DSL: its math, vector and struct constructors, type annotations and 
 :data:`kernels.taichi_backend.NAMESPACE`). :func:`build` executes the file once per DSL as a module of its
 own (``skycache.kernels.device_model_<dsl>``) with that namespace as ``dsl``, so every function there is
 decorated by that DSL's ``func`` and calls between them resolve to the decorated ones (both DSLs read a
-function's source through :mod:`inspect` and its names from the module's globals at compile time).
+function's source through :mod:`inspect` and its names from the module's globals at compile time). A
+module of a higher layer written the same way is built by naming it (the GA engines' decoding,
+``build(namespace, "skycache.ga.device_decode")``).
 :func:`generated` adds functions whose source is made from a table (the parameter-row reader of
 :func:`kernels.params.reader_source`), registered with :mod:`linecache` so that both DSLs can read it.
 """
@@ -23,7 +25,7 @@ from typing import Any
 from skycache.errors import BackendUnavailableError
 
 SOURCE = "skycache.kernels.device_model"
-"""The module whose file is built once per DSL."""
+"""The module whose file :func:`build` builds once per DSL unless told another."""
 
 
 @dataclass(frozen=True)
@@ -66,38 +68,46 @@ class Namespace:
     float_bits: Any
 
 
-_building: list[Namespace] = []
-"""The namespace of the module :func:`build` is executing (a stack of one)."""
-_built: dict[str, ModuleType] = {}
+_building: list[tuple[Namespace, str]] = []
+"""The namespace and module name of each module :func:`build` is executing (a module built while another
+builds, as the GA's decoding builds the device model, stacks on it)."""
+_built: dict[tuple[str, str], ModuleType] = {}
 
 
-def target() -> Namespace:
-    """The DSL namespace :mod:`kernels.device_model` is being built for; only :func:`build` sets one.
+def target(source: str = SOURCE) -> Namespace:
+    """The DSL namespace the module ``source`` is being built for; only :func:`build` sets one.
 
     Raises
     ------
     BackendUnavailableError
-        the device model imported directly (it has no meaning outside a DSL).
+        the module imported directly (it has no meaning outside a DSL).
     """
     if not _building:
         raise BackendUnavailableError(
-            f"{SOURCE} is built per DSL by skycache.kernels.dsl.build; import skycache.kernels.warp_backend "
-            "or skycache.kernels.taichi_backend instead"
+            f"{source} is built per DSL by skycache.kernels.dsl.build; import skycache.kernels.warp_backend "
+            "or skycache.kernels.taichi_backend (or their GA engines) instead"
         )
-    return _building[-1]
+    return _building[-1][0]
 
 
-def build(namespace: Namespace) -> ModuleType:
-    """The device model compiled by ``namespace``'s DSL: ``kernels/device_model.py`` executed as module
-    ``skycache.kernels.device_model_<name>`` with ``dsl = namespace`` (once per process and DSL)."""
-    if namespace.name in _built:
-        return _built[namespace.name]
-    spec = importlib.util.find_spec(SOURCE)
-    name = f"{SOURCE}_{namespace.name}"
+def building() -> str:
+    """The name of the module :func:`build` is executing (``skycache.kernels.device_model_warp``, ...): the
+    module a struct factory puts its structs in."""
+    return _building[-1][1]
+
+
+def build(namespace: Namespace, source: str = SOURCE) -> ModuleType:
+    """The module ``source`` compiled by ``namespace``'s DSL: its file executed as module ``<source>_<name>``
+    (``skycache.kernels.device_model_warp``) with ``dsl = namespace`` (once per process, module and DSL)."""
+    key = (source, namespace.name)
+    if key in _built:
+        return _built[key]
+    spec = importlib.util.find_spec(source)
+    name = f"{source}_{namespace.name}"
     module_spec = importlib.util.spec_from_file_location(name, spec.origin)
     module = importlib.util.module_from_spec(module_spec)
     sys.modules[name] = module  # both DSLs find a function's module by its __module__
-    _building.append(namespace)
+    _building.append((namespace, name))
     try:
         module_spec.loader.exec_module(module)
     except BaseException:
@@ -105,7 +115,7 @@ def build(namespace: Namespace) -> ModuleType:
         raise
     finally:
         _building.pop()
-    _built[namespace.name] = module
+    _built[key] = module
     return module
 
 

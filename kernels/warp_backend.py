@@ -35,9 +35,10 @@ def float_bits(x: float) -> int:
 
 
 def struct(name: str, fields: dict) -> type:
-    """A ``@wp.struct`` named ``name`` with ``fields`` (name -> Warp type), in the device model's module."""
+    """A ``@wp.struct`` named ``name`` with ``fields`` (name -> Warp type), in the module being built
+    (:func:`kernels.dsl.building`)."""
     cls = type(
-        name, (), {"__annotations__": dict(fields), "__qualname__": name, "__module__": f"{dsl.SOURCE}_warp"}
+        name, (), {"__annotations__": dict(fields), "__qualname__": name, "__module__": dsl.building()}
     )
     return wp.struct(cls)
 

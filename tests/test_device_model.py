@@ -113,6 +113,36 @@ def test_the_device_model_is_in_its_backends_source_fingerprint(backend):
         names = {name for name, _ in fingerprint.source_files(algorithm, backend)}
         assert {"skycache.kernels/device_model.py", "skycache.kernels/dsl.py"} <= names, algorithm
     assert "skycache.kernels/device_model.py" not in {n for n, _ in fingerprint.source_files("ga", "numpy")}
+    # the GA engines' decoding (ga/device_decode.py, built by name too) counts for the GA's solves on the backend
+    for algorithm in ("ga", "best"):
+        assert "skycache.ga/device_decode.py" in {n for n, _ in fingerprint.source_files(algorithm, backend)}
+    assert "skycache.ga/device_decode.py" not in {n for n, _ in fingerprint.source_files("ga", "numpy")}
+    assert "skycache.ga/device_decode.py" not in {n for n, _ in fingerprint.source_files("bcd", backend)}
+
+
+@pytest.mark.parametrize("backend", ["warp", "taichi"])
+def test_each_ga_engine_builds_its_decoding_from_the_one_source_file_on_its_model(backend):
+    """``ga/device_decode.py`` is built per DSL as the device model is, and on that DSL's model build."""
+    pytest.importorskip(backend)
+    gd = importlib.import_module(f"skycache.ga.{backend}_engine").gd
+    source = SOURCE.parents[1] / "ga" / "device_decode.py"
+    assert Path(gd.__file__).resolve() == source
+    assert gd.__name__ == f"skycache.ga.device_decode_{backend}"
+    assert gd.dm is built(backend)
+    tree = ast.parse(source.read_text())
+    names = {node.name for node in tree.body if isinstance(node, ast.FunctionDef)}
+    assert {"population", "decoded_point", "decoded_radio", "serial_margins", "decoded_terms"} <= names
+    if backend == "warp":
+        import warp as wp
+
+        assert all(isinstance(getattr(gd, n), wp.Function) for n in names)
+    else:
+        assert all(getattr(getattr(gd, n), "_is_taichi_function", False) for n in names)
+    import sys
+
+    sys.modules.pop("skycache.ga.device_decode", None)
+    with pytest.raises(BackendUnavailableError, match="skycache.ga.device_decode is built per DSL"):
+        importlib.import_module("skycache.ga.device_decode")
 
 
 @pytest.mark.parametrize("backend", ["warp", "taichi"])
