@@ -422,12 +422,28 @@ def _ipopt_iteration(line: str) -> bool:
     return len(fields) > 2 and fields[0].rstrip("r").isdigit() and int(fields[0].rstrip("r")) >= 1
 
 
+def _ipopt_solves_begun(n: int):
+    """A predicate true at the line where IPOPT's problem statistics (printed once as a solve begins) have
+    come ``n`` times; looked for within lines, as two workers' logs share the pipe."""
+    seen = [0]
+
+    def found(line: str) -> bool:
+        seen[0] += line.count("Total number of variables")
+        return seen[0] >= n
+
+    return found
+
+
 @pytest.mark.parametrize("workers", [1, 2])
 def test_a_second_sigint_within_an_ipopt_solve_ends_it_and_the_nlp_still_saves(tmp_path, workers):
     out = tmp_path / "run"  # at T = 200 s one IPOPT solve takes seconds: both SIGINTs come within it
     argv = ["solve", "--algo", "nlp", "--set", "T=200", "--nlp-kinds", "initial", "--nlp-print-level", "5"]
     child = Child([*argv, "--nlp-workers", str(workers), "--quiet", "--out", str(out)])
-    child.wait_for("IPOPT's first iteration of UAV 0", _ipopt_iteration)  # IPOPT's log goes to stderr
+    # IPOPT's log goes to stderr: every UAV's solve has begun (its problem statistics; with two workers
+    # a loaded machine may start UAV 1's later, and a UAV stopped before its start solves none), then
+    # an iteration
+    child.wait_for(f"IPOPT's problem statistics of {workers} UAVs", _ipopt_solves_begun(workers))
+    child.wait_for("IPOPT's first iteration", _ipopt_iteration)
     child.interrupt_twice()  # CasADi catches the second in IPOPT's callback: the solve ends at its iterate
     summary = _saved_interrupted(child, out)
     # with two workers UAV 1 ran beside UAV 0; IPOPT's log of the two comes in buffered chunks, so
