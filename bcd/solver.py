@@ -283,9 +283,11 @@ def _parallel(
 
     A free worker takes the next start of the UAV with the fewest runs in flight whose stall rule
     (:func:`counted`) is still open, so the workers stay busy while every UAV's runs are decided in
-    run order; a run submitted past its UAV's stop is cancelled, or its result left out. After
-    Ctrl-C (``interrupted()``) the workers are terminated; the finished runs keep their outcomes,
-    those in flight (and a UAV's first run) their start point.
+    run order; a run submitted past its UAV's stop is cancelled, or its result left out. Once every
+    run in flight is past its UAV's stop and nothing is left to submit, the workers are terminated
+    instead of waited for (at T = 20 s UAV 2's `initial` run, started ahead of the rule, was waited
+    for 0.2-1.0 s; docs/bcd.md). After Ctrl-C (``interrupted()``) the workers are terminated; the
+    finished runs keep their outcomes, those in flight (and a UAV's first run) their start point.
     """
     ctx = mp.get_context(start_method(runs[0][0].device))
     q: mp.Queue = ctx.Queue()
@@ -319,21 +321,40 @@ def _parallel(
                 nxt[m] += 1
 
         submit()
+        ended = False  # the workers were terminated: their progress queue is not read again
         while futures and not interrupted():
             finished, _ = wait(list(futures), timeout=0.05, return_when=FIRST_COMPLETED)
             relay()
             for f in finished:
                 m, k = futures.pop(f)
                 done[m][k] = f.result()
+            moot = 0
             for f, (m, k) in list(futures.items()):
                 stop = counted(done[m], stall, _users(runs[m]))
-                if stop is not None and k >= stop and f.cancel():
-                    del futures[f]
+                if stop is not None and k >= stop:
+                    if f.cancel():
+                        del futures[f]
+                    else:
+                        moot += 1
             submit()
-        if interrupted():
+            if futures and moot == len(futures):  # only runs that cannot count are left
+                _terminate(pool)
+                ended = True
+                break
+        if interrupted() and not ended:
             return _cut(pool, runs, done, futures)
-    relay()
+    if not ended:
+        relay()
     return [o for m, d in enumerate(done) for o in d[: counted(d, stall, _users(runs[m]))]]
+
+
+def _terminate(pool: ProcessPoolExecutor) -> None:
+    """Terminate the pool's worker processes (what ``ProcessPoolExecutor.terminate_workers`` of
+    Python 3.14 does; the pool then marks its other futures broken: cancelling them first races with
+    that on Python 3.11). Their progress queue is not read after this: a worker ended mid-message
+    would leave it incomplete."""
+    for process in list(pool._processes.values()):
+        process.terminate()
 
 
 def _cut(
@@ -343,14 +364,11 @@ def _cut(
     futures: dict[Future, tuple[int, int]],
 ) -> list[UAVOutcome]:
     """The outcomes after Ctrl-C: the finished runs' and, for the runs in flight and a UAV's first run,
-    the start point; the workers are terminated (what ``ProcessPoolExecutor.terminate_workers`` of
-    Python 3.14 does; the pool then marks the other futures broken: cancelling them first races with
-    that on Python 3.11)."""
+    the start point; the workers are terminated (:func:`_terminate`)."""
     for f, (m, k) in futures.items():
         if f.done() and not f.cancelled() and f.exception() is None:
             done[m][k] = f.result()
-    for process in list(pool._processes.values()):
-        process.terminate()
+    _terminate(pool)
     problems = problem_set(runs[0][0])
     pending = set(futures.values())
     return [

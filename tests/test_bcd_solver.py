@@ -405,6 +405,44 @@ def test_starts_stop_when_they_stop_paying(structured_run):
     assert parallel.info["starts"] == res.info["starts"]
 
 
+def test_runs_past_the_stop_are_terminated_not_waited_for(monkeypatch):
+    """One UAV, two workers, stall_starts = 1: while `mid` and `bs-sink` decide the rule, the idle
+    worker takes `bs` ahead of it, which does not count (`bs-sink` does not pay). Here `bs` blocks
+    until it is ended, so the solve returns only because the workers are terminated once nothing in
+    flight can count; the result equals one process's bit for bit."""
+    import multiprocessing as mp
+
+    import skycache.bcd.solver as bcd_solver
+
+    sc = Scenario.preset("reference", T=5.0, S=10e6, M=1)
+    config = BCDConfig(workers=1, starts="structured", stall_starts=1, max_outer=2, max_inner=2)
+    one = run_bcd(sc, config)
+    moot = {(s["uav"], s["start"]) for s in one.info["starts_skipped"]}
+    assert (0, "bs") in moot and len(one.info["starts"][0]) == 2
+    never = mp.get_context("fork").Event()
+    real, calls = bcd_solver._solve_uav, []
+
+    def blocking(task, *args):  # runs in the forked workers
+        if (task.m, task.start) in moot:
+            never.wait(60.0)
+        return real(task, *args)
+
+    def terminate(pool):
+        calls.append(len(pool._processes))
+        real_terminate(pool)
+
+    real_terminate = bcd_solver._terminate
+    monkeypatch.setattr(bcd_solver, "_solve_uav", blocking)
+    monkeypatch.setattr(bcd_solver, "_terminate", terminate)
+    two = run_bcd(sc, dataclasses.replace(config, workers=2))
+    assert calls == [2]
+    np.testing.assert_array_equal(two.solution.q, one.solution.q)
+    np.testing.assert_array_equal(two.history, one.history)
+    assert two.total_throughput == one.total_throughput
+    assert two.info["starts"] == one.info["starts"]
+    assert two.info["starts_skipped"] == one.info["starts_skipped"]
+
+
 def test_user_starts_run_first_and_always_under_the_stall_rule():
     """A user start (a warm start, another solver's point) runs before the structured starts and
     the stall rule never skips it: with stall_starts = 1 and three equal user starts all three run
