@@ -21,7 +21,7 @@ initial population.
 from __future__ import annotations
 
 from abc import abstractmethod
-from typing import ClassVar
+from typing import Any
 
 import numpy as np
 
@@ -41,10 +41,9 @@ CMA_STATE = ("mean", "C", "ps", "pc")
 """The (B, G) strategy arrays of sep-CMA-ES on the device (with ``sigma (B,)``, :class:`ga.operators_cma.CMAState`)."""
 OPERATOR_SETS = ("paper", "sep-cma")
 """The operator sets the device kernels run (SBX and DE run on the numpy engine, docs/ga.md)."""
-SLOT_TERMS = 5
-"""Per-slot values the paper kernel keeps for its row pass: flight + radio energy, harvest, tau Rd, tau Ru, worst slack."""
 KEY_TERMS = 7
-"""The same for sep-CMA-ES's ranking key: energy, harvest, tau Rd, tau Ru and the slacks of speed, box and bounds."""
+"""Per-slot values of the lanes path's row pass, both operator sets (:func:`ga.device_decode.decoded_terms`):
+energy, harvest, tau Rd, tau Ru and the slacks of speed, box and bounds; they size ``chunk``."""
 SLOT_BUDGET_BYTES = {"cuda": 40 * 1024, "cpu": 192 * 1024}
 """Shared memory for the per-slot values of one chunk of offspring rows (GPU: leaves room for several
 blocks per SM; CPU: Warp's per-block stack area is 256 KiB)."""
@@ -58,9 +57,9 @@ def gene_blocks(layout: GeneLayout, starts: np.ndarray, lengths: np.ndarray) -> 
     return out
 
 
-def chunk_rows(I: int, N: int, device: str, terms: int = SLOT_TERMS) -> int:
-    """Offspring rows whose ``terms`` per-slot values fit :data:`SLOT_BUDGET_BYTES` at once, balanced over the chunks."""
-    fit = max(1, SLOT_BUDGET_BYTES[device] // (N * terms * 4))
+def chunk_rows(I: int, N: int, device: str) -> int:
+    """Offspring rows whose :data:`KEY_TERMS` per-slot values fit :data:`SLOT_BUDGET_BYTES` at once, balanced over the chunks."""
+    fit = max(1, SLOT_BUDGET_BYTES[device] // (N * KEY_TERMS * 4))
     chunks = -(-I // min(I, fit))
     return -(-I // chunks)
 
@@ -78,8 +77,6 @@ class DeviceEngine(Engine):
 
     name: str
     backend_class: type
-    slot_terms: ClassVar[dict[str, int]] = {"paper": SLOT_TERMS, "sep-cma": KEY_TERMS}
-    """Per-slot values of the lanes path's row pass, per operator set (they size ``chunk``)."""
 
     def __init__(
         self,
@@ -162,8 +159,7 @@ class DeviceEngine(Engine):
         self.init_draws = np.zeros(B, dtype=np.int64)
         if config.operators == "sep-cma":
             self.allocate_cma(evolved_mask(G, starts, lengths))
-        terms = self.slot_terms[config.operators]
-        self.chunk = chunk or chunk_rows(I, batch.N, "cpu" if self.be.device == "cpu" else "cuda", terms)
+        self.chunk = chunk or chunk_rows(I, batch.N, "cpu" if self.be.device == "cpu" else "cuda")
         self.allocate()
         self.launch(0, 0)  # compiles the kernel (setup time), on the zero genes
         self.be.synchronize()
@@ -197,6 +193,53 @@ class DeviceEngine(Engine):
     @abstractmethod
     def launch(self, generations: int, src: int) -> None:
         """Launch ``generations`` generations of every population, index buffers ``src`` -> ``1 - src``."""
+
+    # ------------------------------------------------------------------ kernel arguments (both DSLs' order)
+    def launch_inputs(self, generations: int, src: int) -> list[Any]:
+        """The leading inputs of every kernel: the pool and its fitness, index buffers ``src``, the active
+        flags, the populations' seeds, the first generation's counter and ``generations`` (K)."""
+        return [
+            self.pool,
+            self.pool_fit,
+            self.alive[src],
+            self.free[src],
+            self.active,
+            self.seeds,
+            int(self.gen),
+            int(generations),
+        ]
+
+    def decode_inputs(self) -> list[Any]:
+        """What decodes a pool row (:func:`ga.device_decode.population`): the decoding table, ``tau_max``,
+        the fitness kernel's parameter rows and each population's row among them."""
+        return [self.table, float(self.config.tau_max), self.fit_batch.fields["params"], self.pop_param]
+
+    def paper_inputs(self, generations: int, src: int) -> list[Any]:
+        """The paper kernel's inputs through its mutation plan's arrays (Section IV): :meth:`launch_inputs`,
+        the mutants per generation, the evolved blocks, the survivor ranks, :meth:`decode_inputs` and the plan."""
+        return [
+            *self.launch_inputs(generations, src),
+            self.config.mutants,
+            self.starts,
+            self.lengths,
+            self.gene_block,
+            self.keep,
+            self.cull,
+            *self.decode_inputs(),
+            self.perm,
+            self.mut_of,
+            self.mut_pos,
+            self.mut_val,
+        ]
+
+    def cma_inputs(self) -> list[Any]:
+        """sep-CMA-ES's strategy inputs (:meth:`allocate_cma`): the recombination weights, the strategy table,
+        the angle table of the normal numbers and the state (mean, C, sigma, p_sigma, p_c)."""
+        return [self.weights, self.cma_table, self.turn, self.mean, self.C, self.sigma, self.ps, self.pc]
+
+    def launch_outputs(self, src: int) -> list[Any]:
+        """The trailing outputs of every kernel: index buffers ``1 - src`` and every population's best fitness."""
+        return [self.alive[1 - src], self.free[1 - src], self.best]
 
     # ------------------------------------------------------------------ phases
     def initialise(self) -> None:

@@ -15,7 +15,6 @@ block's threads share through the L1 cache. Decoding a pool row and walking it t
 # no `from __future__ import annotations`: Taichi reads the annotations of ti.func/ti.kernel as objects
 
 import functools
-from typing import ClassVar
 
 import taichi as ti
 
@@ -864,11 +863,10 @@ class TaichiEngine(DeviceEngine):
 
     name = "taichi"
     backend_class = TaichiBackend
-    slot_terms: ClassVar[dict[str, int]] = {"paper": KEY_TERMS, "sep-cma": KEY_TERMS}
-    """Both operator sets' GPU row pass sums the 7 terms of :func:`ga.device_decode.decoded_terms`."""
 
     def allocate(self) -> None:
-        """Every population's working state: parent rows and fitness, survivors, the per-slot terms (GPU)."""
+        """Every population's working state: parent rows and fitness, survivors, the per-slot terms (GPU);
+        ``working`` lists it, with the sorted order and the merge's rows, as both kernels take it after their inputs."""
         B, I = self.batch.B, self.I
         self.lanes = 1 if self.be.device == "cpu" else self.block_dim
         shapes = {
@@ -887,79 +885,7 @@ class TaichiEngine(DeviceEngine):
             shapes.update(sd=((B, self.G), "float32"), red=((B, self.lanes), "float32"))
         for name, (shape, dtype) in shapes.items():
             setattr(self, name, self.be.allocate(shape, dtype))
-
-    def launch(self, generations: int, src: int) -> None:
-        """One kernel call of ``generations`` generations over the B populations."""
-        cfg, f = self.config, self.fit_batch.fields
-        if cfg.operators == "sep-cma":
-            cma_kernel(self.I, self.batch.N, self.G, self.chunk, self.lanes, self.merge)(
-                self.pool,
-                self.pool_fit,
-                self.alive[src],
-                self.free[src],
-                self.active,
-                self.seeds,
-                int(self.gen),
-                int(generations),
-                self.mask,
-                self.keep,
-                self.cull,
-                self.table,
-                float(cfg.tau_max),
-                f["params"],
-                self.pop_param,
-                self.weights,
-                self.cma_table,
-                self.turn,
-                self.mean,
-                self.C,
-                self.sigma,
-                self.ps,
-                self.pc,
-                self.yw,
-                self.wy2,
-                self.sd,
-                self.red,
-                self.kid_order,
-                self.w_alive,
-                self.w_free,
-                self.w_fit,
-                self.n_alive,
-                self.n_free,
-                self.n_fit,
-                self.order,
-                self.order_fit,
-                self.slots,
-                *self.scratch,
-                self.alive[1 - src],
-                self.free[1 - src],
-                self.best,
-            )
-            return
-        kernel = paper_kernel(self.I, self.batch.N, self.G, self.chunk, self.lanes, self.merge)
-        kernel(
-            self.pool,
-            self.pool_fit,
-            self.alive[src],
-            self.free[src],
-            self.active,
-            self.seeds,
-            int(self.gen),
-            int(generations),
-            cfg.mutants,
-            self.starts,
-            self.lengths,
-            self.gene_block,
-            self.keep,
-            self.cull,
-            self.table,
-            float(cfg.tau_max),
-            f["params"],
-            self.pop_param,
-            self.perm,
-            self.mut_of,
-            self.mut_pos,
-            self.mut_val,
+        self.working = [
             self.w_alive,
             self.w_free,
             self.w_fit,
@@ -970,7 +896,26 @@ class TaichiEngine(DeviceEngine):
             self.order_fit,
             self.slots,
             *self.scratch,
-            self.alive[1 - src],
-            self.free[1 - src],
-            self.best,
-        )
+        ]
+
+    def launch(self, generations: int, src: int) -> None:
+        """One kernel call of ``generations`` generations over the B populations."""
+        if self.config.operators == "sep-cma":
+            cma_kernel(self.I, self.batch.N, self.G, self.chunk, self.lanes, self.merge)(
+                *self.launch_inputs(generations, src),
+                self.mask,
+                self.keep,
+                self.cull,
+                *self.decode_inputs(),
+                *self.cma_inputs(),
+                self.yw,
+                self.wy2,
+                self.sd,
+                self.red,
+                self.kid_order,
+                *self.working,
+                *self.launch_outputs(src),
+            )
+            return
+        kernel = paper_kernel(self.I, self.batch.N, self.G, self.chunk, self.lanes, self.merge)
+        kernel(*self.paper_inputs(generations, src), *self.working, *self.launch_outputs(src))

@@ -41,15 +41,14 @@ from __future__ import annotations
 import functools
 import os
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any, ClassVar
+from typing import Any
 
-import numpy as np
 import warp as wp
 
 from skycache.errors import ConfigError
 from skycache.ga import operators_cma as cma
 from skycache.ga import operators_random as opr
-from skycache.ga.device_engine import KEY_TERMS, DeviceEngine
+from skycache.ga.device_engine import DeviceEngine
 from skycache.kernels import dsl
 from skycache.kernels.warp_backend import NAMESPACE, WarpBackend, dm
 
@@ -840,81 +839,33 @@ class WarpEngine(DeviceEngine):
 
     name = "warp"
     backend_class = WarpBackend
-    slot_terms: ClassVar[dict[str, int]] = {"paper": KEY_TERMS, "sep-cma": KEY_TERMS}
 
     def allocate(self) -> None:
-        """The CPU threads: one per core, at most one per population (1 on a GPU); sep-CMA-ES's survivor
-        ranks (the I best candidates kept, the others' rows culled: :func:`survivors` with identity ranks)."""
-        self.elite_keep = self.upload(np.arange(self.I), "int32")
-        self.elite_cull = self.upload(np.arange(self.I, 2 * self.I), "int32")
+        """The CPU threads: one per core, at most one per population (1 on a GPU)."""
         cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
         self.threads = min(cores, self.batch.B) if self.be.device == "cpu" else 1
         self.pool_threads = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
 
     def launch(self, generations: int, src: int) -> None:
         """``generations`` generations of the B populations (a block each): one tiled launch, or on the CPU
-        one per thread over contiguous ranges of populations."""
-        cfg, f = self.config, self.fit_batch.fields
+        one per thread over contiguous ranges of populations. sep-CMA-ES's survivor ranks ``keep``/``cull``
+        are the I best candidates and the others (:func:`ga.operators.kept_ranks`; :func:`survivors`)."""
+        cfg = self.config
         lanes = 1 if self.be.device == "cpu" and not wp.config.enable_cpu_blocks else self.block_dim
         if self.merge and lanes > 1:
             raise ConfigError(f"GA engine sort = 'merge' with {lanes} lanes per population: use sort='rank'")
-        args = [
-            self.pool,
-            self.pool_fit,
-            self.alive[src],
-            self.free[src],
-            self.active,
-            self.seeds,
-            int(self.gen),
-            int(generations),
-            cfg.mutants,
-            self.starts,
-            self.lengths,
-            self.gene_block,
-            self.keep,
-            self.cull,
-            self.table,
-            float(cfg.tau_max),
-            f["params"],
-            self.pop_param,
-            self.perm,
-            self.mut_of,
-            self.mut_pos,
-            self.mut_val,
-            self.alive[1 - src],
-            self.free[1 - src],
-            self.best,
-        ]
-
         if cfg.operators == "sep-cma":
             args = [
-                self.pool,
-                self.pool_fit,
-                self.alive[src],
-                self.free[src],
-                self.active,
-                self.seeds,
-                int(self.gen),
-                int(generations),
+                *self.launch_inputs(generations, src),
                 self.mask,
-                self.table,
-                float(cfg.tau_max),
-                f["params"],
-                self.pop_param,
-                self.elite_keep,
-                self.elite_cull,
-                self.weights,
-                self.cma_table,
-                self.turn,
-                self.mean,
-                self.C,
-                self.sigma,
-                self.ps,
-                self.pc,
-                self.alive[1 - src],
-                self.free[1 - src],
-                self.best,
+                *self.decode_inputs(),
+                self.keep,
+                self.cull,
+                *self.cma_inputs(),
+                *self.launch_outputs(src),
             ]
+        else:
+            args = [*self.paper_inputs(generations, src), *self.launch_outputs(src)]
         B, t = self.batch.B, self.threads if lanes == 1 else 1
         ranges = [(B * i // t, B * (i + 1) // t) for i in range(t)]
 

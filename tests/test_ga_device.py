@@ -17,7 +17,7 @@ from skycache.ga import operators as op
 from skycache.ga.algorithm import ENGINES, make_engine, run_ga, run_ga_batch
 from skycache.ga.batch import build_batch
 from skycache.ga.config import GAConfig
-from skycache.ga.device_engine import DeviceEngine
+from skycache.ga.device_engine import KEY_TERMS, DeviceEngine
 from skycache.ga.encoding import decode
 from skycache.ga.engine import Engine
 from skycache.kernels.numpy_backend import evaluate
@@ -367,8 +367,7 @@ def test_taichi_lanes_path_compiles_on_the_cpu(device, monkeypatch, ops):
         def allocate(self) -> None:
             super().allocate()
             self.lanes = 32
-            terms = self.slot_terms[ops]
-            self.slots = self.be.allocate((self.batch.B, self.chunk * self.batch.N, terms), "float32")
+            self.slots = self.be.allocate((self.batch.B, self.chunk * self.batch.N, KEY_TERMS), "float32")
             self.red = self.be.allocate((self.batch.B, 32), "float32")
 
     @ti.func
