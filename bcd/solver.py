@@ -27,6 +27,7 @@ from skycache.scenario import Scenario
 from skycache.schemes import DEFAULT_ALTITUDE, Scheme, make_scheme
 from skycache.solution import Solution
 from skycache.solver_warnings import captured_warnings, merge, summarise
+from skycache.workers import terminate_workers
 
 SUMMED_TIMINGS = ("build_summed", "compile_summed", "solve_summed", "evaluate_summed")
 """Timing keys [s] summed over every run (UAV and start), each timed in the process that ran it: with
@@ -338,7 +339,7 @@ def _parallel(
                         moot += 1
             submit()
             if futures and moot == len(futures):  # only runs that cannot count are left
-                _terminate(pool)
+                terminate_workers(pool)
                 ended = True
                 break
         if interrupted() and not ended:
@@ -348,15 +349,6 @@ def _parallel(
     return [o for m, d in enumerate(done) for o in d[: counted(d, stall, _users(runs[m]))]]
 
 
-def _terminate(pool: ProcessPoolExecutor) -> None:
-    """Terminate the pool's worker processes (what ``ProcessPoolExecutor.terminate_workers`` of
-    Python 3.14 does; the pool then marks its other futures broken: cancelling them first races with
-    that on Python 3.11). Their progress queue is not read after this: a worker ended mid-message
-    would leave it incomplete."""
-    for process in list(pool._processes.values()):
-        process.terminate()
-
-
 def _cut(
     pool: ProcessPoolExecutor,
     runs: list[list[UAVTask]],
@@ -364,11 +356,11 @@ def _cut(
     futures: dict[Future, tuple[int, int]],
 ) -> list[UAVOutcome]:
     """The outcomes after Ctrl-C: the finished runs' and, for the runs in flight and a UAV's first run,
-    the start point; the workers are terminated (:func:`_terminate`)."""
+    the start point; the workers are terminated (:func:`skycache.workers.terminate_workers`)."""
     for f, (m, k) in futures.items():
         if f.done() and not f.cancelled() and f.exception() is None:
             done[m][k] = f.result()
-    _terminate(pool)
+    terminate_workers(pool)
     problems = problem_set(runs[0][0])
     pending = set(futures.values())
     return [

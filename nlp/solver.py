@@ -33,6 +33,7 @@ from skycache.result import SolveResult
 from skycache.scenario import Scenario
 from skycache.schemes import DEFAULT_ALTITUDE, Scheme, make_scheme
 from skycache.solution import Solution
+from skycache.workers import terminate_workers
 
 
 def run_nlp(
@@ -333,8 +334,7 @@ def _parallel(
         outcomes = [f.result() for f in futures]
         pool.shutdown()
     except BaseException:
-        for process in list((pool._processes or {}).values()):
-            process.terminate()
+        terminate_workers(pool)
         pool.shutdown(wait=False, cancel_futures=True)
         raise
     finally:

@@ -431,9 +431,9 @@ def test_runs_past_the_stop_are_terminated_not_waited_for(monkeypatch):
         calls.append(len(pool._processes))
         real_terminate(pool)
 
-    real_terminate = bcd_solver._terminate
+    real_terminate = bcd_solver.terminate_workers
     monkeypatch.setattr(bcd_solver, "_solve_uav", blocking)
-    monkeypatch.setattr(bcd_solver, "_terminate", terminate)
+    monkeypatch.setattr(bcd_solver, "terminate_workers", terminate)
     two = run_bcd(sc, dataclasses.replace(config, workers=2))
     assert calls == [2]
     np.testing.assert_array_equal(two.solution.q, one.solution.q)
