@@ -48,3 +48,13 @@ def preflight(scheme: Scheme, config: BCDConfig | None, available: int | None = 
             f"(cvxpy's subproblems grow with N^2: bcd/limits.py), more than the {available / 2**30:.3g} GiB "
             f"available; use --algo nlp (linear in N) or a shorter horizon"
         )
+
+
+def estimate_line(scheme: Scheme, config: BCDConfig | None, backend: str) -> str:
+    """BCD's ``solve --dry-run`` line (its registry entry's ``estimate``): the peak memory of its guard
+    (no time model)."""
+    N = scheme.scenario.N
+    return (
+        f"estimate: peak memory ~{process_bytes(N) / 2**20:.0f} MiB (cvxpy's subproblems at "
+        f"N = {N} slots, bcd/limits.py); time not estimated"
+    )

@@ -25,6 +25,17 @@ def batch_bytes(populations: int, population: int, N: int) -> int:
     return GA_BYTES_PER_INDIVIDUAL_SLOT * populations * population * N
 
 
+def estimate_line(scheme: Scheme, config: GAConfig, backend: str) -> str:
+    """The GA's ``solve --dry-run`` line (its registry entry's ``estimate``): the peak memory of its guard,
+    the generations at most (no time model)."""
+    sc = scheme.scenario
+    need = batch_bytes(sc.M, config.population, sc.N)
+    return (
+        f"estimate: peak memory ~{need / 2**20:.0f} MiB ({sc.M} populations x {config.population} "
+        f"individuals x {sc.N} slots); time: at most {config.max_generations} generations (not estimated)"
+    )
+
+
 def check_batch_memory(
     populations: int, population: int, N: int, available: int | None = None, subject: str = "GA batch of"
 ) -> None:

@@ -45,6 +45,13 @@ class Estimate:
     peak_bytes: int
     detail: str
 
+    def line(self) -> str:
+        """The line ``solve --dry-run`` prints of it."""
+        return (
+            f"estimate: ~{self.seconds:.3g} s of CPU on one core without other load, peak memory "
+            f"~{self.peak_bytes / 2**20:.0f} MiB; {self.detail}"
+        )
+
 
 def start_seconds(N: int, formulation: str = "banded") -> float:
     """Estimated CPU seconds of one IPOPT start for one UAV of N slots."""
@@ -76,3 +83,8 @@ def estimate(scheme: Scheme, config: NLPConfig | None = None, extra_starts: int 
         f"{config.formulation} formulation, ~{start_seconds(N, config.formulation):.2g} s each"
     )
     return Estimate(seconds=seconds, peak_bytes=int(peak), detail=detail)
+
+
+def estimate_line(scheme: Scheme, config: NLPConfig | None, backend: str) -> str:
+    """The NLP's ``solve --dry-run`` line (its registry entry's ``estimate``): :func:`estimate`'s time and memory."""
+    return estimate(scheme, config).line()

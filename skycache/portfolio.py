@@ -198,6 +198,11 @@ def estimate(scheme: Scheme, config: PortfolioConfig | None = None, backend: str
     return Estimate(seconds=seconds, peak_bytes=int(peak), detail="; ".join(parts))
 
 
+def estimate_line(scheme: Scheme, config: PortfolioConfig | None, backend: str) -> str:
+    """The portfolio's ``solve --dry-run`` line (its registry entry's ``estimate``): :func:`estimate`'s time and memory."""
+    return estimate(scheme, config, backend).line()
+
+
 # ---------------------------------------------------------------------- the solver face
 def solve(
     scheme: Scheme,

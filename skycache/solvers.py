@@ -62,6 +62,9 @@ class SolverEntry:
     model_files : tuple[tuple[str, str], ...]  (agent, file name) of the trained model a solve saves
                           (``config.model_path``), by the config's ``agent``: the run folder's artifact
                           beside the solution
+    estimate : str | None  ``"module:function"``, ``function(scheme, config, backend)``: the line ``solve
+                          --dry-run`` prints of the run's estimated time and memory (its cost model or memory
+                          guard); None: the solver has no cost model
     """
 
     name: str
@@ -76,6 +79,7 @@ class SolverEntry:
     devices: tuple[str, ...] = ("cpu", "cuda")
     preflight: str | None = None
     model_files: tuple[tuple[str, str], ...] = ()
+    estimate: str | None = None
 
     def sources(self) -> tuple[str, ...]:
         """The packages whose code decides this solver's numbers: its own, or those it runs."""
@@ -108,6 +112,13 @@ class SolverEntry:
         if self.preflight is not None:
             module, function = self.preflight.split(":")
             getattr(importlib.import_module(module), function)(scheme, config)
+
+    def estimate_line(self, scheme: Scheme, config: Any, backend: str) -> str:
+        """The :attr:`estimate` line of a solve of ``scheme`` with ``config`` on ``backend``."""
+        if self.estimate is None:
+            return f"estimate: solver {self.name} has no cost model (time and memory not estimated)"
+        module, function = self.estimate.split(":")
+        return getattr(importlib.import_module(module), function)(scheme, config, backend)
 
     def model_file(self, config: Any) -> str | None:
         """The file name of the trained model a solve with ``config`` saves (:attr:`model_files`); None for none."""
@@ -150,6 +161,7 @@ SOLVERS: dict[str, SolverEntry] = {
             "block coordinate descent (Algorithm 1) with cvxpy subproblems",
             takes_starts=True,
             preflight="skycache.bcd.limits:preflight",
+            estimate="skycache.bcd.limits:estimate_line",
         ),
         SolverEntry(
             "ga",
@@ -158,6 +170,7 @@ SOLVERS: dict[str, SolverEntry] = {
             "genetic algorithm of Section IV on numpy, Warp or Taichi engines",
             backends=GA_BACKENDS,
             preflight="skycache.ga.limits:preflight",
+            estimate="skycache.ga.limits:estimate_line",
         ),
         SolverEntry(
             "nlp",
@@ -168,6 +181,7 @@ SOLVERS: dict[str, SolverEntry] = {
             takes_starts=True,
             backends=("numpy",),
             devices=("cpu",),
+            estimate="skycache.nlp.estimate:estimate_line",
         ),
         SolverEntry(
             "drl",
@@ -185,6 +199,7 @@ SOLVERS: dict[str, SolverEntry] = {
             polished=True,
             uses=("skycache.ga", "skycache.bcd", "skycache.nlp"),
             backends=GA_BACKENDS,
+            estimate="skycache.portfolio:estimate_line",
         ),
     )
 }

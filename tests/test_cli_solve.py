@@ -335,6 +335,31 @@ def test_a_bcd_horizon_beyond_the_available_memory_is_a_one_line_error(capsys, n
     assert "BCD at N = 400 slots (T = 200 s, dt = 0.5 s) needs about 21 GiB" in err and "--algo nlp" in err
 
 
+def test_every_solver_entry_gives_its_dry_run_estimate_line():
+    from skycache.bcd.limits import process_bytes
+    from skycache.cli.dry_run import dry_run_lines
+    from skycache.solvers import SOLVERS
+
+    scheme = make_scheme(Scenario.preset("reference", T=200.0), "com")  # N = 400
+    lines = {
+        name: dry_run_lines(entry, scheme, entry.make_config(), entry.backends[0], "cpu")
+        for name, entry in SOLVERS.items()
+    }
+    for name, (run, estimate, *_) in lines.items():
+        assert run.startswith(f"would run: {name} on ") and "N = 400 slots" in run
+        assert estimate.startswith("estimate: ")
+    assert lines["bcd"][1] == (
+        f"estimate: peak memory ~{process_bytes(400) / 2**20:.0f} MiB (cvxpy's subproblems at N = 400 slots, "
+        "bcd/limits.py); time not estimated"
+    )
+    assert (
+        lines["ga"][1].startswith("estimate: peak memory ~")
+        and "2 populations x 100 individuals" in lines["ga"][1]
+    )
+    assert "s of CPU on one core" in lines["nlp"][1] and "s of CPU on one core" in lines["best"][1]
+    assert lines["drl"][1] == "estimate: solver drl has no cost model (time and memory not estimated)"
+
+
 def test_a_huge_population_is_a_one_line_error_not_an_allocation(capsys, no_solving):
     code, out, err = run_cli(
         capsys, "solve", "--ga-population", "1e9", "--ga-init-max-draws", "1e9", "--quiet"
