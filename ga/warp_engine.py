@@ -15,9 +15,9 @@ block as one thread) split each phase of a generation, with a block barrier betw
    decoding and the slot's terms (:func:`ga.device_decode.decoded_terms`: :func:`kernels.device_model.slot`
    and the slacks) into a shared tile; then lanes over rows (:func:`buffered_margins`): the running sums of
    (29d), the objective and (29b), serial over the N slots in slot order (a block-wide scan would share one
-   float32 sum between rows). One lane instead walks each row's slots two rows at a time (:func:`rate_serial`,
-   :func:`ga.device_decode.serial_margins`: :func:`kernels.device_model.row_add`, the fitness kernel's own
-   row walk, the same sums in the same order);
+   float32 sum between rows). One lane instead rates the rows one by one in passes over local slot vectors
+   (:func:`rate_rows`, :func:`simd_margins`: the same terms and sums, the slot terms' loop vectorised on
+   the CPU);
 4. lanes over the 2I candidates: each counts the better ones, a stable rank sort (one lane: insertion
    sorts and a merge, :func:`merge_order`, the same order);
 5. lanes over the I survivor slots: kept ranks become the parents, culled ranks the next children's rows
@@ -25,7 +25,7 @@ block as one thread) split each phase of a generation, with a block barrier betw
 
 sep-CMA-ES (:func:`cma_kernel`, :mod:`ga.operators_cma`): the samples (lanes over (sample, gene pair);
 the normal numbers of :func:`ga.operators_random.sample_normals`, which the numpy engine draws too), their
-ranking keys (Deb's rules, :func:`row_value`: the fitness kernel's margins, by the same :func:`rate_serial` /
+ranking keys (Deb's rules, :func:`row_value`: the fitness kernel's margins, by the same :func:`rate_rows` /
 :func:`rate_lanes` as the paper's fitness),
 the order of the 2I candidates and of the I samples, the update of the mean, both paths, C (lanes over
 genes) and sigma (``||p_sigma||`` by ``wp.tile_sum``), and the I best candidates as the elitist parents.
@@ -50,13 +50,17 @@ from skycache.ga import operators_cma as cma
 from skycache.ga import operators_random as opr
 from skycache.ga.device_engine import DeviceEngine
 from skycache.kernels import dsl
-from skycache.kernels.warp_backend import NAMESPACE, WarpBackend, dm
+from skycache.kernels.warp_backend import VECTOR_NAMESPACE, WarpBackend
 
 wp.set_module_options({"enable_backward": False})
-gd = dsl.build(NAMESPACE, "skycache.ga.device_decode")
-"""A pool row decoded on the device (:mod:`ga.device_decode` as ``@wp.func`` s): ``gd.Population``,
-``gd.population``, ``gd.serial_margins`` (the CPU path), ``gd.decoded_terms`` (the GPU path)."""
+gd = dsl.build(VECTOR_NAMESPACE, "skycache.ga.device_decode")
+"""A pool row decoded on the device (:mod:`ga.device_decode` as ``@wp.func`` s, built from the device model
+without libm calls, :data:`kernels.warp_backend.VECTOR_NAMESPACE`): ``gd.Population``, ``gd.population``,
+``gd.decoded_terms`` (the GPU path); the CPU path is :func:`simd_margins`."""
+dm = gd.dm
+"""The device model the engine's kernels call (:mod:`kernels.device_model` built from ``VECTOR_NAMESPACE``)."""
 wp.set_module_options({"enable_backward": False}, module=gd)
+wp.set_module_options({"enable_backward": False}, module=dm)
 
 key_vec = dm.vec7
 """The :data:`KEY_TERMS` terms of a slot in the GPU row pass (:func:`kernels.device_model.slot_terms`)."""
@@ -115,7 +119,68 @@ def load_parents(
 
 
 @wp.func
-def rate_serial(
+def simd_margins(pool: wp.array2d(dtype=float), row: int, c: gd.Population, zero: Any) -> dm.Margins:
+    """The margins of pool row ``row`` by one lane in passes over local slot vectors (``zero``: a zero
+    float32 vector of length N), the CPU path: the row decoded into each slot's end and start points and
+    radio values, then :func:`kernels.device_model.slot_terms` of every slot into seven vectors, then their
+    sums in slot order (:func:`kernels.device_model.sums_add`), the GPU path's arithmetic. The slots of the
+    second pass are independent and make no libm call (:mod:`kernels.warp_math`), so Clang vectorises
+    that loop over the slots; a serial walk of the sums (29d) needs keeps the third pass short."""
+    W = len(zero) - 1
+    xe = zero + zero
+    ye = zero + zero
+    ze = zero + zero
+    xs = zero + zero
+    ys = zero + zero
+    zs = zero + zero
+    tau = zero + zero
+    pu = zero + zero
+    ps = zero + zero
+    xs[0] = c.qI[0]
+    ys[0] = c.qI[1]
+    zs[0] = c.qI[2]
+    for n in range(len(zero) - 1):
+        q = gd.decoded_point(pool, row, n, W, c)
+        xe[n] = q[0]
+        ye[n] = q[1]
+        ze[n] = q[2]
+        xs[n + 1] = q[0]
+        ys[n + 1] = q[1]
+        zs[n + 1] = q[2]
+    xe[W] = c.qF[0]
+    ye[W] = c.qF[1]
+    ze[W] = c.qF[2]
+    for n in range(len(zero)):
+        r = gd.decoded_radio(pool, row, n, len(zero), c)
+        tau[n] = r[0]
+        pu[n] = r[1]
+        ps[n] = r[2]
+    t0 = zero + zero
+    t1 = zero + zero
+    t2 = zero + zero
+    t3 = zero + zero
+    t4 = zero + zero
+    t5 = zero + zero
+    t6 = zero + zero
+    for n in range(len(zero)):
+        v = dm.slot_terms(
+            c.m, wp.vec3(xs[n], ys[n], zs[n]), wp.vec3(xe[n], ye[n], ze[n]), wp.vec3(tau[n], pu[n], ps[n])
+        )
+        t0[n] = v[0]
+        t1[n] = v[1]
+        t2[n] = v[2]
+        t3[n] = v[3]
+        t4[n] = v[4]
+        t5[n] = v[5]
+        t6[n] = v[6]
+    a = dm.sums_start(c.m, c.qI)
+    for n in range(len(zero)):
+        a = dm.sums_add(a, key_vec(t0[n], t1[n], t2[n], t3[n], t4[n], t5[n], t6[n]))
+    return dm.sums_margins(a, c.m, c.qI, c.qF)
+
+
+@wp.func
+def rate_rows(
     pool: wp.array2d(dtype=float),
     base: int,
     s_free: Any,
@@ -124,13 +189,12 @@ def rate_serial(
     N: int,
     c: gd.Population,
     deb: int,
+    zero: Any,
 ):
-    """The I offspring's :func:`row_value` into ``s_fit[I:]`` by one lane, two rows at a time (I is even;
-    the CPU path, :func:`ga.device_decode.serial_margins`)."""
-    for k in range(I // 2):
-        g = gd.serial_margins(pool, base + s_free[2 * k], base + s_free[2 * k + 1], N, c)
-        wp.tile_scatter_masked(s_fit, I + 2 * k, row_value(g.a, c.m, deb), True)
-        wp.tile_scatter_masked(s_fit, I + 2 * k + 1, row_value(g.b, c.m, deb), True)
+    """The I offspring's :func:`row_value` into ``s_fit[I:]`` by one lane, row by row (:func:`simd_margins`)."""
+    for k in range(I):
+        g = simd_margins(pool, base + s_free[k], c, zero)
+        wp.tile_scatter_masked(s_fit, I + k, row_value(g, c.m, deb), True)
 
 
 @wp.func
@@ -389,6 +453,7 @@ def paper_kernel(
     h = I // 2
     I2 = 2 * I
     perm_t = wp.types.vector(length=I, dtype=wp.int32)
+    slot_vec = wp.types.vector(length=N, dtype=float)
     items = chunk * N
 
     @wp.kernel(
@@ -528,7 +593,7 @@ def paper_kernel(
             wp.tile_scatter_masked(n_fit, 0, 0.0, False)
             # 3. offspring fitness: one lane row by row, or per chunk lanes over (row, slot), then over rows
             if wp.static(serial):
-                rate_serial(pool, base, s_free, s_fit, I, N, c, 0)
+                rate_rows(pool, base, s_free, s_fit, I, N, c, 0, slot_vec())
             else:
                 rate_lanes(pool, base, s_free, s_fit, slots, I, N, c, 0, chunk, lane, bd)
             # 4. stable descending order of the 2I candidates
@@ -633,6 +698,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
     mu = I // 2
     I2 = 2 * I
     P = (G + 1) // 2
+    slot_vec = wp.types.vector(length=N, dtype=float)
     items = chunk * N
 
     @wp.kernel(
@@ -742,7 +808,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
             wp.tile_scatter_masked(sq, 0, 0.0, False)
             # 2. the samples' ranking keys: one lane row by row, or per chunk lanes over (row, slot), then rows
             if wp.static(serial):
-                rate_serial(pool, base, s_free, s_fit, I, N, c, 1)
+                rate_rows(pool, base, s_free, s_fit, I, N, c, 1, slot_vec())
             else:
                 rate_lanes(pool, base, s_free, s_fit, slots, I, N, c, 1, chunk, lane, bd)
             # 3. stable descending order of the 2I candidates and of the I samples (kid: sample indices)

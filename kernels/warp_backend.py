@@ -14,13 +14,14 @@ CPU it competes with numpy's vectorised float64 on a single core.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import ClassVar
 
 import numpy as np
 import warp as wp
 
-from skycache.kernels import dsl
+from skycache.kernels import dsl, warp_math
 from skycache.kernels.device import DeviceBackendBase
 from skycache.kernels.jit_cache import NO_DRIVER, kernel_cache_dir, native_stderr_without
 from skycache.kernels.layout import Batch
@@ -66,6 +67,13 @@ NAMESPACE = dsl.Namespace(
     float_bits=float_bits,
 )
 """What kernels/device_model.py takes from Warp (float -> float32, int -> int32)."""
+VECTOR_NAMESPACE = dataclasses.replace(NAMESPACE, name="warp_vector", log2=warp_math.log2, pow=warp_math.pow)
+""":data:`NAMESPACE` with the ``log2`` and ``pow`` of :mod:`kernels.warp_math` (straight-line float32 arithmetic)
+in place of libm's: the device model built from it (``skycache.kernels.device_model_warp_vector``) has no call in
+its slot functions, so a CPU loop over independent slots vectorises (the GA engine's one-lane path,
+:func:`ga.warp_engine.simd_margins`). The kernels here keep libm's functions: a row walked slot after slot
+is a chain of dependent calls, where libm's table-driven ``powf`` is faster than the polynomials (Warp
+fitness kernel on the CPU, 1e5 rows: 460 vs 693 ms, docs/kernels.md)."""
 dm = dsl.build(NAMESPACE)
 """The device model (:mod:`kernels.device_model`) as ``@wp.func`` s: ``dm.Model``, ``dm.slot``, ``dm.row_add``, ..."""
 wp.set_module_options({"enable_backward": False}, module=dm)

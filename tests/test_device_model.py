@@ -122,13 +122,24 @@ def test_the_device_model_is_in_its_backends_source_fingerprint(backend):
 
 @pytest.mark.parametrize("backend", ["warp", "taichi"])
 def test_each_ga_engine_builds_its_decoding_from_the_one_source_file_on_its_model(backend):
-    """``ga/device_decode.py`` is built per DSL as the device model is, and on that DSL's model build."""
+    """``ga/device_decode.py`` is built per DSL as the device model is, and on that DSL's model build: Taichi's
+    engine on the backend's, Warp's on the build without libm calls (``VECTOR_NAMESPACE``: the same source
+    with ``kernels.warp_math``'s ``log2`` and ``pow``)."""
     pytest.importorskip(backend)
     gd = importlib.import_module(f"skycache.ga.{backend}_engine").gd
     source = SOURCE.parents[1] / "ga" / "device_decode.py"
     assert Path(gd.__file__).resolve() == source
-    assert gd.__name__ == f"skycache.ga.device_decode_{backend}"
-    assert gd.dm is built(backend)
+    name = "warp_vector" if backend == "warp" else backend
+    assert gd.__name__ == f"skycache.ga.device_decode_{name}"
+    assert Path(gd.dm.__file__).resolve() == SOURCE
+    assert gd.dm.__name__ == f"skycache.kernels.device_model_{name}"
+    if backend == "warp":
+        from skycache.kernels import warp_math
+
+        assert gd.dm is not built(backend)
+        assert (gd.dm.dsl.pow, gd.dm.dsl.log2) == (warp_math.pow, warp_math.log2)
+    else:
+        assert gd.dm is built(backend)
     tree = ast.parse(source.read_text())
     names = {node.name for node in tree.body if isinstance(node, ast.FunctionDef)}
     assert {"population", "decoded_point", "decoded_radio", "serial_margins", "decoded_terms"} <= names

@@ -1,6 +1,10 @@
 """The Warp GA engine and the Warp fitness kernel are one model (``kernels.device_model`` built for Warp: ``Model``, ``slot``,
 ``row_add``, ``row_margins``, ``ga_fitness``): an offspring's fitness in the engine, decoded on the device
-by its one-lane CPU path, is ``fitness_kernel``'s on the same float32 decoded rows, bit for bit."""
+by its one-lane CPU path, is ``fitness_row``'s of the engine's build of the model (libm-free ``log2`` and
+``pow``, ``kernels.warp_backend.VECTOR_NAMESPACE``) on the same float32 decoded rows, bit for bit, and
+``fitness_kernel``'s (libm's) to a few float32 ulp."""
+
+import functools
 
 import numpy as np
 import pytest
@@ -9,11 +13,55 @@ from skycache import Scenario
 from skycache.ga import device_data as dd
 from skycache.ga.batch import build_batch
 from skycache.ga.config import GAConfig
+from skycache.kernels import layout
 
-pytest.importorskip("warp")
+wp = pytest.importorskip("warp")
 
 SC = Scenario.preset("reference", T=5.0, S=10e6)
 I = 20
+
+
+@functools.cache
+def vector_fitness_kernel():
+    """``fitness_kernel`` of the engine's build of the device model (``ga.warp_engine.dm``)."""
+    from skycache.ga import warp_engine as we
+
+    a2, a1, i1 = wp.array2d(dtype=float), wp.array(dtype=float), wp.array(dtype=wp.int32)
+
+    @wp.kernel(enable_backward=False)
+    def vector_fitness(
+        params: a2,
+        row_param: i1,
+        x: a2,
+        y: a2,
+        z: a2,
+        tau: a2,
+        Pu: a2,
+        Ps: a2,
+        fitness: a1,
+        throughput: a1,
+        uplink: a1,
+        margins_out: a2,
+        first_violation: i1,
+    ):
+        we.dm.fitness_row(
+            params,
+            row_param,
+            x,
+            y,
+            z,
+            tau,
+            Pu,
+            Ps,
+            fitness,
+            throughput,
+            uplink,
+            margins_out,
+            first_violation,
+            wp.tid(),
+        )
+
+    return vector_fitness
 
 
 def decode32(genes: np.ndarray, table: np.ndarray, N: int, tau_max: float):
@@ -60,7 +108,17 @@ def test_warp_engine_rates_offspring_as_the_fitness_kernel(operators, scheme):
     fb = eng.be.new_batch(dd.device_params(batch), np.repeat(batch.param_row, I), N)
     eng.be.load(fb, q, tau, Pu, Ps)
     eng.be.run_fitness(fb)
+    libm = eng.be.to_numpy(fb, "fitness").reshape(B, I)
+    eng.be.load(fb, q, tau, Pu, Ps)
+    wp.launch(
+        vector_fitness_kernel(),
+        dim=B * I,
+        inputs=[fb.fields[k] for k in layout.FITNESS_INPUTS],
+        outputs=[fb.fields[k] for k in layout.OUTPUT_FIELDS],
+        device="cpu",
+    )
     fitness = eng.be.to_numpy(fb, "fitness").reshape(B, I)
+    np.testing.assert_allclose(fitness, libm, rtol=2e-6, atol=0.0)
     np.testing.assert_array_equal(np.where(key > 0, key, 0.0), fitness)
     assert (fitness > 0).any(), "some offspring must be feasible for the check to cover the objective"
     if operators == "sep-cma":  # Deb's key of the others: minus their summed violation, in the kernel's order
