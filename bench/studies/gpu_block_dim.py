@@ -45,31 +45,35 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--backends", default="warp,taichi")
     ap.add_argument("--operators", default="paper,sep-cma")
     ap.add_argument("--device", default="cuda")
-    ap.add_argument("--big-b", type=int, default=1000, help="populations of the big batch (1000)")
+    ap.add_argument(
+        "--big-b", type=int, default=1000, help="populations of the big batch (1000: 500 seeds x M = 2)"
+    )
     ap.add_argument("--json", type=Path, help="write the rows here")
     args = ap.parse_args(argv)
     rows = []
     for backend in args.backends.split(","):
         for operators in args.operators.split(","):
             for block_dim in map(int, args.block_dims.split(",")):
-                small = engine(backend, operators, [0], block_dim, args.device)
+                row = {"backend": backend, "operators": operators, "block_dim": block_dim}
+                try:
+                    small = engine(backend, operators, [0], block_dim, args.device)
+                except RuntimeError as err:  # a block the kernel's registers or shared tiles cannot fill
+                    rows.append(row | {"error": str(err).splitlines()[0]})
+                    print(
+                        f"{backend:6s} {operators:7s} block_dim {block_dim:4d}: not launched: {rows[-1]['error']}"
+                    )
+                    continue
                 ms2 = timed(small, 10, 50)
+                seeds = max(1, args.big_b // small.batch.B)
                 del small
-                big = engine(backend, operators, list(range(args.big_b)), block_dim, args.device)
-                ms_big = timed(big, 10, 5)
+                big = engine(backend, operators, list(range(seeds)), block_dim, args.device)
+                big_B, ms_big = big.batch.B, timed(big, 10, 5)
                 del big
                 gc.collect()
-                row = {
-                    "backend": backend,
-                    "operators": operators,
-                    "block_dim": block_dim,
-                    "ms_B2": ms2,
-                    "ms_big": ms_big,
-                }
-                rows.append(row | {"big_B": args.big_b, "ratio": ms_big / ms2})
+                rows.append(row | {"ms_B2": ms2, "ms_big": ms_big, "big_B": big_B, "ratio": ms_big / ms2})
                 print(
                     f"{backend:6s} {operators:7s} block_dim {block_dim:4d}: B = 2 {ms2:.4f} ms/gen, "
-                    f"B = {args.big_b} {ms_big:.4f} ms/gen ({ms_big / ms2:.2f}x)",
+                    f"B = {big_B} {ms_big:.4f} ms/gen ({ms_big / ms2:.2f}x)",
                     flush=True,
                 )
                 if args.json:
