@@ -161,8 +161,16 @@ class DeviceEngine(Engine):
             self.allocate_cma(evolved_mask(G, starts, lengths))
         self.chunk = chunk or chunk_rows(I, batch.N, "cpu" if self.be.device == "cpu" else "cuda")
         self.allocate()
-        self.launch(0, 0)  # compiles the kernel (setup time), on the zero genes
-        self.be.synchronize()
+        try:
+            self.launch(0, 0)  # compiles the kernel (setup time), on the zero genes
+            self.be.synchronize()
+        except RuntimeError as err:  # Warp's CUDA launch error 701 (an H100: block_dim 512 and 1024)
+            if "too many resources" not in str(err):
+                raise
+            raise ConfigError(
+                f"GA engine block_dim = {self.block_dim}: {type(self).__name__}'s kernel needs more registers "
+                f"than {self.block_dim} lanes per population leave on {device!r}; use 256 or fewer"
+            ) from None
 
     def allocate_cma(self, mask: np.ndarray) -> None:
         """The sep-CMA-ES buffers: strategy table and weights (:func:`ga.operators_cma.device_table`), the

@@ -341,6 +341,26 @@ def test_device_engine_options_are_checked(bad, device):
         device_engine("warp", device, **bad)
 
 
+def test_a_block_the_gpu_cannot_launch_is_a_config_error(monkeypatch):
+    """Warp's CUDA error 701 at the first launch (an H100: 512 and 1024 lanes, too many registers) names
+    block_dim; any other launch error stays what it was."""
+    from skycache.ga.warp_engine import WarpEngine
+
+    def refused(self, generations, src):
+        raise RuntimeError(
+            "Error launching kernel: Warp CUDA error 701: too many resources requested for launch"
+        )
+
+    monkeypatch.setattr(WarpEngine, "launch", refused)
+    with pytest.raises(
+        ConfigError, match="^GA engine block_dim = 512: WarpEngine's kernel needs more registers"
+    ):
+        device_engine("warp", "cpu", block_dim=512)
+    monkeypatch.setattr(WarpEngine, "launch", lambda self, g, s: (_ for _ in ()).throw(RuntimeError("other")))
+    with pytest.raises(RuntimeError, match="^other$"):
+        device_engine("warp", "cpu", block_dim=512)
+
+
 def test_device_engine_refuses_other_operator_sets_and_a_gpu_merge():
     from skycache.ga.warp_engine import WarpEngine
 
