@@ -8,7 +8,7 @@ then fields or ``S(field=...)``). It holds what both engines do alike with a row
 population's decoding constants (:data:`Population`), the genes decoded into waypoints and radio values
 (:func:`ga.encoding.decode` in float32: ``q = lo + g span`` per axis, ``tau = g tau_max``,
 ``Pu = g Pu_max``, ``Ps = g min(Ps_max, P_max - Pu)``), the one-lane walk of two rows to their
-:data:`kernels.device_model.Margins` (the CPU path) and a slot's terms (the GPU path). The kernels, the
+:data:`kernels.device_model.Margins` (Taichi's CPU path) and a slot's terms (the GPU path). The kernels, the
 GA's phases, the fitness or ranking key of the margins and the sums of the buffered terms stay per DSL.
 """
 
@@ -96,7 +96,7 @@ def decoded_radio(pool: dsl.table, row: i32, n: i32, N: i32, c: Population) -> v
 @dsl.func
 def serial_margins(pool: dsl.table, row_a: i32, row_b: i32, N: i32, c: Population) -> MarginsPair:
     """The margins of pool rows ``row_a`` and ``row_b`` (decoded as :func:`ga.encoding.decode`, float32) by one
-    lane walking their slots side by side (the CPU path): :func:`kernels.device_model.row_add` per row and
+    lane walking their slots side by side (Taichi's CPU path; Warp's is ``ga.warp_engine.simd_margins``): :func:`kernels.device_model.row_add` per row and
     slot, the fitness kernel's arithmetic. A slot's chain of libm calls is long and its rows are independent:
     two rows in one loop give the core a second chain to overlap (4-6 % less CPU per generation than one;
     four rows gained nothing more, docs/kernels.md)."""

@@ -14,9 +14,9 @@ time (warp-lang >= 1.20 compiles CPU kernels for the host's vector units, ``-mar
   reduced argument ``|f| <~ 1/2`` summed from small terms. ``2^f`` is its Taylor series to degree 7
   (truncation under 5e-9), times ``2^k`` from the bits.
 
-Both are within 2 ulp of the correctly rounded value over the model's arguments (a squared distance
-floored at ``DIST_FLOOR^2``, ``1 + SNR``; ``tests/test_kernel_math.py``). Domain: ``x`` positive, finite,
-normal; any other ``x`` gives NaN. docs/kernels.md, "Fast float32 forms".
+Over the model's arguments (a squared distance floored at ``DIST_FLOOR^2``, ``1 + SNR``) ``pow`` is within
+2.7 ulp and ``log2`` within 3.8 ulp (near ``x = 1``) of the correctly rounded value (``tests/test_kernel_math.py``).
+Domain: ``x`` positive, finite, normal; any other ``x`` gives NaN. docs/kernels.md, "Warp's GA engine on the CPU".
 """
 
 from __future__ import annotations

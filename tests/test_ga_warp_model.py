@@ -109,7 +109,6 @@ def test_warp_engine_rates_offspring_as_the_fitness_kernel(operators, scheme):
     eng.be.load(fb, q, tau, Pu, Ps)
     eng.be.run_fitness(fb)
     libm = eng.be.to_numpy(fb, "fitness").reshape(B, I)
-    eng.be.load(fb, q, tau, Pu, Ps)
     wp.launch(
         vector_fitness_kernel(),
         dim=B * I,
