@@ -119,35 +119,35 @@ def load_parents(
 
 
 @wp.func
-def simd_margins(pool: wp.array2d(dtype=float), row: int, c: gd.Population, zero: Any) -> dm.Margins:
-    """The margins of pool row ``row`` by one lane in passes over local vectors (``zero``: a zero float32
-    vector of length N + 1, one entry per waypoint; the slot vectors use its first N), the CPU path: the
-    row decoded into its N + 1 waypoints and each slot's radio values, then
-    :func:`kernels.device_model.slot_terms` of every slot into seven vectors, then their sums in slot order
-    (:func:`kernels.device_model.sums_add`), the GPU path's arithmetic. The slots of the second pass are
-    independent and make no libm call (:mod:`kernels.warp_math`), so Clang vectorises that loop over the
-    slots (its trip count ``len(zero) - 1`` a compile-time constant); the serial walk of the sums (29d)
-    needs keeps the third pass short."""
-    N = len(zero) - 1
-    x = zero + zero  # waypoint n of the row, n = 0 .. N: slot n flies from n to n + 1
-    y = zero + zero
-    z = zero + zero
+def simd_margins(
+    pool: wp.array2d(dtype=float), row: int, c: gd.Population, zero: Any, waypoints: Any
+) -> dm.Margins:
+    """The margins of pool row ``row`` by one lane in passes over local slot vectors (``zero``, ``waypoints``:
+    zero float32 vectors of length N and N + 1), the CPU path: the row decoded into its N + 1 waypoints and
+    each slot's radio values, then :func:`kernels.device_model.slot_terms` of every slot into seven vectors, then their
+    sums in slot order (:func:`kernels.device_model.sums_add`), the GPU path's arithmetic. The slots of the
+    second pass are independent and make no libm call (:mod:`kernels.warp_math`), so Clang vectorises
+    that loop over the slots; a serial walk of the sums (29d) needs keeps the third pass short."""
+    W = len(zero) - 1
+    x = waypoints + waypoints  # waypoint n of the row, n = 0 .. N: slot n flies from n to n + 1
+    y = waypoints + waypoints
+    z = waypoints + waypoints
     x[0] = c.qI[0]
     y[0] = c.qI[1]
     z[0] = c.qI[2]
-    for n in range(len(zero) - 2):
-        q = gd.decoded_point(pool, row, n, N - 1, c)
+    for n in range(len(zero) - 1):
+        q = gd.decoded_point(pool, row, n, W, c)
         x[n + 1] = q[0]
         y[n + 1] = q[1]
         z[n + 1] = q[2]
-    x[N] = c.qF[0]
-    y[N] = c.qF[1]
-    z[N] = c.qF[2]
+    x[W + 1] = c.qF[0]
+    y[W + 1] = c.qF[1]
+    z[W + 1] = c.qF[2]
     tau = zero + zero
     pu = zero + zero
     ps = zero + zero
-    for n in range(len(zero) - 1):
-        r = gd.decoded_radio(pool, row, n, N, c)
+    for n in range(len(zero)):
+        r = gd.decoded_radio(pool, row, n, len(zero), c)
         tau[n] = r[0]
         pu[n] = r[1]
         ps[n] = r[2]
@@ -158,7 +158,7 @@ def simd_margins(pool: wp.array2d(dtype=float), row: int, c: gd.Population, zero
     t4 = zero + zero
     t5 = zero + zero
     t6 = zero + zero
-    for n in range(len(zero) - 1):
+    for n in range(len(zero)):
         v = dm.slot_terms(
             c.m,
             wp.vec3(x[n], y[n], z[n]),
@@ -173,7 +173,7 @@ def simd_margins(pool: wp.array2d(dtype=float), row: int, c: gd.Population, zero
         t5[n] = v[5]
         t6[n] = v[6]
     a = dm.sums_start(c.m, c.qI)
-    for n in range(len(zero) - 1):
+    for n in range(len(zero)):
         a = dm.sums_add(a, key_vec(t0[n], t1[n], t2[n], t3[n], t4[n], t5[n], t6[n]))
     return dm.sums_margins(a, c.m, c.qI, c.qF)
 
@@ -188,11 +188,12 @@ def rate_rows(
     c: gd.Population,
     deb: int,
     zero: Any,
+    waypoints: Any,
 ):
     """The I offspring's :func:`row_value` into ``s_fit[I:]`` by one lane, row by row (:func:`simd_margins`;
-    ``zero``: its zero vector of N + 1 entries)."""
+    ``zero``, ``waypoints``: its zero vectors of N and N + 1 entries)."""
     for k in range(I):
-        g = simd_margins(pool, base + s_free[k], c, zero)
+        g = simd_margins(pool, base + s_free[k], c, zero, waypoints)
         wp.tile_scatter_masked(s_fit, I + k, row_value(g, c.m, deb), True)
 
 
@@ -452,6 +453,7 @@ def paper_kernel(
     h = I // 2
     I2 = 2 * I
     perm_t = wp.types.vector(length=I, dtype=wp.int32)
+    slot_vec = wp.types.vector(length=N, dtype=float)
     point_vec = wp.types.vector(length=N + 1, dtype=float)
     items = chunk * N
 
@@ -592,7 +594,7 @@ def paper_kernel(
             wp.tile_scatter_masked(n_fit, 0, 0.0, False)
             # 3. offspring fitness: one lane row by row, or per chunk lanes over (row, slot), then over rows
             if wp.static(serial):
-                rate_rows(pool, base, s_free, s_fit, I, c, 0, point_vec())
+                rate_rows(pool, base, s_free, s_fit, I, c, 0, slot_vec(), point_vec())
             else:
                 rate_lanes(pool, base, s_free, s_fit, slots, I, N, c, 0, chunk, lane, bd)
             # 4. stable descending order of the 2I candidates
@@ -697,6 +699,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
     mu = I // 2
     I2 = 2 * I
     P = (G + 1) // 2
+    slot_vec = wp.types.vector(length=N, dtype=float)
     point_vec = wp.types.vector(length=N + 1, dtype=float)
     items = chunk * N
 
@@ -807,7 +810,7 @@ def cma_kernel(I: int, N: int, G: int, chunk: int, serial: bool, merge: bool, re
             wp.tile_scatter_masked(sq, 0, 0.0, False)
             # 2. the samples' ranking keys: one lane row by row, or per chunk lanes over (row, slot), then rows
             if wp.static(serial):
-                rate_rows(pool, base, s_free, s_fit, I, c, 1, point_vec())
+                rate_rows(pool, base, s_free, s_fit, I, c, 1, slot_vec(), point_vec())
             else:
                 rate_lanes(pool, base, s_free, s_fit, slots, I, N, c, 1, chunk, lane, bd)
             # 3. stable descending order of the 2I candidates and of the I samples (kid: sample indices)
