@@ -127,7 +127,9 @@ def simd_margins(
     each slot's radio values, then :func:`kernels.device_model.slot_terms` of every slot into seven vectors, then their
     sums in slot order (:func:`kernels.device_model.sums_add`), the GPU path's arithmetic. The slots of the
     second pass are independent and make no libm call (:mod:`kernels.warp_math`), so Clang vectorises
-    that loop over the slots; a serial walk of the sums (29d) needs keeps the third pass short."""
+    that loop over the slots; a serial walk of the sums (29d) needs keeps the third pass short. The slot
+    vectors are exactly N long: slot vectors of N + 1 entries (one prototype for all) stopped Clang
+    vectorising the slot loops, 4x the CPU time per generation (measured, not kept)."""
     W = len(zero) - 1
     x = waypoints + waypoints  # waypoint n of the row, n = 0 .. N: slot n flies from n to n + 1
     y = waypoints + waypoints
