@@ -57,6 +57,10 @@ class NLPConfig:
     mu_init : float                IPOPT's initial barrier parameter, in (0, 1]: small keeps the iterates
                                    near the (informed) start; IPOPT's own default 0.1 re-centres them
                                    (docs/nlp.md, "The barrier's start")
+    coarse_slots : int | None      coarse to fine: where N >= 2 x this, each generated start is first solved
+                                   on this many slots over the same horizon, then prolonged to N slots
+                                   (:func:`~skycache.nlp.starts.prolong`, tau from the exact LP) and solved
+                                   there; >= 2, None = off (docs/nlp.md, "Coarse to fine")
     workers : int | None           processes that solve UAVs side by side (forked from this one; each
                                    UAV's starts run in order in one process, so the result is the same
                                    for any value); None = ``min(M, cores)``, 1 = all in this process
@@ -79,6 +83,7 @@ class NLPConfig:
     stall_rtol: float = 1e-6
     formulation: str = "banded"
     mu_init: float = 1e-3
+    coarse_slots: int | None = 40
     workers: int | None = None
 
     def __post_init__(self) -> None:
@@ -112,6 +117,8 @@ class NLPConfig:
         if not isinstance(self.formulation, str) or self.formulation not in FORMULATIONS:
             raise refuse("formulation", self.formulation, f"must be one of {', '.join(FORMULATIONS)}")
         put("mu_init", number("mu_init", self.mu_init, 0.0, 1.0, open_low=True))
+        if self.coarse_slots is not None:
+            put("coarse_slots", integer("coarse_slots", self.coarse_slots, 2, hint=" or None (off)"))
         if self.workers is not None:
             put("workers", integer("workers", self.workers, 1, hint=" or None (one per core)"))
 
@@ -123,6 +130,12 @@ class NLPConfig:
             return 1
         workers = self.workers if self.workers is not None else os.cpu_count() or 1
         return max(1, min(uavs, workers))
+
+    def coarse_for(self, N: int) -> int | None:
+        """The coarse slot count a UAV of N slots starts on (``coarse_slots`` where N >= 2 x it), else None."""
+        if self.coarse_slots is None or N < 2 * self.coarse_slots:
+            return None
+        return self.coarse_slots
 
     def to_dict(self) -> dict:
         """JSON-ready settings."""

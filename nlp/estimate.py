@@ -3,8 +3,10 @@
 Measured on the project's 2-core CPU (docs/nlp.md, "Where the time goes" and "Units of the decision
 vector") for the ``banded`` formulation: a start costs about ``ITERATIONS_PER_START x sqrt(N)`` IPOPT
 iterations of about ``SECONDS_PER_ITERATION_SLOT x N`` CPU seconds each (a banded KKT factorisation
-and the function evaluations are O(N) per iteration), so about ``c N^1.5`` per start; building the
-solver (CasADi's symbolic derivatives) costs about ``BUILD_SECONDS_PER_SLOT x N``. The ``cumulative`` formulation
+and the function evaluations are O(N) per iteration), so about ``c N^1.5`` per start; solved first on
+the coarse grid (``NLPConfig.coarse_slots``), a start costs a start of the coarse grid plus about
+``REFINE_ITERATIONS`` iterations at N, so about ``c N``; building the solver (CasADi's symbolic
+derivatives) costs about ``BUILD_SECONDS_PER_SLOT x N``, once for N and once for the coarse grid. The ``cumulative`` formulation
 factors a dense lower-triangular Jacobian: its per-iteration cost is taken as O(N^2).
 Memory: the Python process with CasADi loaded plus an O(N) KKT system (O(N^2) for ``cumulative``).
 The figures are CPU seconds of one core without other load; a loaded machine's wall time is
@@ -22,6 +24,9 @@ from skycache.schemes import Scheme
 ITERATIONS_PER_START = 18.0
 """IPOPT iterations of one start per square root of the slot count (whole solves, reference preset: 74,
 112, 248, 312 iterations per start at N = 40, 100, 200, 400, that is 11.7-17.5 sqrt(N); the upper end)."""
+REFINE_ITERATIONS = 80.0
+"""IPOPT iterations of a start prolonged from the coarse grid at N slots (whole solves, reference preset,
+``coarse_slots`` 40: 40-75 per start at N = 100, 200, 400; the upper end, a little more)."""
 SECONDS_PER_ITERATION = 2.5e-4
 SECONDS_PER_ITERATION_SLOT = 2.6e-5
 """CPU seconds of one IPOPT iteration, ``SECONDS_PER_ITERATION + SECONDS_PER_ITERATION_SLOT x N``
@@ -53,12 +58,20 @@ class Estimate:
         )
 
 
-def start_seconds(N: int, formulation: str = "banded") -> float:
-    """Estimated CPU seconds of one IPOPT start for one UAV of N slots."""
+def iteration_seconds(N: int, formulation: str = "banded") -> float:
+    """Estimated CPU seconds of one IPOPT iteration for one UAV of N slots."""
     per_iteration = SECONDS_PER_ITERATION + SECONDS_PER_ITERATION_SLOT * N
     if formulation == "cumulative":
         per_iteration *= max(1.0, N / 40.0)  # the dense triangle: O(N^2) per iteration
-    return ITERATIONS_PER_START * N**0.5 * per_iteration
+    return per_iteration
+
+
+def start_seconds(N: int, formulation: str = "banded", coarse: int | None = None) -> float:
+    """Estimated CPU seconds of one IPOPT start for one UAV of N slots; ``coarse``: the slot count of
+    the coarse grid it is solved on first (``NLPConfig.coarse_for``), else None."""
+    if coarse is None:
+        return ITERATIONS_PER_START * N**0.5 * iteration_seconds(N, formulation)
+    return start_seconds(coarse, formulation) + REFINE_ITERATIONS * iteration_seconds(N, formulation)
 
 
 def estimate(scheme: Scheme, config: NLPConfig | None = None, extra_starts: int = 0) -> Estimate:
@@ -75,12 +88,16 @@ def estimate(scheme: Scheme, config: NLPConfig | None = None, extra_starts: int 
     if config.max_starts is not None:
         starts = [min(k, config.max_starts) for k in starts]
     total = sum(starts)
-    seconds = BUILD_SECONDS_PER_SLOT * N + total * start_seconds(N, config.formulation)
+    coarse = config.coarse_for(N)
+    each = start_seconds(N, config.formulation, coarse)
+    seconds = BUILD_SECONDS_PER_SLOT * (N + (coarse or 0)) + total * each
     per_slot = BYTES_PER_SLOT * (N if config.formulation == "cumulative" else 1)
     peak = BASE_BYTES + per_slot * N
     detail = (
         f"{total} IPOPT starts ({', '.join(map(str, starts))} per UAV) of N = {N} slots, "
-        f"{config.formulation} formulation, ~{start_seconds(N, config.formulation):.2g} s each"
+        f"{config.formulation} formulation, "
+        + ("" if coarse is None else f"each solved first on {coarse} slots, ")
+        + f"~{each:.2g} s each"
     )
     return Estimate(seconds=seconds, peak_bytes=int(peak), detail=detail)
 

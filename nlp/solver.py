@@ -26,7 +26,7 @@ from skycache.interrupt import INTERRUPTED, deferred_interrupt
 from skycache.kernels.numpy_backend import evaluate_solution
 from skycache.kernels.registry import check_names
 from skycache.nlp.config import NLPConfig
-from skycache.nlp.starts import generated_paths, start_powers
+from skycache.nlp.starts import coarse_scheme, generated_paths, prolong, start_powers
 from skycache.nlp.uav import Point, UAVOutcome, UAVProblem, solve_uav
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
@@ -183,18 +183,30 @@ def start_points(
     lazy: bool = False,
 ) -> list[tuple[str, Point]]:
     """UAV ``m``'s starts: every generated path with every power split (kind ``"<path>/<split>"``,
-    tau from the LP at that path and powers without (29c)), path by path, then the user's.
+    tau from the LP at that path and powers without (29c)), path by path, then the user's. Where
+    ``problem.coarse`` is set, the generated starts are those of the coarse grid, each prolonged to N
+    slots and carrying its coarse start (solved there when it is taken, :meth:`UAVProblem.completed`).
 
     ``lazy``: a generated start's tau is left None and solved when the start is taken
     (:meth:`UAVProblem.completed`), so the starts the stall rule skips cost no LP, and with workers
     each UAV's LPs run in its worker.
     """
-    powers = start_powers(scheme, scheme.scenario.N, config.powers)
-    out = [
-        (f"{kind}/{name}", Point(q, None if lazy else problem.start_tau(q, Pu, Ps), Pu.copy(), Ps.copy()))
-        for kind, q in generated_paths(scheme, m, config)
-        for name, Pu, Ps in powers
-    ]
+    if problem.coarse is not None:
+        grid = problem.coarse.sc
+        coarse = start_points(coarse_scheme(scheme, grid.N), m, config, problem.coarse, [], lazy=True)
+        out = []
+        for kind, c in coarse:
+            q, Pu, Ps = prolong(c.q, c.Pu, c.Ps, grid.T, scheme.scenario.N)
+            out.append((kind, Point(q, None, Pu, Ps, coarse=c)))
+        if not lazy:
+            out = [(kind, problem.completed(p)) for kind, p in out]
+    else:
+        powers = start_powers(scheme, scheme.scenario.N, config.powers)
+        out = [
+            (f"{kind}/{name}", Point(q, None if lazy else problem.start_tau(q, Pu, Ps), Pu.copy(), Ps.copy()))
+            for kind, q in generated_paths(scheme, m, config)
+            for name, Pu, Ps in powers
+        ]
     for sol in user:
         s = fixed_by_scheme(scheme, sol)
         out.append(("user", Point(s.q[m], np.clip(s.tau[m], 0.0, 1.0), s.Pu[m], s.Ps[m])))
@@ -408,8 +420,9 @@ class _Flagged:
 
 def unstarted(problem: UAVProblem, starts: list[tuple[str, Point]], initial: Solution, m: int) -> Point:
     """The point of UAV ``m`` when Ctrl-C came before any of its starts was solved: its best start that
-    the reference finds feasible, else UAV ``m`` of ``initial``; judged by the reference either way."""
-    feasible = [p for _, p in starts if problem.completed(p).judged(problem.sc).feasible]
+    the reference finds feasible (a coarse start prolonged, not solved), else UAV ``m`` of ``initial``;
+    judged by the reference either way."""
+    feasible = [p for _, p in starts if problem.completed(p, refine=False).judged(problem.sc).feasible]
     if feasible:
         return max(feasible, key=lambda p: p.F)
     return Point(initial.q[m], initial.tau[m], initial.Pu[m], initial.Ps[m]).judged(problem.sc)

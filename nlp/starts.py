@@ -14,10 +14,15 @@ exactly at slot N. Families (``NLPConfig.kinds``):
 
 Each path is tried with each power split of ``NLPConfig.powers`` (:func:`start_powers`; a scheme's
 fixed powers otherwise); tau is set by the caller.
+
+Coarse to fine (``NLPConfig.coarse_slots``): the same families are generated on a coarse grid of the
+same horizon (:func:`coarse_scheme`), each is solved there, and its answer is carried to the N slots
+of the problem by :func:`prolong`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
@@ -143,3 +148,27 @@ def _family(scheme: Scheme, m: int, config: NLPConfig, kind: str) -> list[tuple[
                 p[2] = scheme.altitude
             out.append((kind, stop_path(one, [p], [])))
     return out
+
+
+def coarse_scheme(scheme: Scheme, slots: int) -> Scheme:
+    """``scheme`` on a grid of ``slots`` slots over the same horizon (``dt = T / slots``), all else equal."""
+    sc = scheme.scenario
+    return dataclasses.replace(scheme, scenario=dataclasses.replace(sc, dt=sc.T / slots))
+
+
+def prolong(
+    q: np.ndarray, Pu: np.ndarray, Ps: np.ndarray, T: float, N: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A one-UAV path ``q (Nc+1, 3)`` and powers ``(Nc,)`` of ``Nc`` slots over horizon ``T`` carried to N slots.
+
+    The waypoints are the coarse path, linear in time, at the N + 1 fine slot boundaries (the end
+    points stay; a fine step is at most the coarse step it lies in scaled by the slot ratio, so (29f)
+    holds at ``Vmax dt`` when it held at ``Vmax T / Nc``; the box, convex, holds); each fine slot takes
+    the powers of the coarse slot holding its midpoint. tau is left to the caller (the exact LP).
+    """
+    Nc = len(Pu)
+    t_coarse, t_fine = np.linspace(0.0, T, Nc + 1), np.linspace(0.0, T, N + 1)
+    fine_q = np.stack([np.interp(t_fine, t_coarse, q[:, k]) for k in range(3)], axis=1)
+    fine_q[0], fine_q[-1] = q[0], q[-1]
+    slot = np.minimum(((np.arange(N) + 0.5) * Nc / N).astype(int), Nc - 1)
+    return fine_q, Pu[slot].copy(), Ps[slot].copy()

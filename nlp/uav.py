@@ -19,6 +19,7 @@ from skycache.kernels.numpy_backend import evaluate
 from skycache.kernels.tau_lp import shrink_tau, tau_lp
 from skycache.nlp.config import NLPConfig
 from skycache.nlp.model import Layout, bounds, build_solver, parameter_values
+from skycache.nlp.starts import coarse_scheme, prolong
 from skycache.scenario import Scenario
 from skycache.schemes import Scheme
 
@@ -29,7 +30,12 @@ INFEASIBLE_STATUSES = ("Infeasible_Problem_Detected", "Restoration_Failed")
 @dataclass
 class Point:
     """One UAV's ``q (N+1, 3)``, ``tau, Pu, Ps (N,)`` and its reference verdict (``tau`` None: a generated
-    start whose tau is the LP's, solved when the start is taken, :meth:`UAVProblem.completed`)."""
+    start whose tau is the LP's, solved when the start is taken, :meth:`UAVProblem.completed`).
+
+    ``coarse``: a generated start of the coarse grid (``NLPConfig.coarse_slots``) that this start is
+    the prolongation of until it is taken; :meth:`UAVProblem.completed` then solves it there and
+    prolongs the answer instead, and records that solve in ``coarse_info``.
+    """
 
     q: np.ndarray
     tau: np.ndarray | None
@@ -38,6 +44,8 @@ class Point:
     F: float = 0.0
     feasible: bool = False
     fitness: float = 0.0
+    coarse: Point | None = None
+    coarse_info: dict | None = None
 
     def judged(self, sc: Scenario) -> Point:
         """Fill F, feasibility and GA fitness from the float64 reference; returns self."""
@@ -75,12 +83,18 @@ class UAVOutcome:
 
 
 class UAVProblem:
-    """P1 of one UAV under a scheme: the built IPOPT solver with this scenario's parameters and bounds."""
+    """P1 of one UAV under a scheme: the built IPOPT solver with this scenario's parameters and bounds.
+
+    ``coarse``: the same UAV's problem on ``config.coarse_for(N)`` slots over the same horizon, where
+    generated starts are solved first (None where coarse to fine does not apply).
+    """
 
     def __init__(self, scheme: Scheme, m: int, config: NLPConfig) -> None:
         self.sc = scheme.scenario.uav(m)
         self.layout = Layout(self.sc.N, config.formulation)
         self.config = config
+        slots = config.coarse_for(self.sc.N)
+        self.coarse = None if slots is None else UAVProblem(coarse_scheme(scheme, slots), m, config)
         self.solver = build_solver(
             self.sc.N, config.max_iter, config.tol, config.print_level, config.formulation, config.mu_init
         )
@@ -144,11 +158,27 @@ class UAVProblem:
         tau = tau_lp(self.sc, q, Pu, Ps, 0.0, self.config.margin)
         return np.full(self.sc.N, 0.5) if tau is None else tau
 
-    def completed(self, start: Point) -> Point:
-        """``start`` with its tau filled in by :meth:`start_tau` if it has none yet (in place; returns it)."""
+    def completed(self, start: Point, refine: bool = True) -> Point:
+        """``start`` ready to solve, in place (returns it): a coarse start (``start.coarse``) solved on the
+        coarse grid and prolonged (:meth:`refined`; ``refine=False`` keeps the prolonged coarse start
+        unsolved), then tau filled in by :meth:`start_tau` if it has none yet."""
+        if start.coarse is not None and refine:
+            start.q, start.Pu, start.Ps, start.coarse_info = self.refined(start.coarse)
+            start.tau = None
+        start.coarse = None
         if start.tau is None:
             start.tau = self.start_tau(start.q, start.Pu, start.Ps)
         return start
+
+    def refined(self, start: Point) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+        """IPOPT from the coarse grid's ``start`` (:attr:`coarse`); the better of the start and the repaired
+        answer prolonged to N slots: ``q, Pu, Ps`` and ``{N, iterations, seconds, status, F_mbit}``."""
+        coarse = self.coarse
+        point, info = coarse.nlp(coarse.completed(start).judged(coarse.sc))
+        point, _ = coarse.repaired(point)
+        best = start if start.better_than(point) else point
+        info = {"N": coarse.sc.N, "F_mbit": best.F * 1e-6, **info}
+        return (*prolong(best.q, best.Pu, best.Ps, self.sc.T, self.sc.N), info)
 
 
 def paid(best: Point, before: Point | None, rtol: float) -> bool:
@@ -175,7 +205,9 @@ def solve_uav(
 
     ``on_start(m, done, best_F)`` is called after each start. At least one start is solved unless
     ``interrupted()`` (Ctrl-C) is true before a start: then the loop stops there (``stopped`` =
-    "interrupted") and, when no start was solved, ``best`` is None.
+    "interrupted") and, when no start was solved, ``best`` is None. A Ctrl-C during a start's coarse
+    solve (coarse to fine) leaves out its solve at N: the prolonged coarse answer is that start's
+    answer (record status "interrupted").
     """
     cpu0 = time.process_time()
     cfg, sc = problem.config, problem.sc
@@ -199,7 +231,13 @@ def solve_uav(
             break
         before = best
         problem.completed(start).judged(sc)
-        point, info = problem.nlp(start)
+        if start.coarse_info is not None and interrupted():  # Ctrl-C in the coarse solve: no fine one
+            point, info = (
+                start,
+                {"status": INTERRUPTED, "iterations": 0, "objective_mbit": None, "seconds": 0.0},
+            )
+        else:
+            point, info = problem.nlp(start)
         if info["status"] in INFEASIBLE_STATUSES:
             relaxed_point, relaxed_info = problem.nlp(start, drop_29c=True)
             info["without_29c"] = relaxed_info
@@ -210,6 +248,10 @@ def solve_uav(
         point, info["repair"] = problem.repaired(point)
         nlp_s += info["seconds"]
         iterations += info["iterations"]
+        if start.coarse_info is not None:
+            info["coarse"] = start.coarse_info
+            nlp_s += start.coarse_info["seconds"]
+            iterations += start.coarse_info["iterations"]
         for cand in (start, point):
             if cand.better_than(best):
                 best = cand

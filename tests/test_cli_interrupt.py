@@ -436,8 +436,10 @@ def _ipopt_solves_begun(n: int):
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_a_second_sigint_within_an_ipopt_solve_ends_it_and_the_nlp_still_saves(tmp_path, workers):
-    out = tmp_path / "run"  # at T = 200 s one IPOPT solve takes seconds: both SIGINTs come within it
+    out = tmp_path / "run"  # at T = 200 s one IPOPT solve on the 400 slots takes seconds: both SIGINTs
+    # come within it (no coarse grid, where a solve takes a tenth of a second)
     argv = ["solve", "--algo", "nlp", "--set", "T=200", "--nlp-kinds", "initial", "--nlp-print-level", "5"]
+    argv += ["--nlp-coarse-slots", "none"]
     child = Child([*argv, "--nlp-workers", str(workers), "--quiet", "--out", str(out)])
     # IPOPT's log goes to stderr: every UAV's solve has begun (its problem statistics; with two workers
     # a loaded machine may start UAV 1's later, and a UAV stopped before its start solves none), then

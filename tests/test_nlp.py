@@ -15,7 +15,7 @@ from skycache.nlp import NLPConfig, polish, run_nlp, solve
 from skycache.nlp.config import FORMULATIONS
 from skycache.nlp.model import HOVER_EPS, MBIT, MJ, Layout, build_solver, p1_function, parameter_values
 from skycache.nlp.solver import start_points
-from skycache.nlp.starts import anchor_points, generated_paths, stop_path
+from skycache.nlp.starts import anchor_points, coarse_scheme, generated_paths, prolong, stop_path
 from skycache.nlp.uav import UAVProblem
 from skycache.scenario import Scenario
 from skycache.schemes import SCHEMES, make_scheme
@@ -260,6 +260,9 @@ def test_progress_reports_every_start(scenario):
         ({"mu_init": "small"}, "mu_init"),
         ({"workers": 0}, "workers"),
         ({"workers": 1.5}, "workers"),
+        ({"coarse_slots": 1}, "coarse_slots"),
+        ({"coarse_slots": 20.0}, "coarse_slots"),
+        ({"coarse_slots": True}, "coarse_slots"),
     ],
 )
 def test_config_errors_name_the_option(kwargs, match):
@@ -382,9 +385,10 @@ def test_the_barrier_start_keeps_the_start_that_reaches_the_t40_optimum():
     """Reference preset, T = 40 s, UAV 1: IPOPT from the 15 %-dwell two-phase start with Pu = Pu_max
     reaches the stored 2026-12-15 optimum 331.2968 Mbit (reports/cpu-2026-12-15) with mu_init 1e-3,
     the default (in metres and mJ IPOPT's own 0.1 lost it; in the decision vector's units of today
-    both reach it: docs/nlp.md, "The barrier's start" and "Units of the decision vector")."""
+    both reach it: docs/nlp.md, "The barrier's start" and "Units of the decision vector"); the start
+    on the N = 80 slots themselves, without coarse to fine."""
     scheme = make_scheme(Scenario.preset("reference", T=40.0), "com")
-    config = NLPConfig(kinds=("two-phase",), two_phase=1, powers=("pu-max",))
+    config = NLPConfig(kinds=("two-phase",), two_phase=1, powers=("pu-max",), coarse_slots=None)
     problem = UAVProblem(scheme, 0, config)
     kind, start = start_points(scheme, 0, config, problem, [])[0]
     point, _ = problem.repaired(problem.nlp(start)[0])
@@ -475,3 +479,98 @@ def test_solve_dry_run_prints_the_estimate_and_writes_nothing(capsys, tmp_path):
     assert "would run: nlp on numpy/cpu, scheme com, M = 2 UAVs, N = 400 slots" in text
     assert "estimate: ~" in text and "IPOPT starts" in text and "MiB" in text
     assert not out.exists()
+
+
+# ---------------------------------------------------------------------- coarse to fine
+COARSE = dataclasses.replace(FAST, coarse_slots=4)  # N = 10 slots solved first on 4
+
+
+def test_coarse_slots_apply_from_twice_their_count():
+    assert NLPConfig().coarse_for(79) is None and NLPConfig().coarse_for(80) == NLPConfig().coarse_slots == 40
+    assert NLPConfig(coarse_slots=None).coarse_for(400) is None and COARSE.coarse_for(8) == 4
+
+
+@pytest.mark.parametrize("Nc, N", [(4, 10), (7, 20), (40, 400), (5, 5)])
+def test_prolong_keeps_the_end_points_the_speed_limit_and_the_coarse_path(Nc, N):
+    """Waypoints at the fine slot boundaries lie on the coarse path (linear in time), so every fine
+    step is at most the coarse speed times the fine slot; a fine slot takes the powers of the coarse
+    slot holding its midpoint."""
+    rng = np.random.default_rng(N)
+    T, v = 20.0, 3.0  # horizon [s], coarse speed bound [m/s]
+    steps = rng.normal(size=(Nc, 3))
+    steps *= (v * T / Nc) * rng.uniform(0.0, 1.0, (Nc, 1)) / np.linalg.norm(steps, axis=1, keepdims=True)
+    q = np.vstack([np.zeros(3), np.cumsum(steps, axis=0)])
+    Pu, Ps = rng.uniform(size=Nc), rng.uniform(size=Nc)
+    fq, fPu, fPs = prolong(q, Pu, Ps, T, N)
+    assert fq.shape == (N + 1, 3) and fPu.shape == fPs.shape == (N,)
+    np.testing.assert_array_equal(fq[[0, -1]], q[[0, -1]])
+    assert np.linalg.norm(np.diff(fq, axis=0), axis=1).max() <= v * T / N * (1 + 1e-12)
+    t = np.linspace(0.0, T, N + 1)
+    k = np.minimum((t * Nc / T).astype(int), Nc - 1)  # the coarse slot each fine boundary lies in
+    w = (t - k * T / Nc) / (T / Nc)
+    np.testing.assert_allclose(fq, q[k] + w[:, None] * (q[k + 1] - q[k]), atol=1e-12)
+    mid = ((np.arange(N) + 0.5) * Nc / N).astype(int)
+    np.testing.assert_array_equal(fPu, Pu[mid])
+    np.testing.assert_array_equal(fPs, Ps[mid])
+
+
+def test_a_coarse_start_is_solved_on_the_coarse_grid_then_prolonged(scenario):
+    """Where N >= 2 coarse_slots, the generated starts are the coarse grid's (same kinds, same order),
+    prolonged; taking one solves it there (IPOPT, recorded) and prolongs the answer, whose tau is
+    the exact LP's at N slots; eager and lazy starts agree; refine=False only prolongs."""
+    scheme = make_scheme(scenario, "com")
+    problem = UAVProblem(scheme, 0, COARSE)
+    assert problem.coarse.sc.N == 4 and problem.coarse.sc.T == problem.sc.T == T_SMALL
+    grid = coarse_scheme(scheme, 4)
+    coarse = start_points(grid, 0, COARSE, problem.coarse, [])
+    lazy = start_points(scheme, 0, COARSE, problem, [], lazy=True)
+    eager = start_points(scheme, 0, COARSE, problem, [])
+    assert [k for k, _ in lazy] == [k for k, _ in coarse] == [k for k, _ in eager]
+    start = lazy[0][1]
+    assert start.coarse is not None and start.tau is None and start.q.shape == (problem.sc.N + 1, 3)
+    problem.completed(start)
+    info = start.coarse_info
+    assert info["N"] == 4 and info["iterations"] > 0 and start.coarse is None
+    assert start.judged(problem.sc).feasible and np.array_equal(start.tau, eager[0][1].tau)
+    np.testing.assert_array_equal(start.q, eager[0][1].q)
+    moved, _ = problem.coarse.repaired(problem.coarse.nlp(problem.coarse.completed(coarse[0][1]))[0])
+    np.testing.assert_array_equal(start.q, prolong(moved.q, moved.Pu, moved.Ps, T_SMALL, problem.sc.N)[0])
+    kept = problem.completed(lazy[1][1], refine=False)
+    assert kept.coarse_info is None and kept.tau is not None
+
+
+def test_coarse_to_fine_solve_records_both_grids_and_keeps_the_incumbent_rules(scenario):
+    """Each start's record carries its coarse solve; the result's iterations count both grids; the
+    result is feasible and never below a start's or an answer's F; workers change nothing."""
+    scheme = make_scheme(scenario, "com")
+    one, two = (solve(scheme, dataclasses.replace(COARSE, workers=w)) for w in (1, 2))
+    for m, uav in enumerate(one.info["uav"]):
+        assert all(s["coarse"]["N"] == 4 and s["coarse"]["iterations"] > 0 for s in uav["starts"])
+        visited = [s["F_mbit"] for s in uav["starts"] if s["feasible"]]
+        visited += [s["start_mbit"] for s in uav["starts"] if s["start_feasible"]]
+        assert uav["best_mbit"] >= max(visited)
+    assert one.iterations == sum(
+        s["iterations"] + s["coarse"]["iterations"] for u in one.info["uav"] for s in u["starts"]
+    )
+    assert bool(one.evaluation.feasible.all())
+    for name in ("q", "tau", "Pu", "Ps"):
+        np.testing.assert_array_equal(getattr(one.solution, name), getattr(two.solution, name))
+    assert one.iterations == two.iterations
+
+
+def test_ctrl_c_during_a_coarse_solve_leaves_out_the_solve_at_N(scenario):
+    """A Ctrl-C that comes while a start is solved on the coarse grid: no IPOPT solve at N follows,
+    the prolonged coarse answer is that start's answer, and no further start is taken."""
+    from skycache.nlp.uav import solve_uav
+
+    scheme = make_scheme(scenario, "com")
+    problem = UAVProblem(scheme, 0, COARSE)
+    starts = start_points(scheme, 0, COARSE, problem, [], lazy=True)
+    calls = iter([False, True])  # before the first start: no; after its coarse solve: yes
+    outcome = solve_uav(problem, 0, starts, None, interrupted=lambda: next(calls, True))
+    (record,) = outcome.starts
+    assert (
+        record["status"] == "interrupted" and record["iterations"] == 0 and record["coarse"]["iterations"] > 0
+    )
+    assert outcome.stopped == "interrupted" and outcome.iterations == record["coarse"]["iterations"]
+    assert outcome.best is not None and outcome.best.q.shape == (problem.sc.N + 1, 3)
