@@ -314,7 +314,8 @@ def test_ga_populations_beyond_the_available_memory_are_refused():
 def test_bcd_memory_model_meets_the_measured_peaks_and_refuses_beyond_the_available_memory():
     from skycache.bcd.limits import preflight, process_bytes
 
-    measured_mib = {40: 320, 100: 1454, 200: 5453}  # one BCD process, reports/cpu-2026-12-22/scaling
+    # one BCD process, reports/cpu-2026-12-22/scaling (N = 400: measured after the model was fitted)
+    measured_mib = {40: 320, 100: 1454, 200: 5453, 400: 21462}
     for N, mib in measured_mib.items():
         assert process_bytes(N) / 2**20 == pytest.approx(mib, rel=0.012)
     scheme = make_scheme(Scenario.preset("reference", T=200.0), "com")  # N = 400
