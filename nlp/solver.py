@@ -26,7 +26,7 @@ from skycache.interrupt import INTERRUPTED, deferred_interrupt
 from skycache.kernels.numpy_backend import evaluate_solution
 from skycache.kernels.registry import check_names
 from skycache.nlp.config import NLPConfig
-from skycache.nlp.starts import coarse_scheme, generated_paths, prolong, start_powers
+from skycache.nlp.starts import generated_paths, prolong, start_powers
 from skycache.nlp.uav import Point, UAVOutcome, UAVProblem, solve_uav
 from skycache.progress import ProgressCallback
 from skycache.result import SolveResult
@@ -193,7 +193,7 @@ def start_points(
     """
     if problem.coarse is not None:
         grid = problem.coarse.sc
-        coarse = start_points(coarse_scheme(scheme, grid.N), m, config, problem.coarse, [], lazy=True)
+        coarse = start_points(problem.coarse.scheme, m, config, problem.coarse, [], lazy=True)
         out = []
         for kind, c in coarse:
             q, Pu, Ps = prolong(c.q, c.Pu, c.Ps, grid.T, scheme.scenario.N)

@@ -8,6 +8,7 @@ trajectory and powers, kept only if it raises F and stays feasible.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -85,16 +86,16 @@ class UAVOutcome:
 class UAVProblem:
     """P1 of one UAV under a scheme: the built IPOPT solver with this scenario's parameters and bounds.
 
-    ``coarse``: the same UAV's problem on ``config.coarse_for(N)`` slots over the same horizon, where
-    generated starts are solved first (None where coarse to fine does not apply).
+    :attr:`coarse`: the same UAV's problem on ``config.coarse_for(N)`` slots over the same horizon, where
+    generated starts are solved first (None where coarse to fine does not apply); built when first asked
+    for, so a polish, which has no generated starts, builds no coarse solver.
     """
 
     def __init__(self, scheme: Scheme, m: int, config: NLPConfig) -> None:
+        self.scheme, self.m = scheme, m
         self.sc = scheme.scenario.uav(m)
         self.layout = Layout(self.sc.N, config.formulation)
         self.config = config
-        slots = config.coarse_for(self.sc.N)
-        self.coarse = None if slots is None else UAVProblem(coarse_scheme(scheme, slots), m, config)
         self.solver = build_solver(
             self.sc.N, config.max_iter, config.tol, config.print_level, config.formulation, config.mu_init
         )
@@ -104,6 +105,12 @@ class UAVProblem:
         )
         self.no_29c = dict(self.bounds, lbg=self.bounds["lbg"].copy())
         self.no_29c["lbg"][self.layout.g_slices()["29c"]] = -np.inf
+
+    @functools.cached_property
+    def coarse(self) -> UAVProblem | None:
+        """This UAV's problem on the coarse grid (class docstring), or None."""
+        slots = self.config.coarse_for(self.sc.N)
+        return None if slots is None else UAVProblem(coarse_scheme(self.scheme, slots), self.m, self.config)
 
     def project(self, x: np.ndarray) -> Point:
         """The point of decision vector ``x`` projected onto the variable bounds."""
